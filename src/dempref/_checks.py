@@ -1,0 +1,86 @@
+"""Validation of user input, done once at the boundary of the library.
+
+The helpers raise :class:`~dempref.errors.InputError` with a message that names
+the argument, shows what came and says what was expected, so that no NumPy
+traceback, NaN or silently wrong answer reaches the user.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from dempref.errors import InputError
+
+
+def as_float_array(
+    name: str,
+    value: Any,
+    *,
+    ndim: int | tuple[int, ...],
+    shape_hint: str,
+    dtype: type = np.float64,
+    allow_empty: bool = False,
+) -> np.ndarray:
+    """Return ``value`` as a finite float array with the given number of dimensions.
+
+    Args:
+        name: the argument's name, for the message.
+        value: anything array-like.
+        ndim: the number (or the allowed numbers) of dimensions.
+        shape_hint: the expected shape in words, e.g. ``"(n_queries, K, d)"``.
+        dtype: the floating dtype to convert to.
+        allow_empty: whether a zero-length first axis is accepted.
+
+    Raises:
+        InputError: if the value is not numeric, has the wrong number of
+            dimensions, is empty, or holds NaN or infinite entries.
+    """
+    try:
+        array = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError) as exc:
+        raise InputError(
+            f"`{name}` must be a numeric array of shape {shape_hint}; "
+            f"could not convert it to numbers ({exc})."
+        ) from None
+    allowed = (ndim,) if isinstance(ndim, int) else ndim
+    if array.ndim not in allowed:
+        raise InputError(
+            f"`{name}` must be a {' or '.join(f'{k}-D' for k in allowed)} array of shape "
+            f"{shape_hint}; got shape {array.shape}."
+        )
+    if not allow_empty and (array.size == 0 or array.shape[0] == 0):
+        raise InputError(f"`{name}` is empty; expected shape {shape_hint} with at least one row.")
+    if not np.all(np.isfinite(array)):
+        bad = np.argwhere(~np.isfinite(array))[0]
+        raise InputError(
+            f"`{name}` holds NaN or infinite values (first at index {tuple(int(i) for i in bad)}); "
+            "all entries must be finite."
+        )
+    return array
+
+
+def check_nonnegative(name: str, value: Any) -> float | np.ndarray:
+    """Return ``value`` (a number or an array) after checking it is finite and >= 0."""
+    array = np.asarray(value, dtype=np.float64)
+    if not np.all(np.isfinite(array)) or np.any(array < 0):
+        raise InputError(f"`{name}` must be a finite number >= 0; got {value!r}.")
+    return float(array) if array.ndim == 0 else array
+
+
+def check_positive_int(name: str, value: Any, *, minimum: int = 1) -> int:
+    """Return ``value`` as an int after checking it is an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InputError(f"`{name}` must be an integer >= {minimum}; got {value!r}.")
+    if value < minimum:
+        raise InputError(f"`{name}` must be an integer >= {minimum}; got {value}.")
+    return int(value)
+
+
+def check_choice(name: str, value: str, options: Any) -> str:
+    """Return ``value`` after checking it is one of ``options``."""
+    if value not in options:
+        listed = ", ".join(repr(o) for o in options)
+        raise InputError(f"`{name}` must be one of {listed}; got {value!r}.")
+    return value

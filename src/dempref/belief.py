@@ -1,0 +1,395 @@
+r"""The belief over reward weights, and its Metropolis–Hastings sampler.
+
+The belief is the posterior of eq. (DP6) of the DemPref paper:
+
+.. math::
+    b(w) \propto P(w) \; \exp\!\Big(\beta^D w \cdot \sum_{\xi \in D} \Phi(\xi)\Big)
+    \prod_j P(q_j \mid Q_j, w)
+
+with ``P(w)`` uniform on the unit ball ``||w|| <= 1``. Options: a
+demonstration likelihood normalized over a trajectory set,
+``exp(beta_D R(xi_D)) / sum_{xi in set} exp(beta_D R(xi))``; and the choice
+model's ``delta`` and/or ``beta`` sampled jointly with ``w`` (paper appendix).
+
+Belief samples always have the axis order ``(n_samples, d)``.
+
+The sampler advances ``n_chains`` random-walk Metropolis–Hastings chains
+together in NumPy; each step costs one vectorized evaluation of the log
+posterior for all chains and all answers. During burn-in the proposal scale
+adapts towards an acceptance rate of 0.3 (and is frozen afterwards, so the
+kept draws come from a valid, non-adaptive chain).
+
+Prior of the learned human-model parameters: ``delta`` uniform on
+``[0, delta_max]`` and ``beta`` uniform on ``[0, beta_max]`` — nothing is
+assumed beyond non-negativity and a generous bound that keeps the posterior
+proper (with only "About Equal" answers the likelihood grows without bound
+in ``delta``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from scipy.special import logsumexp
+
+from dempref._checks import as_float_array, check_nonnegative, check_positive_int
+from dempref.choice import ChoiceModel, check_answers
+from dempref.diagnostics import Diagnostic, effective_sample_size
+from dempref.errors import InputError
+from dempref.seeding import RngLike, as_generator, unit_ball
+
+LEARNABLE = ("delta", "beta")
+"""Human-model parameters that can be sampled jointly with ``w``."""
+
+
+@dataclass(frozen=True)
+class SamplerSettings:
+    """Settings of the Metropolis–Hastings sampler.
+
+    Attributes:
+        n_samples: kept samples ``M``.
+        burn_in: steps discarded at the start of every chain.
+        thin: steps between kept draws of a chain.
+        n_chains: chains run side by side (``n_samples`` must be a multiple).
+        proposal_scale: initial standard deviation of the Gaussian random
+            walk on ``w`` (learned parameters move by this times their prior width).
+        adapt: adapt the proposal scale during burn-in.
+    """
+
+    n_samples: int = 100
+    burn_in: int = 300
+    thin: int = 10
+    n_chains: int = 25
+    proposal_scale: float = 0.1
+    adapt: bool = True
+
+    def __post_init__(self) -> None:
+        check_positive_int("n_samples", self.n_samples)
+        check_positive_int("burn_in", self.burn_in, minimum=0)
+        check_positive_int("thin", self.thin)
+        check_positive_int("n_chains", self.n_chains)
+        if self.n_samples % self.n_chains:
+            raise InputError(
+                f"`n_samples` ({self.n_samples}) must be a multiple of `n_chains` "
+                f"({self.n_chains}); e.g. n_chains={_largest_divisor(self.n_samples, 20)}."
+            )
+        if not np.isfinite(self.proposal_scale) or self.proposal_scale <= 0:
+            raise InputError(f"`proposal_scale` must be > 0; got {self.proposal_scale!r}.")
+
+
+def _largest_divisor(n: int, at_most: int) -> int:
+    return max(k for k in range(1, min(n, at_most) + 1) if n % k == 0)
+
+
+@dataclass(frozen=True)
+class BeliefSamples:
+    """Samples of the belief, with the sampler's diagnostics.
+
+    Attributes:
+        weights: ``(n_samples, d)`` reward weights.
+        delta: ``(n_samples,)`` when delta is learned, else ``None``.
+        beta: ``(n_samples,)`` when beta is learned, else ``None``.
+        acceptance_rate: fraction of accepted proposals after burn-in.
+        ess: effective-sample-size estimate of the kept samples: the ESS of
+            the post-burn-in trace they are thinned from (minimum over
+            coordinates), capped at their number.
+        diagnostics: warnings about the run, with the fix.
+    """
+
+    weights: np.ndarray
+    delta: np.ndarray | None = None
+    beta: np.ndarray | None = None
+    acceptance_rate: float = float("nan")
+    ess: float = float("nan")
+    diagnostics: tuple[Diagnostic, ...] = ()
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples ``M``."""
+        return len(self.weights)
+
+    def choice_params(self) -> dict[str, np.ndarray]:
+        """Per-sample overrides for :meth:`ChoiceModel.log_probs` (learned parameters only)."""
+        params = {}
+        if self.delta is not None:
+            params["delta"] = self.delta
+        if self.beta is not None:
+            params["beta"] = self.beta
+        return params
+
+    def mean_direction(self) -> np.ndarray:
+        """Unit-norm mean of the weight samples (the point estimate), ``(d,)``."""
+        mean = self.weights.mean(axis=0)
+        norm = np.linalg.norm(mean)
+        return mean / norm if norm > 0 else mean
+
+
+@dataclass(frozen=True, eq=False)
+class Belief:
+    """Everything the posterior over ``w`` is conditioned on. Immutable:
+    :meth:`with_demonstrations` and :meth:`with_answer` return new beliefs.
+
+    Attributes:
+        d: feature dimension.
+        choice: the human choice model of the answers.
+        beta_demo: rationality of the demonstrations ``beta_D`` (default 0.02,
+            the paper's). It depends on the feature scale; see SPEC.md.
+        demonstrations: ``(L, d)`` features of the demonstrations.
+        demo_normalizer: ``(N, d)`` trajectory set over which the
+            demonstration likelihood is normalized, or ``None`` for the
+            paper's unnormalized form.
+        queries: ``(n_answers, K, d)`` features of the answered queries.
+        answers: ``(n_answers,)`` the answers.
+        learn: names of human-model parameters sampled with ``w``, a subset of
+            ``("delta", "beta")``.
+        delta_max, beta_max: upper ends of their uniform priors.
+    """
+
+    d: int
+    choice: ChoiceModel
+    beta_demo: float = 0.02
+    demonstrations: np.ndarray = field(default=None)  # type: ignore[assignment]
+    demo_normalizer: np.ndarray | None = None
+    queries: np.ndarray = field(default=None)  # type: ignore[assignment]
+    answers: np.ndarray = field(default=None)  # type: ignore[assignment]
+    learn: tuple[str, ...] = ()
+    delta_max: float = 5.0
+    beta_max: float = 10.0
+
+    def __post_init__(self) -> None:
+        check_positive_int("d", self.d)
+        check_nonnegative("beta_demo", self.beta_demo)
+        for name in self.learn:
+            if name not in LEARNABLE:
+                raise InputError(f"`learn` may name {LEARNABLE}; got {name!r}.")
+            if name == "delta" and self.choice.name != "weak":
+                raise InputError("delta can only be learned with weak queries (About Equal).")
+        for name in ("delta_max", "beta_max"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise InputError(f"`{name}` must be a finite number > 0; got {value!r}.")
+        if self.demonstrations is None:
+            object.__setattr__(self, "demonstrations", np.zeros((0, self.d)))
+        if self.queries is None:
+            object.__setattr__(self, "queries", np.zeros((0, 2, self.d)))
+            object.__setattr__(self, "answers", np.zeros(0, dtype=np.int64))
+        if self.demo_normalizer is not None:
+            normalizer = as_float_array(
+                "demo_normalizer", self.demo_normalizer, ndim=2, shape_hint=f"(N, {self.d})"
+            )
+            _check_d("demo_normalizer", normalizer, self.d)
+            object.__setattr__(self, "demo_normalizer", normalizer)
+
+    # ----- conditioning ----------------------------------------------------------------
+    @property
+    def n_answers(self) -> int:
+        """Number of answered queries."""
+        return len(self.answers)
+
+    def with_demonstrations(self, features: Any) -> Belief:
+        """A belief that also knows demonstrations with ``features`` ``(L, d)`` or ``(d,)``."""
+        array = np.atleast_2d(
+            as_float_array("demonstrations", features, ndim=(1, 2), shape_hint=f"(L, {self.d})")
+        )
+        _check_d("demonstrations", array, self.d)
+        return replace(self, demonstrations=np.concatenate([self.demonstrations, array]))
+
+    def with_answer(self, query: Any, answer: Any) -> Belief:
+        """A belief that also knows ``answer`` to ``query`` (features ``(K, d)``)."""
+        features = as_float_array("query", query, ndim=2, shape_hint=f"(K, {self.d})")
+        _check_d("query", features, self.d)
+        self.choice.check_options(len(features))
+        if self.n_answers and features.shape[0] != self.queries.shape[1]:
+            raise InputError(
+                f"every query of a belief has the same number of options; this one has "
+                f"{features.shape[0]}, earlier ones {self.queries.shape[1]}."
+            )
+        checked = check_answers(self.choice, [answer], len(features))
+        queries = (
+            features[None] if not self.n_answers else np.concatenate([self.queries, features[None]])
+        )
+        return replace(self, queries=queries, answers=np.concatenate([self.answers, checked]))
+
+    # ----- the log posterior -------------------------------------------------------------
+    @property
+    def n_dim(self) -> int:
+        """Dimension of the sampled state: ``d`` plus learned parameters."""
+        return self.d + len(self.learn)
+
+    def _split(self, state: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        weights = state[:, : self.d]
+        params = {name: state[:, self.d + i] for i, name in enumerate(self.learn)}
+        return weights, params
+
+    def log_posterior(self, state: np.ndarray) -> np.ndarray:
+        """Unnormalized log posterior of states ``(C, d + n_learned)`` -> ``(C,)``.
+
+        ``-inf`` outside the support (``||w|| > 1`` or a learned parameter
+        outside its prior range).
+        """
+        weights, params = self._split(state)
+        inside = np.einsum("cd,cd->c", weights, weights) <= 1.0
+        for name, values in params.items():
+            upper = self.delta_max if name == "delta" else self.beta_max
+            inside &= (values >= 0) & (values <= upper)
+        out = np.full(len(state), -np.inf)
+        if not inside.any():
+            return out
+        w = weights[inside]
+        chain_params = {name: values[inside] for name, values in params.items()}
+        total = self._log_demo_likelihood(w)
+        if self.n_answers:
+            log_p = self.choice.log_probs(w, self.queries, **chain_params)
+            picked = np.take_along_axis(log_p, self.answers[None, :, None], axis=2)[..., 0]
+            total = total + picked.sum(axis=1)
+        out[inside] = total
+        return out
+
+    def _log_demo_likelihood(self, weights: np.ndarray) -> np.ndarray:
+        if not len(self.demonstrations) or self.beta_demo == 0:
+            return np.zeros(len(weights))
+        demo_rewards = self.beta_demo * weights @ self.demonstrations.sum(axis=0)
+        if self.demo_normalizer is None:
+            return demo_rewards
+        log_z = logsumexp(self.beta_demo * weights @ self.demo_normalizer.T, axis=1)
+        return demo_rewards - len(self.demonstrations) * log_z
+
+    # ----- sampling -------------------------------------------------------------------
+    def sample(
+        self,
+        settings: SamplerSettings | None = None,
+        *,
+        rng: RngLike = None,
+        init: BeliefSamples | np.ndarray | None = None,
+    ) -> BeliefSamples:
+        """Draw samples of the belief by Metropolis–Hastings.
+
+        Args:
+            settings: sampler settings (defaults: 100 samples, 25 chains,
+                burn-in 300, thinning 10).
+            rng: Generator or seed.
+            init: starting states, e.g. the previous belief's samples (a warm
+                start); default draws from the prior (uniform on the ball, and
+                the learned parameters uniform on their ranges).
+
+        Returns:
+            :class:`BeliefSamples` with ``n_samples`` samples and diagnostics.
+        """
+        settings = settings or SamplerSettings()
+        generator = as_generator(rng)
+        n_chains = settings.n_chains
+        state = self._initial_states(n_chains, init, generator)
+        log_p = self.log_posterior(state)
+        scale = np.full(self.n_dim, settings.proposal_scale)
+        for i, name in enumerate(self.learn):
+            width = self.delta_max if name == "delta" else self.beta_max
+            scale[self.d + i] *= width / 2
+        per_chain = settings.n_samples // n_chains
+        n_steps = settings.burn_in + settings.thin * per_chain
+        # Random numbers for all steps at once: one call instead of two per step.
+        noise = generator.standard_normal((n_steps, n_chains, self.n_dim))
+        log_u = np.log(generator.random((n_steps, n_chains)))
+        trace = np.empty((n_chains, n_steps - settings.burn_in, self.n_dim))
+        accepted_after_burn = 0
+        window_accepts = 0
+        for step in range(n_steps):
+            proposal = state + noise[step] * scale
+            log_p_new = self.log_posterior(proposal)
+            accept = log_u[step] < log_p_new - log_p
+            state = np.where(accept[:, None], proposal, state)
+            log_p = np.where(accept, log_p_new, log_p)
+            if step < settings.burn_in:
+                window_accepts += int(accept.sum())
+                if settings.adapt and (step + 1) % 25 == 0:
+                    rate = window_accepts / (25 * n_chains)
+                    scale *= np.exp(np.clip(2.0 * (rate - 0.3), -1.0, 1.0))
+                    window_accepts = 0
+            else:
+                accepted_after_burn += int(accept.sum())
+                trace[:, step - settings.burn_in] = state
+        n_after = (n_steps - settings.burn_in) * n_chains
+        acceptance = accepted_after_burn / n_after
+        kept = trace[:, settings.thin - 1 :: settings.thin]
+        # Thinning keeps a subset of the trace: its ESS is at most the trace's and the count.
+        ess = min(effective_sample_size(trace), float(settings.n_samples))
+        flat = kept.reshape(-1, self.n_dim)
+        weights, params = self._split(flat)
+        diagnostics = _sampler_diagnostics(acceptance, ess, settings)
+        return BeliefSamples(
+            weights=weights.copy(),
+            delta=params.get("delta"),
+            beta=params.get("beta"),
+            acceptance_rate=float(acceptance),
+            ess=float(ess),
+            diagnostics=diagnostics,
+        )
+
+    def _initial_states(
+        self, n_chains: int, init: BeliefSamples | np.ndarray | None, rng: np.random.Generator
+    ) -> np.ndarray:
+        if init is None:
+            state = np.empty((n_chains, self.n_dim))
+            state[:, : self.d] = unit_ball(n_chains, self.d, rng=rng)
+            for i, name in enumerate(self.learn):
+                upper = self.delta_max if name == "delta" else self.beta_max
+                state[:, self.d + i] = rng.uniform(0, upper, n_chains)
+            return state
+        if isinstance(init, BeliefSamples):
+            columns = [init.weights] + [
+                getattr(init, name)[:, None]
+                if getattr(init, name) is not None
+                else rng.uniform(
+                    0, self.delta_max if name == "delta" else self.beta_max, (init.n_samples, 1)
+                )
+                for name in self.learn
+            ]
+            init = np.concatenate(columns, axis=1)
+        array = as_float_array("init", init, ndim=2, shape_hint=f"(n, {self.n_dim})")
+        if array.shape[1] != self.n_dim:
+            raise InputError(f"`init` must have {self.n_dim} columns; got {array.shape[1]}.")
+        pick = rng.choice(len(array), size=n_chains, replace=len(array) < n_chains)
+        state = array[pick].copy()
+        outside = ~np.isfinite(self.log_posterior(state))
+        if outside.any():
+            state[outside] = self._initial_states(int(outside.sum()), None, rng)
+        return state
+
+
+def _check_d(name: str, array: np.ndarray, d: int) -> None:
+    if array.shape[-1] != d:
+        raise InputError(f"`{name}` must have d = {d} features per row; got {array.shape[-1]}.")
+
+
+def _sampler_diagnostics(
+    acceptance: float, ess: float, settings: SamplerSettings
+) -> tuple[Diagnostic, ...]:
+    found = []
+    if acceptance < 0.1:
+        found.append(
+            Diagnostic(
+                "acceptance",
+                "warning",
+                f"acceptance rate {acceptance:.2f} is below 0.1; lower "
+                "`proposal_scale` or lengthen `burn_in` so it can adapt",
+            )
+        )
+    elif acceptance > 0.9:
+        found.append(
+            Diagnostic(
+                "acceptance",
+                "warning",
+                f"acceptance rate {acceptance:.2f} is above 0.9; raise `proposal_scale`",
+            )
+        )
+    if np.isfinite(ess) and ess < settings.n_samples / 4:
+        found.append(
+            Diagnostic(
+                "ess",
+                "warning",
+                f"effective sample size {ess:.0f} is below a quarter of the "
+                f"{settings.n_samples} samples; raise `thin` or `burn_in`",
+            )
+        )
+    return tuple(found)

@@ -1,0 +1,246 @@
+r"""Human choice models: how a person with reward weights ``w`` answers a query.
+
+A query is ``K`` trajectories with features ``F[k]``; the reward of option ``k``
+is ``R_k = w . F[k]``. Each model maps weights ``W`` of shape ``(M, d)`` and
+queries ``F`` of shape ``(n, K, d)`` to log-probabilities of shape
+``(M, n, A)``: one row per weight sample, one column per query, one entry per
+possible answer. Everything is computed in log space, so ``beta * R`` of 1e4
+or more never overflows.
+
+Answers are integers: the index of the chosen option, and for weak queries
+:data:`ABOUT_EQUAL` (= 2) for "About Equal".
+
+Adding a model means one new class with ``name``, ``n_answers``,
+``check_options`` and ``log_probs`` and one line in :data:`CHOICE_MODELS`.
+
+References:
+    Bıyık, Losey, Palan, Landolfi, Shevchuk, Sadigh. *Learning Reward Functions
+    from Diverse Sources of Human Feedback: Optimally Integrating Demonstrations
+    and Preferences*, IJRR 2022. Eqs. (noisily_optimal) and
+    (weak_noisily_optimal).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from dempref._checks import check_choice, check_nonnegative
+from dempref.errors import InputError
+
+ABOUT_EQUAL = 2
+"""The answer that means "About Equal" in a weak query (options are 0 and 1)."""
+
+
+def _softplus(x: np.ndarray) -> np.ndarray:
+    """``log(1 + exp(x))`` without overflow, in the dtype of ``x``."""
+    return np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))
+
+
+def _per_sample(value: Any, dtype: np.dtype) -> np.ndarray | float:
+    """A scalar stays a scalar; an array of shape ``(M,)`` broadcasts over ``(M, n)``."""
+    array = np.asarray(value, dtype=dtype)
+    return array[:, None] if array.ndim == 1 else array
+
+
+def rewards(weights: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """Rewards ``R[m, q, k] = W[m] . F[q, k]``.
+
+    Args:
+        weights: ``(M, d)``.
+        features: ``(n, K, d)``.
+
+    Returns:
+        ``(M, n, K)``.
+    """
+    n, k, d = features.shape
+    flat = features.reshape(n * k, d) @ weights.T
+    return flat.reshape(n, k, -1).transpose(2, 0, 1)
+
+
+def pair_differences(weights: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """Reward differences ``R[m, q, 1] - R[m, q, 0]`` of two-option queries; ``(M, n)``."""
+    return weights @ (features[:, 1, :] - features[:, 0, :]).T
+
+
+class ChoiceModel(Protocol):
+    """The protocol every choice model follows."""
+
+    name: ClassVar[str]
+    beta: float
+
+    def n_answers(self, n_options: int) -> int:
+        """How many answers a query with ``n_options`` options has."""
+        ...
+
+    def check_options(self, n_options: int) -> None:
+        """Raise :class:`InputError` if the model cannot ask queries of that size."""
+        ...
+
+    def log_probs(
+        self,
+        weights: np.ndarray,
+        features: np.ndarray,
+        *,
+        beta: Any = None,
+        delta: Any = None,
+    ) -> np.ndarray:
+        """Log-probabilities ``(M, n, A)`` of every answer."""
+        ...
+
+
+@dataclass(frozen=True)
+class Strict:
+    r"""Strict preference: the person must pick one of ``K >= 2`` options.
+
+    .. math:: P(q = k \mid Q, w) = \exp(\beta R_k) / \sum_j \exp(\beta R_j)
+
+    Args:
+        beta: rationality (inverse temperature), ``>= 0``; 0 answers at random.
+    """
+
+    name: ClassVar[str] = "strict"
+    beta: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_nonnegative("beta", self.beta)
+
+    def n_answers(self, n_options: int) -> int:
+        return n_options
+
+    def check_options(self, n_options: int) -> None:
+        if n_options < 2:
+            raise InputError(f"strict queries need K >= 2 options; got K = {n_options}.")
+
+    def log_probs(
+        self,
+        weights: np.ndarray,
+        features: np.ndarray,
+        *,
+        beta: Any = None,
+        delta: Any = None,
+    ) -> np.ndarray:
+        """Log-probabilities of picking each option.
+
+        Args:
+            weights: ``(M, d)``.
+            features: ``(n, K, d)``.
+            beta: overrides the model's ``beta``; a scalar or one value per
+                sample, shape ``(M,)``, when beta is learned.
+            delta: ignored (strict queries have no "About Equal").
+
+        Returns:
+            ``(M, n, K)``.
+        """
+        b = _per_sample(self.beta if beta is None else beta, features.dtype)
+        if features.shape[1] == 2:
+            a = b * pair_differences(weights, features)
+            log_p0 = -_softplus(a)
+            return np.stack([log_p0, log_p0 + a], axis=-1)
+        scaled = rewards(weights, features) * (b[..., None] if np.ndim(b) else b)
+        top = scaled.max(axis=2, keepdims=True)
+        shifted = scaled - top
+        return shifted - np.log(np.exp(shifted).sum(axis=2, keepdims=True))
+
+
+@dataclass(frozen=True)
+class Weak:
+    r"""Weak preference: two options and "About Equal" (answer :data:`ABOUT_EQUAL`).
+
+    .. math::
+        P(q = k) = 1 / (1 + \exp(\delta + \beta (R_{k'} - R_k))), \quad
+        P(\Upsilon) = (e^{2\delta} - 1) P(q = 0) P(q = 1)
+
+    The three probabilities sum to one; ``delta = 0`` gives the strict model
+    (with an "About Equal" answer of probability zero).
+
+    Args:
+        beta: rationality, ``>= 0``.
+        delta: minimum perceivable difference, ``>= 0``.
+    """
+
+    name: ClassVar[str] = "weak"
+    beta: float = 1.0
+    delta: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_nonnegative("beta", self.beta)
+        check_nonnegative("delta", self.delta)
+
+    def n_answers(self, n_options: int) -> int:
+        return 3
+
+    def check_options(self, n_options: int) -> None:
+        if n_options != 2:
+            raise InputError(
+                f"weak queries have exactly K = 2 options (plus About Equal); got K = {n_options}. "
+                "Use the strict model for larger queries."
+            )
+
+    def log_probs(
+        self,
+        weights: np.ndarray,
+        features: np.ndarray,
+        *,
+        beta: Any = None,
+        delta: Any = None,
+    ) -> np.ndarray:
+        """Log-probabilities of (option 0, option 1, About Equal).
+
+        Args:
+            weights: ``(M, d)``.
+            features: ``(n, 2, d)``.
+            beta, delta: override the model's values; scalars or ``(M,)``
+                arrays when they are learned jointly with ``w``.
+
+        Returns:
+            ``(M, n, 3)``; when ``delta = 0`` the About Equal entry is a huge
+            negative number (its probability is exactly 0).
+        """
+        b = _per_sample(self.beta if beta is None else beta, features.dtype)
+        dl = _per_sample(self.delta if delta is None else delta, features.dtype)
+        a = b * pair_differences(weights, features)
+        log_p0 = -_softplus(dl + a)
+        log_p1 = -_softplus(dl - a)
+        with np.errstate(divide="ignore"):
+            # log(e^{2 delta} - 1) = 2 delta + log(1 - e^{-2 delta}), stable for large delta.
+            log_gap = 2 * dl + np.log(-np.expm1(-2 * np.asarray(dl)))
+        # delta = 0 makes About Equal impossible: a huge finite log keeps p * log p = 0.
+        log_gap = np.maximum(log_gap, np.finfo(a.dtype).min / 4)
+        return np.stack([log_p0, log_p1, log_gap + log_p0 + log_p1], axis=-1)
+
+
+CHOICE_MODELS: dict[str, type] = {"strict": Strict, "weak": Weak}
+"""Choice models by name."""
+
+
+def make_choice_model(name: str, **params: float) -> ChoiceModel:
+    """Return the choice model called ``name`` (``"strict"`` or ``"weak"``) with ``params``."""
+    check_choice("query", name, CHOICE_MODELS)
+    cls = CHOICE_MODELS[name]
+    accepted = {k: v for k, v in params.items() if k in cls.__dataclass_fields__}
+    return cls(**accepted)
+
+
+def check_answers(model: ChoiceModel, answers: Any, n_options: int) -> np.ndarray:
+    """Return ``answers`` as an int array after checking each is a valid answer.
+
+    Raises:
+        InputError: if an answer is not an integer in ``0 .. n_answers - 1``.
+    """
+    array = np.asarray(answers)
+    n_answers = model.n_answers(n_options)
+    valid = "0 or 1, or 2 (ABOUT_EQUAL)" if model.name == "weak" else f"0 .. {n_answers - 1}"
+    if array.size and not np.issubdtype(array.dtype, np.integer):
+        if not np.issubdtype(array.dtype, np.floating) or np.any(array != np.round(array)):
+            raise InputError(f"answers must be integers ({valid}); got {answers!r}.")
+    array = array.astype(np.int64)
+    if np.any((array < 0) | (array >= n_answers)):
+        bad = array[(array < 0) | (array >= n_answers)][0]
+        raise InputError(
+            f"answer {int(bad)} is out of range for a {model.name} query with K = {n_options}; "
+            f"expected {valid}."
+        )
+    return array

@@ -1,0 +1,148 @@
+"""``dempref simulate``: a simulated user teaches the learner; prints a summary."""
+
+from __future__ import annotations
+
+import argparse
+
+from dempref.acquisition import ACQUISITIONS
+from dempref.belief import SamplerSettings
+from dempref.choice import CHOICE_MODELS
+from dempref.cli._common import float_list, progress, write_json
+from dempref.queries import QuerySet
+from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
+from dempref.stopping import COSTS
+
+NAME = "simulate"
+HELP = "simulate a user answering queries and report how well the reward is learned"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    source = parser.add_argument_group("query set")
+    source.add_argument(
+        "--features",
+        metavar="FILE.npz",
+        help="query set: 'features' (N, d) whose pairs are the queries, or 'queries' (n, K, d)",
+    )
+    parser.add_argument("--acquisition", choices=sorted(ACQUISITIONS), default="information")
+    parser.add_argument(
+        "--query",
+        choices=sorted(CHOICE_MODELS),
+        default="weak",
+        help="strict (pick one) or weak (with About Equal); default weak",
+    )
+    parser.add_argument(
+        "--queries",
+        type=int,
+        default=20,
+        metavar="N",
+        help="maximum number of queries (default 20)",
+    )
+    parser.add_argument(
+        "--demos",
+        type=int,
+        default=0,
+        metavar="L",
+        help="demonstrations: the user's L best trajectories of the set",
+    )
+    parser.add_argument(
+        "--samples", type=int, default=100, metavar="M", help="belief samples (default 100)"
+    )
+    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument("--beta", type=float, default=1.0, help="rationality of answers")
+    parser.add_argument(
+        "--delta", type=float, default=1.0, help="minimum perceivable difference of weak queries"
+    )
+    parser.add_argument(
+        "--beta-demo",
+        type=float,
+        default=0.02,
+        metavar="BD",
+        help="rationality of demonstrations (default 0.02)",
+    )
+    parser.add_argument(
+        "--cost",
+        type=float,
+        default=None,
+        metavar="EPS",
+        help="query cost epsilon; with information gain, stop when no query is worth its cost",
+    )
+    parser.add_argument("--cost-kind", choices=sorted(COSTS), default="constant")
+    parser.add_argument(
+        "--learn-delta",
+        action="store_true",
+        help="sample delta jointly with the weights (weak queries)",
+    )
+    parser.add_argument(
+        "--true-weights",
+        type=float_list,
+        default=None,
+        metavar="w1,w2,...",
+        help="the simulated user's weights (default: random on the sphere)",
+    )
+    parser.add_argument("--json", metavar="OUT.json", help="write the full result as JSON")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    query_set = load_query_set(args)
+    bar = progress(config.n_queries, "querying", disable=args.quiet)
+    result: SimulationResult | None = None
+    with bar:
+        for item in simulate_iter(query_set, config, seed=args.seed):
+            if isinstance(item, SimulationResult):
+                result = item
+            else:
+                bar.update(1)
+                if item.alignment is not None:
+                    bar.set_postfix(alignment=f"{item.alignment:.3f}")
+    assert result is not None  # simulate_iter always ends with the result
+    print(summary(result, config))
+    if args.json:
+        write_json(args.json, result.to_json())
+    return 0
+
+
+def config_from_args(args: argparse.Namespace) -> SimulationConfig:
+    """The :class:`SimulationConfig` the options describe."""
+    sampler = SamplerSettings()
+    return SimulationConfig(
+        acquisition=args.acquisition,
+        query=args.query,
+        n_queries=args.queries,
+        n_demos=args.demos,
+        n_samples=args.samples,
+        beta=args.beta,
+        delta=args.delta,
+        beta_demo=args.beta_demo,
+        cost=args.cost,
+        cost_kind=args.cost_kind,
+        true_weights=args.true_weights,
+        learn=("delta",) if args.learn_delta else (),
+        sampler=sampler,
+    )
+
+
+def load_query_set(args: argparse.Namespace) -> QuerySet:
+    """The query set the options name."""
+    if not args.features:
+        from dempref.errors import InputError
+
+        raise InputError("give a query set with --features FILE.npz")
+    return QuerySet.load(args.features, rng=args.seed)
+
+
+def summary(result: SimulationResult, config: SimulationConfig) -> str:
+    """A few human-readable lines about a run."""
+    lines = [
+        f"asked {result.queries_asked} {config.query} queries by {config.acquisition}"
+        + (" (stopped early: no query was worth its cost)" if result.stopped_early else ""),
+        f"alignment: {result.alignment[0]:.3f} before any query -> {result.alignment[-1]:.3f}",
+        "true weights: " + ", ".join(f"{w:+.3f}" for w in result.true_weights),
+        "estimate:     " + ", ".join(f"{w:+.3f}" for w in result.estimate),
+        f"wrong answers: {result.wrong_answers}, About Equal: {result.about_equal}",
+    ]
+    if result.seconds_per_query:
+        mean = sum(result.seconds_per_query) / len(result.seconds_per_query)
+        lines.append(f"seconds per query: {mean:.3f} (select + update)")
+    return "\n".join(lines)

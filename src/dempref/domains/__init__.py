@@ -1,0 +1,30 @@
+"""Simulation domains: ``dempref.domains.make(name)`` returns one by name.
+
+Domains are imported lazily, so that ``import dempref`` needs neither MuJoCo
+nor Box2D; each factory imports its module on first use.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+from dempref.domains.base import Domain, Trajectory, make, names, register
+
+
+def _lazy(module: str, cls: str) -> Callable[..., Domain]:
+    def factory(**kwargs: Any) -> Domain:
+        return getattr(importlib.import_module(f"dempref.domains.{module}"), cls)(**kwargs)
+
+    return factory
+
+
+register("lds", _lazy("lds", "LDS"))
+register("driver", _lazy("driver", "Driver"))
+register("lunar_lander", _lazy("lunar_lander", "LunarLander"))
+register("tosser", _lazy("tosser", "Tosser"))
+register("fetch", _lazy("fetch", "Fetch"))
+register("fetch_test", _lazy("fetch", "FetchTest"))
+
+__all__ = ["Domain", "Trajectory", "make", "names", "register"]

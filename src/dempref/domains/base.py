@@ -1,0 +1,215 @@
+"""The domain interface: a robot whose trajectories have features.
+
+A domain is a deterministic system. A trajectory is fully given by its
+*parameters*: optionally some initial-state values, then control values held
+constant over ``n_chunks`` equal chunks of the ``horizon``. A teleoperated
+demonstration is not chunked: :meth:`Domain.rollout_controls` takes one
+control per step.
+
+To bring your own robot, subclass :class:`Domain`, set the class attributes,
+implement :meth:`Domain.rollout_controls` and :meth:`Domain.trajectory_features`
+(and :meth:`Domain.render` if a person is to see it), and register it with
+:func:`register`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from dempref._checks import as_float_array
+from dempref.errors import InputError
+from dempref.seeding import RngLike, as_generator
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One rollout.
+
+    Attributes:
+        states: ``(T + 1, n_state)``, initial state first (fewer rows when an
+            episode ends early).
+        controls: ``(T, n_control)`` applied controls.
+        extra: domain-specific arrays (e.g. the other car's states).
+    """
+
+    states: np.ndarray
+    controls: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Domain(ABC):
+    """A simulation domain; subclasses set the class attributes below.
+
+    Attributes:
+        name: registry name.
+        feature_names: one short name per feature, in order (``d`` of them).
+        horizon: number of control steps ``T``.
+        dt: seconds of simulated time per control step (for real-time display).
+        n_chunks: control chunks of a parameter vector.
+        control_low, control_high: bounds of one control, shape ``(n_control,)``.
+        initial_low, initial_high: bounds of the initial-state parameters that
+            precede the controls, shape ``(n_initial,)`` (empty for most domains).
+    """
+
+    name: ClassVar[str]
+    feature_names: ClassVar[tuple[str, ...]]
+    horizon: ClassVar[int]
+    dt: ClassVar[float]
+    n_chunks: ClassVar[int]
+    control_low: ClassVar[np.ndarray]
+    control_high: ClassVar[np.ndarray]
+    initial_low: ClassVar[np.ndarray] = np.zeros(0)
+    initial_high: ClassVar[np.ndarray] = np.zeros(0)
+
+    # ----- sizes -----------------------------------------------------------------
+    @property
+    def d(self) -> int:
+        """Feature dimension."""
+        return len(self.feature_names)
+
+    @property
+    def n_control(self) -> int:
+        """Dimension of one control."""
+        return len(self.control_low)
+
+    @property
+    def n_initial(self) -> int:
+        """Number of initial-state parameters."""
+        return len(self.initial_low)
+
+    @property
+    def n_params(self) -> int:
+        """Length of a parameter vector."""
+        return self.n_initial + self.n_chunks * self.n_control
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box bounds ``(low, high)`` of a parameter vector, each ``(n_params,)``."""
+        low = np.concatenate([self.initial_low, np.tile(self.control_low, self.n_chunks)])
+        high = np.concatenate([self.initial_high, np.tile(self.control_high, self.n_chunks)])
+        return low, high
+
+    # ----- parameters -------------------------------------------------------------
+    def sample_params(self, n: int, *, rng: RngLike = None) -> np.ndarray:
+        """``n`` parameter vectors uniform in the box; ``(n, n_params)``."""
+        low, high = self.bounds
+        return as_generator(rng).uniform(low, high, size=(n, self.n_params))
+
+    def check_params(self, params: Any) -> np.ndarray:
+        """Return ``params`` as ``(n, n_params)`` floats inside the bounds (1-D input allowed)."""
+        array = as_float_array("params", params, ndim=(1, 2), shape_hint=f"(n, {self.n_params})")
+        array = np.atleast_2d(array)
+        if array.shape[1] != self.n_params:
+            raise InputError(
+                f"`params` of domain {self.name!r} must have {self.n_params} values per trajectory "
+                f"({self.n_initial} initial-state values, then {self.n_chunks} chunks of "
+                f"{self.n_control} controls); got {array.shape[1]}."
+            )
+        low, high = self.bounds
+        tol = 1e-9 * np.maximum(1.0, high - low)
+        if np.any(array < low - tol) or np.any(array > high + tol):
+            raise InputError(
+                f"`params` of domain {self.name!r} must lie within the bounds "
+                f"low={np.round(low, 3).tolist()}, high={np.round(high, 3).tolist()}."
+            )
+        return np.clip(array, low, high)
+
+    def check_controls(self, controls: Any, *, allow_short: bool = False) -> np.ndarray:
+        """Return per-step ``controls`` as ``(n_steps, n_control)`` floats within the bounds.
+
+        ``n_steps`` must equal ``horizon``; with ``allow_short`` any ``1..horizon``
+        is accepted (a teleoperated episode that ended early).
+        """
+        hint = f"({self.horizon}, {self.n_control})"
+        array = as_float_array("controls", controls, ndim=2, shape_hint=hint)
+        n_steps, n_control = array.shape
+        steps_ok = n_steps == self.horizon or (allow_short and n_steps <= self.horizon)
+        if n_control != self.n_control or not steps_ok:
+            steps = f"1..{self.horizon}" if allow_short else str(self.horizon)
+            raise InputError(
+                f"`controls` of domain {self.name!r} must have shape {hint} ({steps} steps of "
+                f"{self.n_control} controls, one row per step); got shape {array.shape}."
+            )
+        low, high = self.control_low, self.control_high
+        tol = 1e-9 * np.maximum(1.0, high - low)
+        outside = np.any((array < low - tol) | (array > high + tol), axis=1)
+        if np.any(outside):
+            step = int(np.argmax(outside))
+            raise InputError(
+                f"`controls` of domain {self.name!r} must lie within the control bounds "
+                f"low={np.round(low, 3).tolist()}, high={np.round(high, 3).tolist()}; "
+                f"step {step} holds {np.round(array[step], 3).tolist()}."
+            )
+        return np.clip(array, low, high)
+
+    def split_params(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Split ``(n, n_params)`` into initial values ``(n, n_initial)`` and
+        per-step controls ``(n, horizon, n_control)`` (each chunk held for
+        ``horizon / n_chunks`` steps; a remainder goes to the last chunk)."""
+        initial = params[:, : self.n_initial]
+        chunks = params[:, self.n_initial :].reshape(len(params), self.n_chunks, self.n_control)
+        step_chunk = np.minimum(
+            np.arange(self.horizon) * self.n_chunks // self.horizon, self.n_chunks - 1
+        )
+        return initial, chunks[:, step_chunk, :]
+
+    # ----- rollouts and features -----------------------------------------------------
+    def rollout(self, params: Any) -> Trajectory:
+        """Roll out one parameter vector ``(n_params,)``."""
+        initial, controls = self.split_params(self.check_params(params))
+        return self.rollout_controls(controls[0], initial=initial[0])
+
+    @abstractmethod
+    def rollout_controls(
+        self, controls: np.ndarray, *, initial: np.ndarray | None = None
+    ) -> Trajectory:
+        """Roll out one control per step, ``controls`` of shape ``(horizon, n_control)``."""
+
+    @abstractmethod
+    def trajectory_features(self, trajectory: Trajectory) -> np.ndarray:
+        """Features ``(d,)`` of a trajectory."""
+
+    def features(self, params: Any) -> np.ndarray:
+        """Features of one parameter vector, ``(d,)``."""
+        return self.trajectory_features(self.rollout(params))
+
+    def batch_features(self, params: Any) -> np.ndarray:
+        """Features of many parameter vectors ``(n, n_params)`` -> ``(n, d)``.
+
+        Subclasses override this with a vectorized or batched path; this
+        default loops over trajectories.
+        """
+        array = self.check_params(params)
+        return np.stack([self.trajectory_features(self.rollout(row)) for row in array])
+
+    def render(self, trajectory: Trajectory, **options: Any) -> list[np.ndarray]:
+        """RGB frames ``(H, W, 3)`` uint8 showing the trajectory to a person."""
+        raise NotImplementedError(f"domain {self.name!r} has no renderer")
+
+    def close(self) -> None:  # noqa: B027 - optional hook, a no-op by default
+        """Release simulators and renderers (no-op by default)."""
+
+
+_REGISTRY: dict[str, Callable[..., Domain]] = {}
+
+
+def register(name: str, factory: Callable[..., Domain]) -> None:
+    """Register a domain factory under ``name`` for :func:`make`."""
+    _REGISTRY[name] = factory
+
+
+def names() -> list[str]:
+    """Names of the registered domains."""
+    return sorted(_REGISTRY)
+
+
+def make(name: str, **kwargs: Any) -> Domain:
+    """Return a new domain by name, e.g. ``make("driver")``."""
+    if name not in _REGISTRY:
+        raise InputError(f"unknown domain {name!r}; expected one of {', '.join(names())}.")
+    return _REGISTRY[name](**kwargs)

@@ -1,0 +1,249 @@
+"""The learning loop of DemPref (Algorithm 1) and its history.
+
+Demonstrations initialize the belief; then, repeatedly, the learner selects
+the best query, asks it (a simulated user or any callable), and updates the
+belief, until the optimal-stopping rule or the budget ends the loop.
+
+:meth:`Learner.iterate` is a generator that yields one :class:`QueryRecord`
+per answered query, so the CLI can draw a progress bar and the app can stream
+status from the same code; :meth:`Learner.run` drains it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dempref._checks import check_positive_int
+from dempref.acquisition import Acquisition, get_acquisition
+from dempref.belief import Belief, BeliefSamples, SamplerSettings
+from dempref.choice import ChoiceModel
+from dempref.metrics import alignment
+from dempref.queries import QuerySet
+from dempref.search import Selection, select_query
+from dempref.seeding import RngLike, as_generator
+from dempref.stopping import CostFunction, should_stop
+
+Answerer = Callable[[np.ndarray], int]
+"""Anything that answers a query ``(K, d)`` with an integer answer."""
+
+
+@dataclass(frozen=True)
+class QueryRecord:
+    """One asked query.
+
+    Attributes:
+        number: 1 for the first query asked.
+        index: index of the query in the set.
+        options: trajectory indices of its options.
+        answer: the answer.
+        value: acquisition value (bits for information gain).
+        cost: its cost.
+        objective: ``value - cost``.
+        alignment: alignment after the update, when true weights are known.
+        seconds_select: time spent selecting the query.
+        seconds_sample: time spent updating the belief.
+        used: whether the answer entered the belief.
+    """
+
+    number: int
+    index: int
+    options: tuple[int, ...]
+    answer: int
+    value: float
+    cost: float
+    objective: float
+    alignment: float | None
+    seconds_select: float
+    seconds_sample: float
+    used: bool = True
+
+
+@dataclass
+class History:
+    """Everything a learning run did."""
+
+    records: list[QueryRecord] = field(default_factory=list)
+    initial_alignment: float | None = None
+    stopped_early: bool = False
+    final_selection: Selection | None = None
+
+    @property
+    def alignments(self) -> list[float]:
+        """Alignment before any query, then after each query (when known)."""
+        values = [self.initial_alignment] + [r.alignment for r in self.records]
+        return [float(v) for v in values if v is not None]
+
+
+class Learner:
+    """DemPref: a belief, a query set and an acquisition function.
+
+    Args:
+        query_set: candidate queries.
+        choice: the human choice model assumed for the answers.
+        acquisition: ``"information"`` (default), ``"volume"``, ``"random"``
+            or an :class:`Acquisition`.
+        cost: cost of a query; with information gain the learner stops when
+            the best ``value - cost`` is negative (Theorem 3). ``None``: no cost.
+        demonstrations: ``(L, d)`` features of demonstrations.
+        beta_demo: rationality of the demonstrations.
+        demo_normalizer: ``(N, d)`` set over which the demonstration
+            likelihood is normalized; ``None`` for the paper's form.
+        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
+        sampler: Metropolis–Hastings settings.
+        exclude_asked: never ask the same query twice.
+        rng: Generator or seed.
+    """
+
+    def __init__(
+        self,
+        query_set: QuerySet,
+        choice: ChoiceModel,
+        *,
+        acquisition: str | Acquisition = "information",
+        cost: CostFunction | None = None,
+        demonstrations: Any = None,
+        beta_demo: float = 0.02,
+        demo_normalizer: Any = None,
+        learn: tuple[str, ...] = (),
+        sampler: SamplerSettings | None = None,
+        exclude_asked: bool = False,
+        rng: RngLike = None,
+    ) -> None:
+        choice.check_options(query_set.n_options)
+        self.query_set = query_set
+        self.choice = choice
+        self.acquisition = (
+            get_acquisition(acquisition) if isinstance(acquisition, str) else acquisition
+        )
+        self.cost = cost
+        self.sampler = sampler or SamplerSettings()
+        self.exclude_asked = exclude_asked
+        self.rng = as_generator(rng)
+        self.excluded: list[int] = []
+        belief = Belief(
+            query_set.d, choice, beta_demo=beta_demo, demo_normalizer=demo_normalizer, learn=learn
+        )
+        if demonstrations is not None and len(np.atleast_2d(demonstrations)[0]):
+            belief = belief.with_demonstrations(demonstrations)
+        self.belief = belief
+        self.samples: BeliefSamples = belief.sample(self.sampler, rng=self.rng)
+        self.n_asked = 0
+
+    # ----- one step at a time (the app uses these) -----------------------------------------
+    def select(self) -> Selection:
+        """The best query under the current belief."""
+        return select_query(
+            self.query_set,
+            self.samples,
+            self.choice,
+            self.acquisition,
+            cost=self.cost,
+            exclude=self.excluded,
+            rng=self.rng,
+        )
+
+    def should_stop(self, selection: Selection) -> bool:
+        """Theorem 3: stop when the best objective is negative (information gain with a cost)."""
+        return (
+            self.cost is not None
+            and self.acquisition.supports_stopping
+            and should_stop(selection.objective)
+        )
+
+    def update(self, index: int, answer: int, *, use: bool = True) -> None:
+        """Condition on ``answer`` to query ``index`` and resample the belief.
+
+        With ``use=False`` the answer is dropped and the query is removed
+        from the candidates (the "drop About Equal" variant).
+        """
+        self.n_asked += 1
+        if self.exclude_asked or not use:
+            self.excluded.append(int(index))
+        if not use:
+            return
+        self.belief = self.belief.with_answer(self.query_set.query(index), answer)
+        self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
+
+    def add_demonstrations(self, features: Any) -> None:
+        """Condition on more demonstrations and resample."""
+        self.belief = self.belief.with_demonstrations(features)
+        self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
+
+    # ----- the loop ---------------------------------------------------------------------
+    def iterate(
+        self,
+        user: Answerer,
+        *,
+        max_queries: int,
+        true_weights: Any = None,
+        use_answer: Callable[[int], bool] | None = None,
+        history: History | None = None,
+    ) -> Iterator[QueryRecord]:
+        """Ask up to ``max_queries`` queries, yielding a record after each.
+
+        Args:
+            user: answers a query's features ``(K, d)`` with an integer.
+            max_queries: the budget.
+            true_weights: for the alignment metric (simulations).
+            use_answer: decides from an answer whether it enters the belief
+                (default: always).
+            history: filled in as the loop runs (initial alignment, records,
+                whether the stopping rule ended it).
+        """
+        check_positive_int("max_queries", max_queries, minimum=0)
+        history = history if history is not None else History()
+        if true_weights is not None and history.initial_alignment is None:
+            history.initial_alignment = alignment(true_weights, self.samples)
+        for number in range(1, max_queries + 1):
+            start = time.perf_counter()
+            selection = self.select()
+            seconds_select = time.perf_counter() - start
+            history.final_selection = selection
+            if self.should_stop(selection):
+                history.stopped_early = True
+                return
+            answer = int(user(self.query_set.query(selection.index)))
+            use = use_answer(answer) if use_answer is not None else True
+            start = time.perf_counter()
+            self.update(selection.index, answer, use=use)
+            seconds_sample = time.perf_counter() - start
+            record = QueryRecord(
+                number=number,
+                index=selection.index,
+                options=self.query_set.options(selection.index),
+                answer=answer,
+                value=selection.value,
+                cost=selection.cost,
+                objective=selection.objective,
+                alignment=None if true_weights is None else alignment(true_weights, self.samples),
+                seconds_select=seconds_select,
+                seconds_sample=seconds_sample,
+                used=use,
+            )
+            history.records.append(record)
+            yield record
+
+    def run(
+        self,
+        user: Answerer,
+        *,
+        max_queries: int,
+        true_weights: Any = None,
+        use_answer: Callable[[int], bool] | None = None,
+    ) -> History:
+        """Run :meth:`iterate` to the end and return the :class:`History`."""
+        history = History()
+        for _ in self.iterate(
+            user,
+            max_queries=max_queries,
+            true_weights=true_weights,
+            use_answer=use_answer,
+            history=history,
+        ):
+            pass
+        return history

@@ -1,0 +1,187 @@
+"""Query search: the best query of a candidate set under the belief.
+
+Candidates are scored in chunks so memory stays bounded whatever the size of
+the set, and the chunks are spread over threads (NumPy releases the GIL). The
+scan runs in float32, which is about twice as fast; every candidate whose
+float32 objective lies within ``RESCORE_TOLERANCE`` (relative) of the best is
+then scored again in float64 and the best of those is returned. The float32
+error is about 1e-6, a hundred times smaller than the tolerance, so the
+result is the float64 argmax (ties go to the lowest index).
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dempref.acquisition import Acquisition
+from dempref.belief import BeliefSamples
+from dempref.choice import ChoiceModel
+from dempref.errors import InputError
+from dempref.queries import QuerySet
+from dempref.seeding import RngLike, as_generator
+from dempref.stopping import ConstantCost, CostFunction
+
+DEFAULT_CHUNK = 1024
+RESCORE_TOLERANCE = 1e-4
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The chosen query.
+
+    Attributes:
+        index: index of the query in the set.
+        value: its acquisition value (bits for information gain).
+        cost: its cost.
+        objective: ``value - cost``, the quantity maximized.
+    """
+
+    index: int
+    value: float
+    cost: float
+    objective: float
+
+
+def answer_probabilities(
+    samples: BeliefSamples, features: np.ndarray, choice: ChoiceModel
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(p, log_p)`` of shape ``(M, n, A)`` for queries ``(n, K, d)`` under the samples."""
+    dtype = features.dtype
+    params = {k: v.astype(dtype) for k, v in samples.choice_params().items()}
+    log_p = choice.log_probs(samples.weights.astype(dtype, copy=False), features, **params)
+    return np.exp(log_p), log_p
+
+
+def score(
+    samples: BeliefSamples, features: np.ndarray, choice: ChoiceModel, acquisition: Acquisition
+) -> np.ndarray:
+    """Acquisition values ``(n,)`` of explicit queries ``(n, K, d)``, unchunked, in their dtype."""
+    if acquisition.score is None:
+        raise InputError("the random acquisition has no per-query value to score.")
+    p, log_p = answer_probabilities(samples, features, choice)
+    return acquisition.score(p, log_p)
+
+
+def _scan_chunk(
+    start: int,
+    stop: int,
+    query_set: QuerySet,
+    samples: BeliefSamples,
+    choice: ChoiceModel,
+    acquisition: Acquisition,
+    cost: CostFunction,
+    excluded: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Candidates of one chunk within the tolerance of the chunk's best: (indices, objectives)."""
+    features = query_set.chunk(start, stop, np.float32)
+    objective = score(samples, features, choice, acquisition) - cost(features)
+    if excluded is not None:
+        objective[excluded[start:stop]] = -np.inf
+    top = objective.max()
+    if not np.isfinite(top):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=objective.dtype)
+    near = np.flatnonzero(objective >= top - _tolerance(top))
+    return near + start, objective[near]
+
+
+def _tolerance(best: float) -> float:
+    return RESCORE_TOLERANCE * max(1.0, abs(float(best)))
+
+
+def select_query(
+    query_set: QuerySet,
+    samples: BeliefSamples,
+    choice: ChoiceModel,
+    acquisition: Acquisition,
+    *,
+    cost: CostFunction | None = None,
+    exclude: Any = None,
+    rng: RngLike = None,
+    chunk_size: int = DEFAULT_CHUNK,
+    n_threads: int | None = None,
+) -> Selection:
+    """The query of ``query_set`` maximizing ``acquisition - cost`` under ``samples``.
+
+    Args:
+        query_set: the candidates.
+        samples: belief samples.
+        choice: the human choice model.
+        acquisition: the acquisition function.
+        cost: cost function ``(n, K, d) -> (n,)``; default zero.
+        exclude: indices of queries not to ask (e.g. dropped ones).
+        rng: randomness for the random baseline.
+        chunk_size: candidates scored at once (memory is ``O(chunk_size * M)``).
+        n_threads: threads scanning chunks; default the number of CPUs (at most 4).
+
+    Returns:
+        The :class:`Selection`; for the random baseline, a uniform pick with
+        value 0.
+    """
+    cost = cost or ConstantCost(0.0)
+    choice.check_options(query_set.n_options)
+    if samples.weights.shape[1] != query_set.d:
+        raise InputError(
+            f"belief samples have d = {samples.weights.shape[1]} but the queries have "
+            f"d = {query_set.d} features."
+        )
+    n = query_set.n_queries
+    excluded = None
+    if exclude is not None and len(np.atleast_1d(exclude)):
+        excluded = np.zeros(n, dtype=bool)
+        excluded[np.asarray(exclude, dtype=np.int64)] = True
+        if excluded.all():
+            raise InputError("every query of the set is excluded; nothing is left to ask.")
+    if acquisition.is_random:
+        allowed = np.flatnonzero(~excluded) if excluded is not None else None
+        generator = as_generator(rng)
+        index = int(
+            allowed[generator.integers(len(allowed))]
+            if allowed is not None
+            else generator.integers(n)
+        )
+        c = float(cost(query_set.take([index]))[0])
+        return Selection(index, 0.0, c, -c)
+
+    starts = list(range(0, n, chunk_size))
+    threads = n_threads or min(4, os.cpu_count() or 1)
+
+    def scan(start: int) -> tuple[np.ndarray, np.ndarray]:
+        return _scan_chunk(
+            start,
+            min(start + chunk_size, n),
+            query_set,
+            samples,
+            choice,
+            acquisition,
+            cost,
+            excluded,
+        )
+
+    if threads > 1 and len(starts) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            parts = list(pool.map(scan, starts))
+    else:
+        parts = [scan(s) for s in starts]
+    indices = np.concatenate([p[0] for p in parts])
+    approx = np.concatenate([p[1] for p in parts])
+    top = approx.max()
+    finalists = indices[approx >= top - _tolerance(top)]  # ascending: chunks come in order
+    values = np.concatenate(
+        [
+            score(samples, query_set.take(finalists[i : i + chunk_size]), choice, acquisition)
+            for i in range(0, len(finalists), chunk_size)
+        ]
+    )
+    costs = cost(query_set.take(finalists))
+    best = int(np.argmax(values - costs))
+    return Selection(
+        int(finalists[best]),
+        float(values[best]),
+        float(costs[best]),
+        float(values[best] - costs[best]),
+    )

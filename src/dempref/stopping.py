@@ -1,0 +1,77 @@
+r"""Query costs and the optimal-stopping rule (Theorem 3 of the DemPref paper).
+
+A cost function maps candidate queries ``(n, K, d)`` to costs ``(n,)``. The
+learner maximizes ``objective(Q) - c(Q)`` and stops when that maximum is
+negative: by Theorem 3 this is optimal for information gain.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from dempref._checks import check_choice, check_nonnegative
+from dempref.errors import InputError
+
+CostFunction = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class ConstantCost:
+    r"""Query-independent cost :math:`c(Q) = \varepsilon`."""
+
+    epsilon: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_nonnegative("cost", self.epsilon)
+
+    def __call__(self, features: np.ndarray) -> np.ndarray:
+        """Costs ``(n,)`` of queries ``(n, K, d)``."""
+        return np.full(len(features), self.epsilon, dtype=features.dtype)
+
+
+@dataclass(frozen=True)
+class InterpretabilityCost:
+    r"""Query-dependent cost favouring queries that differ in one feature.
+
+    With :math:`\Psi = \Phi(\xi_1) - \Phi(\xi_2)` and
+    :math:`i^* = \arg\max_i |\Psi_i|`,
+    :math:`c(Q) = \varepsilon - |\Psi_{i^*}| + \max_{j \ne i^*} |\Psi_j|`:
+    cheap when one feature clearly dominates the difference. Two-option
+    queries only.
+    """
+
+    epsilon: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_nonnegative("cost", self.epsilon)
+
+    def __call__(self, features: np.ndarray) -> np.ndarray:
+        """Costs ``(n,)`` of queries ``(n, 2, d)``."""
+        if features.shape[1] != 2:
+            raise InputError(
+                f"the interpretability cost is defined for two-option queries; got K = "
+                f"{features.shape[1]}."
+            )
+        gaps = np.abs(features[:, 0, :] - features[:, 1, :])
+        if gaps.shape[1] == 1:
+            return self.epsilon - gaps[:, 0]
+        top_two = -np.partition(-gaps, 1, axis=1)[:, :2]
+        return self.epsilon - top_two[:, 0] + top_two[:, 1]
+
+
+COSTS = {"constant": ConstantCost, "interpretability": InterpretabilityCost}
+"""Cost kinds by CLI name."""
+
+
+def make_cost(kind: str, epsilon: float) -> CostFunction:
+    """Return the cost ``kind`` (``constant`` or ``interpretability``) with ``epsilon``."""
+    check_choice("cost_kind", kind, COSTS)
+    return COSTS[kind](epsilon)
+
+
+def should_stop(best_objective: float) -> bool:
+    """Theorem 3: stop iff the best ``objective - cost`` over all queries is negative."""
+    return bool(best_objective < 0)

@@ -1,0 +1,75 @@
+"""Simulated users: true reward weights answering by the choice model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dempref._checks import as_float_array
+from dempref.choice import ABOUT_EQUAL, ChoiceModel
+from dempref.errors import InputError
+from dempref.seeding import RngLike, as_generator, unit_sphere
+
+
+@dataclass(eq=False)
+class SimulatedUser:
+    """A simulated person with true weights ``w*`` who answers by sampling ``choice``.
+
+    Attributes:
+        weights: ``(d,)`` true reward weights.
+        choice: the choice model the user answers by (with the user's own
+            ``beta`` and ``delta``).
+        rng: Generator or seed for the answers.
+        n_wrong: answers so far that picked an option of lower true reward.
+        n_about_equal: "About Equal" answers so far.
+    """
+
+    weights: np.ndarray
+    choice: ChoiceModel
+    rng: Any = None
+    n_wrong: int = 0
+    n_about_equal: int = 0
+    _generator: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.weights = as_float_array("true_weights", self.weights, ndim=1, shape_hint="(d,)")
+        if not np.linalg.norm(self.weights) > 0:
+            raise InputError("`true_weights` must not be the zero vector.")
+        self._generator = as_generator(self.rng)
+
+    @classmethod
+    def random(cls, d: int, choice: ChoiceModel, *, rng: RngLike = None) -> SimulatedUser:
+        """A user with weights uniform on the unit sphere of R^d, drawn from ``rng``."""
+        generator = as_generator(rng)
+        return cls(unit_sphere(1, d, rng=generator)[0], choice, generator)
+
+    def answer_probabilities(self, query: np.ndarray) -> np.ndarray:
+        """Probabilities of every answer to ``query`` ``(K, d)``."""
+        log_p = self.choice.log_probs(self.weights[None], query[None])[0, 0]
+        p = np.exp(log_p)
+        return p / p.sum()
+
+    def is_wrong(self, query: np.ndarray, answer: int) -> bool:
+        """Whether ``answer`` picked an option whose true reward is below another's."""
+        if self.choice.name == "weak" and answer == ABOUT_EQUAL:
+            return False
+        rewards = query @ self.weights
+        return bool(rewards[answer] < rewards.max())
+
+    def __call__(self, query: np.ndarray) -> int:
+        """Answer ``query`` ``(K, d)``, counting wrong and About Equal answers."""
+        p = self.answer_probabilities(np.asarray(query, dtype=np.float64))
+        answer = int(self._generator.choice(len(p), p=p))
+        self.n_wrong += self.is_wrong(query, answer)
+        self.n_about_equal += self.choice.name == "weak" and answer == ABOUT_EQUAL
+        return answer
+
+    def best_trajectories(self, features: np.ndarray, n: int) -> np.ndarray:
+        """Indices of the ``n`` trajectories of ``features`` ``(N, d)`` with the highest true
+        reward, best first: the user's demonstrations from a trajectory set."""
+        if n > len(features):
+            raise InputError(f"cannot demonstrate {n} trajectories from a set of {len(features)}.")
+        rewards = features @ self.weights
+        return np.argsort(-rewards, kind="stable")[:n]
