@@ -27,10 +27,10 @@ _LOG2 = np.log(2.0)
 
 def _entropy_terms(p: np.ndarray, log_p: np.ndarray | None) -> np.ndarray:
     """``p * log p`` with ``0 * log 0 = 0``, elementwise."""
-    if log_p is None:
-        with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if log_p is None:
             log_p = np.log(p)
-    return np.where(p > 0, p * log_p, 0)
+        return np.where(p > 0, p * log_p, 0)
 
 
 def information_gain(p: np.ndarray, log_p: np.ndarray | None = None) -> np.ndarray:

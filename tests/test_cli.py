@@ -1,0 +1,113 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dempref.cli import main
+
+EXAMPLE = "examples/synthetic.npz"
+
+
+def test_simulate_writes_the_documented_json(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    code = main(
+        [
+            "simulate",
+            "--features",
+            EXAMPLE,
+            "--queries",
+            "4",
+            "--demos",
+            "1",
+            "--seed",
+            "2",
+            "--json",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    assert "alignment" in capsys.readouterr().out
+    result = json.loads(out.read_text())
+    for key in [
+        "true_weights",
+        "estimate",
+        "alignment",
+        "answers",
+        "objective",
+        "wrong_answers",
+        "about_equal",
+        "queries_asked",
+        "stopped_early",
+        "seconds_per_query",
+    ]:
+        assert key in result
+    assert len(result["alignment"]) == 5 and result["queries_asked"] == 4
+    assert len(result["seconds_per_query"]) == 4
+    assert np.linalg.norm(result["estimate"]) == pytest.approx(1.0)
+
+
+def test_simulate_with_fixed_weights_cost_and_stopping(tmp_path):
+    out = tmp_path / "run.json"
+    assert (
+        main(
+            [
+                "simulate",
+                "--features",
+                EXAMPLE,
+                "--queries",
+                "30",
+                "--cost",
+                "5",
+                "--true-weights",
+                "1,0,0,0",
+                "--json",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    result = json.loads(out.read_text())
+    assert result["stopped_early"] and result["queries_asked"] == 0
+    assert result["true_weights"] == [1.0, 0.0, 0.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--features", "missing.npz"], "does not exist"),
+        (["--features", EXAMPLE, "--beta", "-1"], "`beta` must be a finite number >= 0"),
+        (["--features", EXAMPLE, "--delta", "-2"], "`delta` must be a finite number >= 0"),
+        (["--features", EXAMPLE, "--true-weights", "1,2"], "has 2 values"),
+        (["--features", EXAMPLE, "--samples", "0"], "`samples` must be an integer >= 1"),
+        ([], "--features"),
+    ],
+)
+def test_bad_input_exits_nonzero_with_one_line(args, message, capsys):
+    assert main(["simulate", "--quiet", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and "Traceback" not in err[0]
+
+
+def test_npz_missing_keys_is_reported(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, something=np.zeros(3))
+    assert main(["simulate", "--features", str(bad), "--quiet"]) == 2
+    assert "exactly one of the arrays" in capsys.readouterr().err
+
+
+def test_console_script_and_bench_run(tmp_path):
+    out = tmp_path / "bench.json"
+    done = subprocess.run(
+        [sys.executable, "-m", "dempref", "bench", "--queries", "3000", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "select information strict" in done.stdout
+    rows = json.loads(out.read_text())
+    selections = [r for r in rows if r["operation"].startswith("select")]
+    assert len(selections) == 4 and all(r["same_choice"] for r in selections)

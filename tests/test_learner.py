@@ -1,0 +1,84 @@
+"""The learning loop end to end on a synthetic trajectory set."""
+
+import numpy as np
+import pytest
+
+from dempref.choice import Weak
+from dempref.learner import Learner
+from dempref.queries import QuerySet
+from dempref.simulation import SimulationConfig, simulate
+from dempref.users import SimulatedUser
+
+SEEDS = range(10)
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    return QuerySet.from_features(np.random.default_rng(42).normal(size=(200, 4)))
+
+
+@pytest.fixture(scope="module")
+def curves(synthetic):
+    out = {}
+    for acquisition, query in [
+        ("information", "strict"),
+        ("information", "weak"),
+        ("volume", "strict"),
+        ("random", "strict"),
+    ]:
+        config = SimulationConfig(acquisition=acquisition, query=query, n_queries=20)
+        out[acquisition, query] = np.array(
+            [simulate(synthetic, config, seed=s).alignment for s in SEEDS]
+        )
+    return out
+
+
+def test_information_gain_beats_random_and_volume_removal(curves):
+    ig = curves["information", "strict"][:, 1:].mean()
+    assert ig > curves["random", "strict"][:, 1:].mean() + 0.05
+    assert ig > curves["volume", "strict"][:, 1:].mean() + 0.05
+    assert curves["information", "strict"][:, -1].mean() > 0.8
+
+
+def test_weak_queries_do_at_least_as_well_as_strict(curves):
+    assert (
+        curves["information", "weak"][:, 1:].mean() >= curves["information", "strict"][:, 1:].mean()
+    )
+
+
+def test_alignment_starts_at_the_prior_and_has_one_entry_per_query(curves):
+    for curve in curves.values():
+        assert curve.shape == (len(SEEDS), 21)
+        assert abs(curve[:, 0].mean()) < 0.1  # uniform prior: no direction preferred
+
+
+def test_same_seed_same_run(synthetic):
+    config = SimulationConfig(n_queries=5, n_demos=1)
+    a, b = simulate(synthetic, config, seed=3), simulate(synthetic, config, seed=3)
+    assert a.answers == b.answers and a.alignment == b.alignment
+    assert a.true_weights == b.true_weights
+    assert simulate(synthetic, config, seed=4).true_weights != a.true_weights
+
+
+def test_demonstrations_inform_the_prior(synthetic):
+    no_demo = SimulationConfig(n_queries=0, beta_demo=5.0)
+    demo = SimulationConfig(n_queries=0, n_demos=3, beta_demo=5.0)
+    before = np.mean([simulate(synthetic, no_demo, seed=s).alignment[0] for s in range(5)])
+    after = np.mean([simulate(synthetic, demo, seed=s).alignment[0] for s in range(5)])
+    assert after > before + 0.3
+
+
+def test_history_records_and_dropped_answers(synthetic):
+    learner = Learner(synthetic, Weak(), rng=0)
+    user = SimulatedUser(np.array([0.5, 0.5, -0.5, 0.5]), Weak(), rng=1)
+    history = learner.run(
+        user, max_queries=6, true_weights=user.weights, use_answer=lambda answer: answer != 2
+    )
+    assert len(history.records) == 6
+    dropped = [r for r in history.records if not r.used]
+    assert learner.belief.n_answers == 6 - len(dropped)
+    assert set(learner.excluded) == {r.index for r in dropped}
+    for r in history.records:
+        assert r.seconds_select > 0 and r.seconds_sample >= 0
+        assert r.objective == pytest.approx(r.value - r.cost)
+        assert len(r.options) == 2

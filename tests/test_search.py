@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from dempref.acquisition import get_acquisition
+from dempref.belief import BeliefSamples
+from dempref.choice import Strict, Weak
+from dempref.errors import InputError
+from dempref.queries import QuerySet
+from dempref.search import select_query
+from dempref.stopping import ConstantCost, InterpretabilityCost
+
+
+def brute_force(features, weights, model, acquisition, cost):
+    p = np.exp(model.log_probs(weights, features))
+    values = get_acquisition(acquisition).score(p, None)
+    objective = values - cost(features)
+    return int(np.argmax(objective)), objective.max()
+
+
+@given(
+    st.integers(0, 10_000),
+    st.sampled_from(["information", "volume"]),
+    st.sampled_from([Strict(beta=2.0), Weak(delta=0.7)]),
+    st.integers(1, 64),
+    st.sampled_from([ConstantCost(0.1), InterpretabilityCost(0.5)]),
+)
+def test_selection_is_the_brute_force_argmax(seed, acquisition, model, chunk, cost):
+    rng = np.random.default_rng(seed)
+    trajectories = rng.normal(size=(25, 3))
+    qs = QuerySet.from_features(trajectories)
+    samples = BeliefSamples(rng.normal(size=(30, 3)) * 0.5)
+    sel = select_query(
+        qs, samples, model, get_acquisition(acquisition), cost=cost, chunk_size=chunk
+    )
+    index, best = brute_force(
+        qs.take(np.arange(qs.n_queries)), samples.weights, model, acquisition, cost
+    )
+    assert sel.objective == pytest.approx(best, abs=1e-12)
+    assert sel.index == index
+    assert sel.value - sel.cost == pytest.approx(sel.objective)
+
+
+def test_threads_and_chunks_do_not_change_the_choice():
+    rng = np.random.default_rng(1)
+    qs = QuerySet.from_queries(rng.normal(size=(20_000, 2, 4)))
+    samples = BeliefSamples(rng.normal(size=(100, 4)) * 0.5)
+    picks = {
+        select_query(
+            qs, samples, Weak(), get_acquisition("information"), chunk_size=c, n_threads=t
+        ).index
+        for c in (333, 1024, 20_000)
+        for t in (1, 2)
+    }
+    assert len(picks) == 1
+
+
+def test_exclusion_and_random_baseline():
+    rng = np.random.default_rng(2)
+    qs = QuerySet.from_queries(rng.normal(size=(50, 2, 2)))
+    samples = BeliefSamples(rng.normal(size=(20, 2)) * 0.5)
+    best = select_query(qs, samples, Strict(), get_acquisition("information")).index
+    second = select_query(qs, samples, Strict(), get_acquisition("information"), exclude=[best])
+    assert second.index != best
+    picks = {
+        select_query(
+            qs, samples, Strict(), get_acquisition("random"), rng=s, exclude=range(1, 50)
+        ).index
+        for s in range(5)
+    }
+    assert picks == {0}
+    spread = {
+        select_query(qs, samples, Strict(), get_acquisition("random"), rng=s).index
+        for s in range(40)
+    }
+    assert len(spread) > 20
+    with pytest.raises(InputError, match="every query"):
+        select_query(qs, samples, Strict(), get_acquisition("information"), exclude=range(50))
+
+
+def test_mismatched_inputs_give_clear_errors():
+    qs = QuerySet.from_queries(np.zeros((3, 3, 2)))
+    with pytest.raises(InputError, match="K = 2"):
+        select_query(qs, BeliefSamples(np.zeros((4, 2))), Weak(), get_acquisition("volume"))
+    qs2 = QuerySet.from_queries(np.zeros((3, 2, 5)))
+    with pytest.raises(InputError, match="d = 2"):
+        select_query(qs2, BeliefSamples(np.zeros((4, 2))), Weak(), get_acquisition("volume"))
