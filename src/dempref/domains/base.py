@@ -150,7 +150,8 @@ class Domain(ABC):
     def split_params(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Split ``(n, n_params)`` into initial values ``(n, n_initial)`` and
         per-step controls ``(n, horizon, n_control)`` (each chunk held for
-        ``horizon / n_chunks`` steps; a remainder goes to the last chunk)."""
+        ``horizon / n_chunks`` steps; when that does not divide, step ``t`` takes
+        chunk ``floor(t * n_chunks / horizon)``)."""
         initial = params[:, : self.n_initial]
         chunks = params[:, self.n_initial :].reshape(len(params), self.n_chunks, self.n_control)
         step_chunk = np.minimum(
