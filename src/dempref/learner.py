@@ -23,8 +23,8 @@ from dempref.acquisition import Acquisition, get_acquisition
 from dempref.belief import Belief, BeliefSamples, SamplerSettings
 from dempref.choice import ChoiceModel
 from dempref.metrics import alignment
-from dempref.queries import QuerySet
-from dempref.search import Selection, select_query
+from dempref.queries import QuerySource
+from dempref.search import Selection
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import CostFunction, should_stop
 
@@ -83,7 +83,8 @@ class Learner:
     """DemPref: a belief, a query set and an acquisition function.
 
     Args:
-        query_set: candidate queries.
+        query_set: candidate queries: a :class:`~dempref.queries.QuerySet`, or any
+            :class:`~dempref.queries.QuerySource` (e.g. continuous optimization).
         choice: the human choice model assumed for the answers.
         acquisition: ``"information"`` (default), ``"volume"``, ``"random"``
             or an :class:`Acquisition`.
@@ -101,7 +102,7 @@ class Learner:
 
     def __init__(
         self,
-        query_set: QuerySet,
+        query_set: QuerySource,
         choice: ChoiceModel,
         *,
         acquisition: str | Acquisition = "information",
@@ -137,8 +138,7 @@ class Learner:
     # ----- one step at a time (the app uses these) -----------------------------------------
     def select(self) -> Selection:
         """The best query under the current belief."""
-        return select_query(
-            self.query_set,
+        return self.query_set.select(
             self.samples,
             self.choice,
             self.acquisition,

@@ -19,7 +19,7 @@ import os
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -29,6 +29,39 @@ from dempref.seeding import RngLike, as_generator
 
 DEFAULT_MAX_PAIRS = 500_000
 """Beyond this many pairs, a trajectory set's pairs are a random subset."""
+
+
+class QuerySource(Protocol):
+    """Where a learner's queries come from: a discrete :class:`QuerySet`, or a
+    source that optimizes each query anew (``dempref.continuous``).
+
+    ``select`` returns a :class:`dempref.search.Selection` whose ``index``
+    then names the query in ``query`` and ``options``.
+    """
+
+    @property
+    def n_options(self) -> int: ...
+
+    @property
+    def d(self) -> int: ...
+
+    @property
+    def trajectory_features(self) -> np.ndarray: ...
+
+    def query(self, index: int) -> np.ndarray: ...
+
+    def options(self, index: int) -> tuple[int, ...]: ...
+
+    def select(
+        self,
+        samples: Any,
+        choice: Any,
+        acquisition: Any,
+        *,
+        cost: Any = None,
+        exclude: Any = None,
+        rng: RngLike = None,
+    ) -> Any: ...
 
 
 def _pair_from_index(k: np.ndarray, n: int) -> np.ndarray:
@@ -225,6 +258,26 @@ class QuerySet:
             return tuple(int(i) for i in self.pairs[index])
         k = self.n_options
         return tuple(range(index * k, index * k + k))
+
+    def select(
+        self,
+        samples: Any,
+        choice: Any,
+        acquisition: Any,
+        *,
+        cost: Any = None,
+        exclude: Any = None,
+        rng: RngLike = None,
+    ) -> Any:
+        """The best query of the set: :func:`dempref.search.select_query` on this set.
+
+        This method is the :class:`QuerySource` protocol that the learner uses,
+        so that other sources (continuous query optimization) can stand in for
+        a discrete set.
+        """
+        from dempref.search import select_query  # search builds on this module
+
+        return select_query(self, samples, choice, acquisition, cost=cost, exclude=exclude, rng=rng)
 
     # ----- files ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
