@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+
+import numpy as np
 
 from dempref.acquisition import ACQUISITIONS
 from dempref.belief import SamplerSettings
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import float_list, progress, write_json
+from dempref.errors import InputError
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
 from dempref.stopping import COSTS
+from dempref.users import SimulatedUser
 
 NAME = "simulate"
 HELP = "simulate a user answering queries and report how well the reward is learned"
@@ -86,10 +91,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     query_set = load_query_set(args)
+    demonstrations = domain_demonstrations(args)
     bar = progress(config.n_queries, "querying", disable=args.quiet)
     result: SimulationResult | None = None
     with bar:
-        for item in simulate_iter(query_set, config, seed=args.seed):
+        for item in simulate_iter(query_set, config, seed=args.seed, demonstrations=demonstrations):
             if isinstance(item, SimulationResult):
                 result = item
             else:
@@ -125,11 +131,57 @@ def config_from_args(args: argparse.Namespace) -> SimulationConfig:
 
 def load_query_set(args: argparse.Namespace) -> QuerySet:
     """The query set the options name."""
-    if not args.features:
-        from dempref.errors import InputError
+    if bool(args.features) == bool(args.domain):
+        raise InputError("give a query set with --features FILE.npz, or a domain with --domain")
+    if args.features:
+        return QuerySet.load(args.features, rng=args.seed)
+    from dempref.domains import names
 
-        raise InputError("give a query set with --features FILE.npz")
-    return QuerySet.load(args.features, rng=args.seed)
+    if args.domain not in names():
+        raise InputError(f"unknown domain {args.domain!r}; expected one of {', '.join(names())}.")
+    if args.query_set:
+        return QuerySet.load(args.query_set, rng=args.seed)
+    from dempref.generation import cached_query_set
+
+    with progress(1, f"query set {args.domain}", disable=args.quiet, unit="chunk") as bar:
+
+        def on_chunk(done: int, total: int) -> None:
+            bar.total = total
+            bar.n = done
+            bar.refresh()
+
+        return cached_query_set(
+            args.domain,
+            args.query_set_size,
+            seed=args.query_set_seed,
+            jobs=args.jobs,
+            on_chunk=on_chunk,
+        )
+
+
+def domain_demonstrations(
+    args: argparse.Namespace,
+) -> Callable[[SimulatedUser, int], np.ndarray] | None:
+    """Demonstrations of a domain's simulated user; ``None``: the best trajectories of the set."""
+    if not args.domain or args.demo_source == "best-in-set":
+        return None
+    from dempref.domains import make
+    from dempref.trajopt import optimize_trajectory
+
+    def demonstrate(user: SimulatedUser, n: int) -> np.ndarray:
+        domain = make(args.domain)
+        try:
+            seeds = np.random.SeedSequence([args.seed, 1]).spawn(n)
+            return np.stack(
+                [
+                    optimize_trajectory(domain, user.weights, rng=np.random.default_rng(s)).features
+                    for s in seeds
+                ]
+            )
+        finally:
+            domain.close()
+
+    return demonstrate
 
 
 def summary(result: SimulationResult, config: SimulationConfig) -> str:
