@@ -22,13 +22,13 @@ def float_list(text: str) -> tuple[float, ...]:
         ) from None
 
 
-def progress(total: int, description: str, *, disable: bool = False) -> tqdm:
+def progress(total: int, description: str, *, disable: bool = False, unit: str = "query") -> tqdm:
     """A progress bar on stderr (hidden when stderr is not a terminal and CI is set)."""
     quiet = disable or (os.environ.get("CI") and not sys.stderr.isatty())
     return tqdm(
         total=total,
         desc=description,
-        unit="query",
+        unit=unit,
         leave=False,
         disable=bool(quiet),
         file=sys.stderr,

@@ -1,0 +1,104 @@
+"""``dempref experiment NAME``: reproduce an experiment of the paper."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from dempref.cli._common import progress
+from dempref.experiments import EXPERIMENTS, get
+from dempref.experiments.spec import BACKENDS, Settings
+
+NAME = "experiment"
+HELP = "reproduce an experiment of the paper (results.csv, summary.json, figures, report.md)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "name",
+        choices=[*EXPERIMENTS, "all"],
+        metavar="NAME",
+        help="one of: " + ", ".join(EXPERIMENTS) + ", or all",
+    )
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--domains",
+        type=lambda s: tuple(s.split(",")),
+        default=None,
+        metavar="D1,D2",
+        help="domains (default: the experiment's)",
+    )
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=None,
+        metavar="R",
+        help="simulated users per variant (default 8)",
+    )
+    parser.add_argument(
+        "--queries",
+        type=int,
+        default=None,
+        metavar="N",
+        help="queries per run (default: the experiment's)",
+    )
+    parser.add_argument(
+        "--query-set-size",
+        type=int,
+        default=20_000,
+        metavar="Q",
+        help="queries in each domain's set (default 20,000)",
+    )
+    parser.add_argument("--samples", type=int, default=100, metavar="M")
+    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument(
+        "--jobs", type=int, default=None, metavar="J", help="worker processes (default: all cores)"
+    )
+    parser.add_argument("--backend", choices=BACKENDS, default="local")
+    parser.add_argument("--address", default=None, help="address of an existing Ray cluster")
+    parser.add_argument(
+        "--paper-scale",
+        action="store_true",
+        help="the paper's numbers: 100 runs (8 for demos), 500,000-query sets",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dempref.experiments.runner import run_experiment
+
+    settings = Settings(
+        runs=args.runs,
+        queries=args.queries,
+        query_set_size=args.query_set_size,
+        samples=args.samples,
+        seed=args.seed,
+        domains=args.domains,
+        jobs=args.jobs,
+        backend=args.backend,
+        address=args.address,
+    )
+    names = list(EXPERIMENTS) if args.name == "all" else [args.name]
+    out = Path(args.out)
+    for name in names:
+        module = get(name)
+        chosen = settings
+        if args.paper_scale:
+            chosen = settings.paper_scale(getattr(module, "PAPER_RUNS", 100))
+            if args.runs:
+                chosen = replace(chosen, runs=args.runs)
+        target = out / name if len(names) > 1 else out
+        start = time.perf_counter()
+        with progress(1, name, disable=args.quiet, unit="run") as bar:
+
+            def on_progress(done: int, total: int) -> None:
+                bar.total = total
+                bar.n = done
+                bar.refresh()
+
+            paths = run_experiment(name, chosen, target, on_progress)
+        print(f"{name}: {paths['report']} ({time.perf_counter() - start:.0f} s)", file=sys.stdout)
+    return 0

@@ -1,0 +1,37 @@
+"""Value of "About Equal" answers: use them vs drop them and remove the query (appendix)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from dempref.experiments.results import Finding, Table, better_finding
+
+NAME = "about-equal"
+TITLE = 'Value of "About Equal" answers'
+DOMAINS = ("lds", "driver", "tosser", "fetch")
+DEFAULT_QUERIES = 25
+
+
+def variants() -> dict[str, dict[str, Any]]:
+    out = {}
+    for acquisition, label in (("information", "IG"), ("volume", "VR")):
+        out[f"{label} weak"] = {"acquisition": acquisition, "query": "weak"}
+        out[f"{label} weak, About Equal dropped"] = {
+            "acquisition": acquisition,
+            "query": "weak",
+            "drop_about_equal": True,
+        }
+    return out
+
+
+def findings(table: Table) -> list[Finding]:
+    return [
+        better_finding(
+            table,
+            "AE",
+            f"using About Equal answers helps ({label})",
+            f"{label} weak",
+            f"{label} weak, About Equal dropped",
+        )
+        for label in ("IG", "VR")
+    ]

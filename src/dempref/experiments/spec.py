@@ -1,0 +1,109 @@
+"""What a sweep runs: its settings, and the independent runs it is made of."""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dempref._checks import check_choice, check_positive_int
+
+BACKENDS = ("local", "ray")
+
+PAPER_RUNS = 100
+PAPER_QUERY_SET_SIZE = 500_000
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Settings of a sweep (the options of ``dempref experiment``).
+
+    Attributes:
+        runs: simulated users per (domain, variant); ``None``: the
+            experiment's default (8).
+        queries: queries per run; ``None``: the experiment's default.
+        query_set_size: queries of each domain's discrete set.
+        samples: belief samples ``M``.
+        seed: seed of the whole sweep; run ``r`` of every variant of a
+            domain gets the same user (true weights, demonstrations) from it.
+        domains: domains to run; ``None``: the experiment's.
+        jobs: worker processes (default: all cores).
+        backend: ``"local"`` (processes) or ``"ray"``.
+        address: address of an existing Ray cluster.
+        cache_dir: where query sets are cached (default: dempref's cache).
+    """
+
+    runs: int | None = None
+    queries: int | None = None
+    query_set_size: int = 20_000
+    samples: int = 100
+    seed: int = 0
+    domains: tuple[str, ...] | None = None
+    jobs: int | None = None
+    backend: str = "local"
+    address: str | None = None
+    cache_dir: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.runs is not None:
+            check_positive_int("runs", self.runs)
+        if self.queries is not None:
+            check_positive_int("queries", self.queries)
+        check_positive_int("query_set_size", self.query_set_size)
+        check_positive_int("samples", self.samples)
+        check_positive_int("seed", self.seed, minimum=0)
+        if self.jobs is not None:
+            check_positive_int("jobs", self.jobs)
+        check_choice("backend", self.backend, BACKENDS)
+
+    def paper_scale(self, paper_runs: int = PAPER_RUNS) -> Settings:
+        """The paper's numbers: ``paper_runs`` runs and 500,000-query sets."""
+        return replace(self, runs=paper_runs, query_set_size=PAPER_QUERY_SET_SIZE)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-ready dict of the settings."""
+        return {k: (str(v) if isinstance(v, Path) else v) for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One independent run: a simulated user taught under one variant.
+
+    Attributes:
+        experiment: the experiment's name.
+        domain: the domain.
+        variant: the variant's label (as plotted).
+        run: the user's number, 0-based.
+        n_queries: queries to ask.
+        options: the variant's settings, as sorted ``(key, value)`` pairs.
+    """
+
+    experiment: str
+    domain: str
+    variant: str
+    run: int
+    n_queries: int
+    options: tuple[tuple[str, Any], ...] = field(default=())
+
+    @property
+    def option_dict(self) -> dict[str, Any]:
+        """The variant's options as a dict."""
+        return dict(self.options)
+
+    @property
+    def filename(self) -> str:
+        """Where the run's rows are stored, relative to the sweep's folder."""
+        slug = "".join(c if c.isalnum() else "-" for c in self.variant.lower()).strip("-")
+        return f"runs/{self.experiment}/{self.domain}/{slug}/run-{self.run:04d}.json"
+
+    def seeds(self, sweep_seed: int) -> list[np.random.SeedSequence]:
+        """Independent seeds (user, answers, learner, demonstrations) of this run.
+
+        They depend on the sweep's seed, the domain and the run number only,
+        so every variant teaches the same users: comparisons are paired.
+        """
+        domain_key = zlib.crc32(self.domain.encode())
+        return np.random.SeedSequence([sweep_seed, domain_key, self.run]).spawn(4)
