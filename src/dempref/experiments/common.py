@@ -281,7 +281,6 @@ def _query_source(domain: str, settings: Settings, continuous: bool) -> Any:
     if not continuous:
         return query_set_for(domain, settings)
     from dempref.continuous import ContinuousQueries
-
     from dempref.domains import make
 
     return ContinuousQueries(make(domain))

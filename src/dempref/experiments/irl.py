@@ -10,7 +10,14 @@ from typing import Any
 
 import numpy as np
 
-from dempref.experiments.common import make_user, query_set_for, sampler_for, teach
+from dempref.experiments.common import (
+    SLOW_BUDGET,
+    SLOW_DOMAINS,
+    make_user,
+    query_set_for,
+    sampler_for,
+    teach,
+)
 from dempref.experiments.results import Finding, Table, paired_comparison
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.metrics import alignment
@@ -35,9 +42,11 @@ def _test_reward(
     from dempref.domains import make
     from dempref.trajopt import optimize_trajectory
 
-    env = make(TEST_DOMAIN.get(domain, domain))
+    name = TEST_DOMAIN.get(domain, domain)
+    env = make(name)
     try:
-        found = optimize_trajectory(env, estimate, rng=rng)
+        budget = {"max_evaluations": SLOW_BUDGET} if name in SLOW_DOMAINS else {}
+        found = optimize_trajectory(env, estimate, rng=rng, **budget)
         return float(true_weights @ found.features)
     finally:
         env.close()
