@@ -1,0 +1,402 @@
+r"""Continuous query optimization: each query's trajectories optimized anew.
+
+Instead of scanning a precomputed set of queries, the ``K`` trajectories of a
+query are chosen jointly, as one vector of ``K · n_params`` trajectory
+parameters inside the domain's box, to maximize the acquisition value minus
+the cost under the current belief samples (the DemPref paper's appendix
+*Comparison of Information Gain and Volume Removal without Query Space
+Discretization*, and the continuous search of Sadigh et al. 2017):
+
+.. math::
+    (\theta_1, \dots, \theta_K)^* = \arg\max_{\theta_k \in [\ell, u]}
+    f\big(\Phi(\theta_1), \dots, \Phi(\theta_K); \Omega\big) - c(Q)
+
+with ``f`` the acquisition (:func:`dempref.search.score`: information gain,
+eq. (IG2), or volume removal, eq. (VR2)) over the belief samples ``Ω``.
+
+The search is the one of :mod:`dempref.trajopt`:
+
+1. ``n_random`` random trajectories are rolled out in one ``batch_features``
+   call and their pairs (``K = 2``; random ``K``-tuples otherwise) scored as
+   candidate queries.
+2. ``n_restarts`` local searches start from the best candidates (half of them)
+   and from random ones: L-BFGS-B for smooth domains (LDS, Driver), whose
+   finite-difference gradient perturbs one parameter of one trajectory at a
+   time, so the ``K + 2Kp`` trajectories of a gradient are one
+   ``batch_features`` call and its ``2Kp + 1`` queries one ``score`` call;
+   CMA-ES, gradient-free, for the others (Tosser, Lunar Lander, Fetch), each
+   generation of queries one ``batch_features`` and one ``score`` call.
+
+The budget counts rolled-out trajectories (``max_evaluations``, default
+:data:`DEFAULT_QUERY_EVALUATIONS`) and is never exceeded; the best query
+evaluated anywhere is returned, so the result is never worse than the best
+random candidate. The maximum found is a lower bound of the true maximum, so
+the optimal-stopping rule (Theorem 3) may stop slightly early.
+
+:class:`ContinuousQueries` is a :class:`dempref.queries.QuerySource`: the
+learner asks it for the best query, it optimizes one, keeps it, and returns a
+:class:`dempref.search.Selection` naming it, so
+``Learner(ContinuousQueries(domain), choice)`` runs Algorithm 1 with
+continuous queries.
+
+References:
+    Bıyık et al., *Learning Reward Functions from Diverse Sources of Human
+    Feedback*, IJRR 2022, appendix (continuous trajectory optimization for
+    active query generation; LDS, Driver, Tosser).
+    Sadigh, Dragan, Sastry, Seshia. *Active Preference-Based Learning of
+    Reward Functions*, RSS 2017.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from dempref._checks import check_positive_int
+from dempref.acquisition import Acquisition
+from dempref.belief import BeliefSamples
+from dempref.choice import ChoiceModel
+from dempref.domains.base import Domain
+from dempref.errors import InputError
+from dempref.queries import QuerySet, trajectory_pairs
+from dempref.search import Selection, score
+from dempref.seeding import RngLike, as_generator
+from dempref.stopping import ConstantCost, CostFunction
+from dempref.trajopt import (
+    FD_STEP,
+    _check_search_args,
+    _gradient,
+    _resolve_method,
+    _search,
+    _starts,
+    _stencil,
+    _Tracker,
+)
+
+DEFAULT_QUERY_EVALUATIONS = 10_000
+"""Default budget of rolled-out trajectories per optimized query."""
+
+_MAX_CANDIDATES = 5_000  # candidate queries scored from the random trajectories
+
+
+class OptimizedQuery(NamedTuple):
+    """The result of :func:`optimize_query`; unpacks as ``params, features, value``.
+
+    Attributes:
+        params: ``(K, n_params)`` the options' trajectory parameters.
+        features: ``(K, d)`` their features.
+        value: the acquisition value of the query (bits for information gain),
+            without the cost; 0 for the random acquisition.
+    """
+
+    params: np.ndarray
+    features: np.ndarray
+    value: float
+
+
+def _check_samples(samples: Any, d: int) -> BeliefSamples:
+    weights = getattr(samples, "weights", None)
+    if not isinstance(weights, np.ndarray) or weights.ndim != 2:
+        raise InputError(
+            "`samples` must be a BeliefSamples (e.g. `learner.samples` or "
+            f"`belief.sample()`); got {type(samples).__name__}."
+        )
+    if weights.shape[1] != d:
+        raise InputError(
+            f"belief samples have d = {weights.shape[1]} but the domain has d = {d} features."
+        )
+    return samples
+
+
+def _candidate_options(n_trajectories: int, n_options: int, rng: np.random.Generator) -> np.ndarray:
+    """Option indices ``(n, K)`` of candidate queries over a random trajectory set: all
+    pairs when there are at most 5,000, else 5,000 (at most) random ``K``-tuples."""
+    if n_options == 2 and n_trajectories * (n_trajectories - 1) // 2 <= _MAX_CANDIDATES:
+        return trajectory_pairs(n_trajectories, max_pairs=None)
+    n = min(_MAX_CANDIDATES, 4 * n_trajectories * n_options)
+    keys = rng.random((n, n_trajectories))
+    return np.argpartition(keys, n_options - 1, axis=1)[:, :n_options]
+
+
+def optimize_query(
+    domain: Domain,
+    samples: BeliefSamples,
+    choice: ChoiceModel,
+    acquisition: Acquisition,
+    *,
+    n_options: int = 2,
+    cost: CostFunction | None = None,
+    n_restarts: int = 4,
+    method: str = "auto",
+    maxiter: int = 100,
+    max_evaluations: int | None = DEFAULT_QUERY_EVALUATIONS,
+    n_random: int = 64,
+    fd_step: float = FD_STEP,
+    rng: RngLike = None,
+) -> OptimizedQuery:
+    r"""The query of ``n_options`` trajectories maximizing ``acquisition - cost``.
+
+    .. math:: \max_{\theta_1..\theta_K \in [\ell, u]} f(\Phi(\theta_1), \dots,
+        \Phi(\theta_K); \Omega) - c(Q)
+
+    Args:
+        domain: the domain whose trajectories form the query.
+        samples: belief samples, weights ``(M, d)``.
+        choice: the human choice model (``Weak`` needs ``n_options = 2``).
+        acquisition: information gain or volume removal; the random
+            acquisition returns a uniform random query (parameters uniform in
+            the box) with value 0.
+        n_options: ``K``, trajectories per query.
+        cost: cost of queries ``(n, K, d) -> (n,)``; default zero.
+        n_restarts: local searches (0: the best random candidate).
+        method: ``"auto"``, ``"lbfgsb"`` or ``"cmaes"`` (see :mod:`dempref.trajopt`).
+        maxiter: iterations (L-BFGS-B) or generations (CMA-ES) per restart.
+        max_evaluations: the most trajectories rolled out in all (``None``:
+            :data:`DEFAULT_QUERY_EVALUATIONS`); never exceeded.
+        n_random: random trajectories whose pairs (or ``K``-tuples) are the
+            first candidates (capped by the budget).
+        fd_step: finite-difference step as a fraction of each parameter's range.
+        rng: Generator or seed; the same seed gives the same query.
+
+    Returns:
+        An :class:`OptimizedQuery` ``(params (K, n_params), features (K, d), value)``.
+
+    Raises:
+        InputError: if the choice model cannot ask ``n_options`` options, the
+            samples do not match the domain's features, or an argument is out
+            of range.
+    """
+    n_options = check_positive_int("n_options", n_options, minimum=2)
+    choice.check_options(n_options)
+    _check_samples(samples, domain.d)
+    budget = _check_search_args(n_restarts, maxiter, max_evaluations, n_random, fd_step)
+    if budget < n_options:
+        raise InputError(
+            f"`max_evaluations` must allow at least one query of {n_options} trajectories; "
+            f"got {budget}."
+        )
+    resolved = _resolve_method(domain, method)
+    generator = as_generator(rng)
+    if acquisition.is_random:
+        params = domain.sample_params(n_options, rng=generator)
+        return OptimizedQuery(params, domain.batch_features(params), 0.0)
+    cost = cost or ConstantCost(0.0)
+    n_params, k = domain.n_params, n_options
+    low, high = (np.tile(b, k) for b in domain.bounds)
+    step = fd_step * (high - low)
+    tracker = _Tracker(budget, rollouts_per_point=k)
+
+    def objectives(queries: np.ndarray) -> np.ndarray:
+        return score(samples, queries, choice, acquisition) - cost(queries)
+
+    def values(points: np.ndarray) -> np.ndarray:
+        tracker.charge(len(points))
+        features = domain.batch_features(points.reshape(-1, n_params))
+        result = objectives(features.reshape(len(points), k, -1))
+        tracker.record(points, result)
+        return result
+
+    def value_and_gradient(x: np.ndarray) -> tuple[float, np.ndarray]:
+        # Coordinate i of x belongs to option i // n_params: its perturbed points change
+        # that one trajectory, so 2D trajectories (not 2DK) are rolled out beside the K.
+        n = len(x)
+        option = np.arange(n) // n_params
+        plus, minus, span = _stencil(x, low, high, step)
+        moved = np.vstack([plus, minus]).reshape(2 * n, k, n_params)
+        moved = moved[np.arange(2 * n), np.tile(option, 2)]
+        tracker.charge_rollouts(k + 2 * n)
+        features = domain.batch_features(np.vstack([x.reshape(k, n_params), moved]))
+        base, moved_features = features[:k], features[k:]
+        queries = np.repeat(base[None], 1 + 2 * n, axis=0)
+        queries[1 + np.arange(2 * n), np.tile(option, 2)] = moved_features
+        result = objectives(queries)
+        tracker.record(np.vstack([x[None], plus, minus]), result)
+        return float(result[0]), _gradient(result[1 : n + 1], result[n + 1 :], span)
+
+    n_trajectories = max(k, min(n_random, budget))
+    trajectories = domain.sample_params(n_trajectories, rng=generator)
+    tracker.charge_rollouts(n_trajectories)
+    features = domain.batch_features(trajectories)
+    options = _candidate_options(n_trajectories, k, generator)
+    candidate_points = trajectories[options].reshape(len(options), k * n_params)
+    candidate_values = objectives(features[options])
+    tracker.record(candidate_points, candidate_values)
+    starts = _starts(
+        candidate_points,
+        candidate_values,
+        n_restarts,
+        lambda n: domain.sample_params(n * k, rng=generator).reshape(n, k * n_params),
+        generator,
+    )
+    _search(
+        tracker,
+        starts,
+        low,
+        high,
+        method=resolved,
+        maxiter=maxiter,
+        rng=generator,
+        values=values,
+        value_and_gradient=value_and_gradient,
+    )
+    params = np.clip(tracker.best_point, low, high).reshape(k, n_params)
+    best_features = domain.batch_features(params)
+    value = float(score(samples, best_features[None], choice, acquisition)[0])
+    return OptimizedQuery(params, best_features, value)
+
+
+class ContinuousQueries:
+    """A :class:`~dempref.queries.QuerySource` that optimizes every query anew.
+
+    Each :meth:`select` runs :func:`optimize_query` under the current belief,
+    appends the query (parameters and features) to a growing list and returns
+    a :class:`~dempref.search.Selection` whose ``index`` names it in
+    :meth:`query`, :meth:`options` and :meth:`params`. Option ``j`` of query
+    ``i`` is trajectory ``i * K + j`` of :attr:`trajectory_features`.
+
+    Args:
+        domain: the domain whose trajectories form the queries.
+        n_options: ``K``, trajectories per query (2 for weak queries).
+        n_restarts, method, maxiter, max_evaluations, n_random, fd_step: the
+            search settings of :func:`optimize_query`.
+
+    Example:
+        ``Learner(ContinuousQueries(make("lds")), Strict(), rng=0)`` runs
+        Algorithm 1 with continuous queries.
+    """
+
+    def __init__(
+        self,
+        domain: Domain,
+        *,
+        n_options: int = 2,
+        n_restarts: int = 4,
+        method: str = "auto",
+        maxiter: int = 100,
+        max_evaluations: int | None = DEFAULT_QUERY_EVALUATIONS,
+        n_random: int = 64,
+        fd_step: float = FD_STEP,
+    ) -> None:
+        self.domain = domain
+        self._n_options = check_positive_int("n_options", n_options, minimum=2)
+        _check_search_args(n_restarts, maxiter, max_evaluations, n_random, fd_step)
+        _resolve_method(domain, method)
+        self.settings: dict[str, Any] = {
+            "n_restarts": n_restarts,
+            "method": method,
+            "maxiter": maxiter,
+            "max_evaluations": max_evaluations,
+            "n_random": n_random,
+            "fd_step": fd_step,
+        }
+        self._params: list[np.ndarray] = []
+        self._features: list[np.ndarray] = []
+
+    # ----- the QuerySource protocol -------------------------------------------------------
+    @property
+    def n_options(self) -> int:
+        """Options per query ``K``."""
+        return self._n_options
+
+    @property
+    def d(self) -> int:
+        """Feature dimension."""
+        return self.domain.d
+
+    @property
+    def n_queries(self) -> int:
+        """Queries optimized so far."""
+        return len(self._features)
+
+    def __len__(self) -> int:
+        return self.n_queries
+
+    @property
+    def trajectory_features(self) -> np.ndarray:
+        """Features of every option of every query so far, ``(n_queries * K, d)``."""
+        if not self._features:
+            return np.zeros((0, self.d))
+        return np.concatenate(self._features)
+
+    @property
+    def trajectory_params(self) -> np.ndarray:
+        """Parameters of every option of every query so far, ``(n_queries * K, n_params)``."""
+        if not self._params:
+            return np.zeros((0, self.domain.n_params))
+        return np.concatenate(self._params)
+
+    def _check_index(self, index: int) -> int:
+        if not 0 <= index < self.n_queries:
+            raise InputError(
+                f"query index {index} out of range: {self.n_queries} queries have been "
+                "optimized so far (call `select` to optimize one)."
+            )
+        return int(index)
+
+    def query(self, index: int) -> np.ndarray:
+        """Features of query ``index``, ``(K, d)``."""
+        return self._features[self._check_index(index)].copy()
+
+    def params(self, index: int) -> np.ndarray:
+        """Trajectory parameters of query ``index``, ``(K, n_params)`` (to roll out or show)."""
+        return self._params[self._check_index(index)].copy()
+
+    def options(self, index: int) -> tuple[int, ...]:
+        """Trajectory indices of a query's options (into :attr:`trajectory_features`)."""
+        k = self.n_options
+        start = self._check_index(index) * k
+        return tuple(range(start, start + k))
+
+    def select(
+        self,
+        samples: BeliefSamples,
+        choice: ChoiceModel,
+        acquisition: Acquisition,
+        *,
+        cost: CostFunction | None = None,
+        exclude: Any = None,
+        rng: RngLike = None,
+    ) -> Selection:
+        """Optimize a new query under ``samples``, keep it, and return its selection.
+
+        Args:
+            samples: belief samples, weights ``(M, d)``.
+            choice: the human choice model.
+            acquisition: the acquisition function (random: a uniform random query).
+            cost: cost of queries ``(n, K, d) -> (n,)``; default zero.
+            exclude: ignored: every optimized query is a new one (accepted for
+                the :class:`~dempref.queries.QuerySource` protocol).
+            rng: Generator or seed of the search.
+
+        Returns:
+            A :class:`~dempref.search.Selection` whose ``index`` is the new
+            query's (``n_queries - 1``); ``value`` 0 for the random acquisition.
+        """
+        params, features, value = optimize_query(
+            self.domain,
+            samples,
+            choice,
+            acquisition,
+            n_options=self.n_options,
+            cost=cost,
+            rng=rng,
+            **self.settings,
+        )
+        query_cost = float((cost or ConstantCost(0.0))(features[None])[0])
+        self._params.append(params)
+        self._features.append(features)
+        return Selection(self.n_queries - 1, value, query_cost, value - query_cost)
+
+    # ----- export ---------------------------------------------------------------------------
+    def to_query_set(self) -> QuerySet:
+        """The queries so far as an explicit :class:`~dempref.queries.QuerySet`, with
+        parameters and feature names (to save with :meth:`QuerySet.save`)."""
+        if not self._features:
+            raise InputError("no query has been optimized yet; call `select` first.")
+        return QuerySet.from_queries(
+            np.stack(self._features),
+            params=np.stack(self._params),
+            names=self.domain.feature_names,
+            metadata={"domain": self.domain.name, "source": "continuous"},
+        )
