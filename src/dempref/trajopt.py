@@ -31,9 +31,8 @@ of them) and from other, uniformly random, members (the rest):
   ~0.1 bit at the same budget (3 seeds, 2,000 rollouts). The box is normalized to
   ``[0, 1]^p`` and points outside it are mirrored back in; each generation of
   ``λ = 4 + ⌊3 ln p⌋`` points is one ``batch_features`` call.
-* ``"auto"`` (default): ``"cmaes"`` for domains that are not smooth (a domain
-  may say so with a ``smooth`` attribute; otherwise the domains named in
-  :data:`NON_SMOOTH_DOMAINS`), ``"lbfgsb"`` for the rest.
+* ``"auto"`` (default): ``"cmaes"`` for domains that are not smooth
+  (:attr:`Domain.smooth` is false), ``"lbfgsb"`` for the rest.
 
 The evaluation budget counts rolled-out trajectories and is never exceeded:
 ``max_evaluations`` (default :data:`DEFAULT_MAX_EVALUATIONS` = 20,000) covers
@@ -86,9 +85,6 @@ from dempref.seeding import RngLike, as_generator
 
 METHODS = ("auto", "lbfgsb", "cmaes")
 """Search methods of :func:`optimize_trajectory` and :func:`dempref.continuous.optimize_query`."""
-
-NON_SMOOTH_DOMAINS = frozenset({"tosser", "lunar_lander", "fetch", "fetch_test"})
-"""Domains that ``method="auto"`` searches gradient-free (unless they set ``smooth``)."""
 
 DEFAULT_MAX_EVALUATIONS = 20_000
 """Default budget of rolled-out trajectories per optimization."""
@@ -315,10 +311,7 @@ def _resolve_method(domain: Domain, method: str) -> str:
     check_choice("method", method, METHODS)
     if method != "auto":
         return method
-    smooth = getattr(domain, "smooth", None)
-    if smooth is None:
-        smooth = domain.name not in NON_SMOOTH_DOMAINS
-    return "lbfgsb" if smooth else "cmaes"
+    return "lbfgsb" if domain.smooth else "cmaes"
 
 
 def _search(

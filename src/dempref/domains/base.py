@@ -54,6 +54,9 @@ class Domain(ABC):
         control_low, control_high: bounds of one control, shape ``(n_control,)``.
         initial_low, initial_high: bounds of the initial-state parameters that
             precede the controls, shape ``(n_initial,)`` (empty for most domains).
+        smooth: whether features change smoothly with the parameters, so that
+            gradient-based optimization works (simulated contact physics and
+            episodes that end early are not smooth).
     """
 
     name: ClassVar[str]
@@ -65,6 +68,7 @@ class Domain(ABC):
     control_high: ClassVar[np.ndarray]
     initial_low: ClassVar[np.ndarray] = np.zeros(0)
     initial_high: ClassVar[np.ndarray] = np.zeros(0)
+    smooth: ClassVar[bool] = True
 
     # ----- sizes -----------------------------------------------------------------
     @property

@@ -257,6 +257,7 @@ class Fetch(Domain):
     """
 
     name = "fetch"
+    smooth = False  # contact physics / early episode ends: optimize gradient-free
     feature_names = ("goal", "table", "obstacle")
     horizon = HORIZON
     dt = N_SUBSTEPS * MODEL_TIMESTEP  # s per control step

@@ -78,6 +78,7 @@ class GymDomain(Domain):
     """
 
     name = "gym"
+    smooth = False  # contact physics / early episode ends: optimize gradient-free
 
     def __init__(
         self,

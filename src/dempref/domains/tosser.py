@@ -114,6 +114,7 @@ class Tosser(Domain):
     """
 
     name = "tosser"
+    smooth = False  # contact physics / early episode ends: optimize gradient-free
     feature_names = ("range", "altitude", "flips", "basket")
     horizon = N_STEPS
     dt = 0.002  # s per physics step (the model's timestep)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -30,6 +31,12 @@ def is_weak(variant: str) -> bool:
     return "weak" in variant.lower()
 
 
+def family(variant: str) -> str:
+    """A variant's label without its query type: strict and weak share a colour."""
+    words = re.sub(r"\b(strict|weak)\b", " ", variant)
+    return re.sub(r"\s+", " ", words).replace(" ,", ",").strip(" ,")
+
+
 def alignment_figure(
     table: Table,
     path: Path,
@@ -44,14 +51,15 @@ def alignment_figure(
     variants = variants or table.variants
     plt, fig, axes = _panels(len(table.domains))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    families = list(dict.fromkeys(family(v) for v in variants))
     for ax, domain in zip(axes, table.domains, strict=True):
-        for i, variant in enumerate(variants):
+        for variant in variants:
             curves = table.curves(domain, variant, column)
             if not curves.size:
                 continue
             mean, se = mean_se(curves)
             x = np.arange(len(mean))
-            color = colors[i % len(colors)]
+            color = colors[families.index(family(variant)) % len(colors)]
             ax.plot(x, mean, linestyle="--" if dashed(variant) else "-", color=color, label=variant)
             ax.fill_between(x, mean - se, mean + se, color=color, alpha=0.2, linewidth=0)
         ax.set_title(domain)
