@@ -1,0 +1,680 @@
+// dempref's front end: start, demonstrate, answer questions, see the result; and the
+// user-study pages. Plain JavaScript, no build step; talks to the JSON API of server.py.
+"use strict";
+
+const app = document.getElementById("app");
+const stepLabel = document.getElementById("step");
+let cleanup = [];
+
+// ----- helpers ----------------------------------------------------------------------------
+function h(tag, attrs = {}, ...children) {
+  const el = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === "onclick" || k === "onchange" || k === "oninput") el[k] = v;
+    else if (k === "text") el.textContent = v;
+    else if (v !== false && v !== null && v !== undefined) el.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children.flat()) el.append(c instanceof Node ? c : document.createTextNode(c));
+  return el;
+}
+
+function showError(message) {
+  const box = document.getElementById("error");
+  if (!message) {
+    box.hidden = true;
+    return;
+  }
+  box.textContent = message;
+  box.hidden = false;
+}
+
+async function api(path, options = {}) {
+  const init = { credentials: "same-origin", headers: {}, ...options };
+  if (options.json !== undefined) {
+    init.method = init.method || "POST";
+    init.headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(options.json);
+  }
+  if (options.password) init.headers["X-Study-Password"] = options.password;
+  const response = await fetch(path, init);
+  const data = await response.json().catch(() => ({}));
+  if (!response.ok) {
+    const error = new Error(data.detail || `${response.status} ${response.statusText}`);
+    error.status = response.status;
+    throw error;
+  }
+  return data;
+}
+
+function onKey(handler) {
+  document.addEventListener("keydown", handler);
+  cleanup.push(() => document.removeEventListener("keydown", handler));
+}
+
+function page(title, step) {
+  for (const f of cleanup) f();
+  cleanup = [];
+  showError(null);
+  app.replaceChildren();
+  document.title = `dempref — ${title}`;
+  stepLabel.textContent = step || "";
+  return app;
+}
+
+const plural = (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`;
+const fmt = (x, digits = 2) => (x === null || x === undefined ? "–" : Number(x).toFixed(digits));
+
+// ----- synchronized animation players -----------------------------------------------------
+// An animation is a JPEG strip of frames in a grid (media.py); every player of a group
+// shows the frame of the same clock, so two options play, pause and replay together.
+class PlayerGroup {
+  constructor() {
+    this.players = [];
+    this.t = 0;
+    this.playing = false;
+    this.last = null;
+    this.raf = null;
+    this.onchange = () => {};
+    cleanup.push(() => this.pause());
+  }
+
+  async add(canvas, url) {
+    const meta = await api(url);
+    let image = null;
+    if (meta.kind === "strip") {
+      image = new Image();
+      image.src = meta.strip_url;
+      await image.decode();
+    }
+    canvas.width = meta.frame_width;
+    canvas.height = meta.frame_height;
+    const player = { canvas, meta, image };
+    this.players.push(player);
+    this.draw();
+    return player;
+  }
+
+  get duration() {
+    return Math.max(0, ...this.players.map((p) => p.meta.n_frames / p.meta.fps));
+  }
+
+  draw() {
+    for (const p of this.players) {
+      const m = p.meta;
+      const i = Math.min(m.n_frames - 1, Math.floor(this.t * m.fps));
+      if (m.kind === "states") {
+        Driver.draw(p.canvas.getContext("2d"), m.states[i], m.other_states[i], i);
+        continue;
+      }
+      const sx = (i % m.columns) * m.frame_width;
+      const sy = Math.floor(i / m.columns) * m.frame_height;
+      const ctx = p.canvas.getContext("2d");
+      ctx.drawImage(p.image, sx, sy, m.frame_width, m.frame_height, 0, 0, m.frame_width, m.frame_height);
+    }
+  }
+
+  tick(now) {
+    if (!this.playing) return;
+    if (this.last !== null) this.t += (now - this.last) / 1000;
+    this.last = now;
+    if (this.t >= this.duration) {
+      this.t = this.duration;
+      this.draw();
+      this.pause();
+      return;
+    }
+    this.draw();
+    this.raf = requestAnimationFrame((n) => this.tick(n));
+  }
+
+  play() {
+    if (this.playing) return;
+    if (this.t >= this.duration) this.t = 0;
+    this.playing = true;
+    this.last = null;
+    this.raf = requestAnimationFrame((n) => this.tick(n));
+    this.onchange();
+  }
+
+  pause() {
+    this.playing = false;
+    if (this.raf) cancelAnimationFrame(this.raf);
+    this.raf = null;
+    this.onchange();
+  }
+
+  toggle() {
+    this.playing ? this.pause() : this.play();
+  }
+
+  replay() {
+    this.t = 0;
+    this.draw();
+    this.pause();
+    this.play();
+  }
+
+  controls() {
+    const toggle = h("button", { class: "secondary", "data-testid": "play", onclick: () => this.toggle() }, "Pause");
+    const replay = h("button", { class: "secondary", "data-testid": "replay", onclick: () => this.replay() }, "Replay");
+    this.onchange = () => (toggle.textContent = this.playing ? "Pause" : "Play");
+    return h("div", { class: "player-controls" }, toggle, replay, h("span", { class: "hint" }, "space: play/pause · r: replay"));
+  }
+}
+
+// ----- routing --------------------------------------------------------------------------
+async function route() {
+  const parts = location.hash.replace(/^#\/?/, "").split("/").filter(Boolean);
+  try {
+    if (parts[0] === "s" && parts[2] === "demo") return await demoPage(parts[1]);
+    if (parts[0] === "s" && parts[2] === "query") return await queryPage(parts[1]);
+    if (parts[0] === "s" && parts[2] === "result") return await resultPage(parts[1]);
+    if (parts[0] === "study" && parts[1] === "new") return studyNewPage();
+    if (parts[0] === "study" && parts[2] === "join") return await studyJoinPage(parts[1]);
+    if (parts[0] === "study" && parts[2] === "dashboard") return await dashboardPage(parts[1]);
+    if (parts[0] === "p" && parts[2] === "query") return await participantPage(parts[1]);
+    return await startPage();
+  } catch (error) {
+    showError(error.message);
+  }
+}
+window.addEventListener("hashchange", route);
+window.addEventListener("load", route);
+
+// ----- start ------------------------------------------------------------------------------
+async function startPage() {
+  const root = page("start", "1 · Start");
+  const { domains, default: fallback } = await api("/api/domains");
+  const field = (label, input, help) => h("label", {}, h("span", {}, label), input, help ? h("small", {}, help) : "");
+  const domain = h("select", { name: "domain" }, domains.map((d) => h("option", { value: d, selected: d === fallback }, d)));
+  const queryType = h("select", { name: "query_type" },
+    h("option", { value: "weak", selected: true }, "weak — A, B or About Equal"),
+    h("option", { value: "strict" }, "strict — A or B"));
+  const acquisition = h("select", { name: "acquisition" },
+    h("option", { value: "information", selected: true }, "information gain"),
+    h("option", { value: "volume" }, "volume removal"),
+    h("option", { value: "random" }, "random"));
+  const cost = h("input", { name: "cost", type: "number", min: "0", max: "5", step: "0.01", value: "0.02" });
+  const costKind = h("select", { name: "cost_kind" },
+    h("option", { value: "constant", selected: true }, "the same for every question"),
+    h("option", { value: "interpretability" }, "cheaper when one feature stands out"));
+  const maxQueries = h("input", { name: "max_queries", type: "number", min: "1", max: "500", value: "20" });
+  const start = h("button", { type: "submit", "data-testid": "start" }, "Start");
+  const form = h("form", { class: "card form" },
+    h("h1", {}, "Teach the robot what you want"),
+    h("p", {}, "First you may show the robot how you would do it (a demonstration). Then it asks you easy questions: which of two behaviours do you prefer? It stops by itself when more questions are not worth your time."),
+    field("Robot", domain),
+    field("Questions", queryType),
+    field("How questions are chosen", acquisition),
+    field("Cost of a question (bits)", cost, "The robot stops when it expects to learn less than this from the next question (information gain only)."),
+    field("Cost kind", costKind),
+    field("At most this many questions", maxQueries),
+    start);
+  form.onsubmit = async (event) => {
+    event.preventDefault();
+    start.disabled = true;
+    try {
+      const session = await api("/api/sessions", {
+        json: {
+          domain: domain.value,
+          query_type: queryType.value,
+          acquisition: acquisition.value,
+          cost: Number(cost.value),
+          cost_kind: costKind.value,
+          max_queries: Math.round(Number(maxQueries.value)),
+        },
+      });
+      location.hash = `#/s/${session.id}/demo`;
+    } catch (error) {
+      showError(error.message);
+      start.disabled = false;
+    }
+  };
+  // An own trajectory set: features (.npz with 'features' (N, d), optionally 'names') and
+  // one GIF or video per trajectory, in the order of the features (sorted by file name).
+  const npz = h("input", { type: "file", accept: ".npz", "data-testid": "upload-features" });
+  const videos = h("input", { type: "file", accept: ".gif,.mp4,.webm", multiple: true, "data-testid": "upload-media" });
+  const upload = h("button", { type: "button", class: "secondary", "data-testid": "upload" }, "Upload");
+  const uploaded = h("span", { class: "hint" });
+  upload.onclick = async () => {
+    if (!npz.files.length || !videos.files.length) return showError("Choose the .npz file and the animations first.");
+    const data = new FormData();
+    data.append("features", npz.files[0]);
+    const files = Array.from(videos.files).sort((a, b) => a.name.localeCompare(b.name, undefined, { numeric: true }));
+    for (const f of files) data.append("media", f);
+    upload.disabled = true;
+    try {
+      const response = await fetch("/api/trajectory-sets", { method: "POST", body: data, credentials: "same-origin" });
+      const body = await response.json().catch(() => ({}));
+      if (!response.ok) throw new Error(body.detail || response.statusText);
+      domain.append(h("option", { value: body.domain }, `your set (${files.length} trajectories)`));
+      domain.value = body.domain;
+      uploaded.textContent = `Uploaded: ${files.length} trajectories.`;
+      showError(null);
+    } catch (error) {
+      showError(error.message);
+    } finally {
+      upload.disabled = false;
+    }
+  };
+  const own = h("details", { class: "card" },
+    h("summary", {}, "Or use your own trajectory set"),
+    h("p", { class: "hint" }, "An .npz file with an array 'features' of shape (N, d) (and optionally 'names'), and one GIF, MP4 or WebM per trajectory; the animations are matched to the features in the order of their file names."),
+    h("div", { class: "row" }, h("label", {}, "features ", npz), h("label", {}, "animations ", videos), upload), uploaded);
+  root.append(form, own, h("p", { class: "hint" }, "Running a study? ", h("a", { href: "#/study/new" }, "Set up a user study"), "."));
+}
+
+// ----- demonstrations ------------------------------------------------------------------------
+async function demoPage(id) {
+  const state = await api(`/api/sessions/${id}`);
+  if (state.done) return (location.hash = `#/s/${id}/result`);
+  if (state.n_answers > 0) return (location.hash = `#/s/${id}/query`);
+  const root = page("demonstrate", "2 · Show the robot (optional)");
+  const kept = h("p", { class: "kept", "data-testid": "kept" }, `Demonstrations kept: ${state.n_demonstrations}`);
+  const next = h("button", { "data-testid": "to-questions", onclick: () => (location.hash = `#/s/${id}/query`) }, "Continue to the questions →");
+  if (state.teleoperation) root.append(teleop(id, kept));
+  else root.append(await gallery(id, state, kept));
+  root.append(h("div", { class: "card row" }, kept, next));
+}
+
+function teleop(id, kept) {
+  const canvas = h("canvas", { width: 400, height: 500, class: "stage", "data-testid": "drive-canvas" });
+  const ctx = canvas.getContext("2d");
+  const other = Driver.otherStates();
+  const keys = new Set();
+  let controls = [], states = [], timer = null, mode = "idle";
+  const status = h("p", { class: "status", "data-testid": "drive-status" }, "Press ↑ or “Start driving”.");
+  const startBtn = h("button", { "data-testid": "drive-start", onclick: () => start() }, "Start driving");
+  const replayBtn = h("button", { class: "secondary", disabled: true, "data-testid": "drive-replay", onclick: () => replay() }, "Replay");
+  const keepBtn = h("button", { disabled: true, "data-testid": "drive-keep", onclick: () => keep() }, "Keep");
+  const discardBtn = h("button", { class: "secondary", disabled: true, "data-testid": "drive-discard", onclick: () => reset() }, "Discard");
+  Driver.draw(ctx, Driver.rollout([])[0], other[0], 0);
+
+  function control() {
+    // ← steers left (positive steer turns counter-clockwise), → right; ↑ accelerates,
+    // ↓ brakes; with no key the car holds its cruising speed.
+    const steer = (keys.has("ArrowLeft") ? 1 : 0) - (keys.has("ArrowRight") ? 1 : 0);
+    const acc = keys.has("ArrowUp") ? 1 : keys.has("ArrowDown") ? -1 : 0.4;
+    return [steer, acc];
+  }
+
+  function start() {
+    if (mode === "driving") return;
+    reset();
+    mode = "driving";
+    startBtn.disabled = true;
+    states = Driver.rollout([]);
+    const t0 = performance.now();
+    status.textContent = "Driving… (arrow keys)";
+    // Step at the domain's real time step: catch up on late timer ticks.
+    timer = setInterval(() => {
+      const due = Math.min(Driver.HORIZON, Math.floor((performance.now() - t0) / (Driver.DT * 1000)));
+      while (controls.length < due) {
+        const u = control();
+        controls.push(u);
+        states.push(Driver.eulerStep(states[states.length - 1], u));
+      }
+      const t = controls.length;
+      Driver.draw(ctx, states[t], other[t], t);
+      if (t >= Driver.HORIZON) finish();
+    }, 20);
+  }
+
+  function finish() {
+    clearInterval(timer);
+    timer = null;
+    mode = "done";
+    startBtn.disabled = false;
+    startBtn.textContent = "Drive again";
+    status.textContent = "Done. Replay it, keep it as a demonstration, or discard it.";
+    replayBtn.disabled = keepBtn.disabled = discardBtn.disabled = false;
+  }
+
+  function replay() {
+    let t = 0;
+    clearInterval(timer);
+    timer = setInterval(() => {
+      Driver.draw(ctx, states[t], other[t], t);
+      if (++t > Driver.HORIZON) {
+        clearInterval(timer);
+        timer = null;
+      }
+    }, Driver.DT * 1000);
+  }
+
+  async function keep() {
+    keepBtn.disabled = true;
+    try {
+      const result = await api(`/api/sessions/${id}/demonstrations`, { json: { controls } });
+      kept.textContent = `Demonstrations kept: ${result.n_demonstrations} (last: ${result.description})`;
+      reset();
+      status.textContent = "Kept. Drive again, or continue to the questions.";
+    } catch (error) {
+      showError(error.message);
+      keepBtn.disabled = false;
+    }
+  }
+
+  function reset() {
+    clearInterval(timer);
+    timer = null;
+    mode = "idle";
+    controls = [];
+    states = Driver.rollout([]);
+    Driver.draw(ctx, states[0], other[0], 0);
+    replayBtn.disabled = keepBtn.disabled = discardBtn.disabled = true;
+    status.textContent = "Press ↑ or “Start driving”.";
+  }
+
+  const down = (e) => {
+    if (!e.key.startsWith("Arrow")) return;
+    e.preventDefault();
+    keys.add(e.key);
+    if (mode === "idle" && e.key === "ArrowUp") start();
+  };
+  const up = (e) => keys.delete(e.key);
+  document.addEventListener("keydown", down);
+  document.addEventListener("keyup", up);
+  cleanup.push(() => {
+    document.removeEventListener("keydown", down);
+    document.removeEventListener("keyup", up);
+    clearInterval(timer);
+  });
+  return h("div", { class: "card demo" },
+    h("h1", {}, "Drive the way you like it"),
+    h("p", {}, "You are the red car; the yellow car will cut into your lane. Steer with ← →, accelerate with ↑, brake with ↓. The drive lasts 5 seconds."),
+    h("div", { class: "stage-row" }, canvas,
+      h("div", { class: "side" }, status, startBtn, replayBtn, keepBtn, discardBtn)));
+}
+
+async function gallery(id, state, kept) {
+  const { trajectories } = await api(`/api/sessions/${id}/gallery?n=6`);
+  const group = new PlayerGroup();
+  const grid = h("div", { class: "gallery" });
+  const box = h("div", { class: "card" },
+    h("h1", {}, "Pick the behaviour closest to what you want"),
+    h("p", {}, "This robot cannot be driven live; pick the best of these random tries as your demonstration, or skip."),
+    group.controls(), grid);
+  for (const tr of trajectories) {
+    const canvas = h("canvas", { class: "thumb" });
+    const pick = h("button", { "data-testid": "pick", onclick: async () => {
+      pick.disabled = true;
+      try {
+        const r = await api(`/api/sessions/${id}/demonstrations`, { json: { trajectory: tr.trajectory } });
+        kept.textContent = `Demonstrations kept: ${r.n_demonstrations}`;
+        pick.textContent = "Kept ✓";
+      } catch (error) {
+        showError(error.message);
+        pick.disabled = false;
+      }
+    } }, "Pick this one");
+    grid.append(h("figure", {}, canvas, h("figcaption", {}, tr.description), pick));
+  }
+  // Each try appears as soon as it is rendered; all of them play in step.
+  const canvases = grid.querySelectorAll("canvas");
+  Promise.all(trajectories.map((tr, i) => group.add(canvases[i], tr.player_url)))
+    .then(() => group.play())
+    .catch((error) => showError(error.message));
+  return box;
+}
+
+// ----- questions ------------------------------------------------------------------------------
+async function renderQuestion(root, query, { onAnswer, onStop, survey }) {
+  const group = new PlayerGroup();
+  const canvases = query.options.map(() => h("canvas", { class: "option-canvas" }));
+  const buttons = [];
+  let busy = false;
+  const answer = async (value) => {
+    if (busy) return;
+    let extra = {};
+    if (survey) {
+      extra = survey.collect();
+      if (!extra) return showError("Please answer the two questions under the videos first.");
+    }
+    busy = true;
+    buttons.forEach((b) => (b.disabled = true));
+    try {
+      await onAnswer(value, extra);
+    } catch (error) {
+      showError(error.message);
+      busy = false;
+      buttons.forEach((b) => (b.disabled = false));
+    }
+  };
+  const a = h("button", { class: "answer", "data-testid": "answer-a", onclick: () => answer(0) }, "A is better", h("kbd", {}, "1 / ←"));
+  const b = h("button", { class: "answer", "data-testid": "answer-b", onclick: () => answer(1) }, "B is better", h("kbd", {}, "2 / →"));
+  buttons.push(a, b);
+  const weak = query.answers.includes("about_equal");
+  if (weak) buttons.push(h("button", { class: "answer secondary", "data-testid": "answer-equal", onclick: () => answer("about_equal") }, "About equal", h("kbd", {}, "0 / ↓")));
+  const options = query.options.map((o, i) =>
+    h("figure", { class: "option" }, h("figcaption", {}, h("strong", {}, o.label)), canvases[i]));
+  const p = query.progress;
+  let progress = "";
+  if (p) {
+    // How much the next question can still teach (its expected information against the
+    // first question's), and its cost: the robot stops when the information falls below it.
+    const fraction = p.first_value > 0 ? Math.max(0, Math.min(1, p.value / p.first_value)) : 0;
+    progress = h("div", { class: "progress", "data-testid": "progress" },
+      h("div", { class: "progress-text" },
+        `Question ${p.number} of at most ${p.max_queries}`,
+        p.acquisition === "information"
+          ? ` · expected information of this question ${fmt(p.value)} bits, cost ${fmt(p.cost)} bits`
+          : ""),
+      h("div", { class: "bar", title: "still to learn" }, h("div", { class: "fill", style: `width:${(100 * fraction).toFixed(1)}%` })),
+      h("small", {}, p.stops_by_itself ? "The bar shows how much this question can teach compared with the first one; the robot stops when it falls below the cost." : ""));
+  }
+  const stop = onStop ? h("button", { class: "link", "data-testid": "stop", onclick: onStop }, "Stop here and see what the robot learned") : "";
+  root.append(
+    h("div", { class: "card" },
+      h("h1", { "data-testid": "question-title", "data-number": String(query.number) }, `Which do you prefer? (question ${query.number})`),
+      h("p", { class: "explanation", "data-testid": "explanation" }, query.explanation.text),
+      h("div", { class: "options" }, options),
+      group.controls(),
+      survey ? survey.element : "",
+      h("div", { class: "answers" }, buttons),
+      progress,
+      stop));
+  onKey((e) => {
+    if (e.target.tagName === "INPUT") return;
+    if (e.key === "1" || e.key === "ArrowLeft") answer(0);
+    else if (e.key === "2" || e.key === "ArrowRight") answer(1);
+    else if (weak && (e.key === "0" || e.key === "ArrowDown")) answer("about_equal");
+    else if (e.key === " ") group.toggle();
+    else if (e.key === "r") group.replay();
+    else return;
+    e.preventDefault();
+  });
+  await Promise.all(query.options.map((o, i) => group.add(canvases[i], o.player_url)));
+  group.play();
+}
+
+async function queryPage(id) {
+  const query = await api(`/api/sessions/${id}/query`);
+  if (query.done) return (location.hash = `#/s/${id}/result`);
+  const root = page("question", "3 · Answer questions");
+  root.dataset.queryId = query.query_id;
+  await renderQuestion(root, query, {
+    onAnswer: async (answer) => {
+      await api(`/api/sessions/${id}/answers`, { json: { query_id: query.query_id, answer } });
+      await queryPage(id);
+    },
+    onStop: async () => {
+      await api(`/api/sessions/${id}/stop`, { method: "POST" });
+      location.hash = `#/s/${id}/result`;
+    },
+  });
+}
+
+// ----- result -------------------------------------------------------------------------------
+const REASONS = {
+  budget: "you answered the maximum number of questions",
+  stopping_rule: "further questions were not worth their cost (optimal stopping)",
+  user: "you stopped",
+  exhausted: "every candidate question was asked",
+};
+
+async function resultPage(id) {
+  const root = page("result", "4 · Result");
+  root.append(h("div", { class: "card" }, h("p", {}, "Computing what the robot learned…")));
+  const r = await api(`/api/sessions/${id}/result`);
+  root.replaceChildren();
+  const rows = r.feature_names.map((n, i) =>
+    h("tr", {}, h("td", {}, n), h("td", {}, fmt(r.mean[i])), h("td", {}, `± ${fmt(r.std[i])}`),
+      h("td", {}, `${fmt(r.quantiles["0.05"][i])} … ${fmt(r.quantiles["0.95"][i])}`)));
+  const group = new PlayerGroup();
+  const canvas = h("canvas", { class: "option-canvas" });
+  const base = `/api/sessions/${id}/export`;
+  root.append(
+    h("div", { class: "card", "data-testid": "result" },
+      h("h1", {}, "What the robot learned"),
+      h("p", {}, `${plural(r.n_answers, "answer")} and ${plural(r.n_demonstrations, "demonstration")}; stopped because ${REASONS[r.reason] || "you asked to see the result"}.`),
+      h("img", { src: r.plot_url, alt: "belief over the reward weights", class: "plot", "data-testid": "plot" }),
+      h("table", { class: "weights" }, h("tr", {}, h("th", {}, "feature"), h("th", {}, "weight (mean)"), h("th", {}, "uncertainty"), h("th", {}, "90 % interval")), rows)),
+    h("div", { class: "card" },
+      h("h2", {}, "What the robot would do now"),
+      h("p", {}, `${r.robot_choice.source}: ${r.robot_choice.description}`),
+      h("figure", { class: "option" }, canvas), group.controls()),
+    h("div", { class: "card downloads" },
+      h("h2", {}, "Downloads"),
+      h("a", { href: `${base}?format=json`, download: "" }, "everything (JSON)"),
+      h("a", { href: `${base}?format=csv&part=queries`, download: "" }, "questions and answers (CSV)"),
+      h("a", { href: `${base}?format=csv&part=demonstrations`, download: "" }, "demonstrations (CSV)"),
+      h("a", { href: `${base}?format=csv&part=samples`, download: "" }, "belief samples (CSV)"),
+      h("a", { href: "#/" }, "start again")));
+  await group.add(canvas, r.robot_choice.player_url);
+  group.play();
+}
+
+// ----- user study -----------------------------------------------------------------------------
+function studyNewPage() {
+  const root = page("new study", "Study · set up");
+  const domain = h("input", { value: "driver" });
+  const algorithms = h("input", { value: "information:weak, volume:weak", "data-testid": "study-algorithms" });
+  const perAlgorithm = h("input", { type: "number", value: "10", min: "1", max: "100", "data-testid": "study-questions" });
+  const password = h("input", { type: "password", value: "", "data-testid": "study-password" });
+  const out = h("div");
+  const create = h("button", { type: "submit", "data-testid": "study-create" }, "Create the study");
+  const form = h("form", { class: "card form" },
+    h("h1", {}, "Set up a user study"),
+    h("label", {}, h("span", {}, "Domain"), domain),
+    h("label", {}, h("span", {}, "Algorithms (acquisition:query type, comma-separated)"), algorithms),
+    h("label", {}, h("span", {}, "Questions per algorithm"), perAlgorithm),
+    h("label", {}, h("span", {}, "Experimenter password"), password),
+    create, out);
+  form.onsubmit = async (event) => {
+    event.preventDefault();
+    try {
+      const algos = algorithms.value.split(",").map((s) => s.trim()).filter(Boolean).map((s) => {
+        const [acquisition, query_type] = s.split(":");
+        return { acquisition, query_type: query_type || "weak" };
+      });
+      const study = await api("/api/studies", {
+        json: { domain: domain.value, algorithms: algos, questions_per_algorithm: Number(perAlgorithm.value), password: password.value },
+      });
+      const join = `${location.origin}/#/study/${study.id}/join`;
+      out.replaceChildren(
+        h("p", {}, "Participants join at: ", h("a", { href: join, "data-testid": "join-link" }, join)),
+        h("p", {}, "Dashboard: ", h("a", { href: `#/study/${study.id}/dashboard` }, "open")));
+    } catch (error) {
+      showError(error.message);
+    }
+  };
+  root.append(form);
+}
+
+async function studyJoinPage(studyId) {
+  const root = page("join", "Study");
+  const join = h("button", { "data-testid": "join" }, "Start");
+  join.onclick = async () => {
+    const p = await api(`/api/studies/${studyId}/participants`, { method: "POST" });
+    location.hash = `#/p/${p.id}/query`;
+  };
+  root.append(h("div", { class: "card" }, h("h1", {}, "Thank you for taking part"),
+    h("p", {}, "You will see pairs of robot behaviours and say which you prefer. After each, two short questions."), join));
+}
+
+function likert(name, left, right) {
+  const inputs = [1, 2, 3, 4, 5, 6, 7].map((v) => h("input", { type: "radio", name, value: String(v) }));
+  return {
+    element: h("div", { class: "likert" }, h("span", {}, left), inputs.map((i) => h("label", {}, i, i.value)), h("span", {}, right)),
+    value: () => {
+      const checked = inputs.find((i) => i.checked);
+      return checked ? Number(checked.value) : null;
+    },
+  };
+}
+
+async function participantPage(pid) {
+  const next = await api(`/api/participants/${pid}/query`);
+  if (next.stage === "final") return finalPage(pid, next);
+  if (next.stage === "done") {
+    page("thank you", "Study");
+    return app.append(h("div", { class: "card", "data-study": next.study_id || "" }, h("h1", {}, "All done — thank you!")));
+  }
+  const root = page("question", `Study · question ${next.position} of ${next.total}`);
+  const easy = likert("easy", "strongly disagree", "strongly agree");
+  const yes = h("input", { type: "radio", name: "diff", value: "yes" });
+  const no = h("input", { type: "radio", name: "diff", value: "no" });
+  const survey = {
+    element: h("div", { class: "survey" },
+      h("p", {}, "“It was easy to choose between the trajectories.”"), easy.element,
+      h("p", {}, "Can you tell the difference between the options?"),
+      h("label", {}, yes, "yes"), h("label", {}, no, "no")),
+    collect: () => {
+      const e = easy.value();
+      if (e === null || (!yes.checked && !no.checked)) return null;
+      return { easy: e, distinguishable: yes.checked };
+    },
+  };
+  next.query.number = next.position; // the participant's count, over all algorithms
+  await renderQuestion(root, next.query, {
+    survey,
+    onAnswer: async (answer, extra) => {
+      await api(`/api/participants/${pid}/answers`, { json: { query_id: next.query.query_id, answer, ...extra } });
+      await participantPage(pid);
+    },
+    onStop: null,
+  });
+}
+
+async function finalPage(pid, next) {
+  const root = page("final comparison", "Study · final comparison");
+  const group = new PlayerGroup();
+  const canvases = next.options.map(() => h("canvas", { class: "option-canvas" }));
+  const scale = likert("final", `${next.options[0].label} much better`, `${next.options[1].label} much better`);
+  const send = h("button", { "data-testid": "final-send", onclick: async () => {
+    const v = scale.value();
+    if (v === null) return showError("Please choose a point on the scale.");
+    await api(`/api/participants/${pid}/final`, { json: { rating: v } });
+    await participantPage(pid);
+  } }, "Send");
+  root.append(h("div", { class: "card" }, h("h1", {}, "Last question: which robot learned better what you want?"),
+    h("div", { class: "options" }, next.options.map((o, i) => h("figure", { class: "option" }, h("figcaption", {}, o.label), canvases[i]))),
+    group.controls(), scale.element, send));
+  await Promise.all(next.options.map((o, i) => group.add(canvases[i], o.player_url)));
+  group.play();
+}
+
+async function dashboardPage(studyId) {
+  const root = page("dashboard", "Study · dashboard");
+  const password = h("input", { type: "password", placeholder: "experimenter password" });
+  const out = h("div");
+  const load = async () => {
+    try {
+      const d = await api(`/api/studies/${studyId}`, { password: password.value });
+      out.replaceChildren(
+        h("p", {}, `${d.participants.length} participants · algorithms: ${d.config.algorithms.map((a) => a.name).join(", ")}`),
+        h("table", { class: "weights", "data-testid": "participants" }, h("tr", {}, h("th", {}, "participant"), h("th", {}, "answers"), h("th", {}, "finished")),
+          d.participants.map((p) => h("tr", {}, h("td", {}, p.id), h("td", {}, String(p.n_answers)), h("td", {}, p.finished ? "yes" : "no")))),
+        h("button", { onclick: async () => {
+          const data = await api(`/api/studies/${studyId}/export`, { password: password.value });
+          const blob = new Blob([JSON.stringify(data, null, 2)], { type: "application/json" });
+          const a = h("a", { href: URL.createObjectURL(blob), download: `study-${studyId}.json` });
+          a.click();
+        } }, "Export all responses (JSON)"));
+    } catch (error) {
+      showError(error.message);
+    }
+  };
+  root.append(h("div", { class: "card" }, h("h1", {}, "Study dashboard"), password, h("button", { onclick: load, "data-testid": "dashboard-open" }, "Open"), out));
+}

@@ -1,0 +1,406 @@
+"""SQLite storage of the app: sessions, their event logs, pending queries, media, studies.
+
+A session's belief is never stored: it is rebuilt by replaying the session's
+event log (demonstrations and answers, in order) with the stored seed, which
+gives the identical belief. Every write is one transaction committed before
+the caller returns, so a request that got its response survives a SIGKILL.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS sessions (
+    id TEXT PRIMARY KEY,
+    token_hash TEXT NOT NULL,
+    config TEXT NOT NULL,
+    created REAL NOT NULL,
+    done_reason TEXT,
+    study_id TEXT,
+    participant_id TEXT
+);
+CREATE TABLE IF NOT EXISTS events (
+    session_id TEXT NOT NULL REFERENCES sessions(id),
+    seq INTEGER NOT NULL,
+    kind TEXT NOT NULL CHECK (kind IN ('demonstration', 'answer')),
+    query_id TEXT,
+    payload TEXT NOT NULL,
+    created REAL NOT NULL,
+    PRIMARY KEY (session_id, seq)
+);
+CREATE UNIQUE INDEX IF NOT EXISTS events_query ON events(session_id, query_id)
+    WHERE query_id IS NOT NULL;
+CREATE TABLE IF NOT EXISTS pending (
+    session_id TEXT PRIMARY KEY REFERENCES sessions(id),
+    query_id TEXT NOT NULL,
+    payload TEXT NOT NULL,
+    created REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS media (
+    session_id TEXT NOT NULL,
+    key TEXT NOT NULL,
+    kind TEXT NOT NULL,
+    data BLOB NOT NULL,
+    meta TEXT NOT NULL,
+    PRIMARY KEY (session_id, key, kind)
+);
+CREATE TABLE IF NOT EXISTS trajectory_sets (
+    id TEXT PRIMARY KEY,
+    features BLOB NOT NULL,
+    names TEXT,
+    created REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS trajectory_media (
+    set_id TEXT NOT NULL REFERENCES trajectory_sets(id),
+    idx INTEGER NOT NULL,
+    kind TEXT NOT NULL,
+    data BLOB NOT NULL,
+    meta TEXT NOT NULL,
+    PRIMARY KEY (set_id, idx, kind)
+);
+CREATE TABLE IF NOT EXISTS studies (
+    id TEXT PRIMARY KEY,
+    password_hash TEXT NOT NULL,
+    config TEXT NOT NULL,
+    created REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS participants (
+    id TEXT PRIMARY KEY,
+    study_id TEXT NOT NULL REFERENCES studies(id),
+    token_hash TEXT NOT NULL,
+    config TEXT NOT NULL,
+    created REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS survey (
+    participant_id TEXT NOT NULL REFERENCES participants(id),
+    item TEXT NOT NULL,
+    payload TEXT NOT NULL,
+    created REAL NOT NULL,
+    PRIMARY KEY (participant_id, item)
+);
+"""
+
+
+@dataclass(frozen=True)
+class SessionRow:
+    """One stored session."""
+
+    id: str
+    token_hash: str
+    config: dict[str, Any]
+    created: float
+    done_reason: str | None
+    study_id: str | None
+    participant_id: str | None
+
+
+@dataclass(frozen=True)
+class Event:
+    """One demonstration or answer of a session, in order (``seq`` from 1)."""
+
+    seq: int
+    kind: str
+    query_id: str | None
+    payload: dict[str, Any]
+    created: float
+
+
+class Store:
+    """The app's SQLite database (WAL mode, one connection guarded by a lock).
+
+    Args:
+        path: database file; ``":memory:"`` for a throw-away store.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = str(path)
+        if self.path != ":memory:":
+            Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.RLock()
+        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=FULL")
+        self._db.execute("PRAGMA foreign_keys=ON")
+        self._db.execute("PRAGMA busy_timeout=10000")
+        self._db.executescript(SCHEMA)
+
+    def close(self) -> None:
+        """Close the connection."""
+        with self._lock:
+            self._db.close()
+
+    @contextmanager
+    def transaction(self) -> Iterator[sqlite3.Connection]:
+        """One committed transaction (``BEGIN IMMEDIATE`` ... ``COMMIT``), rolled back on error."""
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                yield self._db
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+
+    def _query(self, sql: str, args: tuple = ()) -> list[tuple]:
+        with self._lock:
+            return self._db.execute(sql, args).fetchall()
+
+    # ----- sessions ---------------------------------------------------------------------
+    def create_session(
+        self,
+        session_id: str,
+        token_hash: str,
+        config: dict[str, Any],
+        *,
+        study_id: str | None = None,
+        participant_id: str | None = None,
+    ) -> None:
+        """Insert a new session."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO sessions (id, token_hash, config, created, study_id, participant_id)"
+                " VALUES (?, ?, ?, ?, ?, ?)",
+                (session_id, token_hash, json.dumps(config), time.time(), study_id, participant_id),
+            )
+
+    def session(self, session_id: str) -> SessionRow | None:
+        """The session ``session_id``, or ``None``."""
+        rows = self._query(
+            "SELECT id, token_hash, config, created, done_reason, study_id, participant_id"
+            " FROM sessions WHERE id = ?",
+            (session_id,),
+        )
+        if not rows:
+            return None
+        r = rows[0]
+        return SessionRow(r[0], r[1], json.loads(r[2]), r[3], r[4], r[5], r[6])
+
+    def session_ids(self, *, participant_id: str | None = None) -> list[str]:
+        """Ids of all sessions (of one participant), oldest first."""
+        if participant_id is None:
+            return [r[0] for r in self._query("SELECT id FROM sessions ORDER BY created, id")]
+        rows = self._query(
+            "SELECT id FROM sessions WHERE participant_id = ? ORDER BY created, id",
+            (participant_id,),
+        )
+        return [r[0] for r in rows]
+
+    def set_done(self, session_id: str, reason: str) -> None:
+        """Mark a session finished (and drop its pending query)."""
+        with self.transaction() as db:
+            db.execute("UPDATE sessions SET done_reason = ? WHERE id = ?", (reason, session_id))
+            db.execute("DELETE FROM pending WHERE session_id = ?", (session_id,))
+
+    # ----- events -----------------------------------------------------------------------
+    def events(self, session_id: str) -> list[Event]:
+        """The session's demonstrations and answers in order."""
+        rows = self._query(
+            "SELECT seq, kind, query_id, payload, created FROM events WHERE session_id = ?"
+            " ORDER BY seq",
+            (session_id,),
+        )
+        return [Event(r[0], r[1], r[2], json.loads(r[3]), r[4]) for r in rows]
+
+    def append_event(
+        self,
+        session_id: str,
+        kind: str,
+        payload: dict[str, Any],
+        *,
+        query_id: str | None = None,
+        expect_seq: int | None = None,
+        extra: list[tuple[str, tuple]] | None = None,
+    ) -> int:
+        """Append one event and commit; returns its ``seq``.
+
+        With ``query_id`` the pending query must be that one; it is removed in
+        the same transaction. ``extra`` statements run in the same transaction.
+
+        Raises:
+            sqlite3.IntegrityError: the query was already answered, or another
+                writer appended first (``expect_seq``).
+        """
+        with self.transaction() as db:
+            (last,) = db.execute(
+                "SELECT COALESCE(MAX(seq), 0) FROM events WHERE session_id = ?", (session_id,)
+            ).fetchone()
+            seq = last + 1
+            if expect_seq is not None and seq != expect_seq:
+                raise sqlite3.IntegrityError(f"expected event {expect_seq}, the log is at {last}")
+            db.execute(
+                "INSERT INTO events (session_id, seq, kind, query_id, payload, created)"
+                " VALUES (?, ?, ?, ?, ?, ?)",
+                (session_id, seq, kind, query_id, json.dumps(payload), time.time()),
+            )
+            db.execute("DELETE FROM pending WHERE session_id = ?", (session_id,))
+            for sql, args in extra or []:
+                db.execute(sql, args)
+        return seq
+
+    def count_events(self, kind: str | None = None) -> int:
+        """Number of stored events (of one kind) over all sessions."""
+        if kind is None:
+            return self._query("SELECT COUNT(*) FROM events")[0][0]
+        return self._query("SELECT COUNT(*) FROM events WHERE kind = ?", (kind,))[0][0]
+
+    # ----- pending query -----------------------------------------------------------------
+    def pending(self, session_id: str) -> dict[str, Any] | None:
+        """The pending query of a session (its payload, with ``query_id``), or ``None``."""
+        rows = self._query(
+            "SELECT query_id, payload, created FROM pending WHERE session_id = ?", (session_id,)
+        )
+        if not rows:
+            return None
+        payload = json.loads(rows[0][1])
+        payload["query_id"] = rows[0][0]
+        payload["created"] = rows[0][2]
+        return payload
+
+    def set_pending(self, session_id: str, query_id: str, payload: dict[str, Any]) -> None:
+        """Store the session's pending query (replacing any)."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT OR REPLACE INTO pending (session_id, query_id, payload, created)"
+                " VALUES (?, ?, ?, ?)",
+                (session_id, query_id, json.dumps(payload), time.time()),
+            )
+
+    def update_pending(self, session_id: str, query_id: str, payload: dict[str, Any]) -> None:
+        """Rewrite the payload of the pending query ``query_id`` (e.g. when first shown)."""
+        with self.transaction() as db:
+            db.execute(
+                "UPDATE pending SET payload = ? WHERE session_id = ? AND query_id = ?",
+                (json.dumps(payload), session_id, query_id),
+            )
+
+    # ----- media ------------------------------------------------------------------------
+    def media(self, session_id: str, key: str, kind: str) -> tuple[bytes, dict[str, Any]] | None:
+        """Stored media bytes and their metadata, or ``None``."""
+        rows = self._query(
+            "SELECT data, meta FROM media WHERE session_id = ? AND key = ? AND kind = ?",
+            (session_id, key, kind),
+        )
+        return (bytes(rows[0][0]), json.loads(rows[0][1])) if rows else None
+
+    def put_media(
+        self, session_id: str, key: str, kind: str, data: bytes, meta: dict[str, Any]
+    ) -> None:
+        """Store media bytes (idempotent)."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT OR REPLACE INTO media (session_id, key, kind, data, meta)"
+                " VALUES (?, ?, ?, ?, ?)",
+                (session_id, key, kind, data, json.dumps(meta)),
+            )
+
+    # ----- uploaded trajectory sets --------------------------------------------------------
+    def put_trajectory_set(
+        self,
+        set_id: str,
+        features: bytes,
+        names: list[str] | None,
+        media: list[tuple[int, str, bytes, dict[str, Any]]],
+    ) -> None:
+        """Store an uploaded trajectory set with its media in one transaction."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO trajectory_sets (id, features, names, created) VALUES (?, ?, ?, ?)",
+                (set_id, features, json.dumps(names), time.time()),
+            )
+            for idx, kind, data, meta in media:
+                db.execute(
+                    "INSERT INTO trajectory_media (set_id, idx, kind, data, meta)"
+                    " VALUES (?, ?, ?, ?, ?)",
+                    (set_id, idx, kind, data, json.dumps(meta)),
+                )
+
+    def trajectory_set(self, set_id: str) -> tuple[bytes, list[str] | None] | None:
+        """Features (``.npy`` bytes) and names of an uploaded set, or ``None``."""
+        rows = self._query("SELECT features, names FROM trajectory_sets WHERE id = ?", (set_id,))
+        return (bytes(rows[0][0]), json.loads(rows[0][1])) if rows else None
+
+    def trajectory_media(
+        self, set_id: str, idx: int, kind: str
+    ) -> tuple[bytes, dict[str, Any]] | None:
+        """Media of one trajectory of an uploaded set, or ``None``."""
+        rows = self._query(
+            "SELECT data, meta FROM trajectory_media WHERE set_id = ? AND idx = ? AND kind = ?",
+            (set_id, idx, kind),
+        )
+        return (bytes(rows[0][0]), json.loads(rows[0][1])) if rows else None
+
+    # ----- studies ------------------------------------------------------------------------
+    def create_study(self, study_id: str, password_hash: str, config: dict[str, Any]) -> None:
+        """Insert a study."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO studies (id, password_hash, config, created) VALUES (?, ?, ?, ?)",
+                (study_id, password_hash, json.dumps(config), time.time()),
+            )
+
+    def study(self, study_id: str) -> tuple[str, dict[str, Any]] | None:
+        """``(password_hash, config)`` of a study, or ``None``."""
+        rows = self._query("SELECT password_hash, config FROM studies WHERE id = ?", (study_id,))
+        return (rows[0][0], json.loads(rows[0][1])) if rows else None
+
+    def create_participant(
+        self, participant_id: str, study_id: str, token_hash: str, config: dict[str, Any]
+    ) -> None:
+        """Insert a participant."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO participants (id, study_id, token_hash, config, created)"
+                " VALUES (?, ?, ?, ?, ?)",
+                (participant_id, study_id, token_hash, json.dumps(config), time.time()),
+            )
+
+    def participant(self, participant_id: str) -> tuple[str, str, dict[str, Any], float] | None:
+        """``(study_id, token_hash, config, created)`` of a participant, or ``None``."""
+        rows = self._query(
+            "SELECT study_id, token_hash, config, created FROM participants WHERE id = ?",
+            (participant_id,),
+        )
+        return (rows[0][0], rows[0][1], json.loads(rows[0][2]), rows[0][3]) if rows else None
+
+    def participants(self, study_id: str) -> list[tuple[str, dict[str, Any], float]]:
+        """``(id, config, created)`` of a study's participants, oldest first."""
+        rows = self._query(
+            "SELECT id, config, created FROM participants WHERE study_id = ? ORDER BY created, id",
+            (study_id,),
+        )
+        return [(r[0], json.loads(r[1]), r[2]) for r in rows]
+
+    def survey(self, participant_id: str) -> dict[str, dict[str, Any]]:
+        """Survey items answered by a participant, by item name."""
+        rows = self._query(
+            "SELECT item, payload FROM survey WHERE participant_id = ? ORDER BY created",
+            (participant_id,),
+        )
+        return {r[0]: json.loads(r[1]) for r in rows}
+
+    @staticmethod
+    def survey_statement(
+        participant_id: str, item: str, payload: dict[str, Any]
+    ) -> tuple[str, tuple]:
+        """The statement storing one survey answer, to run inside another transaction."""
+        return (
+            "INSERT INTO survey (participant_id, item, payload, created) VALUES (?, ?, ?, ?)",
+            (participant_id, item, json.dumps(payload), time.time()),
+        )
+
+    def put_survey(self, participant_id: str, item: str, payload: dict[str, Any]) -> None:
+        """Store one survey answer (an item answered twice is an IntegrityError)."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO survey (participant_id, item, payload, created) VALUES (?, ?, ?, ?)",
+                (participant_id, item, json.dumps(payload), time.time()),
+            )

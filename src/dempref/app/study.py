@@ -1,0 +1,362 @@
+"""User-study mode: the paper's protocol for comparing algorithms with real people.
+
+An experimenter defines a study (domain, the algorithms to compare, questions
+per algorithm) protected by a password. Each participant who joins gets one
+hidden session per algorithm; their questions are interleaved in a random
+order the participant does not see. After every answer the participant rates
+"It was easy to choose between the trajectories" (7-point Likert) and "Can you
+tell the difference between the options?" (yes/no), stored in the same
+transaction as the answer. At the end, for every pair of algorithms, the
+trajectories optimized under each one's learned weights are shown for a final
+7-point comparison. The dashboard lists participants and exports everything.
+"""
+
+import hashlib
+import hmac
+import itertools
+import secrets
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from fastapi import Depends, FastAPI, Request, Response
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr
+
+from dempref.app.sessions import (
+    BadRequest,
+    Conflict,
+    Forbidden,
+    NotFound,
+    SessionManager,
+    check_token,
+    new_token,
+    token_hash,
+)
+
+ITEM_EASY = "It was easy to choose between the trajectories"
+ITEM_DIFFERENCE = "Can you tell the difference between the options?"
+ITEM_FINAL = (
+    "Which robot learned better what you want? (1: left much better ... 7: right much better)"
+)
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+
+class Algorithm(_Strict):
+    """One algorithm of a study."""
+
+    acquisition: Literal["information", "volume", "random"] = "information"
+    query_type: Literal["weak", "strict"] = "weak"
+    name: str | None = Field(None, max_length=60)
+
+
+class StudyRequest(_Strict):
+    """A new study."""
+
+    domain: str = Field("driver", max_length=80)
+    algorithms: list[Algorithm] = Field(min_length=1, max_length=6)
+    questions_per_algorithm: int = Field(10, ge=1, le=100)
+    password: str = Field(min_length=4, max_length=200)
+    cost: float = Field(0.0, ge=0.0, le=100.0)
+    beta_demo: float = Field(0.2, ge=0.0, le=1000.0)
+
+
+class StudyAnswer(_Strict):
+    """An answer to the participant's open question, with the two survey items."""
+
+    query_id: str = Field(max_length=100)
+    answer: StrictInt | StrictStr
+    easy: int = Field(ge=1, le=7, description=ITEM_EASY + " (1-7)")
+    distinguishable: StrictBool = Field(description=ITEM_DIFFERENCE)
+
+
+class FinalRating(_Strict):
+    """The final 7-point comparison of the current pair of algorithms."""
+
+    rating: int = Field(ge=1, le=7)
+
+
+def _password_hash(password: str, salt: bytes | None = None) -> str:
+    salt = salt or secrets.token_bytes(16)
+    digest = hashlib.pbkdf2_hmac("sha256", password.encode(), salt, 100_000)
+    return salt.hex() + ":" + digest.hex()
+
+
+def _check_password(password: str | None, stored: str) -> None:
+    salt, _ = stored.split(":")
+    if not password or not hmac.compare_digest(
+        _password_hash(password, bytes.fromhex(salt)), stored
+    ):
+        raise Forbidden("the experimenter password is wrong (header `X-Study-Password`).")
+
+
+class Studies:
+    """Study logic over the session manager."""
+
+    def __init__(self, manager: SessionManager) -> None:
+        self.manager = manager
+        self.store = manager.store
+
+    def create(self, body: StudyRequest) -> str:
+        """Store a study; returns its id."""
+        algorithms = []
+        for i, a in enumerate(body.algorithms):
+            name = a.name or f"{a.acquisition}/{a.query_type}"
+            if any(x["name"] == name for x in algorithms):
+                name = f"{name} #{i + 1}"
+            algorithms.append(
+                {"name": name, "acquisition": a.acquisition, "query_type": a.query_type}
+            )
+        config = {
+            "domain": body.domain,
+            "algorithms": algorithms,
+            "questions_per_algorithm": body.questions_per_algorithm,
+            "cost": body.cost,
+            "beta_demo": body.beta_demo,
+        }
+        self.manager.check_config({"domain": body.domain})
+        study_id = secrets.token_hex(8)
+        self.store.create_study(study_id, _password_hash(body.password), config)
+        return study_id
+
+    def config(self, study_id: str, password: str | None = None, *, check: bool = False) -> dict:
+        stored = self.store.study(study_id)
+        if stored is None:
+            raise NotFound(f"study {study_id!r} does not exist.")
+        if check:
+            _check_password(password, stored[0])
+        return stored[1]
+
+    def join(self, study_id: str) -> tuple[str, str, list[str]]:
+        """A new participant: one session per algorithm, a random interleaving."""
+        config = self.config(study_id)
+        participant_id = secrets.token_hex(8)
+        token = new_token()
+        seed = secrets.randbelow(2**31)
+        sessions = []
+        for algorithm in config["algorithms"]:
+            session_id, _ = self.manager.create(
+                {
+                    "domain": config["domain"],
+                    "acquisition": algorithm["acquisition"],
+                    "query_type": algorithm["query_type"],
+                    "max_queries": config["questions_per_algorithm"],
+                    "cost": config["cost"],
+                    "beta_demo": config["beta_demo"],
+                },
+                study_id=study_id,
+                participant_id=participant_id,
+                token=token,
+            )
+            sessions.append(session_id)
+        rng = np.random.default_rng(seed)
+        n = len(sessions)
+        order = rng.permutation(np.repeat(np.arange(n), config["questions_per_algorithm"]))
+        pairs = [list(p) for p in itertools.combinations(range(n), 2)]
+        pairs = [pairs[i] for i in rng.permutation(len(pairs))]
+        pairs = [p if rng.random() < 0.5 else p[::-1] for p in pairs]  # which side is left
+        self.store.create_participant(
+            participant_id,
+            study_id,
+            token_hash(token),
+            {"sessions": sessions, "order": order.tolist(), "final_pairs": pairs, "seed": seed},
+        )
+        return participant_id, token, sessions
+
+    def participant(self, participant_id: str, token: str | None) -> tuple[str, dict]:
+        stored = self.store.participant(participant_id)
+        if stored is None:
+            raise NotFound(f"participant {participant_id!r} does not exist.")
+        check_token(token, stored[1])
+        return stored[0], stored[2]
+
+    def _position(self, config: dict) -> tuple[int, int] | None:
+        """The next (position, algorithm) of the interleaving, or None when all are done."""
+        states = [self.manager.live(s) for s in config["sessions"]]
+        seen = [0] * len(states)
+        for position, algorithm in enumerate(config["order"]):
+            seen[algorithm] += 1
+            live = states[algorithm]
+            if live.done_reason is None and live.n_answers < seen[algorithm]:
+                return position, algorithm
+        return None
+
+    def next(self, participant_id: str, token: str | None) -> dict[str, Any]:
+        """The participant's next step: a question, a final comparison, or done."""
+        study_id, config = self.participant(participant_id, token)
+        while True:
+            found = self._position(config)
+            if found is None:
+                break
+            position, algorithm = found
+            query = self.manager.query(config["sessions"][algorithm])
+            if not query["done"]:
+                query.pop("progress", None)  # nothing that hints at the algorithm
+                return {
+                    "stage": "question",
+                    "position": position + 1,
+                    "total": len(config["order"]),
+                    "query": query,
+                }
+        survey = self.store.survey(participant_id)
+        for k, pair in enumerate(config["final_pairs"]):
+            if f"final{k}" not in survey:
+                options = []
+                for label, algorithm in zip(("Robot 1", "Robot 2"), pair, strict=True):
+                    result = self.manager.result(config["sessions"][algorithm])
+                    options.append({"label": label, **result["robot_choice"]})
+                return {"stage": "final", "pair": k, "question": ITEM_FINAL, "options": options}
+        return {"stage": "done", "study_id": study_id}
+
+    def answer(self, participant_id: str, token: str | None, body: StudyAnswer) -> dict:
+        """Record an answer and its survey items together."""
+        _, config = self.participant(participant_id, token)
+        found = self._position(config)
+        if found is None:
+            raise Conflict("every question of this study is answered.")
+        position, algorithm = found
+        session_id = config["sessions"][algorithm]
+        item = {
+            "position": position + 1,
+            "algorithm": algorithm,
+            "session_id": session_id,
+            "query_id": body.query_id,
+            "easy": body.easy,
+            "distinguishable": body.distinguishable,
+        }
+
+        def survey_rows(payload: dict) -> list[tuple[str, tuple]]:
+            item["seconds_to_answer"] = payload["seconds_to_answer"]
+            return [self.store.survey_statement(participant_id, f"q{position + 1}", item)]
+
+        self.manager.answer(session_id, body.query_id, body.answer, extra=survey_rows)
+        return {"position": position + 1, "total": len(config["order"])}
+
+    def final(self, participant_id: str, token: str | None, body: FinalRating) -> dict:
+        """Record the final comparison of the current pair."""
+        _, config = self.participant(participant_id, token)
+        if self._position(config) is not None:
+            raise Conflict("the final comparison comes after every question is answered.")
+        survey = self.store.survey(participant_id)
+        for k, pair in enumerate(config["final_pairs"]):
+            if f"final{k}" not in survey:
+                names = self.config(self.store.participant(participant_id)[0])["algorithms"]
+                self.store.put_survey(
+                    participant_id,
+                    f"final{k}",
+                    {
+                        "left": names[pair[0]]["name"],
+                        "right": names[pair[1]]["name"],
+                        "rating": body.rating,
+                    },
+                )
+                return {"pair": k}
+        raise Conflict("every final comparison is answered.")
+
+    def dashboard(self, study_id: str, password: str | None) -> dict:
+        """Participants with their progress (password required)."""
+        config = self.config(study_id, password, check=True)
+        listed = []
+        for participant_id, p_config, created in self.store.participants(study_id):
+            n_answers = sum(self.manager.live(s).n_answers for s in p_config["sessions"])
+            survey = self.store.survey(participant_id)
+            finished = all(f"final{k}" in survey for k in range(len(p_config["final_pairs"])))
+            finished = finished and self._position(p_config) is None
+            listed.append(
+                {
+                    "id": participant_id,
+                    "created": created,
+                    "n_answers": n_answers,
+                    "finished": finished,
+                }
+            )
+        return {"id": study_id, "config": config, "participants": listed}
+
+    def export(self, study_id: str, password: str | None) -> dict:
+        """Every response of every participant (password required)."""
+        config = self.config(study_id, password, check=True)
+        participants = []
+        for participant_id, p_config, created in self.store.participants(study_id):
+            sessions = {
+                config["algorithms"][a]["name"]: self.manager.export(s)
+                for a, s in enumerate(p_config["sessions"])
+            }
+            participants.append(
+                {
+                    "id": participant_id,
+                    "created": created,
+                    "order": [config["algorithms"][a]["name"] for a in p_config["order"]],
+                    "survey": self.store.survey(participant_id),
+                    "sessions": sessions,
+                }
+            )
+        return {
+            "study": {"id": study_id, **config},
+            "items": {"easy": ITEM_EASY, "distinguishable": ITEM_DIFFERENCE, "final": ITEM_FINAL},
+            "participants": participants,
+        }
+
+
+def add_routes(app: FastAPI, manager: SessionManager) -> None:
+    """Add the study routes to the app."""
+    studies = Studies(manager)
+
+    def password(request: Request) -> str | None:
+        return request.headers.get("x-study-password")
+
+    def participant_token(participant_id: str, request: Request) -> str | None:
+        header = request.headers.get("authorization", "")
+        if header.lower().startswith("bearer "):
+            return header[7:].strip()
+        return request.cookies.get(f"dempref_p_{participant_id}")
+
+    Password = Annotated[str | None, Depends(password)]
+    Token = Annotated[str | None, Depends(participant_token)]
+
+    @app.post("/api/studies", status_code=201, tags=["studies"])
+    def create_study(body: StudyRequest) -> dict:
+        """Define a study; the password protects its dashboard and export."""
+        study_id = studies.create(body)
+        return {"id": study_id, "join_url": f"/#/study/{study_id}/join"}
+
+    @app.get("/api/studies/{study_id}", tags=["studies"])
+    def dashboard(study_id: str, secret: Password) -> dict:
+        """Participants and their progress (header ``X-Study-Password``)."""
+        return studies.dashboard(study_id, secret)
+
+    @app.get("/api/studies/{study_id}/export", tags=["studies"])
+    def export(study_id: str, secret: Password) -> dict:
+        """All responses: answers, timings, survey items, final comparisons."""
+        return studies.export(study_id, secret)
+
+    @app.post("/api/studies/{study_id}/participants", status_code=201, tags=["studies"])
+    def join(study_id: str, response: Response) -> dict:
+        """Join a study (the link participants get); returns the participant's token."""
+        participant_id, token, sessions = studies.join(study_id)
+        response.set_cookie(
+            f"dempref_p_{participant_id}", token, httponly=True, samesite="strict", path="/"
+        )
+        for session_id in sessions:  # the same token opens the media of the hidden sessions
+            response.set_cookie(
+                f"dempref_{session_id}", token, httponly=True, samesite="strict", path="/"
+            )
+        return {"id": participant_id, "token": token}
+
+    @app.get("/api/participants/{participant_id}/query", tags=["studies"])
+    def next_step(participant_id: str, token: Token) -> dict:
+        """The next question (``stage: question``), final comparison, or ``stage: done``."""
+        return studies.next(participant_id, token)
+
+    @app.post("/api/participants/{participant_id}/answers", tags=["studies"])
+    def answer(participant_id: str, token: Token, body: StudyAnswer) -> dict:
+        """Answer the open question with the two survey items."""
+        return studies.answer(participant_id, token, body)
+
+    @app.post("/api/participants/{participant_id}/final", tags=["studies"])
+    def final(participant_id: str, token: Token, body: FinalRating) -> dict:
+        """The final 7-point comparison of the current pair of algorithms."""
+        return studies.final(participant_id, token, body)
+
+
+__all__ = ["BadRequest", "Studies", "add_routes"]

@@ -1,0 +1,117 @@
+"""``dempref ask``: answer preference questions at a terminal.
+
+Each option's animation is written to a GIF file (and opened when a viewer
+exists); the person types ``1`` (A), ``2`` (B) or ``0`` (About Equal). The
+session lives in the same SQLite store as the web app's, with the same
+persistence: resume it with ``--session ID``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+NAME = "ask"
+HELP = "answer preference questions at the terminal (animations written to files)"
+
+ANSWERS = {"1": 0, "2": 1, "0": "about_equal"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--domain", default="driver", help="domain (default driver)")
+    parser.add_argument("--db", default="dempref.sqlite", metavar="PATH", help="SQLite file")
+    parser.add_argument("--session", default=None, metavar="ID", help="resume this session")
+    parser.add_argument("--out", default="dempref-media", metavar="DIR", help="animation files")
+    parser.add_argument("--query", choices=["weak", "strict"], default="weak")
+    parser.add_argument(
+        "--acquisition", choices=["information", "volume", "random"], default="information"
+    )
+    parser.add_argument("--max-queries", type=int, default=20, metavar="N")
+    parser.add_argument("--cost", type=float, default=0.0, help="query cost epsilon (bits)")
+    parser.add_argument("--queries", type=int, default=100_000, metavar="N", help="query-set size")
+    parser.add_argument("--cache-dir", default=None, help="cache of generated query sets")
+    parser.add_argument("--no-open", action="store_true", help="never open a viewer")
+
+
+def _viewer() -> str | None:
+    if sys.platform == "darwin":
+        return shutil.which("open")
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return shutil.which("xdg-open")
+    return None
+
+
+def run(args: argparse.Namespace) -> int:
+    from dempref.app.sessions import AppError, SessionManager
+    from dempref.app.store import Store
+
+    manager = SessionManager(
+        Store(args.db), n_queries=args.queries, cache_dir=args.cache_dir, prerender=False
+    )
+    try:
+        if args.session:
+            session_id = args.session
+            manager.live(session_id)
+        else:
+            session_id, _ = manager.create(
+                {
+                    "domain": args.domain,
+                    "query_type": args.query,
+                    "acquisition": args.acquisition,
+                    "max_queries": args.max_queries,
+                    "cost": args.cost,
+                }
+            )
+        print(f"session {session_id} (resume with: dempref ask --session {session_id})")
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        viewer = None if args.no_open else _viewer()
+        while True:
+            query = manager.query(session_id)
+            if query["done"]:
+                break
+            paths = []
+            for option in query["options"]:
+                data, _ = manager.media(session_id, f"t{option['trajectory']}", "gif")
+                path = out / f"{session_id}-q{query['number']}-{option['label']}.gif"
+                path.write_bytes(data)
+                paths.append(path)
+            print(f"\nQuestion {query['number']}: {query['explanation']['text']}")
+            for option, path in zip(query["options"], paths, strict=True):
+                print(f"  {option['label']}: {path}")
+                if viewer:
+                    subprocess.Popen([viewer, str(path)], stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL)  # fmt: skip
+            choices = "1 = A, 2 = B" + (", 0 = About Equal" if query["answers"][2:] else "")
+            while True:
+                try:
+                    typed = input(f"Which do you prefer? [{choices}, s = stop] ").strip().lower()
+                except EOFError:
+                    print(f"\nbye; resume with: dempref ask --session {session_id}")
+                    return 0
+                if typed == "s":
+                    manager.stop(session_id)
+                    break
+                if typed in ANSWERS and ANSWERS[typed] in query["answers"]:
+                    manager.answer(session_id, query["query_id"], ANSWERS[typed])
+                    break
+                print(f"please type {choices} or s")
+            if typed == "s":
+                continue
+        result = manager.result(session_id)
+        print(f"\nDone ({result['reason']}) after {result['n_answers']} answers. Learned weights:")
+        for name, mean, std in zip(
+            result["feature_names"], result["mean"], result["std"], strict=True
+        ):
+            print(f"  {name:>14s} {mean:+.2f} ± {std:.2f}")
+        return 0
+    except AppError as exc:
+        print(f"dempref ask: error: {exc.message}", file=sys.stderr)
+        return 2
+    finally:
+        manager.close()
+        manager.store.close()

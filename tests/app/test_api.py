@@ -1,0 +1,482 @@
+"""The HTTP API: every endpoint, every bad input, tokens, persistence and replay."""
+
+import io
+
+import numpy as np
+import pytest
+
+pytest.importorskip("fastapi")
+pytest.importorskip("httpx")
+
+
+def open_query(client, sid, headers):
+    response = client.get(f"/api/sessions/{sid}/query", headers=headers)
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
+def answer(client, sid, headers, query_id, value):
+    body = {"query_id": query_id, "answer": value}
+    return client.post(f"/api/sessions/{sid}/answers", headers=headers, json=body)
+
+
+# ----- schema, pages ----------------------------------------------------------------------
+def test_openapi_lists_the_api(client):
+    paths = client.get("/openapi.json").json()["paths"]
+    for path in [
+        "/api/sessions",
+        "/api/sessions/{session_id}",
+        "/api/sessions/{session_id}/demonstrations",
+        "/api/sessions/{session_id}/query",
+        "/api/sessions/{session_id}/answers",
+        "/api/sessions/{session_id}/export",
+        "/api/studies",
+    ]:
+        assert path in paths
+
+
+def test_front_end_is_served(client):
+    page = client.get("/")
+    assert page.status_code == 200 and "app.js" in page.text
+    assert client.get("/static/app.js").status_code == 200
+    assert client.get("/static/../server.py").status_code == 404
+    domains = client.get("/api/domains").json()
+    assert domains["default"] == "driver" and "lds" in domains["domains"]
+    assert not any(name.endswith("_test") for name in domains["domains"])
+
+
+# ----- sessions ------------------------------------------------------------------------------
+def test_create_session_returns_id_token_and_cookie(client):
+    response = client.post("/api/sessions", json={"domain": "driver"})
+    assert response.status_code == 201
+    body = response.json()
+    assert set(body) == {"id", "token"} and len(body["token"]) >= 40
+    assert client.cookies.get(f"dempref_{body['id']}") == body["token"]
+    # The browser's cookie authorizes without a header.
+    state = client.get(f"/api/sessions/{body['id']}").json()
+    assert state["n_answers"] == 0 and state["config"]["query_type"] == "weak"
+    assert state["config"]["acquisition"] == "information" and state["done"] is False
+
+
+def test_tokens_are_unguessable_and_distinct(client, start_session):
+    tokens = {client.post("/api/sessions", json={}).json()["token"] for _ in range(5)}
+    assert len(tokens) == 5
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        {"max_queries": "5"},  # wrong type (no coercion)
+        {"max_queries": 5.5},
+        {"max_queries": 0},  # out of range
+        {"max_queries": 100_000},
+        {"cost": -1},
+        {"query_type": "ranking"},
+        {"acquisition": "magic"},
+        {"cost_kind": "other"},
+        {"surprise": 1},  # unknown field
+        {"domain": 3},
+        {"domain": "x" * 500},
+        [],
+    ],
+)
+def test_create_session_rejects_bad_fields(client, body):
+    response = client.post("/api/sessions", json=body)
+    assert response.status_code == 422
+    assert response.json()["detail"]
+
+
+def test_create_session_rejects_unknown_domain(client):
+    response = client.post("/api/sessions", json={"domain": "spaceship"})
+    assert response.status_code == 400 and "spaceship" in response.json()["detail"]
+
+
+@pytest.mark.parametrize(
+    "raw",
+    [b"{", b'{"cost": NaN}', b'{"cost": Infinity}', b'{"cost": -Infinity}', b'{"cost": 1e999}',
+     b"not json", b"\xff\xfe"],
+)  # fmt: skip
+def test_malformed_and_non_finite_json_is_rejected(client, raw):
+    response = client.post(
+        "/api/sessions", content=raw, headers={"Content-Type": "application/json"}
+    )
+    assert 400 <= response.status_code < 500
+    assert response.json()["detail"]
+
+
+def test_oversized_body_is_rejected(client, start_session):
+    response = client.post(
+        "/api/sessions",
+        content=b'{"domain": "' + b"x" * (2 << 20) + b'"}',
+        headers={"Content-Type": "application/json"},
+    )
+    assert response.status_code == 413
+    sid, headers = start_session(client)
+    huge = {"controls": [[0.0, 0.0]] * 200_000}
+    response = client.post(f"/api/sessions/{sid}/demonstrations", headers=headers, json=huge)
+    assert response.status_code == 413
+
+
+def test_tokens_guard_every_session_endpoint(client, start_session):
+    sid, headers = start_session(client)
+    other, other_headers = start_session(client)
+    query = open_query(client, sid, headers)
+    calls = [
+        ("get", f"/api/sessions/{sid}", None),
+        ("get", f"/api/sessions/{sid}/query", None),
+        ("post", f"/api/sessions/{sid}/answers", {"query_id": query["query_id"], "answer": 0}),
+        ("post", f"/api/sessions/{sid}/demonstrations", {"params": [0.0] * 10}),
+        ("get", f"/api/sessions/{sid}/gallery", None),
+        ("post", f"/api/sessions/{sid}/stop", None),
+        ("get", f"/api/sessions/{sid}/result", None),
+        ("get", f"/api/sessions/{sid}/result/weights.png", None),
+        ("get", f"/api/sessions/{sid}/export", None),
+        ("get", f"/api/sessions/{sid}/media/t0", None),
+        ("get", f"/api/sessions/{sid}/media/t0/animation.gif", None),
+    ]
+    for method, url, body in calls:
+        kwargs = {"json": body} if body is not None else {}
+        assert getattr(client, method)(url, **kwargs).status_code == 403, url  # no token
+        wrong = getattr(client, method)(url, headers=other_headers, **kwargs)
+        assert wrong.status_code == 403, url  # another session's token
+        forged = {"Authorization": "Bearer " + "A" * 43}
+        assert getattr(client, method)(url, headers=forged, **kwargs).status_code == 403, url
+    # Nothing changed in the session.
+    state = client.get(f"/api/sessions/{sid}", headers=headers).json()
+    assert state["n_answers"] == 0 and state["n_demonstrations"] == 0 and not state["done"]
+    assert client.get("/api/sessions/0123456789abcdef", headers=headers).status_code == 404
+    assert client.get("/api/sessions/..%2F..%2Fetc", headers=headers).status_code == 404
+    assert client.get(f"/api/sessions/{other}", headers=other_headers).status_code == 200
+
+
+# ----- questions and answers ----------------------------------------------------------------
+def test_query_is_stable_until_answered(client, start_session):
+    sid, headers = start_session(client, max_queries=5)
+    first = open_query(client, sid, headers)
+    assert first["done"] is False
+    assert open_query(client, sid, headers)["query_id"] == first["query_id"]
+    assert len(first["options"]) == 2
+    for option in first["options"]:
+        assert set(option["features"]) == {"lane", "speed", "heading", "collision"}
+        assert option["media_url"].startswith(f"/api/sessions/{sid}/media/")
+    assert first["explanation"]["text"]
+    assert first["answers"] == [0, 1, "about_equal"]
+    assert first["progress"]["value"] > 0
+    response = answer(client, sid, headers, first["query_id"], 0)
+    assert response.status_code == 200 and response.json()["n_answers"] == 1
+    second = open_query(client, sid, headers)
+    assert second["query_id"] != first["query_id"] and second["number"] == 2
+
+
+def test_answering_twice_or_stale_changes_nothing(client, start_session):
+    sid, headers = start_session(client, max_queries=5)
+    first = open_query(client, sid, headers)
+    assert answer(client, sid, headers, first["query_id"], 1).status_code == 200
+    before = client.get(f"/api/sessions/{sid}", headers=headers).json()
+    pending = open_query(client, sid, headers)
+    again = answer(client, sid, headers, first["query_id"], 0)
+    assert again.status_code == 409 and "already answered" in again.json()["detail"]
+    unknown = answer(client, sid, headers, "q99-1", 0)
+    assert unknown.status_code == 409 and "not the open question" in unknown.json()["detail"]
+    after = client.get(f"/api/sessions/{sid}", headers=headers).json()
+    assert after == before
+    assert open_query(client, sid, headers)["query_id"] == pending["query_id"]
+    manager = client.app.state.manager
+    assert len(manager.store.events(sid)) == 1
+
+
+@pytest.mark.parametrize(
+    "value, status",
+    [(2, 400), (-1, 400), ("yes", 400), (True, 422), (0.0, 422), (None, 422), ([0], 422)],
+)
+def test_bad_answers_are_rejected(client, start_session, value, status):
+    sid, headers = start_session(client)
+    query = open_query(client, sid, headers)
+    response = answer(client, sid, headers, query["query_id"], value)
+    assert response.status_code == status and response.json()["detail"]
+    assert client.get(f"/api/sessions/{sid}", headers=headers).json()["n_answers"] == 0
+
+
+@pytest.mark.parametrize("body", [{"answer": 0}, {"query_id": 5, "answer": 0}, {}, {"x": 1}])
+def test_answer_body_is_validated(client, start_session, body):
+    sid, headers = start_session(client)
+    response = client.post(f"/api/sessions/{sid}/answers", headers=headers, json=body)
+    assert response.status_code == 422
+
+
+def test_about_equal_only_for_weak_queries(client, start_session):
+    sid, headers = start_session(client)
+    query = open_query(client, sid, headers)
+    assert answer(client, sid, headers, query["query_id"], "about_equal").status_code == 200
+    strict, strict_headers = start_session(client, query_type="strict")
+    query = open_query(client, strict, strict_headers)
+    assert query["answers"] == [0, 1]
+    response = answer(client, strict, strict_headers, query["query_id"], "about_equal")
+    assert response.status_code == 400
+
+
+def test_budget_ends_the_session(client, start_session):
+    sid, headers = start_session(client, max_queries=2)
+    for value in (0, 1):
+        query = open_query(client, sid, headers)
+        assert answer(client, sid, headers, query["query_id"], value).status_code == 200
+    done = open_query(client, sid, headers)
+    assert done == {"done": True, "reason": "budget", "n_answers": 2}
+    assert answer(client, sid, headers, "q3-1", 0).status_code == 409
+    demo = client.post(
+        f"/api/sessions/{sid}/demonstrations", headers=headers, json={"params": [0.0] * 10}
+    )
+    assert demo.status_code == 409
+
+
+def test_optimal_stopping_ends_the_session(client, start_session):
+    sid, headers = start_session(client, cost=50.0)
+    assert open_query(client, sid, headers) == {
+        "done": True,
+        "reason": "stopping_rule",
+        "n_answers": 0,
+    }
+
+
+def test_person_can_stop(client, start_session):
+    sid, headers = start_session(client)
+    open_query(client, sid, headers)
+    state = client.post(f"/api/sessions/{sid}/stop", headers=headers).json()
+    assert state["done"] and state["reason"] == "user"
+    assert open_query(client, sid, headers)["done"] is True
+
+
+@pytest.mark.parametrize("acquisition", ["volume", "random"])
+def test_other_acquisitions(client, start_session, acquisition):
+    sid, headers = start_session(client, acquisition=acquisition, cost=0.5)
+    for _ in range(2):
+        query = open_query(client, sid, headers)
+        assert query["done"] is False  # no optimal stopping without information gain
+        assert answer(client, sid, headers, query["query_id"], 0).status_code == 200
+
+
+# ----- demonstrations -----------------------------------------------------------------------
+def test_demonstrations_by_controls_params_and_trajectory(client, start_session):
+    sid, headers = start_session(client)
+    url = f"/api/sessions/{sid}/demonstrations"
+    prior = client.get(f"/api/sessions/{sid}", headers=headers).json()["estimate"]
+    r = client.post(url, headers=headers, json={"controls": [[0.0, 0.4]] * 50})
+    assert r.status_code == 201 and r.json()["n_demonstrations"] == 1
+    assert len(r.json()["features"]) == 4
+    r = client.post(url, headers=headers, json={"controls": [[0.1, 0.4]] * 20})  # cut short
+    assert r.status_code == 201
+    r = client.post(url, headers=headers, json={"params": [0.0, 0.5] * 5})
+    assert r.status_code == 201
+    gallery = client.get(f"/api/sessions/{sid}/gallery?n=4", headers=headers).json()
+    assert len(gallery["trajectories"]) == 4
+    pick = gallery["trajectories"][0]["trajectory"]
+    r = client.post(url, headers=headers, json={"trajectory": pick})
+    assert r.status_code == 201 and r.json()["n_demonstrations"] == 4
+    state = client.get(f"/api/sessions/{sid}", headers=headers).json()
+    assert state["n_demonstrations"] == 4 and state["estimate"] != prior
+    meta = client.get(f"/api/sessions/{sid}/media/d1", headers=headers).json()
+    assert meta["kind"] == "states" and meta["n_frames"] == 51
+    assert meta["states"][0] == [0.0, -0.3, np.pi / 2, 0.4]
+
+
+@pytest.mark.parametrize(
+    "body, status",
+    [
+        ({}, 400),
+        ({"params": [0.0] * 10, "trajectory": 1}, 400),
+        ({"params": [0.0] * 3}, 400),  # wrong length
+        ({"params": [5.0] * 10}, 400),  # out of bounds
+        ({"controls": [[0.0, 0.0, 0.0]] * 50}, 400),  # wrong width
+        ({"controls": [[0.0, 0.0]] * 51}, 400),  # too long
+        ({"controls": [[3.0, 0.0]] * 50}, 400),  # out of bounds
+        ({"controls": []}, 400),
+        ({"controls": [["a", 0.0]] * 50}, 422),
+        ({"controls": [[0.0, 0.0]] * 10 + [[0.0]]}, 400),  # ragged
+        ({"trajectory": 10**9}, 400),
+        ({"trajectory": -1}, 422),
+        ({"params": "0,0"}, 422),
+    ],
+)
+def test_bad_demonstrations_are_rejected(client, start_session, body, status):
+    sid, headers = start_session(client)
+    response = client.post(f"/api/sessions/{sid}/demonstrations", headers=headers, json=body)
+    assert response.status_code == status, response.text
+    assert response.json()["detail"]
+    assert client.get(f"/api/sessions/{sid}", headers=headers).json()["n_demonstrations"] == 0
+
+
+def test_non_finite_demonstration_is_rejected(client, start_session):
+    sid, headers = start_session(client)
+    raw = b'{"params": [0, 0, 0, 0, 0, 0, 0, 0, 0, NaN]}'
+    response = client.post(
+        f"/api/sessions/{sid}/demonstrations",
+        headers={**headers, "Content-Type": "application/json"},
+        content=raw,
+    )
+    assert response.status_code == 422
+
+
+def test_demonstrations_come_before_questions(client, start_session):
+    sid, headers = start_session(client)
+    query = open_query(client, sid, headers)
+    answer(client, sid, headers, query["query_id"], 0)
+    response = client.post(
+        f"/api/sessions/{sid}/demonstrations", headers=headers, json={"params": [0.0] * 10}
+    )
+    assert response.status_code == 409 and "Theorem 2" in response.json()["detail"]
+
+
+def test_demonstration_changes_the_pending_query(client, start_session):
+    sid, headers = start_session(client)
+    before = open_query(client, sid, headers)
+    client.post(
+        f"/api/sessions/{sid}/demonstrations", headers=headers, json={"params": [0.0, 1.0] * 5}
+    )
+    after = open_query(client, sid, headers)
+    assert after["query_id"] != before["query_id"]
+    assert answer(client, sid, headers, before["query_id"], 0).status_code == 409
+
+
+# ----- result, export, media ------------------------------------------------------------------
+def test_result_plot_and_exports(client, start_session):
+    sid, headers = start_session(client, max_queries=2)
+    client.post(
+        f"/api/sessions/{sid}/demonstrations", headers=headers, json={"params": [0.0, 1.0] * 5}
+    )
+    for value in (0, "about_equal"):
+        query = open_query(client, sid, headers)
+        answer(client, sid, headers, query["query_id"], value)
+    result = client.get(f"/api/sessions/{sid}/result", headers=headers).json()
+    assert result["done"] and result["reason"] == "budget"
+    assert len(result["estimate"]) == 4 and len(result["std"]) == 4
+    assert np.asarray(result["samples"]).shape == (100, 4)
+    choice = result["robot_choice"]
+    assert set(choice["features"]) == {"lane", "speed", "heading", "collision"}
+    player = client.get(choice["player_url"], headers=headers)
+    assert player.status_code == 200 and player.json()["n_frames"] == 51
+    png = client.get(result["plot_url"], headers=headers)
+    assert png.status_code == 200 and png.content.startswith(b"\x89PNG")
+    export = client.get(f"/api/sessions/{sid}/export", headers=headers).json()
+    assert len(export["demonstrations"]) == 1 and len(export["queries"]) == 2
+    assert [q["answer_label"] for q in export["queries"]] == ["A", "about_equal"]
+    assert all(q["seconds_to_answer"] >= 0 for q in export["queries"])
+    assert np.asarray(export["belief_samples"]).shape == (100, 4)
+    url = f"/api/sessions/{sid}/export?format=csv"
+    queries = client.get(url + "&part=queries", headers=headers).text.splitlines()
+    assert len(queries) == 3 and queries[0].startswith("number,query_id")
+    demos = client.get(url + "&part=demonstrations", headers=headers).text.splitlines()
+    assert len(demos) == 2
+    samples = client.get(url + "&part=samples", headers=headers).text.splitlines()
+    assert len(samples) == 101
+    assert client.get(url + "&part=nope", headers=headers).status_code == 422
+    bad = client.get(f"/api/sessions/{sid}/export?format=xml", headers=headers)
+    assert bad.status_code == 422
+
+
+def test_media_come_only_from_the_store(client, start_session):
+    sid, headers = start_session(client, domain="lds")
+    query = open_query(client, sid, headers)
+    meta = client.get(query["options"][0]["player_url"], headers=headers).json()
+    assert meta["kind"] == "strip" and meta["n_frames"] == 26
+    strip = client.get(meta["strip_url"], headers=headers)
+    assert strip.status_code == 200 and strip.headers["content-type"] == "image/jpeg"
+    gif = client.get(query["options"][0]["media_url"], headers=headers)
+    assert gif.status_code == 200 and gif.content.startswith(b"GIF8")
+    base = f"/api/sessions/{sid}/media"
+    for path in [
+        "/t99999999",
+        "/x1",
+        "/..%2F..%2Fetc%2Fpasswd",
+        "/t0/..%2F..%2Fserver.py",
+        "/t0/passwd",
+        "/t0/strip.png",
+        "/d1",  # no demonstration yet
+        "/r5",
+    ]:
+        response = client.get(base + path, headers=headers)
+        assert response.status_code == 404, path
+    assert client.get(f"/api/sessions/{sid}/media/../../../etc/passwd").status_code == 404
+
+
+# ----- persistence and replay -----------------------------------------------------------------
+def test_restarted_server_replays_the_same_belief_and_question(make_client, start_session):
+    first = make_client()
+    sid, headers = start_session(first, max_queries=10)
+    first.post(
+        f"/api/sessions/{sid}/demonstrations", headers=headers, json={"params": [0.2, 0.8] * 5}
+    )
+    for value in (0, 1, "about_equal"):
+        query = open_query(first, sid, headers)
+        answer(first, sid, headers, query["query_id"], value)
+    pending = open_query(first, sid, headers)
+    state = first.get(f"/api/sessions/{sid}", headers=headers).json()
+    samples = first.app.state.manager.live(sid).learner.samples.weights.copy()
+
+    second = make_client()  # a fresh process: nothing in memory, same database
+    assert open_query(second, sid, headers) == pending
+    assert second.get(f"/api/sessions/{sid}", headers=headers).json() == state
+    replayed = second.app.state.manager.live(sid).learner.samples.weights
+    np.testing.assert_array_equal(replayed, samples)
+    # Both continue identically.
+    assert answer(second, sid, headers, pending["query_id"], 0).status_code == 200
+    next_second = open_query(second, sid, headers)
+    assert answer(first, sid, headers, pending["query_id"], 0).status_code == 409  # stored
+    third = make_client()
+    assert open_query(third, sid, headers) == next_second
+
+
+# ----- uploaded trajectory sets ---------------------------------------------------------------
+def _upload(client, n=4, d=3, files=None, features=None):
+    from dempref.app import media as app_media
+
+    buffer = io.BytesIO()
+    rng = np.random.default_rng(0)
+    np.savez(buffer, features=rng.normal(size=(n, d)) if features is None else features)
+    frames = [np.full((16, 16, 3), 40 * k, dtype=np.uint8) for k in range(5)]
+    gif = app_media.gif(frames, 5.0)
+    if files is None:
+        files = [(f"traj{i}.gif", gif) for i in range(n)]
+    parts = [("features", ("set.npz", buffer.getvalue(), "application/octet-stream"))]
+    parts += [("media", (name, data, "image/gif")) for name, data in files]
+    return client.post("/api/trajectory-sets", files=parts, data={"names": "a,b,c"})
+
+
+def test_uploaded_trajectory_set(client, start_session):
+    response = _upload(client)
+    assert response.status_code == 201, response.text
+    domain = response.json()["domain"]
+    sid, headers = start_session(client, domain=domain)
+    state = client.get(f"/api/sessions/{sid}", headers=headers).json()
+    assert state["feature_names"] == ["a", "b", "c"] and state["teleoperation"] is False
+    r = client.post(f"/api/sessions/{sid}/demonstrations", headers=headers, json={"trajectory": 2})
+    assert r.status_code == 201
+    r = client.post(f"/api/sessions/{sid}/demonstrations", headers=headers, json={"params": [0.0]})
+    assert r.status_code == 400
+    query = open_query(client, sid, headers)
+    meta = client.get(query["options"][0]["player_url"], headers=headers).json()
+    assert meta["kind"] == "strip" and meta["n_frames"] == 5
+    gif = client.get(query["options"][1]["media_url"], headers=headers)
+    assert gif.status_code == 200 and gif.content.startswith(b"GIF8")
+    assert answer(client, sid, headers, query["query_id"], 1).status_code == 200
+
+
+def test_bad_uploads_are_rejected(client):
+    assert _upload(client, files=[("a.gif", b"GIF89a")] * 3).status_code == 400  # count
+    assert _upload(client, files=[(f"{i}.txt", b"x") for i in range(4)]).status_code == 400
+    assert _upload(client, files=[(f"{i}.gif", b"nope") for i in range(4)]).status_code == 400
+    bad = np.full((4, 3), np.nan)
+    assert _upload(client, features=bad).status_code == 400
+    response = client.post(
+        "/api/trajectory-sets",
+        files=[("features", ("x.npz", b"not a zip", "application/octet-stream"))]
+        + [("media", ("a.gif", b"GIF", "image/gif"))],
+    )
+    assert response.status_code == 400
+    assert client.post("/api/trajectory-sets").status_code == 422
+    assert client.post("/api/sessions", json={"domain": "upload:nothing"}).status_code == 400
+
+
+def test_oversized_upload_is_rejected(make_client):
+    small = make_client(max_upload=10_000)
+    big = [(f"{i}.gif", b"G" * 5000) for i in range(4)]
+    assert _upload(small, files=big).status_code == 413

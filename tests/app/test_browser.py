@@ -1,0 +1,179 @@
+"""End to end in a real headless browser (Debian's chromium driven by Playwright): start a
+session, drive a Driver demonstration with the arrow keys, answer questions by clicking and
+by keyboard, reload mid-session, finish and see the result. Screenshots go to
+``test-artifacts/``."""
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+if not os.path.exists(CHROMIUM):
+    pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium)", allow_module_level=True)
+pytest.importorskip("uvicorn")
+sync_api = pytest.importorskip("playwright.sync_api")
+
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+]
+
+
+@pytest.fixture
+def browser():
+    with sync_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture
+def shot(artifacts):
+    def save(page, name):
+        page.screenshot(path=str(artifacts / f"{name}.png"), full_page=True)
+
+    return save
+
+
+def question_number(page):
+    return int(page.get_attribute("[data-testid=question-title]", "data-number") or 0)
+
+
+def wait_question(page, number):
+    page.wait_for_selector(f"[data-testid=question-title][data-number='{number}']")
+    # Both players loaded (canvas sized to the animation).
+    page.wait_for_function(
+        "Array.from(document.querySelectorAll('.option-canvas')).every(c => c.width === 280)"
+    )
+
+
+def test_browser_session_end_to_end(browser, server_factory, shot):
+    server = server_factory(extra=["--queries", "2000"]).start()
+    page = browser.new_page(viewport={"width": 1100, "height": 950})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+
+    # 1. Start.
+    page.goto(server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.fill("input[name=max_queries]", "4")
+    shot(page, "1-start")
+    page.click("[data-testid=start]")
+
+    # 2. A demonstration by keyboard teleoperation, in real time (5 s).
+    page.wait_for_selector("[data-testid=drive-canvas]")
+    page.keyboard.down("ArrowUp")  # starts the drive and accelerates
+    time.sleep(1.2)
+    page.keyboard.down("ArrowLeft")
+    time.sleep(0.4)
+    page.keyboard.up("ArrowLeft")
+    time.sleep(0.6)
+    page.keyboard.down("ArrowRight")
+    time.sleep(0.4)
+    page.keyboard.up("ArrowRight")
+    shot(page, "2-driving")
+    page.keyboard.up("ArrowUp")
+    page.wait_for_selector("[data-testid=drive-keep]:not([disabled])", timeout=15_000)
+    page.click("[data-testid=drive-replay]")
+    time.sleep(1.0)
+    page.click("[data-testid=drive-keep]")
+    page.wait_for_function(
+        "document.querySelector('[data-testid=kept]').textContent.includes('kept: 1')"
+    )
+    shot(page, "3-demonstration-kept")
+    session_id = page.evaluate("location.hash.split('/')[2]")
+    state = page.request.get(f"{server.url}/api/sessions/{session_id}").json()
+    assert state["n_demonstrations"] == 1
+    page.click("[data-testid=to-questions]")
+
+    # 3. Questions: two clicks, a reload, a click, a keyboard shortcut.
+    wait_question(page, 1)
+    assert page.inner_text("[data-testid=explanation]").strip()
+    assert "Question 1 of at most 4" in page.inner_text("[data-testid=progress]")
+    shot(page, "4-question")
+    page.click("[data-testid=answer-a]")
+    wait_question(page, 2)
+    page.click("[data-testid=answer-equal]")
+    wait_question(page, 3)
+    before = page.get_attribute("#app", "data-query-id")
+    page.reload()
+    wait_question(page, 3)
+    assert page.get_attribute("#app", "data-query-id") == before
+    shot(page, "5-question-after-reload")
+    page.click("[data-testid=answer-b]")
+    wait_question(page, 4)
+    page.keyboard.press("1")
+
+    # 4. The result.
+    page.wait_for_selector("[data-testid=plot]")
+    page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
+    time.sleep(1.0)
+    shot(page, "6-result")
+    assert "4 answers and 1 demonstration;" in page.inner_text("[data-testid=result]")
+    export = page.request.get(f"{server.url}/api/sessions/{session_id}/export").json()
+    assert [q["answer_label"] for q in export["queries"]] == ["A", "about_equal", "B", "A"]
+    assert export["demonstrations"][0]["source"] == "controls"
+    assert not errors
+
+
+def test_browser_driver_matches_the_python_dynamics(browser, server_factory):
+    """The browser's replica of Driver (driver.js) gives the states Driver.rollout_controls
+    gives, for the robot and for the other car."""
+    from dempref.domains import make
+
+    server = server_factory().start()
+    page = browser.new_page()
+    page.goto(server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    domain = make("driver")
+    controls = np.random.default_rng(3).uniform(-1, 1, size=(50, 2))
+    trajectory = domain.rollout_controls(controls)
+    robot = np.asarray(page.evaluate("(u) => Driver.rollout(u)", controls.tolist()))
+    other = np.asarray(page.evaluate("Driver.otherStates()"))
+    np.testing.assert_allclose(robot, trajectory.states, atol=1e-12)
+    np.testing.assert_allclose(other, trajectory.extra["other_states"], atol=1e-12)
+
+
+def test_browser_user_study(browser, server_factory, shot):
+    """An experimenter defines a study, a participant answers with the survey items and the
+    final comparison, the dashboard shows them."""
+    server = server_factory().start()
+    page = browser.new_page(viewport={"width": 1100, "height": 950})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url + "/#/study/new")
+    page.fill("[data-testid=study-algorithms]", "information:weak, random:strict")
+    page.fill("[data-testid=study-questions]", "1")
+    page.fill("[data-testid=study-password]", "pass1234")
+    page.click("[data-testid=study-create]")
+    page.wait_for_selector("[data-testid=join-link]")
+    shot(page, "7-study-new")
+    page.goto(page.get_attribute("[data-testid=join-link]", "href"))
+    page.click("[data-testid=join]")
+    for position in (1, 2):
+        wait_question(page, position)
+        page.click("[data-testid=answer-a]")  # without the survey: refused
+        page.wait_for_selector("#error:not([hidden])")
+        page.check("input[name=easy][value='5']")
+        page.check("input[name=diff][value=yes]")
+        if position == 1:
+            shot(page, "8-study-question")
+        page.click("[data-testid=answer-a]")
+    page.wait_for_selector("[data-testid=final-send]", timeout=60_000)
+    shot(page, "9-study-final")
+    page.check("input[name=final][value='3']")
+    page.click("[data-testid=final-send]")
+    page.wait_for_selector("text=All done")
+    study_id = page.get_attribute("[data-study]", "data-study")
+    page.goto(f"{server.url}/#/study/{study_id}/dashboard")
+    page.fill("input[type=password]", "pass1234")
+    page.click("[data-testid=dashboard-open]")
+    page.wait_for_selector("[data-testid=participants] td")
+    shot(page, "10-study-dashboard")
+    assert "yes" in page.inner_text("[data-testid=participants]")
+    assert not errors
