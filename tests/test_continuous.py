@@ -192,3 +192,24 @@ def test_errors_have_clear_messages(domains, beliefs):
         optimize_query(domain, samples, Strict(), INFORMATION, n_options=3, max_evaluations=2)
     with pytest.raises(InputError, match="no query has been optimized yet"):
         ContinuousQueries(domain).to_query_set()
+
+
+def test_acquisitions_with_a_per_selection_context_work_continuously():
+    from dempref.acquisition import get_acquisition
+    from dempref.belief import BeliefSamples
+    from dempref.choice import Strict
+    from dempref.continuous import optimize_query
+    from dempref.domains import make
+
+    samples = BeliefSamples(np.random.default_rng(0).normal(size=(20, 6)) * 0.4)
+    for name in ("thompson", "regret", "disagreement"):
+        found = optimize_query(
+            make("lds"),
+            samples,
+            Strict(),
+            get_acquisition(name),
+            n_restarts=1,
+            max_evaluations=400,
+            rng=0,
+        )
+        assert np.isfinite(found.value) and found.params.shape == (2, 15)

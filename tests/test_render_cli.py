@@ -18,8 +18,10 @@ def test_render_writes_a_picture_of_the_trajectory(tmp_path, suffix, capsys):
 
 
 def test_render_rejects_bad_params_and_formats(tmp_path, capsys):
-    assert main(["render", "--domain", "lds", "--params", "1,2", "--out",
-                 str(tmp_path / "x.gif")]) == 2
+    assert (
+        main(["render", "--domain", "lds", "--params", "1,2", "--out", str(tmp_path / "x.gif")])
+        == 2
+    )
     assert "must have 15 values" in capsys.readouterr().err
     with pytest.raises(InputError, match="must end in"):
         write_frames([np.zeros((4, 4, 3), np.uint8)], tmp_path / "x.jpg", fps=10)

@@ -8,7 +8,10 @@ possible answer. Everything is computed in log space, so ``beta * R`` of 1e4
 or more never overflows.
 
 Answers are integers: the index of the chosen option, and for weak queries
-:data:`ABOUT_EQUAL` (= 2) for "About Equal".
+:data:`ABOUT_EQUAL` (= 2) for "About Equal". A full ranking of ``K`` options
+(:class:`Ranking`) is the index of the ranking, best option first, in the order
+of ``itertools.permutations(range(K))``; :func:`ranking_to_answer` and
+:func:`answer_to_ranking` convert.
 
 Adding a model means one new class with ``name``, ``n_answers``,
 ``check_options`` and ``log_probs`` and one line in :data:`CHOICE_MODELS`.
@@ -18,11 +21,16 @@ References:
     from Diverse Sources of Human Feedback: Optimally Integrating Demonstrations
     and Preferences*, IJRR 2022. Eqs. (noisily_optimal) and
     (weak_noisily_optimal).
+    Plackett, *The Analysis of Permutations*, JRSS C 1975; Luce, *Individual
+    Choice Behavior*, 1959 (the ranking model).
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
+from functools import cache
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
@@ -79,6 +87,10 @@ class ChoiceModel(Protocol):
         """Raise :class:`InputError` if the model cannot ask queries of that size."""
         ...
 
+    def top_option(self, answer: int, n_options: int) -> int | None:
+        """The option an answer puts first, or ``None`` (About Equal)."""
+        ...
+
     def log_probs(
         self,
         weights: np.ndarray,
@@ -113,6 +125,10 @@ class Strict:
     def check_options(self, n_options: int) -> None:
         if n_options < 2:
             raise InputError(f"strict queries need K >= 2 options; got K = {n_options}.")
+
+    def top_option(self, answer: int, n_options: int) -> int | None:
+        """The option ``answer`` puts first: the chosen one."""
+        return int(answer)
 
     def log_probs(
         self,
@@ -179,6 +195,10 @@ class Weak:
                 "Use the strict model for larger queries."
             )
 
+    def top_option(self, answer: int, n_options: int) -> int | None:
+        """The chosen option, or ``None`` for About Equal."""
+        return None if answer == ABOUT_EQUAL else int(answer)
+
     def log_probs(
         self,
         weights: np.ndarray,
@@ -212,12 +232,145 @@ class Weak:
         return np.stack([log_p0, log_p1, log_gap + log_p0 + log_p1], axis=-1)
 
 
-CHOICE_MODELS: dict[str, type] = {"strict": Strict, "weak": Weak}
+MAX_RANKED_OPTIONS = 6
+"""Largest ``K`` of a ranking query (``6! = 720`` answers)."""
+
+
+@cache
+def permutations(n_options: int) -> np.ndarray:
+    """Every ranking of ``n_options`` options, best first, in ``itertools.permutations`` order.
+
+    Returns:
+        ``(K!, K)`` int64, read-only; row ``a`` is the ranking that answer ``a`` encodes.
+    """
+    table = np.array(list(itertools.permutations(range(n_options))), dtype=np.int64)
+    table.flags.writeable = False
+    return table
+
+
+def ranking_to_answer(ranking: Any) -> int:
+    """The integer answer of a full ranking (option indices, best first).
+
+    ``ranking_to_answer([0, 1, 2]) == 0`` and ``ranking_to_answer([2, 1, 0]) == 5``:
+    the index of the ranking in ``itertools.permutations(range(K))`` order
+    (the Lehmer code of the permutation).
+
+    Raises:
+        InputError: if ``ranking`` is not a permutation of ``0 .. K - 1``.
+    """
+    order = [int(v) for v in np.asarray(ranking).reshape(-1)]
+    k = len(order)
+    if k < 2 or sorted(order) != list(range(k)):
+        raise InputError(
+            f"`ranking` must list every option index 0 .. K - 1 once, best first (K >= 2); "
+            f"got {list(order)}."
+        )
+    answer = 0
+    remaining = list(range(k))
+    for position, option in enumerate(order):
+        rank = remaining.index(option)
+        answer += rank * math.factorial(k - 1 - position)
+        remaining.pop(rank)
+    return answer
+
+
+def answer_to_ranking(answer: int, n_options: int) -> tuple[int, ...]:
+    """The ranking (option indices, best first) that the integer ``answer`` encodes.
+
+    Raises:
+        InputError: if ``answer`` is not in ``0 .. K! - 1``.
+    """
+    total = math.factorial(n_options)
+    if (
+        isinstance(answer, bool)
+        or not isinstance(answer, int | np.integer)
+        or not (0 <= answer < total)
+    ):
+        raise InputError(
+            f"`answer` must be an integer in 0 .. {total - 1} (a ranking of K = {n_options} "
+            f"options); got {answer!r}."
+        )
+    return tuple(int(v) for v in permutations(n_options)[int(answer)])
+
+
+@dataclass(frozen=True)
+class Ranking:
+    r"""Full ranking of ``K`` options under the Plackett–Luce model.
+
+    The person ranks the options best first; answer ``a`` is the ranking
+    ``permutations(K)[a]`` (see :func:`ranking_to_answer`). With
+    :math:`\pi` the ranking,
+
+    .. math::
+        P(\pi \mid Q, w) = \prod_{i=1}^{K} \frac{\exp(\beta R_{\pi_i})}
+            {\sum_{j \geq i} \exp(\beta R_{\pi_j})}
+
+    i.e. the best option is picked by the strict model, then the best of the
+    rest, and so on. With ``K = 2`` it is exactly the strict model.
+
+    Args:
+        beta: rationality, ``>= 0``.
+
+    References:
+        Plackett 1975; Luce 1959. Used for reward learning by Myers et al.,
+        *Learning Multimodal Rewards from Rankings*, CoRL 2021, and in APReL's
+        ``FullRankingQuery``.
+    """
+
+    name: ClassVar[str] = "rank"
+    beta: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_nonnegative("beta", self.beta)
+
+    def n_answers(self, n_options: int) -> int:
+        return math.factorial(n_options)
+
+    def check_options(self, n_options: int) -> None:
+        if not 2 <= n_options <= MAX_RANKED_OPTIONS:
+            raise InputError(
+                f"ranking queries need 2 <= K <= {MAX_RANKED_OPTIONS} options (K! answers); "
+                f"got K = {n_options}."
+            )
+
+    def top_option(self, answer: int, n_options: int) -> int | None:
+        """The option ranked first by ``answer``."""
+        return int(permutations(n_options)[int(answer), 0])
+
+    def log_probs(
+        self,
+        weights: np.ndarray,
+        features: np.ndarray,
+        *,
+        beta: Any = None,
+        delta: Any = None,
+    ) -> np.ndarray:
+        """Log-probabilities of every ranking.
+
+        Args:
+            weights: ``(M, d)``.
+            features: ``(n, K, d)``.
+            beta: overrides the model's ``beta``; a scalar or ``(M,)``.
+            delta: ignored.
+
+        Returns:
+            ``(M, n, K!)``, rankings in :func:`permutations` order.
+        """
+        self.check_options(features.shape[1])
+        b = _per_sample(self.beta if beta is None else beta, features.dtype)
+        scaled = rewards(weights, features) * (b[..., None] if np.ndim(b) else b)
+        ordered = scaled[..., permutations(features.shape[1])]  # (M, n, K!, K)
+        # log sum_{j >= i} exp: a running log-sum-exp from the last position backwards.
+        tail = np.logaddexp.accumulate(ordered[..., ::-1], axis=-1)[..., ::-1]
+        return (ordered - tail)[..., :-1].sum(axis=-1)
+
+
+CHOICE_MODELS: dict[str, type] = {"strict": Strict, "weak": Weak, "rank": Ranking}
 """Choice models by name."""
 
 
 def make_choice_model(name: str, **params: float) -> ChoiceModel:
-    """Return the choice model called ``name`` (``"strict"`` or ``"weak"``) with ``params``."""
+    """Return the choice model called ``name`` (``"strict"``, ``"weak"`` or ``"rank"``)."""
     check_choice("query", name, CHOICE_MODELS)
     cls = CHOICE_MODELS[name]
     accepted = {k: v for k, v in params.items() if k in cls.__dataclass_fields__}
@@ -232,7 +385,10 @@ def check_answers(model: ChoiceModel, answers: Any, n_options: int) -> np.ndarra
     """
     array = np.asarray(answers)
     n_answers = model.n_answers(n_options)
-    valid = "0 or 1, or 2 (ABOUT_EQUAL)" if model.name == "weak" else f"0 .. {n_answers - 1}"
+    valid = {
+        "weak": "0 or 1, or 2 (ABOUT_EQUAL)",
+        "rank": f"0 .. {n_answers - 1}, a ranking's index (see ranking_to_answer)",
+    }.get(model.name, f"0 .. {n_answers - 1}")
     if array.size and not np.issubdtype(array.dtype, np.integer):
         if not np.issubdtype(array.dtype, np.floating) or np.any(array != np.round(array)):
             raise InputError(f"answers must be integers ({valid}); got {answers!r}.")

@@ -186,9 +186,11 @@ def optimize_query(
     low, high = (np.tile(b, k) for b in domain.bounds)
     step = fd_step * (high - low)
     tracker = _Tracker(budget, rollouts_per_point=k)
+    # Random draws of an acquisition (e.g. Thompson sampling) are made once per query.
+    context = acquisition.context(samples, generator)
 
     def objectives(queries: np.ndarray) -> np.ndarray:
-        return score(samples, queries, choice, acquisition) - cost(queries)
+        return score(samples, queries, choice, acquisition, context=context) - cost(queries)
 
     def values(points: np.ndarray) -> np.ndarray:
         tracker.charge(len(points))
@@ -242,7 +244,7 @@ def optimize_query(
     )
     params = np.clip(tracker.best_point, low, high).reshape(k, n_params)
     best_features = domain.batch_features(params)
-    value = float(score(samples, best_features[None], choice, acquisition)[0])
+    value = float(score(samples, best_features[None], choice, acquisition, context=context)[0])
     return OptimizedQuery(params, best_features, value)
 
 

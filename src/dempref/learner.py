@@ -12,7 +12,7 @@ status from the same code; :meth:`Learner.run` drains it.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,6 +22,7 @@ from dempref._checks import check_positive_int
 from dempref.acquisition import Acquisition, get_acquisition
 from dempref.belief import Belief, BeliefSamples, SamplerSettings
 from dempref.choice import ChoiceModel
+from dempref.errors import InputError
 from dempref.metrics import alignment
 from dempref.queries import QuerySource
 from dempref.search import Selection
@@ -129,7 +130,7 @@ class Learner:
         belief = Belief(
             query_set.d, choice, beta_demo=beta_demo, demo_normalizer=demo_normalizer, learn=learn
         )
-        if demonstrations is not None and len(np.atleast_2d(demonstrations)[0]):
+        if demonstrations is not None and np.size(demonstrations):
             belief = belief.with_demonstrations(demonstrations)
         self.belief = belief
         self.samples: BeliefSamples = belief.sample(self.sampler, rng=self.rng)
@@ -142,6 +143,41 @@ class Learner:
             self.samples,
             self.choice,
             self.acquisition,
+            cost=self.cost,
+            exclude=self.excluded,
+            rng=self.rng,
+        )
+
+    def select_batch(
+        self,
+        batch_size: int,
+        method: str = "greedy",
+        *,
+        reduced_size: int | None = None,
+        gamma: float = 1.0,
+    ) -> list[Selection]:
+        """``batch_size`` distinct queries to ask before the next update.
+
+        See :func:`dempref.batch.select_batch` for the methods. Needs a
+        discrete :class:`~dempref.queries.QuerySet` as the query source.
+        """
+        from dempref.batch import DEFAULT_REDUCED_SIZE, select_batch
+        from dempref.queries import QuerySet
+
+        if not isinstance(self.query_set, QuerySet):
+            raise InputError(
+                "batch selection needs a discrete query set (a QuerySet); this learner's "
+                f"queries come from {type(self.query_set).__name__}."
+            )
+        return select_batch(
+            self.query_set,
+            self.samples,
+            self.choice,
+            self.acquisition,
+            batch_size=batch_size,
+            method=method,
+            reduced_size=max(reduced_size or DEFAULT_REDUCED_SIZE, batch_size),
+            gamma=gamma,
             cost=self.cost,
             exclude=self.excluded,
             rng=self.rng,
@@ -169,6 +205,27 @@ class Learner:
         self.belief = self.belief.with_answer(self.query_set.query(index), answer)
         self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
 
+    def update_batch(
+        self, indices: Sequence[int], answers: Sequence[int], *, use: Sequence[bool] | None = None
+    ) -> None:
+        """Condition on the answers to a batch of queries, then resample the belief once."""
+        if len(indices) != len(answers) or (use is not None and len(use) != len(indices)):
+            raise InputError(
+                f"`indices` ({len(indices)}), `answers` ({len(answers)}) and `use` must have "
+                "one entry per query of the batch."
+            )
+        flags = list(use) if use is not None else [True] * len(indices)
+        belief = self.belief
+        for index, answer, keep in zip(indices, answers, flags, strict=True):
+            self.n_asked += 1
+            if self.exclude_asked or not keep:
+                self.excluded.append(int(index))
+            if keep:
+                belief = belief.with_answer(self.query_set.query(int(index)), int(answer))
+        if any(flags):
+            self.belief = belief
+            self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
+
     def add_demonstrations(self, features: Any) -> None:
         """Condition on more demonstrations and resample."""
         self.belief = self.belief.with_demonstrations(features)
@@ -183,6 +240,8 @@ class Learner:
         true_weights: Any = None,
         use_answer: Callable[[int], bool] | None = None,
         history: History | None = None,
+        batch_size: int = 1,
+        batch_method: str = "greedy",
     ) -> Iterator[QueryRecord]:
         """Ask up to ``max_queries`` queries, yielding a record after each.
 
@@ -194,11 +253,23 @@ class Learner:
                 (default: always).
             history: filled in as the loop runs (initial alignment, records,
                 whether the stopping rule ended it).
+            batch_size: queries asked per belief update (``b``); with ``b > 1``
+                the learner selects ``b`` queries by ``batch_method``
+                (:mod:`dempref.batch`), asks them all, then updates once.
+                The records of a batch share its alignment, and its
+                selection and sampling times are split evenly among them.
+            batch_method: a method of :data:`dempref.batch.BATCH_METHODS`.
         """
         check_positive_int("max_queries", max_queries, minimum=0)
+        check_positive_int("batch_size", batch_size)
         history = history if history is not None else History()
         if true_weights is not None and history.initial_alignment is None:
             history.initial_alignment = alignment(true_weights, self.samples)
+        if batch_size > 1:
+            yield from self._iterate_batches(
+                user, max_queries, true_weights, use_answer, history, batch_size, batch_method
+            )
+            return
         for number in range(1, max_queries + 1):
             start = time.perf_counter()
             selection = self.select()
@@ -228,6 +299,49 @@ class Learner:
             history.records.append(record)
             yield record
 
+    def _iterate_batches(
+        self,
+        user: Answerer,
+        max_queries: int,
+        true_weights: Any,
+        use_answer: Callable[[int], bool] | None,
+        history: History,
+        batch_size: int,
+        batch_method: str,
+    ) -> Iterator[QueryRecord]:
+        number = 0
+        while number < max_queries:
+            start = time.perf_counter()
+            selections = self.select_batch(min(batch_size, max_queries - number), batch_method)
+            seconds_select = (time.perf_counter() - start) / len(selections)
+            history.final_selection = selections[0]
+            if self.should_stop(selections[0]):
+                history.stopped_early = True
+                return
+            answers = [int(user(self.query_set.query(s.index))) for s in selections]
+            uses = [use_answer(a) if use_answer is not None else True for a in answers]
+            start = time.perf_counter()
+            self.update_batch([s.index for s in selections], answers, use=uses)
+            seconds_sample = (time.perf_counter() - start) / len(selections)
+            value = None if true_weights is None else alignment(true_weights, self.samples)
+            for selection, answer, use in zip(selections, answers, uses, strict=True):
+                number += 1
+                record = QueryRecord(
+                    number=number,
+                    index=selection.index,
+                    options=self.query_set.options(selection.index),
+                    answer=answer,
+                    value=selection.value,
+                    cost=selection.cost,
+                    objective=selection.objective,
+                    alignment=value,
+                    seconds_select=seconds_select,
+                    seconds_sample=seconds_sample,
+                    used=use,
+                )
+                history.records.append(record)
+                yield record
+
     def run(
         self,
         user: Answerer,
@@ -235,6 +349,8 @@ class Learner:
         max_queries: int,
         true_weights: Any = None,
         use_answer: Callable[[int], bool] | None = None,
+        batch_size: int = 1,
+        batch_method: str = "greedy",
     ) -> History:
         """Run :meth:`iterate` to the end and return the :class:`History`."""
         history = History()
@@ -244,6 +360,8 @@ class Learner:
             true_weights=true_weights,
             use_answer=use_answer,
             history=history,
+            batch_size=batch_size,
+            batch_method=batch_method,
         ):
             pass
         return history

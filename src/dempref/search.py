@@ -58,13 +58,30 @@ def answer_probabilities(
 
 
 def score(
-    samples: BeliefSamples, features: np.ndarray, choice: ChoiceModel, acquisition: Acquisition
+    samples: BeliefSamples,
+    features: np.ndarray,
+    choice: ChoiceModel,
+    acquisition: Acquisition,
+    *,
+    context: Any = None,
 ) -> np.ndarray:
-    """Acquisition values ``(n,)`` of explicit queries ``(n, K, d)``, unchunked, in their dtype."""
-    if acquisition.score is None:
+    """Acquisition values ``(n,)`` of explicit queries ``(n, K, d)``, unchunked, in their dtype.
+
+    ``context`` is the acquisition's per-selection context
+    (``acquisition.context(samples, rng)``); for functions with a ``prepare``
+    step it must be given, and it is computed once for all chunks of a scan.
+    """
+    if acquisition.is_random:
         raise InputError("the random acquisition has no per-query value to score.")
-    p, log_p = answer_probabilities(samples, features, choice)
-    return acquisition.score(p, log_p)
+    if acquisition.prepare is not None and context is None:
+        raise InputError(
+            f"the {acquisition.name!r} acquisition needs its `context`; pass "
+            "context=acquisition.context(samples, rng)."
+        )
+    p = log_p = None
+    if acquisition.needs_probabilities:
+        p, log_p = answer_probabilities(samples, features, choice)
+    return acquisition.values(p, log_p, features, context)
 
 
 def _scan_chunk(
@@ -76,10 +93,11 @@ def _scan_chunk(
     acquisition: Acquisition,
     cost: CostFunction,
     excluded: np.ndarray | None,
+    context: Any = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Candidates of one chunk within the tolerance of the chunk's best: (indices, objectives)."""
     features = query_set.chunk(start, stop, np.float32)
-    objective = score(samples, features, choice, acquisition) - cost(features)
+    objective = score(samples, features, choice, acquisition, context=context) - cost(features)
     if excluded is not None:
         objective[excluded[start:stop]] = -np.inf
     top = objective.max()
@@ -114,7 +132,9 @@ def select_query(
         acquisition: the acquisition function.
         cost: cost function ``(n, K, d) -> (n,)``; default zero.
         exclude: indices of queries not to ask (e.g. dropped ones).
-        rng: randomness for the random baseline.
+        rng: randomness for the random baseline and for acquisitions that
+            draw (Thompson sampling): drawn once per selection, so the result
+            does not depend on ``chunk_size`` or ``n_threads``.
         chunk_size: candidates scored at once (memory is ``O(chunk_size * M)``).
         n_threads: threads scanning chunks; default the number of CPUs (at most 4).
 
@@ -147,6 +167,7 @@ def select_query(
         c = float(cost(query_set.take([index]))[0])
         return Selection(index, 0.0, c, -c)
 
+    context = acquisition.context(samples, as_generator(rng))
     starts = list(range(0, n, chunk_size))
     threads = n_threads or min(4, os.cpu_count() or 1)
 
@@ -160,6 +181,7 @@ def select_query(
             acquisition,
             cost,
             excluded,
+            context,
         )
 
     if threads > 1 and len(starts) > 1:
@@ -173,7 +195,13 @@ def select_query(
     finalists = indices[approx >= top - _tolerance(top)]  # ascending: chunks come in order
     values = np.concatenate(
         [
-            score(samples, query_set.take(finalists[i : i + chunk_size]), choice, acquisition)
+            score(
+                samples,
+                query_set.take(finalists[i : i + chunk_size]),
+                choice,
+                acquisition,
+                context=context,
+            )
             for i in range(0, len(finalists), chunk_size)
         ]
     )

@@ -14,9 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from dempref._checks import as_float_array, check_nonnegative, check_positive_int
+from dempref._checks import as_float_array, check_choice, check_nonnegative, check_positive_int
+from dempref.batch import BATCH_METHODS
 from dempref.belief import SamplerSettings
 from dempref.choice import make_choice_model
+from dempref.datasets import Dataset
 from dempref.errors import InputError
 from dempref.learner import History, Learner, QueryRecord
 from dempref.queries import QuerySet
@@ -42,6 +44,8 @@ class SimulationConfig:
     true_weights: tuple[float, ...] | None = None
     learn: tuple[str, ...] = ()
     sampler: SamplerSettings = field(default_factory=SamplerSettings)
+    batch_size: int = 1
+    batch_method: str = "greedy"
 
     def __post_init__(self) -> None:
         check_positive_int("queries", self.n_queries, minimum=0)
@@ -52,6 +56,8 @@ class SimulationConfig:
         check_nonnegative("beta_demo", self.beta_demo)
         if self.cost is not None:
             check_nonnegative("cost", self.cost)
+        check_positive_int("batch_size", self.batch_size)
+        check_choice("batch_method", self.batch_method, BATCH_METHODS)
 
 
 @dataclass
@@ -75,6 +81,21 @@ class SimulationResult:
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict."""
         return asdict(self)
+
+    def to_dataset(self, *, feature_names: Any = None) -> Dataset:
+        """The run's demonstrations, queries and answers as a :class:`~dempref.datasets.Dataset`.
+
+        Only results of :func:`simulate` / :func:`simulate_iter` know their belief.
+        """
+        belief = getattr(self, "_belief", None)
+        if belief is None:
+            raise InputError("this result does not hold its belief; rerun the simulation.")
+        return Dataset.from_belief(
+            belief,
+            feature_names=feature_names,
+            true_weights=self.true_weights,
+            metadata={"source": "dempref simulate"},
+        )
 
 
 def _sampler_for(config: SimulationConfig) -> SamplerSettings:
@@ -146,7 +167,12 @@ def simulate_iter(
     )
     history = History()
     yield from learner.iterate(
-        user, max_queries=config.n_queries, true_weights=user.weights, history=history
+        user,
+        max_queries=config.n_queries,
+        true_weights=user.weights,
+        history=history,
+        batch_size=config.batch_size,
+        batch_method=config.batch_method,
     )
     yield _result(user, learner, history)
 
@@ -159,7 +185,7 @@ def simulate(query_set: QuerySet, config: SimulationConfig, *, seed: int = 0) ->
 
 def _result(user: SimulatedUser, learner: Learner, history: History) -> SimulationResult:
     records = history.records
-    return SimulationResult(
+    result = SimulationResult(
         true_weights=(user.weights / np.linalg.norm(user.weights)).tolist(),
         estimate=learner.samples.mean_direction().tolist(),
         alignment=history.alignments,
@@ -174,3 +200,5 @@ def _result(user: SimulatedUser, learner: Learner, history: History) -> Simulati
         ess=learner.samples.ess,
         records=[asdict(r) for r in records],
     )
+    result._belief = learner.belief  # not a field: kept out of the JSON
+    return result

@@ -52,11 +52,15 @@ class SimulatedUser:
         return p / p.sum()
 
     def is_wrong(self, query: np.ndarray, answer: int) -> bool:
-        """Whether ``answer`` picked an option whose true reward is below another's."""
-        if self.choice.name == "weak" and answer == ABOUT_EQUAL:
+        """Whether ``answer`` put first an option whose true reward is below another's.
+
+        For a ranking, the option ranked first is judged; About Equal is never wrong.
+        """
+        top = _top_option(self.choice, answer, len(query))
+        if top is None:
             return False
         rewards = query @ self.weights
-        return bool(rewards[answer] < rewards.max())
+        return bool(rewards[top] < rewards.max())
 
     def __call__(self, query: np.ndarray) -> int:
         """Answer ``query`` ``(K, d)``, counting wrong and About Equal answers."""
@@ -73,3 +77,11 @@ class SimulatedUser:
             raise InputError(f"cannot demonstrate {n} trajectories from a set of {len(features)}.")
         rewards = features @ self.weights
         return np.argsort(-rewards, kind="stable")[:n]
+
+
+def _top_option(choice: ChoiceModel, answer: int, n_options: int) -> int | None:
+    """The option ``answer`` puts first; models without ``top_option`` answer by index."""
+    top_option = getattr(choice, "top_option", None)
+    if top_option is not None:
+        return top_option(answer, n_options)
+    return None if choice.name == "weak" and answer == ABOUT_EQUAL else int(answer)

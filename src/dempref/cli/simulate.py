@@ -8,13 +8,16 @@ from collections.abc import Callable
 import numpy as np
 
 from dempref.acquisition import ACQUISITIONS
+from dempref.batch import BATCH_METHODS
 from dempref.belief import SamplerSettings
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import float_list, progress, write_json
+from dempref.datasets import write_dataset
 from dempref.errors import InputError
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
 from dempref.stopping import COSTS
+from dempref.tuples import DEFAULT_MAX_TUPLES, tuple_query_set
 from dempref.users import SimulatedUser
 
 NAME = "simulate"
@@ -28,12 +31,68 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE.npz",
         help="query set: 'features' (N, d) whose pairs are the queries, or 'queries' (n, K, d)",
     )
+    source.add_argument(
+        "--domain", metavar="NAME", help="a domain whose generated query set is used (cached)"
+    )
+    source.add_argument(
+        "--query-set",
+        metavar="FILE.npz",
+        help="with --domain: a query-set file instead of the cached generated set",
+    )
+    source.add_argument(
+        "--query-set-size",
+        type=int,
+        default=20_000,
+        metavar="N",
+        help="with --domain: queries of the generated set (default 20000)",
+    )
+    source.add_argument(
+        "--query-set-seed", type=int, default=0, metavar="S", help="seed of the generated set"
+    )
+    source.add_argument(
+        "--jobs", type=int, default=None, metavar="J", help="processes generating the set"
+    )
+    source.add_argument(
+        "--demo-source",
+        choices=("best-in-set", "optimized"),
+        default="best-in-set",
+        help="with --domain: demonstrations as the best trajectories of the set or optimized",
+    )
+    source.add_argument(
+        "--k",
+        type=int,
+        default=None,
+        metavar="K",
+        help="options per query; with K > 2, K-tuples of distinct trajectories of the set "
+        "(strict: best of K; rank: full ranking)",
+    )
+    source.add_argument(
+        "--tuples",
+        type=int,
+        default=DEFAULT_MAX_TUPLES,
+        metavar="N",
+        help=f"with --k > 2: number of K-tuples drawn (default {DEFAULT_MAX_TUPLES})",
+    )
+    batch = parser.add_argument_group("batch queries")
+    batch.add_argument(
+        "--batch-size",
+        type=int,
+        default=1,
+        metavar="B",
+        help="queries asked per belief update (default 1)",
+    )
+    batch.add_argument(
+        "--batch-method",
+        choices=sorted(BATCH_METHODS),
+        default="greedy",
+        help="how a batch is picked among the best candidates (default greedy)",
+    )
     parser.add_argument("--acquisition", choices=sorted(ACQUISITIONS), default="information")
     parser.add_argument(
         "--query",
         choices=sorted(CHOICE_MODELS),
         default="weak",
-        help="strict (pick one) or weak (with About Equal); default weak",
+        help="strict (pick one), weak (with About Equal) or rank (full ranking); default weak",
     )
     parser.add_argument(
         "--queries",
@@ -85,6 +144,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the simulated user's weights (default: random on the sphere)",
     )
     parser.add_argument("--json", metavar="OUT.json", help="write the full result as JSON")
+    parser.add_argument(
+        "--data-out",
+        metavar="OUT.jsonl",
+        help="write the demonstrations, queries and answers as a dataset (for dempref learn)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -106,6 +170,8 @@ def run(args: argparse.Namespace) -> int:
     print(summary(result, config))
     if args.json:
         write_json(args.json, result.to_json())
+    if args.data_out:
+        write_dataset(args.data_out, result.to_dataset(feature_names=query_set.names))
     return 0
 
 
@@ -126,11 +192,27 @@ def config_from_args(args: argparse.Namespace) -> SimulationConfig:
         true_weights=args.true_weights,
         learn=("delta",) if args.learn_delta else (),
         sampler=sampler,
+        batch_size=args.batch_size,
+        batch_method=args.batch_method,
     )
 
 
 def load_query_set(args: argparse.Namespace) -> QuerySet:
-    """The query set the options name."""
+    """The query set the options name, with ``--k`` options per query."""
+    query_set = _base_query_set(args)
+    k = args.k
+    if k is None or k == query_set.n_options:
+        return query_set
+    if k < 2:
+        raise InputError(f"--k must be at least 2 options per query; got {k}.")
+    trajectories = query_set.trajectory_features
+    built, _ = tuple_query_set(
+        trajectories, k, n_tuples=args.tuples, names=query_set.names, rng=args.seed
+    )
+    return built
+
+
+def _base_query_set(args: argparse.Namespace) -> QuerySet:
     if bool(args.features) == bool(args.domain):
         raise InputError("give a query set with --features FILE.npz, or a domain with --domain")
     if args.features:

@@ -7,6 +7,9 @@ one row before any query (``query`` 0) and one row after each query.
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -106,9 +109,16 @@ def make_user(
     demos = np.zeros((0, d))
     if n_demos:
         demos = demonstrations(
-            spec.domain, person, n_demos, demo_source, query_set, np.random.default_rng(demo_seed)
+            spec.domain, person, n_demos, demo_source, query_set, demo_seed, settings.cache_dir
         )
     return User(person, demos)
+
+
+SLOW_DOMAINS = frozenset({"lunar_lander", "tosser", "fetch", "fetch_test"})
+"""Domains whose rollouts are simulated physics: smaller optimization budgets."""
+
+SLOW_BUDGET = 2_000
+"""Rollouts per trajectory optimization (or continuous query) in a slow domain."""
 
 
 def demonstrations(
@@ -117,22 +127,51 @@ def demonstrations(
     n: int,
     source: str,
     query_set: QuerySet,
-    rng: np.random.Generator,
+    seed: np.random.SeedSequence,
+    cache_dir: Path | None = None,
 ) -> np.ndarray:
-    """``n`` demonstrations ``(n, d)``: optimized trajectories, or the best of the set."""
+    """``n`` demonstrations ``(n, d)``: optimized trajectories, or the best of the set.
+
+    Demonstration ``i`` is optimized from child seed ``i`` of ``seed``, so a user
+    who gives 1 or 3 demonstrations gives the same first one; optimized
+    demonstrations are cached on disk (in ``cache_dir``) because variants and
+    experiments share users.
+    """
     if source == "best-in-set":
         trajectories = query_set.trajectory_features
         return trajectories[person.best_trajectories(trajectories, n)]
+    return np.stack(
+        [_optimized_demo(domain, person.weights, child, cache_dir) for child in seed.spawn(n)]
+    )
+
+
+def _optimized_demo(
+    domain: str, weights: np.ndarray, seed: np.random.SeedSequence, cache_dir: Path | None
+) -> np.ndarray:
     from dempref.domains import make
     from dempref.trajopt import optimize_trajectory
 
+    identity = [domain, np.round(weights, 12).tolist(), seed.entropy, list(seed.spawn_key)]
+    key = hashlib.sha256(json.dumps(identity).encode()).hexdigest()[:24]
+    path = (cache_dir or _default_cache()) / "demonstrations" / f"{domain}-{key}.npy"
+    if path.is_file():
+        return np.load(path)
     env = make(domain)
     try:
-        return np.stack(
-            [optimize_trajectory(env, person.weights, rng=rng).features for _ in range(n)]
-        )
+        budget = {"max_evaluations": SLOW_BUDGET} if domain in SLOW_DOMAINS else {}
+        rng = np.random.default_rng(seed)
+        features = optimize_trajectory(env, weights, rng=rng, **budget).features
     finally:
         env.close()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npy")
+    np.save(tmp, features)
+    os.replace(tmp, path)
+    return features
+
+
+def _default_cache() -> Path:
+    return Path(os.environ.get("DEMPREF_CACHE", Path.home() / ".cache" / "dempref"))
 
 
 @dataclass
@@ -283,4 +322,5 @@ def _query_source(domain: str, settings: Settings, continuous: bool) -> Any:
     from dempref.continuous import ContinuousQueries
     from dempref.domains import make
 
-    return ContinuousQueries(make(domain))
+    budget = {"max_evaluations": SLOW_BUDGET} if domain in SLOW_DOMAINS else {}
+    return ContinuousQueries(make(domain), **budget)

@@ -1,0 +1,107 @@
+"""``dempref learn``: re-learn a belief offline from a dataset file (JSON lines)."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from dempref.belief import SamplerSettings
+from dempref.choice import CHOICE_MODELS
+from dempref.cli._common import float_list, write_json
+from dempref.datasets import read_dataset
+from dempref.errors import InputError
+from dempref.metrics import alignment
+
+NAME = "learn"
+HELP = "learn a reward offline from recorded demonstrations and answers (a dataset file)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--data", required=True, metavar="FILE.jsonl", help="a dempref-dataset file"
+    )
+    parser.add_argument(
+        "--query",
+        choices=sorted(CHOICE_MODELS),
+        default=None,
+        help="choice model of the answers (default: the file's)",
+    )
+    parser.add_argument("--beta", type=float, default=None, help="rationality of the answers")
+    parser.add_argument("--delta", type=float, default=None, help="weak queries' delta")
+    parser.add_argument(
+        "--beta-demo", type=float, default=None, metavar="BD", help="default: the file's"
+    )
+    parser.add_argument(
+        "--normalized",
+        action="store_true",
+        help="normalize the demonstration likelihood over the file's trajectory records",
+    )
+    parser.add_argument(
+        "--samples", type=int, default=100, metavar="M", help="belief samples (default 100)"
+    )
+    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument(
+        "--true-weights",
+        type=float_list,
+        default=None,
+        metavar="w1,w2,...",
+        help="for the alignment (default: the file's true_weights, if any)",
+    )
+    parser.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    dataset = read_dataset(args.data)
+    choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
+    try:
+        belief = dataset.belief(choice, beta_demo=args.beta_demo, normalized=args.normalized)
+    except InputError as exc:
+        if choice.name == dataset.choice["name"]:
+            raise
+        raise InputError(
+            f"{exc} The file's answers were given to {dataset.choice['name']!r} queries; "
+            f"--query {choice.name} cannot read them all."
+        ) from None
+    chains = max(k for k in range(1, min(args.samples, 25) + 1) if args.samples % k == 0)
+    samples = belief.sample(SamplerSettings(n_samples=args.samples, n_chains=chains), rng=args.seed)
+    true_weights = args.true_weights
+    if true_weights is None and dataset.true_weights is not None:
+        true_weights = dataset.true_weights
+    if true_weights is not None and len(true_weights) != dataset.d:
+        raise InputError(
+            f"--true-weights has {len(true_weights)} values but the data have d = {dataset.d}."
+        )
+    estimate = samples.mean_direction()
+    value = None if true_weights is None else alignment(true_weights, samples)
+    names = dataset.feature_names or tuple(f"f{i}" for i in range(dataset.d))
+    lines = [
+        f"learned from {len(dataset.demonstrations)} demonstrations and "
+        f"{belief.n_answers} {choice.name} answers ({dataset.n_queries - belief.n_answers} unused)",
+        "estimate: " + ", ".join(f"{n} {w:+.3f}" for n, w in zip(names, estimate, strict=True)),
+        f"acceptance rate {samples.acceptance_rate:.2f}, ESS {samples.ess:.0f}",
+    ]
+    if value is not None:
+        lines.append(f"alignment: {value:.3f}")
+    lines += [f"warning: {d.message}" for d in samples.diagnostics]
+    print("\n".join(lines))
+    if args.json:
+        write_json(
+            args.json,
+            {
+                "estimate": estimate.tolist(),
+                "alignment": value,
+                "feature_names": list(names),
+                "choice": {"name": choice.name, **_params(choice)},
+                "n_demonstrations": len(dataset.demonstrations),
+                "n_answers": belief.n_answers,
+                "samples": np.asarray(samples.weights).tolist(),
+                "acceptance_rate": samples.acceptance_rate,
+                "ess": samples.ess,
+            },
+        )
+    return 0
+
+
+def _params(choice: object) -> dict[str, float]:
+    return {k: float(getattr(choice, k)) for k in ("beta", "delta") if hasattr(choice, k)}

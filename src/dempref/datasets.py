@@ -1,0 +1,387 @@
+"""Datasets in and out: demonstrations, queries and answers as versioned JSON lines.
+
+The format (``dempref-dataset``, version 1) is UTF-8 text, one JSON object
+per line; ``docs/peer-parity.md`` describes it with an example.
+
+* Line 1, the **header**::
+
+    {"format": "dempref-dataset", "version": 1, "d": 4,
+     "feature_names": ["lane", "speed", "heading", "distance"],
+     "choice": {"name": "weak", "beta": 1.0, "delta": 1.0},
+     "beta_demo": 0.02, "true_weights": null, "metadata": {"source": "app"}}
+
+  ``d`` and ``choice.name`` (``strict``, ``weak`` or ``rank``) are required;
+  the rest is optional (``feature_names`` ``null`` or ``d`` strings, the
+  choice model's parameters, ``beta_demo`` default 0.02, ``true_weights``
+  ``null`` or ``d`` numbers, ``metadata`` free-form strings).
+* Then one **record** per line, in the order the feedback came:
+
+  - ``{"kind": "demonstration", "features": [d numbers]}``
+  - ``{"kind": "query", "options": [[d numbers], ...K lists], "answer": 1}`` —
+    ``answer`` is the integer answer of the choice model (option index;
+    2 = About Equal for weak queries, also written ``"about_equal"``; for
+    ``rank`` the ranking's index in ``itertools.permutations`` order, or give
+    ``"ranking": [best, ..., worst]`` instead). Optional: ``"used": false``
+    for an answer that must not enter the belief (a dropped About Equal),
+    ``"trajectories": [ids]`` (which trajectories of a set were shown) and
+    ``"time"`` (ISO 8601).
+  - ``{"kind": "trajectory", "features": [d numbers]}`` — optional: a sample
+    of the domain's trajectories, the normalizer of the demonstration
+    likelihood (Bayesian IRL, or ``Belief(demo_normalizer=...)``).
+
+Blank lines are ignored. Every query of a file has the same number of
+options ``K``. Readers reject a higher ``version`` than they know.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dempref.belief import Belief
+from dempref.choice import (
+    ABOUT_EQUAL,
+    CHOICE_MODELS,
+    ChoiceModel,
+    answer_to_ranking,
+    check_answers,
+    make_choice_model,
+    ranking_to_answer,
+)
+from dempref.errors import InputError
+
+FORMAT = "dempref-dataset"
+"""The ``format`` field of the header line."""
+
+VERSION = 1
+"""The format version this module writes (and the highest it reads)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """Demonstrations, queries and answers, with what is needed to learn from them again.
+
+    Attributes:
+        d: feature dimension.
+        choice: the choice model's name and parameters, e.g.
+            ``{"name": "weak", "beta": 1.0, "delta": 1.0}``.
+        demonstrations: ``(L, d)``.
+        queries: ``(n, K, d)`` features of the answered queries.
+        answers: ``(n,)`` integer answers.
+        used: ``(n,)`` whether each answer enters the belief.
+        trajectories: ``(N, d)`` normalizer sample, or ``None``.
+        feature_names: ``d`` names, or ``None``.
+        beta_demo: rationality of the demonstrations.
+        true_weights: ``(d,)`` when known (simulations), else ``None``.
+        metadata: free-form strings.
+        shown: per query the trajectory ids shown, or ``None``.
+    """
+
+    d: int
+    choice: dict[str, Any]
+    demonstrations: np.ndarray
+    queries: np.ndarray
+    answers: np.ndarray
+    used: np.ndarray
+    trajectories: np.ndarray | None = None
+    feature_names: tuple[str, ...] | None = None
+    beta_demo: float = 0.02
+    true_weights: np.ndarray | None = None
+    metadata: dict[str, str] = field(default_factory=dict)
+    shown: tuple[tuple[int, ...] | None, ...] | None = None
+
+    @property
+    def n_queries(self) -> int:
+        """Answered queries in the file."""
+        return len(self.answers)
+
+    def choice_model(self, name: str | None = None, **overrides: float) -> ChoiceModel:
+        """The file's choice model, or another one (``name``) with the file's parameters."""
+        params = {k: v for k, v in self.choice.items() if k != "name"}
+        params.update({k: v for k, v in overrides.items() if v is not None})
+        return make_choice_model(name or self.choice["name"], **params)
+
+    def belief(
+        self,
+        choice: ChoiceModel | None = None,
+        *,
+        beta_demo: float | None = None,
+        normalized: bool = False,
+    ) -> Belief:
+        """The belief conditioned on everything in the file (answers with ``used``).
+
+        Args:
+            choice: the model of the answers; default the file's.
+            beta_demo: default the file's.
+            normalized: normalize the demonstration likelihood over ``trajectories``.
+
+        Raises:
+            InputError: if an answer is not valid for ``choice`` (e.g. About
+                Equal for a strict model), or ``normalized`` without trajectories.
+        """
+        model = choice or self.choice_model()
+        if normalized and self.trajectories is None:
+            raise InputError(
+                "`normalized` needs a trajectory sample; the file has no 'trajectory' records."
+            )
+        belief = Belief(
+            self.d,
+            model,
+            beta_demo=self.beta_demo if beta_demo is None else beta_demo,
+            demo_normalizer=self.trajectories if normalized else None,
+        )
+        if len(self.demonstrations):
+            belief = belief.with_demonstrations(self.demonstrations)
+        for query, answer, use in zip(self.queries, self.answers, self.used, strict=True):
+            if use:
+                belief = belief.with_answer(query, int(answer))
+        return belief
+
+    @classmethod
+    def from_belief(
+        cls,
+        belief: Belief,
+        *,
+        feature_names: Any = None,
+        true_weights: Any = None,
+        metadata: dict[str, str] | None = None,
+    ) -> Dataset:
+        """The data a belief was conditioned on (e.g. a learner's, to export a session)."""
+        choice = {"name": belief.choice.name}
+        for key in ("beta", "delta"):
+            if hasattr(belief.choice, key):
+                choice[key] = float(getattr(belief.choice, key))
+        n = belief.n_answers
+        return cls(
+            d=belief.d,
+            choice=choice,
+            demonstrations=np.asarray(belief.demonstrations, dtype=float).reshape(-1, belief.d),
+            queries=np.asarray(belief.queries, dtype=float),
+            answers=np.asarray(belief.answers, dtype=np.int64),
+            used=np.ones(n, dtype=bool),
+            trajectories=belief.demo_normalizer,
+            feature_names=None if feature_names is None else tuple(map(str, feature_names)),
+            beta_demo=float(belief.beta_demo),
+            true_weights=None if true_weights is None else np.asarray(true_weights, float),
+            metadata=dict(metadata or {}),
+        )
+
+
+# ----- writing -------------------------------------------------------------------------------
+def dataset_lines(dataset: Dataset) -> list[str]:
+    """The lines of the file (without newlines), header first."""
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "d": dataset.d,
+        "feature_names": list(dataset.feature_names) if dataset.feature_names else None,
+        "choice": dataset.choice,
+        "beta_demo": dataset.beta_demo,
+        "true_weights": None if dataset.true_weights is None else dataset.true_weights.tolist(),
+        "metadata": dataset.metadata,
+    }
+    lines = [json.dumps(header)]
+    lines += [
+        json.dumps({"kind": "demonstration", "features": row.tolist()})
+        for row in dataset.demonstrations
+    ]
+    name = dataset.choice["name"]
+    for i, (query, answer, use) in enumerate(
+        zip(dataset.queries, dataset.answers, dataset.used, strict=True)
+    ):
+        record: dict[str, Any] = {"kind": "query", "options": query.tolist(), "answer": int(answer)}
+        if name == "rank":
+            record["ranking"] = list(answer_to_ranking(int(answer), len(query)))
+        if not use:
+            record["used"] = False
+        if dataset.shown is not None and dataset.shown[i] is not None:
+            record["trajectories"] = list(dataset.shown[i])
+        lines.append(json.dumps(record))
+    if dataset.trajectories is not None:
+        lines += [
+            json.dumps({"kind": "trajectory", "features": row.tolist()})
+            for row in dataset.trajectories
+        ]
+    return lines
+
+
+def write_dataset(path: str | os.PathLike, dataset: Dataset) -> Path:
+    """Write ``dataset`` as a ``dempref-dataset`` JSON-lines file (atomically)."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text("\n".join(dataset_lines(dataset)) + "\n", encoding="utf-8")
+    os.replace(tmp, out)
+    return out
+
+
+# ----- reading -------------------------------------------------------------------------------
+def read_dataset(path: str | os.PathLike) -> Dataset:
+    """Read and validate a ``dempref-dataset`` file.
+
+    Raises:
+        InputError: naming the file, the line and the field, for a missing
+            file, invalid JSON, an unknown format or newer version, or a
+            record with the wrong fields, shapes or answers.
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise InputError(f"dataset file {str(file)!r} does not exist.")
+    text = file.read_text(encoding="utf-8")
+    return parse_dataset(text.splitlines(), source=str(file))
+
+
+def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
+    """Parse the lines of a dataset file; see :func:`read_dataset`."""
+    entries = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            entries.append((number, json.loads(line)))
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{source}, line {number}: not valid JSON ({exc.msg}).") from None
+    if not entries:
+        raise InputError(f"{source} is empty; expected a header line {{'format': '{FORMAT}'}}.")
+    header_line, header = entries[0]
+    where = f"{source}, line {header_line}"
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise InputError(
+            f'{where}: the first line must be the header with "format": "{FORMAT}"; '
+            f"got {str(header)[:80]}."
+        )
+    version = header.get("version")
+    if not isinstance(version, int) or version < 1:
+        raise InputError(f"{where}: `version` must be an integer >= 1; got {version!r}.")
+    if version > VERSION:
+        raise InputError(
+            f"{where}: format version {version} is newer than this dempref reads "
+            f"(<= {VERSION}); upgrade dempref."
+        )
+    d = header.get("d")
+    if isinstance(d, bool) or not isinstance(d, int) or d < 1:
+        raise InputError(f"{where}: `d` must be an integer >= 1; got {d!r}.")
+    choice = header.get("choice")
+    if not isinstance(choice, dict) or choice.get("name") not in CHOICE_MODELS:
+        raise InputError(
+            f'{where}: `choice` must be an object with "name" one of '
+            f"{', '.join(CHOICE_MODELS)}; got {choice!r}."
+        )
+    for key, value in choice.items():
+        if key != "name" and (not isinstance(value, int | float) or value < 0):
+            raise InputError(f"{where}: `choice.{key}` must be a number >= 0; got {value!r}.")
+    model = make_choice_model(choice["name"], **{k: v for k, v in choice.items() if k != "name"})
+    names = header.get("feature_names")
+    if names is not None and (
+        not isinstance(names, list) or len(names) != d or not all(isinstance(n, str) for n in names)
+    ):
+        raise InputError(f"{where}: `feature_names` must be null or {d} strings; got {names!r}.")
+    beta_demo = header.get("beta_demo", 0.02)
+    if not isinstance(beta_demo, int | float) or beta_demo < 0:
+        raise InputError(f"{where}: `beta_demo` must be a number >= 0; got {beta_demo!r}.")
+    true_weights = header.get("true_weights")
+    if true_weights is not None:
+        true_weights = _vector(true_weights, d, f"{where}: `true_weights`")
+    metadata = header.get("metadata") or {}
+    if not isinstance(metadata, dict):
+        raise InputError(f"{where}: `metadata` must be an object; got {metadata!r}.")
+
+    demos, trajectories, queries, answers, used, shown = [], [], [], [], [], []
+    for number, record in entries[1:]:
+        where = f"{source}, line {number}"
+        if not isinstance(record, dict):
+            raise InputError(f"{where}: a record must be a JSON object; got {str(record)[:60]}.")
+        kind = record.get("kind")
+        if kind == "demonstration":
+            demos.append(_vector(record.get("features"), d, f"{where}: `features`"))
+        elif kind == "trajectory":
+            trajectories.append(_vector(record.get("features"), d, f"{where}: `features`"))
+        elif kind == "query":
+            options = _options(record.get("options"), d, where)
+            if queries and len(options) != len(queries[0]):
+                raise InputError(
+                    f"{where}: every query of a file has the same number of options; this one "
+                    f"has {len(options)}, the first {len(queries[0])}."
+                )
+            try:
+                model.check_options(len(options))
+                answer = _answer(record, choice["name"])
+                check_answers(model, [answer], len(options))
+            except InputError as exc:
+                raise InputError(f"{where}: {exc}") from None
+            use = record.get("used", True)
+            if not isinstance(use, bool):
+                raise InputError(f"{where}: `used` must be true or false; got {use!r}.")
+            ids = record.get("trajectories")
+            if ids is not None and (
+                not isinstance(ids, list) or not all(isinstance(i, int) for i in ids)
+            ):
+                raise InputError(f"{where}: `trajectories` must be a list of integer ids.")
+            queries.append(options)
+            answers.append(answer)
+            used.append(use)
+            shown.append(None if ids is None else tuple(ids))
+        else:
+            raise InputError(
+                f"{where}: `kind` must be 'demonstration', 'query' or 'trajectory'; got {kind!r}."
+            )
+    k = len(queries[0]) if queries else 2
+    return Dataset(
+        d=d,
+        choice=dict(choice),
+        demonstrations=np.array(demos, dtype=float).reshape(-1, d),
+        queries=np.array(queries, dtype=float).reshape(-1, k, d),
+        answers=np.array(answers, dtype=np.int64),
+        used=np.array(used, dtype=bool),
+        trajectories=np.array(trajectories, dtype=float) if trajectories else None,
+        feature_names=tuple(names) if names else None,
+        beta_demo=float(beta_demo),
+        true_weights=true_weights,
+        metadata={str(k_): str(v) for k_, v in metadata.items()},
+        shown=tuple(shown) if any(s is not None for s in shown) else None,
+    )
+
+
+def _vector(value: Any, d: int, where: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.shape != (d,) or not np.all(np.isfinite(array)):
+        raise InputError(f"{where} must be a list of d = {d} finite numbers; got {value!r}.")
+    return array
+
+
+def _options(value: Any, d: int, where: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.ndim != 2 or array.shape[1] != d or len(array) < 2:
+        raise InputError(
+            f"{where}: `options` must be K >= 2 lists of d = {d} numbers; got {str(value)[:80]}."
+        )
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{where}: `options` holds NaN or infinite values.")
+    return array
+
+
+def _answer(record: dict[str, Any], choice_name: str) -> int:
+    if "ranking" in record and choice_name == "rank":
+        answer = ranking_to_answer(record["ranking"])
+        if "answer" in record and record["answer"] != answer:
+            raise InputError(
+                f"`answer` {record['answer']!r} and `ranking` {record['ranking']!r} disagree."
+            )
+        return answer
+    answer = record.get("answer")
+    if answer == "about_equal" and choice_name == "weak":
+        return ABOUT_EQUAL
+    if isinstance(answer, bool) or not isinstance(answer, int):
+        raise InputError(f"`answer` must be an integer; got {answer!r}.")
+    return answer
