@@ -111,3 +111,34 @@ def test_console_script_and_bench_run(tmp_path):
     rows = json.loads(out.read_text())
     selections = [r for r in rows if r["operation"].startswith("select")]
     assert len(selections) == 4 and all(r["same_choice"] for r in selections)
+
+
+def test_simulate_on_a_domain_end_to_end(tmp_path, monkeypatch):
+    monkeypatch.setenv("DEMPREF_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "driver.json"
+    assert (
+        main(
+            [
+                "simulate",
+                "--domain",
+                "driver",
+                "--queries",
+                "10",
+                "--query-set-size",
+                "2000",
+                "--demos",
+                "1",
+                "--beta-demo",
+                "1",
+                "--json",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    result = json.loads(out.read_text())
+    assert result["queries_asked"] == 10 and len(result["alignment"]) == 11
+    assert result["alignment"][-1] > result["alignment"][0]
+    assert (tmp_path / "cache" / "query-sets" / "driver-n2000-seed0.npz").is_file()
+    assert main(["simulate", "--domain", "nowhere", "--quiet"]) == 2

@@ -89,6 +89,15 @@ METHODS = ("auto", "lbfgsb", "cmaes")
 DEFAULT_MAX_EVALUATIONS = 20_000
 """Default budget of rolled-out trajectories per optimization."""
 
+PHYSICS_MAX_EVALUATIONS = 2_000
+"""A practical budget for domains that are not smooth (simulated physics, ~10-30 s)."""
+
+
+def budget_for(domain: Domain) -> int:
+    """The default rollout budget for ``domain``: smaller for physics simulations."""
+    return DEFAULT_MAX_EVALUATIONS if domain.smooth else PHYSICS_MAX_EVALUATIONS
+
+
 FD_STEP = 1e-5
 """Default finite-difference step, as a fraction of each parameter's range."""
 

@@ -42,9 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--query-set-size",
         type=int,
-        default=20_000,
-        metavar="N",
-        help="with --domain: queries of the generated set (default 20000)",
+        default=100_000,
+        metavar="Q",
+        help="with --domain: queries of the generated set (default 100,000)",
     )
     source.add_argument(
         "--query-set-seed", type=int, default=0, metavar="S", help="seed of the generated set"
@@ -54,9 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--demo-source",
-        choices=("best-in-set", "optimized"),
-        default="best-in-set",
-        help="with --domain: demonstrations as the best trajectories of the set or optimized",
+        choices=("optimize", "best-in-set"),
+        default="optimize",
+        help="with --domain: demonstrations by trajectory optimization under the true weights "
+        "(default) or the best trajectories of the set",
     )
     source.add_argument(
         "--k",
@@ -248,16 +249,22 @@ def domain_demonstrations(
     if not args.domain or args.demo_source == "best-in-set":
         return None
     from dempref.domains import make
-    from dempref.trajopt import optimize_trajectory
+    from dempref.trajopt import budget_for, optimize_trajectory
 
     def demonstrate(user: SimulatedUser, n: int) -> np.ndarray:
         domain = make(args.domain)
         try:
             seeds = np.random.SeedSequence([args.seed, 1]).spawn(n)
+            budget = budget_for(domain)
             return np.stack(
                 [
-                    optimize_trajectory(domain, user.weights, rng=np.random.default_rng(s)).features
-                    for s in seeds
+                    optimize_trajectory(
+                        domain,
+                        user.weights,
+                        rng=np.random.default_rng(seed),
+                        max_evaluations=budget,
+                    ).features
+                    for seed in seeds
                 ]
             )
         finally:

@@ -114,13 +114,6 @@ def make_user(
     return User(person, demos)
 
 
-SLOW_DOMAINS = frozenset({"lunar_lander", "tosser", "fetch", "fetch_test"})
-"""Domains whose rollouts are simulated physics: smaller optimization budgets."""
-
-SLOW_BUDGET = 2_000
-"""Rollouts per trajectory optimization (or continuous query) in a slow domain."""
-
-
 def demonstrations(
     domain: str,
     person: SimulatedUser,
@@ -149,7 +142,7 @@ def _optimized_demo(
     domain: str, weights: np.ndarray, seed: np.random.SeedSequence, cache_dir: Path | None
 ) -> np.ndarray:
     from dempref.domains import make
-    from dempref.trajopt import optimize_trajectory
+    from dempref.trajopt import budget_for, optimize_trajectory
 
     identity = [domain, np.round(weights, 12).tolist(), seed.entropy, list(seed.spawn_key)]
     key = hashlib.sha256(json.dumps(identity).encode()).hexdigest()[:24]
@@ -158,9 +151,10 @@ def _optimized_demo(
         return np.load(path)
     env = make(domain)
     try:
-        budget = {"max_evaluations": SLOW_BUDGET} if domain in SLOW_DOMAINS else {}
         rng = np.random.default_rng(seed)
-        features = optimize_trajectory(env, weights, rng=rng, **budget).features
+        features = optimize_trajectory(
+            env, weights, rng=rng, max_evaluations=budget_for(env)
+        ).features
     finally:
         env.close()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -319,8 +313,10 @@ def teach(
 def _query_source(domain: str, settings: Settings, continuous: bool) -> Any:
     if not continuous:
         return query_set_for(domain, settings)
-    from dempref.continuous import ContinuousQueries
+    from dempref.continuous import DEFAULT_QUERY_EVALUATIONS, ContinuousQueries
     from dempref.domains import make
+    from dempref.trajopt import budget_for
 
-    budget = {"max_evaluations": SLOW_BUDGET} if domain in SLOW_DOMAINS else {}
-    return ContinuousQueries(make(domain), **budget)
+    env = make(domain)
+    # A continuous query costs about as much as a trajectory optimization.
+    return ContinuousQueries(env, max_evaluations=min(budget_for(env), DEFAULT_QUERY_EVALUATIONS))

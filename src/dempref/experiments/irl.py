@@ -11,8 +11,6 @@ from typing import Any
 import numpy as np
 
 from dempref.experiments.common import (
-    SLOW_BUDGET,
-    SLOW_DOMAINS,
     make_user,
     query_set_for,
     sampler_for,
@@ -40,13 +38,12 @@ def _test_reward(
 ) -> float:
     """True reward, in the test variant, of the trajectory optimized under ``estimate``."""
     from dempref.domains import make
-    from dempref.trajopt import optimize_trajectory
+    from dempref.trajopt import budget_for, optimize_trajectory
 
     name = TEST_DOMAIN.get(domain, domain)
     env = make(name)
     try:
-        budget = {"max_evaluations": SLOW_BUDGET} if name in SLOW_DOMAINS else {}
-        found = optimize_trajectory(env, estimate, rng=rng, **budget)
+        found = optimize_trajectory(env, estimate, rng=rng, max_evaluations=budget_for(env))
         return float(true_weights @ found.features)
     finally:
         env.close()
