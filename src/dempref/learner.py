@@ -283,21 +283,36 @@ class Learner:
             start = time.perf_counter()
             self.update(selection.index, answer, use=use)
             seconds_sample = time.perf_counter() - start
-            record = QueryRecord(
-                number=number,
-                index=selection.index,
-                options=self.query_set.options(selection.index),
-                answer=answer,
-                value=selection.value,
-                cost=selection.cost,
-                objective=selection.objective,
-                alignment=None if true_weights is None else alignment(true_weights, self.samples),
-                seconds_select=seconds_select,
-                seconds_sample=seconds_sample,
-                used=use,
+            value = None if true_weights is None else alignment(true_weights, self.samples)
+            record = self._record(
+                number, selection, answer, use, value, seconds_select, seconds_sample
             )
             history.records.append(record)
             yield record
+
+    def _record(
+        self,
+        number: int,
+        selection: Selection,
+        answer: int,
+        used: bool,
+        value: float | None,
+        seconds_select: float,
+        seconds_sample: float,
+    ) -> QueryRecord:
+        return QueryRecord(
+            number=number,
+            index=selection.index,
+            options=self.query_set.options(selection.index),
+            answer=answer,
+            value=selection.value,
+            cost=selection.cost,
+            objective=selection.objective,
+            alignment=value,
+            seconds_select=seconds_select,
+            seconds_sample=seconds_sample,
+            used=used,
+        )
 
     def _iterate_batches(
         self,
@@ -326,18 +341,8 @@ class Learner:
             value = None if true_weights is None else alignment(true_weights, self.samples)
             for selection, answer, use in zip(selections, answers, uses, strict=True):
                 number += 1
-                record = QueryRecord(
-                    number=number,
-                    index=selection.index,
-                    options=self.query_set.options(selection.index),
-                    answer=answer,
-                    value=selection.value,
-                    cost=selection.cost,
-                    objective=selection.objective,
-                    alignment=value,
-                    seconds_select=seconds_select,
-                    seconds_sample=seconds_sample,
-                    used=use,
+                record = self._record(
+                    number, selection, answer, use, value, seconds_select, seconds_sample
                 )
                 history.records.append(record)
                 yield record

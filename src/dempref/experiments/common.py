@@ -168,6 +168,25 @@ def _default_cache() -> Path:
     return Path(os.environ.get("DEMPREF_CACHE", Path.home() / ".cache" / "dempref"))
 
 
+def make_row(spec: RunSpec, query: int, **values: Any) -> dict[str, Any]:
+    """One row of ``results.csv`` for query number ``query`` of a run (0: before any)."""
+    row = {
+        "experiment": spec.experiment,
+        "domain": spec.domain,
+        "variant": spec.variant,
+        "run": spec.run,
+        "query": query,
+        "answer": "",
+        "wrong": 0,
+        "about_equal": 0,
+        "objective": "",
+        "cost": "",
+        "seconds": 0.0,
+    }
+    row.update(values)
+    return row
+
+
 @dataclass
 class Taught:
     """A finished run: its rows, the final belief samples and the user."""
@@ -265,21 +284,7 @@ def teach(
         eval_samples = learner.samples
 
     def row(query_number: int, **values: Any) -> dict[str, Any]:
-        base = {
-            "experiment": spec.experiment,
-            "domain": spec.domain,
-            "variant": spec.variant,
-            "run": spec.run,
-            "query": query_number,
-            "answer": "",
-            "wrong": 0,
-            "about_equal": 0,
-            "objective": "",
-            "cost": "",
-            "seconds": 0.0,
-        }
-        base.update(values)
-        return base
+        return make_row(spec, query_number, **values)
 
     rows = [row(0, alignment=alignment(person.weights, eval_samples))]
     for number in range(1, spec.n_queries + 1):

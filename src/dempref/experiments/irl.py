@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from dempref.experiments.common import (
+    make_row,
     make_user,
     query_set_for,
     sampler_for,
@@ -76,22 +77,7 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
             settings=sampler_for(settings),
             rng=rng,
         )
-        rows = [
-            {
-                "experiment": NAME,
-                "domain": spec.domain,
-                "variant": spec.variant,
-                "run": spec.run,
-                "query": 0,
-                "alignment": alignment(weights, samples),
-                "answer": "",
-                "wrong": 0,
-                "about_equal": 0,
-                "objective": "",
-                "cost": "",
-                "seconds": 0.0,
-            }
-        ]
+        rows = [make_row(spec, 0, alignment=alignment(weights, samples))]
     rows[-1]["test_reward"] = _test_reward(spec.domain, samples.mean_direction(), weights, rng)
     return rows
 
