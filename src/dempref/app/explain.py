@@ -29,7 +29,7 @@ PHRASES: dict[str, dict[str, str]] = {
     },
     "lunar_lander": {
         "pad_distance": "stays further from the landing pad on average",
-        "angle": "tilts more",
+        "angle": "stays more upright",  # 15 exp(-|angle|): larger is more upright
         "velocity": "moves faster",
         "final_distance": "ends further from the landing pad",
     },
@@ -37,7 +37,7 @@ PHRASES: dict[str, dict[str, str]] = {
         "range": "throws the capsule further",
         "altitude": "throws the capsule higher",
         "flips": "flips the capsule more often",
-        "basket": "lands the capsule further from a basket",
+        "basket": "lands the capsule closer to a basket",  # exp(-3 distance)
     },
     "fetch": {
         "goal": "stays further from the goal on average",
