@@ -26,8 +26,17 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
 
-from dempref.app.sessions import AppError, BadRequest, NotFound, SessionManager
+from dempref.app.sessions import (
+    SERVER_TELEOP_DOMAINS,
+    TELEOP_DOMAINS,
+    AppError,
+    BadRequest,
+    Conflict,
+    NotFound,
+    SessionManager,
+)
 from dempref.app.store import Store
+from dempref.app.teleop import MAX_REPEAT, TeleopManager
 from dempref.errors import DemprefError
 
 STATIC = Path(__file__).parent / "static"
@@ -75,6 +84,13 @@ class DemonstrationRequest(Strict):
         None, max_length=100_000
     )
     trajectory: int | None = Field(None, ge=0)
+
+
+class TeleopStepRequest(Strict):
+    """One teleoperation request: an action held for ``repeat`` control steps."""
+
+    action: list[float] = Field(min_length=1, max_length=100)
+    repeat: int = Field(1, ge=1, le=MAX_REPEAT)
 
 
 class AnswerRequest(Strict):
@@ -190,6 +206,8 @@ def create_app(
         version="0.1.0",
     )
     app.state.manager = manager
+    teleops = TeleopManager()
+    app.state.teleop = teleops
     limiter = anyio.CapacityLimiter(compute_threads or os.cpu_count() or 2)
 
     async def heavy(function: Any, *args: Any, **kwargs: Any) -> Any:
@@ -240,7 +258,11 @@ def create_app(
     def domains() -> dict:
         """The domains a session can use, the default first."""
         listed = sorted(manager.domains, key=lambda n: (n != default_domain, n))
-        return {"default": default_domain, "domains": listed, "teleoperation": ["driver"]}
+        return {
+            "default": default_domain,
+            "domains": listed,
+            "teleoperation": [*TELEOP_DOMAINS, *SERVER_TELEOP_DOMAINS],
+        }
 
     # ----- sessions ------------------------------------------------------------------------
     @app.post("/api/sessions", status_code=201, response_model=SessionCreated, tags=["sessions"])
@@ -267,6 +289,41 @@ def create_app(
             controls=body.controls,
             trajectory=body.trajectory,
         )
+
+    @app.post("/api/sessions/{session_id}/teleop", status_code=201, tags=["teleoperation"])
+    async def start_teleop(session_id: Session) -> dict:
+        """Start a live teleoperated episode (Lunar Lander, Fetch): the scene and first pose.
+
+        Keep a demonstration by posting the per-step actions applied as ``controls``
+        to ``/demonstrations``; the episode itself is never stored.
+        """
+
+        def start() -> dict:
+            config = manager.store.session(session_id).config
+            name = config["domain"]
+            if name not in SERVER_TELEOP_DOMAINS:
+                raise Conflict(f"domain {name!r} has no live teleoperation on the server.")
+            state = manager.state(session_id)
+            if state["done"] or state["n_answers"]:
+                raise Conflict(
+                    "demonstrations come before the questions; this session is past them."
+                )
+            return teleops.start(session_id, name, manager.domain(name))
+
+        return await heavy(start)
+
+    @app.post("/api/sessions/{session_id}/teleop/{teleop_id}/step", tags=["teleoperation"])
+    def step_teleop(session_id: Session, teleop_id: str, body: TeleopStepRequest) -> dict:
+        """Hold ``action`` for ``repeat`` control steps; the poses reached and ``done``."""
+        return teleops.step(session_id, teleop_id, body.action, body.repeat)
+
+    @app.delete(
+        "/api/sessions/{session_id}/teleop/{teleop_id}", status_code=204, tags=["teleoperation"]
+    )
+    def stop_teleop(session_id: Session, teleop_id: str) -> Response:
+        """Close a live episode (it also closes itself after two idle minutes)."""
+        teleops.stop(session_id, teleop_id)
+        return Response(status_code=204)
 
     @app.get("/api/sessions/{session_id}/gallery", tags=["sessions"])
     def gallery(session_id: Session, n: Annotated[int, Query(ge=1, le=24)] = 6) -> dict:

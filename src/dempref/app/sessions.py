@@ -46,6 +46,9 @@ UPLOAD_PREFIX = "upload:"
 TELEOP_DOMAINS = ("driver",)
 """Domains the browser can teleoperate live (it replicates their dynamics)."""
 
+SERVER_TELEOP_DOMAINS = ("lunar_lander", "fetch")
+"""Domains teleoperated live with the server stepping the simulator (:mod:`dempref.app.teleop`)."""
+
 FAST_DOMAINS = ("driver", "lds")
 """Domains whose features are vectorized: large query sets are generated in seconds.
 Simulator domains (MuJoCo, Box2D) get at most ``sim_queries`` candidates."""
@@ -374,7 +377,14 @@ class SessionManager:
             "id": session_id,
             "config": {k: v for k, v in live.config.items() if k != "seed"},
             "feature_names": self.feature_names(live.config),
-            "teleoperation": live.config["domain"] in TELEOP_DOMAINS,
+            "teleoperation": live.config["domain"] in TELEOP_DOMAINS + SERVER_TELEOP_DOMAINS,
+            "teleop_mode": (
+                "browser"
+                if live.config["domain"] in TELEOP_DOMAINS
+                else "server"
+                if live.config["domain"] in SERVER_TELEOP_DOMAINS
+                else None
+            ),
             "n_demonstrations": live.n_demonstrations,
             "n_answers": live.n_answers,
             "estimate": samples.mean_direction().tolist(),

@@ -272,7 +272,8 @@ async function demoPage(id) {
   const root = page("demonstrate", "2 · Show the robot (optional)");
   const kept = h("p", { class: "kept", "data-testid": "kept" }, `Demonstrations kept: ${state.n_demonstrations}`);
   const next = h("button", { "data-testid": "to-questions", onclick: () => (location.hash = `#/s/${id}/query`) }, "Continue to the questions →");
-  if (state.teleoperation) root.append(teleop(id, kept));
+  if (state.teleop_mode === "server" && Live[state.config.domain]) root.append(serverTeleop(id, kept, Live[state.config.domain]));
+  else if (state.teleoperation) root.append(teleop(id, kept));
   else root.append(await gallery(id, state, kept));
   root.append(h("div", { class: "card row" }, kept, next));
 }
@@ -383,6 +384,151 @@ function teleop(id, kept) {
   return h("div", { class: "card demo" },
     h("h1", {}, "Drive the way you like it"),
     h("p", {}, "You are the red car; the yellow car will cut into your lane. Steer with ← →, accelerate with ↑, brake with ↓. The drive lasts 5 seconds."),
+    h("div", { class: "stage-row" }, canvas,
+      h("div", { class: "side" }, status, startBtn, replayBtn, keepBtn, discardBtn)));
+}
+
+// Lunar Lander and Fetch: the server steps the simulator, the browser reads the keys at the
+// domain's time step, draws the poses and records one action per control step.
+function serverTeleop(id, kept, robot) {
+  const fetchArm = robot === Live.fetch;
+  const canvas = h("canvas", { width: fetchArm ? 640 : 600, height: fetchArm ? 320 : 400, class: "stage", "data-testid": "teleop-canvas" });
+  const ctx = canvas.getContext("2d");
+  const keys = new Set();
+  let episode = null, controls = [], poses = [], actions = [], mode = "idle", timer = null, generation = 0;
+  const status = h("p", { class: "status", "data-testid": "teleop-status" }, "Loading…");
+  const startBtn = h("button", { "data-testid": "teleop-start", onclick: async () => {
+    if (mode === "done") await reset();
+    start();
+  } }, "Start");
+  const replayBtn = h("button", { class: "secondary", disabled: true, "data-testid": "teleop-replay", onclick: () => replay() }, "Replay");
+  const keepBtn = h("button", { disabled: true, "data-testid": "teleop-keep", onclick: () => keep() }, "Keep");
+  const discardBtn = h("button", { class: "secondary", disabled: true, "data-testid": "teleop-discard", onclick: () => reset() }, "Discard");
+  const draw = (t) => robot.draw(ctx, episode.scene, poses[t], actions[t - 1], t, episode.horizon, poses.slice(0, t + 1));
+  const base = `/api/sessions/${id}/teleop`;
+
+  async function open() {
+    // A fresh episode, ready before the person starts (the first one builds the simulator).
+    const mine = ++generation;
+    const next = await api(base, { method: "POST" });
+    if (mine !== generation) return;
+    episode = next;
+    poses = [episode.pose];
+    draw(0);
+    status.textContent = "Press a key or “Start”.";
+    startBtn.disabled = false;
+  }
+
+  async function start() {
+    if (mode !== "idle" || !episode) return;
+    mode = "running";
+    startBtn.disabled = true;
+    status.textContent = "Running… (keys)";
+    const { dt, horizon, max_repeat: maxRepeat, teleop_id: tid } = episode;
+    const t0 = performance.now();
+    const mine = generation;
+    // Real time: each request advances the steps that are due (at most maxRepeat, at least
+    // one), holding the current action; a request is sent at most every 40 ms.
+    while (mode === "running" && mine === generation) {
+      const due = Math.floor((performance.now() - t0) / (dt * 1000));
+      const repeat = Math.max(1, Math.min(maxRepeat, due - controls.length, horizon - controls.length));
+      const action = robot.action(keys);
+      let r;
+      try {
+        r = await api(`${base}/${tid}/step`, { json: { action, repeat } });
+      } catch (error) {
+        showError(error.message);
+        return finish();
+      }
+      if (mine !== generation) return;
+      for (let i = 0; i < r.applied; i++) {
+        controls.push(action);
+        actions.push(action);
+        poses.push(r.poses[i]);
+      }
+      draw(controls.length);
+      if (r.done) return finish(r.reason);
+      const ahead = (controls.length * dt * 1000) - (performance.now() - t0);
+      await new Promise((resolve) => setTimeout(resolve, Math.max(40, ahead)));
+    }
+  }
+
+  function finish(reason) {
+    mode = "done";
+    const tid = episode && episode.teleop_id;
+    if (tid) api(`${base}/${tid}`, { method: "DELETE" }).catch(() => {});
+    status.textContent = (reason === "ended" ? "The episode ended. " : "Done. ") + "Replay it, keep it as a demonstration, or discard it.";
+    replayBtn.disabled = keepBtn.disabled = discardBtn.disabled = startBtn.disabled = false;
+    startBtn.textContent = "Again";
+  }
+
+  function replay() {
+    let t = 0;
+    clearInterval(timer);
+    timer = setInterval(() => {
+      draw(t);
+      if (++t >= poses.length) {
+        clearInterval(timer);
+        timer = null;
+      }
+    }, episode.dt * 1000);
+  }
+
+  async function keep() {
+    keepBtn.disabled = true;
+    try {
+      // Steps not taken (stopped before the horizon) are padded with zero controls by the server.
+      const result = await api(`/api/sessions/${id}/demonstrations`, { json: { controls } });
+      kept.textContent = `Demonstrations kept: ${result.n_demonstrations} (last: ${result.description})`;
+      await reset();
+      status.textContent = "Kept. Go again, or continue to the questions.";
+    } catch (error) {
+      showError(error.message);
+      keepBtn.disabled = false;
+    }
+  }
+
+  async function reset() {
+    clearInterval(timer);
+    timer = null;
+    if (mode === "running" && episode) api(`${base}/${episode.teleop_id}`, { method: "DELETE" }).catch(() => {});
+    mode = "idle";
+    controls = [];
+    actions = [];
+    episode = null;
+    startBtn.disabled = true;
+    replayBtn.disabled = keepBtn.disabled = discardBtn.disabled = true;
+    status.textContent = "Loading…";
+    try {
+      await open();
+    } catch (error) {
+      showError(error.message);
+    }
+  }
+
+  const down = (e) => {
+    const key = e.key.length === 1 ? e.key.toLowerCase() : e.key;
+    if (!robot.startKeys.includes(key)) return;
+    e.preventDefault();
+    keys.add(key);
+    if (mode === "idle") start();
+  };
+  const up = (e) => keys.delete(e.key.length === 1 ? e.key.toLowerCase() : e.key);
+  document.addEventListener("keydown", down);
+  document.addEventListener("keyup", up);
+  cleanup.push(() => {
+    document.removeEventListener("keydown", down);
+    document.removeEventListener("keyup", up);
+    clearInterval(timer);
+    if (mode !== "done" && episode) api(`${base}/${episode.teleop_id}`, { method: "DELETE" }).catch(() => {});
+    generation++;
+    mode = "gone";
+  });
+  startBtn.disabled = true;
+  open().catch((error) => showError(error.message));
+  return h("div", { class: "card demo" },
+    h("h1", {}, robot.title),
+    h("p", {}, robot.help),
     h("div", { class: "stage-row" }, canvas,
       h("div", { class: "side" }, status, startBtn, replayBtn, keepBtn, discardBtn)));
 }
