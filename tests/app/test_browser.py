@@ -177,3 +177,47 @@ def test_browser_user_study(browser, server_factory, shot):
     shot(page, "10-study-dashboard")
     assert "yes" in page.inner_text("[data-testid=participants]")
     assert not errors
+
+
+def test_browser_lander_teleoperation(browser, server_factory, shot):
+    """Lunar Lander flown live with the arrow keys (the server steps Box2D), replayed and kept."""
+    server = server_factory().start()
+    page = browser.new_page(viewport={"width": 1100, "height": 900})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", "lunar_lander")
+    page.click("[data-testid=start]")
+    page.wait_for_selector("[data-testid=teleop-canvas]")
+    page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=30_000)
+    started = time.monotonic()
+    page.keyboard.down("ArrowUp")  # starts the flight: main engine
+    time.sleep(0.8)
+    page.keyboard.down("ArrowRight")
+    time.sleep(0.4)
+    shot(page, "11-lander-flying")
+    page.keyboard.up("ArrowRight")
+    page.keyboard.up("ArrowUp")
+    page.keyboard.down("ArrowLeft")
+    time.sleep(0.4)
+    page.keyboard.up("ArrowLeft")
+    page.wait_for_selector("[data-testid=teleop-keep]:not([disabled])", timeout=15_000)
+    elapsed = time.monotonic() - started
+    status = page.inner_text("[data-testid=teleop-status]")
+    page.click("[data-testid=teleop-replay]")
+    time.sleep(0.5)
+    page.click("[data-testid=teleop-keep]")
+    page.wait_for_function(
+        "document.querySelector('[data-testid=kept]').textContent.includes('kept: 1')"
+    )
+    shot(page, "12-lander-kept")
+    session_id = page.evaluate("location.hash.split('/')[2]")
+    export = page.request.get(f"{server.url}/api/sessions/{session_id}/export").json()
+    assert export["demonstrations"][0]["source"] == "controls"
+    controls = np.asarray(export["demonstrations"][0]["controls"])
+    assert controls.shape == (150, 2)
+    assert (controls[:, 0] == 1).sum() >= 10  # the main engine fired
+    # Real time: 150 steps of 0.02 s take 3 s unless the flight ended earlier.
+    assert "ended" in status or elapsed >= 2.5, (status, elapsed)
+    assert not errors

@@ -392,7 +392,7 @@ function teleop(id, kept) {
 // domain's time step, draws the poses and records one action per control step.
 function serverTeleop(id, kept, robot) {
   const fetchArm = robot === Live.fetch;
-  const canvas = h("canvas", { width: fetchArm ? 640 : 600, height: fetchArm ? 320 : 400, class: "stage", "data-testid": "teleop-canvas" });
+  const canvas = h("canvas", { width: fetchArm ? 640 : 600, height: fetchArm ? 320 : 450, class: "stage", "data-testid": "teleop-canvas" });
   const ctx = canvas.getContext("2d");
   const keys = new Set();
   let episode = null, controls = [], poses = [], actions = [], mode = "idle", timer = null, generation = 0;
@@ -416,6 +416,7 @@ function serverTeleop(id, kept, robot) {
     poses = [episode.pose];
     draw(0);
     status.textContent = "Press a key or “Start”.";
+    startBtn.textContent = "Start";
     startBtn.disabled = false;
   }
 

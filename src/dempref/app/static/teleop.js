@@ -16,7 +16,7 @@ const Live = (() => {
     },
     draw(ctx, scene, pose, action, t, horizon) {
       const W = ctx.canvas.width, H = ctx.canvas.height;
-      const s = Math.min(W / scene.width, H / scene.height);
+      const s = Math.min(W / scene.width, H / (scene.height + 1.5)); // room above the start
       const X = (x) => x * s, Y = (y) => H - y * s;
       ctx.fillStyle = "#0b1026";
       ctx.fillRect(0, 0, W, H);
