@@ -143,3 +143,15 @@ def test_teleop_manager_capacity():
     assert error.value.status == 503
     manager.close()
     assert len(manager) == 0
+
+
+def test_teleop_episode_belongs_to_its_session(client, start_session):
+    session_id, auth, start = _start(client, start_session, "lunar_lander")
+    other_id, other_auth = start_session(client, domain="lunar_lander")
+    tid = start["teleop_id"]
+    step = f"/api/sessions/{other_id}/teleop/{tid}/step"
+    assert client.post(step, json={"action": [0.0, 0.0]}, headers=other_auth).status_code == 404
+    delete = f"/api/sessions/{other_id}/teleop/{tid}"
+    assert client.delete(delete, headers=other_auth).status_code == 404
+    step = f"/api/sessions/{session_id}/teleop/{tid}/step"
+    assert client.post(step, json={"action": [0.0, 0.0]}, headers=auth).status_code == 200
