@@ -73,10 +73,11 @@ class SimulatedUser:
     def best_trajectories(self, features: np.ndarray, n: int) -> np.ndarray:
         """Indices of the ``n`` trajectories of ``features`` ``(N, d)`` with the highest true
         reward, best first: the user's demonstrations from a trajectory set."""
+        from dempref.trajopt import best_in_set  # one ranking of a set, shared with trajopt
+
         if n > len(features):
             raise InputError(f"cannot demonstrate {n} trajectories from a set of {len(features)}.")
-        rewards = features @ self.weights
-        return np.argsort(-rewards, kind="stable")[:n]
+        return best_in_set(features, self.weights, n)
 
 
 def _top_option(choice: ChoiceModel, answer: int, n_options: int) -> int | None:
