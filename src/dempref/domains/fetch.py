@@ -132,7 +132,12 @@ class FetchStepper:
         self.n_substeps = n_substeps
         self._gripper = model.body(GRIPPER_BODY).id
         self._grip = model.site(GRIP_SITE).id
-        self._fingers = np.array([model.joint(name).qposadr[0] for name in FINGER_JOINTS])
+        addresses = sorted(int(model.joint(name).qposadr[0]) for name in FINGER_JOINTS)
+        contiguous = addresses == list(range(addresses[0], addresses[-1] + 1))
+        # A slice writes faster than an index array; both zero the same entries.
+        self._fingers: slice | np.ndarray = (
+            slice(addresses[0], addresses[-1] + 1) if contiguous else np.array(addresses)
+        )
 
     def start_state(self) -> tuple[float, np.ndarray, np.ndarray]:
         """Gymnasium's initial ``(time, qpos, qvel)``: base placed, then the gripper moved
@@ -163,23 +168,31 @@ class FetchStepper:
             gripper positions ``(T + 1, 3)`` in m, the current one first. If
             ``states`` ``(T + 1, nq + nv)`` is given, ``qpos, qvel`` are written into it.
         """
-        model, gripper = self.model, self._gripper
+        model, n_substeps = self.model, self.n_substeps
+        # Views into ``data`` and the bound functions, taken once: the loop below runs
+        # 150 times per trajectory and its Python overhead is a few % of the physics.
+        mocap_pos, mocap_quat = data.mocap_pos[0], data.mocap_quat[0]
+        gripper_pos, gripper_quat = data.xpos[self._gripper], data.xquat[self._gripper]
+        grip_site, qpos, qvel = data.site_xpos[self._grip], data.qpos, data.qvel
+        offsets = ACTION_SCALE * np.asarray(actions, dtype=float)
+        step, kinematics, add = mujoco.mj_step, mujoco.mj_kinematics, np.add
+        fingers = self._fingers
         grip = np.empty((len(actions) + 1, 3))
-        grip[0] = data.site_xpos[self._grip]
+        grip[0] = grip_site
         if states is not None:
-            states[0, : model.nq], states[0, model.nq :] = data.qpos, data.qvel
-        for step, action in enumerate(actions, start=1):
-            data.mocap_pos[0] = data.xpos[gripper] + ACTION_SCALE * action
-            data.mocap_quat[0] = data.xquat[gripper] + GRIPPER_ROTATION
-            mujoco.mj_step(model, data, nstep=self.n_substeps)
-            data.qpos[self._fingers] = 0.0
+            states[0, : model.nq], states[0, model.nq :] = qpos, qvel
+        for index, offset in enumerate(offsets, start=1):
+            add(gripper_pos, offset, out=mocap_pos)
+            add(gripper_quat, GRIPPER_ROTATION, out=mocap_quat)
+            step(model, data, n_substeps)
+            qpos[fingers] = 0.0
             # Gymnasium calls mj_forward here. Only positions are read before the next
             # mj_step, which recomputes the rest and reads no output of mj_forward
             # (not even the warm start), so kinematics alone gives identical results.
-            mujoco.mj_kinematics(model, data)
-            grip[step] = data.site_xpos[self._grip]
+            kinematics(model, data)
+            grip[index] = grip_site
             if states is not None:
-                states[step, : model.nq], states[step, model.nq :] = data.qpos, data.qvel
+                states[index, : model.nq], states[index, model.nq :] = qpos, qvel
         return grip
 
 
