@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from dempref.choice import Weak
+from dempref.errors import InputError
 from dempref.learner import Learner
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, simulate
@@ -82,3 +83,41 @@ def test_history_records_and_dropped_answers(synthetic):
         assert r.seconds_select > 0 and r.seconds_sample >= 0
         assert r.objective == pytest.approx(r.value - r.cost)
         assert len(r.options) == 2
+
+
+class _Recording:
+    """A query source that records the thread budget each selection gets."""
+
+    def __init__(self, query_set):
+        self.inner, self.threads = query_set, []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def select(self, *args, n_threads=None, **kwargs):
+        self.threads.append(n_threads)
+        return self.inner.select(*args, n_threads=n_threads, **kwargs)
+
+
+def test_n_threads_reaches_every_selection_and_does_not_change_the_choice():
+    # Enough candidates for several chunks, so that threads really split the scan.
+    pairs = QuerySet.from_queries(np.random.default_rng(1).normal(size=(5000, 2, 4)))
+    runs = {}
+    for threads in (1, 2):
+        user = SimulatedUser(np.array([0.5, -0.5, 0.5, 0.5]), Weak(), rng=0)
+        source = _Recording(pairs)
+        learner = Learner(source, Weak(), n_threads=threads, rng=7)
+        asked = []
+        for _ in range(4):
+            selection = learner.select()
+            asked.append(selection.index)
+            learner.update(selection.index, user(pairs.query(selection.index)))
+        assert source.threads == [threads] * 4
+        runs[threads] = asked
+    assert runs[1] == runs[2]
+
+
+@pytest.mark.parametrize("bad", [0, -2, 1.5, True])
+def test_bad_n_threads_is_rejected_by_name(synthetic, bad):
+    with pytest.raises(InputError, match="n_threads"):
+        Learner(synthetic, Weak(), n_threads=bad)

@@ -56,6 +56,15 @@ def test_threads_and_chunks_do_not_change_the_choice():
     assert len(picks) == 1
 
 
+@pytest.mark.parametrize("bad", [0, -1, 2.5])
+def test_bad_thread_count_is_rejected_by_name(bad):
+    rng = np.random.default_rng(3)
+    qs = QuerySet.from_queries(rng.normal(size=(50, 2, 3)))
+    samples = BeliefSamples(rng.normal(size=(10, 3)))
+    with pytest.raises(InputError, match="n_threads"):
+        select_query(qs, samples, Weak(), get_acquisition("information"), n_threads=bad)
+
+
 def test_exclusion_and_random_baseline():
     rng = np.random.default_rng(2)
     qs = QuerySet.from_queries(rng.normal(size=(50, 2, 2)))

@@ -359,6 +359,7 @@ class ContinuousQueries:
         cost: CostFunction | None = None,
         exclude: Any = None,
         rng: RngLike = None,
+        n_threads: int | None = None,
     ) -> Selection:
         """Optimize a new query under ``samples``, keep it, and return its selection.
 
@@ -370,6 +371,8 @@ class ContinuousQueries:
             exclude: ignored: every optimized query is a new one (accepted for
                 the :class:`~dempref.queries.QuerySource` protocol).
             rng: Generator or seed of the search.
+            n_threads: ignored (the domain's rollouts use its own threads; accepted
+                for the protocol).
 
         Returns:
             A :class:`~dempref.search.Selection` whose ``index`` is the new

@@ -98,6 +98,9 @@ class Learner:
         learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
         sampler: Metropolis–Hastings settings.
         exclude_asked: never ask the same query twice.
+        n_threads: threads one selection may use (scanning a discrete set);
+            default the number of CPUs, at most 4. A server answering many
+            people at once does better with 1.
         rng: Generator or seed.
     """
 
@@ -114,6 +117,7 @@ class Learner:
         learn: tuple[str, ...] = (),
         sampler: SamplerSettings | None = None,
         exclude_asked: bool = False,
+        n_threads: int | None = None,
         rng: RngLike = None,
     ) -> None:
         choice.check_options(query_set.n_options)
@@ -125,6 +129,7 @@ class Learner:
         self.cost = cost
         self.sampler = sampler or SamplerSettings()
         self.exclude_asked = exclude_asked
+        self.n_threads = None if n_threads is None else check_positive_int("n_threads", n_threads)
         self.rng = as_generator(rng)
         self.excluded: list[int] = []
         belief = Belief(
@@ -146,6 +151,7 @@ class Learner:
             cost=self.cost,
             exclude=self.excluded,
             rng=self.rng,
+            n_threads=self.n_threads,
         )
 
     def select_batch(

@@ -36,7 +36,8 @@ class QuerySource(Protocol):
     source that optimizes each query anew (``dempref.continuous``).
 
     ``select`` returns a :class:`dempref.search.Selection` whose ``index``
-    then names the query in ``query`` and ``options``.
+    then names the query in ``query`` and ``options``; ``n_threads`` bounds
+    the threads it may use (``None``: the source's default).
     """
 
     @property
@@ -61,6 +62,7 @@ class QuerySource(Protocol):
         cost: Any = None,
         exclude: Any = None,
         rng: RngLike = None,
+        n_threads: int | None = None,
     ) -> Any: ...
 
 
@@ -268,16 +270,27 @@ class QuerySet:
         cost: Any = None,
         exclude: Any = None,
         rng: RngLike = None,
+        n_threads: int | None = None,
     ) -> Any:
         """The best query of the set: :func:`dempref.search.select_query` on this set.
 
         This method is the :class:`QuerySource` protocol that the learner uses,
         so that other sources (continuous query optimization) can stand in for
-        a discrete set.
+        a discrete set. ``n_threads``: threads scanning the set (default: the
+        number of CPUs, at most 4).
         """
         from dempref.search import select_query  # search builds on this module
 
-        return select_query(self, samples, choice, acquisition, cost=cost, exclude=exclude, rng=rng)
+        return select_query(
+            self,
+            samples,
+            choice,
+            acquisition,
+            cost=cost,
+            exclude=exclude,
+            rng=rng,
+            n_threads=n_threads,
+        )
 
     # ----- files ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:

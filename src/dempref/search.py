@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref._checks import check_positive_int
 from dempref.acquisition import Acquisition
 from dempref.belief import BeliefSamples
 from dempref.choice import ChoiceModel
@@ -169,7 +170,11 @@ def select_query(
 
     context = acquisition.context(samples, as_generator(rng))
     starts = list(range(0, n, chunk_size))
-    threads = n_threads or min(4, os.cpu_count() or 1)
+    threads = (
+        min(4, os.cpu_count() or 1)
+        if n_threads is None
+        else check_positive_int("n_threads", n_threads)
+    )
 
     def scan(start: int) -> tuple[np.ndarray, np.ndarray]:
         return _scan_chunk(
