@@ -23,6 +23,29 @@ def test_random_subset_of_pairs_is_distinct_valid_and_seeded():
     assert not np.array_equal(pairs, trajectory_pairs(100_000, max_pairs=5000, rng=4))
 
 
+@given(st.integers(3, 40), st.floats(0.0, 1.0), st.integers(0, 1000))
+def test_a_subset_of_any_size_is_distinct_sorted_and_valid(n, fraction, seed):
+    total = n * (n - 1) // 2
+    size = max(1, min(total - 1, round(fraction * total)))  # up to all pairs but one
+    pairs = trajectory_pairs(n, max_pairs=size, rng=seed)
+    assert pairs.shape == (size, 2)
+    assert np.all(pairs[:, 0] < pairs[:, 1]) and pairs.min() >= 0 and pairs.max() < n
+    keys = pairs[:, 0] * n + pairs[:, 1]
+    assert np.all(np.diff(keys) > 0)  # distinct and sorted
+
+
+@pytest.mark.parametrize("size", [3, 8])  # fewer than half the pairs, and most of them
+def test_each_pair_is_kept_with_the_same_probability(size):
+    # 6 trajectories have 15 pairs; over 3,000 seeds each pair is kept size/15 of the time.
+    counts = np.zeros((6, 6))
+    for seed in range(3000):
+        pairs = trajectory_pairs(6, max_pairs=size, rng=seed)
+        counts[pairs[:, 0], pairs[:, 1]] += 1
+    frequencies = counts[np.triu_indices(6, k=1)] / 3000
+    p = size / 15
+    assert np.all(np.abs(frequencies - p) < 4 * np.sqrt(p * (1 - p) / 3000))
+
+
 def test_all_pairs_when_few_and_chunks(tmp_path):
     features = np.arange(10.0).reshape(5, 2)
     qs = QuerySet.from_features(features, names=["a", "b"])

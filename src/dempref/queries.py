@@ -98,11 +98,25 @@ def trajectory_pairs(
         i, j = np.triu_indices(n_trajectories, k=1)
         return np.stack([i, j], axis=1).astype(np.int64)
     generator = as_generator(rng)
-    chosen = np.unique(generator.integers(0, total, size=max_pairs))
-    while len(chosen) < max_pairs:
-        extra = generator.integers(0, total, size=max_pairs - len(chosen))
-        chosen = np.unique(np.concatenate([chosen, extra]))
+    if max_pairs <= total // 2:
+        chosen = _distinct_indices(generator, total, max_pairs)
+    else:  # most pairs: draw the ones left out (a uniform subset's complement is one too)
+        keep = np.ones(total, dtype=bool)
+        keep[_distinct_indices(generator, total, total - max_pairs)] = False
+        chosen = np.flatnonzero(keep)
     return _pair_from_index(chosen, n_trajectories)
+
+
+def _distinct_indices(generator: np.random.Generator, total: int, size: int) -> np.ndarray:
+    """``size`` distinct integers drawn uniformly from ``[0, total)``, sorted.
+
+    With ``size <= total / 2`` each redraw round keeps at least half of what it draws.
+    """
+    chosen = np.unique(generator.integers(0, total, size=size))
+    while len(chosen) < size:
+        extra = generator.integers(0, total, size=size - len(chosen))
+        chosen = np.unique(np.concatenate([chosen, extra]))
+    return chosen
 
 
 @dataclass(frozen=True, eq=False)
