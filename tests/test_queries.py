@@ -1,3 +1,5 @@
+import zipfile
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -56,8 +58,9 @@ def test_all_pairs_when_few_and_chunks(tmp_path):
     assert qs.options(9) == (3, 4)
 
 
+@pytest.mark.parametrize("compress", [False, True])
 @pytest.mark.parametrize("kind", ["features", "queries"])
-def test_save_and_load_round_trip(tmp_path, kind):
+def test_save_and_load_round_trip(tmp_path, kind, compress):
     rng = np.random.default_rng(0)
     if kind == "features":
         qs = QuerySet.from_features(
@@ -68,7 +71,10 @@ def test_save_and_load_round_trip(tmp_path, kind):
         )
     else:
         qs = QuerySet.from_queries(rng.normal(size=(7, 3, 3)), params=rng.normal(size=(7, 3, 2)))
-    path = qs.save(tmp_path / "set.npz")
+    path = qs.save(tmp_path / "set.npz", compress=compress)
+    with zipfile.ZipFile(path) as archive:
+        methods = {info.compress_type for info in archive.infolist()}
+    assert methods == {zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED}
     back = QuerySet.load(path)
     np.testing.assert_array_equal(back.features, qs.features)
     assert back.n_queries == qs.n_queries and back.n_options == qs.n_options

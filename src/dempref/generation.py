@@ -629,10 +629,11 @@ def cached_query_set(
     return query_set
 
 
-def save_query_set(query_set: QuerySet, path: str | os.PathLike) -> Path:
+def save_query_set(query_set: QuerySet, path: str | os.PathLike, *, compress: bool = False) -> Path:
     """Write ``query_set`` to ``path`` atomically, creating its folder; safe against a
-    concurrent writer of the same file (each writes its own temporary file)."""
+    concurrent writer of the same file (each writes its own temporary file).
+    ``compress``: as for :meth:`QuerySet.save`."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out, query_set.save)
+    _write_atomic(out, lambda tmp: query_set.save(tmp, compress=compress))
     return out

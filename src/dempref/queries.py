@@ -307,8 +307,13 @@ class QuerySet:
         )
 
     # ----- files ------------------------------------------------------------------------
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write the set to an ``.npz`` file (compressed) and return its path."""
+    def save(self, path: str | os.PathLike, *, compress: bool = False) -> Path:
+        """Write the set to an ``.npz`` file and return its path.
+
+        ``compress``: deflate the arrays. Random features barely compress (about
+        5 % smaller) and deflating costs about 6 s per 1,000,000 trajectories, so
+        the default stores them as they are; :meth:`load` reads both.
+        """
         out = Path(path)
         arrays: dict[str, Any] = {
             "features" if self.pairs is not None else "queries": self.features
@@ -322,7 +327,7 @@ class QuerySet:
         for key, value in self.metadata.items():
             arrays[f"meta_{key}"] = np.array(str(value))
         tmp = out.with_name(out.name + ".tmp.npz")
-        np.savez_compressed(tmp, **arrays)
+        (np.savez_compressed if compress else np.savez)(tmp, **arrays)
         os.replace(tmp, out)
         return out
 

@@ -70,6 +70,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="finished chunks, so that an interrupted run resumes (default: OUT.parts/); "
         "removed when the file is written",
     )
+    parser.add_argument(
+        "--compress",
+        action="store_true",
+        help="deflate the file (random features shrink only about 5%%, and it takes longer)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -97,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
             else:
                 query_set = item
     assert query_set is not None  # iter_generation always ends with the set
-    save_query_set(query_set, out)
+    save_query_set(query_set, out, compress=args.compress)
     remove_work_dir(work_dir)
     print(summary(query_set, out, time.perf_counter() - start, n_resumed))
     return 0
