@@ -144,7 +144,7 @@ def learned_reward_env(domain: Any, weights: Any, *, mode: str = "increment") ->
         raise InputError(
             f"`weights` has {len(w)} values but domain {domain.name!r} has d = {domain.d}."
         )
-    make_env = getattr(domain, "_make_env", None)
+    make_env = getattr(domain, "make_env", None)
     if make_env is None:
         raise InputError(
             f"policies are trained on Gymnasium domains (GymDomain); {domain.name!r} is a "

@@ -59,9 +59,9 @@ class _LanderSim:
     """A private LunarLander environment of the domain, reset with its seed."""
 
     def __init__(self, domain: Any) -> None:
-        self.env = domain._make_env(render_mode=None)
+        self.env = domain.make_env()
         self.env.reset(seed=domain.seed)
-        self.dtype = domain._action_dtype
+        self.dtype = domain.action_dtype
 
     def scene(self) -> dict[str, Any]:
         u = self.env.unwrapped

@@ -57,6 +57,10 @@ class GymDomain(Domain):
         dt: seconds per step for real-time display; default the environment's
             ``dt`` attribute, else ``1 / metadata["render_fps"]``, else 0.05.
 
+    Attributes:
+        action_dtype: the action space's dtype; :meth:`make_env` gives a fresh
+            environment to step by hand (live teleoperation, policy training).
+
     Raises:
         InputError: for a non-``Box`` or unbounded action space, bad sizes or
             names, or a feature function that does not return ``d`` finite numbers.
@@ -121,7 +125,7 @@ class GymDomain(Domain):
         if dt is not None and not (isinstance(dt, int | float) and np.isfinite(dt) and dt > 0):
             raise InputError(f"`dt` must be a positive number of seconds; got {dt!r}.")
 
-        self._env = self._make_env(render_mode=None)
+        self._env = self.make_env(render_mode=None)
         self._render_env: gymnasium.Env | None = None
         try:
             self._check_spaces()
@@ -133,7 +137,10 @@ class GymDomain(Domain):
             raise
 
     # ----- environment ------------------------------------------------------------------
-    def _make_env(self, *, render_mode: str | None) -> gymnasium.Env:
+    def make_env(self, *, render_mode: str | None = None) -> gymnasium.Env:
+        """A new environment of this domain (the caller closes it), e.g. for live
+        teleoperation or policy training. Reset it with ``seed=domain.seed`` to
+        start where every rollout starts; cast actions to :attr:`action_dtype`."""
         if isinstance(self._env_spec, str):
             try:
                 return gymnasium.make(self._env_spec, render_mode=render_mode, **self._env_kwargs)
@@ -169,7 +176,7 @@ class GymDomain(Domain):
                 "over a bounded Box, or rescale its actions."
             )
         self.control_low, self.control_high = low, high
-        self._action_dtype = action_space.dtype
+        self.action_dtype = action_space.dtype
         self._observation_space = self._env.observation_space
 
     def _observation(self, observation: Any) -> np.ndarray:
@@ -205,7 +212,7 @@ class GymDomain(Domain):
         observations = [self._observation(observation)]
         rewards = []
         terminated = truncated = False
-        actions = controls.astype(self._action_dtype)
+        actions = controls.astype(self.action_dtype)
         for action in actions:
             observation, reward, terminated, truncated, _ = env.step(action)
             observations.append(self._observation(observation))
@@ -268,10 +275,10 @@ class GymDomain(Domain):
         """
         stride = check_positive_int("stride", stride)
         if self._render_env is None:
-            self._render_env = self._make_env(render_mode="rgb_array")
+            self._render_env = self.make_env(render_mode="rgb_array")
         env = self._render_env
         env.reset(seed=self.seed)
-        controls = np.asarray(trajectory.controls).astype(self._action_dtype)
+        controls = np.asarray(trajectory.controls).astype(self.action_dtype)
         frames = [env.render()]
         for action in controls:
             _, _, terminated, truncated, _ = env.step(action)
@@ -291,7 +298,7 @@ class GymDomain(Domain):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._env = self._make_env(render_mode=None)
+        self._env = self.make_env(render_mode=None)
 
     def close(self) -> None:
         """Close the rollout and render environments."""
