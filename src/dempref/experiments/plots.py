@@ -122,6 +122,8 @@ def stopping_figure(
     """Cumulative active-learning reward per query (mean over runs) with the mean stopping
     query marked, and a histogram of the stopping query, per domain."""
     plt = _pyplot()
+    from matplotlib import ticker
+
     domains = list(curves)
     fig, axes = plt.subplots(2, len(domains), figsize=(4.2 * len(domains), 6), squeeze=False)
     for k, domain in enumerate(domains):
@@ -143,6 +145,8 @@ def stopping_figure(
             hist.hist(stop, bins=np.arange(0.5, max(stop.max(), 1) + 1.5), color="tab:gray")
         hist.set_xlabel("stopping query")
         hist.set_ylabel("runs")
+        for axis in (hist.xaxis, hist.yaxis):  # query numbers and counts of runs
+            axis.set_major_locator(ticker.MaxNLocator(integer=True))
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
