@@ -38,3 +38,16 @@ def test_generation_benchmark_prints_the_figures_of_each_domain(tmp_path):
     assert tosser["single_core_traj_per_s"] > 0 and tosser["jobs2_traj_per_s"] > 0
     # The projections follow from the rates: 1,000,000 trajectories at each.
     assert abs(tosser["paper_scale_seconds_2_cores"] * tosser["jobs2_traj_per_s"] - 1e6) < 1
+
+
+def test_fetch_physics_benchmark_prints_the_breakdown_and_the_hull_trade():
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "fetch_physics.py"), "--n", "3", "--hulls", "16"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    for text in ("ms per trajectory", "col_narrow", "contacts disabled", "max_hull_vertices   16"):
+        assert text in done.stdout

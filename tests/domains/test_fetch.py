@@ -227,3 +227,23 @@ def test_render_frames(test_domain):
     assert frames[0].std() > 5
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).max() > 0
     test_domain.close()
+
+
+def test_hull_cap_coarsens_every_collision_mesh_and_checks_its_value():
+    from dempref.domains.fetch import TRAIN_SCENE, build_model
+
+    def hull_sizes(model):
+        return {
+            model.mesh(i).name: int(model.mesh_graph[model.mesh_graphadr[i]])
+            for i in range(model.nmesh)
+            if model.mesh_graphadr[i] >= 0
+        }
+
+    full, capped = (
+        hull_sizes(build_model(TRAIN_SCENE)),
+        hull_sizes(build_model(TRAIN_SCENE, max_hull_vertices=16)),
+    )
+    assert max(full.values()) > 100  # Gymnasium's hulls: hundreds of vertices
+    assert set(capped) == set(full) and max(capped.values()) <= 16
+    with pytest.raises(InputError, match="max_hull_vertices"):
+        build_model(TRAIN_SCENE, max_hull_vertices=2)

@@ -68,7 +68,7 @@ TEST_SCENE = FetchScene(
 )
 
 
-def build_model(scene: FetchScene) -> mujoco.MjModel:
+def build_model(scene: FetchScene, *, max_hull_vertices: int | None = None) -> mujoco.MjModel:
     """Gymnasium-Robotics' ``reach.xml`` with the scene's table, obstacle and goal.
 
     The table (Gymnasium's ``table0``) is moved and resized and collides with the
@@ -76,8 +76,17 @@ def build_model(scene: FetchScene) -> mujoco.MjModel:
     it and the obstacle feature scores how near the gripper comes. The goal is a
     red site. Gymnasium's random-target site and the mocap cross-hairs are made
     invisible; the floor is drawn larger (planes collide everywhere anyway).
+
+    ``max_hull_vertices``: cap the vertices of each collision mesh's convex hull
+    (MuJoCo's ``maxhullvert``). This *changes the physics* (coarser collision
+    shapes, faster contacts); ``None`` (what :class:`Fetch` uses) keeps
+    Gymnasium's hulls. ``benchmarks/fetch_physics.py`` measures speed and feature
+    changes.
     """
     spec = mujoco.MjSpec.from_file(str(_assets_dir() / "reach.xml"))
+    if max_hull_vertices is not None:
+        for mesh in spec.meshes:
+            mesh.maxhullvert = check_positive_int("max_hull_vertices", max_hull_vertices, minimum=4)
     table = spec.body("table0")
     table.pos = list(scene.table_pos)
     table.geoms[0].size = list(scene.table_half_size)
