@@ -230,7 +230,7 @@ def test_render_frames(test_domain):
 
 
 def test_hull_cap_coarsens_every_collision_mesh_and_checks_its_value():
-    from dempref.domains.fetch import TRAIN_SCENE, build_model
+    build_model, scene = fetch.build_model, fetch.TRAIN_SCENE
 
     def hull_sizes(model):
         return {
@@ -240,10 +240,10 @@ def test_hull_cap_coarsens_every_collision_mesh_and_checks_its_value():
         }
 
     full, capped = (
-        hull_sizes(build_model(TRAIN_SCENE)),
-        hull_sizes(build_model(TRAIN_SCENE, max_hull_vertices=16)),
+        hull_sizes(build_model(scene)),
+        hull_sizes(build_model(scene, max_hull_vertices=16)),
     )
     assert max(full.values()) > 100  # Gymnasium's hulls: hundreds of vertices
     assert set(capped) == set(full) and max(capped.values()) <= 16
     with pytest.raises(InputError, match="max_hull_vertices"):
-        build_model(TRAIN_SCENE, max_hull_vertices=2)
+        build_model(scene, max_hull_vertices=2)
