@@ -221,3 +221,39 @@ def test_browser_lander_teleoperation(browser, server_factory, shot):
     # Real time: 150 steps of 0.02 s take 3 s unless the flight ended earlier.
     assert "ended" in status or elapsed >= 2.5, (status, elapsed)
     assert not errors
+
+
+def test_browser_fetch_teleoperation(browser, server_factory, shot):
+    """The Fetch arm driven live (arrows move x/y, W lifts; the server steps MuJoCo), kept."""
+    server = server_factory().start()
+    page = browser.new_page(viewport={"width": 1100, "height": 900})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", "fetch")
+    page.click("[data-testid=start]")
+    page.wait_for_selector("[data-testid=teleop-canvas]")
+    page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=60_000)
+    page.keyboard.down("ArrowRight")  # starts the episode: +x
+    time.sleep(0.5)
+    page.keyboard.down("w")  # and up
+    time.sleep(0.4)
+    shot(page, "13-fetch-moving")
+    page.keyboard.up("w")
+    page.keyboard.up("ArrowRight")
+    page.wait_for_selector("[data-testid=teleop-keep]:not([disabled])", timeout=15_000)
+    page.click("[data-testid=teleop-keep]")
+    page.wait_for_function(
+        "document.querySelector('[data-testid=kept]').textContent.includes('kept: 1')"
+    )
+    shot(page, "14-fetch-kept")
+    session_id = page.evaluate("location.hash.split('/')[2]")
+    export = page.request.get(f"{server.url}/api/sessions/{session_id}/export").json()
+    demonstration = export["demonstrations"][0]
+    assert demonstration["source"] == "controls"
+    controls = np.asarray(demonstration["controls"])
+    assert controls.shape == (150, 3)
+    assert (controls[:, 0] == 1).sum() >= 10 and (controls[:, 2] == 1).sum() >= 5
+    assert np.all(controls[:, 1] == 0)  # no y key was pressed
+    assert not errors
