@@ -85,8 +85,9 @@ def build_model(scene: FetchScene, *, max_hull_vertices: int | None = None) -> m
     """
     spec = mujoco.MjSpec.from_file(str(_assets_dir() / "reach.xml"))
     if max_hull_vertices is not None:
+        cap = check_positive_int("max_hull_vertices", max_hull_vertices, minimum=4)
         for mesh in spec.meshes:
-            mesh.maxhullvert = check_positive_int("max_hull_vertices", max_hull_vertices, minimum=4)
+            mesh.maxhullvert = cap
     table = spec.body("table0")
     table.pos = list(scene.table_pos)
     table.geoms[0].size = list(scene.table_half_size)
