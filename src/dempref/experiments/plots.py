@@ -48,6 +48,8 @@ def alignment_figure(
     ylabel: str = "alignment m",
 ) -> Path:
     """Mean ± standard error of ``column`` against query number; a panel per domain."""
+    from matplotlib import ticker
+
     variants = variants or table.variants
     plt, fig, axes = _panels(len(table.domains))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -64,6 +66,7 @@ def alignment_figure(
             ax.fill_between(x, mean - se, mean + se, color=color, alpha=0.2, linewidth=0)
         ax.set_title(domain)
         ax.set_xlabel("query number")
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(integer=True))
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -138,6 +141,7 @@ def stopping_figure(
             ax.axvline(float(np.mean(stop)), color="k", linestyle=":", label="mean stop")
         ax.set_title(domain)
         ax.set_xlabel("query number")
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(integer=True))
         ax.set_ylabel("cumulative IG - cost")
         ax.grid(alpha=0.3)
         hist = axes[1, k]
