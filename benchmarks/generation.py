@@ -72,7 +72,12 @@ def gymnasium_fetch_seconds(n_trajectories: int, seed: int) -> float:
     import gymnasium as gym
 
     # Importing gymnasium_robotics prints notes about environments it registers.
-    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+    notes = io.StringIO()
+    with (
+        warnings.catch_warnings(),
+        contextlib.redirect_stdout(notes),
+        contextlib.redirect_stderr(notes),
+    ):
         warnings.simplefilter("ignore")
         import gymnasium_robotics
 
