@@ -1,3 +1,5 @@
+import tempfile
+
 import numpy as np
 import pytest
 
@@ -67,11 +69,14 @@ def test_missing_stable_baselines_names_the_extra(pendulum, monkeypatch):
         train_policy(pendulum, [1.0, 0.0], total_timesteps=10)
 
 
-def test_ppo_trains_under_the_learned_reward_and_reports_a_finite_true_return(pendulum):
+def test_ppo_trains_under_the_learned_reward_and_reports_a_finite_true_return(
+    pendulum, tmp_path, monkeypatch
+):
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
         pytest.skip('stable-baselines3 is not installed: pip install "dempref[rl]"')
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3 would log by default
     result = train_policy(
         pendulum,
         [0.9, -0.1],
@@ -85,3 +90,4 @@ def test_ppo_trains_under_the_learned_reward_and_reports_a_finite_true_return(pe
     assert result.timesteps == 1024
     action, _ = result.model.predict(np.zeros(3, dtype=np.float32), deterministic=True)
     assert action.shape == (1,)
+    assert not list(tmp_path.glob("SB3-*"))  # no log folder left behind

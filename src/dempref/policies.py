@@ -219,6 +219,11 @@ def train_policy(
     cls = getattr(sb3, algorithm)
     options = {"verbose": 0, "device": "cpu", "seed": seed, **(algorithm_kwargs or {})}
     model = cls("MlpPolicy", env, **options)
+    if not options["verbose"] and options.get("tensorboard_log") is None:
+        # SB3's default logger makes an empty /tmp/SB3-<time> folder per run; log nowhere.
+        from stable_baselines3.common.logger import Logger
+
+        model.set_logger(Logger(folder=None, output_formats=[]))
     start = time.perf_counter()
     model.learn(total_timesteps=total_timesteps)
     seconds = time.perf_counter() - start
