@@ -100,6 +100,9 @@ def main():
     parser.add_argument("--think", type=float, default=0.0, help="mean seconds per question")
     parser.add_argument("--timeout", type=float, default=900.0, help="bound on the whole run (s)")
     parser.add_argument("--cache-dir", default=None, help="query-set cache (default dempref's)")
+    parser.add_argument(
+        "--selection-threads", type=int, default=None, help="passed to dempref serve"
+    )
     args = parser.parse_args()
     if not (1 <= args.sessions <= 200 and 1 <= args.answers <= 100):
         raise SystemExit("--sessions must be 1..200 and --answers 1..100")
@@ -113,6 +116,8 @@ def main():
                    "--queries", str(args.queries)]  # fmt: skip
         if args.cache_dir:
             command += ["--cache-dir", args.cache_dir]
+        if args.selection_threads:
+            command += ["--selection-threads", str(args.selection_threads)]
         started = time.monotonic()
         process = subprocess.Popen(command, stdout=subprocess.DEVNULL, env=dict(os.environ))
         try:

@@ -480,3 +480,20 @@ def test_oversized_upload_is_rejected(make_client):
     small = make_client(max_upload=10_000)
     big = [(f"{i}.gif", b"G" * 5000) for i in range(4)]
     assert _upload(small, files=big).status_code == 413
+
+
+# ----- server settings ------------------------------------------------------------------------
+def test_selection_threads_reach_the_sessions_learners(make_client, start_session):
+    client = make_client(selection_threads=1)
+    sid, headers = start_session(client)
+    assert open_query(client, sid, headers)["done"] is False
+    assert client.app.state.manager.live(sid).learner.n_threads == 1
+
+
+@pytest.mark.parametrize("setting", ["selection_threads", "compute_threads"])
+def test_bad_thread_settings_are_rejected_by_name(tmp_path, setting):
+    from dempref.app.server import create_app
+    from dempref.errors import InputError
+
+    with pytest.raises(InputError, match=setting):
+        create_app(tmp_path / "app.sqlite", prerender=False, **{setting: 0})

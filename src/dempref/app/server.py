@@ -26,6 +26,7 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
 
+from dempref._checks import check_positive_int
 from dempref.app.sessions import (
     SERVER_TELEOP_DOMAINS,
     TELEOP_DOMAINS,
@@ -170,6 +171,7 @@ def create_app(
     default_domain: str = "driver",
     max_upload: int = MAX_UPLOAD,
     compute_threads: int | None = None,
+    selection_threads: int | None = None,
 ) -> FastAPI:
     """The web app over the SQLite file ``db``.
 
@@ -188,6 +190,8 @@ def create_app(
             search, rendering, trajectory optimization) at once; default the
             number of CPUs. The others wait without holding a worker thread,
             so cheap requests (the open question, state) stay fast under load.
+        selection_threads: threads one query selection may use; default the
+            number of CPUs, at most 4 (with ``manager``, the manager's is used).
     """
     from dempref.app import study
 
@@ -199,6 +203,7 @@ def create_app(
             query_seed=query_seed,
             cache_dir=cache_dir,
             prerender=prerender,
+            selection_threads=selection_threads,
         )
     app = FastAPI(
         title="dempref",
@@ -208,7 +213,11 @@ def create_app(
     app.state.manager = manager
     teleops = TeleopManager()
     app.state.teleop = teleops
-    limiter = anyio.CapacityLimiter(compute_threads or os.cpu_count() or 2)
+    limiter = anyio.CapacityLimiter(
+        os.cpu_count() or 2
+        if compute_threads is None
+        else check_positive_int("compute_threads", compute_threads)
+    )
 
     async def heavy(function: Any, *args: Any, **kwargs: Any) -> Any:
         return await anyio.to_thread.run_sync(

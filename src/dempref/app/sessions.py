@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref._checks import check_positive_int
 from dempref.acquisition import ACQUISITIONS
 from dempref.app import media
 from dempref.app.explain import describe, explain
@@ -156,6 +157,8 @@ class SessionManager:
         domains: the domains new sessions may use (default all registered).
         sim_queries: at most this many candidates for simulator domains (not
             in :data:`FAST_DOMAINS`), whose rollouts are slow.
+        selection_threads: threads one query selection may use (the learners'
+            ``n_threads``); default the number of CPUs, at most 4.
     """
 
     def __init__(
@@ -168,8 +171,14 @@ class SessionManager:
         prerender: bool = True,
         domains: tuple[str, ...] | None = None,
         sim_queries: int = 2000,
+        selection_threads: int | None = None,
     ) -> None:
         self.store = store
+        self.selection_threads = (
+            None
+            if selection_threads is None
+            else check_positive_int("selection_threads", selection_threads)
+        )
         self.n_queries = n_queries
         self.sim_queries = sim_queries
         self.query_seed = query_seed
@@ -323,6 +332,7 @@ class SessionManager:
             beta_demo=float(config["beta_demo"]),
             sampler=SamplerSettings(n_samples=int(config["n_samples"]), n_chains=25),
             exclude_asked=True,
+            n_threads=self.selection_threads,
             rng=np.random.default_rng([config["seed"], 0]),
         )
 

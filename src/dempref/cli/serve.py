@@ -42,6 +42,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="render animations only when asked for, not as soon as a query is chosen",
     )
+    parser.add_argument(
+        "--compute-threads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="heavy requests (belief updates, query search, rendering) run at once "
+        "(default: the number of CPUs)",
+    )
+    parser.add_argument(
+        "--selection-threads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="threads one query selection may use (default: the number of CPUs, at most 4)",
+    )
     parser.add_argument("--log-level", default="warning", help="uvicorn log level")
 
 
@@ -60,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
         cache_dir=args.cache_dir,
         prerender=not args.no_prerender,
         default_domain=args.domain,
+        compute_threads=args.compute_threads,
+        selection_threads=args.selection_threads,
     )
     if args.domain not in app.state.manager.domains:
         print(f"dempref serve: error: unknown domain {args.domain!r}", file=sys.stderr)
