@@ -257,3 +257,27 @@ def test_browser_fetch_teleoperation(browser, server_factory, shot):
     assert (controls[:, 0] == 1).sum() >= 10 and (controls[:, 2] == 1).sum() >= 5
     assert np.all(controls[:, 1] == 0)  # no y key was pressed
     assert not errors
+
+
+def test_browser_gallery_pick_is_kept(browser, server_factory, shot):
+    """A robot that cannot be driven live (LDS): pick one of the random tries."""
+    server = server_factory().start()
+    page = browser.new_page(viewport={"width": 1100, "height": 900})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", "lds")
+    page.click("[data-testid=start]")
+    page.wait_for_selector("[data-testid=pick]", timeout=60_000)
+    assert page.locator("[data-testid=pick]").count() == 6
+    page.locator("[data-testid=pick]").nth(2).click()
+    page.wait_for_function(
+        "document.querySelector('[data-testid=kept]').textContent.includes('kept: 1')"
+    )
+    shot(page, "15-gallery-kept")
+    assert page.locator("[data-testid=pick]").nth(2).inner_text() == "Kept ✓"
+    session_id = page.evaluate("location.hash.split('/')[2]")
+    export = page.request.get(f"{server.url}/api/sessions/{session_id}/export").json()
+    assert [d["source"] for d in export["demonstrations"]] == ["trajectory"]
+    assert not errors

@@ -278,6 +278,26 @@ async function demoPage(id) {
   root.append(h("div", { class: "card row" }, kept, next));
 }
 
+// Shared by the live demonstrations: play frames 0..last of `draw`, `dt` seconds apart
+// (returns the interval, for clearInterval), and keep a demonstration: `body` holds its
+// `controls` (teleoperation) or the picked `trajectory` (gallery).
+function playFrames(draw, last, dt) {
+  let t = 0;
+  const timer = setInterval(() => {
+    draw(t);
+    if (++t > last) clearInterval(timer);
+  }, dt * 1000);
+  return timer;
+}
+
+async function keepDemonstration(id, body, kept) {
+  // Controls not given (stopped before the horizon) are padded with zeros by the server.
+  const result = await api(`/api/sessions/${id}/demonstrations`, { json: body });
+  const last = result.description ? ` (last: ${result.description})` : "";
+  kept.textContent = `Demonstrations kept: ${result.n_demonstrations}${last}`;
+  return result;
+}
+
 function teleop(id, kept) {
   const canvas = h("canvas", { width: 400, height: 500, class: "stage", "data-testid": "drive-canvas" });
   const ctx = canvas.getContext("2d");
@@ -332,22 +352,14 @@ function teleop(id, kept) {
   }
 
   function replay() {
-    let t = 0;
     clearInterval(timer);
-    timer = setInterval(() => {
-      Driver.draw(ctx, states[t], other[t], t);
-      if (++t > Driver.HORIZON) {
-        clearInterval(timer);
-        timer = null;
-      }
-    }, Driver.DT * 1000);
+    timer = playFrames((t) => Driver.draw(ctx, states[t], other[t], t), Driver.HORIZON, Driver.DT);
   }
 
   async function keep() {
     keepBtn.disabled = true;
     try {
-      const result = await api(`/api/sessions/${id}/demonstrations`, { json: { controls } });
-      kept.textContent = `Demonstrations kept: ${result.n_demonstrations} (last: ${result.description})`;
+      await keepDemonstration(id, { controls }, kept);
       reset();
       status.textContent = "Kept. Drive again, or continue to the questions.";
     } catch (error) {
@@ -464,23 +476,14 @@ function serverTeleop(id, kept, robot) {
   }
 
   function replay() {
-    let t = 0;
     clearInterval(timer);
-    timer = setInterval(() => {
-      draw(t);
-      if (++t >= poses.length) {
-        clearInterval(timer);
-        timer = null;
-      }
-    }, episode.dt * 1000);
+    timer = playFrames(draw, poses.length - 1, episode.dt);
   }
 
   async function keep() {
     keepBtn.disabled = true;
     try {
-      // Steps not taken (stopped before the horizon) are padded with zero controls by the server.
-      const result = await api(`/api/sessions/${id}/demonstrations`, { json: { controls } });
-      kept.textContent = `Demonstrations kept: ${result.n_demonstrations} (last: ${result.description})`;
+      await keepDemonstration(id, { controls }, kept);
       await reset();
       status.textContent = "Kept. Go again, or continue to the questions.";
     } catch (error) {
@@ -547,8 +550,7 @@ async function gallery(id, state, kept) {
     const pick = h("button", { "data-testid": "pick", onclick: async () => {
       pick.disabled = true;
       try {
-        const r = await api(`/api/sessions/${id}/demonstrations`, { json: { trajectory: tr.trajectory } });
-        kept.textContent = `Demonstrations kept: ${r.n_demonstrations}`;
+        await keepDemonstration(id, { trajectory: tr.trajectory }, kept);
         pick.textContent = "Kept ✓";
       } catch (error) {
         showError(error.message);
