@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +25,16 @@ def _panels(n: int):
     plt = _pyplot()
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
     return plt, fig, axes[0]
+
+
+def _save(fig: Any, legend_axes: Any, title: str, path: Path) -> Path:
+    """Legend on ``legend_axes``, the title, then write ``path`` and free the figure."""
+    legend_axes.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+    return path
 
 
 def is_weak(variant: str) -> bool:
@@ -69,19 +80,14 @@ def alignment_figure(
         ax.xaxis.set_major_locator(ticker.MaxNLocator(integer=True))
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, axes[0], title, path)
 
 
 def count_bars(
     table: Table, path: Path, *, title: str, columns: tuple[str, ...] = ("wrong", "about_equal")
 ) -> Path:
     """Bars of the mean number per run of each counted answer kind, per domain and variant."""
-    plt, fig, axes = _panels(len(table.domains))
+    _, fig, axes = _panels(len(table.domains))
     variants = table.variants
     width = 0.8 / max(1, len(columns))
     for ax, domain in zip(axes, table.domains, strict=True):
@@ -100,12 +106,7 @@ def count_bars(
         )
         ax.set_title(domain)
         ax.set_ylabel("answers per run")
-    axes[0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, axes[0], title, path)
 
 
 def ratio_figure(table: Table, path: Path, *, title: str, column: str = "wrong") -> Path:
@@ -151,9 +152,4 @@ def stopping_figure(
         hist.set_ylabel("runs")
         for axis in (hist.xaxis, hist.yaxis):  # query numbers and counts of runs
             axis.set_major_locator(ticker.MaxNLocator(integer=True))
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, axes[0, 0], title, path)
