@@ -52,6 +52,33 @@ def wait_question(page, number):
     )
 
 
+def demonstration_page(browser, server_factory, domain):
+    """A served app and a page on the demonstration step of a new ``domain`` session;
+    also the list that collects the page's script errors."""
+    server = server_factory().start()
+    page = browser.new_page(viewport={"width": 1100, "height": 900})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", domain)
+    page.click("[data-testid=start]")
+    return server, page, errors
+
+
+def wait_kept(page, n):
+    """Wait until the page says ``n`` demonstrations are kept."""
+    page.wait_for_function(
+        f"document.querySelector('[data-testid=kept]').textContent.includes('kept: {n}')"
+    )
+
+
+def session_export(page, server):
+    """The JSON export of the session the page shows."""
+    session_id = page.evaluate("location.hash.split('/')[2]")
+    return page.request.get(f"{server.url}/api/sessions/{session_id}/export").json()
+
+
 def test_browser_session_end_to_end(browser, server_factory, shot):
     server = server_factory(extra=["--queries", "2000"]).start()
     page = browser.new_page(viewport={"width": 1100, "height": 950})
@@ -82,9 +109,7 @@ def test_browser_session_end_to_end(browser, server_factory, shot):
     page.click("[data-testid=drive-replay]")
     time.sleep(1.0)
     page.click("[data-testid=drive-keep]")
-    page.wait_for_function(
-        "document.querySelector('[data-testid=kept]').textContent.includes('kept: 1')"
-    )
+    wait_kept(page, 1)
     shot(page, "3-demonstration-kept")
     session_id = page.evaluate("location.hash.split('/')[2]")
     state = page.request.get(f"{server.url}/api/sessions/{session_id}").json()
@@ -181,14 +206,7 @@ def test_browser_user_study(browser, server_factory, shot):
 
 def test_browser_lander_teleoperation(browser, server_factory, shot):
     """Lunar Lander flown live with the arrow keys (the server steps Box2D), replayed and kept."""
-    server = server_factory().start()
-    page = browser.new_page(viewport={"width": 1100, "height": 900})
-    errors = []
-    page.on("pageerror", lambda error: errors.append(str(error)))
-    page.goto(server.url + "/")
-    page.wait_for_selector("[data-testid=start]")
-    page.select_option("select[name=domain]", "lunar_lander")
-    page.click("[data-testid=start]")
+    server, page, errors = demonstration_page(browser, server_factory, "lunar_lander")
     page.wait_for_selector("[data-testid=teleop-canvas]")
     page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=30_000)
     started = time.monotonic()
@@ -208,12 +226,9 @@ def test_browser_lander_teleoperation(browser, server_factory, shot):
     page.click("[data-testid=teleop-replay]")
     time.sleep(0.5)
     page.click("[data-testid=teleop-keep]")
-    page.wait_for_function(
-        "document.querySelector('[data-testid=kept]').textContent.includes('kept: 1')"
-    )
+    wait_kept(page, 1)
     shot(page, "12-lander-kept")
-    session_id = page.evaluate("location.hash.split('/')[2]")
-    export = page.request.get(f"{server.url}/api/sessions/{session_id}/export").json()
+    export = session_export(page, server)
     assert export["demonstrations"][0]["source"] == "controls"
     controls = np.asarray(export["demonstrations"][0]["controls"])
     assert controls.shape == (150, 2)
@@ -225,14 +240,7 @@ def test_browser_lander_teleoperation(browser, server_factory, shot):
 
 def test_browser_fetch_teleoperation(browser, server_factory, shot):
     """The Fetch arm driven live (arrows move x/y, W lifts; the server steps MuJoCo), kept."""
-    server = server_factory().start()
-    page = browser.new_page(viewport={"width": 1100, "height": 900})
-    errors = []
-    page.on("pageerror", lambda error: errors.append(str(error)))
-    page.goto(server.url + "/")
-    page.wait_for_selector("[data-testid=start]")
-    page.select_option("select[name=domain]", "fetch")
-    page.click("[data-testid=start]")
+    server, page, errors = demonstration_page(browser, server_factory, "fetch")
     page.wait_for_selector("[data-testid=teleop-canvas]")
     page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=60_000)
     page.keyboard.down("ArrowRight")  # starts the episode: +x
@@ -244,12 +252,9 @@ def test_browser_fetch_teleoperation(browser, server_factory, shot):
     page.keyboard.up("ArrowRight")
     page.wait_for_selector("[data-testid=teleop-keep]:not([disabled])", timeout=15_000)
     page.click("[data-testid=teleop-keep]")
-    page.wait_for_function(
-        "document.querySelector('[data-testid=kept]').textContent.includes('kept: 1')"
-    )
+    wait_kept(page, 1)
     shot(page, "14-fetch-kept")
-    session_id = page.evaluate("location.hash.split('/')[2]")
-    export = page.request.get(f"{server.url}/api/sessions/{session_id}/export").json()
+    export = session_export(page, server)
     demonstration = export["demonstrations"][0]
     assert demonstration["source"] == "controls"
     controls = np.asarray(demonstration["controls"])
@@ -261,23 +266,13 @@ def test_browser_fetch_teleoperation(browser, server_factory, shot):
 
 def test_browser_gallery_pick_is_kept(browser, server_factory, shot):
     """A robot that cannot be driven live (LDS): pick one of the random tries."""
-    server = server_factory().start()
-    page = browser.new_page(viewport={"width": 1100, "height": 900})
-    errors = []
-    page.on("pageerror", lambda error: errors.append(str(error)))
-    page.goto(server.url + "/")
-    page.wait_for_selector("[data-testid=start]")
-    page.select_option("select[name=domain]", "lds")
-    page.click("[data-testid=start]")
+    server, page, errors = demonstration_page(browser, server_factory, "lds")
     page.wait_for_selector("[data-testid=pick]", timeout=60_000)
     assert page.locator("[data-testid=pick]").count() == 6
     page.locator("[data-testid=pick]").nth(2).click()
-    page.wait_for_function(
-        "document.querySelector('[data-testid=kept]').textContent.includes('kept: 1')"
-    )
+    wait_kept(page, 1)
     shot(page, "15-gallery-kept")
     assert page.locator("[data-testid=pick]").nth(2).inner_text() == "Kept ✓"
-    session_id = page.evaluate("location.hash.split('/')[2]")
-    export = page.request.get(f"{server.url}/api/sessions/{session_id}/export").json()
+    export = session_export(page, server)
     assert [d["source"] for d in export["demonstrations"]] == ["trajectory"]
     assert not errors

@@ -290,6 +290,34 @@ function playFrames(draw, last, dt) {
   return timer;
 }
 
+// Keeps in `keys` the held keys that `accepts` (letters lower-cased), calling
+// `onPress(key)` on each press; the listeners go when the page does.
+function trackKeys(keys, accepts, onPress) {
+  const name = (e) => (e.key.length === 1 ? e.key.toLowerCase() : e.key);
+  const down = (e) => {
+    const key = name(e);
+    if (!accepts(key)) return;
+    e.preventDefault();
+    keys.add(key);
+    onPress(key);
+  };
+  const up = (e) => keys.delete(name(e));
+  document.addEventListener("keydown", down);
+  document.addEventListener("keyup", up);
+  cleanup.push(() => {
+    document.removeEventListener("keydown", down);
+    document.removeEventListener("keyup", up);
+  });
+}
+
+// The card of a live demonstration: title, instructions, the stage and its buttons.
+function demoCard(title, help, canvas, side) {
+  return h("div", { class: "card demo" },
+    h("h1", {}, title),
+    h("p", {}, help),
+    h("div", { class: "stage-row" }, canvas, h("div", { class: "side" }, ...side)));
+}
+
 async function keepDemonstration(id, body, kept) {
   // Controls not given (stopped before the horizon) are padded with zeros by the server.
   const result = await api(`/api/sessions/${id}/demonstrations`, { json: body });
@@ -379,25 +407,13 @@ function teleop(id, kept) {
     status.textContent = "Press ↑ or “Start driving”.";
   }
 
-  const down = (e) => {
-    if (!e.key.startsWith("Arrow")) return;
-    e.preventDefault();
-    keys.add(e.key);
-    if (mode === "idle" && e.key === "ArrowUp") start();
-  };
-  const up = (e) => keys.delete(e.key);
-  document.addEventListener("keydown", down);
-  document.addEventListener("keyup", up);
-  cleanup.push(() => {
-    document.removeEventListener("keydown", down);
-    document.removeEventListener("keyup", up);
-    clearInterval(timer);
+  trackKeys(keys, (key) => key.startsWith("Arrow"), (key) => {
+    if (mode === "idle" && key === "ArrowUp") start();
   });
-  return h("div", { class: "card demo" },
-    h("h1", {}, "Drive the way you like it"),
-    h("p", {}, "You are the red car; the yellow car will cut into your lane. Steer with ← →, accelerate with ↑, brake with ↓. The drive lasts 5 seconds."),
-    h("div", { class: "stage-row" }, canvas,
-      h("div", { class: "side" }, status, startBtn, replayBtn, keepBtn, discardBtn)));
+  cleanup.push(() => clearInterval(timer));
+  return demoCard("Drive the way you like it",
+    "You are the red car; the yellow car will cut into your lane. Steer with ← →, accelerate with ↑, brake with ↓. The drive lasts 5 seconds.",
+    canvas, [status, startBtn, replayBtn, keepBtn, discardBtn]);
 }
 
 // Lunar Lander and Fetch: the server steps the simulator, the browser reads the keys at the
@@ -510,19 +526,10 @@ function serverTeleop(id, kept, robot) {
     }
   }
 
-  const down = (e) => {
-    const key = e.key.length === 1 ? e.key.toLowerCase() : e.key;
-    if (!robot.startKeys.includes(key)) return;
-    e.preventDefault();
-    keys.add(key);
+  trackKeys(keys, (key) => robot.startKeys.includes(key), () => {
     if (mode === "idle") start();
-  };
-  const up = (e) => keys.delete(e.key.length === 1 ? e.key.toLowerCase() : e.key);
-  document.addEventListener("keydown", down);
-  document.addEventListener("keyup", up);
+  });
   cleanup.push(() => {
-    document.removeEventListener("keydown", down);
-    document.removeEventListener("keyup", up);
     clearInterval(timer);
     if (mode !== "done" && episode) api(`${base}/${episode.teleop_id}`, { method: "DELETE" }).catch(() => {});
     generation++;
@@ -530,11 +537,7 @@ function serverTeleop(id, kept, robot) {
   });
   startBtn.disabled = true;
   open().catch((error) => showError(error.message));
-  return h("div", { class: "card demo" },
-    h("h1", {}, robot.title),
-    h("p", {}, robot.help),
-    h("div", { class: "stage-row" }, canvas,
-      h("div", { class: "side" }, status, startBtn, replayBtn, keepBtn, discardBtn)));
+  return demoCard(robot.title, robot.help, canvas, [status, startBtn, replayBtn, keepBtn, discardBtn]);
 }
 
 async function gallery(id, state, kept) {
