@@ -99,8 +99,7 @@ class Learner:
         sampler: Metropolis–Hastings settings.
         exclude_asked: never ask the same query twice.
         n_threads: threads one selection may use (scanning a discrete set);
-            default the number of CPUs, at most 4. A server answering many
-            people at once does better with 1.
+            default the number of CPUs, at most 4.
         rng: Generator or seed.
     """
 
