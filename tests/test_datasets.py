@@ -66,7 +66,7 @@ def test_rankings_about_equal_unused_answers_and_trajectories():
     assert dataset.answers.tolist() == [ranking_to_answer([2, 0, 1]), 5]
     assert dataset.used.tolist() == [True, False]
     assert dataset.trajectories.shape == (1, 2)
-    belief = dataset.belief(normalized=True)
+    belief = dataset.belief(demo_likelihood="normalized")
     assert isinstance(belief.choice, Ranking) and belief.n_answers == 1
     assert belief.demo_normalizer.shape == (1, 2)
     weak = parse_dataset(

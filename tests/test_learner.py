@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dempref.choice import Weak
+from dempref.choice import Strict, Weak
 from dempref.errors import InputError
 from dempref.learner import Learner
 from dempref.queries import QuerySet
@@ -70,7 +70,7 @@ def test_demonstrations_inform_the_prior(synthetic):
 
 
 def test_history_records_and_dropped_answers(synthetic):
-    learner = Learner(synthetic, Weak(), rng=0)
+    learner = Learner(synthetic, Weak(), rng=0, exclude_asked=False)
     user = SimulatedUser(np.array([0.5, 0.5, -0.5, 0.5]), Weak(), rng=1)
     history = learner.run(
         user, max_queries=6, true_weights=user.weights, use_answer=lambda answer: answer != 2
@@ -83,6 +83,18 @@ def test_history_records_and_dropped_answers(synthetic):
         assert r.seconds_select > 0 and r.seconds_sample >= 0
         assert r.objective == pytest.approx(r.value - r.cost)
         assert len(r.options) == 2
+
+
+@pytest.mark.parametrize("acquisition", ["information", "volume", "random"])
+def test_the_learner_never_asks_a_query_twice_by_default(acquisition):
+    # A tiny set (6 pairs) and a strong belief make re-asking the best query tempting.
+    features = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [-1.0, 0.2]])
+    query_set = QuerySet.from_features(features)
+    learner = Learner(query_set, Strict(beta=5.0), acquisition=acquisition, rng=3)
+    user = SimulatedUser(np.array([1.0, 0.0]), Strict(beta=5.0), rng=4)
+    history = learner.run(user, max_queries=6)
+    asked = [r.index for r in history.records]
+    assert sorted(asked) == list(range(6))  # every pair once, then the set is used up
 
 
 class _Recording:

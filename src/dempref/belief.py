@@ -1,15 +1,25 @@
 r"""The belief over reward weights, and its Metropolis–Hastings sampler.
 
-The belief is the posterior of eq. (DP6) of the DemPref paper:
+The belief is the posterior over reward weights given demonstrations and answers:
 
 .. math::
-    b(w) \propto P(w) \; \exp\!\Big(\beta^D w \cdot \sum_{\xi \in D} \Phi(\xi)\Big)
-    \prod_j P(q_j \mid Q_j, w)
+    b(w) \propto P(w) \; \prod_{\xi_D \in D} P(\xi_D \mid w) \prod_j P(q_j \mid Q_j, w)
 
-with ``P(w)`` uniform on the unit ball ``||w|| <= 1``. Options: a
-demonstration likelihood normalized over a trajectory set,
-``exp(beta_D R(xi_D)) / sum_{xi in set} exp(beta_D R(xi))``; and the choice
-model's ``delta`` and/or ``beta`` sampled jointly with ``w`` (paper appendix).
+with ``P(w)`` uniform on the unit ball ``||w|| <= 1``. Two demonstration
+likelihoods (``demo_likelihood``):
+
+- ``"normalized"``, the Boltzmann-rational demonstrator over a known set of
+  trajectories ``S``: ``P(xi_D | w) = exp(beta_D R(xi_D)) / sum_{xi in S}
+  exp(beta_D R(xi))``. A demonstration then says "this beats the
+  alternatives", and ``beta_D`` is the demonstrator's rationality on the same
+  reward scale as the answers' ``beta``.
+- ``"paper"``, the unnormalized term of eq. (DP6) of the DemPref paper,
+  ``exp(beta_D w . sum_D Phi(xi_D))``. It peaks at ``w`` parallel to the summed
+  demonstration features whatever ``beta_D`` is, so ``beta_D`` only sets how
+  sharply; its useful values depend on the feature scale.
+
+The choice model's ``delta`` and/or ``beta`` can be sampled jointly with ``w``
+(paper appendix).
 
 Belief samples always have the axis order ``(n_samples, d)``.
 
@@ -34,7 +44,7 @@ from typing import Any
 import numpy as np
 from scipy.special import logsumexp
 
-from dempref._checks import as_float_array, check_nonnegative, check_positive_int
+from dempref._checks import as_float_array, check_choice, check_nonnegative, check_positive_int
 from dempref.choice import ChoiceModel, check_answers
 from dempref.diagnostics import Diagnostic, effective_sample_size
 from dempref.errors import InputError
@@ -42,6 +52,25 @@ from dempref.seeding import RngLike, as_generator, unit_ball
 
 LEARNABLE = ("delta", "beta")
 """Human-model parameters that can be sampled jointly with ``w``."""
+
+DELTA_MAX = 5.0
+"""Default upper end of the uniform prior of a learned ``delta``."""
+
+BETA_MAX = 10.0
+"""Default upper end of the uniform prior of a learned ``beta``."""
+
+DEMO_LIKELIHOODS = ("normalized", "paper")
+"""The demonstration likelihoods, by name."""
+
+DEFAULT_BETA_DEMO = {"normalized": 5.0, "paper": 1.0}
+"""``beta_D`` when none is given, per demonstration likelihood.
+
+Normalized: 5, the rationality of the calibrated simulated users' answers
+(features of order one), so a demonstration and an answer are weighed alike.
+Paper form: 1; with features of order one, the paper's 0.02 (which belongs to
+the authors' feature units) makes a demonstration almost uninformative, and
+above about 1 the form's peak no longer moves (see the ``demos`` experiment).
+"""
 
 
 @dataclass(frozen=True)
@@ -134,12 +163,13 @@ class Belief:
     Attributes:
         d: feature dimension.
         choice: the human choice model of the answers.
-        beta_demo: rationality of the demonstrations ``beta_D`` (default 0.02,
-            the paper's). It depends on the feature scale; see SPEC.md.
+        beta_demo: rationality of the demonstrations ``beta_D``; ``None``:
+            :data:`DEFAULT_BETA_DEMO` of the likelihood.
         demonstrations: ``(L, d)`` features of the demonstrations.
         demo_normalizer: ``(N, d)`` trajectory set over which the
-            demonstration likelihood is normalized, or ``None`` for the
-            paper's unnormalized form.
+            demonstration likelihood is normalized (needed by ``"normalized"``).
+        demo_likelihood: ``"normalized"`` or ``"paper"``; ``None``:
+            normalized when ``demo_normalizer`` is given, else the paper's form.
         queries: ``(n_answers, K, d)`` features of the answered queries.
         answers: ``(n_answers,)`` the answers.
         learn: names of human-model parameters sampled with ``w``, a subset of
@@ -149,18 +179,31 @@ class Belief:
 
     d: int
     choice: ChoiceModel
-    beta_demo: float = 0.02
+    beta_demo: float = None  # type: ignore[assignment]
     demonstrations: np.ndarray = field(default=None)  # type: ignore[assignment]
     demo_normalizer: np.ndarray | None = None
+    demo_likelihood: str = None  # type: ignore[assignment]
     queries: np.ndarray = field(default=None)  # type: ignore[assignment]
     answers: np.ndarray = field(default=None)  # type: ignore[assignment]
     learn: tuple[str, ...] = ()
-    delta_max: float = 5.0
-    beta_max: float = 10.0
+    delta_max: float = DELTA_MAX
+    beta_max: float = BETA_MAX
 
     def __post_init__(self) -> None:
         check_positive_int("d", self.d)
-        check_nonnegative("beta_demo", self.beta_demo)
+        likelihood = self.demo_likelihood
+        if likelihood is None:
+            likelihood = "normalized" if self.demo_normalizer is not None else "paper"
+        check_choice("demo_likelihood", likelihood, DEMO_LIKELIHOODS)
+        if likelihood == "paper" and self.demo_normalizer is not None:
+            raise InputError(
+                "`demo_normalizer` is given but demo_likelihood='paper' does not normalize; "
+                "drop one of them."
+            )
+        object.__setattr__(self, "demo_likelihood", likelihood)
+        if self.beta_demo is None:
+            object.__setattr__(self, "beta_demo", DEFAULT_BETA_DEMO[likelihood])
+        object.__setattr__(self, "beta_demo", float(check_nonnegative("beta_demo", self.beta_demo)))
         for name in self.learn:
             if name not in LEARNABLE:
                 raise InputError(f"`learn` may name {LEARNABLE}; got {name!r}.")
@@ -175,6 +218,8 @@ class Belief:
         if self.queries is None:
             object.__setattr__(self, "queries", np.zeros((0, 2, self.d)))
             object.__setattr__(self, "answers", np.zeros(0, dtype=np.int64))
+        if likelihood == "normalized" and self.demo_normalizer is None and len(self.demonstrations):
+            raise _missing_normalizer(self.d)
         if self.demo_normalizer is not None:
             normalizer = as_float_array(
                 "demo_normalizer", self.demo_normalizer, ndim=2, shape_hint=f"(N, {self.d})"
@@ -194,6 +239,8 @@ class Belief:
             as_float_array("demonstrations", features, ndim=(1, 2), shape_hint=f"(L, {self.d})")
         )
         _check_d("demonstrations", array, self.d)
+        if self.demo_likelihood == "normalized" and self.demo_normalizer is None:
+            raise _missing_normalizer(self.d)
         return replace(self, demonstrations=np.concatenate([self.demonstrations, array]))
 
     def with_answer(self, query: Any, answer: Any) -> Belief:
@@ -355,6 +402,14 @@ class Belief:
         if outside.any():
             state[outside] = self._initial_states(int(outside.sum()), None, rng)
         return state
+
+
+def _missing_normalizer(d: int) -> InputError:
+    return InputError(
+        "the normalized demonstration likelihood needs `demo_normalizer`, a trajectory set of "
+        f"shape (N, {d}) to compare a demonstration with (e.g. the query set's trajectories); "
+        "or choose demo_likelihood='paper'."
+    )
 
 
 def _check_d(name: str, array: np.ndarray, d: int) -> None:

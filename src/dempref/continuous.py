@@ -321,6 +321,12 @@ class ContinuousQueries:
             return np.zeros((0, self.d))
         return np.concatenate(self._features)
 
+    def reference_trajectories(self, n: int, *, rng: RngLike = None) -> np.ndarray:
+        """Features ``(n, d)`` of ``n`` random trajectories of the domain (parameters uniform
+        in its box, drawn with ``rng``): what a demonstration is compared with."""
+        check_positive_int("n", n)
+        return self.domain.batch_features(self.domain.sample_params(n, rng=rng))
+
     @property
     def trajectory_params(self) -> np.ndarray:
         """Parameters of every option of every query so far, ``(n_queries * K, n_params)``."""

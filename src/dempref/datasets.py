@@ -8,12 +8,15 @@ per line; ``docs/peer-parity.md`` describes it with an example.
     {"format": "dempref-dataset", "version": 1, "d": 4,
      "feature_names": ["lane", "speed", "heading", "distance"],
      "choice": {"name": "weak", "beta": 1.0, "delta": 1.0},
-     "beta_demo": 0.02, "true_weights": null, "metadata": {"source": "app"}}
+     "demo_likelihood": "normalized", "beta_demo": 5.0, "true_weights": null,
+     "metadata": {"source": "app"}}
 
   ``d`` and ``choice.name`` (``strict``, ``weak`` or ``rank``) are required;
   the rest is optional (``feature_names`` ``null`` or ``d`` strings, the
-  choice model's parameters, ``beta_demo`` default 0.02, ``true_weights``
-  ``null`` or ``d`` numbers, ``metadata`` free-form strings).
+  choice model's parameters, ``demo_likelihood`` ``"normalized"`` (default when
+  the file has trajectory records) or ``"paper"`` (default otherwise),
+  ``beta_demo`` (default: the likelihood's), ``true_weights`` ``null`` or ``d``
+  numbers, ``metadata`` free-form strings).
 * Then one **record** per line, in the order the feedback came:
 
   - ``{"kind": "demonstration", "features": [d numbers]}``
@@ -27,7 +30,7 @@ per line; ``docs/peer-parity.md`` describes it with an example.
     ``"time"`` (ISO 8601).
   - ``{"kind": "trajectory", "features": [d numbers]}`` — optional: a sample
     of the domain's trajectories, the normalizer of the demonstration
-    likelihood (Bayesian IRL, or ``Belief(demo_normalizer=...)``).
+    likelihood (``"normalized"``; Bayesian IRL, or ``Belief(demo_normalizer=...)``).
 
 Blank lines are ignored. Every query of a file has the same number of
 options ``K``. Readers reject a higher ``version`` than they know.
@@ -43,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.belief import Belief
+from dempref.belief import DEMO_LIKELIHOODS, Belief
 from dempref.choice import (
     ABOUT_EQUAL,
     CHOICE_MODELS,
@@ -76,7 +79,9 @@ class Dataset:
         used: ``(n,)`` whether each answer enters the belief.
         trajectories: ``(N, d)`` normalizer sample, or ``None``.
         feature_names: ``d`` names, or ``None``.
-        beta_demo: rationality of the demonstrations.
+        beta_demo: rationality of the demonstrations (``None``: the likelihood's default).
+        demo_likelihood: ``"normalized"`` or ``"paper"``; ``None``: normalized when
+            ``trajectories`` are given.
         true_weights: ``(d,)`` when known (simulations), else ``None``.
         metadata: free-form strings.
         shown: per query the trajectory ids shown, or ``None``.
@@ -90,10 +95,18 @@ class Dataset:
     used: np.ndarray
     trajectories: np.ndarray | None = None
     feature_names: tuple[str, ...] | None = None
-    beta_demo: float = 0.02
+    beta_demo: float | None = None
+    demo_likelihood: str | None = None
     true_weights: np.ndarray | None = None
     metadata: dict[str, str] = field(default_factory=dict)
     shown: tuple[tuple[int, ...] | None, ...] | None = None
+
+    @property
+    def likelihood(self) -> str:
+        """The file's demonstration likelihood (its own, or the default for its contents)."""
+        if self.demo_likelihood is not None:
+            return self.demo_likelihood
+        return "normalized" if self.trajectories is not None else "paper"
 
     @property
     def n_queries(self) -> int:
@@ -111,29 +124,33 @@ class Dataset:
         choice: ChoiceModel | None = None,
         *,
         beta_demo: float | None = None,
-        normalized: bool = False,
+        demo_likelihood: str | None = None,
     ) -> Belief:
         """The belief conditioned on everything in the file (answers with ``used``).
 
         Args:
             choice: the model of the answers; default the file's.
             beta_demo: default the file's.
-            normalized: normalize the demonstration likelihood over ``trajectories``.
+            demo_likelihood: ``"normalized"`` (over ``trajectories``) or ``"paper"``;
+                default the file's.
 
         Raises:
             InputError: if an answer is not valid for ``choice`` (e.g. About
-                Equal for a strict model), or ``normalized`` without trajectories.
+                Equal for a strict model), or ``"normalized"`` without trajectories.
         """
         model = choice or self.choice_model()
-        if normalized and self.trajectories is None:
+        likelihood = demo_likelihood or self.likelihood
+        if likelihood == "normalized" and self.trajectories is None:
             raise InputError(
-                "`normalized` needs a trajectory sample; the file has no 'trajectory' records."
+                "the normalized demonstration likelihood needs a trajectory sample, and the "
+                "file has no 'trajectory' records; use demo_likelihood 'paper'."
             )
         belief = Belief(
             self.d,
             model,
             beta_demo=self.beta_demo if beta_demo is None else beta_demo,
-            demo_normalizer=self.trajectories if normalized else None,
+            demo_likelihood=likelihood,
+            demo_normalizer=self.trajectories if likelihood == "normalized" else None,
         )
         if len(self.demonstrations):
             belief = belief.with_demonstrations(self.demonstrations)
@@ -167,6 +184,7 @@ class Dataset:
             trajectories=belief.demo_normalizer,
             feature_names=None if feature_names is None else tuple(map(str, feature_names)),
             beta_demo=float(belief.beta_demo),
+            demo_likelihood=belief.demo_likelihood,
             true_weights=None if true_weights is None else np.asarray(true_weights, float),
             metadata=dict(metadata or {}),
         )
@@ -181,6 +199,7 @@ def dataset_lines(dataset: Dataset) -> list[str]:
         "d": dataset.d,
         "feature_names": list(dataset.feature_names) if dataset.feature_names else None,
         "choice": dataset.choice,
+        "demo_likelihood": dataset.likelihood,
         "beta_demo": dataset.beta_demo,
         "true_weights": None if dataset.true_weights is None else dataset.true_weights.tolist(),
         "metadata": dataset.metadata,
@@ -281,9 +300,17 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
         not isinstance(names, list) or len(names) != d or not all(isinstance(n, str) for n in names)
     ):
         raise InputError(f"{where}: `feature_names` must be null or {d} strings; got {names!r}.")
-    beta_demo = header.get("beta_demo", 0.02)
-    if not isinstance(beta_demo, int | float) or beta_demo < 0:
-        raise InputError(f"{where}: `beta_demo` must be a number >= 0; got {beta_demo!r}.")
+    beta_demo = header.get("beta_demo")
+    if beta_demo is not None and (
+        isinstance(beta_demo, bool) or not isinstance(beta_demo, int | float) or beta_demo < 0
+    ):
+        raise InputError(f"{where}: `beta_demo` must be null or a number >= 0; got {beta_demo!r}.")
+    likelihood = header.get("demo_likelihood")
+    if likelihood is not None and likelihood not in DEMO_LIKELIHOODS:
+        raise InputError(
+            f"{where}: `demo_likelihood` must be null or one of {', '.join(DEMO_LIKELIHOODS)}; "
+            f"got {likelihood!r}."
+        )
     true_weights = header.get("true_weights")
     if true_weights is not None:
         true_weights = _vector(true_weights, d, f"{where}: `true_weights`")
@@ -340,7 +367,8 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
         used=np.array(used, dtype=bool),
         trajectories=np.array(trajectories, dtype=float) if trajectories else None,
         feature_names=tuple(names) if names else None,
-        beta_demo=float(beta_demo),
+        beta_demo=None if beta_demo is None else float(beta_demo),
+        demo_likelihood=likelihood,
         true_weights=true_weights,
         metadata={str(k_): str(v) for k_, v in metadata.items()},
         shown=tuple(shown) if any(s is not None for s in shown) else None,

@@ -13,14 +13,21 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from dempref._checks import check_positive_int
+from dempref._checks import check_choice, check_positive_int
 from dempref.acquisition import Acquisition, get_acquisition
-from dempref.belief import Belief, BeliefSamples, SamplerSettings
+from dempref.belief import (
+    BETA_MAX,
+    DELTA_MAX,
+    DEMO_LIKELIHOODS,
+    Belief,
+    BeliefSamples,
+    SamplerSettings,
+)
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError
 from dempref.metrics import alignment
@@ -31,6 +38,12 @@ from dempref.stopping import CostFunction, should_stop
 
 Answerer = Callable[[np.ndarray], int]
 """Anything that answers a query ``(K, d)`` with an integer answer."""
+
+DEFAULT_NORMALIZER_SIZE = 5_000
+"""Trajectories a demonstration is compared with in the normalized likelihood."""
+
+NORMALIZER_SEED = 0
+"""Seed of the draw of those trajectories from the query source."""
 
 
 @dataclass(frozen=True)
@@ -92,12 +105,21 @@ class Learner:
         cost: cost of a query; with information gain the learner stops when
             the best ``value - cost`` is negative (Theorem 3). ``None``: no cost.
         demonstrations: ``(L, d)`` features of demonstrations.
-        beta_demo: rationality of the demonstrations.
-        demo_normalizer: ``(N, d)`` set over which the demonstration
-            likelihood is normalized; ``None`` for the paper's form.
+        beta_demo: rationality of the demonstrations; ``None``: the default of
+            the likelihood (:data:`dempref.belief.DEFAULT_BETA_DEMO`).
+        demo_likelihood: ``"normalized"`` (default): a demonstration is compared
+            with ``demo_normalizer``, or with ``demo_normalizer_size``
+            trajectories of the query source
+            (:meth:`~dempref.queries.QuerySource.reference_trajectories`, a
+            fixed draw of seed ``NORMALIZER_SEED``, so that it does not depend
+            on the learner's randomness); ``"paper"``: the unnormalized term.
+        demo_normalizer: ``(N, d)`` trajectories to normalize over.
+        demo_normalizer_size: trajectories drawn from the source when
+            ``demo_normalizer`` is not given.
         learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
+        delta_max, beta_max: upper ends of their uniform priors.
         sampler: Metropolis–Hastings settings.
-        exclude_asked: never ask the same query twice.
+        exclude_asked: never ask the same query twice (default).
         n_threads: threads one selection may use (scanning a discrete set);
             default the number of CPUs, at most 4.
         rng: Generator or seed.
@@ -111,11 +133,15 @@ class Learner:
         acquisition: str | Acquisition = "information",
         cost: CostFunction | None = None,
         demonstrations: Any = None,
-        beta_demo: float = 0.02,
+        beta_demo: float | None = None,
+        demo_likelihood: str = "normalized",
         demo_normalizer: Any = None,
+        demo_normalizer_size: int = DEFAULT_NORMALIZER_SIZE,
         learn: tuple[str, ...] = (),
+        delta_max: float = DELTA_MAX,
+        beta_max: float = BETA_MAX,
         sampler: SamplerSettings | None = None,
-        exclude_asked: bool = False,
+        exclude_asked: bool = True,
         n_threads: int | None = None,
         rng: RngLike = None,
     ) -> None:
@@ -131,13 +157,21 @@ class Learner:
         self.n_threads = None if n_threads is None else check_positive_int("n_threads", n_threads)
         self.rng = as_generator(rng)
         self.excluded: list[int] = []
-        belief = Belief(
-            query_set.d, choice, beta_demo=beta_demo, demo_normalizer=demo_normalizer, learn=learn
+        check_choice("demo_likelihood", demo_likelihood, DEMO_LIKELIHOODS)
+        self.demo_normalizer_size = check_positive_int("demo_normalizer_size", demo_normalizer_size)
+        self.belief = Belief(
+            query_set.d,
+            choice,
+            beta_demo=beta_demo,
+            demo_likelihood=demo_likelihood,
+            demo_normalizer=demo_normalizer,
+            learn=learn,
+            delta_max=delta_max,
+            beta_max=beta_max,
         )
         if demonstrations is not None and np.size(demonstrations):
-            belief = belief.with_demonstrations(demonstrations)
-        self.belief = belief
-        self.samples: BeliefSamples = belief.sample(self.sampler, rng=self.rng)
+            self.belief = self._with_normalizer().with_demonstrations(demonstrations)
+        self.samples: BeliefSamples = self.belief.sample(self.sampler, rng=self.rng)
         self.n_asked = 0
 
     # ----- one step at a time (the app uses these) -----------------------------------------
@@ -233,8 +267,25 @@ class Learner:
 
     def add_demonstrations(self, features: Any) -> None:
         """Condition on more demonstrations and resample."""
-        self.belief = self.belief.with_demonstrations(features)
+        self.belief = self._with_normalizer().with_demonstrations(features)
         self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
+
+    def _with_normalizer(self) -> Belief:
+        """The belief, with the trajectories a demonstration is compared with (drawn from the
+        query source the first time a demonstration comes, for the normalized likelihood)."""
+        belief = self.belief
+        if belief.demo_likelihood != "normalized" or belief.demo_normalizer is not None:
+            return belief
+        reference = self.query_set.reference_trajectories(
+            self.demo_normalizer_size, rng=NORMALIZER_SEED
+        )
+        if not len(reference):
+            raise InputError(
+                "the normalized demonstration likelihood needs trajectories to compare a "
+                "demonstration with, and this query source has none; pass `demo_normalizer` "
+                "(N, d) or demo_likelihood='paper'."
+            )
+        return replace(belief, demo_normalizer=reference)
 
     # ----- the loop ---------------------------------------------------------------------
     def iterate(

@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dempref._checks import as_float_array
+from dempref._checks import as_float_array, check_positive_int
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator
 
@@ -48,6 +48,8 @@ class QuerySource(Protocol):
 
     @property
     def trajectory_features(self) -> np.ndarray: ...
+
+    def reference_trajectories(self, n: int, *, rng: RngLike = None) -> np.ndarray: ...
 
     def query(self, index: int) -> np.ndarray: ...
 
@@ -236,6 +238,16 @@ class QuerySet:
         if self.pairs is not None:
             return self.features
         return self.features.reshape(-1, self.d)
+
+    def reference_trajectories(self, n: int, *, rng: RngLike = None) -> np.ndarray:
+        """Features ``(min(n, N), d)`` of up to ``n`` distinct trajectories of the set, drawn
+        with ``rng``: what a demonstration is compared with (the normalized likelihood)."""
+        check_positive_int("n", n)
+        trajectories = self.trajectory_features
+        if n >= len(trajectories):
+            return trajectories.copy()
+        pick = np.sort(as_generator(rng).choice(len(trajectories), size=n, replace=False))
+        return trajectories[pick]
 
     def __len__(self) -> int:
         return self.n_queries

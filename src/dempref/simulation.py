@@ -16,7 +16,7 @@ import numpy as np
 
 from dempref._checks import as_float_array, check_choice, check_nonnegative, check_positive_int
 from dempref.batch import BATCH_METHODS
-from dempref.belief import SamplerSettings
+from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
 from dempref.choice import make_choice_model
 from dempref.datasets import Dataset
 from dempref.errors import InputError
@@ -24,7 +24,7 @@ from dempref.learner import History, Learner, QueryRecord
 from dempref.queries import QuerySet
 from dempref.seeding import unit_sphere
 from dempref.stopping import make_cost
-from dempref.users import SimulatedUser
+from dempref.users import CALIBRATED_BETA, SimulatedUser
 
 
 @dataclass(frozen=True)
@@ -36,9 +36,10 @@ class SimulationConfig:
     n_queries: int = 20
     n_demos: int = 0
     n_samples: int = 100
-    beta: float = 1.0
+    beta: float = CALIBRATED_BETA
     delta: float = 1.0
-    beta_demo: float = 0.02
+    beta_demo: float | None = None
+    demo_likelihood: str = "normalized"
     cost: float | None = None
     cost_kind: str = "constant"
     true_weights: tuple[float, ...] | None = None
@@ -53,7 +54,9 @@ class SimulationConfig:
         check_positive_int("samples", self.n_samples)
         check_nonnegative("beta", self.beta)
         check_nonnegative("delta", self.delta)
-        check_nonnegative("beta_demo", self.beta_demo)
+        if self.beta_demo is not None:
+            check_nonnegative("beta_demo", self.beta_demo)
+        check_choice("demo_likelihood", self.demo_likelihood, DEMO_LIKELIHOODS)
         if self.cost is not None:
             check_nonnegative("cost", self.cost)
         check_positive_int("batch_size", self.batch_size)
@@ -161,6 +164,7 @@ def simulate_iter(
         cost=cost,
         demonstrations=demos,
         beta_demo=config.beta_demo,
+        demo_likelihood=config.demo_likelihood,
         learn=config.learn,
         sampler=_sampler_for(config),
         rng=np.random.default_rng(learner_seed),

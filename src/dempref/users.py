@@ -12,6 +12,11 @@ from dempref.choice import ABOUT_EQUAL, ChoiceModel
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator, unit_sphere
 
+CALIBRATED_BETA = 5.0
+"""Rationality of the simulated users of the CLI and the experiments (and the learner's
+model of them): the value whose learning curves come closest to the DemPref authors' saved
+runs (``dempref experiment calibration``); at 1, learning runs at about half their speed."""
+
 
 @dataclass(eq=False)
 class SimulatedUser:

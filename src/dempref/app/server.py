@@ -69,7 +69,14 @@ class SessionRequest(Strict):
     max_queries: int = Field(20, ge=1, le=500)
     cost: float = Field(0.0, ge=0.0, le=100.0, description="epsilon of the query cost (bits)")
     cost_kind: Literal["constant", "interpretability"] = "constant"
-    beta_demo: float = Field(0.2, ge=0.0, le=1000.0)
+    demo_likelihood: Literal["normalized", "paper"] = Field(
+        "normalized",
+        description="compare a demonstration with the query set's trajectories, or the "
+        "paper's unnormalized term",
+    )
+    beta_demo: float | None = Field(
+        None, ge=0.0, le=1000.0, description="rationality of demonstrations; null: the default"
+    )
 
 
 class SessionCreated(BaseModel):

@@ -33,7 +33,7 @@ from dempref.acquisition import ACQUISITIONS
 from dempref.app import media
 from dempref.app.explain import describe, explain
 from dempref.app.store import Store
-from dempref.belief import SamplerSettings
+from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
 from dempref.choice import ABOUT_EQUAL, CHOICE_MODELS, make_choice_model
 from dempref.domains import Domain, make, names
 from dempref.errors import DemprefError, InputError
@@ -112,7 +112,8 @@ def default_config() -> dict[str, Any]:
         "cost": 0.0,
         "cost_kind": "constant",
         "max_queries": 20,
-        "beta_demo": 0.2,
+        "demo_likelihood": "normalized",
+        "beta_demo": None,
         "n_samples": 100,
     }
 
@@ -280,6 +281,7 @@ class SessionManager:
             ("query_type", CHOICE_MODELS),
             ("acquisition", ACQUISITIONS),
             ("cost_kind", COSTS),
+            ("demo_likelihood", DEMO_LIKELIHOODS),
         ):
             if config[key] not in table:
                 raise BadRequest(
@@ -329,7 +331,10 @@ class SessionManager:
             make_choice_model(config["query_type"]),
             acquisition=config["acquisition"],
             cost=make_cost(config["cost_kind"], float(config["cost"])),
-            beta_demo=float(config["beta_demo"]),
+            # A person's demonstration is compared with the trajectories of the session's
+            # query set. Sessions stored before the choice existed replay with the paper's form.
+            demo_likelihood=config.get("demo_likelihood", "paper"),
+            beta_demo=None if config["beta_demo"] is None else float(config["beta_demo"]),
             sampler=SamplerSettings(n_samples=int(config["n_samples"]), n_chains=25),
             exclude_asked=True,
             n_threads=self.selection_threads,

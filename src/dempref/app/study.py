@@ -59,7 +59,8 @@ class StudyRequest(_Strict):
     questions_per_algorithm: int = Field(10, ge=1, le=100)
     password: str = Field(min_length=4, max_length=200)
     cost: float = Field(0.0, ge=0.0, le=100.0)
-    beta_demo: float = Field(0.2, ge=0.0, le=1000.0)
+    demo_likelihood: Literal["normalized", "paper"] = "normalized"
+    beta_demo: float | None = Field(None, ge=0.0, le=1000.0)
 
 
 class StudyAnswer(_Strict):
@@ -113,6 +114,7 @@ class Studies:
             "algorithms": algorithms,
             "questions_per_algorithm": body.questions_per_algorithm,
             "cost": body.cost,
+            "demo_likelihood": body.demo_likelihood,
             "beta_demo": body.beta_demo,
         }
         self.manager.check_config({"domain": body.domain})
@@ -143,6 +145,7 @@ class Studies:
                     "query_type": algorithm["query_type"],
                     "max_queries": config["questions_per_algorithm"],
                     "cost": config["cost"],
+                    "demo_likelihood": config.get("demo_likelihood", "paper"),
                     "beta_demo": config["beta_demo"],
                 },
                 study_id=study_id,

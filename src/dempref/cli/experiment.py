@@ -8,9 +8,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.cli._common import progress
 from dempref.experiments import EXPERIMENTS, get
-from dempref.experiments.spec import BACKENDS, Settings
+from dempref.experiments.spec import BACKENDS, DEFAULT_BETA, Settings
 
 NAME = "experiment"
 HELP = "reproduce an experiment of the paper (results.csv, summary.json, figures, report.md)"
@@ -36,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="R",
-        help="simulated users per variant (default 8)",
+        help="simulated users per variant (default: the experiment's, 16 or 30)",
     )
     parser.add_argument(
         "--queries",
@@ -53,6 +54,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="queries in each domain's set (default 20,000)",
     )
     parser.add_argument("--samples", type=int, default=100, metavar="M")
+    parser.add_argument(
+        "--beta",
+        type=float,
+        default=DEFAULT_BETA,
+        metavar="B",
+        help=f"rationality of the simulated users, also the learners' model (default "
+        f"{DEFAULT_BETA:g}, calibrated against the authors' runs by the calibration experiment)",
+    )
+    parser.add_argument(
+        "--demo-likelihood",
+        choices=DEMO_LIKELIHOODS,
+        default="normalized",
+        help="demonstration likelihood of learners whose variant does not set one "
+        "(default normalized)",
+    )
+    parser.add_argument(
+        "--beta-demo",
+        type=float,
+        default=None,
+        metavar="BD",
+        help="beta_D of learners whose variant does not set one (default: the likelihood's: "
+        + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
+        + ")",
+    )
     parser.add_argument("--seed", type=int, default=0, metavar="S")
     parser.add_argument(
         "--jobs", type=int, default=None, metavar="J", help="worker processes (default: all cores)"
@@ -62,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--paper-scale",
         action="store_true",
-        help="the paper's numbers: 100 runs (8 for demos), 500,000-query sets",
+        help="the paper's numbers: 100 runs (30 for demos), 500,000-query sets",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -75,6 +100,9 @@ def run(args: argparse.Namespace) -> int:
         queries=args.queries,
         query_set_size=args.query_set_size,
         samples=args.samples,
+        beta=args.beta,
+        demo_likelihood=args.demo_likelihood,
+        beta_demo=args.beta_demo,
         seed=args.seed,
         domains=args.domains,
         jobs=args.jobs,

@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from dempref.belief import SamplerSettings
+from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import float_list, write_json
 from dempref.datasets import read_dataset
@@ -33,9 +33,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--beta-demo", type=float, default=None, metavar="BD", help="default: the file's"
     )
     parser.add_argument(
+        "--demo-likelihood",
+        choices=DEMO_LIKELIHOODS,
+        default=None,
+        help="compare demonstrations with the file's trajectory records (normalized) or use "
+        "the paper's unnormalized term (default: the file's; normalized when it has "
+        "trajectory records)",
+    )
+    parser.add_argument(
         "--normalized",
-        action="store_true",
-        help="normalize the demonstration likelihood over the file's trajectory records",
+        action="store_const",
+        const="normalized",
+        dest="demo_likelihood",
+        help="the same as --demo-likelihood normalized",
     )
     parser.add_argument(
         "--samples", type=int, default=100, metavar="M", help="belief samples (default 100)"
@@ -55,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
     dataset = read_dataset(args.data)
     choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
     try:
-        belief = dataset.belief(choice, beta_demo=args.beta_demo, normalized=args.normalized)
+        belief = dataset.belief(
+            choice, beta_demo=args.beta_demo, demo_likelihood=args.demo_likelihood
+        )
     except InputError as exc:
         if choice.name == dataset.choice["name"]:
             raise

@@ -9,7 +9,7 @@ import numpy as np
 
 from dempref.acquisition import ACQUISITIONS
 from dempref.batch import BATCH_METHODS
-from dempref.belief import SamplerSettings
+from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS, SamplerSettings
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import float_list, progress, write_json
 from dempref.datasets import write_dataset
@@ -18,7 +18,7 @@ from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
 from dempref.stopping import COSTS
 from dempref.tuples import DEFAULT_MAX_TUPLES, tuple_query_set
-from dempref.users import SimulatedUser
+from dempref.users import CALIBRATED_BETA, SimulatedUser
 
 NAME = "simulate"
 HELP = "simulate a user answering queries and report how well the reward is learned"
@@ -113,16 +113,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--samples", type=int, default=100, metavar="M", help="belief samples (default 100)"
     )
     parser.add_argument("--seed", type=int, default=0, metavar="S")
-    parser.add_argument("--beta", type=float, default=1.0, help="rationality of answers")
+    parser.add_argument(
+        "--beta",
+        type=float,
+        default=CALIBRATED_BETA,
+        help=f"rationality of the simulated user's answers, also the learner's model "
+        f"(default {CALIBRATED_BETA:g})",
+    )
     parser.add_argument(
         "--delta", type=float, default=1.0, help="minimum perceivable difference of weak queries"
     )
     parser.add_argument(
         "--beta-demo",
         type=float,
-        default=0.02,
+        default=None,
         metavar="BD",
-        help="rationality of demonstrations (default 0.02)",
+        help="rationality of demonstrations (default: "
+        + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
+        + ")",
+    )
+    parser.add_argument(
+        "--demo-likelihood",
+        choices=DEMO_LIKELIHOODS,
+        default="normalized",
+        help="demonstrations compared with trajectories of the query set (normalized, default) "
+        "or the paper's unnormalized term",
     )
     parser.add_argument(
         "--cost",
@@ -188,6 +203,7 @@ def config_from_args(args: argparse.Namespace) -> SimulationConfig:
         beta=args.beta,
         delta=args.delta,
         beta_demo=args.beta_demo,
+        demo_likelihood=args.demo_likelihood,
         cost=args.cost,
         cost_kind=args.cost_kind,
         true_weights=args.true_weights,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from dempref.experiments.results import Finding, Table, better_finding
+from dempref.experiments.results import Finding, Table, better_findings
 
 NAME = "about-equal"
 TITLE = 'Value of "About Equal" answers'
@@ -25,13 +25,13 @@ def variants() -> dict[str, dict[str, Any]]:
 
 
 def findings(table: Table) -> list[Finding]:
-    return [
-        better_finding(
+    out: list[Finding] = []
+    for label in ("IG", "VR"):
+        out += better_findings(
             table,
             "AE",
             f"using About Equal answers helps ({label})",
             f"{label} weak",
             f"{label} weak, About Equal dropped",
         )
-        for label in ("IG", "VR")
-    ]
+    return out

@@ -16,7 +16,7 @@ from typing import Any
 from dempref.experiments.common import learning_rows
 from dempref.experiments.spec import RunSpec, Settings
 
-DEFAULT_RUNS = 8
+DEFAULT_RUNS = 16
 
 
 def runs_of(module: ModuleType, settings: Settings) -> int:

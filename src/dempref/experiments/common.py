@@ -20,11 +20,11 @@ import numpy as np
 from dempref.belief import Belief, SamplerSettings
 from dempref.choice import ABOUT_EQUAL, make_choice_model
 from dempref.experiments.spec import RunSpec, Settings
-from dempref.learner import Learner
+from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED, Learner
 from dempref.metrics import alignment
 from dempref.queries import QuerySet
 from dempref.seeding import unit_sphere
-from dempref.stopping import make_cost
+from dempref.stopping import make_cost, typical_gap
 from dempref.users import SimulatedUser
 
 COLUMNS = (
@@ -33,6 +33,7 @@ COLUMNS = (
     "variant",
     "run",
     "query",
+    "query_index",
     "alignment",
     "answer",
     "wrong",
@@ -87,7 +88,7 @@ def make_user(
     query_set: QuerySet,
     *,
     query: str,
-    beta: float = 1.0,
+    beta: float | None = None,
     delta: float = 1.0,
     fixed_weights: bool = False,
     random_delta: tuple[float, float] | None = None,
@@ -104,6 +105,7 @@ def make_user(
     else:
         weights = unit_sphere(1, d, rng=user_rng)[0]
     true_delta = delta if random_delta is None else float(user_rng.uniform(*random_delta))
+    beta = settings.beta if beta is None else beta
     choice = make_choice_model(query, beta=beta, delta=true_delta)
     person = SimulatedUser(weights, choice, np.random.default_rng(answer_seed))
     demos = np.zeros((0, d))
@@ -176,6 +178,7 @@ def make_row(spec: RunSpec, query: int, **values: Any) -> dict[str, Any]:
         "variant": spec.variant,
         "run": spec.run,
         "query": query,
+        "query_index": "",
         "answer": "",
         "wrong": 0,
         "about_equal": 0,
@@ -207,16 +210,19 @@ def teach(
     *,
     acquisition: str = "information",
     query: str = "weak",
-    beta: float = 1.0,
+    beta: float | None = None,
     delta: float = 1.0,
-    beta_demo: float = 0.02,
+    beta_demo: float | None = None,
+    demo_likelihood: str | None = None,
     n_demos: int = 0,
     demo_source: str = "optimize",
     fixed_weights: bool = False,
     random_delta: tuple[float, float] | None = None,
     learn: tuple[str, ...] = (),
+    delta_max: float | None = None,
     cost: float | None = None,
     cost_kind: str = "constant",
+    cost_scale: float | str | None = None,
     demo_after: bool = False,
     drop_about_equal: bool = False,
     continuous: bool = False,
@@ -224,26 +230,39 @@ def teach(
 ) -> Taught:
     """Teach the run's user under one variant; the rows, final samples and user.
 
+    Every run asks each query at most once.
+
     Args:
         spec: the run.
         settings: the sweep's settings.
         acquisition, query, beta, delta: the learner's acquisition function and
-            assumed choice model.
-        beta_demo, n_demos, demo_source: demonstrations.
+            assumed choice model; ``beta`` (default ``settings.beta``) is also
+            the simulated user's.
+        beta_demo, demo_likelihood, n_demos, demo_source: demonstrations
+            (defaults: the settings').
         fixed_weights: use the paper's hand-tuned weights of the domain.
         random_delta: the user's true delta is uniform on this range.
-        learn: human-model parameters learned jointly with ``w``.
-        cost, cost_kind: the query cost (the rows record ``objective`` and
-            ``cost``; the run does not stop early, so that stopping can be
-            evaluated afterwards on the whole curve).
+        learn: human-model parameters learned jointly with ``w``; ``delta_max``
+            the upper end of delta's prior (default the belief's).
+        cost, cost_kind, cost_scale: the query cost (the rows record ``objective``
+            and ``cost``; the run does not stop early, so that stopping can be
+            evaluated afterwards on the whole curve). ``cost_scale`` divides the
+            feature gaps of the interpretability cost; ``"typical"``: the median
+            largest gap of the domain's query set (:func:`~dempref.stopping.typical_gap`).
         demo_after: choose queries from a belief without the demonstrations,
-            but evaluate a belief that has them (Theorem 2's other order).
+            but evaluate a belief that has them (Theorem 2's other order). The
+            evaluated belief is sampled from the same seed as the learner of the
+            "demonstrations first" order (common random numbers), so the two
+            orders agree exactly before any query.
         drop_about_equal: an About Equal answer is not used, and its query is
             removed from the set.
         continuous: optimize each query instead of searching the discrete set.
         known_delta: the learner assumes the user's own (random) delta.
     """
     _, _, learner_seed, _ = spec.seeds(settings.seed)
+    beta = settings.beta if beta is None else beta
+    beta_demo = settings.beta_demo if beta_demo is None else beta_demo
+    demo_likelihood = demo_likelihood or settings.demo_likelihood
     source = _query_source(spec.domain, settings, continuous)
     discrete = query_set_for(spec.domain, settings)
     user = make_user(
@@ -262,24 +281,41 @@ def teach(
     assumed_delta = getattr(person.choice, "delta", delta) if known_delta else delta
     choice = make_choice_model(query, beta=beta, delta=assumed_delta)
     sampler = sampler_for(settings)
-    rng = np.random.default_rng(learner_seed)
+    if cost_scale == "typical":
+        cost_scale = typical_gap(discrete.take(np.arange(min(len(discrete), 100_000))))
+    evaluation_rng = np.random.default_rng(learner_seed)
+    learner_rng = np.random.default_rng(learner_seed.spawn(1)[0]) if demo_after else evaluation_rng
+    belief_options: dict[str, Any] = {"learn": learn}
+    if delta_max is not None:
+        belief_options["delta_max"] = delta_max
     learner = Learner(
         source,
         choice,
         acquisition=acquisition,
-        cost=None if cost is None else make_cost(cost_kind, cost),
+        cost=None if cost is None else make_cost(cost_kind, cost, scale=cost_scale),
         demonstrations=None if demo_after else user.demonstrations,
         beta_demo=beta_demo,
-        learn=learn,
+        demo_likelihood=demo_likelihood,
         sampler=sampler,
-        rng=rng,
-        exclude_asked=False,
+        rng=learner_rng,
+        exclude_asked=True,
+        **belief_options,
     )
     evaluation = None
     if demo_after and len(user.demonstrations):
-        evaluation = Belief(source.d, choice, beta_demo=beta_demo, learn=learn)
+        normalizer = None
+        if demo_likelihood == "normalized":
+            normalizer = source.reference_trajectories(DEFAULT_NORMALIZER_SIZE, rng=NORMALIZER_SEED)
+        evaluation = Belief(
+            source.d,
+            choice,
+            beta_demo=beta_demo,
+            demo_likelihood=demo_likelihood,
+            demo_normalizer=normalizer,
+            **belief_options,
+        )
         evaluation = evaluation.with_demonstrations(user.demonstrations)
-        eval_samples = evaluation.sample(sampler, rng=rng)
+        eval_samples = evaluation.sample(sampler, rng=evaluation_rng)
     else:
         eval_samples = learner.samples
 
@@ -297,12 +333,13 @@ def teach(
         if evaluation is not None:
             if use:
                 evaluation = evaluation.with_answer(features, answer)
-            eval_samples = evaluation.sample(sampler, rng=rng, init=eval_samples)
+            eval_samples = evaluation.sample(sampler, rng=evaluation_rng, init=eval_samples)
         else:
             eval_samples = learner.samples
         rows.append(
             row(
                 number,
+                query_index=int(selection.index),
                 alignment=alignment(person.weights, eval_samples),
                 answer=answer,
                 wrong=int(person.is_wrong(features, answer)),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from dempref.experiments.results import Finding, Table, better_finding
+from dempref.experiments.results import Finding, Table, better_findings
 
 NAME = "continuous"
 TITLE = "Continuous query optimization: information gain vs volume removal"
@@ -21,13 +21,15 @@ def variants() -> dict[str, dict[str, Any]]:
 
 
 def findings(table: Table) -> list[Finding]:
-    return [
-        better_finding(
+    out: list[Finding] = []
+    for q in ("strict", "weak"):
+        out += better_findings(
             table,
             "H5",
             f"information gain beats volume removal ({q}, continuous)",
             f"IG {q}",
             f"VR {q}",
         )
-        for q in ("strict", "weak")
-    ] + [better_finding(table, "H5", "weak beats strict (IG, continuous)", "IG weak", "IG strict")]
+    return out + better_findings(
+        table, "H5", "weak beats strict (IG, continuous)", "IG weak", "IG strict"
+    )

@@ -8,12 +8,13 @@ from typing import Any
 import numpy as np
 
 from dempref.experiments.plots import alignment_figure, count_bars, ratio_figure
-from dempref.experiments.results import Finding, Table, better_finding
+from dempref.experiments.results import Finding, Table, better_findings, findings_from_pairs
 
 NAME = "ig-vs-vr"
 TITLE = "Information gain vs volume removal (H5, H6)"
 DOMAINS = ("lds", "driver", "tosser", "fetch")
 DEFAULT_QUERIES = 25
+DEFAULT_RUNS = 30
 
 
 def variants() -> dict[str, dict[str, Any]]:
@@ -80,42 +81,34 @@ def tables(table: Table) -> str:
 
 
 def findings(table: Table) -> list[Finding]:
-    out = [
-        better_finding(
-            table,
-            "H5",
-            "information gain learns faster than volume removal (strict queries)",
-            "IG strict",
-            "VR strict",
-        ),
-        better_finding(
-            table,
-            "H5",
-            "information gain learns faster than volume removal (weak queries)",
-            "IG weak",
-            "VR weak",
-        ),
-        better_finding(
-            table,
-            "H5/H6",
-            "weak queries learn at least as fast as strict (IG)",
-            "IG weak",
-            "IG strict",
-        ),
-    ]
-    parts, supported = [], True
-    for domain in table.domains:
-        for query in ("strict", "weak"):
-            ig, vr = _wrong(table, domain, f"IG {query}"), _wrong(table, domain, f"VR {query}")
-            if ig.size and vr.size:
-                supported &= ig.mean() <= vr.mean()
-                parts.append(f"{domain} {query}: {ig.mean():.2f} vs {vr.mean():.2f}")
-    out.append(
-        Finding(
-            "H6",
-            "information gain gets fewer wrong answers than volume removal",
-            bool(supported and parts),
-            "wrong answers per run, IG vs VR: " + "; ".join(parts),
-        )
+    out = better_findings(
+        table,
+        "H5",
+        "information gain learns faster than volume removal (strict queries)",
+        "IG strict",
+        "VR strict",
     )
+    out += better_findings(
+        table,
+        "H5",
+        "information gain learns faster than volume removal (weak queries)",
+        "IG weak",
+        "VR weak",
+    )
+    out += better_findings(
+        table, "H5/H6", "weak queries learn faster than strict (IG)", "IG weak", "IG strict"
+    )
+    for query in ("strict", "weak"):
+        pairs = {}
+        for domain in table.domains:
+            ig, vr = _wrong(table, domain, f"IG {query}"), _wrong(table, domain, f"VR {query}")
+            if ig.size and ig.size == vr.size:
+                pairs[domain] = (vr, ig)
+        out += findings_from_pairs(
+            "H6",
+            f"information gain gets fewer wrong answers than volume removal ({query})",
+            pairs,
+            what=f"wrong answers per run, VR {query} vs IG {query}",
+            digits=2,
+        )
     return out

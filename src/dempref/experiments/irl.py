@@ -1,15 +1,27 @@
-"""H3/H4 in simulation: DemPref (1 demonstration + 15 queries) vs Bayesian IRL (5
-demonstrations), trained on Fetch and evaluated on the Fetch test variant (moved obstacle
-and goal): alignment, and the true reward of the trajectory each learned reward produces
-in the test variant."""
+"""H3/H4 in simulation: DemPref vs Bayesian IRL, trained on Fetch and evaluated on the
+Fetch test variant (moved obstacle and goal).
+
+The arms, as in the paper's study: DemPref with one demonstration and 15 strict queries
+chosen by volume removal; Bayesian IRL with five demonstrations. A third arm is DemPref
+at full strength (15 weak queries by information gain). Every arm weighs demonstrations
+by the same normalized likelihood over the same trajectories and ``beta_D``. Measures:
+alignment, and the true reward, in the test variant, of the trajectory each learned
+reward makes the robot execute.
+
+The paper's H3 and H4 are about what users rated; in simulation they become "DemPref's
+reward is closer to the user's" (alignment) and "the robot trained by DemPref does better
+in the test variant" (true reward there).
+"""
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dempref.belief import DEFAULT_BETA_DEMO
 from dempref.experiments.common import (
     make_row,
     make_user,
@@ -17,68 +29,108 @@ from dempref.experiments.common import (
     sampler_for,
     teach,
 )
-from dempref.experiments.results import Finding, Table, paired_comparison
+from dempref.experiments.results import Finding, Table, findings_from_pairs
 from dempref.experiments.spec import RunSpec, Settings
+from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED
 from dempref.metrics import alignment
 
 NAME = "irl"
 TITLE = "DemPref vs Bayesian IRL, evaluated on the Fetch test variant (H3, H4)"
 DOMAINS = ("fetch",)
 DEFAULT_QUERIES = 15
-BETA_DEMO = 1.0
-DEMPREF, IRL = "DemPref (1 demo + queries)", "Bayesian IRL (5 demos)"
+DEMPREF, IRL = "DemPref (1 demo + 15 VR queries)", "Bayesian IRL (5 demos)"
+FULL = "DemPref (1 demo + 15 IG weak queries)"
+ARMS = (DEMPREF, IRL, FULL)
 TEST_DOMAIN = {"fetch": "fetch_test"}
+N_TEST_RESTARTS = 4
+"""Independent trajectory optimizations in the test variant; the robot executes the one its
+learned reward rates best (one optimization alone sometimes stops in a worse basin)."""
 
 
 def variants() -> dict[str, dict[str, Any]]:
-    return {DEMPREF: {"n_demos": 1}, IRL: {"n_demos": 5}}
+    return {DEMPREF: {"n_demos": 1}, IRL: {"n_demos": 5}, FULL: {"n_demos": 1}}
 
 
-def _test_reward(
-    domain: str, estimate: np.ndarray, true_weights: np.ndarray, rng: np.random.Generator
-) -> float:
-    """True reward, in the test variant, of the trajectory optimized under ``estimate``."""
-    from dempref.domains import make
+def _optimize(env: Any, weights: np.ndarray, seed: np.random.SeedSequence) -> list[np.ndarray]:
+    """Features of :data:`N_TEST_RESTARTS` optimized trajectories under ``weights``."""
     from dempref.trajopt import budget_for, optimize_trajectory
 
-    name = TEST_DOMAIN.get(domain, domain)
-    env = make(name)
+    return [
+        optimize_trajectory(
+            env, weights, rng=np.random.default_rng(child), max_evaluations=budget_for(env)
+        ).features
+        for child in seed.spawn(N_TEST_RESTARTS)
+    ]
+
+
+def test_rewards(
+    domain: str, estimate: np.ndarray, true_weights: np.ndarray, seed: np.random.SeedSequence
+) -> dict[str, float]:
+    """In the test variant: the true reward of the trajectory the learned reward picks (the
+    best under ``estimate`` of the restarts), the best true reward among the restarts, and
+    whether the learned reward rates the true optimum (optimized under ``true_weights``)
+    above its own pick — if it does, a low reward is the optimizer's fault, not the reward's."""
+    from dempref.domains import make
+
+    env = make(TEST_DOMAIN.get(domain, domain))
     try:
-        found = optimize_trajectory(env, estimate, rng=rng, max_evaluations=budget_for(env))
-        return float(true_weights @ found.features)
+        found = np.stack(_optimize(env, estimate, seed))
     finally:
         env.close()
+    pick = found[int(np.argmax(found @ estimate))]
+    optimum = np.asarray(_true_optimum(domain, tuple(true_weights)))
+    return {
+        "test_reward": float(true_weights @ pick),
+        "test_reward_best_restart": float((found @ true_weights).max()),
+        "test_optimum": float(true_weights @ optimum),
+        "optimizer_missed": int(estimate @ optimum > estimate @ pick),
+    }
+
+
+@functools.lru_cache(maxsize=4)
+def _true_optimum(domain: str, true_weights: tuple[float, ...]) -> tuple[float, ...]:
+    """Features of the best trajectory in the test variant under the true weights."""
+    from dempref.domains import make
+
+    weights = np.asarray(true_weights)
+    env = make(TEST_DOMAIN.get(domain, domain))
+    try:
+        found = np.stack(_optimize(env, weights, np.random.SeedSequence(0)))
+    finally:
+        env.close()
+    return tuple(found[int(np.argmax(found @ weights))])
 
 
 def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
     _, _, learner_seed, _ = spec.seeds(settings.seed)
     rng = np.random.default_rng(learner_seed)
-    if spec.variant == DEMPREF:
+    if spec.variant in (DEMPREF, FULL):
+        full = spec.variant == FULL
         taught = teach(
             spec,
             settings,
-            acquisition="information",
-            query="weak",
+            acquisition="information" if full else "volume",
+            query="weak" if full else "strict",
             fixed_weights=True,
             n_demos=1,
-            beta_demo=BETA_DEMO,
         )
         rows, samples, weights = taught.rows, taught.samples, taught.user.person.weights
     else:
         from dempref.irl import bayesian_irl
 
         query_set = query_set_for(spec.domain, settings)
-        user = make_user(spec, settings, query_set, query="weak", fixed_weights=True, n_demos=5)
+        user = make_user(spec, settings, query_set, query="strict", fixed_weights=True, n_demos=5)
         weights = user.person.weights
         samples = bayesian_irl(
             user.demonstrations,
-            query_set.trajectory_features,
-            beta=BETA_DEMO,
+            query_set.reference_trajectories(DEFAULT_NORMALIZER_SIZE, rng=NORMALIZER_SEED),
+            beta=settings.beta_demo or DEFAULT_BETA_DEMO["normalized"],
             settings=sampler_for(settings),
             rng=rng,
         )
         rows = [make_row(spec, 0, alignment=alignment(weights, samples))]
-    rows[-1]["test_reward"] = _test_reward(spec.domain, samples.mean_direction(), weights, rng)
+    evaluation_seed = learner_seed.spawn(2)[1]
+    rows[-1].update(test_rewards(spec.domain, samples.mean_direction(), weights, evaluation_seed))
     return rows
 
 
@@ -94,7 +146,7 @@ def plan(settings: Settings) -> list[RunSpec]:
             domain,
             label,
             r,
-            n_queries if label == DEMPREF else 0,
+            0 if label == IRL else n_queries,
             tuple(sorted(options.items())),
         )
         for domain in settings.domains or DOMAINS
@@ -103,7 +155,8 @@ def plan(settings: Settings) -> list[RunSpec]:
     ]
 
 
-def _finals(table: Table, domain: str, variant: str, column: str) -> np.ndarray:
+def finals(table: Table, domain: str, variant: str, column: str) -> np.ndarray:
+    """Each run's last recorded value of ``column``."""
     curves = table.curves(domain, variant, column)
     if not curves.size:
         return np.zeros(0)
@@ -118,20 +171,24 @@ def figures(table: Table, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(8, 3.4))
-    for ax, column, label in zip(
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    names = ["DemPref (VR)", "Bayesian IRL", "DemPref (IG weak)"]
+    for ax, column, title in zip(
         axes,
         ("alignment", "test_reward"),
         ("final alignment", "true reward in the test variant"),
         strict=True,
     ):
         for domain in table.domains:
-            values = [_finals(table, domain, v, column) for v in (DEMPREF, IRL)]
+            values = [finals(table, domain, v, column) for v in ARMS]
             means = [np.nanmean(v) if v.size else 0 for v in values]
             errs = [np.nanstd(v, ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0 for v in values]
-            bars = ax.bar(["DemPref", "Bayesian IRL"], means, yerr=errs, capsize=4)
+            bars = ax.bar(names, means, yerr=errs, capsize=4)
             ax.bar_label(bars, fmt="%.2f", fontsize=8)
-        ax.set_title(label)
+            for i, v in enumerate(values):
+                ax.scatter(np.full(len(v), i) + 0.25, v, s=6, color="black", zorder=3)
+        ax.set_title(title)
+        ax.tick_params(axis="x", labelsize=8)
     fig.suptitle(TITLE, fontsize=9)
     fig.tight_layout()
     path = out / "irl.png"
@@ -144,34 +201,43 @@ def tables(table: Table) -> str:
     lines = [
         "## Final alignment and test-variant reward",
         "",
-        "| domain | variant | alignment | true reward in test variant |",
-        "|---|---|---|---|",
+        f"The robot executes the best, under its learned reward, of {N_TEST_RESTARTS} "
+        "independent trajectory optimizations in the test variant. *Optimizer missed*: runs "
+        "whose learned reward rates the true optimum above what the optimizations found.",
+        "",
+        "| domain | variant | alignment | true reward in test variant | best of the restarts "
+        "| true optimum | optimizer missed |",
+        "|---|---|---|---|---|---|---|",
     ]
     for domain in table.domains:
-        for variant in (DEMPREF, IRL):
-            a, r = (
-                _finals(table, domain, variant, "alignment"),
-                _finals(table, domain, variant, "test_reward"),
+        for variant in ARMS:
+            a = finals(table, domain, variant, "alignment")
+            if not a.size:
+                continue
+            r = finals(table, domain, variant, "test_reward")
+            best = finals(table, domain, variant, "test_reward_best_restart")
+            optimum = finals(table, domain, variant, "test_optimum")
+            missed = finals(table, domain, variant, "optimizer_missed")
+            lines.append(
+                f"| {domain} | {variant} | {np.nanmean(a):.3f} | {np.nanmean(r):.3f} "
+                f"(min {np.nanmin(r):.2f}) | {np.nanmean(best):.3f} | {np.nanmean(optimum):.3f} "
+                f"| {int(np.nansum(missed))} of {len(missed)} |"
             )
-            if a.size:
-                lines.append(
-                    f"| {domain} | {variant} | {np.nanmean(a):.3f} | {np.nanmean(r):.3f} |"
-                )
     return "\n".join(lines)
 
 
 def findings(table: Table) -> list[Finding]:
-    out = []
-    for hypothesis, column, claim in (
-        ("H3", "alignment", "DemPref learns a reward closer to the user's than Bayesian IRL"),
-        ("H4", "test_reward", "DemPref's reward generalizes better to the test variant"),
-    ):
-        parts, supported = [], True
-        for domain in table.domains:
-            a, b, p = paired_comparison(
-                _finals(table, domain, DEMPREF, column), _finals(table, domain, IRL, column)
+    out: list[Finding] = []
+    for arm in (DEMPREF, FULL):
+        for hypothesis, column, claim in (
+            ("H3", "alignment", "DemPref learns a reward closer to the user's than Bayesian IRL"),
+            ("H4", "test_reward", "DemPref's robot does better in the test variant than IRL's"),
+        ):
+            pairs = {
+                domain: (finals(table, domain, arm, column), finals(table, domain, IRL, column))
+                for domain in table.domains
+            }
+            out += findings_from_pairs(
+                hypothesis, f"{claim} ({arm})", pairs, what=f"{column}, {arm} vs {IRL}"
             )
-            supported &= a > b
-            parts.append(f"{domain}: {a:.3f} vs {b:.3f} (paired t, p = {p:.3g})")
-        out.append(Finding(hypothesis, claim, bool(supported and parts), "; ".join(parts)))
     return out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -40,13 +41,48 @@ def alignment_table(table: Table, queries: tuple[int, ...] = REPORT_QUERIES) -> 
 
 
 def findings_table(findings: list[Finding]) -> str:
-    """Markdown table of the hypotheses and whether the data support them."""
-    lines = ["| hypothesis | claim | supported | evidence |", "|---|---|---|---|"]
+    """Markdown table of the hypotheses, one verdict per (hypothesis, domain)."""
+    lines = [
+        "| hypothesis | claim | domain | verdict | evidence |",
+        "|---|---|---|---|---|",
+    ]
     for f in findings:
         lines.append(
-            f"| {f.hypothesis} | {f.claim} | {'yes' if f.supported else 'no'} | {f.statistic} |"
+            f"| {f.hypothesis} | {f.claim} | {f.domain} | **{f.verdict}** | {f.statistic} |"
         )
     return "\n".join(lines)
+
+
+VERDICT_RULE = (
+    "A verdict is *supported* when a one-sided paired t-test over runs (the same simulated "
+    "users under both variants) gives p < 0.05 after Holm correction across the "
+    "hypothesis's domains, *contradicted* when the opposite direction is significant in the "
+    "same way, and otherwise *not significant* (the mean favours the claim) or *opposite, "
+    "not significant*. The Wilcoxon signed-rank p and the 95 % interval of the mean "
+    "difference are given beside it."
+)
+
+
+def finding_record(finding: Finding) -> dict[str, Any]:
+    """A finding as JSON-ready data (for ``summary.json``)."""
+    record: dict[str, Any] = {
+        "hypothesis": finding.hypothesis,
+        "claim": finding.claim,
+        "domain": finding.domain,
+        "verdict": finding.verdict,
+        "p_holm": _finite(finding.p_holm),
+        "evidence": finding.statistic,
+    }
+    if finding.comparison is not None:
+        record |= {
+            k: _finite(v) if isinstance(v, float) else v
+            for k, v in asdict(finding.comparison).items()
+        }
+    return record
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if value is not None and np.isfinite(value) else None
 
 
 def write_outputs(
@@ -55,9 +91,12 @@ def write_outputs(
     """Write every output of an experiment and return their paths by name."""
     table = Table(rows)
     paths = {"results": table.write_csv(out / "results.csv")}
+    findings = module.findings(table) if hasattr(module, "findings") else []
     summary = {
         "experiment": module.NAME,
+        "title": module.TITLE,
         "settings": settings.describe(),
+        "findings": [finding_record(f) for f in findings],
         "alignment": table.summary(),
     }
     paths["summary"] = out / "summary.json"
@@ -67,7 +106,6 @@ def write_outputs(
         if hasattr(module, "figures")
         else [alignment_figure(table, out / f"{module.NAME}-alignment.png", title=module.TITLE)]
     )
-    findings = module.findings(table) if hasattr(module, "findings") else []
     extra = module.tables(table) if hasattr(module, "tables") else ""
     lines = [
         f"# {module.TITLE}",
@@ -94,7 +132,7 @@ def write_outputs(
     if extra:
         lines += [extra, ""]
     if findings:
-        lines += ["## Hypotheses", "", findings_table(findings), ""]
+        lines += ["## Hypotheses", "", VERDICT_RULE, "", findings_table(findings), ""]
     paths["report"] = out / "report.md"
     paths["report"].write_text("\n".join(lines))
     for figure in figures:

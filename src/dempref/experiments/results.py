@@ -6,14 +6,15 @@ import csv
 import math
 import warnings
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from dempref.experiments.common import COLUMNS
+from dempref.experiments.verdicts import ALPHA, SUPPORTED, Comparison, describe, judge
 
 
 class Table:
@@ -104,59 +105,102 @@ def _num(x: float) -> float | None:
 
 @dataclass(frozen=True)
 class Finding:
-    """Whether the data support one of the paper's hypotheses.
+    """The verdict on one of the paper's hypotheses in one domain.
 
     Attributes:
         hypothesis: e.g. ``"H5"``.
         claim: what the paper claims.
-        supported: whether the measured data support it.
-        statistic: the evidence in words (means, test, p-value).
+        domain: the domain.
+        verdict: one of :data:`~dempref.experiments.verdicts.VERDICTS`.
+        statistic: the evidence in words (means, difference with its interval, tests).
+        comparison: the paired statistics, when the claim is a paired comparison.
+        p_holm: the Holm-corrected one-sided p-value the verdict rests on.
     """
 
     hypothesis: str
     claim: str
-    supported: bool
+    domain: str
+    verdict: str
     statistic: str
+    comparison: Comparison | None = None
+    p_holm: float = math.nan
+
+    @property
+    def supported(self) -> bool:
+        """Whether the verdict is ``supported``."""
+        return self.verdict == SUPPORTED
 
 
-def paired_comparison(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
-    """Mean of ``a``, mean of ``b`` and the one-sided paired t-test p-value of ``a > b``."""
-    ok = np.isfinite(a) & np.isfinite(b)
-    a, b = a[ok], b[ok]
-    if len(a) < 2 or np.allclose(a, b):
-        return (
-            float(np.mean(a)) if len(a) else math.nan,
-            float(np.mean(b)) if len(b) else math.nan,
-            1.0,
+Measure = Callable[[Table, str, str], np.ndarray]
+"""Per-run values ``(n_runs,)`` of a variant in a domain: ``(table, domain, variant)``."""
+
+
+def mean_over_queries(table: Table, domain: str, variant: str) -> np.ndarray:
+    """Each run's mean alignment over queries 1.. (the area under its learning curve)."""
+    curves = table.curves(domain, variant)
+    if not curves.size or curves.shape[1] < 2:
+        return np.zeros(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(curves[:, 1:], axis=1)
+
+
+def at_query(query: int, column: str = "alignment") -> Measure:
+    """The measure "``column`` after ``query`` queries" of each run."""
+
+    def measure(table: Table, domain: str, variant: str) -> np.ndarray:
+        curves = table.curves(domain, variant, column)
+        if not curves.size or curves.shape[1] <= query:
+            return np.zeros(0)
+        return curves[:, query]
+
+    return measure
+
+
+def findings_from_pairs(
+    hypothesis: str,
+    claim: str,
+    pairs: dict[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    what: str,
+    alpha: float = ALPHA,
+    digits: int = 3,
+) -> list[Finding]:
+    """Findings of "``a`` beats ``b``" per domain, from paired per-run values."""
+    pairs = {d: ab for d, ab in pairs.items() if len(ab[0]) and len(ab[1])}
+    return [
+        Finding(
+            hypothesis,
+            claim,
+            v.domain,
+            v.verdict,
+            f"{what}: {describe(v.comparison, digits=digits)}; Holm p = {v.p_holm:.2g}",
+            v.comparison,
+            v.p_holm,
         )
-    result = stats.ttest_rel(a, b, alternative="greater")
-    return float(a.mean()), float(b.mean()), float(result.pvalue)
+        for v in judge(pairs, alpha)
+    ]
 
 
-def better_finding(
+def better_findings(
     table: Table,
     hypothesis: str,
     claim: str,
     better: str,
     worse: str,
     domains: list[str] | None = None,
-    alpha: float = 0.05,
-) -> Finding:
-    """Finding that ``better`` has a higher mean alignment over queries 1.. than ``worse``
-    (per run, paired across runs, in every domain)."""
-    parts, supported = [], True
+    *,
+    measure: Measure = mean_over_queries,
+    what: str = "mean alignment over queries",
+    alpha: float = ALPHA,
+) -> list[Finding]:
+    """Findings that ``better`` beats ``worse`` on ``measure`` (paired across runs), one
+    per domain, Holm-corrected across the domains."""
+    pairs = {}
     for domain in domains or table.domains:
-        a = np.nanmean(table.curves(domain, better)[:, 1:], axis=1)
-        b = np.nanmean(table.curves(domain, worse)[:, 1:], axis=1)
-        if not len(a) or not len(b):
-            continue
-        mean_a, mean_b, p = paired_comparison(a, b)
-        ok = mean_a > mean_b
-        supported &= ok
-        parts.append(f"{domain}: {mean_a:.3f} vs {mean_b:.3f} (paired t, p = {p:.3g})")
-    return Finding(
-        hypothesis,
-        claim,
-        bool(supported and parts),
-        f"mean alignment over queries, {better} vs {worse}: " + "; ".join(parts),
+        a, b = measure(table, domain, better), measure(table, domain, worse)
+        if len(a) and len(a) == len(b):
+            pairs[domain] = (a, b)
+    return findings_from_pairs(
+        hypothesis, claim, pairs, what=f"{what}, {better} vs {worse}", alpha=alpha
     )

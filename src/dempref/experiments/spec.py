@@ -9,9 +9,14 @@ from typing import Any
 
 import numpy as np
 
-from dempref._checks import check_choice, check_positive_int
+from dempref._checks import check_choice, check_nonnegative, check_positive_int
+from dempref.belief import DEMO_LIKELIHOODS
+from dempref.users import CALIBRATED_BETA
 
 BACKENDS = ("local", "ray")
+
+DEFAULT_BETA = CALIBRATED_BETA
+"""Rationality of the simulated users' answers (and the learner's model of them)."""
 
 PAPER_RUNS = 100
 PAPER_QUERY_SET_SIZE = 500_000
@@ -34,6 +39,11 @@ class Settings:
         backend: ``"local"`` (processes) or ``"ray"``.
         address: address of an existing Ray cluster.
         cache_dir: where query sets are cached (default: dempref's cache).
+        beta: rationality of the simulated users, also the learner's model.
+        demo_likelihood: demonstration likelihood of the learners
+            (``"normalized"`` or ``"paper"``) unless a variant sets it.
+        beta_demo: ``beta_D`` unless a variant sets it; ``None``: the
+            likelihood's default.
     """
 
     runs: int | None = None
@@ -46,6 +56,9 @@ class Settings:
     backend: str = "local"
     address: str | None = None
     cache_dir: Path | None = None
+    beta: float = DEFAULT_BETA
+    demo_likelihood: str = "normalized"
+    beta_demo: float | None = None
 
     def __post_init__(self) -> None:
         if self.runs is not None:
@@ -58,6 +71,10 @@ class Settings:
         if self.jobs is not None:
             check_positive_int("jobs", self.jobs)
         check_choice("backend", self.backend, BACKENDS)
+        check_nonnegative("beta", self.beta)
+        check_choice("demo_likelihood", self.demo_likelihood, DEMO_LIKELIHOODS)
+        if self.beta_demo is not None:
+            check_nonnegative("beta_demo", self.beta_demo)
 
     def paper_scale(self, paper_runs: int = PAPER_RUNS) -> Settings:
         """The paper's numbers: ``paper_runs`` runs and 500,000-query sets."""

@@ -1,5 +1,11 @@
 """H9: optimal stopping with a query-dependent (interpretability) cost (paper sec. 7.5).
 
+Scales: information gain is in bits (at most ``log2 3`` for a weak query); the
+interpretability term ``max_{j != i*} |Psi_j| - |Psi_{i*}|`` is divided by the
+median largest single-feature gap of the domain's query set, so a query whose
+one feature differs by a typical gap (and the others not at all) earns one
+bit. No query is asked twice.
+
 Because the cost is ``epsilon`` plus a part that does not depend on epsilon,
 the best query does not depend on epsilon either: every user is taught with
 epsilon = 0 for the whole budget, recording the best objective at each query,
@@ -8,6 +14,11 @@ users as the paper does — for each user, the epsilon that makes the objective
 zero at the first query ``i`` whose alignments ``m_i, m_{i-1}, m_{i-2}`` lie in
 one band of width 0.02, averaged — and tested on another group: each test
 user stops at the first query whose objective minus epsilon is negative.
+
+The claim that can fail: on the test users, the stopping rule's cumulative
+reward ``sum (objective - epsilon)`` beats that of the best fixed number of
+queries, chosen on the tuning users (the rule a designer would use without
+optimal stopping).
 """
 
 from __future__ import annotations
@@ -20,7 +31,7 @@ import numpy as np
 
 from dempref.experiments.base import runs_of
 from dempref.experiments.plots import stopping_figure
-from dempref.experiments.results import Finding, Table
+from dempref.experiments.results import Finding, Table, findings_from_pairs
 from dempref.experiments.spec import RunSpec, Settings
 
 NAME = "stopping"
@@ -36,8 +47,14 @@ def variants() -> dict[str, dict[str, Any]]:
     return {TUNING: _options(COST_KIND), TEST: _options(COST_KIND)}
 
 
+DEFAULT_RUNS = 16
+
+
 def _options(cost_kind: str) -> dict[str, Any]:
-    return {"acquisition": "information", "query": "weak", "cost": 0.0, "cost_kind": cost_kind}
+    options = {"acquisition": "information", "query": "weak", "cost": 0.0, "cost_kind": cost_kind}
+    if cost_kind == "interpretability":
+        options["cost_scale"] = "typical"
+    return options
 
 
 def plan_for(name: str, cost_kind: str, settings: Settings, module: Any) -> list[RunSpec]:
@@ -79,29 +96,66 @@ def stopping_query(objective: np.ndarray, epsilon: float) -> int:
     return int(below[0]) if below.size else len(objective) - 1
 
 
+def cumulative_rewards(objective: np.ndarray, epsilon: float) -> np.ndarray:
+    """``(n_users, n_queries)`` cumulative reward after each query, from the objectives
+    ``(n_users, n_queries)`` of queries 1.. (NaN where a run has no row: counted as 0)."""
+    return np.cumsum(np.nan_to_num(objective - epsilon), axis=1)
+
+
+def at_count(rewards: np.ndarray, count: int) -> np.ndarray:
+    """Each user's cumulative reward after ``count`` queries (0 before any)."""
+    return rewards[:, count - 1] if count > 0 else np.zeros(len(rewards))
+
+
+def best_fixed_count(rewards: np.ndarray) -> int:
+    """The number of queries (0..) with the highest mean cumulative reward over users."""
+    means = np.r_[0.0, rewards.mean(axis=0)] if rewards.size else np.zeros(1)
+    return int(np.argmax(means))
+
+
 def analyse(table: Table) -> dict[str, dict[str, Any]]:
-    """Per domain: the tuned epsilon, the test users' stopping queries and reward curves."""
+    """Per domain: the tuned epsilon, the test users' stopping queries, reward curves and
+    the rewards and alignments of the rule, of the best fixed count and of each user's best."""
     out = {}
     for domain in table.domains:
         tune_m, tune_o = table.curves(domain, TUNING), table.curves(domain, TUNING, "objective")
         eps = np.array([tuned_epsilon(m, o) for m, o in zip(tune_m, tune_o, strict=True)])
         epsilon = float(np.nanmean(eps)) if np.isfinite(eps).any() else float("nan")
+        fixed = best_fixed_count(cumulative_rewards(tune_o[:, 1:], epsilon))
         test_o = table.curves(domain, TEST, "objective")[:, 1:]
-        rewards = np.cumsum(test_o - epsilon, axis=1)
+        test_m = table.curves(domain, TEST)
+        rewards = cumulative_rewards(test_o, epsilon)
         stops = np.array([stopping_query(np.r_[np.nan, o], epsilon) for o in test_o])
-        at_stop = np.array(
-            [r[s - 1] if s > 0 else 0.0 for r, s in zip(rewards, stops, strict=True)]
-        )
-        best = np.maximum(rewards.max(axis=1), 0.0)
+        at_stop = np.array([at_count(r[None], s)[0] for r, s in zip(rewards, stops, strict=True)])
+        users = np.arange(len(stops))
         out[domain] = {
             "epsilon": epsilon,
             "n_tuned": int(np.isfinite(eps).sum()),
             "stops": stops,
+            "n_never_stopped": int(np.sum(stops == test_o.shape[1])),
             "rewards": rewards,
             "at_stop": at_stop,
-            "best": best,
+            "best": np.maximum(rewards.max(axis=1), 0.0) if rewards.size else rewards,
+            "fixed_count": fixed,
+            "at_fixed": at_count(rewards, fixed),
+            "alignment_at_stop": test_m[users, stops] if test_m.size else np.zeros(0),
+            "alignment_at_fixed": test_m[:, fixed] if test_m.size else np.zeros(0),
+            "value_range": _range(table, domain, "objective", "cost"),
+            "cost_range": _range(table, domain, "cost"),
         }
     return out
+
+
+def _range(table: Table, domain: str, *columns: str) -> tuple[float, float]:
+    """5th and 95th percentile of ``columns[0] + columns[1]`` (the value from objective and
+    cost) or of ``columns[0]`` over every query of every user."""
+    values = table.curves(domain, TEST, columns[0])[:, 1:]
+    if len(columns) > 1:
+        values = values + table.curves(domain, TEST, columns[1])[:, 1:]
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return (float("nan"), float("nan"))
+    return (float(np.percentile(values, 5)), float(np.percentile(values, 95)))
 
 
 def figures(table: Table, out: Path) -> list[Path]:
@@ -115,33 +169,33 @@ def tables(table: Table) -> str:
     lines = [
         "## Optimal stopping",
         "",
-        "| domain | tuned epsilon (users) | mean stopping query | reward at stop | best "
-        "reward | ratio |",
-        "|---|---|---|---|---|---|",
+        "Value (information gain, bits) and cost: 5th–95th percentile over the test users' "
+        "chosen queries. Fixed count: the number of queries with the best mean cumulative "
+        "reward on the tuning users.",
+        "",
+        "| domain | value | cost (epsilon 0) | tuned epsilon (users) | mean stopping query "
+        "(never stopped) | reward at stop | fixed count | reward at fixed count | each user's "
+        "best | alignment at stop | alignment at fixed count |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for domain, r in analyse(table).items():
-        ratio = r["at_stop"].mean() / r["best"].mean() if r["best"].mean() > 0 else float("nan")
         lines.append(
-            f"| {domain} | {r['epsilon']:.4f} ({r['n_tuned']}) | "
-            f"{r['stops'].mean():.1f} | {r['at_stop'].mean():.3f} | "
-            f"{r['best'].mean():.3f} | {ratio:.2f} |"
+            f"| {domain} | {r['value_range'][0]:.2f} – {r['value_range'][1]:.2f} | "
+            f"{r['cost_range'][0]:.2f} – {r['cost_range'][1]:.2f} | "
+            f"{r['epsilon']:.4f} ({r['n_tuned']}) | "
+            f"{r['stops'].mean():.1f} ({r['n_never_stopped']}) | {r['at_stop'].mean():.3f} | "
+            f"{r['fixed_count']} | {r['at_fixed'].mean():.3f} | {r['best'].mean():.3f} | "
+            f"{np.mean(r['alignment_at_stop']):.3f} | {np.mean(r['alignment_at_fixed']):.3f} |"
         )
     return "\n".join(lines)
 
 
 def findings(table: Table) -> list[Finding]:
-    parts, supported = [], True
-    for domain, r in analyse(table).items():
-        best = r["best"].mean()
-        ratio = r["at_stop"].mean() / best if best > 0 else 1.0
-        supported &= ratio >= 0.9
-        parts.append(f"{domain}: {ratio:.2f} of the best cumulative reward")
-    return [
-        Finding(
-            "H9",
-            "the stopping rule ends with near-optimal cumulative reward "
-            "(>= 90 % of the best stopping point, mean over test users)",
-            bool(supported and parts),
-            "; ".join(parts),
-        )
-    ]
+    results = analyse(table)
+    return findings_from_pairs(
+        "H9",
+        "the stopping rule gets more cumulative reward than the best fixed number of queries "
+        "(chosen on the tuning users)",
+        {d: (r["at_stop"], r["at_fixed"]) for d, r in results.items() if len(r["at_stop"])},
+        what="cumulative reward of the test users, stopping rule vs fixed count",
+    )

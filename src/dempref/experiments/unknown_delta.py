@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from dempref.experiments.results import Finding, Table, better_finding
+from dempref.experiments.results import Finding, Table, better_findings
 
 NAME = "unknown-delta"
 TITLE = "Unknown minimum perceivable difference (delta ~ U[0, 2] per user)"
@@ -24,15 +24,12 @@ def variants() -> dict[str, dict[str, Any]]:
 
 
 def findings(table: Table) -> list[Finding]:
-    return [
-        better_finding(
-            table, "δ", "knowing delta helps", "IG weak, known delta", "IG weak, learned delta"
-        ),
-        better_finding(
-            table,
-            "δ",
-            "weak queries beat strict even with delta unknown",
-            "IG weak, learned delta",
-            "IG strict",
-        ),
-    ]
+    return better_findings(
+        table, "δ", "knowing delta helps", "IG weak, known delta", "IG weak, learned delta"
+    ) + better_findings(
+        table,
+        "δ",
+        "weak queries beat strict even with delta unknown",
+        "IG weak, learned delta",
+        "IG strict",
+    )
