@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.special import logsumexp
 
 from dempref.belief import Belief, SamplerSettings
@@ -142,3 +144,60 @@ def test_bad_input_gives_clear_errors():
         Belief(2, Weak(), beta_demo=-1.0)
     with pytest.raises(InputError, match="multiple of `n_chains`"):
         SamplerSettings(n_samples=100, n_chains=30)
+
+
+def _grid_mean_direction(belief, step=0.02):
+    mean, _ = grid_moments(belief.log_posterior, step=step)
+    return mean / np.linalg.norm(mean)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**31 - 1), offset=st.floats(2.0, 6.0))
+def test_the_normalized_prior_points_closer_to_the_true_weights_than_the_papers(seed, offset):
+    # A random trajectory set whose features are not centred (as a domain's are not), and
+    # users whose demonstration is their best trajectory of the set. The paper's term peaks
+    # at the demonstration's own direction, which the offset pulls away from w*. (For one
+    # user the normalized prior only knows that w* lies in the cone where the demonstration
+    # is best, and can lose by chance; over users of the same set it must win.)
+    rng = np.random.default_rng(seed)
+    shift = rng.normal(size=2)
+    shift *= offset / np.linalg.norm(shift)
+    features = rng.normal(size=(150, 2)) * rng.uniform(0.5, 1.5, 2) + shift
+    normalized_m, paper_m = [], []
+    for angle in rng.uniform(0, 2 * np.pi, 8):
+        true_w = np.array([np.cos(angle), np.sin(angle)])
+        demo = features[np.argmax(features @ true_w)]
+        paper = Belief(2, Strict(), beta_demo=5.0, demo_likelihood="paper")
+        normalized = Belief(2, Strict(), beta_demo=5.0, demo_normalizer=features)
+        normalized_m.append(_grid_mean_direction(normalized.with_demonstrations(demo)) @ true_w)
+        paper_m.append(_grid_mean_direction(paper.with_demonstrations(demo)) @ true_w)
+    assert np.mean(normalized_m) > np.mean(paper_m)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), shift=st.lists(st.floats(-5, 5), min_size=3, max_size=3))
+def test_the_normalized_likelihood_ignores_a_common_offset_of_the_features(seed, shift):
+    rng = np.random.default_rng(seed)
+    features = rng.normal(size=(40, 3))
+    demos = features[[3, 7]]
+    w = rng.normal(size=(6, 3)) * 0.4
+    shifted = np.asarray(shift)
+
+    def log_p(offset):
+        belief = Belief(3, Strict(), beta_demo=2.0, demo_normalizer=features + offset)
+        return belief.with_demonstrations(demos + offset).log_posterior(w)
+
+    np.testing.assert_allclose(log_p(shifted), log_p(np.zeros(3)), atol=1e-9)
+
+
+def test_the_normalized_likelihood_needs_a_set_and_the_paper_form_refuses_one():
+    with pytest.raises(InputError, match="demo_normalizer"):
+        Belief(2, Strict(), demo_likelihood="normalized").with_demonstrations([1.0, 0.0])
+    with pytest.raises(InputError, match="paper"):
+        Belief(2, Strict(), demo_likelihood="paper", demo_normalizer=np.ones((3, 2)))
+    with pytest.raises(InputError, match="demo_likelihood"):
+        Belief(2, Strict(), demo_likelihood="boltzmann")
+    assert Belief(2, Strict(), demo_normalizer=np.ones((3, 2))).demo_likelihood == "normalized"
+    assert Belief(2, Strict()).demo_likelihood == "paper"
+    assert Belief(2, Strict()).beta_demo == 1.0
+    assert Belief(2, Strict(), demo_normalizer=np.ones((3, 2))).beta_demo == 5.0

@@ -14,7 +14,7 @@ from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.stopping import stopping_query, tuned_epsilon
 
 # Fast domains stand in for the slow ones; irl and demos need a domain with fixed weights.
-TINY_DOMAINS = {"demos": ("driver",), "irl": ("driver",)}
+TINY_DOMAINS = {"demos": ("driver",), "irl": ("driver",), "calibration": ("driver",)}
 
 
 def tiny(tmp_path, name, **kw):
@@ -36,7 +36,12 @@ def read_rows(path):
 
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
-def test_each_experiment_runs_end_to_end(tmp_path, name):
+def test_each_experiment_runs_end_to_end(tmp_path, name, monkeypatch):
+    from dempref.experiments import irl
+
+    # The test-variant evaluation of irl optimizes trajectories; a small budget suffices here.
+    monkeypatch.setattr(irl, "TEST_EVALUATIONS", 300)
+    monkeypatch.setattr(irl, "N_TEST_RESTARTS", 2)
     out = tmp_path / name
     paths = run_experiment(name, tiny(tmp_path, name), out)
     rows = read_rows(paths["results"])
@@ -44,6 +49,13 @@ def test_each_experiment_runs_end_to_end(tmp_path, name):
     assert {r["experiment"] for r in rows} == {name}
     alignments = [float(r["alignment"]) for r in rows]
     assert all(-1 <= a <= 1 for a in alignments)
+    asked = {}
+    for r in rows:
+        if r["query_index"] != "":
+            asked.setdefault((r["domain"], r["variant"], r["run"]), []).append(r["query_index"])
+    assert asked
+    for indices in asked.values():
+        assert len(indices) == len(set(indices)), "a query was asked twice in one run"
     summary = json.loads(paths["summary"].read_text())
     assert summary["experiment"] == name and summary["alignment"]
     pngs = [p for key, p in paths.items() if str(p).endswith(".png")]
@@ -101,3 +113,31 @@ def test_stopping_rule_helpers():
     assert tuned_epsilon(m, o) == pytest.approx(0.4)  # m3, m4, m5 lie within 0.02
     assert stopping_query(o, 0.55) == 3  # objective 0.5 at query 4 is below 0.55
     assert stopping_query(o, 0.0) == 6
+
+
+@pytest.mark.parametrize("acquisition", ["volume", "information"])
+def test_no_run_asks_a_query_twice_even_when_the_set_is_small(tmp_path, acquisition):
+    from dempref.experiments.common import teach
+
+    settings = replace(tiny(tmp_path, "ig-vs-vr"), query_set_size=30)
+    spec = RunSpec("x", "lds", "v", 0, 25, ())
+    rows = teach(spec, settings, acquisition=acquisition, query="strict").rows
+    asked = [r["query_index"] for r in rows[1:]]
+    assert len(asked) == 25 and len(set(asked)) == 25
+
+
+def test_the_two_orders_agree_exactly_before_any_query(tmp_path):
+    # Common random numbers: "demo after queries" evaluates a belief sampled from the seed of
+    # the "demo first" learner, so query 0 (the demonstration alone) is identical.
+    from dempref.experiments import order
+    from dempref.experiments.common import teach
+
+    settings = tiny(tmp_path, "order")
+    options = order.variants()
+    rows = {}
+    for variant in (order.FIRST, order.AFTER):
+        spec = RunSpec("order", "lds", variant, 1, 3, ())
+        rows[variant] = teach(spec, settings, **options[variant]).rows
+    first, after = rows[order.FIRST], rows[order.AFTER]
+    assert first[0]["alignment"] == after[0]["alignment"]
+    assert [r["alignment"] for r in first[1:]] != [r["alignment"] for r in after[1:]]

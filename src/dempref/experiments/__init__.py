@@ -21,6 +21,7 @@ _MODULES = {
     "unknown-delta": "unknown_delta",
     "continuous": "continuous",
     "about-equal": "about_equal",
+    "calibration": "calibration",
 }
 
 EXPERIMENTS = tuple(_MODULES)

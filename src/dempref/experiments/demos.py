@@ -128,8 +128,9 @@ def figures(table: Table, out: Path) -> list[Path]:
         alignment_figure(
             table,
             out / f"demos-alignment-{learner.split(',')[0].lower()}.png",
-            title=f"{TITLE}: {learner}",
+            title=f"{TITLE}: {learner} (black: the authors' 1-demo runs)",
             variants=[label(n, learner) for n in (0, 1, 3)],
+            reference={d: (AUTHORS_QUERIES, AUTHORS[d][1]) for d in table.domains if d in AUTHORS},
         )
         for learner in LEARNERS
     ]

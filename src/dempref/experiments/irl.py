@@ -45,6 +45,8 @@ TEST_DOMAIN = {"fetch": "fetch_test"}
 N_TEST_RESTARTS = 4
 """Independent trajectory optimizations in the test variant; the robot executes the one its
 learned reward rates best (one optimization alone sometimes stops in a worse basin)."""
+TEST_EVALUATIONS: int | None = None
+"""Rollouts of each of those optimizations (``None``: the domain's default budget)."""
 
 
 def variants() -> dict[str, dict[str, Any]]:
@@ -57,7 +59,10 @@ def _optimize(env: Any, weights: np.ndarray, seed: np.random.SeedSequence) -> li
 
     return [
         optimize_trajectory(
-            env, weights, rng=np.random.default_rng(child), max_evaluations=budget_for(env)
+            env,
+            weights,
+            rng=np.random.default_rng(child),
+            max_evaluations=TEST_EVALUATIONS or budget_for(env),
         ).features
         for child in seed.spawn(N_TEST_RESTARTS)
     ]

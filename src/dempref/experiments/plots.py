@@ -57,15 +57,24 @@ def alignment_figure(
     dashed: Callable[[str], bool] = is_weak,
     column: str = "alignment",
     ylabel: str = "alignment m",
+    domains: list[str] | None = None,
+    reference: dict[str, tuple[Any, Any]] | None = None,
 ) -> Path:
-    """Mean ± standard error of ``column`` against query number; a panel per domain."""
+    """Mean ± standard error of ``column`` against query number; a panel per domain.
+
+    ``reference`` maps a domain to ``(query numbers, values)`` drawn as black points (the
+    authors' saved runs)."""
     from matplotlib import ticker
 
     variants = variants or table.variants
-    plt, fig, axes = _panels(len(table.domains))
+    domains = domains or table.domains
+    plt, fig, axes = _panels(len(domains))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     families = list(dict.fromkeys(family(v) for v in variants))
-    for ax, domain in zip(axes, table.domains, strict=True):
+    for ax, domain in zip(axes, domains, strict=True):
+        if reference and domain in reference:
+            x, y = reference[domain]
+            ax.plot(x, y, "ko", markersize=4, label="authors' runs")
         for variant in variants:
             curves = table.curves(domain, variant, column)
             if not curves.size:
