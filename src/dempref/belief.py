@@ -38,11 +38,11 @@ in ``delta``).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.special import logsumexp
 
 from dempref._checks import as_float_array, check_choice, check_nonnegative, check_positive_int
 from dempref.choice import ChoiceModel, check_answers
@@ -300,8 +300,26 @@ class Belief:
         demo_rewards = self.beta_demo * weights @ self.demonstrations.sum(axis=0)
         if self.demo_normalizer is None:
             return demo_rewards
-        log_z = logsumexp(self.beta_demo * weights @ self.demo_normalizer.T, axis=1)
-        return demo_rewards - len(self.demonstrations) * log_z
+        return demo_rewards - len(self.demonstrations) * self._log_partition(weights)
+
+    def _log_partition(self, weights: np.ndarray) -> np.ndarray:
+        """``log sum_{xi in S} exp(beta_D w . Phi(xi))`` for weights ``(C, d)`` -> ``(C,)``.
+
+        The sampler evaluates this for every chain at every step, over thousands of
+        trajectories, so it runs in float32 after subtracting each row's maximum: the
+        terms lie in ``(0, 1]`` and the result is exact to about 1e-6 relative (far below
+        what moves an acceptance decision), with no overflow for any ``beta_D R``.
+        """
+        normalizer = self._normalizer32
+        logits = (self.beta_demo * weights).astype(np.float32) @ normalizer.T
+        top = logits.max(axis=1, keepdims=True)
+        np.subtract(logits, top, out=logits)
+        np.exp(logits, out=logits)
+        return top[:, 0].astype(np.float64) + np.log(logits.sum(axis=1, dtype=np.float64))
+
+    @functools.cached_property
+    def _normalizer32(self) -> np.ndarray:
+        return np.ascontiguousarray(self.demo_normalizer, dtype=np.float32)
 
     # ----- sampling -------------------------------------------------------------------
     def sample(

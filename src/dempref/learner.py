@@ -39,8 +39,13 @@ from dempref.stopping import CostFunction, should_stop
 Answerer = Callable[[np.ndarray], int]
 """Anything that answers a query ``(K, d)`` with an integer answer."""
 
-DEFAULT_NORMALIZER_SIZE = 5_000
-"""Trajectories a demonstration is compared with in the normalized likelihood."""
+DEFAULT_NORMALIZER_SIZE = 1_000
+"""Trajectories a demonstration is compared with in the normalized likelihood.
+
+Measured on Driver (one optimized demonstration, beta_D = 5, 8 users): alignment before
+any query 0.74 / 0.72 / 0.73 / 0.74 with 300 / 1,000 / 5,000 / 20,000 trajectories,
+while a belief update costs about 3x / 7x that of no demonstration with 1,000 / 5,000.
+"""
 
 NORMALIZER_SEED = 0
 """Seed of the draw of those trajectories from the query source."""

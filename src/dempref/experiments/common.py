@@ -349,6 +349,10 @@ def teach(
                 seconds=time.perf_counter() - start,
             )
         )
+    if random_delta is not None and query == "weak":
+        rows[-1]["true_delta"] = float(person.choice.delta)
+        if eval_samples.delta is not None:
+            rows[-1]["delta_mean"] = float(np.mean(eval_samples.delta))
     return Taught(rows, eval_samples, user)
 
 
