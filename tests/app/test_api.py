@@ -150,6 +150,19 @@ def test_tokens_guard_every_session_endpoint(client, start_session):
 
 
 # ----- questions and answers ----------------------------------------------------------------
+@pytest.mark.parametrize("acquisition", ["volume", "information"])
+def test_a_person_is_never_asked_the_same_query_twice(client, start_session, acquisition):
+    # Four trajectories make six pairs; volume removal would happily re-ask its favourite.
+    domain = _upload(client).json()["domain"]
+    sid, headers = start_session(client, domain=domain, acquisition=acquisition, max_queries=6)
+    shown = []
+    for _ in range(6):
+        query = open_query(client, sid, headers)
+        shown.append(frozenset(o["trajectory"] for o in query["options"]))
+        assert answer(client, sid, headers, query["query_id"], 0).status_code == 200
+    assert len(set(shown)) == 6
+
+
 def test_query_is_stable_until_answered(client, start_session):
     sid, headers = start_session(client, max_queries=5)
     first = open_query(client, sid, headers)
@@ -277,6 +290,26 @@ def test_demonstrations_by_controls_params_and_trajectory(client, start_session)
     meta = client.get(f"/api/sessions/{sid}/media/d1", headers=headers).json()
     assert meta["kind"] == "states" and meta["n_frames"] == 51
     assert meta["states"][0] == [0.0, -0.3, np.pi / 2, 0.4]
+
+
+@pytest.mark.parametrize("likelihood", ["normalized", "paper"])
+def test_a_demonstration_is_compared_with_the_sessions_trajectories(
+    client, start_session, likelihood
+):
+    sid, headers = start_session(client, demo_likelihood=likelihood)
+    url = f"/api/sessions/{sid}/demonstrations"
+    assert client.post(url, headers=headers, json={"params": [0.0, 0.5] * 5}).status_code == 201
+    learner = client.app.state.manager.live(sid).learner
+    belief = learner.belief
+    assert belief.demo_likelihood == likelihood and belief.n_answers == 0
+    if likelihood == "paper":
+        assert belief.demo_normalizer is None and belief.beta_demo == 1.0
+        return
+    assert belief.beta_demo == 5.0
+    trajectories = learner.query_set.trajectory_features
+    rows = {tuple(r) for r in np.round(trajectories, 12)}
+    assert len(belief.demo_normalizer) == min(len(trajectories), 1000)
+    assert all(tuple(r) in rows for r in np.round(belief.demo_normalizer, 12))
 
 
 @pytest.mark.parametrize(
