@@ -284,15 +284,24 @@ class Belief:
         out = np.full(len(state), -np.inf)
         if not inside.any():
             return out
-        w = weights[inside]
         chain_params = {name: values[inside] for name, values in params.items()}
-        total = self._log_demo_likelihood(w)
+        out[inside] = self.log_likelihood(weights[inside], chain_params)
+        return out
+
+    def log_likelihood(
+        self, weights: np.ndarray, params: dict[str, np.ndarray] | None = None
+    ) -> np.ndarray:
+        """Log likelihood of the demonstrations and answers, weights ``(C, d)`` -> ``(C,)``.
+
+        ``params``: per-chain values ``(C,)`` of the learned human-model parameters.
+        No prior term: :meth:`log_posterior` adds the support of the prior.
+        """
+        total = self._log_demo_likelihood(weights)
         if self.n_answers:
-            log_p = self.choice.log_probs(w, self.queries, **chain_params)
+            log_p = self.choice.log_probs(weights, self.queries, **(params or {}))
             picked = np.take_along_axis(log_p, self.answers[None, :, None], axis=2)[..., 0]
             total = total + picked.sum(axis=1)
-        out[inside] = total
-        return out
+        return total
 
     def _log_demo_likelihood(self, weights: np.ndarray) -> np.ndarray:
         if not len(self.demonstrations) or self.beta_demo == 0:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,9 @@ from dempref.queries import QuerySource
 from dempref.search import Selection
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import CostFunction, should_stop
+
+if TYPE_CHECKING:
+    from dempref.gp.reward import GPReward
 
 Answerer = Callable[[np.ndarray], int]
 """Anything that answers a query ``(K, d)`` with an integer answer."""
@@ -123,7 +126,14 @@ class Learner:
             ``demo_normalizer`` is not given.
         learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
         delta_max, beta_max: upper ends of their uniform priors.
-        sampler: Metropolis–Hastings settings.
+        sampler: sampler settings; default the reward's (Metropolis–Hastings
+            :class:`~dempref.belief.SamplerSettings` for the linear reward,
+            :data:`dempref.gp.GP_SAMPLER` for a GP reward).
+        reward: ``None`` (default): the linear reward ``w . Phi`` on the unit ball; a
+            :class:`dempref.gp.GPReward`: a Gaussian-process reward ``v . z(Phi)``,
+            fitted to the query source (a discrete set) and learned in ``z``-space
+            (``samples.weights`` are then the ``v``). Queries, answers and
+            demonstrations are given in ``Phi`` either way.
         exclude_asked: never ask the same query twice (default).
         n_threads: threads one selection may use (scanning a discrete set);
             default the number of CPUs, at most 4.
@@ -146,6 +156,7 @@ class Learner:
         delta_max: float = DELTA_MAX,
         beta_max: float = BETA_MAX,
         sampler: SamplerSettings | None = None,
+        reward: GPReward | None = None,
         exclude_asked: bool = True,
         n_threads: int | None = None,
         rng: RngLike = None,
@@ -157,32 +168,52 @@ class Learner:
             get_acquisition(acquisition) if isinstance(acquisition, str) else acquisition
         )
         self.cost = cost
-        self.sampler = sampler or SamplerSettings()
+        # The reward model's one seam: the search and the belief see its features.
+        self.reward = None if reward is None else reward.bind(query_set)
+        self._search: QuerySource = query_set if self.reward is None else self.reward.source
+        default_sampler = SamplerSettings() if self.reward is None else self.reward.sampler
+        self.sampler = sampler or default_sampler
         self.exclude_asked = exclude_asked
         self.n_threads = None if n_threads is None else check_positive_int("n_threads", n_threads)
         self.rng = as_generator(rng)
         self.excluded: list[int] = []
         check_choice("demo_likelihood", demo_likelihood, DEMO_LIKELIHOODS)
         self.demo_normalizer_size = check_positive_int("demo_normalizer_size", demo_normalizer_size)
-        self.belief = Belief(
-            query_set.d,
-            choice,
-            beta_demo=beta_demo,
-            demo_likelihood=demo_likelihood,
-            demo_normalizer=demo_normalizer,
-            learn=learn,
-            delta_max=delta_max,
-            beta_max=beta_max,
+        belief_options: dict[str, Any] = {
+            "beta_demo": beta_demo,
+            "demo_likelihood": demo_likelihood,
+            "demo_normalizer": None
+            if demo_normalizer is None
+            else self._reward_features(demo_normalizer),
+            "learn": learn,
+            "delta_max": delta_max,
+            "beta_max": beta_max,
+        }
+        self.belief: Belief = (
+            Belief(query_set.d, choice, **belief_options)
+            if self.reward is None
+            else self.reward.belief(choice, **belief_options)
         )
         if demonstrations is not None and np.size(demonstrations):
-            self.belief = self._with_normalizer().with_demonstrations(demonstrations)
+            self.belief = self._with_normalizer().with_demonstrations(
+                self._reward_features(demonstrations)
+            )
         self.samples: BeliefSamples = self.belief.sample(self.sampler, rng=self.rng)
         self.n_asked = 0
+
+    def _reward_features(self, features: Any) -> np.ndarray:
+        """Trajectory features ``(..., d)`` as the belief sees them (``z`` for a GP reward)."""
+        return features if self.reward is None else self.reward.map(features)
+
+    def reward_samples(self, features: Any) -> np.ndarray:
+        """Rewards ``(M, N)`` of trajectories ``(N, d)`` under each belief sample; their
+        mean over samples is the posterior-mean reward (the reward is linear in the weights)."""
+        return self.samples.weights @ np.atleast_2d(self._reward_features(features)).T
 
     # ----- one step at a time (the app uses these) -----------------------------------------
     def select(self) -> Selection:
         """The best query under the current belief."""
-        return self.query_set.select(
+        return self._search.select(
             self.samples,
             self.choice,
             self.acquisition,
@@ -214,7 +245,7 @@ class Learner:
                 f"queries come from {type(self.query_set).__name__}."
             )
         return select_batch(
-            self.query_set,
+            self._search,  # type: ignore[arg-type]  # a GP reward's set in z-space reads alike
             self.samples,
             self.choice,
             self.acquisition,
@@ -246,7 +277,9 @@ class Learner:
             self.excluded.append(int(index))
         if not use:
             return
-        self.belief = self.belief.with_answer(self.query_set.query(index), answer)
+        self.belief = self.belief.with_answer(
+            self._reward_features(self.query_set.query(index)), answer
+        )
         self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
 
     def update_batch(
@@ -265,14 +298,16 @@ class Learner:
             if self.exclude_asked or not keep:
                 self.excluded.append(int(index))
             if keep:
-                belief = belief.with_answer(self.query_set.query(int(index)), int(answer))
+                belief = belief.with_answer(
+                    self._reward_features(self.query_set.query(int(index))), int(answer)
+                )
         if any(flags):
             self.belief = belief
             self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
 
     def add_demonstrations(self, features: Any) -> None:
         """Condition on more demonstrations and resample."""
-        self.belief = self._with_normalizer().with_demonstrations(features)
+        self.belief = self._with_normalizer().with_demonstrations(self._reward_features(features))
         self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
 
     def _with_normalizer(self) -> Belief:
@@ -281,7 +316,7 @@ class Learner:
         belief = self.belief
         if belief.demo_likelihood != "normalized" or belief.demo_normalizer is not None:
             return belief
-        reference = self.query_set.reference_trajectories(
+        reference = self._search.reference_trajectories(
             self.demo_normalizer_size, rng=NORMALIZER_SEED
         )
         if not len(reference):
@@ -323,6 +358,12 @@ class Learner:
         """
         check_positive_int("max_queries", max_queries, minimum=0)
         check_positive_int("batch_size", batch_size)
+        if true_weights is not None and self.reward is not None:
+            raise InputError(
+                "`true_weights` (the alignment metric) needs the linear reward; a GP reward "
+                "has no weight vector to align. Evaluate it with dempref.metrics.kendall_tau "
+                "or normalized_regret on learner.reward_samples(features)."
+            )
         history = history if history is not None else History()
         if true_weights is not None and history.initial_alignment is None:
             history.initial_alignment = alignment(true_weights, self.samples)

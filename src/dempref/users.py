@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -91,3 +92,68 @@ def _top_option(choice: ChoiceModel, answer: int, n_options: int) -> int | None:
     if top_option is not None:
         return top_option(answer, n_options)
     return None if choice.name == "weak" and answer == ABOUT_EQUAL else int(answer)
+
+
+@dataclass(eq=False)
+class RewardUser:
+    """A simulated person whose true reward is any function of the trajectory features,
+    answering by sampling ``choice`` on those rewards (e.g. a nonlinear ground truth).
+
+    Attributes:
+        reward: ``(N, d) -> (N,)`` true rewards of trajectory features.
+        choice: the choice model the user answers by.
+        rng: Generator or seed for the answers.
+        n_wrong: answers so far that picked an option of lower true reward.
+        n_about_equal: "About Equal" answers so far.
+    """
+
+    reward: Callable[[np.ndarray], np.ndarray]
+    choice: ChoiceModel
+    rng: Any = None
+    n_wrong: int = 0
+    n_about_equal: int = 0
+    _generator: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._generator = as_generator(self.rng)
+
+    def rewards(self, features: np.ndarray) -> np.ndarray:
+        """True rewards ``(N,)`` of features ``(N, d)``."""
+        values = np.asarray(self.reward(np.asarray(features, dtype=np.float64)), dtype=np.float64)
+        if values.shape != (len(features),) or not np.all(np.isfinite(values)):
+            raise InputError(
+                f"the user's `reward` must map ({len(features)}, d) features to "
+                f"({len(features)},) finite rewards; got shape {values.shape}."
+            )
+        return values
+
+    def answer_probabilities(self, query: np.ndarray) -> np.ndarray:
+        """Probabilities of every answer to ``query`` ``(K, d)``."""
+        # A choice model scores w . F; rewards as one feature with weight 1 are the same.
+        rewards = self.rewards(query)
+        log_p = self.choice.log_probs(np.ones((1, 1)), rewards[None, :, None])[0, 0]
+        p = np.exp(log_p)
+        return p / p.sum()
+
+    def is_wrong(self, query: np.ndarray, answer: int) -> bool:
+        """Whether ``answer`` put first an option whose true reward is below another's."""
+        top = _top_option(self.choice, answer, len(query))
+        if top is None:
+            return False
+        rewards = self.rewards(query)
+        return bool(rewards[top] < rewards.max())
+
+    def __call__(self, query: np.ndarray) -> int:
+        """Answer ``query`` ``(K, d)``, counting wrong and About Equal answers."""
+        p = self.answer_probabilities(np.asarray(query, dtype=np.float64))
+        answer = int(self._generator.choice(len(p), p=p))
+        self.n_wrong += self.is_wrong(query, answer)
+        self.n_about_equal += self.choice.name == "weak" and answer == ABOUT_EQUAL
+        return answer
+
+    def best_trajectories(self, features: np.ndarray, n: int) -> np.ndarray:
+        """Indices of the ``n`` trajectories of ``features`` ``(N, d)`` with the highest true
+        reward, best first."""
+        if n > len(features):
+            raise InputError(f"cannot demonstrate {n} trajectories from a set of {len(features)}.")
+        return np.argsort(-self.rewards(features), kind="stable")[:n]

@@ -1,0 +1,33 @@
+"""Nonlinear rewards: a Gaussian-process reward learned by DemPref.
+
+The reward of a trajectory is ``f(xi) = v . z(Phi(xi))`` with random Fourier
+features ``z`` of a stationary kernel over standardized features and a Gaussian
+prior ``v ~ N(0, I)`` (a weight-space approximation of the GP prior, exact as the
+number of features grows). The choice models, acquisitions, query search and
+optimal stopping of the linear learner apply unchanged on ``z``-features.
+
+Modules, in the order of the data flow:
+
+- :mod:`dempref.gp.kernels`: exact kernels and their spectral densities;
+- :mod:`dempref.gp.features`: the random features ``z`` (:class:`RandomFeatures`);
+- :mod:`dempref.gp.source`: a query set seen in ``z``-space, chunk by chunk;
+- :mod:`dempref.gp.sampler`: elliptical slice sampling (and the random-walk baseline);
+- :mod:`dempref.gp.belief`: the Gaussian-prior belief (:class:`GaussianBelief`);
+- :mod:`dempref.gp.reward`: :class:`GPReward`, what ``Learner(..., reward=)`` takes;
+- :mod:`dempref.gp.partial_dependence`: the learned reward along one or two features;
+- :mod:`dempref.gp.bench`: ``dempref bench --reward gp``.
+"""
+
+from dempref.gp.belief import GP_SAMPLER, GaussianBelief
+from dempref.gp.features import RandomFeatures
+from dempref.gp.reward import BoundGPReward, GPReward
+from dempref.gp.source import FeatureMappedQueries
+
+__all__ = [
+    "GP_SAMPLER",
+    "BoundGPReward",
+    "FeatureMappedQueries",
+    "GPReward",
+    "GaussianBelief",
+    "RandomFeatures",
+]

@@ -1,0 +1,233 @@
+r"""The belief over the weights ``v`` of a GP reward: a Gaussian prior, elliptical slice sampling.
+
+With random features ``z`` (:mod:`dempref.gp.features`) the reward is
+``f(xi) = v . z(Phi(xi))`` and the belief is
+
+.. math::
+    b(v) \propto N(v; 0, I_D) \prod_{\xi_D} \frac{\exp(\beta_D f(\xi_D))}
+        {\sum_{\xi \in S} \exp(\beta_D f(\xi))} \prod_j P(q_j \mid Q_j, v)
+
+over ``z``-features of the demonstrations, of the trajectory set ``S`` and of the
+answered queries: the likelihood is :class:`dempref.belief.Belief`'s (normalized
+demonstrations; strict, weak or ranking answers), only the prior differs. Samples are
+drawn by elliptical slice sampling (:mod:`dempref.gp.sampler`), all chains at once,
+warm-started from the previous samples when ``init`` is given.
+
+Belief samples keep the axis order ``(n_samples, D)``; :class:`~dempref.belief.BeliefSamples`
+``weights`` are the ``v``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from dempref._checks import as_float_array
+from dempref.belief import Belief, BeliefSamples, SamplerSettings
+from dempref.choice import ChoiceModel
+from dempref.diagnostics import Diagnostic, effective_sample_size
+from dempref.errors import InputError
+from dempref.gp.sampler import Gaussian, Trace, elliptical_slice
+from dempref.seeding import RngLike, as_generator
+
+GP_SAMPLER = SamplerSettings(n_samples=100, n_chains=50, burn_in=20, thin=5)
+"""Default settings of the GP belief's sampler (``proposal_scale`` and ``adapt`` unused).
+
+Warm-started from the previous samples, each chain needs few steps to absorb one more
+answer; see ``benchmarks/gp_sampler.py`` for the accuracy against a long reference run.
+"""
+
+COLD_BURN_IN = 200
+"""Least burn-in of a cold start (no ``init``): chains drawn from the prior must first
+reach the posterior of the demonstrations and answers."""
+
+
+@dataclass(frozen=True, eq=False)
+class GaussianBelief(Belief):
+    """The posterior over GP-reward weights ``v`` ``(D,)`` with prior ``N(0, I_D)``.
+
+    The same interface as :class:`~dempref.belief.Belief` (``with_demonstrations``,
+    ``with_answer``, ``sample``, ``log_posterior``) on ``z``-features of dimension
+    ``d = D``. Demonstrations use the normalized likelihood over ``demo_normalizer``
+    (the paper's unnormalized term has no maximum under a Gaussian prior's scale and is
+    refused), and human-model parameters are not learned (``learn`` must be empty).
+    """
+
+    def __post_init__(self) -> None:
+        if self.learn:
+            raise InputError(
+                "a GP reward's belief does not learn human-model parameters; got "
+                f"learn={self.learn!r}. Fix delta and beta, or use the linear reward."
+            )
+        if self.demo_likelihood is None:
+            object.__setattr__(self, "demo_likelihood", "normalized")
+        if self.demo_likelihood == "paper":
+            raise InputError(
+                "a GP reward weighs demonstrations by the normalized likelihood over a "
+                "trajectory set; demo_likelihood='paper' is for linear rewards."
+            )
+        super().__post_init__()
+
+    def log_posterior(self, state: np.ndarray) -> np.ndarray:
+        """Unnormalized log posterior of states ``(C, D)`` -> ``(C,)`` (Gaussian prior)."""
+        return self.log_likelihood(state) - 0.5 * np.einsum("cd,cd->c", state, state)
+
+    def sample(
+        self,
+        settings: SamplerSettings | None = None,
+        *,
+        rng: RngLike = None,
+        init: BeliefSamples | np.ndarray | None = None,
+    ) -> BeliefSamples:
+        """Draw samples by elliptical slice sampling around a Gaussian approximation.
+
+        The reference of the sampler is :meth:`gaussian_approximation` at the mean of
+        the starting states (a warm start: the previous samples), so each ellipse
+        follows the posterior's shape; a cold start (from the prior) runs at least
+        :data:`COLD_BURN_IN` steps and fits the reference again halfway through them.
+
+        Args:
+            settings: ``n_samples``, ``n_chains``, ``burn_in`` and ``thin``
+                (default :data:`GP_SAMPLER`).
+            rng: Generator or seed.
+            init: starting states, e.g. the previous samples (a warm start); default
+                draws from the prior.
+
+        Returns:
+            :class:`~dempref.belief.BeliefSamples`: ``weights`` ``(n_samples, D)``,
+            ``acceptance_rate`` 1 (every slice step ends at an accepted point), ``ess``
+            and diagnostics (ratio evaluations per step as info).
+        """
+        settings = settings or GP_SAMPLER
+        generator = as_generator(rng)
+        state = self._initial_states(settings.n_chains, init, generator)
+        burn_in = settings.burn_in
+        # Many small products (C x D by D x N): BLAS threads cost more than they save.
+        with threadpool_limits(limits=1, user_api="blas"):
+            if init is None:
+                warm_up = max(burn_in, COLD_BURN_IN) // 2
+                state = self._slice(state, warm_up, 0, settings.thin, generator).state
+                burn_in = max(burn_in, COLD_BURN_IN) - warm_up
+            trace = self._slice(
+                state, burn_in, settings.n_samples // settings.n_chains, settings.thin, generator
+            )
+        ess = min(effective_sample_size(trace.draws), float(settings.n_samples))
+        diagnostics = [
+            Diagnostic(
+                "evaluations",
+                "info",
+                f"{trace.evaluations:.1f} likelihood evaluations per slice step",
+            )
+        ]
+        if ess < settings.n_samples / 4:
+            diagnostics.append(
+                Diagnostic(
+                    "ess",
+                    "warning",
+                    f"effective sample size {ess:.0f} is below a quarter of the "
+                    f"{settings.n_samples} samples; raise `thin` or `burn_in`",
+                )
+            )
+        return BeliefSamples(
+            weights=trace.draws.reshape(-1, self.d),
+            acceptance_rate=trace.acceptance_rate,
+            ess=float(ess),
+            diagnostics=tuple(diagnostics),
+        )
+
+    def _slice(
+        self,
+        state: np.ndarray,
+        burn_in: int,
+        n_draws: int,
+        thin: int,
+        rng: np.random.Generator,
+    ) -> Trace:
+        """Elliptical slice sampling from ``state`` with the reference fitted at its mean."""
+        reference = self.gaussian_approximation(state.mean(axis=0))
+
+        def log_ratio(v: np.ndarray) -> np.ndarray:
+            return self.log_posterior(v) - reference.log_density(v)
+
+        return elliptical_slice(
+            log_ratio, state, burn_in=burn_in, n_draws=n_draws, thin=thin, rng=rng,
+            reference=reference,
+        )  # fmt: skip
+
+    def gaussian_approximation(self, mean: np.ndarray) -> Gaussian:
+        r"""A Gaussian ``N(mean, P^{-1})`` with the posterior's curvature at ``mean`` ``(D,)``.
+
+        ``P = I + sum_j Z_j^T H_j Z_j + L beta_D^2 Cov_S[z]``: the prior's precision;
+        for each answer, its query's features ``Z_j`` ``(K, D)`` around ``H_j``, minus the
+        Hessian of the answer's log-probability in the ``K`` option rewards (by central
+        differences of the choice model, so every model works); and for the ``L``
+        demonstrations the covariance of ``z`` over the normalizing set under the
+        Boltzmann weights of ``beta_D f``. Every term is positive semidefinite for the
+        strict, weak and ranking models (their log-probabilities are concave in the
+        rewards), so ``P >= I``; eigenvalues below 1 (rounding) are raised to 1. The
+        sampler only uses it as its reference: a poor fit costs speed, not correctness.
+        """
+        centre = np.asarray(mean, dtype=np.float64)
+        precision = np.eye(self.d)
+        if self.n_answers:
+            rewards = self.queries @ centre  # (n, K)
+            curvature = -_answer_hessians(self.choice, rewards, self.answers)  # (n, K, K)
+            precision += np.einsum("nkd,nkl,nle->de", self.queries, curvature, self.queries)
+        if len(self.demonstrations) and self.beta_demo > 0:
+            normalizer = self.demo_normalizer
+            logits = self.beta_demo * normalizer @ centre
+            weights = np.exp(logits - logits.max())
+            weights /= weights.sum()
+            average = weights @ normalizer
+            covariance = (normalizer * weights[:, None]).T @ normalizer - np.outer(average, average)
+            precision += len(self.demonstrations) * self.beta_demo**2 * covariance
+        values, vectors = np.linalg.eigh(precision)
+        precision = (vectors * np.maximum(values, 1.0)) @ vectors.T
+        return Gaussian.from_precision(centre, precision)
+
+    def _initial_states(
+        self, n_chains: int, init: BeliefSamples | np.ndarray | None, rng: np.random.Generator
+    ) -> np.ndarray:
+        if init is None:
+            return rng.standard_normal((n_chains, self.d))
+        weights = init.weights if isinstance(init, BeliefSamples) else init
+        array = as_float_array("init", weights, ndim=2, shape_hint=f"(n, {self.d})")
+        if array.shape[1] != self.d:
+            raise InputError(f"`init` must have {self.d} columns; got {array.shape[1]}.")
+        pick = rng.choice(len(array), size=n_chains, replace=len(array) < n_chains)
+        return array[pick].copy()
+
+
+HESSIAN_STEP = 1e-4
+"""Step, in reward units, of the central differences of :func:`_answer_hessians`."""
+
+
+def _answer_hessians(choice: ChoiceModel, rewards: np.ndarray, answers: np.ndarray) -> np.ndarray:
+    """Hessians ``(n, K, K)`` of each answer's log-probability in its query's option rewards
+    ``(n, K)``, by central differences (a choice model scores one feature of weight 1 as
+    the rewards themselves)."""
+    n, k = rewards.shape
+    rows = np.arange(n)
+
+    def log_p(r: np.ndarray) -> np.ndarray:
+        return choice.log_probs(np.ones((1, 1)), r[..., None])[0][rows, answers]
+
+    h = HESSIAN_STEP
+    steps = np.eye(k) * h
+    centre = log_p(rewards)
+    hessians = np.empty((n, k, k))
+    for i in range(k):
+        hessians[:, i, i] = (
+            log_p(rewards + steps[i]) - 2 * centre + log_p(rewards - steps[i])
+        ) / h**2
+        for j in range(i + 1, k):
+            cross = (
+                log_p(rewards + steps[i] + steps[j])
+                - log_p(rewards + steps[i] - steps[j])
+                - log_p(rewards - steps[i] + steps[j])
+                + log_p(rewards - steps[i] - steps[j])
+            ) / (4 * h**2)
+            hessians[:, i, j] = hessians[:, j, i] = cross
+    return hessians

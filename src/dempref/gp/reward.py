@@ -1,0 +1,128 @@
+"""The GP reward as one value a learner is given: ``Learner(..., reward=GPReward())``.
+
+:class:`GPReward` is a plain description (kernel, lengthscale, signal scale,
+number of random features, seed), JSON-ready. :meth:`GPReward.bind` fits it to a
+query source: the standardization constants (and the median lengthscale) come
+from ``reference_size`` trajectories of the source, drawn with a fixed seed so
+that the feature map does not depend on the learner's randomness, and the
+result holds everything the learner needs: the map ``Phi -> z``, the source in
+``z``-space for the search, the Gaussian-prior belief and its sampler settings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from dempref._checks import check_choice, check_positive_int
+from dempref.belief import BeliefSamples, SamplerSettings
+from dempref.choice import ChoiceModel
+from dempref.errors import InputError
+from dempref.gp.belief import GP_SAMPLER, GaussianBelief
+from dempref.gp.features import MEDIAN, RandomFeatures
+from dempref.gp.kernels import KERNELS, check_lengthscale
+from dempref.gp.source import FeatureMappedQueries
+
+REFERENCE_SEED = 0
+"""Seed of the draw of the standardization trajectories from the source."""
+
+
+@dataclass(frozen=True)
+class GPReward:
+    """A Gaussian-process reward over standardized trajectory features.
+
+    Attributes:
+        kernel: ``"rbf"``, ``"matern32"`` or ``"matern52"``.
+        lengthscale: in standardized feature units: a number, one per feature,
+            or ``"median"`` (the median distance between standardized trajectories).
+        signal: the prior standard deviation ``sigma`` of the reward of a trajectory.
+        n_features: ``D``, random Fourier features (even).
+        seed: seed of the frequencies.
+        reference_size: trajectories of the source that give the standardization.
+    """
+
+    kernel: str = "rbf"
+    lengthscale: float | tuple[float, ...] | str = MEDIAN
+    signal: float = 1.0
+    n_features: int = 200
+    seed: int = 0
+    reference_size: int = 2_000
+
+    def __post_init__(self) -> None:
+        check_choice("kernel", self.kernel, KERNELS)
+        if isinstance(self.lengthscale, str):
+            check_choice("lengthscale", self.lengthscale, (MEDIAN,))
+        else:
+            scale = np.asarray(self.lengthscale, dtype=np.float64)
+            check_lengthscale(scale, scale.size if scale.ndim else 1)
+        if not np.isfinite(self.signal) or self.signal <= 0:
+            raise InputError(f"`signal` must be a finite number > 0; got {self.signal!r}.")
+        check_positive_int("n_features", self.n_features, minimum=2)
+        if self.n_features % 2:
+            raise InputError(f"`n_features` must be even; got {self.n_features}.")
+        check_positive_int("seed", self.seed, minimum=0)
+        check_positive_int("reference_size", self.reference_size, minimum=2)
+
+    def fit(self, trajectories: Any) -> RandomFeatures:
+        """The random features standardized on ``trajectories`` ``(N, d)``."""
+        return RandomFeatures.fit(
+            trajectories,
+            kernel=self.kernel,
+            lengthscale=self.lengthscale,
+            signal=self.signal,
+            n_features=self.n_features,
+            rng=self.seed,
+        )
+
+    def bind(self, source: Any) -> BoundGPReward:
+        """This reward fitted to a discrete query source's trajectories."""
+        reference = source.reference_trajectories(self.reference_size, rng=REFERENCE_SEED)
+        features = self.fit(reference)
+        return BoundGPReward(self, features, FeatureMappedQueries(source, features))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The description as JSON-ready data."""
+        out = asdict(self)
+        if isinstance(self.lengthscale, tuple):
+            out["lengthscale"] = list(self.lengthscale)
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class BoundGPReward:
+    """A :class:`GPReward` fitted to a query source: what a learner uses.
+
+    Attributes:
+        spec: the description.
+        features: the map ``z``.
+        source: the query source in ``z``-space.
+    """
+
+    spec: GPReward
+    features: RandomFeatures
+    source: FeatureMappedQueries
+
+    @property
+    def d(self) -> int:
+        """Dimension ``D`` of the belief's weights."""
+        return self.features.n_features
+
+    @property
+    def sampler(self) -> SamplerSettings:
+        """Default sampler settings of the belief."""
+        return GP_SAMPLER
+
+    def map(self, features: Any) -> np.ndarray:
+        """``z`` ``(..., D)`` of trajectory features ``(..., d)``."""
+        return self.features(features)
+
+    def belief(self, choice: ChoiceModel, **options: Any) -> GaussianBelief:
+        """The prior belief (``options`` as for :class:`~dempref.belief.Belief`, on ``z``)."""
+        return GaussianBelief(self.d, choice, **options)
+
+    def rewards(self, samples: BeliefSamples | np.ndarray, features: Any) -> np.ndarray:
+        """Rewards ``(M, N)`` of trajectories ``(N, d)`` under each sample of ``v``."""
+        weights = getattr(samples, "weights", samples)
+        return np.asarray(weights) @ self.map(features).T

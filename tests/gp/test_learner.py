@@ -1,0 +1,83 @@
+"""The GP reward through the learner's one seam: Learner(..., reward=GPReward())."""
+
+import numpy as np
+import pytest
+
+from dempref.choice import Weak
+from dempref.errors import InputError
+from dempref.gp import GaussianBelief, GPReward
+from dempref.learner import Learner
+from dempref.metrics import kendall_tau
+from dempref.queries import QuerySet
+from dempref.users import RewardUser
+
+
+def one_d_set(n=100, seed=0):
+    x = np.sort(np.random.default_rng(seed).uniform(-2, 2, size=(n, 1)), axis=0)
+    return x, QuerySet.from_features(x)
+
+
+def truth(features):
+    return 1.5 * np.sin(2.5 * features[:, 0])  # three turns over [-2, 2]
+
+
+def teach(reward, n_queries=25, seed=0):
+    x, query_set = one_d_set()
+    choice = Weak(beta=5.0, delta=1.0)
+    learner = Learner(query_set, choice, reward=reward, rng=seed)
+    learner.run(RewardUser(truth, choice, rng=seed + 1), max_queries=n_queries)
+    return kendall_tau(learner.reward_samples(x).mean(axis=0), truth(x))
+
+
+def test_the_gp_learner_recovers_a_one_dimensional_nonlinear_function():
+    gp = teach(GPReward(lengthscale=0.5))
+    linear = teach(None)  # a linear reward of one feature is monotone: it cannot follow sin
+    assert gp > 0.8
+    assert gp > linear + 0.5
+
+
+def test_same_seed_same_queries_and_samples():
+    x, query_set = one_d_set()
+
+    def run():
+        choice = Weak(beta=5.0)
+        learner = Learner(query_set, choice, reward=GPReward(n_features=50), rng=4)
+        history = learner.run(RewardUser(truth, choice, rng=1), max_queries=3)
+        return [r.index for r in history.records], learner.samples.weights
+
+    (first_queries, first_samples), (second_queries, second_samples) = run(), run()
+    assert first_queries == second_queries
+    np.testing.assert_array_equal(first_samples, second_samples)
+
+
+def test_demonstrations_answers_and_rewards_are_given_in_phi():
+    x, query_set = one_d_set()
+    choice = Weak(beta=5.0)
+    best = x[[np.argmax(truth(x))]]
+    learner = Learner(query_set, choice, reward=GPReward(n_features=60), demonstrations=best, rng=0)
+    assert isinstance(learner.belief, GaussianBelief)
+    assert learner.belief.demonstrations.shape == (1, 60)
+    assert learner.belief.demo_normalizer.shape == (100, 60)  # z of the set's trajectories
+    assert learner.samples.weights.shape == (100, 60)
+    selection = learner.select()
+    learner.update(selection.index, 0)
+    np.testing.assert_allclose(
+        learner.belief.queries[0], learner.reward.map(query_set.query(selection.index))
+    )
+    assert learner.reward_samples(x).shape == (100, 100)
+    # The demonstration is the best trajectory: the learned reward already rates it highly.
+    mean = learner.reward_samples(x).mean(axis=0)
+    assert mean[np.argmax(truth(x))] > np.percentile(mean, 75)
+
+
+def test_what_a_gp_reward_refuses():
+    x, query_set = one_d_set()
+    learner = Learner(query_set, Weak(), reward=GPReward(n_features=20), rng=0)
+    with pytest.raises(InputError, match="alignment"):
+        learner.run(lambda q: 0, max_queries=1, true_weights=[1.0])
+    with pytest.raises(InputError, match="normalized likelihood"):
+        Learner(query_set, Weak(), reward=GPReward(), demo_likelihood="paper")
+    with pytest.raises(InputError, match="even"):
+        GPReward(n_features=21)
+    with pytest.raises(InputError, match="lengthscale"):
+        GPReward(lengthscale="short")
