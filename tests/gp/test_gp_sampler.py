@@ -63,16 +63,17 @@ def test_the_same_seed_gives_the_same_draws():
 @given(
     seed=st.integers(0, 10_000),
     d=st.integers(1, 6),
-    shift=st.floats(-1.0, 1.0),
+    shift=st.floats(-0.5, 0.5),
     stretch=st.floats(0.3, 1.0),
 )
-def test_any_gaussian_reference_leaves_the_exact_posterior_invariant(seed, d, shift, stretch):
-    # The target written as reference x exp(ratio): the draws follow the target whatever the
-    # reference, here shifted and wider (a narrower one is valid too but mixes slowly: the
-    # ratio then grows outwards and chains that start wide stay wide for many steps).
+def test_a_gaussian_reference_near_the_posterior_leaves_it_invariant(seed, d, shift, stretch):
+    # The target written as reference x exp(ratio): the draws follow the target for any
+    # reference; here one shifted by up to half a posterior standard deviation and wider, as
+    # the learner's are. (Any other is valid too, but one far off or narrower mixes slowly:
+    # the ratio then grows outwards, and chains that start wide stay wide for many steps.)
     log_likelihood, mean, cov = conjugate(seed, d, 6, 0.5)
     precision = np.linalg.inv(cov) * stretch
-    reference = Gaussian.from_precision(mean + shift, precision)
+    reference = Gaussian.from_precision(mean + shift * np.sqrt(np.diag(cov)), precision)
 
     def log_ratio(v):
         return log_likelihood(v) - 0.5 * np.einsum("cd,cd->c", v, v) - reference.log_density(v)
