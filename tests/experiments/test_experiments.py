@@ -47,8 +47,8 @@ def test_each_experiment_runs_end_to_end(tmp_path, name, monkeypatch):
     rows = read_rows(paths["results"])
     assert rows and list(rows[0])[: len(COLUMNS)] == list(COLUMNS)
     assert {r["experiment"] for r in rows} == {name}
-    alignments = [float(r["alignment"]) for r in rows]
-    assert all(-1 <= a <= 1 for a in alignments)
+    alignments = [float(r["alignment"]) for r in rows if r["alignment"] != ""]
+    assert alignments and all(-1 <= a <= 1 for a in alignments)  # empty: no weights to align
     asked = {}
     for r in rows:
         if r["query_index"] != "":

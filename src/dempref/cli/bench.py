@@ -15,9 +15,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--queries",
         type=int,
-        default=500_000,
+        default=None,
         metavar="N",
-        help="candidate queries for the selection benchmark (default 500,000)",
+        help="candidate queries for the selection benchmark (default 500,000; 100,000 "
+        "with --reward gp)",
+    )
+    parser.add_argument(
+        "--reward",
+        choices=("linear", "gp"),
+        default="linear",
+        help="linear (default): w . Phi; gp: a GP reward with 200 random features",
     )
     parser.add_argument(
         "--memory",
@@ -32,8 +39,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     reference = not args.no_reference
-    rows = bench.bench_selection(args.queries, reference=reference)
-    rows.append(bench.bench_update(reference=reference))
+    if args.reward == "gp":
+        from dempref.gp.bench import bench_gp
+
+        rows = bench_gp(args.queries or 100_000, reference=reference)
+    else:
+        rows = bench.bench_selection(args.queries or 500_000, reference=reference)
+        rows.append(bench.bench_update(reference=reference))
     if args.memory:
         rows.append(
             {

@@ -22,6 +22,7 @@ _MODULES = {
     "continuous": "continuous",
     "about-equal": "about_equal",
     "calibration": "calibration",
+    "nonlinear": "nonlinear",
 }
 
 EXPERIMENTS = tuple(_MODULES)

@@ -32,7 +32,7 @@ def alignment_table(table: Table, queries: tuple[int, ...] = REPORT_QUERIES) -> 
     for domain in table.domains:
         for variant in table.variants:
             curves = table.curves(domain, variant)
-            if not curves.size:
+            if not np.isfinite(curves).any():  # none, or a reward without weights to align
                 continue
             mean, se = mean_se(curves)
             cells = [f"{mean[q]:.3f} ± {se[q]:.3f}" if q < len(mean) else "" for q in shown]

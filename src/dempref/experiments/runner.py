@@ -99,10 +99,12 @@ def _ray(
 
 
 def _prepare_query_sets(module: Any, specs: list[RunSpec], settings: Settings) -> None:
-    """Generate (or find in the cache) each domain's query set once, before the workers."""
+    """Generate (or find in the cache) each domain's query set once, before the workers
+    (except the domains whose sets the experiment makes itself, its ``OWN_QUERY_SETS``)."""
     from dempref.generation import cached_query_set
 
-    for domain in dict.fromkeys(spec.domain for spec in specs):
+    own = getattr(module, "OWN_QUERY_SETS", ())
+    for domain in dict.fromkeys(spec.domain for spec in specs if spec.domain not in own):
         cached_query_set(
             domain,
             settings.query_set_size,

@@ -16,8 +16,9 @@ linear control, whatever the truth's shape.
 - ``collision`` (Driver): a penalty that grows exponentially as the robot comes
   close to the other car (the collision feature above a random threshold), plus a
   small linear term on the other features.
-- ``gp-draw`` (synthetic): a random draw of an RBF Gaussian process (2,000
-  random features of a separate seed, so the learner's own features differ).
+- ``gp-draw`` (synthetic): a random draw of the GP learner's own prior (RBF kernel,
+  median lengthscale) through 2,000 random features of a separate seed, so the
+  learner's 200 features differ from the truth's.
 - ``linear`` (any domain): ``w* . Phi`` with ``w*`` uniform on the unit sphere, the
   control; it carries its weights, so alignment can be measured.
 """
@@ -30,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dempref.errors import InputError
-from dempref.gp.features import RandomFeatures
+from dempref.gp.features import MEDIAN, RandomFeatures
 from dempref.seeding import unit_sphere
 
 LINEAR_SHARE = 0.3
@@ -127,7 +128,7 @@ def _raw_truth(
         return lambda phi: shape(phi) + (phi - mean) @ linear
     if name == "gp-draw":
         features = RandomFeatures.fit(
-            trajectories, lengthscale=1.5, n_features=2_000, rng=int(rng.integers(2**31))
+            trajectories, lengthscale=MEDIAN, n_features=2_000, rng=int(rng.integers(2**31))
         )
         weights = rng.standard_normal(features.n_features)
         return lambda phi: features(phi) @ weights

@@ -32,11 +32,15 @@ from dempref.errors import InputError
 from dempref.gp.sampler import Gaussian, Trace, elliptical_slice
 from dempref.seeding import RngLike, as_generator
 
-GP_SAMPLER = SamplerSettings(n_samples=100, n_chains=50, burn_in=20, thin=5)
-"""Default settings of the GP belief's sampler (``proposal_scale`` and ``adapt`` unused).
+GP_SAMPLER = SamplerSettings(n_samples=100, n_chains=100, burn_in=9, thin=1)
+"""Default settings of the GP belief's sampler (``proposal_scale`` and ``adapt`` unused):
+one sample per chain after 10 steps.
 
 Warm-started from the previous samples, each chain needs few steps to absorb one more
-answer; see ``benchmarks/gp_sampler.py`` for the accuracy against a long reference run.
+answer: over 20 answers on a D = 200 posterior this kept the posterior-mean reward within
+about 0.1 posterior standard deviations of a long reference run (what 100 independent
+draws give), at about a third of the time of 50 chains x 30 steps
+(``benchmarks/gp_sampler.py``).
 """
 
 COLD_BURN_IN = 200
