@@ -244,6 +244,14 @@ class Learner:
                 "batch selection needs a discrete query set (a QuerySet); this learner's "
                 f"queries come from {type(self.query_set).__name__}."
             )
+        if self.reward is not None and method == "boundary-medoids":
+            # Its convex hull of feature differences is intractable in D dimensions
+            # (qhull crashed the process at D = 40).
+            raise InputError(
+                "boundary-medoids needs the convex hull of the queries' feature differences, "
+                "which a GP reward's z-space (D dimensions) cannot afford; use greedy, "
+                "medoids, dpp or successive-elimination."
+            )
         return select_batch(
             self._search,  # type: ignore[arg-type]  # a GP reward's set in z-space reads alike
             self.samples,

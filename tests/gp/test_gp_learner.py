@@ -81,3 +81,15 @@ def test_what_a_gp_reward_refuses():
         GPReward(n_features=21)
     with pytest.raises(InputError, match="lengthscale"):
         GPReward(lengthscale="short")
+
+
+def test_batches_of_queries_with_a_gp_reward():
+    _, query_set = one_d_set(40)
+    learner = Learner(query_set, Weak(), reward=GPReward(n_features=40), rng=0)
+    for method in ("greedy", "medoids", "dpp", "successive-elimination"):
+        batch = learner.select_batch(3, method)
+        assert len({s.index for s in batch}) == 3
+    learner.update_batch([s.index for s in batch], [0, 1, 2])
+    assert learner.belief.n_answers == 3 and learner.belief.queries.shape == (3, 2, 40)
+    with pytest.raises(InputError, match="convex hull"):
+        learner.select_batch(3, "boundary-medoids")
