@@ -34,9 +34,14 @@ def as_float_array(
         allow_empty: whether a zero-length first axis is accepted.
 
     Raises:
-        InputError: if the value is not numeric, has the wrong number of
+        InputError: if the value is not numeric (complex values included: their
+            imaginary part would be dropped), has the wrong number of
             dimensions, is empty, or holds NaN or infinite entries.
     """
+    if np.iscomplexobj(value):
+        raise InputError(
+            f"`{name}` holds complex numbers; it must be a real array of shape {shape_hint}."
+        )
     try:
         array = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError) as exc:

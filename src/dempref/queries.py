@@ -24,6 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from dempref._checks import as_float_array
+from dempref.archives import read_npz
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator
 
@@ -345,36 +346,32 @@ class QuerySet:
         file = Path(path)
         if not file.is_file():
             raise InputError(f"query-set file {str(file)!r} does not exist.")
-        try:
-            archive = np.load(file, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{str(file)!r} is not a readable .npz archive ({exc}).") from None
-        with archive:
-            keys = set(archive.files)
-            has_queries, has_features = "queries" in keys, "features" in keys
-            if has_queries == has_features:
-                raise InputError(
-                    f"{str(file)!r} must hold exactly one of the arrays 'queries' "
-                    f"(n_queries, K, d) or 'features' (n_trajectories, d); it holds "
-                    f"{sorted(keys) or 'no arrays'}."
-                )
-            params = archive["params"] if "params" in keys else None
-            names = archive["names"] if "names" in keys else None
-            metadata = {k[5:]: str(archive[k]) for k in keys if k.startswith("meta_")}
-            if has_queries:
-                return cls.from_queries(
-                    archive["queries"], params=params, names=names, metadata=metadata
-                )
-            pairs = archive["pairs"] if "pairs" in keys else None
-            return cls.from_features(
-                archive["features"],
-                params=params,
-                names=names,
-                pairs=pairs,
-                max_pairs=max_pairs,
-                rng=rng,
-                metadata=metadata,
+        archive = read_npz(file)
+        keys = set(archive)
+        has_queries, has_features = "queries" in keys, "features" in keys
+        if has_queries == has_features:
+            raise InputError(
+                f"{str(file)!r} must hold exactly one of the arrays 'queries' "
+                f"(n_queries, K, d) or 'features' (n_trajectories, d); it holds "
+                f"{sorted(keys) or 'no arrays'}."
             )
+        params = archive["params"] if "params" in keys else None
+        names = archive["names"] if "names" in keys else None
+        metadata = {k[5:]: str(archive[k]) for k in keys if k.startswith("meta_")}
+        if has_queries:
+            return cls.from_queries(
+                archive["queries"], params=params, names=names, metadata=metadata
+            )
+        pairs = archive["pairs"] if "pairs" in keys else None
+        return cls.from_features(
+            archive["features"],
+            params=params,
+            names=names,
+            pairs=pairs,
+            max_pairs=max_pairs,
+            rng=rng,
+            metadata=metadata,
+        )
 
 
 def _check_params(params: Any, leading: tuple[int, ...]) -> np.ndarray | None:

@@ -104,29 +104,3 @@ def mp4(frames: Sequence[np.ndarray], fps: float) -> bytes:
     ]
     return iio.imwrite("<bytes>", even, extension=".mp4", fps=fps, macro_block_size=1)
 
-
-def decode(
-    data: bytes, extension: str, *, max_frames: int = 2000
-) -> tuple[list[np.ndarray], float]:
-    """Frames and fps of an uploaded GIF or video (``imageio``); ``extension`` e.g. ``".gif"``."""
-    try:
-        import imageio.v3 as iio
-    except ImportError:
-        raise DependencyNotInstalled("imageio", "app") from None
-    plugin = {"plugin": "pillow"} if extension == ".gif" else {}
-    frames = []
-    for frame in iio.imiter(data, extension=extension, **plugin):
-        array = np.asarray(frame)
-        if array.ndim == 2:
-            array = np.stack([array] * 3, axis=-1)
-        frames.append(array[..., :3].astype(np.uint8))
-        if len(frames) >= max_frames:
-            break
-    try:
-        meta = iio.immeta(data, extension=extension, **plugin)
-    except Exception:  # noqa: BLE001 - metadata is optional, any reader failure means "unknown"
-        meta = {}
-    fps = meta.get("fps")
-    if not fps and meta.get("duration"):
-        fps = 1000.0 / float(meta["duration"])
-    return frames, float(fps or 10.0)

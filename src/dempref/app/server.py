@@ -120,6 +120,7 @@ class _BodyLimit:
             await _too_large(send, limit)
             return
         seen = 0
+        started = False
 
         async def limited() -> dict:
             nonlocal seen
@@ -130,9 +131,20 @@ class _BodyLimit:
                     raise _TooLarge()
             return message
 
+        async def guarded(message: dict) -> None:
+            # The body parser turns our _TooLarge into its own 400: once over the limit,
+            # the app's answer is dropped and the 413 is sent instead.
+            nonlocal started
+            if seen > limit:
+                return
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
         try:
-            await self.app(scope, limited, send)
+            await self.app(scope, limited, guarded)
         except _TooLarge:
+            pass
+        if seen > limit and not started:
             await _too_large(send, limit)
 
 

@@ -1,9 +1,19 @@
-"""Uploaded trajectory sets: an ``.npz`` of features with one GIF or video per trajectory."""
+"""Uploaded trajectory sets: an ``.npz`` of features with one GIF or video per trajectory.
+
+Everything is bounded before it is decoded. The archive's headers are read
+first (:func:`dempref.archives.read_npz`): a shape over the limits is refused
+before a byte is inflated. An animation's type is read from its bytes, not
+its name. Frames are decoded one at a time, each counted against a pixel
+budget *before* it is decoded, and only small copies of the frames the strip
+keeps are held, so the memory of an upload does not grow with its length.
+"""
 
 from __future__ import annotations
 
 import io
+import itertools
 import secrets
+from collections.abc import Iterator
 from pathlib import PurePath
 
 import numpy as np
@@ -11,10 +21,85 @@ import numpy as np
 from dempref.app import media
 from dempref.app.sessions import BadRequest
 from dempref.app.store import Store
+from dempref.archives import Member, read_npz
+from dempref.errors import DependencyNotInstalled, InputError
 from dempref.queries import QuerySet
 
-MAX_TRAJECTORIES = 2000
-EXTENSIONS = {".gif": "image/gif", ".mp4": "video/mp4", ".webm": "video/webm"}
+MAX_TRAJECTORIES = 1000
+"""Most trajectories of one set (the multipart parser takes at most 1000 files)."""
+
+MAX_FEATURES = 100
+"""Most features ``d`` of one set."""
+
+MAX_SIDE = 4096
+"""Largest width or height of an animation's frames (pixels)."""
+
+MAX_FRAME_PIXELS = 1 << 23
+"""Most pixels of one frame (3840 x 2160 fits)."""
+
+MAX_ANIMATION_PIXELS = 1 << 27
+"""Most pixels decoded over all frames of one animation (about 440 frames of 640 x 480)."""
+
+MAX_UPLOAD_PIXELS = 1 << 30
+"""Most pixels decoded over all animations of one upload."""
+
+MEDIA_TYPES = {".gif": "image/gif", ".mp4": "video/mp4", ".webm": "video/webm"}
+"""Accepted file name extensions and the type their bytes must have."""
+
+_SIGNATURES = ((b"GIF87a", "image/gif"), (b"GIF89a", "image/gif"))
+
+
+def sniff(data: bytes) -> str | None:
+    """The media type of ``data`` by its first bytes (GIF, MP4/QuickTime, WebM), or ``None``."""
+    for signature, media_type in _SIGNATURES:
+        if data.startswith(signature):
+            return media_type
+    if data[4:8] == b"ftyp":
+        return "video/mp4"
+    if data.startswith(b"\x1a\x45\xdf\xa3"):  # EBML: WebM and Matroska
+        return "video/webm"
+    return None
+
+
+class PixelBudget:
+    """Pixels still allowed: per animation and over the whole upload."""
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.animation = 0
+
+    def start(self) -> None:
+        """A new animation begins."""
+        self.animation = MAX_ANIMATION_PIXELS
+
+    def check(self, width: int, height: int, what: str, n_frames: int = 1) -> None:
+        """Refuse ``n_frames`` frames of ``width x height`` that would not fit.
+
+        Raises:
+            BadRequest: the frames are too large, or the animation or upload is over budget.
+        """
+        if width > MAX_SIDE or height > MAX_SIDE or width * height > MAX_FRAME_PIXELS:
+            raise BadRequest(
+                f"{what} has frames of {width}x{height}; at most {MAX_SIDE} pixels a side and "
+                f"{MAX_FRAME_PIXELS:,} a frame are accepted. Scale it down."
+            )
+        pixels = width * height * n_frames
+        if pixels > self.animation:
+            raise BadRequest(
+                f"{what} decodes to more than {MAX_ANIMATION_PIXELS:,} pixels over its frames; "
+                "shorten it, lower its frame rate or scale it down."
+            )
+        if pixels > self.total:
+            raise BadRequest(
+                f"the animations of this upload decode to more than {MAX_UPLOAD_PIXELS:,} "
+                "pixels together; upload shorter or smaller animations."
+            )
+
+    def take(self, width: int, height: int, what: str) -> None:
+        """Count one frame of ``width x height``, before it is decoded (see :meth:`check`)."""
+        self.check(width, height, what)
+        self.animation -= width * height
+        self.total -= width * height
 
 
 def store_trajectory_set(
@@ -32,24 +117,17 @@ def store_trajectory_set(
         BadRequest: on any malformed part.
     """
     try:
-        with np.load(io.BytesIO(features_npz), allow_pickle=False) as archive:
-            if "features" not in archive.files:
-                raise BadRequest(
-                    f"the .npz must hold an array 'features' (N, d); it holds {archive.files}."
-                )
-            features = np.asarray(archive["features"])
-            stored_names = archive["names"].tolist() if "names" in archive.files else None
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, BadRequest):
-            raise
-        raise BadRequest(f"`features` is not a readable .npz archive ({exc}).") from None
-    try:
-        query_set = QuerySet.from_features(features, names=stored_names)
-    except ValueError as exc:
+        arrays = read_npz(
+            features_npz,
+            label="`features`",
+            max_bytes=MAX_TRAJECTORIES * MAX_FEATURES * 8 + (1 << 16),
+            check=_check_members,
+        )
+        stored_names = arrays["names"].tolist() if "names" in arrays else None
+        query_set = QuerySet.from_features(arrays["features"], names=stored_names)
+    except InputError as exc:
         raise BadRequest(str(exc)) from None
     n = len(query_set.features)
-    if n > MAX_TRAJECTORIES:
-        raise BadRequest(f"at most {MAX_TRAJECTORIES} trajectories; got {n}.")
     if names:
         listed = [part.strip() for part in names.split(",")]
         if len(listed) != query_set.d:
@@ -57,25 +135,150 @@ def store_trajectory_set(
         stored_names = listed
     if len(files) != n:
         raise BadRequest(f"upload one animation per trajectory: {n} expected, got {len(files)}.")
+    media_types = [_media_type(idx, filename, data) for idx, (filename, data) in enumerate(files)]
+    budget = PixelBudget(MAX_UPLOAD_PIXELS)
     rows = []
-    for idx, (filename, data) in enumerate(files):
-        extension = PurePath(filename).suffix.lower()
-        if extension not in EXTENSIONS:
-            raise BadRequest(
-                f"animation {idx} ({filename!r}) must be one of {', '.join(EXTENSIONS)}."
-            )
-        try:
-            frames, fps = media.decode(data, extension)
-        except (OSError, ValueError, RuntimeError) as exc:
-            raise BadRequest(f"animation {idx} ({filename!r}) cannot be decoded ({exc}).") from None
-        if not frames:
-            raise BadRequest(f"animation {idx} ({filename!r}) has no frames.")
-        kept, kept_fps = media.subsample(frames, (len(frames) - 1) / fps)
-        strip, meta = media.strip(kept, kept_fps)
+    for idx, ((filename, data), media_type) in enumerate(zip(files, media_types, strict=True)):
+        what = f"animation {idx} ({filename!r})"
+        budget.start()
+        kept, fps, n_frames = _strip_frames(_frames(data, media_type, budget, what), what)
+        strip, meta = media.strip(*media.subsample(kept, (n_frames - 1) / fps))
         rows.append((idx, "strip", strip, meta))
-        rows.append((idx, "original", data, {"content_type": EXTENSIONS[extension]}))
+        rows.append((idx, "original", data, {"content_type": media_type}))
     set_id = secrets.token_hex(8)
     buffer = io.BytesIO()
     np.save(buffer, query_set.features, allow_pickle=False)
     store.put_trajectory_set(set_id, buffer.getvalue(), stored_names, rows)
     return set_id
+
+
+def _check_members(members: dict[str, Member]) -> None:
+    """Refuse from the headers alone: no ``features``, the wrong rank, or too large."""
+    if "features" not in members:
+        raise InputError(
+            f"the .npz must hold an array 'features' (N, d); it holds {sorted(members)}."
+        )
+    shape = members["features"].shape
+    if len(shape) != 2:
+        raise InputError(f"`features` must be a 2-D array (N, d); its header says shape {shape}.")
+    if not 1 <= shape[0] <= MAX_TRAJECTORIES or not 1 <= shape[1] <= MAX_FEATURES:
+        raise InputError(
+            f"`features` has shape {shape}; at most {MAX_TRAJECTORIES} trajectories and "
+            f"{MAX_FEATURES} features are accepted (at least one of each)."
+        )
+
+
+def _media_type(idx: int, filename: str, data: bytes) -> str:
+    extension = PurePath(filename).suffix.lower()
+    if extension not in MEDIA_TYPES:
+        raise BadRequest(
+            f"animation {idx} ({filename!r}) must be one of {', '.join(MEDIA_TYPES)}."
+        )
+    found = sniff(data)
+    if found is None:
+        raise BadRequest(
+            f"animation {idx} ({filename!r}) is not a GIF, MP4 or WebM file by its contents."
+        )
+    if found != MEDIA_TYPES[extension]:
+        right = next(ext for ext, kind in MEDIA_TYPES.items() if kind == found)
+        raise BadRequest(
+            f"animation {idx} ({filename!r}) holds {found.split('/')[1].upper()} data, not "
+            f"{extension[1:].upper()}; name it {right}."
+        )
+    return found
+
+
+def _frames(
+    data: bytes, media_type: str, budget: PixelBudget, what: str
+) -> Iterator[tuple[np.ndarray, float]]:
+    """Frames ``(H, W, 3)`` uint8 with their durations (s), one at a time.
+
+    Any failure of a decoder on these bytes is a :class:`BadRequest`: the
+    decoders raise a dozen exception types on damaged input, and none of
+    their messages (temporary paths, ffmpeg's log) helps the person.
+    """
+    frames = _gif_frames if media_type == "image/gif" else _video_frames
+    try:
+        yield from frames(data, budget, what)
+    except BadRequest:
+        raise
+    except DependencyNotInstalled:
+        raise
+    except Exception:  # noqa: BLE001 - see the docstring
+        kind = media_type.split("/")[1].upper()
+        raise BadRequest(f"{what} cannot be decoded as {kind}; is the file complete?") from None
+
+
+def _gif_frames(
+    data: bytes, budget: PixelBudget, what: str
+) -> Iterator[tuple[np.ndarray, float]]:
+    try:
+        from PIL import Image
+    except ImportError:
+        raise DependencyNotInstalled("pillow", "app") from None
+    with Image.open(io.BytesIO(data), formats=["GIF"]) as image:
+        for index in itertools.count():
+            try:
+                image.seek(index)
+            except EOFError:
+                return
+            budget.take(image.width, image.height, what)
+            duration = float(image.info.get("duration") or 100) / 1000
+            yield np.asarray(image.convert("RGB")), duration
+
+
+def _video_frames(
+    data: bytes, budget: PixelBudget, what: str
+) -> Iterator[tuple[np.ndarray, float]]:
+    try:
+        import imageio.v3 as iio
+    except ImportError:
+        raise DependencyNotInstalled("imageio", "app") from None
+    extension = ".webm" if data.startswith(b"\x1a\x45\xdf\xa3") else ".mp4"
+    meta = iio.immeta(data, extension=extension)
+    width, height = (int(n) for n in meta["size"])
+    fps = float(meta.get("fps") or 10.0)
+    # The container's header gives the size and length: refuse before ffmpeg decodes.
+    n_expected = int(float(meta.get("duration") or 0.0) * fps)
+    budget.check(width, height, what, max(1, n_expected))
+    for frame in iio.imiter(data, extension=extension):
+        budget.take(width, height, what)
+        yield np.asarray(frame), 1.0 / fps
+
+
+def _strip_frames(
+    frames: Iterator[tuple[np.ndarray, float]], what: str
+) -> tuple[list[np.ndarray], float, int]:
+    """Small copies of evenly spaced frames, at most ``2 * media.MAX_FRAMES``, kept while
+    streaming: when too many are held, every other one is dropped and the stride doubles.
+
+    Returns:
+        The kept frames, the animation's fps and its number of frames.
+    """
+    kept: list[np.ndarray] = []
+    stride, n_frames, seconds = 1, 0, 0.0
+    for frame, duration in frames:
+        if n_frames % stride == 0:
+            kept.append(_small(frame))
+            if len(kept) > 2 * media.MAX_FRAMES:
+                kept, stride = kept[::2], stride * 2
+        n_frames += 1
+        seconds += duration
+    if not n_frames:
+        raise BadRequest(f"{what} has no frames.")
+    fps = n_frames / seconds if seconds > 0 else 10.0
+    return kept, fps, n_frames
+
+
+def _small(frame: np.ndarray) -> np.ndarray:
+    """``frame`` as ``(H, W, 3)`` uint8 at most :data:`media.FRAME_WIDTH` wide."""
+    from PIL import Image
+
+    array = np.asarray(frame)
+    if array.ndim == 2:
+        array = np.stack([array] * 3, axis=-1)
+    image = Image.fromarray(np.ascontiguousarray(array[..., :3], dtype=np.uint8))
+    if image.width > media.FRAME_WIDTH:
+        height = max(1, round(image.height * media.FRAME_WIDTH / image.width))
+        image = image.resize((media.FRAME_WIDTH, height), Image.BILINEAR)
+    return np.asarray(image)
