@@ -50,11 +50,14 @@ def lying_npz(draw):
     header = repr({"descr": dtype, "fortran_order": False, "shape": shape}).encode()
     header += b" " * (63 - (len(header) + 10) % 64) + b"\n"
     body = draw(st.binary(max_size=64))
+    if len(body) == int(np.prod(shape, dtype=object)) * np.dtype(dtype).itemsize:
+        body += b"\0"  # always a lie
     npy = b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header + body
     buffer = io.BytesIO()
     method = draw(st.sampled_from([zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED]))
     with zipfile.ZipFile(buffer, "w", compression=method) as archive:
-        archive.writestr(draw(st.sampled_from(["features.npy", "features", "x/../features.npy"])), npy)
+        name = draw(st.sampled_from(["features.npy", "features", "x/../features.npy"]))
+        archive.writestr(name, npy)
     return buffer.getvalue()
 
 
@@ -89,8 +92,9 @@ def hostile_npz():
 
 JSON_VALUES = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=8),
-    lambda children: st.lists(children, max_size=4)
-    | st.dictionaries(st.text(max_size=8), children, max_size=4),
+    lambda children: (
+        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4)
+    ),
     max_leaves=12,
 )
 

@@ -86,7 +86,7 @@ def test_loading_bad_files_gives_clear_errors(tmp_path):
     with pytest.raises(InputError, match="does not exist"):
         QuerySet.load(tmp_path / "missing.npz")
     (tmp_path / "junk.npz").write_text("not an archive")
-    with pytest.raises(InputError, match="not a readable"):
+    with pytest.raises(InputError, match="not an .npz archive"):
         QuerySet.load(tmp_path / "junk.npz")
     np.savez(tmp_path / "nokeys.npz", other=np.zeros(3))
     with pytest.raises(InputError, match="exactly one of the arrays 'queries'"):

@@ -38,7 +38,7 @@ def as_float_array(
             imaginary part would be dropped), has the wrong number of
             dimensions, is empty, or holds NaN or infinite entries.
     """
-    if np.iscomplexobj(value):
+    if isinstance(value, np.ndarray) and np.iscomplexobj(value):
         raise InputError(
             f"`{name}` holds complex numbers; it must be a real array of shape {shape_hint}."
         )

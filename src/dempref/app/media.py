@@ -103,4 +103,3 @@ def mp4(frames: Sequence[np.ndarray], fps: float) -> bytes:
         np.asarray(f, dtype=np.uint8)[: f.shape[0] // 2 * 2, : f.shape[1] // 2 * 2] for f in frames
     ]
     return iio.imwrite("<bytes>", even, extension=".mp4", fps=fps, macro_block_size=1)
-

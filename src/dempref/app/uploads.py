@@ -171,9 +171,7 @@ def _check_members(members: dict[str, Member]) -> None:
 def _media_type(idx: int, filename: str, data: bytes) -> str:
     extension = PurePath(filename).suffix.lower()
     if extension not in MEDIA_TYPES:
-        raise BadRequest(
-            f"animation {idx} ({filename!r}) must be one of {', '.join(MEDIA_TYPES)}."
-        )
+        raise BadRequest(f"animation {idx} ({filename!r}) must be one of {', '.join(MEDIA_TYPES)}.")
     found = sniff(data)
     if found is None:
         raise BadRequest(
@@ -209,9 +207,7 @@ def _frames(
         raise BadRequest(f"{what} cannot be decoded as {kind}; is the file complete?") from None
 
 
-def _gif_frames(
-    data: bytes, budget: PixelBudget, what: str
-) -> Iterator[tuple[np.ndarray, float]]:
+def _gif_frames(data: bytes, budget: PixelBudget, what: str) -> Iterator[tuple[np.ndarray, float]]:
     try:
         from PIL import Image
     except ImportError:
