@@ -82,7 +82,7 @@ def test_simulate_with_fixed_weights_cost_and_stopping(tmp_path):
         (["--features", EXAMPLE, "--beta", "-1"], "`beta` must be a finite number >= 0"),
         (["--features", EXAMPLE, "--delta", "-2"], "`delta` must be a finite number >= 0"),
         (["--features", EXAMPLE, "--true-weights", "1,2"], "has 2 values"),
-        (["--features", EXAMPLE, "--samples", "0"], "`samples` must be an integer >= 1"),
+        (["--features", EXAMPLE, "--samples", "0"], "--samples: must be an integer >= 1"),
         ([], "--features"),
     ],
 )

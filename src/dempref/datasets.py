@@ -232,7 +232,16 @@ def read_dataset(path: str | os.PathLike) -> Dataset:
     file = Path(path)
     if not file.is_file():
         raise InputError(f"dataset file {str(file)!r} does not exist.")
-    text = file.read_text(encoding="utf-8")
+    data = file.read_bytes()
+    if b"\0" in data:
+        raise InputError(f"{str(file)!r} is a binary file; expected a JSON-lines dataset (text).")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise InputError(
+            f"{str(file)!r}, line {line}: not UTF-8 text; a dataset file is UTF-8 JSON lines."
+        ) from None
     return parse_dataset(text.splitlines(), source=str(file))
 
 
@@ -246,6 +255,10 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
             entries.append((number, json.loads(line)))
         except json.JSONDecodeError as exc:
             raise InputError(f"{source}, line {number}: not valid JSON ({exc.msg}).") from None
+        except RecursionError:
+            raise InputError(
+                f"{source}, line {number}: JSON nested too deeply; records are flat objects."
+            ) from None
     if not entries:
         raise InputError(f"{source} is empty; expected a header line {{'format': '{FORMAT}'}}.")
     header_line, header = entries[0]

@@ -26,6 +26,9 @@ from dempref.seeding import unit_sphere
 from dempref.stopping import make_cost
 from dempref.users import SimulatedUser
 
+MAX_QUERIES = 10_000
+"""Most queries of one simulated run (a run of more would take hours)."""
+
 
 @dataclass(frozen=True)
 class SimulationConfig:
@@ -49,6 +52,11 @@ class SimulationConfig:
 
     def __post_init__(self) -> None:
         check_positive_int("queries", self.n_queries, minimum=0)
+        if self.n_queries > MAX_QUERIES:
+            raise InputError(
+                f"`queries` must be at most {MAX_QUERIES:,} (each is a query selection and a "
+                f"belief update); got {self.n_queries:,}."
+            )
         check_positive_int("demos", self.n_demos, minimum=0)
         check_positive_int("samples", self.n_samples)
         check_nonnegative("beta", self.beta)

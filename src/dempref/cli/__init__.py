@@ -15,6 +15,7 @@ import pkgutil
 import sys
 from collections.abc import Sequence
 
+from dempref.cli._common import OneLineParser
 from dempref.errors import DemprefError
 
 
@@ -28,7 +29,7 @@ def _commands() -> list:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="dempref",
         description="Learn a reward from demonstrations and easy preference questions (DemPref).",
     )

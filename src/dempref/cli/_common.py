@@ -1,4 +1,4 @@
-"""Helpers shared by the subcommands: terminal output and argument types."""
+"""Helpers shared by the subcommands: terminal output, argument types, output checks."""
 
 from __future__ import annotations
 
@@ -10,6 +10,69 @@ from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
+
+from dempref.errors import InputError
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit code 2), like the
+    errors of the commands themselves."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _integer(text: str, minimum: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer; got {text!r}") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}; got {value}")
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0, e.g. a seed (an argparse type)."""
+    return _integer(text, 0)
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (an argparse type)."""
+    return _integer(text, 1)
+
+
+def check_output_file(option: str, path: str | os.PathLike | None) -> None:
+    """Make sure ``path`` can be written, before a long run whose result would be lost.
+
+    Raises:
+        InputError: ``path`` is a directory, lies under a file, or cannot be created.
+    """
+    if path is None:
+        return
+    out = Path(path)
+    if out.is_dir():
+        raise InputError(f"{option} {str(out)!r} is a directory; give a file name.")
+    _check_writable_dir(option, out.parent, str(out))
+
+
+def check_output_dir(option: str, path: str | os.PathLike) -> None:
+    """Make sure files can be written in the folder ``path`` (created if missing)."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{option} {str(out)!r} is a file; give a folder.")
+    _check_writable_dir(option, out, str(out))
+
+
+def _check_writable_dir(option: str, folder: Path, shown: str) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".dempref-write-check-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise InputError(f"{option} {shown!r} cannot be written ({reason}).") from None
 
 
 def float_list(text: str) -> tuple[float, ...]:

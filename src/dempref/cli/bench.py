@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from dempref import bench
-from dempref.cli._common import write_json
+from dempref.cli._common import check_output_file, write_json
 
 NAME = "bench"
 HELP = "time query selection and belief updates against naive references"
@@ -32,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     reference = not args.no_reference
+    check_output_file("--json", args.json)
     rows = bench.bench_selection(args.queries, reference=reference)
     rows.append(bench.bench_update(reference=reference))
     if args.memory:

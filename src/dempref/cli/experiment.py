@@ -8,7 +8,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from dempref.cli._common import progress
+from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
 from dempref.experiments import EXPERIMENTS, get
 from dempref.experiments.spec import BACKENDS, Settings
 
@@ -52,8 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="Q",
         help="queries in each domain's set (default 20,000)",
     )
-    parser.add_argument("--samples", type=int, default=100, metavar="M")
-    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument("--samples", type=positive_int, default=100, metavar="M")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
     parser.add_argument(
         "--jobs", type=int, default=None, metavar="J", help="worker processes (default: all cores)"
     )
@@ -82,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         address=args.address,
     )
     names = list(EXPERIMENTS) if args.name == "all" else [args.name]
+    check_output_dir("--out", args.out)
     out = Path(args.out)
     for name in names:
         module = get(name)

@@ -8,7 +8,13 @@ import numpy as np
 
 from dempref.belief import SamplerSettings
 from dempref.choice import CHOICE_MODELS
-from dempref.cli._common import float_list, write_json
+from dempref.cli._common import (
+    check_output_file,
+    float_list,
+    nonnegative_int,
+    positive_int,
+    write_json,
+)
 from dempref.datasets import read_dataset
 from dempref.errors import InputError
 from dempref.metrics import alignment
@@ -38,9 +44,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="normalize the demonstration likelihood over the file's trajectory records",
     )
     parser.add_argument(
-        "--samples", type=int, default=100, metavar="M", help="belief samples (default 100)"
+        "--samples",
+        type=positive_int,
+        default=100,
+        metavar="M",
+        help="belief samples (default 100)",
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
     parser.add_argument(
         "--true-weights",
         type=float_list,
@@ -52,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_file("--json", args.json)
     dataset = read_dataset(args.data)
     choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
     try:

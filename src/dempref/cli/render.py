@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from dempref.cli._common import float_list
+from dempref.cli._common import check_output_file, float_list
 
 NAME = "render"
 HELP = "render a trajectory of a domain to FILE.png (last frame), FILE.gif or FILE.mp4"
@@ -37,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
     from dempref.domains import make
     from dempref.media import write_frames
 
+    check_output_file("--out", args.out)
     domain = make(args.domain)
     try:
         params = (

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from dempref.cli._common import progress
+from dempref.cli._common import check_output_file, nonnegative_int, progress
 from dempref.domains import names
 from dempref.generation import (
     BACKENDS,
@@ -29,7 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-n", type=int, required=True, metavar="N", help="number of queries, e.g. 500000"
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
+    parser.add_argument(
+        "--seed", type=nonnegative_int, default=0, metavar="S", help="seed (default 0)"
+    )
     parser.add_argument(
         "--out",
         required=True,
@@ -79,6 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_file("--out", args.out)
     out = Path(args.out)
     work_dir = Path(args.work_dir) if args.work_dir else out.with_name(out.name + ".parts")
     start = time.perf_counter()

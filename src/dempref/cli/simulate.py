@@ -11,7 +11,14 @@ from dempref.acquisition import ACQUISITIONS
 from dempref.batch import BATCH_METHODS
 from dempref.belief import SamplerSettings
 from dempref.choice import CHOICE_MODELS
-from dempref.cli._common import float_list, progress, write_json
+from dempref.cli._common import (
+    check_output_file,
+    float_list,
+    nonnegative_int,
+    positive_int,
+    progress,
+    write_json,
+)
 from dempref.datasets import write_dataset
 from dempref.errors import InputError
 from dempref.queries import QuerySet
@@ -47,7 +54,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --domain: queries of the generated set (default 100,000)",
     )
     source.add_argument(
-        "--query-set-seed", type=int, default=0, metavar="S", help="seed of the generated set"
+        "--query-set-seed",
+        type=nonnegative_int,
+        default=0,
+        metavar="S",
+        help="seed of the generated set",
     )
     source.add_argument(
         "--jobs", type=int, default=None, metavar="J", help="processes generating the set"
@@ -110,9 +121,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="demonstrations: the user's L best trajectories of the set",
     )
     parser.add_argument(
-        "--samples", type=int, default=100, metavar="M", help="belief samples (default 100)"
+        "--samples",
+        type=positive_int,
+        default=100,
+        metavar="M",
+        help="belief samples (default 100)",
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
     parser.add_argument("--beta", type=float, default=1.0, help="rationality of answers")
     parser.add_argument(
         "--delta", type=float, default=1.0, help="minimum perceivable difference of weak queries"
@@ -154,6 +169,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_file("--json", args.json)
+    check_output_file("--data-out", args.data_out)
     config = config_from_args(args)
     query_set = load_query_set(args)
     demonstrations = domain_demonstrations(args)
