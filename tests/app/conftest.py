@@ -47,7 +47,7 @@ def make_client(tmp_path, cache_dir):
             prerender=False,
             **kwargs,
         )
-        client = TestClient(app)
+        client = TestClient(app, base_url="http://127.0.0.1")
         clients.append(client)
         return client
 

@@ -36,7 +36,7 @@ def test_a_participant_runs_through_a_study(client):
         step = client.get(f"/api/participants/{pid}/query", headers=headers).json()
         assert step["stage"] == "question" and step["position"] == position and step["total"] == 4
         assert "progress" not in step["query"]  # nothing that names the algorithm
-        seen_sessions.append(step["query"]["options"][0]["player_url"].split("/")[3])
+        seen_sessions.append(step["query"]["options"][0]["player_url"].split("/")[5])
         # The survey items are required.
         missing = client.post(
             f"/api/participants/{pid}/answers",

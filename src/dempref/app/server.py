@@ -27,6 +27,7 @@ from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
 
 from dempref._checks import check_positive_int
+from dempref.app.security import TooManyRequests, WebSecurity
 from dempref.app.sessions import (
     SERVER_TELEOP_DOMAINS,
     TELEOP_DOMAINS,
@@ -184,6 +185,7 @@ def create_app(
     max_upload: int = MAX_UPLOAD,
     compute_threads: int | None = None,
     selection_threads: int | None = None,
+    allowed_hosts: tuple[str, ...] = (),
 ) -> FastAPI:
     """The web app over the SQLite file ``db``.
 
@@ -204,6 +206,9 @@ def create_app(
             so cheap requests (the open question, state) stay fast under load.
         selection_threads: threads one query selection may use; default the
             number of CPUs, at most 4 (with ``manager``, the manager's is used).
+        allowed_hosts: ``Host`` names served besides ``localhost``, ``127.0.0.1``
+            and ``::1`` (:mod:`dempref.app.security`): the bound host and any
+            ``--allowed-host``.
     """
     from dempref.app import study
 
@@ -237,10 +242,14 @@ def create_app(
         )
 
     app.add_middleware(_BodyLimit, max_body=MAX_BODY, max_upload=max_upload)
+    app.add_middleware(WebSecurity, allowed_hosts=allowed_hosts)  # outermost: runs first
 
     @app.exception_handler(AppError)
     async def app_error(request: Request, exc: AppError) -> JSONResponse:
-        return JSONResponse({"detail": exc.message}, status_code=exc.status)
+        headers = (
+            {"Retry-After": str(exc.retry_after)} if isinstance(exc, TooManyRequests) else None
+        )
+        return JSONResponse({"detail": exc.message}, status_code=exc.status, headers=headers)
 
     @app.exception_handler(DemprefError)
     async def dempref_error(request: Request, exc: DemprefError) -> JSONResponse:
@@ -402,27 +411,12 @@ def create_app(
         """Player metadata of an animation (rendered on first use), with its file URLs."""
         _check_key(key)
         meta = await heavy(manager.player, session_id, key)
-        base = f"/api/sessions/{session_id}/media/{key}"
-        return {
-            **meta,
-            "strip_url": f"{base}/strip.jpg",
-            "gif_url": f"{base}/animation.gif",
-            "mp4_url": f"{base}/animation.mp4",
-        }
+        return player_links(meta, f"/api/sessions/{session_id}/media/{key}")
 
     @app.get("/api/sessions/{session_id}/media/{key}/{name}", tags=["media"])
     async def media_file(session_id: Session, key: str, name: str) -> Response:
         """An animation from the store: ``strip.jpg``, ``animation.gif`` or ``animation.mp4``."""
-        _check_key(key)
-        if name not in MEDIA_FILES:
-            raise NotFound(f"media file {name!r} does not exist; use {', '.join(MEDIA_FILES)}.")
-        kind, media_type = MEDIA_FILES[name]
-        data, meta = await heavy(manager.media, session_id, key, kind)
-        return Response(
-            data,
-            media_type=meta.get("content_type", media_type),
-            headers={"Cache-Control": "private, max-age=3600"},
-        )
+        return await media_response(heavy, manager, session_id, key, name)
 
     # ----- uploaded trajectory sets ------------------------------------------------------------
     @app.post("/api/trajectory-sets", status_code=201, tags=["trajectory sets"])
@@ -442,13 +436,39 @@ def create_app(
         set_id = await heavy(store_trajectory_set, manager.store, archive, blobs, names)
         return {"id": set_id, "domain": f"upload:{set_id}"}
 
-    study.add_routes(app, manager)
+    study.add_routes(app, manager, heavy)
     return app
 
 
 def _check_key(key: str) -> None:
     if not MEDIA_KEY.match(key):
         raise NotFound(f"media {key!r} does not exist.")
+
+
+def player_links(meta: dict[str, Any], base: str) -> dict[str, Any]:
+    """Player metadata with the URLs of its files under ``base``."""
+    return {
+        **meta,
+        "strip_url": f"{base}/strip.jpg",
+        "gif_url": f"{base}/animation.gif",
+        "mp4_url": f"{base}/animation.mp4",
+    }
+
+
+async def media_response(
+    heavy: Any, manager: SessionManager, session_id: str, key: str, name: str
+) -> Response:
+    """The stored (or freshly rendered) media file ``name`` of ``key``, with its type."""
+    _check_key(key)
+    if name not in MEDIA_FILES:
+        raise NotFound(f"media file {name!r} does not exist; use {', '.join(MEDIA_FILES)}.")
+    kind, media_type = MEDIA_FILES[name]
+    data, meta = await heavy(manager.media, session_id, key, kind)
+    return Response(
+        data,
+        media_type=meta.get("content_type", media_type),
+        headers={"Cache-Control": "private, max-age=3600"},
+    )
 
 
 def _csv(data: dict[str, Any], part: str) -> str:

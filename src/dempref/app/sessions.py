@@ -321,6 +321,11 @@ class SessionManager:
         if row is None:
             raise NotFound(f"session {session_id!r} does not exist.")
         check_token(token, row.token_hash)
+        if row.study_id is not None:  # the study's endpoints enforce the survey and the blinding
+            raise Forbidden(
+                f"session {session_id!r} is part of a study; it is answered only through "
+                "/api/participants/{id}/query and /answers."
+            )
 
     # ----- the learner -----------------------------------------------------------------------
     def _new_learner(self, config: dict[str, Any]) -> Learner:

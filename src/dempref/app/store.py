@@ -80,6 +80,12 @@ CREATE TABLE IF NOT EXISTS participants (
     config TEXT NOT NULL,
     created REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS rate_events (
+    bucket TEXT NOT NULL,
+    client TEXT NOT NULL,
+    at REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS rate_events_key ON rate_events(bucket, client, at);
 CREATE TABLE IF NOT EXISTS survey (
     participant_id TEXT NOT NULL REFERENCES participants(id),
     item TEXT NOT NULL,
@@ -396,6 +402,34 @@ class Store:
             "INSERT INTO survey (participant_id, item, payload, created) VALUES (?, ?, ?, ?)",
             (participant_id, item, json.dumps(payload), time.time()),
         )
+
+    # ----- rate limits ---------------------------------------------------------------------
+    def rate_retry_after(
+        self, bucket: str, client: str, limit: int, window: float, now: float | None = None
+    ) -> float | None:
+        """Seconds until ``client`` may try again in ``bucket``, or ``None`` if it may now
+        (fewer than ``limit`` attempts in the last ``window`` seconds). Forgets older ones."""
+        now = time.time() if now is None else now
+        with self.transaction() as db:
+            db.execute(
+                "DELETE FROM rate_events WHERE bucket = ? AND client = ? AND at <= ?",
+                (bucket, client, now - window),
+            )
+            rows = db.execute(
+                "SELECT at FROM rate_events WHERE bucket = ? AND client = ? ORDER BY at",
+                (bucket, client),
+            ).fetchall()
+        if len(rows) < limit:
+            return None
+        return rows[len(rows) - limit][0] + window - now
+
+    def rate_count(self, bucket: str, client: str, at: float) -> None:
+        """Count one attempt of ``client`` in ``bucket``."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO rate_events (bucket, client, at) VALUES (?, ?, ?)",
+                (bucket, client, at),
+            )
 
     def put_survey(self, participant_id: str, item: str, payload: dict[str, Any]) -> None:
         """Store one survey answer (an item answered twice is an IntegrityError)."""

@@ -15,12 +15,14 @@ import hashlib
 import hmac
 import itertools
 import secrets
+import sqlite3
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import Depends, FastAPI, Request, Response
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr
 
+from dempref.app.security import PASSWORD_LIMIT, STUDY_LIMIT, RateLimits
 from dempref.app.sessions import (
     BadRequest,
     Conflict,
@@ -97,9 +99,11 @@ class Studies:
     def __init__(self, manager: SessionManager) -> None:
         self.manager = manager
         self.store = manager.store
+        self.limits = RateLimits(manager.store)
 
-    def create(self, body: StudyRequest) -> str:
-        """Store a study; returns its id."""
+    def create(self, body: StudyRequest, client: str = "") -> str:
+        """Store a study; returns its id (at most :data:`STUDY_LIMIT` per client)."""
+        self.limits.check(STUDY_LIMIT, client)
         algorithms = []
         for i, a in enumerate(body.algorithms):
             name = a.name or f"{a.acquisition}/{a.query_type}"
@@ -118,14 +122,28 @@ class Studies:
         self.manager.check_config({"domain": body.domain})
         study_id = secrets.token_hex(8)
         self.store.create_study(study_id, _password_hash(body.password), config)
+        self.limits.count(STUDY_LIMIT, client)
         return study_id
 
-    def config(self, study_id: str, password: str | None = None, *, check: bool = False) -> dict:
+    def config(self, study_id: str) -> dict:
+        """The study's configuration."""
         stored = self.store.study(study_id)
         if stored is None:
             raise NotFound(f"study {study_id!r} does not exist.")
-        if check:
+        return stored[1]
+
+    def authorized_config(self, study_id: str, password: str | None, client: str) -> dict:
+        """The configuration, for the experimenter: the password is checked, and a client
+        with too many wrong ones (:data:`PASSWORD_LIMIT`) waits, right or wrong."""
+        stored = self.store.study(study_id)
+        if stored is None:
+            raise NotFound(f"study {study_id!r} does not exist.")
+        self.limits.check(PASSWORD_LIMIT, client)
+        try:
             _check_password(password, stored[0])
+        except Forbidden:
+            self.limits.count(PASSWORD_LIMIT, client)
+            raise
         return stored[1]
 
     def join(self, study_id: str) -> tuple[str, str, list[str]]:
@@ -171,6 +189,13 @@ class Studies:
         check_token(token, stored[1])
         return stored[0], stored[2]
 
+    def session_of(self, participant_id: str, token: str | None, session_id: str) -> str:
+        """``session_id``, if it is one of the participant's (for its media)."""
+        _, config = self.participant(participant_id, token)
+        if session_id not in config["sessions"]:
+            raise NotFound(f"participant {participant_id!r} has no session {session_id!r}.")
+        return session_id
+
     def _position(self, config: dict) -> tuple[int, int] | None:
         """The next (position, algorithm) of the interleaving, or None when all are done."""
         states = [self.manager.live(s) for s in config["sessions"]]
@@ -190,9 +215,12 @@ class Studies:
             if found is None:
                 break
             position, algorithm = found
-            query = self.manager.query(config["sessions"][algorithm])
+            session_id = config["sessions"][algorithm]
+            query = self.manager.query(session_id)
             if not query["done"]:
                 query.pop("progress", None)  # nothing that hints at the algorithm
+                for option in query["options"]:
+                    _participant_urls(option, participant_id, session_id)
                 return {
                     "stage": "question",
                     "position": position + 1,
@@ -204,8 +232,10 @@ class Studies:
             if f"final{k}" not in survey:
                 options = []
                 for label, algorithm in zip(("Robot 1", "Robot 2"), pair, strict=True):
-                    result = self.manager.result(config["sessions"][algorithm])
-                    options.append({"label": label, **result["robot_choice"]})
+                    session_id = config["sessions"][algorithm]
+                    choice = self.manager.result(session_id)["robot_choice"]
+                    _participant_urls(choice, participant_id, session_id)
+                    options.append({"label": label, **choice})
                 return {"stage": "final", "pair": k, "question": ITEM_FINAL, "options": options}
         return {"stage": "done", "study_id": study_id}
 
@@ -242,21 +272,26 @@ class Studies:
         for k, pair in enumerate(config["final_pairs"]):
             if f"final{k}" not in survey:
                 names = self.config(self.store.participant(participant_id)[0])["algorithms"]
-                self.store.put_survey(
-                    participant_id,
-                    f"final{k}",
-                    {
-                        "left": names[pair[0]]["name"],
-                        "right": names[pair[1]]["name"],
-                        "rating": body.rating,
-                    },
-                )
+                try:
+                    self.store.put_survey(
+                        participant_id,
+                        f"final{k}",
+                        {
+                            "left": names[pair[0]]["name"],
+                            "right": names[pair[1]]["name"],
+                            "rating": body.rating,
+                        },
+                    )
+                except sqlite3.IntegrityError:  # another request stored this rating first
+                    raise Conflict(
+                        f"final comparison {k + 1} was just answered; GET the next step."
+                    ) from None
                 return {"pair": k}
         raise Conflict("every final comparison is answered.")
 
-    def dashboard(self, study_id: str, password: str | None) -> dict:
+    def dashboard(self, study_id: str, password: str | None, client: str = "") -> dict:
         """Participants with their progress (password required)."""
-        config = self.config(study_id, password, check=True)
+        config = self.authorized_config(study_id, password, client)
         listed = []
         for participant_id, p_config, created in self.store.participants(study_id):
             n_answers = sum(self.manager.live(s).n_answers for s in p_config["sessions"])
@@ -273,9 +308,9 @@ class Studies:
             )
         return {"id": study_id, "config": config, "participants": listed}
 
-    def export(self, study_id: str, password: str | None) -> dict:
+    def export(self, study_id: str, password: str | None, client: str = "") -> dict:
         """Every response of every participant (password required)."""
-        config = self.config(study_id, password, check=True)
+        config = self.authorized_config(study_id, password, client)
         participants = []
         for participant_id, p_config, created in self.store.participants(study_id):
             sessions = {
@@ -298,12 +333,26 @@ class Studies:
         }
 
 
-def add_routes(app: FastAPI, manager: SessionManager) -> None:
-    """Add the study routes to the app."""
+def _participant_urls(item: dict[str, Any], participant_id: str, session_id: str) -> None:
+    """Point an option's media URLs at the participant's own media routes."""
+    hidden = f"/api/sessions/{session_id}/media/"
+    shown = f"/api/participants/{participant_id}/media/{session_id}/"
+    for key in ("player_url", "media_url"):
+        if key in item:
+            item[key] = item[key].replace(hidden, shown, 1)
+
+
+def add_routes(app: FastAPI, manager: SessionManager, heavy: Any) -> None:
+    """Add the study routes to the app (``heavy`` runs work in the compute threads)."""
+    from dempref.app.server import _check_key, media_response, player_links
+
     studies = Studies(manager)
 
     def password(request: Request) -> str | None:
         return request.headers.get("x-study-password")
+
+    def client(request: Request) -> str:
+        return request.client.host if request.client else ""
 
     def participant_token(participant_id: str, request: Request) -> str | None:
         header = request.headers.get("authorization", "")
@@ -312,35 +361,32 @@ def add_routes(app: FastAPI, manager: SessionManager) -> None:
         return request.cookies.get(f"dempref_p_{participant_id}")
 
     Password = Annotated[str | None, Depends(password)]
+    Client = Annotated[str, Depends(client)]
     Token = Annotated[str | None, Depends(participant_token)]
 
     @app.post("/api/studies", status_code=201, tags=["studies"])
-    def create_study(body: StudyRequest) -> dict:
+    def create_study(body: StudyRequest, who: Client) -> dict:
         """Define a study; the password protects its dashboard and export."""
-        study_id = studies.create(body)
+        study_id = studies.create(body, who)
         return {"id": study_id, "join_url": f"/#/study/{study_id}/join"}
 
     @app.get("/api/studies/{study_id}", tags=["studies"])
-    def dashboard(study_id: str, secret: Password) -> dict:
+    def dashboard(study_id: str, secret: Password, who: Client) -> dict:
         """Participants and their progress (header ``X-Study-Password``)."""
-        return studies.dashboard(study_id, secret)
+        return studies.dashboard(study_id, secret, who)
 
     @app.get("/api/studies/{study_id}/export", tags=["studies"])
-    def export(study_id: str, secret: Password) -> dict:
+    def export(study_id: str, secret: Password, who: Client) -> dict:
         """All responses: answers, timings, survey items, final comparisons."""
-        return studies.export(study_id, secret)
+        return studies.export(study_id, secret, who)
 
     @app.post("/api/studies/{study_id}/participants", status_code=201, tags=["studies"])
     def join(study_id: str, response: Response) -> dict:
         """Join a study (the link participants get); returns the participant's token."""
-        participant_id, token, sessions = studies.join(study_id)
+        participant_id, token, _ = studies.join(study_id)
         response.set_cookie(
             f"dempref_p_{participant_id}", token, httponly=True, samesite="strict", path="/"
         )
-        for session_id in sessions:  # the same token opens the media of the hidden sessions
-            response.set_cookie(
-                f"dempref_{session_id}", token, httponly=True, samesite="strict", path="/"
-            )
         return {"id": participant_id, "token": token}
 
     @app.get("/api/participants/{participant_id}/query", tags=["studies"])
@@ -357,6 +403,24 @@ def add_routes(app: FastAPI, manager: SessionManager) -> None:
     def final(participant_id: str, token: Token, body: FinalRating) -> dict:
         """The final 7-point comparison of the current pair of algorithms."""
         return studies.final(participant_id, token, body)
+
+    @app.get("/api/participants/{participant_id}/media/{session_id}/{key}", tags=["studies"])
+    async def participant_media(
+        participant_id: str, session_id: str, key: str, token: Token
+    ) -> dict:
+        """Player metadata of an option shown to the participant."""
+        studies.session_of(participant_id, token, session_id)
+        _check_key(key)
+        meta = await heavy(manager.player, session_id, key)
+        return player_links(meta, f"/api/participants/{participant_id}/media/{session_id}/{key}")
+
+    @app.get("/api/participants/{participant_id}/media/{session_id}/{key}/{name}", tags=["studies"])
+    async def participant_media_file(
+        participant_id: str, session_id: str, key: str, name: str, token: Token
+    ) -> Response:
+        """A media file of an option shown to the participant."""
+        studies.session_of(participant_id, token, session_id)
+        return await media_response(heavy, manager, session_id, key, name)
 
 
 __all__ = ["BadRequest", "Studies", "add_routes"]

@@ -1,0 +1,184 @@
+"""Web security of the app: trusted hosts, same-origin writes, security headers, rate limits.
+
+:class:`WebSecurity` is one ASGI middleware doing three checks on every request:
+
+- the ``Host`` header must name a host the server answers to (the bound host,
+  ``localhost``, ``127.0.0.1``, ``::1``, and any ``--allowed-host``), which
+  closes DNS rebinding: a page on another name that resolves to 127.0.0.1
+  cannot talk to the app;
+- a state-changing request (any method but GET, HEAD and OPTIONS) that says
+  where it comes from (``Origin``, else ``Referer``, else ``Sec-Fetch-Site``)
+  must come from the app's own origin. Browsers send ``Origin`` on every
+  cross-origin POST, so a form or script on another site, or on another port
+  of the same machine (which ``SameSite`` cookies count as the same site), is
+  refused; scripts that send none of these headers are not browsers and
+  carry no ambient cookie authority;
+- every response carries a Content-Security-Policy for the app's own origin,
+  ``X-Content-Type-Options: nosniff`` and ``Referrer-Policy``.
+
+:class:`RateLimits` counts attempts per client in the store, so every worker
+process on the database sees the same counts.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+from urllib.parse import urlsplit
+
+from dempref.app.sessions import AppError
+from dempref.app.store import Store
+
+DEFAULT_HOSTS = ("localhost", "127.0.0.1", "::1")
+"""Hosts always served, besides the bound one."""
+
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; style-src-attr 'unsafe-inline'; "
+    "img-src 'self' data: blob:; media-src 'self' blob:; connect-src 'self'; "
+    "object-src 'none'; base-uri 'self'; form-action 'self'; frame-ancestors 'none'"
+)
+"""The app's policy: everything from its own origin (inline ``style`` attributes only,
+which the front end sets for progress bars)."""
+
+DOCS_CSP = (
+    "default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
+    "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; img-src 'self' data: https:; "
+    "connect-src 'self'; object-src 'none'; frame-ancestors 'none'"
+)
+"""The interactive API docs (``/docs``, ``/redoc``) load their scripts from a CDN."""
+
+SECURITY_HEADERS = [
+    (b"x-content-type-options", b"nosniff"),
+    (b"referrer-policy", b"same-origin"),
+    (b"x-frame-options", b"DENY"),
+]
+
+
+def host_name(value: str) -> str:
+    """The host of a ``Host`` header or a URL's netloc, lower case, without port or brackets."""
+    value = value.strip().lower()
+    if value.startswith("["):
+        return value[1 : value.find("]")] if "]" in value else value
+    return value.rsplit(":", 1)[0] if value.count(":") == 1 else value
+
+
+class WebSecurity:
+    """ASGI middleware: trusted ``Host``, same-origin state changes, security headers.
+
+    Args:
+        app: the wrapped ASGI app.
+        allowed_hosts: host names served besides :data:`DEFAULT_HOSTS`.
+    """
+
+    def __init__(self, app: Any, allowed_hosts: Iterable[str] = ()) -> None:
+        self.app = app
+        self.hosts = frozenset(host_name(h) for h in (*DEFAULT_HOSTS, *allowed_hosts) if h)
+
+    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = {k.decode("latin-1"): v.decode("latin-1") for k, v in scope["headers"]}
+        refusal = self._refusal(scope, headers)
+        if refusal is not None:
+            status, message = refusal
+            await _send_json(send, status, message)
+            return
+        policy = DOCS_CSP if scope["path"] in ("/docs", "/redoc") else CSP
+
+        async def with_headers(message: dict) -> None:
+            if message["type"] == "http.response.start":
+                message = dict(message)
+                message["headers"] = [
+                    *message.get("headers", []),
+                    *SECURITY_HEADERS,
+                    (b"content-security-policy", policy.encode()),
+                ]
+            await send(message)
+
+        await self.app(scope, receive, with_headers)
+
+    def _refusal(self, scope: dict, headers: dict[str, str]) -> tuple[int, str] | None:
+        host = headers.get("host", "")
+        if host_name(host) not in self.hosts:
+            return 400, (
+                f"this server does not answer to the host {host!r}; it answers to "
+                f"{', '.join(sorted(self.hosts))}. Start it with `--allowed-host "
+                f"{host_name(host) or 'NAME'}` to add one."
+            )
+        if scope["method"] in SAFE_METHODS:
+            return None
+        source = headers.get("origin") or headers.get("referer")
+        if source is not None:
+            parts = urlsplit(source)
+            if source == "null" or parts.netloc.lower() != host.lower():
+                return 403, (
+                    f"cross-origin request refused: it comes from {source!r}, not from this "
+                    "app's own pages."
+                )
+        elif headers.get("sec-fetch-site", "same-origin") not in ("same-origin", "none"):
+            return 403, "cross-site request refused: it does not come from this app's own pages."
+        return None
+
+
+async def _send_json(send: Any, status: int, message: str) -> None:
+    import json
+
+    body = json.dumps({"detail": message}).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [(b"content-type", b"application/json"), *SECURITY_HEADERS],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
+
+
+class TooManyRequests(AppError):
+    """Too many attempts from one client in the window (429, with ``Retry-After``)."""
+
+    status = 429
+
+    def __init__(self, message: str, retry_after: float) -> None:
+        super().__init__(message)
+        self.retry_after = max(1, int(retry_after + 0.999))
+
+
+@dataclass(frozen=True)
+class RateLimit:
+    """At most ``limit`` counted attempts per client in any ``window`` seconds."""
+
+    name: str
+    limit: int
+    window: float
+    what: str
+
+
+PASSWORD_LIMIT = RateLimit("password", 5, 60.0, "wrong experimenter passwords")
+STUDY_LIMIT = RateLimit("study", 10, 600.0, "new studies")
+
+
+class RateLimits:
+    """Attempts per client, counted in the store (shared by every worker process)."""
+
+    def __init__(self, store: Store) -> None:
+        self.store = store
+
+    def check(self, limit: RateLimit, client: str) -> None:
+        """Raise :class:`TooManyRequests` if ``client`` used up ``limit``."""
+        retry = self.store.rate_retry_after(limit.name, client, limit.limit, limit.window)
+        if retry is not None:
+            raise TooManyRequests(
+                f"too many {limit.what} from this client (at most {limit.limit} in "
+                f"{limit.window:.0f} s); try again in {retry:.0f} s.",
+                retry,
+            )
+
+    def count(self, limit: RateLimit, client: str) -> None:
+        """Count one attempt of ``client``."""
+        self.store.rate_count(limit.name, client, time.time())
