@@ -48,11 +48,13 @@ def make_client(tmp_path, cache_dir):
             **kwargs,
         )
         client = TestClient(app, base_url="http://127.0.0.1")
+        client.__enter__()  # one event loop for every request, as under uvicorn
         clients.append(client)
         return client
 
     yield make
     for client in clients:
+        client.__exit__(None, None, None)
         client.app.state.manager.close()
         client.app.state.manager.store.close()
 

@@ -10,6 +10,11 @@ served after a restart.
 Every demonstration and answer is committed to the store *before* the
 operation returns; the next query is then computed right away, so it is
 ready when the person asks for it.
+
+Other processes may serve the same database. Before an operation decides
+anything, it compares the session's stored version with the one in memory
+and replays the events it missed (:meth:`SessionManager._refresh`), so every
+process decides from the committed log, exactly as one server would.
 """
 
 from __future__ import annotations
@@ -139,6 +144,7 @@ class Live:
     n_demonstrations: int = 0
     n_answers: int = 0
     n_events: int = 0
+    version: int = 0
     done_reason: str | None = None
     first_value: float | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -347,10 +353,17 @@ class SessionManager:
         live.learner.rng = np.random.default_rng([live.config["seed"], step, purpose])
 
     def live(self, session_id: str) -> Live:
-        """The in-memory session, rebuilt from the store if needed."""
+        """The in-memory session, rebuilt from the store if needed and brought up to the
+        committed log (which another process may have moved)."""
         with self._live_lock:
-            if session_id in self._live:
-                return self._live[session_id]
+            live = self._live.get(session_id)
+        if live is None:
+            live = self._build_live(session_id)
+        with live.lock:
+            self._refresh(live)
+        return live
+
+    def _build_live(self, session_id: str) -> Live:
         with self._lock_for(self._build_locks, "session/" + session_id):
             with self._live_lock:
                 if session_id in self._live:
@@ -359,12 +372,24 @@ class SessionManager:
             if row is None:
                 raise NotFound(f"session {session_id!r} does not exist.")
             live = Live(session_id, row.config, self._new_learner(row.config))
-            for event in self.store.events(session_id):
-                self._apply(live, event.seq, event.kind, event.payload)
-            live.done_reason = row.done_reason
+            self._refresh(live)
             with self._live_lock:
                 self._live[session_id] = live
             return live
+
+    def _refresh(self, live: Live) -> None:
+        """Replay the events committed since ``live`` last looked (hold ``live.lock``).
+
+        The version is read before the events: an event committed in between is
+        replayed now and the next look finds nothing more to replay.
+        """
+        version, done_reason = self.store.version(live.id)
+        if version == live.version:
+            return
+        for event in self.store.events(live.id, after=live.n_events):
+            self._apply(live, event.seq, event.kind, event.payload)
+        live.done_reason = done_reason
+        live.version = version
 
     def forget(self, session_id: str) -> None:
         """Drop the in-memory session (it is rebuilt from the store on next use)."""
@@ -424,6 +449,7 @@ class SessionManager:
         if sum(given) != 1:
             raise BadRequest("give exactly one of `params`, `controls` or `trajectory`.")
         with live.lock:
+            self._refresh(live)
             if live.done_reason is not None:
                 raise Conflict("the session is finished; it takes no more demonstrations.")
             if live.n_answers:
@@ -436,8 +462,10 @@ class SessionManager:
             try:
                 self.store.append_event(session_id, "demonstration", payload, expect_seq=seq)
             except sqlite3.IntegrityError:
-                self.forget(session_id)
-                raise Conflict("the session changed meanwhile; reload it.") from None
+                self._refresh(live)
+                raise Conflict(
+                    "the session changed meanwhile (another window or server); reload it."
+                ) from None
             self._apply(live, seq, "demonstration", payload)
         return {
             "n_demonstrations": live.n_demonstrations,
@@ -497,6 +525,7 @@ class SessionManager:
         """The pending query (chosen now if there is none), or ``{"done": True, "reason"}``."""
         live = self.live(session_id)
         with live.lock:
+            self._refresh(live)
             if live.done_reason is None:
                 pending = self.store.pending(session_id)
                 if pending is None or pending.get("seq") != live.n_events:
@@ -524,7 +553,7 @@ class SessionManager:
                 reason = "stopping_rule"
         if reason is not None:
             self.store.set_done(live.id, reason)
-            live.done_reason = reason
+            self._refresh(live)  # the first reason stored stays, from whichever process
             return None
         options = list(live.learner.query_set.options(selection.index))
         pending = {
@@ -539,8 +568,13 @@ class SessionManager:
         }
         query_id = f"q{live.n_events + 1}-{selection.index}"
         self.store.set_pending(live.id, query_id, pending)
-        pending["query_id"] = query_id
-        for option in options:
+        # Serve what is stored: the first query chosen for this position, by any process.
+        stored = self.store.pending(live.id)
+        if stored is not None and stored.get("seq") == live.n_events:
+            pending = stored
+        else:  # the session moved on meanwhile; the caller refreshes and asks again
+            pending["query_id"], pending["created"] = query_id, time.time()
+        for option in pending["options"]:
             self._prerender(live.id, live.config, f"t{option}")
         return pending
 
@@ -600,6 +634,7 @@ class SessionManager:
         """
         live = self.live(session_id)
         with live.lock:
+            self._refresh(live)
             if live.done_reason is not None:
                 raise Conflict(f"the session is finished ({live.done_reason}); no query is open.")
             pending = self.store.pending(session_id)
@@ -640,8 +675,12 @@ class SessionManager:
                     expect_seq=seq,
                     extra=statements,
                 )
-            except sqlite3.IntegrityError:
-                self.forget(session_id)
+            except sqlite3.IntegrityError:  # another request (or process) wrote first
+                self._refresh(live)
+                if live.done_reason is not None:
+                    raise Conflict(
+                        f"the session is finished ({live.done_reason}); nothing changed."
+                    ) from None
                 raise Conflict(
                     f"query {query_id!r} was already answered; nothing changed."
                 ) from None
@@ -663,9 +702,10 @@ class SessionManager:
         """The person stops: the session is finished."""
         live = self.live(session_id)
         with live.lock:
+            self._refresh(live)
             if live.done_reason is None:
                 self.store.set_done(session_id, "user")
-                live.done_reason = "user"
+                self._refresh(live)
         return self.state(session_id)
 
     # ----- gallery, result ----------------------------------------------------------------------

@@ -4,6 +4,13 @@ A session's belief is never stored: it is rebuilt by replaying the session's
 event log (demonstrations and answers, in order) with the stored seed, which
 gives the identical belief. Every write is one transaction committed before
 the caller returns, so a request that got its response survives a SIGKILL.
+
+Several processes may serve one database. Every change of a session (an
+event, its end) increments its ``version`` in the same transaction, so a
+process compares the version with the one it has in memory and replays what
+it missed before it decides anything; an event is only appended to an open
+session at the position the writer expects, and the first pending query
+chosen for a position is the one every process serves.
 """
 
 from __future__ import annotations
@@ -26,7 +33,8 @@ CREATE TABLE IF NOT EXISTS sessions (
     created REAL NOT NULL,
     done_reason TEXT,
     study_id TEXT,
-    participant_id TEXT
+    participant_id TEXT,
+    version INTEGER NOT NULL DEFAULT 0
 );
 CREATE TABLE IF NOT EXISTS events (
     session_id TEXT NOT NULL REFERENCES sessions(id),
@@ -138,6 +146,18 @@ class Store:
         self._db.execute("PRAGMA foreign_keys=ON")
         self._db.execute("PRAGMA busy_timeout=10000")
         self._db.executescript(SCHEMA)
+        self._migrate()
+
+    def _migrate(self) -> None:
+        """Bring a database written by an older dempref up to the schema."""
+        columns = {row[1] for row in self._db.execute("PRAGMA table_info(sessions)")}
+        if "version" not in columns:
+            try:
+                self._db.execute(
+                    "ALTER TABLE sessions ADD COLUMN version INTEGER NOT NULL DEFAULT 0"
+                )
+            except sqlite3.OperationalError:  # another process added it meanwhile
+                pass
 
     def close(self) -> None:
         """Close the connection."""
@@ -201,18 +221,27 @@ class Store:
         return [r[0] for r in rows]
 
     def set_done(self, session_id: str, reason: str) -> None:
-        """Mark a session finished (and drop its pending query)."""
+        """Mark a session finished (and drop its pending query); the first reason stays."""
         with self.transaction() as db:
-            db.execute("UPDATE sessions SET done_reason = ? WHERE id = ?", (reason, session_id))
+            db.execute(
+                "UPDATE sessions SET done_reason = ?, version = version + 1"
+                " WHERE id = ? AND done_reason IS NULL",
+                (reason, session_id),
+            )
             db.execute("DELETE FROM pending WHERE session_id = ?", (session_id,))
 
+    def version(self, session_id: str) -> tuple[int, str | None]:
+        """``(version, done_reason)`` of a session: the version grows with every change."""
+        rows = self._query("SELECT version, done_reason FROM sessions WHERE id = ?", (session_id,))
+        return (rows[0][0], rows[0][1]) if rows else (0, None)
+
     # ----- events -----------------------------------------------------------------------
-    def events(self, session_id: str) -> list[Event]:
-        """The session's demonstrations and answers in order."""
+    def events(self, session_id: str, *, after: int = 0) -> list[Event]:
+        """The session's demonstrations and answers in order (those with ``seq > after``)."""
         rows = self._query(
-            "SELECT seq, kind, query_id, payload, created FROM events WHERE session_id = ?"
-            " ORDER BY seq",
-            (session_id,),
+            "SELECT seq, kind, query_id, payload, created FROM events"
+            " WHERE session_id = ? AND seq > ? ORDER BY seq",
+            (session_id, after),
         )
         return [Event(r[0], r[1], r[2], json.loads(r[3]), r[4]) for r in rows]
 
@@ -228,12 +257,12 @@ class Store:
     ) -> int:
         """Append one event and commit; returns its ``seq``.
 
-        With ``query_id`` the pending query must be that one; it is removed in
-        the same transaction. ``extra`` statements run in the same transaction.
+        The pending query is removed in the same transaction, and ``extra``
+        statements run in it.
 
         Raises:
-            sqlite3.IntegrityError: the query was already answered, or another
-                writer appended first (``expect_seq``).
+            sqlite3.IntegrityError: the query was already answered, another
+                writer appended first (``expect_seq``), or the session is finished.
         """
         with self.transaction() as db:
             (last,) = db.execute(
@@ -242,12 +271,18 @@ class Store:
             seq = last + 1
             if expect_seq is not None and seq != expect_seq:
                 raise sqlite3.IntegrityError(f"expected event {expect_seq}, the log is at {last}")
+            (done,) = db.execute(
+                "SELECT done_reason FROM sessions WHERE id = ?", (session_id,)
+            ).fetchone()
+            if done is not None:
+                raise sqlite3.IntegrityError(f"the session is finished ({done})")
             db.execute(
                 "INSERT INTO events (session_id, seq, kind, query_id, payload, created)"
                 " VALUES (?, ?, ?, ?, ?, ?)",
                 (session_id, seq, kind, query_id, json.dumps(payload), time.time()),
             )
             db.execute("DELETE FROM pending WHERE session_id = ?", (session_id,))
+            db.execute("UPDATE sessions SET version = version + 1 WHERE id = ?", (session_id,))
             for sql, args in extra or []:
                 db.execute(sql, args)
         return seq
@@ -272,8 +307,14 @@ class Store:
         return payload
 
     def set_pending(self, session_id: str, query_id: str, payload: dict[str, Any]) -> None:
-        """Store the session's pending query (replacing any)."""
+        """Store the session's pending query, unless one is stored for the same position
+        (``payload["seq"]``): the first one chosen, and shown, stays."""
         with self.transaction() as db:
+            rows = db.execute(
+                "SELECT payload FROM pending WHERE session_id = ?", (session_id,)
+            ).fetchall()
+            if rows and json.loads(rows[0][0]).get("seq") == payload.get("seq"):
+                return
             db.execute(
                 "INSERT OR REPLACE INTO pending (session_id, query_id, payload, created)"
                 " VALUES (?, ?, ?, ?)",

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
+from typing import Any
 
-from dempref.errors import DependencyNotInstalled
+from dempref.errors import DependencyNotInstalled, InputError
 
 NAME = "serve"
 HELP = "run the web app: demonstrations and preference questions in the browser"
@@ -57,7 +60,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="threads one query selection may use (default: the number of CPUs, at most 4)",
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="server processes on the one database (default 1); they behave as one server",
+    )
+    parser.add_argument(
+        "--allowed-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a host name the app answers to besides the bound host and localhost "
+        "(repeatable); requests naming any other Host are refused",
+    )
     parser.add_argument("--log-level", default="warning", help="uvicorn log level")
+
+
+_ENVIRONMENT = "DEMPREF_SERVE_SETTINGS"
+"""How ``dempref serve --workers N`` hands its settings to the worker processes."""
+
+
+def worker_app() -> Any:
+    """The app of one worker process, from the settings the parent put in the environment."""
+    from dempref.app.server import create_app
+
+    settings = json.loads(os.environ[_ENVIRONMENT])
+    settings["allowed_hosts"] = tuple(settings["allowed_hosts"])
+    return create_app(**settings)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,17 +98,22 @@ def run(args: argparse.Namespace) -> int:
         raise DependencyNotInstalled("uvicorn", "app") from None
     from dempref.app.server import create_app
 
-    app = create_app(
-        args.db,
-        n_queries=args.queries,
-        sim_queries=args.sim_queries,
-        query_seed=args.query_seed,
-        cache_dir=args.cache_dir,
-        prerender=not args.no_prerender,
-        default_domain=args.domain,
-        compute_threads=args.compute_threads,
-        selection_threads=args.selection_threads,
-    )
+    if args.workers < 1:
+        raise InputError(f"--workers must be at least 1; got {args.workers}.")
+    wildcard = args.host in ("0.0.0.0", "::", "")
+    settings = {
+        "db": str(args.db),
+        "n_queries": args.queries,
+        "sim_queries": args.sim_queries,
+        "query_seed": args.query_seed,
+        "cache_dir": None if args.cache_dir is None else str(args.cache_dir),
+        "prerender": not args.no_prerender,
+        "default_domain": args.domain,
+        "compute_threads": args.compute_threads,
+        "selection_threads": args.selection_threads,
+        "allowed_hosts": [*([] if wildcard else [args.host]), *args.allowed_host],
+    }
+    app = create_app(**{**settings, "allowed_hosts": tuple(settings["allowed_hosts"])})
     if args.domain not in app.state.manager.domains:
         print(f"dempref serve: error: unknown domain {args.domain!r}", file=sys.stderr)
         return 2
@@ -85,5 +121,18 @@ def run(args: argparse.Namespace) -> int:
     manager = app.state.manager
     manager.query_set(manager.check_config({"domain": args.domain}))
     print(f"dempref serve: http://{args.host}:{args.port}/  (database {args.db})", flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+    if args.workers == 1:
+        uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+        return 0
+    manager.close()  # the workers build their own; the query set is cached on disk now
+    manager.store.close()
+    os.environ[_ENVIRONMENT] = json.dumps(settings)
+    uvicorn.run(
+        f"{__name__}:worker_app",
+        factory=True,
+        workers=args.workers,
+        host=args.host,
+        port=args.port,
+        log_level=args.log_level,
+    )
     return 0
