@@ -24,11 +24,26 @@ ARGS = [
 ]
 
 
+class _TestBrowser:
+    """The browser, whose pages let the tests' own scripts (``wait_for_function`` evaluates
+    strings) run under the app's Content-Security-Policy; ``test_browser_csp.py`` checks
+    the app itself under the policy."""
+
+    def __init__(self, browser):
+        self._browser = browser
+
+    def new_page(self, **kwargs):
+        return self._browser.new_page(bypass_csp=True, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self._browser, name)
+
+
 @pytest.fixture
 def browser():
     with sync_api.sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield browser
+        yield _TestBrowser(browser)
         browser.close()
 
 
