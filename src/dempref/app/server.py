@@ -437,7 +437,44 @@ def create_app(
         return {"id": set_id, "domain": f"upload:{set_id}"}
 
     study.add_routes(app, manager, heavy)
+    _document_validation_errors(app)
     return app
+
+
+def _document_validation_errors(app: FastAPI) -> None:
+    """Make the schema's 422 body the one :func:`create_app`'s handler sends:
+    ``{"detail": "<text>", "errors": [{"loc": [...], "msg": "..."}]}``."""
+    from fastapi.openapi.utils import get_openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = get_openapi(
+                title=app.title, version=app.version, description=app.description, routes=app.routes
+            )
+            schemas = schema.get("components", {}).get("schemas", {})
+            if "HTTPValidationError" in schemas:
+                schemas["HTTPValidationError"] = {
+                    "title": "HTTPValidationError",
+                    "type": "object",
+                    "required": ["detail"],
+                    "properties": {
+                        "detail": {"type": "string"},
+                        "errors": {
+                            "type": "array",
+                            "items": {
+                                "type": "object",
+                                "properties": {
+                                    "loc": {"type": "array", "items": {"type": "string"}},
+                                    "msg": {"type": "string"},
+                                },
+                            },
+                        },
+                    },
+                }
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def _check_key(key: str) -> None:
