@@ -5,6 +5,7 @@ import contextlib
 import io
 import json
 import os
+import warnings
 
 import numpy as np
 import pytest
@@ -20,11 +21,14 @@ def run(argv):
     """``(exit code, stdout, stderr)`` of ``dempref argv`` run in this process."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(argv)
-        except SystemExit as exc:  # argparse
-            code = exc.code
-    return code, out.getvalue(), err.getvalue()
+        with warnings.catch_warnings(record=True) as caught:  # as a terminal would show them
+            warnings.simplefilter("always")
+            try:
+                code = main(argv)
+            except SystemExit as exc:  # argparse
+                code = exc.code
+    shown = "".join(f"{w.category.__name__}: {w.message}\n" for w in caught)
+    return code, out.getvalue(), shown + err.getvalue()
 
 
 def assert_one_line_error(code, err):
@@ -148,6 +152,8 @@ def test_simulate_on_hostile_archives_runs_or_says_why_in_one_line(tmp_path, con
     )
     if code != 0:
         assert_one_line_error(code, err)
+    else:  # a run that went through computed no NaN or overflow on the way
+        assert "Warning" not in err, err
 
 
 @FUZZ
@@ -158,3 +164,29 @@ def test_learn_on_hostile_datasets_runs_or_says_why_in_one_line(tmp_path, conten
     code, _, err = run(["learn", "--data", str(path), "--samples", "4"])
     if code != 0:
         assert_one_line_error(code, err)
+    else:
+        assert "Warning" not in err, err
+
+
+@pytest.mark.parametrize("kind", ["demonstration", "query"])
+def test_learn_refuses_features_whose_products_overflow(tmp_path, kind):
+    """1e308 is finite, but differences of such features overflow to NaN likelihoods."""
+    header = {"format": "dempref-dataset", "version": 1, "d": 2, "choice": {"name": "strict"}}
+    record = (
+        {"kind": "demonstration", "features": [1e308, -1e308]}
+        if kind == "demonstration"
+        else {"kind": "query", "options": [[1e308, 0.2], [-1e308, -0.1]], "answer": 0}
+    )
+    path = tmp_path / "data.jsonl"
+    path.write_text(json.dumps(header) + "\n" + json.dumps(record) + "\n")
+    code, _, err = run(["learn", "--data", str(path)])
+    assert_one_line_error(code, err)
+    assert "rescale" in err.lower()
+
+
+def test_simulate_refuses_features_whose_products_overflow(tmp_path):
+    path = tmp_path / "huge.npz"
+    np.savez(path, features=np.array([[1e308, 0.0], [-1e308, 1.0], [0.0, 0.0]]))
+    code, _, err = run(["simulate", "--features", str(path), "--queries", "1", "--quiet"])
+    assert_one_line_error(code, err)
+    assert "Rescale" in err

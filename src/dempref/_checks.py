@@ -66,6 +66,22 @@ def as_float_array(
     return array
 
 
+MAX_FEATURE = 1e100
+"""Largest feature magnitude accepted: products of weights with differences of larger
+features overflow float64 (to NaN likelihoods). Rescale such features."""
+
+
+def check_feature_scale(name: str, array: np.ndarray) -> np.ndarray:
+    """Return ``array`` after checking every entry is at most :data:`MAX_FEATURE` in size."""
+    if array.size and float(np.max(np.abs(array))) > MAX_FEATURE:
+        raise InputError(
+            f"`{name}` holds values as large as {float(np.max(np.abs(array))):.3g}; features "
+            f"must be at most {MAX_FEATURE:.0e} in magnitude. Rescale them (e.g. divide by "
+            "their standard deviation)."
+        )
+    return array
+
+
 def check_nonnegative(name: str, value: Any) -> float | np.ndarray:
     """Return ``value`` (a number or an array) after checking it is finite and >= 0."""
     array = np.asarray(value, dtype=np.float64)

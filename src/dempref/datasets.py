@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref._checks import MAX_FEATURE
 from dempref.belief import Belief
 from dempref.choice import (
     ABOUT_EQUAL,
@@ -367,6 +368,11 @@ def _vector(value: Any, d: int, where: str) -> np.ndarray:
         array = None
     if array is None or array.shape != (d,) or not np.all(np.isfinite(array)):
         raise InputError(f"{where} must be a list of d = {d} finite numbers; got {value!r}.")
+    if np.max(np.abs(array)) > MAX_FEATURE:
+        raise InputError(
+            f"{where} holds a value as large as {np.max(np.abs(array)):.3g}; at most "
+            f"{MAX_FEATURE:.0e} in magnitude (rescale the features)."
+        )
     return array
 
 
@@ -381,6 +387,11 @@ def _options(value: Any, d: int, where: str) -> np.ndarray:
         )
     if not np.all(np.isfinite(array)):
         raise InputError(f"{where}: `options` holds NaN or infinite values.")
+    if np.max(np.abs(array)) > MAX_FEATURE:
+        raise InputError(
+            f"{where}: `options` holds a value as large as {np.max(np.abs(array)):.3g}; at most "
+            f"{MAX_FEATURE:.0e} in magnitude (rescale the features)."
+        )
     return array
 
 

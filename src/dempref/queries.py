@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dempref._checks import as_float_array
+from dempref._checks import as_float_array, check_feature_scale
 from dempref.archives import read_npz
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator
@@ -153,6 +153,7 @@ class QuerySet:
     ) -> QuerySet:
         """A set of explicit queries, ``queries`` of shape ``(n_queries, K, d)``."""
         features = as_float_array("queries", queries, ndim=3, shape_hint="(n_queries, K, d)")
+        check_feature_scale("queries", features)
         if features.shape[1] < 2:
             raise InputError(
                 f"`queries` must have K >= 2 options per query; got shape {features.shape}."
@@ -187,6 +188,7 @@ class QuerySet:
                 ``max_pairs`` random ones drawn with ``rng``.
         """
         array = as_float_array("features", features, ndim=2, shape_hint="(n_trajectories, d)")
+        check_feature_scale("features", array)
         if pairs is None:
             pair_array = trajectory_pairs(len(array), max_pairs=max_pairs, rng=rng)
         else:

@@ -25,8 +25,9 @@ from dempref.archives import Member, read_npz
 from dempref.errors import DependencyNotInstalled, InputError
 from dempref.queries import QuerySet
 
-MAX_TRAJECTORIES = 1000
-"""Most trajectories of one set (the multipart parser takes at most 1000 files)."""
+MAX_TRAJECTORIES = 999
+"""Most trajectories of one set (the multipart parser takes at most 1000 files, one of
+them the features)."""
 
 MAX_FEATURES = 100
 """Most features ``d`` of one set."""
@@ -245,7 +246,7 @@ def _video_frames(
 def _strip_frames(
     frames: Iterator[tuple[np.ndarray, float]], what: str
 ) -> tuple[list[np.ndarray], float, int]:
-    """Small copies of evenly spaced frames, at most ``2 * media.MAX_FRAMES``, kept while
+    """Small copies of evenly spaced frames, at most ``media.MAX_FRAMES + 1``, kept while
     streaming: when too many are held, every other one is dropped and the stride doubles.
 
     Returns:
@@ -256,7 +257,7 @@ def _strip_frames(
     for frame, duration in frames:
         if n_frames % stride == 0:
             kept.append(_small(frame))
-            if len(kept) > 2 * media.MAX_FRAMES:
+            if len(kept) > media.MAX_FRAMES + 1:
                 kept, stride = kept[::2], stride * 2
         n_frames += 1
         seconds += duration
@@ -266,15 +267,21 @@ def _strip_frames(
     return kept, fps, n_frames
 
 
+SMALL_HEIGHT = 480
+"""Tallest kept frame: with :data:`media.FRAME_WIDTH` the box every kept frame fits in."""
+
+
 def _small(frame: np.ndarray) -> np.ndarray:
-    """``frame`` as ``(H, W, 3)`` uint8 at most :data:`media.FRAME_WIDTH` wide."""
+    """``frame`` as ``(H, W, 3)`` uint8 within ``media.FRAME_WIDTH x SMALL_HEIGHT``
+    (the aspect ratio kept), so the frames held do not grow with the upload's size."""
     from PIL import Image
 
     array = np.asarray(frame)
     if array.ndim == 2:
         array = np.stack([array] * 3, axis=-1)
     image = Image.fromarray(np.ascontiguousarray(array[..., :3], dtype=np.uint8))
-    if image.width > media.FRAME_WIDTH:
-        height = max(1, round(image.height * media.FRAME_WIDTH / image.width))
-        image = image.resize((media.FRAME_WIDTH, height), Image.BILINEAR)
+    scale = min(1.0, media.FRAME_WIDTH / image.width, SMALL_HEIGHT / image.height)
+    if scale < 1.0:
+        size = (max(1, round(image.width * scale)), max(1, round(image.height * scale)))
+        image = image.resize(size, Image.BILINEAR)
     return np.asarray(image)
