@@ -107,7 +107,8 @@ def cases(scale):
     )
     rng = np.random.default_rng(2)
     side = (tall_w, uploads.MAX_SIDE) if scale >= 1 else (64, 64)
-    n_noise = max(2, int(48 * 2**20 * scale) // (side[0] * side[1]))
+    one = noise_gif([rng.integers(0, 256, (side[1], side[0]), dtype=np.uint8)])
+    n_noise = max(2, int(60 * 2**20 * scale / len(one)))  # LZW grows noise: measure a frame
     noise = [rng.integers(0, 256, (side[1], side[0]), dtype=np.uint8) for _ in range(n_noise)]
     yield (
         "largest body",

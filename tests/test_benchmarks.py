@@ -51,3 +51,31 @@ def test_fetch_physics_benchmark_prints_the_breakdown_and_the_hull_trade():
     assert done.returncode == 0, done.stderr
     for text in ("ms per trajectory", "col_narrow", "contacts disabled", "max_hull_vertices   16"):
         assert text in done.stdout
+
+
+def test_upload_memory_benchmark_prints_every_case_and_the_bound():
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "upload_memory.py"), "--scale", "0.05"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    for case in ("tall frames", "many frames", "largest body", "zip bomb", "max features"):
+        assert case in done.stdout
+    assert "zip bomb: (25,000,000, 2) zeros" in done.stdout and "HTTP 400" in done.stdout
+    assert "bound: +400 MiB per upload: held" in done.stdout
+
+
+def test_reliability_benchmark_prints_both_tables_with_nothing_broken():
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "reliability.py"), "--quick"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "| HTTP upload (.npz) | 20 |" in done.stdout and "| learn --data | 20 |" in done.stdout
+    assert "| SIGKILL during a burst" in done.stdout and "| 2 workers" in done.stdout

@@ -137,3 +137,17 @@ def test_serve_with_two_workers_answers_a_burst_without_loss_or_spurious_409(ser
     with sqlite3.connect(server.db) as db:
         (stored,) = db.execute("SELECT COUNT(*) FROM events WHERE kind = 'answer'").fetchone()
     assert stored == 16
+
+
+def test_a_database_written_before_session_versions_replays_in_full(make_client, tmp_path):
+    """Sessions of an older database (no ``version`` column) are replayed, not left empty."""
+    import sqlite3
+
+    first = make_client()
+    sid, headers = _create(first)
+    _answer(first, sid, headers)
+    state = first.get(f"/api/sessions/{sid}", headers=headers).json()
+    db = tmp_path / "app.sqlite"
+    with sqlite3.connect(db) as connection:  # as an older dempref left it
+        connection.execute("ALTER TABLE sessions DROP COLUMN version")
+    assert make_client().get(f"/api/sessions/{sid}", headers=headers).json() == state

@@ -144,7 +144,7 @@ class Live:
     n_demonstrations: int = 0
     n_answers: int = 0
     n_events: int = 0
-    version: int = 0
+    version: int = -1  # never a stored version: the first refresh replays the whole log
     done_reason: str | None = None
     first_value: float | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
