@@ -314,7 +314,7 @@ def test_cli_resumes_from_the_default_work_dir(tmp_path, capsys, reference):
         (["--domain", "walker", "-n", "10"], "unknown domain 'walker'"),
         (["--domain", "lds", "-n", "0"], "`n` must be an integer >= 1; got 0"),
         (["--domain", "lds", "-n", "10", "--jobs", "0"], "`jobs` must be an integer >= 1"),
-        (["--domain", "lds", "-n", "10", "--seed", "-3"], "`seed` must be an integer >= 0"),
+        (["--domain", "lds", "-n", "10", "--seed", "-3"], "--seed: must be an integer >= 0"),
         (["--domain", "lds", "-n", "10", "--address", "h:1"], "needs backend='ray'"),
     ],
 )
