@@ -1,12 +1,20 @@
 """Query search: the best query of a candidate set under the belief.
 
 Candidates are scored in chunks so memory stays bounded whatever the size of
-the set, and the chunks are spread over threads (NumPy releases the GIL). The
-scan runs in float32, which is about twice as fast; every candidate whose
-float32 objective lies within ``RESCORE_TOLERANCE`` (relative) of the best is
-then scored again in float64 and the best of those is returned. The float32
-error is about 1e-6, a hundred times smaller than the tolerance, so the
-result is the float64 argmax (ties go to the lowest index).
+the set, and the chunks are spread over threads (NumPy and the fused kernels
+release the GIL). The scan runs in float32; every candidate whose float32
+objective lies within ``RESCORE_TOLERANCE`` (relative) of the best is then
+scored again in float64 by the NumPy path and the best of those is returned.
+The float32 error is about 1e-6, a hundred times smaller than the tolerance,
+so the result is the float64 argmax (ties go to the lowest index).
+
+The scan uses a fused float32 kernel (:mod:`dempref.kernels`) where one
+applies and numba is installed, and the NumPy path (:func:`score`) otherwise;
+``kernel=`` of :func:`select_query` chooses. After a kernel's scan the
+finalists are first scored by its float64 twin (fast where the finalists are
+many, as for strict volume removal, whose values crowd near the trivial
+query's 1/2), and only those within ``EXACT_TOLERANCE`` of its best go to the
+NumPy reference: the result is still the NumPy float64 argmax.
 """
 
 from __future__ import annotations
@@ -23,12 +31,17 @@ from dempref.acquisition import Acquisition
 from dempref.belief import BeliefSamples
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError
+from dempref.kernels import FusedScorer, fused_scorer
 from dempref.queries import QuerySet
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import ConstantCost, CostFunction
 
 DEFAULT_CHUNK = 1024
+KERNEL_CHUNK = 8192
+"""Candidates per call of a fused kernel: it holds no ``(M, n)`` array, so chunks can be long."""
 RESCORE_TOLERANCE = 1e-4
+EXACT_TOLERANCE = 1e-10
+"""Relative margin of the float64 kernel's finalists (its error is about 1e-15)."""
 
 
 @dataclass(frozen=True)
@@ -95,10 +108,16 @@ def _scan_chunk(
     cost: CostFunction,
     excluded: np.ndarray | None,
     context: Any = None,
+    scorer: FusedScorer | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Candidates of one chunk within the tolerance of the chunk's best: (indices, objectives)."""
-    features = query_set.chunk(start, stop, np.float32)
-    objective = score(samples, features, choice, acquisition, context=context) - cost(features)
+    if scorer is None:
+        features = query_set.chunk(start, stop, np.float32)
+        objective = score(samples, features, choice, acquisition, context=context) - cost(features)
+    elif getattr(cost, "depends_on_features", True):
+        objective = scorer.scan(start, stop) - cost(query_set.chunk(start, stop, np.float32))
+    else:  # the features are only read inside the kernel
+        objective = scorer.scan(start, stop) - np.float32(cost(query_set.take([start]))[0])
     if excluded is not None:
         objective[excluded[start:stop]] = -np.inf
     top = objective.max()
@@ -106,6 +125,13 @@ def _scan_chunk(
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=objective.dtype)
     near = np.flatnonzero(objective >= top - _tolerance(top))
     return near + start, objective[near]
+
+
+def _map(pool: ThreadPoolExecutor, threads: int, fn: Any, items: list) -> list:
+    """``fn`` over ``items`` in order, on the pool when there is more than one of each."""
+    if threads > 1 and len(items) > 1:
+        return list(pool.map(fn, items))
+    return [fn(item) for item in items]
 
 
 def _tolerance(best: float) -> float:
@@ -121,8 +147,9 @@ def select_query(
     cost: CostFunction | None = None,
     exclude: Any = None,
     rng: RngLike = None,
-    chunk_size: int = DEFAULT_CHUNK,
+    chunk_size: int | None = None,
     n_threads: int | None = None,
+    kernel: str = "auto",
 ) -> Selection:
     """The query of ``query_set`` maximizing ``acquisition - cost`` under ``samples``.
 
@@ -136,8 +163,13 @@ def select_query(
         rng: randomness for the random baseline and for acquisitions that
             draw (Thompson sampling): drawn once per selection, so the result
             does not depend on ``chunk_size`` or ``n_threads``.
-        chunk_size: candidates scored at once (memory is ``O(chunk_size * M)``).
+        chunk_size: candidates scored at once; default :data:`DEFAULT_CHUNK`
+            on the NumPy path (memory ``O(chunk_size * M)``) and
+            :data:`KERNEL_CHUNK` with a fused kernel (memory ``O(chunk_size)``).
         n_threads: threads scanning chunks; default the number of CPUs (at most 4).
+        kernel: ``"auto"`` (a fused kernel where one applies and numba is
+            installed), ``"numba"`` (require it) or ``"numpy"`` (the NumPy
+            path); see :mod:`dempref.kernels`. The result is the same.
 
     Returns:
         The :class:`Selection`; for the random baseline, a uniform pick with
@@ -169,6 +201,10 @@ def select_query(
         return Selection(index, 0.0, c, -c)
 
     context = acquisition.context(samples, as_generator(rng))
+    scorer = fused_scorer(query_set, samples, choice, acquisition, kernel=kernel)
+    if chunk_size is None:
+        chunk_size = DEFAULT_CHUNK if scorer is None else KERNEL_CHUNK
+    chunk_size = check_positive_int("chunk_size", chunk_size)
     starts = list(range(0, n, chunk_size))
     threads = (
         min(4, os.cpu_count() or 1)
@@ -187,27 +223,33 @@ def select_query(
             cost,
             excluded,
             context,
+            scorer,
         )
 
-    if threads > 1 and len(starts) > 1:
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            parts = list(pool.map(scan, starts))
-    else:
-        parts = [scan(s) for s in starts]
-    indices = np.concatenate([p[0] for p in parts])
-    approx = np.concatenate([p[1] for p in parts])
-    top = approx.max()
-    finalists = indices[approx >= top - _tolerance(top)]  # ascending: chunks come in order
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        parts = _map(pool, threads, scan, starts)
+        indices = np.concatenate([p[0] for p in parts])
+        approx = np.concatenate([p[1] for p in parts])
+        top = approx.max()
+        finalists = indices[approx >= top - _tolerance(top)]  # ascending: chunks come in order
+        if scorer is not None and len(finalists) > 1:
+            blocks = [
+                finalists[i : i + KERNEL_CHUNK] for i in range(0, len(finalists), KERNEL_CHUNK)
+            ]
+            exact = np.concatenate(_map(pool, threads, scorer.exact, blocks))
+            exact -= cost(query_set.take(finalists))
+            best = exact.max()
+            finalists = finalists[exact >= best - EXACT_TOLERANCE * max(1.0, abs(float(best)))]
     values = np.concatenate(
         [
             score(
                 samples,
-                query_set.take(finalists[i : i + chunk_size]),
+                query_set.take(finalists[i : i + DEFAULT_CHUNK]),
                 choice,
                 acquisition,
                 context=context,
             )
-            for i in range(0, len(finalists), chunk_size)
+            for i in range(0, len(finalists), DEFAULT_CHUNK)
         ]
     )
     costs = cost(query_set.take(finalists))

@@ -1,6 +1,8 @@
 r"""Query costs and the optimal-stopping rule (Theorem 3 of the DemPref paper).
 
-A cost function maps candidate queries ``(n, K, d)`` to costs ``(n,)``. The
+A cost function maps candidate queries ``(n, K, d)`` to costs ``(n,)``; one
+whose class sets ``depends_on_features = False`` (a constant) spares the query
+search from reading each chunk's features when a fused kernel scores them. The
 learner maximizes ``objective(Q) - c(Q)`` and stops when that maximum is
 negative: by Theorem 3 this is optimal for information gain.
 """
@@ -9,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -23,6 +26,8 @@ class ConstantCost:
     r"""Query-independent cost :math:`c(Q) = \varepsilon`."""
 
     epsilon: float = 0.0
+    depends_on_features: ClassVar[bool] = False
+    """The search need not read the features of a chunk to cost it."""
 
     def __post_init__(self) -> None:
         check_nonnegative("cost", self.epsilon)
@@ -44,6 +49,7 @@ class InterpretabilityCost:
     """
 
     epsilon: float = 0.0
+    depends_on_features: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         check_nonnegative("cost", self.epsilon)

@@ -1,0 +1,230 @@
+r"""Fused kernels for the query search, and when they stand in for the NumPy path.
+
+The NumPy path of the search (:func:`dempref.search.score`) computes the
+``(M, n, A)`` answer probabilities of a chunk, then the acquisition reduces
+them: every step a pass over memory and a temporary array. With numba
+installed (``pip install "dempref[fast]"``), the four most used scores are
+instead computed by fused float32 kernels (:mod:`dempref._kernels_numba`)
+that read each query's features once and keep everything else in registers:
+
+=============  ====================================  ==========================
+choice model   acquisition                           queries
+=============  ====================================  ==========================
+``strict``     ``information``, ``volume``           two options
+``weak``       ``information``, ``volume``           two options, ``delta <= 40``
+=============  ====================================  ==========================
+
+Learned ``beta`` and ``delta`` (one per sample) are covered. Everything else
+(rankings, best of ``K > 2``, the other acquisitions), and everything when
+numba is missing, runs the NumPy path, which stays the reference: the search
+rescores its finalists with it in float64, so the chosen query is the float64
+argmax whichever path scanned the set.
+
+The kernels release the GIL and score a contiguous range of queries; the
+search spreads ranges over its own threads, as it does for NumPy chunks. That
+keeps ``n_threads`` exact and lets several selections (one per server
+request) run side by side without sharing numba's thread pool.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from dempref._checks import check_choice
+from dempref.errors import DependencyNotInstalled, InputError
+
+KERNELS = ("auto", "numba", "numpy")
+"""Values of ``kernel``: the fused kernel when one applies, always it, or never."""
+
+COVERED = (
+    ("strict", "information"),
+    ("strict", "volume"),
+    ("weak", "information"),
+    ("weak", "volume"),
+)
+"""``(choice model, acquisition)`` names with a fused kernel (two-option queries)."""
+
+MAX_DELTA = 40.0
+"""Largest ``delta`` of a weak kernel: ``e^{2 delta} - 1`` must stay finite in float32."""
+
+
+@cache
+def _numba_kernels() -> ModuleType | None:
+    try:
+        from dempref import _kernels_numba
+    except ImportError:
+        return None
+    return _kernels_numba
+
+
+def numba_available() -> bool:
+    """Whether the fused kernels can run (numba imports)."""
+    return _numba_kernels() is not None
+
+
+def fused_scorer(
+    query_set: Any,
+    samples: Any,
+    choice: Any,
+    acquisition: Any,
+    *,
+    kernel: str = "auto",
+) -> FusedScorer | None:
+    """A fused scorer of ``query_set`` under ``samples``, or ``None`` for the NumPy path.
+
+    Args:
+        query_set: a :class:`~dempref.queries.QuerySet`.
+        samples: :class:`~dempref.belief.BeliefSamples`, weights ``(M, d)``.
+        choice: the choice model.
+        acquisition: the :class:`~dempref.acquisition.Acquisition`.
+        kernel: ``"auto"`` (the kernel when one applies and numba is
+            installed), ``"numba"`` (the kernel or an error), ``"numpy"``
+            (never the kernel).
+
+    Returns:
+        The :class:`FusedScorer`, or ``None``.
+
+    Raises:
+        DependencyNotInstalled: ``kernel="numba"`` without numba.
+        InputError: ``kernel="numba"`` for a case no kernel covers.
+    """
+    check_choice("kernel", kernel, KERNELS)
+    if kernel == "numpy":
+        return None
+    reason = _not_covered(query_set, samples, choice, acquisition)
+    module = _numba_kernels()
+    if kernel == "numba":
+        if module is None:
+            raise DependencyNotInstalled("numba", "fast")
+        if reason:
+            raise InputError(f"kernel='numba' does not cover this selection: {reason}.")
+    if reason or module is None:
+        return None
+    return _bind(module, query_set, samples, choice, acquisition.name == "information")
+
+
+def _not_covered(query_set: Any, samples: Any, choice: Any, acquisition: Any) -> str:
+    """Why no kernel applies ('' if one does)."""
+    if (choice.name, acquisition.name) not in COVERED:
+        return (
+            f"no fused kernel for {acquisition.name!r} with {choice.name!r} queries "
+            f"(covered: {', '.join(f'{a} with {c}' for c, a in COVERED)})"
+        )
+    if query_set.n_options != 2:
+        return f"fused kernels score two-option queries; these have K = {query_set.n_options}"
+    if choice.name == "weak" and float(np.max(_per_sample(samples, choice, "delta"))) > MAX_DELTA:
+        return f"delta above {MAX_DELTA:g}"
+    return ""
+
+
+def _per_sample(samples: Any, choice: Any, name: str) -> np.ndarray:
+    """``(M,)`` float64 values of ``beta`` or ``delta``: learned ones, else the model's."""
+    learned = getattr(samples, name, None)
+    if learned is not None:
+        return np.asarray(learned, dtype=np.float64)
+    return np.full(len(samples.weights), float(getattr(choice, name)))
+
+
+@dataclass(frozen=True, eq=False)
+class FusedScorer:
+    """Fused scores of one query set under one set of belief samples.
+
+    :meth:`scan` is the fast float32 pass over the set; :meth:`exact` scores
+    chosen queries again in float64 (the C library's ``exp`` and ``log1p``,
+    correct to a few ulp), which narrows the finalists of a scan before the
+    NumPy reference decides between near-ties. Values are in the
+    acquisition's units (bits for information gain).
+
+    Attributes:
+        module: the compiled kernels.
+        weak: weak queries (else strict).
+        information: information gain (else volume removal).
+        trajectories: ``(T, d)`` float64 option features.
+        pairs: ``(n, 2)`` int64 rows of ``trajectories`` per query, or
+            ``None``: query ``q`` is rows ``2q, 2q + 1``.
+        params: float64 ``(weights_t, delta, gap, log_gap)``: ``(d, M)``
+            ``beta_m w_m`` as columns, and per sample ``delta``,
+            ``e^{2 delta} - 1`` and its log (0 where ``delta = 0``).
+        params32: the same in float32, for the scan.
+    """
+
+    module: ModuleType
+    weak: bool
+    information: bool
+    trajectories: np.ndarray
+    pairs: np.ndarray | None
+    params: tuple[np.ndarray, ...]
+    params32: tuple[np.ndarray, ...]
+
+    def scan(self, start: int, stop: int) -> np.ndarray:
+        """Float32 values ``(stop - start,)`` of queries ``start .. stop - 1``."""
+        out = np.empty(stop - start, dtype=np.float32)
+        pairs = self.pairs if self.pairs is not None else _IMPLICIT
+        weights_t, *weak_params = self.params32
+        if self.weak:
+            self.module.weak_pair_scores(
+                self.trajectories, pairs, weights_t, *weak_params, start, stop,
+                self.information, out,
+            )  # fmt: skip
+        else:
+            self.module.strict_pair_scores(
+                self.trajectories, pairs, weights_t, start, stop, self.information, out
+            )
+        return out
+
+    def exact(self, indices: np.ndarray) -> np.ndarray:
+        """Float64 values ``(len(indices),)`` of the queries at ``indices``."""
+        index = np.asarray(indices, dtype=np.int64)
+        if self.pairs is not None:
+            pairs = np.ascontiguousarray(self.pairs[index])
+        else:
+            pairs = np.stack([2 * index, 2 * index + 1], axis=1)
+        out = np.empty(len(index))
+        weights_t, *weak_params = self.params
+        if self.weak:
+            self.module.weak_pair_scores_exact(
+                self.trajectories, pairs, weights_t, *weak_params, self.information, out
+            )
+        else:
+            self.module.strict_pair_scores_exact(
+                self.trajectories, pairs, weights_t, self.information, out
+            )
+        return out
+
+
+_IMPLICIT = np.zeros((0, 2), dtype=np.int64)
+
+
+def _bind(
+    module: ModuleType, query_set: Any, samples: Any, choice: Any, information: bool
+) -> FusedScorer:
+    beta = _per_sample(samples, choice, "beta")
+    weights_t = np.ascontiguousarray(
+        (np.asarray(samples.weights, dtype=np.float64) * beta[:, None]).T
+    )
+    features = np.ascontiguousarray(query_set.features, dtype=np.float64)
+    if query_set.pairs is not None:
+        trajectories = features
+        pairs = np.ascontiguousarray(query_set.pairs, dtype=np.int64)
+    else:  # query q is rows 2q, 2q + 1 of the flattened (n, 2, d) array: a view, no copy
+        trajectories, pairs = features.reshape(-1, query_set.d), None
+    weak = choice.name == "weak"
+    delta = _per_sample(samples, choice, "delta") if weak else np.zeros(len(beta))
+    gap = np.expm1(2 * delta)
+    with np.errstate(divide="ignore"):
+        log_gap = np.where(gap > 0, np.log(gap), 0.0)
+    params = (weights_t, delta, gap, log_gap)
+    return FusedScorer(
+        module,
+        weak,
+        information,
+        trajectories,
+        pairs,
+        params,
+        tuple(np.ascontiguousarray(a, dtype=np.float32) for a in params),
+    )
