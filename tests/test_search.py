@@ -1,3 +1,6 @@
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -95,3 +98,41 @@ def test_mismatched_inputs_give_clear_errors():
     qs2 = QuerySet.from_queries(np.zeros((3, 2, 5)))
     with pytest.raises(InputError, match="d = 2"):
         select_query(qs2, BeliefSamples(np.zeros((4, 2))), Weak(), get_acquisition("volume"))
+
+
+def test_without_numba_the_numpy_path_chooses_and_a_kernel_request_names_the_extra():
+    code = """
+import sys
+sys.modules["numba"] = None  # as if numba were not installed
+import numpy as np
+from dempref.acquisition import get_acquisition
+from dempref.belief import BeliefSamples
+from dempref.choice import Weak
+from dempref.errors import DependencyNotInstalled
+from dempref.kernels import numba_available
+from dempref.queries import QuerySet
+from dempref.search import select_query
+rng = np.random.default_rng(0)
+qs = QuerySet.from_queries(rng.normal(size=(3000, 2, 4)))
+samples = BeliefSamples(rng.normal(size=(50, 4)) * 0.5)
+print(numba_available(), select_query(qs, samples, Weak(), get_acquisition("information")).index)
+try:
+    select_query(qs, samples, Weak(), get_acquisition("information"), kernel="numba")
+except DependencyNotInstalled as error:
+    print(error)
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.strip().splitlines()
+    available, index = lines[-2].split()
+    assert available == "False"
+    rng = np.random.default_rng(0)
+    qs = QuerySet.from_queries(rng.normal(size=(3000, 2, 4)))
+    weights = rng.normal(size=(50, 4)) * 0.5
+    expected, _ = brute_force(
+        qs.take(np.arange(qs.n_queries)), weights, Weak(), "information", ConstantCost(0.0)
+    )
+    assert int(index) == expected
+    assert lines[-1] == 'numba is not installed; install it with: pip install "dempref[fast]"'

@@ -154,6 +154,20 @@ def _scaled_gaps(weights_t: np.ndarray, m: int, gaps: np.ndarray, nb: int, x: np
             x[i] += w * gaps[j, i]
 
 
+SUM_EVERY = 16
+"""Samples summed in float32 before the sums move to float64: a float32 sum of ``M`` like
+terms drifts by up to ``M / 2`` ulp (4e-6 with ``M = 100``), one of 16 terms by 8 ulp."""
+
+
+@njit(**_INLINE)
+def _flush(partial: np.ndarray, total: np.ndarray, nb: int) -> None:
+    """``total += partial`` (float32 into float64) and ``partial = 0``, rows of ``nb`` entries."""
+    for k in range(partial.shape[0]):
+        for i in range(nb):
+            total[k, i] += partial[k, i]
+            partial[k, i] = 0
+
+
 @njit(**_KERNEL)
 def strict_pair_scores(
     trajectories: np.ndarray,
@@ -178,16 +192,12 @@ def strict_pair_scores(
     d, n_samples = weights_t.shape
     gaps = np.empty((d, BLOCK), np.float32)
     x = np.empty(BLOCK, np.float32)
-    sum0 = np.empty(BLOCK, np.float32)
-    sum1 = np.empty(BLOCK, np.float32)
-    sum_h = np.empty(BLOCK, np.float32)
-    inv_m = _F(1.0) / _F(n_samples)
+    partial = np.zeros((3, BLOCK), np.float32)  # sums of p_0, p_1, H over a few samples
+    total = np.empty((3, BLOCK))
     for lo in range(start, stop, BLOCK):
         nb = min(BLOCK, stop - lo)
         _load_gaps(trajectories, pairs, lo, nb, gaps)
-        sum0[:] = 0
-        sum1[:] = 0
-        sum_h[:] = 0
+        total[:] = 0
         for m in range(n_samples):
             _scaled_gaps(weights_t, m, gaps, nb, x)
             if information:
@@ -199,25 +209,27 @@ def strict_pair_scores(
                     r = _F(1.0) / ((_F(1.0) + e) * (_F(2.0) + e))
                     high = (_F(2.0) + e) * r  # sigmoid(|x|)
                     low = e * high  # sigmoid(-|x|)
-                    sum1[i] += high if xi >= 0 else low
-                    sum0[i] += low if xi >= 0 else high
-                    sum_h[i] += _atanh_series(e * (_F(1.0) + e) * r) + ax * low
+                    partial[0, i] += low if xi >= 0 else high
+                    partial[1, i] += high if xi >= 0 else low
+                    partial[2, i] += _atanh_series(e * (_F(1.0) + e) * r) + ax * low
             else:
                 for i in range(nb):
                     xi = min(max(x[i], -_CLAMP), _CLAMP)
                     e = _exp_nonpositive(-abs(xi))
                     high = _F(1.0) / (_F(1.0) + e)
                     low = e * high
-                    sum1[i] += high if xi >= 0 else low
-                    sum0[i] += low if xi >= 0 else high
+                    partial[0, i] += low if xi >= 0 else high
+                    partial[1, i] += high if xi >= 0 else low
+            if m % SUM_EVERY == SUM_EVERY - 1 or m == n_samples - 1:
+                _flush(partial, total, nb)
         for i in range(nb):
-            p0 = sum0[i] * inv_m
-            p1 = sum1[i] * inv_m
+            p0 = total[0, i] / n_samples
+            p1 = total[1, i] / n_samples
             if information:
-                h = _neg_p_log_p(p0) + _neg_p_log_p(p1) - sum_h[i] * inv_m
-                out[lo - start + i] = max(h, _F(0.0)) * _INV_LN2
+                h = _neg_p_log_p(_F(p0)) + _neg_p_log_p(_F(p1)) - total[2, i] / n_samples
+                out[lo - start + i] = max(h, 0.0) * _INV_LN2
             else:
-                out[lo - start + i] = _F(1.0) - (p0 * p0 + p1 * p1)
+                out[lo - start + i] = 1.0 - (p0 * p0 + p1 * p1)
 
 
 @njit(**_KERNEL)
@@ -246,18 +258,12 @@ def weak_pair_scores(
     d, n_samples = weights_t.shape
     gaps = np.empty((d, BLOCK), np.float32)
     x = np.empty(BLOCK, np.float32)
-    sum0 = np.empty(BLOCK, np.float32)
-    sum1 = np.empty(BLOCK, np.float32)
-    sum_eq = np.empty(BLOCK, np.float32)
-    sum_h = np.empty(BLOCK, np.float32)
-    inv_m = _F(1.0) / _F(n_samples)
+    partial = np.zeros((4, BLOCK), np.float32)  # sums of p_0, p_1, p_=, H
+    total = np.empty((4, BLOCK))
     for lo in range(start, stop, BLOCK):
         nb = min(BLOCK, stop - lo)
         _load_gaps(trajectories, pairs, lo, nb, gaps)
-        sum0[:] = 0
-        sum1[:] = 0
-        sum_eq[:] = 0
-        sum_h[:] = 0
+        total[:] = 0
         for m in range(n_samples):
             _scaled_gaps(weights_t, m, gaps, nb, x)
             dm = delta[m]
@@ -278,10 +284,10 @@ def weak_pair_scores(
                     s0 = max(z0, _F(0.0)) + _atanh_series(e0 * (_F(1.0) + e0) * r0)
                     s1 = max(z1, _F(0.0)) + _atanh_series(e1 * (_F(1.0) + e1) * r1)
                     pe = cm * p0 * p1
-                    sum0[i] += p0
-                    sum1[i] += p1
-                    sum_eq[i] += pe
-                    sum_h[i] += p0 * s0 + p1 * s1 + pe * (s0 + s1 - lm)
+                    partial[0, i] += p0
+                    partial[1, i] += p1
+                    partial[2, i] += pe
+                    partial[3, i] += p0 * s0 + p1 * s1 + pe * (s0 + s1 - lm)
             else:
                 for i in range(nb):
                     z0 = min(max(dm + x[i], -_CLAMP), _CLAMP)
@@ -292,18 +298,25 @@ def weak_pair_scores(
                     i1 = _F(1.0) / (_F(1.0) + e1)
                     p0 = e0 * i0 if z0 >= 0 else i0
                     p1 = e1 * i1 if z1 >= 0 else i1
-                    sum0[i] += p0
-                    sum1[i] += p1
-                    sum_eq[i] += cm * p0 * p1
+                    partial[0, i] += p0
+                    partial[1, i] += p1
+                    partial[2, i] += cm * p0 * p1
+            if m % SUM_EVERY == SUM_EVERY - 1 or m == n_samples - 1:
+                _flush(partial, total, nb)
         for i in range(nb):
-            p0 = sum0[i] * inv_m
-            p1 = sum1[i] * inv_m
-            pe = sum_eq[i] * inv_m
+            p0 = total[0, i] / n_samples
+            p1 = total[1, i] / n_samples
+            pe = total[2, i] / n_samples
             if information:
-                h = _neg_p_log_p(p0) + _neg_p_log_p(p1) + _neg_p_log_p(pe) - sum_h[i] * inv_m
-                out[lo - start + i] = max(h, _F(0.0)) * _INV_LN2
+                h = (
+                    _neg_p_log_p(_F(p0))
+                    + _neg_p_log_p(_F(p1))
+                    + _neg_p_log_p(_F(pe))
+                    - total[3, i] / n_samples
+                )
+                out[lo - start + i] = max(h, 0.0) * _INV_LN2
             else:
-                out[lo - start + i] = _F(1.0) - (p0 * p0 + p1 * p1 + pe * pe)
+                out[lo - start + i] = 1.0 - (p0 * p0 + p1 * p1 + pe * pe)
 
 
 # ----- float64 rescoring ------------------------------------------------------------------
