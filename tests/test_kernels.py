@@ -17,8 +17,9 @@ from dempref.stopping import ConstantCost, InterpretabilityCost
 pytestmark = pytest.mark.skipif(not numba_available(), reason="numba is not installed")
 
 # The scan's float32 error must stay well inside the rescoring margin (1e-4) for
-# the search to return the float64 argmax; measured below 1e-6.
-SCAN_TOLERANCE = 2e-6
+# the search to return the float64 argmax. Measured: below 1e-6 on ordinary sets,
+# 3e-6 with beta * R in the thousands (float32 rounding of the reward gap itself).
+SCAN_TOLERANCE = 1e-5
 MODELS = {"strict": Strict, "weak": Weak}
 
 
