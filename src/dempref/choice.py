@@ -248,6 +248,30 @@ def permutations(n_options: int) -> np.ndarray:
     return table
 
 
+@cache
+def _ranking_tables(n_options: int) -> tuple[tuple[tuple[int, ...], ...], np.ndarray]:
+    """The subsets of two or more options, and which one each ranking's tail is.
+
+    Returns:
+        ``subsets``: option indices of each subset; ``tails``: ``(K!, K - 1)``,
+        ``tails[a, i]`` the subset of options ranked ``i``-th or later by answer ``a``.
+    """
+    subsets = [
+        c
+        for size in range(2, n_options + 1)
+        for c in itertools.combinations(range(n_options), size)
+    ]
+    index = {frozenset(c): s for s, c in enumerate(subsets)}
+    tails = np.array(
+        [
+            [index[frozenset(order[i:])] for i in range(n_options - 1)]
+            for order in permutations(n_options)
+        ],
+        dtype=np.int64,
+    )
+    return tuple(subsets), tails
+
+
 def ranking_to_answer(ranking: Any) -> int:
     """The integer answer of a full ranking (option indices, best first).
 
@@ -356,13 +380,28 @@ class Ranking:
         Returns:
             ``(M, n, K!)``, rankings in :func:`permutations` order.
         """
-        self.check_options(features.shape[1])
+        k = features.shape[1]
+        self.check_options(k)
         b = _per_sample(self.beta if beta is None else beta, features.dtype)
         scaled = rewards(weights, features) * (b[..., None] if np.ndim(b) else b)
-        ordered = scaled[..., permutations(features.shape[1])]  # (M, n, K!, K)
-        # log sum_{j >= i} exp: a running log-sum-exp from the last position backwards.
-        tail = np.logaddexp.accumulate(ordered[..., ::-1], axis=-1)[..., ::-1]
-        return (ordered - tail)[..., :-1].sum(axis=-1)
+        # Every denominator is the log-sum-exp of the options not yet ranked: a subset of
+        # the K options. Each subset's is computed once, not once per ranking, and on
+        # (M, n) slices: NumPy is slow at reducing a last axis of K <= 6 entries.
+        options = [scaled[..., j] for j in range(k)]
+        subsets, tails = _ranking_tables(k)
+        lse = []
+        for members in subsets:
+            top = options[members[0]]
+            for j in members[1:]:
+                top = np.maximum(top, options[j])
+            lse.append(top + np.log(sum(np.exp(options[j] - top) for j in members)))
+        log_p = np.empty(scaled.shape[:2] + (len(tails),), dtype=scaled.dtype)
+        for answer, order in enumerate(permutations(k)):
+            # the last option's factor is 1
+            log_p[..., answer] = sum(
+                options[order[i]] - lse[tails[answer, i]] for i in range(k - 1)
+            )
+        return log_p
 
 
 CHOICE_MODELS: dict[str, type] = {"strict": Strict, "weak": Weak, "rank": Ranking}
