@@ -5,7 +5,9 @@ import sys
 import numpy as np
 import pytest
 
+from dempref.bench import SELECTION_CASES
 from dempref.cli import main
+from dempref.kernels import numba_available
 
 EXAMPLE = "examples/synthetic.npz"
 
@@ -107,10 +109,18 @@ def test_console_script_and_bench_run(tmp_path):
         text=True,
         check=True,
     )
-    assert "select information strict" in done.stdout
+    assert "| select information strict, 3,000 queries |" in done.stdout
     rows = json.loads(out.read_text())
     selections = [r for r in rows if r["operation"].startswith("select")]
-    assert len(selections) == 4 and all(r["same_choice"] for r in selections)
+    assert [r["operation"] for r in selections] == [
+        f"select {case.label}" for case in SELECTION_CASES
+    ]
+    assert all(r["same_choice"] for r in selections)
+    # The kernel rows are timed against dempref's NumPy path too, which chooses the same.
+    with_kernel = [r for r in selections if r["kernel"]]
+    assert len(with_kernel) == (4 if numba_available() else 0)
+    assert all(r["numpy_same_choice"] and r["numpy_seconds"] > 0 for r in with_kernel)
+    assert all(r["load"] >= 0 for r in rows)
 
 
 def test_simulate_on_a_domain_end_to_end(tmp_path, monkeypatch):

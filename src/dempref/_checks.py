@@ -52,7 +52,9 @@ def as_float_array(
         )
     if not allow_empty and (array.size == 0 or array.shape[0] == 0):
         raise InputError(f"`{name}` is empty; expected shape {shape_hint} with at least one row.")
-    if not np.all(np.isfinite(array)):
+    # A sum is NaN or infinite if an entry is (or if finite entries overflow): checking it
+    # first spares a boolean temporary the size of the array (38 MiB for 5,000,000 queries).
+    if not np.isfinite(array.sum()) and not np.all(np.isfinite(array)):
         bad = np.argwhere(~np.isfinite(array))[0]
         raise InputError(
             f"`{name}` holds NaN or infinite values (first at index {tuple(int(i) for i in bad)}); "

@@ -1,35 +1,81 @@
 """Benchmarks of the core engine against plain NumPy references (``dempref bench``).
 
 Each figure is the best of a few repetitions of one operation, measured in
-the same run as a plain reference of the same formula, so the ratio holds on
-whatever machine runs it:
+the same run as the references, so the ratios hold on whatever machine runs
+it:
 
-* query selection over random two-option queries (``d = 4``, ``M = 100``) by
-  information gain and by volume removal, against an unchunked float64 NumPy
-  evaluation of eqs. (IG2) and (VR2) over the whole set at once;
+* query selection over 500,000 random queries (``d = 4``, ``M = 100``) by
+  information gain and volume removal, strict and weak (the fused kernels of
+  :mod:`dempref.kernels`), and by the other acquisitions (a ranking of
+  ``K = 3``, the best of 4, disagreement, regret, Thompson sampling), each
+  against dempref's NumPy path (``kernel="numpy"``, timed alternately with the
+  kernel so both see the same load) and against a plain float64 evaluation of
+  the formula (:mod:`dempref.naive`);
 * one belief update after 25 answers (burn-in and thinning included), against
   a single-chain Metropolis–Hastings with the authors' settings (burn-in 1000,
   thinning 50, one step per Python iteration);
 * optionally, the peak memory of a selection over 5,000,000 candidates,
   measured in a fresh process.
+
+Every row carries the 1-minute load average when it was measured: on a shared
+machine absolute figures move with it, the ratios much less.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import resource
 import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from dempref import naive
 from dempref.acquisition import get_acquisition
 from dempref.belief import Belief, BeliefSamples, SamplerSettings
-from dempref.choice import ChoiceModel, Strict, Weak
+from dempref.choice import ChoiceModel, Ranking, Strict, Weak
+from dempref.kernels import fused_scorer
 from dempref.queries import QuerySet
 from dempref.search import select_query
+
+
+@dataclass(frozen=True)
+class SelectionCase:
+    """One benchmarked selection: a choice model, an acquisition, options per query."""
+
+    label: str
+    choice: ChoiceModel
+    acquisition: str
+    n_options: int = 2
+    max_queries: int | None = None
+    """Fewer queries for a case whose naive reference is slow (the whole row uses them)."""
+
+
+SELECTION_CASES = (
+    SelectionCase("information strict", Strict(), "information"),
+    SelectionCase("information weak", Weak(), "information"),
+    SelectionCase("volume strict", Strict(), "volume"),
+    SelectionCase("volume weak", Weak(), "volume"),
+    SelectionCase("information ranking K=3", Ranking(), "information", 3, 100_000),
+    SelectionCase("information best of 4", Strict(), "information", 4),
+    SelectionCase("disagreement weak", Weak(), "disagreement", max_queries=50_000),
+    SelectionCase("regret", Strict(), "regret"),
+    SelectionCase("thompson", Strict(), "thompson"),
+)
+"""The selections of the table, in its order."""
+
+
+def load_average() -> float:
+    """The 1-minute load average (``nan`` where the system does not say)."""
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return float("nan")
 
 
 def _best_time(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
@@ -39,29 +85,6 @@ def _best_time(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
         result = fn()
         best = min(best, time.perf_counter() - start)
     return best, result
-
-
-def reference_selection(
-    features: np.ndarray, weights: np.ndarray, model: ChoiceModel, acquisition: str
-) -> int:
-    """Plain NumPy, float64, whole set at once: the formulas exactly as SPEC.md writes them."""
-    rewards = model.beta * np.einsum("md,nkd->mnk", weights, features)
-    diff = rewards[..., 1] - rewards[..., 0]
-    if model.name == "strict":
-        p = np.stack([1 / (1 + np.exp(diff)), 1 / (1 + np.exp(-diff))], axis=-1)
-    else:
-        delta = model.delta
-        p0 = 1 / (1 + np.exp(delta + diff))
-        p1 = 1 / (1 + np.exp(delta - diff))
-        p = np.stack([p0, p1, (np.exp(2 * delta) - 1) * p0 * p1], axis=-1)
-    n_samples = len(weights)
-    if acquisition == "volume":
-        value = 1 - (p.mean(axis=0) ** 2).sum(axis=1)
-    else:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = n_samples * p / p.sum(axis=0, keepdims=True)
-            value = np.nansum(p * np.log2(ratio), axis=(0, 2)) / n_samples
-    return int(np.argmax(value))
 
 
 def reference_update(belief: Belief, n_samples: int, rng: np.random.Generator) -> np.ndarray:
@@ -79,6 +102,18 @@ def reference_update(belief: Belief, n_samples: int, rng: np.random.Generator) -
     return np.array(kept)
 
 
+def _alternating_best(fns: dict[str, Callable[[], Any]], repeat: int) -> dict[str, tuple]:
+    """Best time and last result of each function, the functions taking turns."""
+    best = {name: (float("inf"), None) for name in fns}
+    for _ in range(repeat):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            result = fn()
+            elapsed = time.perf_counter() - start
+            best[name] = (min(best[name][0], elapsed), result)
+    return best
+
+
 def bench_selection(
     n_queries: int = 500_000,
     d: int = 4,
@@ -87,36 +122,67 @@ def bench_selection(
     repeat: int = 3,
     seed: int = 0,
     reference: bool = True,
+    cases: tuple[SelectionCase, ...] = SELECTION_CASES,
 ) -> list[dict[str, Any]]:
-    """Time selection by information gain and volume removal, strict and weak."""
+    """Time one selection of every case: dempref, its NumPy path, and the naive reference.
+
+    Returns:
+        One row per case: ``operation``, ``n_queries``, ``seconds`` (dempref),
+        ``kernel`` (whether a fused kernel scanned), ``numpy_seconds`` and
+        ``numpy_speedup`` (its NumPy path, for cases with a kernel),
+        ``reference_seconds``, ``speedup`` and ``same_choice`` (the naive
+        reference), ``load`` (the load average before the row).
+    """
     rng = np.random.default_rng(seed)
-    query_set = QuerySet.from_queries(rng.standard_normal((n_queries, 2, d)))
     weights = rng.standard_normal((n_samples, d))
     weights /= np.maximum(1.0, np.linalg.norm(weights, axis=1, keepdims=True))
     samples = BeliefSamples(weights)
+    sets: dict[int, QuerySet] = {}
     rows = []
-    for model in (Strict(), Weak()):
-        for name in ("information", "volume"):
-            acquisition = get_acquisition(name)
-            seconds, selection = _best_time(
-                lambda m=model, a=acquisition: select_query(query_set, samples, m, a), repeat
+    for case in cases:
+        if case.n_options not in sets:
+            sets[case.n_options] = rng.standard_normal((n_queries, case.n_options, d))
+        n = min(n_queries, case.max_queries or n_queries)
+        query_set = QuerySet.from_queries(sets[case.n_options][:n])
+        acquisition = get_acquisition(case.acquisition)
+        has_kernel = fused_scorer(query_set, samples, case.choice, acquisition) is not None
+        row: dict[str, Any] = {
+            "operation": f"select {case.label}",
+            "n_queries": n,
+            "kernel": has_kernel,
+            "load": load_average(),
+        }
+        fns = {
+            "dempref": lambda q=query_set, c=case.choice, a=acquisition: select_query(
+                q, samples, c, a, rng=seed
             )
-            row = {
-                "operation": f"select {name} {model.name}",
-                "n_queries": n_queries,
-                "seconds": seconds,
-            }
-            if reference:
-                ref_seconds, ref_index = _best_time(
-                    lambda m=model, n=name: reference_selection(query_set.features, weights, m, n),
-                    1,
-                )
-                row.update(
-                    reference_seconds=ref_seconds,
-                    speedup=ref_seconds / seconds,
-                    same_choice=bool(ref_index == selection.index),
-                )
-            rows.append(row)
+        }
+        if has_kernel:
+            fns["numpy"] = lambda q=query_set, c=case.choice, a=acquisition: select_query(
+                q, samples, c, a, rng=seed, kernel="numpy"
+            )
+        fns["dempref"]()  # the first call may compile (or load) the kernel
+        timed = _alternating_best(fns, repeat)
+        seconds, selection = timed["dempref"]
+        row["seconds"] = seconds
+        if has_kernel:
+            row["numpy_seconds"] = timed["numpy"][0]
+            row["numpy_speedup"] = timed["numpy"][0] / seconds
+            row["numpy_same_choice"] = bool(timed["numpy"][1].index == selection.index)
+        if reference:
+            context = acquisition.context(samples, np.random.default_rng(seed))
+            ref_seconds, ref_index = _best_time(
+                lambda q=query_set, c=case, x=context: naive.best_query(
+                    q.features, weights, c.choice, c.acquisition, x
+                ),
+                1,
+            )
+            row.update(
+                reference_seconds=ref_seconds,
+                speedup=ref_seconds / seconds,
+                same_choice=bool(ref_index == selection.index),
+            )
+        rows.append(row)
     return rows
 
 
@@ -132,12 +198,14 @@ def bench_update(
         belief = belief.with_answer(query, int(np.argmax(query @ w_true)))
     settings = SamplerSettings()
     previous = belief.sample(settings, rng=1)
+    load = load_average()
     seconds, samples = _best_time(lambda: belief.sample(settings, rng=2, init=previous), repeat)
     row = {
         "operation": f"belief update ({n_answers} answers, M={settings.n_samples}, "
         f"{settings.n_chains} chains, burn-in {settings.burn_in}, "
         f"thin {settings.thin})",
         "seconds": seconds,
+        "load": load,
         "acceptance_rate": samples.acceptance_rate,
         "ess": samples.ess,
     }
@@ -147,23 +215,53 @@ def bench_update(
     return row
 
 
-def peak_memory_mib(n_queries: int = 5_000_000) -> float:
-    """Peak resident memory (MiB) of a fresh process that builds a set of ``n_queries``
-    random two-option queries (d = 4) and selects one by information gain."""
+def peak_memory(n_queries: int = 5_000_000) -> dict[str, float]:
+    """Peak memory of a fresh process that selects one of ``n_queries`` random queries.
+
+    The process builds ``n_queries`` two-option queries (``d = 4``, float64),
+    warms the kernels up on a small set, then selects by weak information gain.
+
+    Returns:
+        MiB: ``peak_mib`` (peak resident set, ``VmHWM``), ``before_mib`` (resident
+        just before the selection: interpreter, libraries, the query set),
+        ``queries_mib`` (the query array), ``libraries_file_mib`` (file-backed
+        resident pages, mostly shared libraries such as LLVM's).
+    """
     code = (
-        "from dempref.bench import _memory_probe, current_peak_mib\n"
-        f"_memory_probe({n_queries})\n"
-        "print(current_peak_mib())\n"
+        "import json\nfrom dempref.bench import _memory_probe\n"
+        f"print(json.dumps(_memory_probe({n_queries})))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _memory_probe(n_queries: int) -> None:
+def _memory_probe(n_queries: int) -> dict[str, float]:
     rng = np.random.default_rng(0)
-    query_set = QuerySet.from_queries(rng.standard_normal((n_queries, 2, 4)))
     samples = BeliefSamples(rng.standard_normal((100, 4)) / 2)
-    select_query(query_set, samples, Weak(), get_acquisition("information"))
+    information = get_acquisition("information")
+    warm = QuerySet.from_queries(rng.standard_normal((1000, 2, 4)))
+    select_query(warm, samples, Weak(), information)  # loads the kernels
+    query_set = QuerySet.from_queries(rng.standard_normal((n_queries, 2, 4)))
+    before = _status_mib("VmRSS")
+    select_query(query_set, samples, Weak(), information)
+    return {
+        "peak_mib": current_peak_mib(),
+        "before_mib": before,
+        "queries_mib": query_set.features.nbytes / 2**20,
+        "libraries_file_mib": _status_mib("RssFile"),
+    }
+
+
+def _status_mib(key: str) -> float:
+    """A field of ``/proc/self/status`` in MiB (``nan`` where there is none)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
 
 
 def current_peak_mib() -> float:
@@ -172,11 +270,5 @@ def current_peak_mib() -> float:
     Read from ``VmHWM`` (Linux), which starts anew at ``exec``; ``ru_maxrss``
     would include the parent's peak inherited through ``fork``.
     """
-    try:
-        with open("/proc/self/status") as status:
-            for line in status:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = _status_mib("VmHWM")
+    return peak if np.isfinite(peak) else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -35,30 +35,60 @@ def run(args: argparse.Namespace) -> int:
     rows = bench.bench_selection(args.queries, reference=reference)
     rows.append(bench.bench_update(reference=reference))
     if args.memory:
+        load = bench.load_average()
         rows.append(
             {
                 "operation": "peak memory, selection over 5,000,000 candidates",
-                "peak_mib": bench.peak_memory_mib(),
+                **bench.peak_memory(),
+                "load": load,
             }
         )
-    for row in rows:
-        print(format_row(row))
+    print(format_table(rows))
     if args.json:
         write_json(args.json, rows)
     return 0
 
 
-def format_row(row: dict) -> str:
-    """One line per figure."""
+HEADER = (
+    "operation",
+    "dempref",
+    "NumPy path",
+    "naive",
+    "NumPy/dempref",
+    "naive/dempref",
+    "same query",
+    "load",
+)
+
+
+def format_table(rows: list[dict]) -> str:
+    """The figures as a Markdown table, one row per operation."""
+    lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+    for row in rows:
+        lines.append("| " + " | ".join(_cells(row)) + " |")
+    return "\n".join(lines)
+
+
+def _cells(row: dict) -> list[str]:
+    load = f"{row['load']:.1f}" if "load" in row else ""
     if "peak_mib" in row:
-        return f"{row['operation']}: {row['peak_mib']:.0f} MiB peak RSS"
-    text = f"{row['operation']}: {row['seconds'] * 1000:.1f} ms"
-    if "reference_seconds" in row:
-        text += (
-            f"  (naive reference {row['reference_seconds'] * 1000:.0f} ms, "
-            f"{row['speedup']:.1f}x faster"
+        memory = (
+            f"{row['peak_mib']:.0f} MiB peak RSS ({row['before_mib']:.0f} before the selection, "
+            f"of which queries {row['queries_mib']:.0f}, file-backed library pages "
+            f"{row['libraries_file_mib']:.0f})"
         )
-        if "same_choice" in row:
-            text += ", same query" if row["same_choice"] else ", DIFFERENT query"
-        text += ")"
-    return text
+        return [row["operation"], memory, "", "", "", "", "", load]
+    numpy_path = f"{row['numpy_seconds'] * 1000:.0f} ms" if "numpy_seconds" in row else "(same)"
+    if row["operation"].startswith("belief"):
+        numpy_path = ""
+    operation = row["operation"]
+    if "n_queries" in row:
+        operation += f", {row['n_queries']:,} queries"
+    cells = [operation, f"{row['seconds'] * 1000:.1f} ms", numpy_path]
+    cells.append(f"{row['reference_seconds']:.2f} s" if "reference_seconds" in row else "")
+    cells.append(f"{row['numpy_speedup']:.1f}x" if "numpy_speedup" in row else "")
+    cells.append(f"{row['speedup']:.1f}x" if "speedup" in row else "")
+    same = row.get("same_choice")
+    cells.append("" if same is None else ("yes" if same else "DIFFERENT"))
+    cells.append(load)
+    return cells
