@@ -52,7 +52,6 @@ _LN2 = _F(math.log(2.0))
 _LN2_HI = _F(0.693359375)  # exact in 10 bits: k * _LN2_HI has no rounding error
 _LN2_LO = _F(math.log(2.0) - 0.693359375)
 _INV_LN2 = _F(1.0 / math.log(2.0))
-_CLAMP = _F(100.0)
 _TINY = _F(1e-30)
 
 
@@ -131,7 +130,8 @@ def _neg_p_log_p(p: float) -> float:
 def _load_gaps(
     trajectories: np.ndarray, pairs: np.ndarray, lo: int, nb: int, gaps: np.ndarray
 ) -> None:
-    """``gaps[j, i] = F[q, 1, j] - F[q, 0, j]`` for ``q = lo + i``; implicit pairs if none."""
+    """``gaps[j, i] = F[q, 1, j] - F[q, 0, j]`` (float64) for ``q = lo + i``; implicit pairs
+    if none."""
     d = trajectories.shape[1]
     implicit = pairs.shape[0] == 0
     for i in range(nb):
@@ -139,19 +139,30 @@ def _load_gaps(
         a = 2 * q if implicit else pairs[q, 0]
         b = 2 * q + 1 if implicit else pairs[q, 1]
         for j in range(d):
-            gaps[j, i] = _F(trajectories[b, j] - trajectories[a, j])
+            gaps[j, i] = trajectories[b, j] - trajectories[a, j]
 
 
 @njit(**_INLINE)
-def _scaled_gaps(weights_t: np.ndarray, m: int, gaps: np.ndarray, nb: int, x: np.ndarray) -> None:
-    """``x[i] = sum_j weights_t[j, m] gaps[j, i]``: ``beta (R_1 - R_0)`` of sample ``m``."""
+def _scaled_gaps(
+    weights_t: np.ndarray, m: int, gaps: np.ndarray, nb: int, wide: np.ndarray, x: np.ndarray
+) -> None:
+    """``x[i] = sum_j weights_t[j, m] gaps[j, i]``: ``beta (R_1 - R_0)`` of sample ``m``,
+    clamped to ``[-100, 100]``.
+
+    Summed in float64 (in ``wide``), then rounded to float32: the reward gap may be a
+    small difference of large rewards, whose float32 rounding would dominate the error
+    of everything after it. The rounding is a pass of its own so that the loops after
+    it run at float32 width.
+    """
     w = weights_t[0, m]
     for i in range(nb):
-        x[i] = w * gaps[0, i]
+        wide[i] = w * gaps[0, i]
     for j in range(1, weights_t.shape[0]):
         w = weights_t[j, m]
         for i in range(nb):
-            x[i] += w * gaps[j, i]
+            wide[i] += w * gaps[j, i]
+    for i in range(nb):
+        x[i] = _F(min(max(wide[i], -100.0), 100.0))
 
 
 SUM_EVERY = 16
@@ -184,13 +195,14 @@ def strict_pair_scores(
         trajectories: ``(T, d)`` float64 option features.
         pairs: ``(n, 2)`` int64 rows of ``trajectories`` per query, or
             ``(0, 2)``: query ``q`` is rows ``2q, 2q + 1``.
-        weights_t: ``(d, M)`` float32, ``beta_m w_m`` as columns.
+        weights_t: ``(d, M)`` float64, ``beta_m w_m`` as columns.
         start, stop: the queries scored.
         information: information gain if true, else volume removal.
         out: ``(stop - start,)`` float32, written.
     """
     d, n_samples = weights_t.shape
-    gaps = np.empty((d, BLOCK), np.float32)
+    gaps = np.empty((d, BLOCK))
+    wide = np.empty(BLOCK)
     x = np.empty(BLOCK, np.float32)
     partial = np.zeros((3, BLOCK), np.float32)  # sums of p_0, p_1, H over a few samples
     total = np.empty((3, BLOCK))
@@ -199,10 +211,10 @@ def strict_pair_scores(
         _load_gaps(trajectories, pairs, lo, nb, gaps)
         total[:] = 0
         for m in range(n_samples):
-            _scaled_gaps(weights_t, m, gaps, nb, x)
+            _scaled_gaps(weights_t, m, gaps, nb, wide, x)
             if information:
                 for i in range(nb):
-                    xi = min(max(x[i], -_CLAMP), _CLAMP)
+                    xi = x[i]
                     ax = abs(xi)
                     e = _exp_nonpositive(-ax)
                     # One division for 1/(1+e) and e/(2+e) (the log1p argument).
@@ -214,7 +226,7 @@ def strict_pair_scores(
                     partial[2, i] += _atanh_series(e * (_F(1.0) + e) * r) + ax * low
             else:
                 for i in range(nb):
-                    xi = min(max(x[i], -_CLAMP), _CLAMP)
+                    xi = x[i]
                     e = _exp_nonpositive(-abs(xi))
                     high = _F(1.0) / (_F(1.0) + e)
                     low = e * high
@@ -256,7 +268,8 @@ def weak_pair_scores(
             (About Equal then has probability 0 and its term vanishes).
     """
     d, n_samples = weights_t.shape
-    gaps = np.empty((d, BLOCK), np.float32)
+    gaps = np.empty((d, BLOCK))
+    wide = np.empty(BLOCK)
     x = np.empty(BLOCK, np.float32)
     partial = np.zeros((4, BLOCK), np.float32)  # sums of p_0, p_1, p_=, H
     total = np.empty((4, BLOCK))
@@ -265,14 +278,14 @@ def weak_pair_scores(
         _load_gaps(trajectories, pairs, lo, nb, gaps)
         total[:] = 0
         for m in range(n_samples):
-            _scaled_gaps(weights_t, m, gaps, nb, x)
+            _scaled_gaps(weights_t, m, gaps, nb, wide, x)
             dm = delta[m]
             cm = gap[m]
             lm = log_gap[m]
             if information:
                 for i in range(nb):
-                    z0 = min(max(dm + x[i], -_CLAMP), _CLAMP)
-                    z1 = min(max(dm - x[i], -_CLAMP), _CLAMP)
+                    z0 = min(max(dm + x[i], _F(-100.0)), _F(100.0))
+                    z1 = min(max(dm - x[i], _F(-100.0)), _F(100.0))
                     e0 = _exp_nonpositive(-abs(z0))
                     e1 = _exp_nonpositive(-abs(z1))
                     r0 = _F(1.0) / ((_F(1.0) + e0) * (_F(2.0) + e0))
@@ -290,8 +303,8 @@ def weak_pair_scores(
                     partial[3, i] += p0 * s0 + p1 * s1 + pe * (s0 + s1 - lm)
             else:
                 for i in range(nb):
-                    z0 = min(max(dm + x[i], -_CLAMP), _CLAMP)
-                    z1 = min(max(dm - x[i], -_CLAMP), _CLAMP)
+                    z0 = min(max(dm + x[i], _F(-100.0)), _F(100.0))
+                    z1 = min(max(dm - x[i], _F(-100.0)), _F(100.0))
                     e0 = _exp_nonpositive(-abs(z0))
                     e1 = _exp_nonpositive(-abs(z1))
                     i0 = _F(1.0) / (_F(1.0) + e0)

@@ -150,7 +150,8 @@ class FusedScorer:
         params: float64 ``(weights_t, delta, gap, log_gap)``: ``(d, M)``
             ``beta_m w_m`` as columns, and per sample ``delta``,
             ``e^{2 delta} - 1`` and its log (0 where ``delta = 0``).
-        params32: the same in float32, for the scan.
+        params32: the same in float32, for the scan (which still takes the
+            float64 weights: it computes the reward gaps in float64).
     """
 
     module: ModuleType
@@ -165,7 +166,8 @@ class FusedScorer:
         """Float32 values ``(stop - start,)`` of queries ``start .. stop - 1``."""
         out = np.empty(stop - start, dtype=np.float32)
         pairs = self.pairs if self.pairs is not None else _IMPLICIT
-        weights_t, *weak_params = self.params32
+        weights_t = self.params[0]  # the reward gaps are computed in float64
+        _, *weak_params = self.params32
         if self.weak:
             self.module.weak_pair_scores(
                 self.trajectories, pairs, weights_t, *weak_params, start, stop,
