@@ -92,7 +92,7 @@ def _timed_run(name, spec, settings):
     return spec, time.perf_counter() - wall, time.process_time() - cpu, len(rows) - 1
 
 
-def _ready():
+def _ready(_):
     return os.getpid()
 
 
