@@ -9,11 +9,15 @@ served after a restart.
 
 Every demonstration and answer is committed to the store *before* the
 operation returns; the next query is then computed right away, so it is
-ready when the person asks for it.
+ready when the person asks for it. Answers come first: work done ahead of
+time (pre-rendering the options) waits while an answer, a query or a
+demonstration is in flight, on a thread of the lowest priority
+(:mod:`dempref.app.priority`).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import hmac
 import secrets
@@ -32,6 +36,7 @@ from dempref._checks import check_positive_int
 from dempref.acquisition import ACQUISITIONS
 from dempref.app import media
 from dempref.app.explain import describe, explain
+from dempref.app.priority import Priority, lower_this_thread
 from dempref.app.store import Store
 from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
 from dempref.choice import ABOUT_EQUAL, CHOICE_MODELS, make_choice_model
@@ -49,6 +54,9 @@ TELEOP_DOMAINS = ("driver",)
 
 SERVER_TELEOP_DOMAINS = ("lunar_lander", "fetch")
 """Domains teleoperated live with the server stepping the simulator (:mod:`dempref.app.teleop`)."""
+
+PRERENDER_PATIENCE = 5.0
+"""Seconds a pre-render waits for no answer to be in flight before it renders anyway."""
 
 FAST_DOMAINS = ("driver", "lds")
 """Domains whose features are vectorized: large query sets are generated in seconds.
@@ -145,6 +153,17 @@ class Live:
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
+def _foreground(method: Callable) -> Callable:
+    """Run a method as foreground work of :attr:`SessionManager.priority` (someone waits)."""
+
+    @functools.wraps(method)
+    def wrapped(self: SessionManager, *args: Any, **kwargs: Any) -> Any:
+        with self.priority.foreground():
+            return method(self, *args, **kwargs)
+
+    return wrapped
+
+
 class SessionManager:
     """Creates, rebuilds and advances sessions.
 
@@ -193,7 +212,12 @@ class SessionManager:
         self._domain_objects: dict[str, Domain] = {}
         self._domain_locks: dict[str, threading.Lock] = {}
         self._cache_lock = threading.Lock()
-        self._render_pool = ThreadPoolExecutor(max_workers=1) if prerender else None
+        # Answers first (dempref.app.priority): a pre-render waits while an answer, a query
+        # or a demonstration is in flight, and runs on a thread of the lowest priority.
+        self.priority = Priority()
+        self._render_pool = (
+            ThreadPoolExecutor(max_workers=1, initializer=lower_this_thread) if prerender else None
+        )
         self._render_backlog = 0
 
     def close(self) -> None:
@@ -409,6 +433,7 @@ class SessionManager:
         }
 
     # ----- demonstrations ---------------------------------------------------------------------
+    @_foreground
     def add_demonstration(
         self,
         session_id: str,
@@ -493,6 +518,7 @@ class SessionManager:
         pending = self.store.pending(session_id)
         return pending is not None and pending.get("seq") == live.n_events
 
+    @_foreground
     def query(self, session_id: str) -> dict[str, Any]:
         """The pending query (chosen now if there is none), or ``{"done": True, "reason"}``."""
         live = self.live(session_id)
@@ -582,6 +608,7 @@ class SessionManager:
         }
 
     # ----- answers -----------------------------------------------------------------------------
+    @_foreground
     def answer(
         self,
         session_id: str,
@@ -886,6 +913,7 @@ class SessionManager:
 
         def work() -> None:
             try:
+                self.priority.wait_quiet(timeout=PRERENDER_PATIENCE)
                 self.media(session_id, key, "strip")
             except (DemprefError, NotImplementedError, sqlite3.Error):
                 pass  # rendered again, with the error shown, when the browser asks for it

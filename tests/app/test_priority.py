@@ -1,0 +1,72 @@
+"""Answers first: background work waits while foreground work is in flight."""
+
+import os
+import threading
+import time
+
+import pytest
+
+from dempref.app.priority import BACKGROUND_NICE, Priority, lower_this_thread
+from dempref.app.sessions import SessionManager
+from dempref.app.store import Store
+
+
+def test_background_waits_for_every_foreground_operation_to_finish():
+    priority = Priority()
+    assert priority.wait_quiet(timeout=0)
+    first, second = threading.Event(), threading.Event()
+
+    def foreground(release):
+        with priority.foreground():
+            release.wait(5)
+
+    workers = [threading.Thread(target=foreground, args=(e,)) for e in (first, second)]
+    for worker in workers:
+        worker.start()
+    while priority.active < 2:
+        time.sleep(0.01)
+    assert not priority.wait_quiet(timeout=0.1)
+    first.set()
+    workers[0].join(5)
+    assert priority.active == 1 and not priority.wait_quiet(timeout=0.1)
+    second.set()
+    assert priority.wait_quiet(timeout=5)
+    workers[1].join(5)
+    assert priority.active == 0
+
+
+def test_a_failing_foreground_operation_still_counts_out():
+    priority = Priority()
+    with pytest.raises(RuntimeError), priority.foreground():
+        raise RuntimeError("the answer could not be stored")
+    assert priority.active == 0 and priority.wait_quiet(timeout=0)
+
+
+@pytest.mark.skipif(os.uname().sysname != "Linux", reason="per-thread niceness is Linux's")
+def test_only_the_background_thread_is_lowered():
+    before = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    seen = {}
+
+    def background():
+        lower_this_thread()
+        seen["nice"] = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    worker = threading.Thread(target=background)
+    worker.start()
+    worker.join(5)
+    assert seen["nice"] == BACKGROUND_NICE
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == before
+
+
+def test_a_prerender_waits_while_an_answer_is_in_flight(tmp_path, monkeypatch):
+    manager = SessionManager(Store(tmp_path / "app.sqlite"), n_queries=300)
+    rendered = threading.Event()
+    monkeypatch.setattr(manager, "media", lambda *args, **kwargs: rendered.set())
+    try:
+        with manager.priority.foreground():  # an answer being processed
+            manager._prerender("s1", {"domain": "lds"}, "t0")
+            assert not rendered.wait(0.3)
+        assert rendered.wait(5)
+    finally:
+        manager.close()
+        manager.store.close()
