@@ -74,7 +74,8 @@ def _use_stand_ins(stand_ins: dict[str, str]) -> None:
     warm = QuerySet.from_queries(rng.normal(size=(1000, 2, 3)))
     for model in (Strict(), Weak()):
         for name in ("information", "volume"):
-            select_query(warm, BeliefSamples(rng.normal(size=(10, 3))), model, get_acquisition(name))
+            samples = BeliefSamples(rng.normal(size=(10, 3)))
+            select_query(warm, samples, model, get_acquisition(name))
 
 
 _LOADED: dict[str, QuerySet] = {}
@@ -110,7 +111,8 @@ def prepare_sets(domains, settings, proxy_from, stand_in_dir):
         )
         model.close()
         if real or domain in FAST_TO_GENERATE:
-            cached_query_set(domain, settings.query_set_size, seed=settings.seed, jobs=settings.jobs)
+            size, seed = settings.query_set_size, settings.seed
+            cached_query_set(domain, size, seed=seed, jobs=settings.jobs)
             kinds[domain] = "generated set"
         else:
             base = cached_query_set(domain, proxy_from, seed=settings.seed, jobs=settings.jobs)
@@ -180,12 +182,14 @@ def main():
         f"{sample_wall:.1f} s with {args.jobs} workers; load average {load_before:.1f} "
         f"before, {load_after:.1f} after",
         "",
-        "| domain | variant | set | runs | s per run (wall) | s per run (CPU) | s per query (wall) |",
+        "| domain | variant | set | runs | s per run (wall) | s per run (CPU) "
+        "| s per query (wall) |",
         "|---|---|---|---|---|---|---|",
     ]
     wall_total = cpu_total = 0.0
     for (domain, variant), runs in groups.items():
-        walls, cpus, queries = (np.array(v, dtype=float) for v in zip(*per_group[domain, variant]))
+        measured_runs = per_group[domain, variant]
+        walls, cpus, queries = (np.array(v, dtype=float) for v in zip(*measured_runs, strict=True))
         wall_total += len(runs) * walls.mean()
         cpu_total += len(runs) * cpus.mean()
         lines.append(

@@ -51,3 +51,27 @@ def test_fetch_physics_benchmark_prints_the_breakdown_and_the_hull_trade():
     assert done.returncode == 0, done.stderr
     for text in ("ms per trajectory", "col_narrow", "contacts disabled", "max_hull_vertices   16"):
         assert text in done.stdout
+
+
+def test_load_benchmark_counts_answers_and_sweeps_within_its_bounds(tmp_path):
+    out = tmp_path / "load.json"
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(BENCHMARKS / "load_app.py"),
+            "--sessions", "2", "--answers", "2", "--queries", "2000", "--think", "0.1",
+            "--sweep", "--sweep-max", "4", "--sweep-runs", "2",
+            "--cache-dir", str(tmp_path / "cache"), "--json", str(out),
+        ],  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(out.read_text())
+    assert report["run"]["answers_in_db"] == report["run"]["answers_sent"] == 4
+    assert report["run"]["lost"] == report["run"]["duplicated"] == 0
+    assert [run["sessions"] for run in report["sweep"]] == [2, 4]
+    assert report["largest_passing"] in (0, 2, 4)
+    assert "largest number of sessions" in done.stdout

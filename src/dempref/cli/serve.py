@@ -60,6 +60,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="warning", help="uvicorn log level")
 
 
+KEEP_ALIVE_SECONDS = 75
+"""Idle seconds before the server closes a connection. A person watches a question for
+several seconds before answering; with uvicorn's default of 5 s the connection would
+often close just as the answer is sent on it."""
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         import uvicorn
@@ -85,5 +91,11 @@ def run(args: argparse.Namespace) -> int:
     manager = app.state.manager
     manager.query_set(manager.check_config({"domain": args.domain}))
     print(f"dempref serve: http://{args.host}:{args.port}/  (database {args.db})", flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+    uvicorn.run(
+        app,
+        host=args.host,
+        port=args.port,
+        log_level=args.log_level,
+        timeout_keep_alive=KEEP_ALIVE_SECONDS,
+    )
     return 0
