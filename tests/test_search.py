@@ -136,3 +136,27 @@ except DependencyNotInstalled as error:
     )
     assert int(index) == expected
     assert lines[-1] == 'numba is not installed; install it with: pip install "dempref[fast]"'
+
+
+def _select_in_child(queue):
+    rng = np.random.default_rng(6)
+    qs = QuerySet.from_queries(rng.normal(size=(5000, 2, 3)))
+    samples = BeliefSamples(rng.normal(size=(20, 3)) * 0.5)
+    queue.put(select_query(qs, samples, Weak(), get_acquisition("information"), n_threads=2).index)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="fork is the Linux default")
+def test_a_forked_child_selects_with_its_own_scanning_threads():
+    import multiprocessing
+
+    rng = np.random.default_rng(6)
+    qs = QuerySet.from_queries(rng.normal(size=(5000, 2, 3)))
+    samples = BeliefSamples(rng.normal(size=(20, 3)) * 0.5)
+    here = select_query(qs, samples, Weak(), get_acquisition("information"), n_threads=2).index
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_select_in_child, args=(queue,))
+    child.start()
+    child.join(60)
+    assert child.exitcode == 0
+    assert queue.get(timeout=5) == here

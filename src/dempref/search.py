@@ -1,8 +1,8 @@
 """Query search: the best query of a candidate set under the belief.
 
 Candidates are scored in chunks so memory stays bounded whatever the size of
-the set, and the chunks are spread over threads (NumPy and the fused kernels
-release the GIL). The scan runs in float32; every candidate whose float32
+the set, and the chunks are spread over a kept pool of threads (NumPy and the
+fused kernels release the GIL). The scan runs in float32; every candidate whose float32
 objective lies within ``RESCORE_TOLERANCE`` (relative) of the best is then
 scored again in float64 by the NumPy path and the best of those is returned.
 The float32 error is about 1e-6, a hundred times smaller than the tolerance,
@@ -20,6 +20,7 @@ NumPy reference: the result is still the NumPy float64 argmax.
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -42,6 +43,28 @@ KERNEL_CHUNK = 8192
 RESCORE_TOLERANCE = 1e-4
 EXACT_TOLERANCE = 1e-10
 """Relative margin of the float64 kernel's finalists (its error is about 1e-15)."""
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """The process's pool of ``threads`` scanning threads, made once and kept: starting
+    threads for every selection cost about 10 ms each on a loaded machine. Selections
+    running at once share it, so they use ``threads`` cores between them."""
+    with _POOLS_LOCK:
+        if threads not in _POOLS:
+            _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="dempref-search")
+        return _POOLS[threads]
+
+
+def _forget_pools() -> None:  # a forked child has none of its parent's threads
+    _POOLS.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pools)
 
 
 @dataclass(frozen=True)
@@ -127,9 +150,9 @@ def _scan_chunk(
     return near + start, objective[near]
 
 
-def _map(pool: ThreadPoolExecutor, threads: int, fn: Any, items: list) -> list:
+def _map(pool: ThreadPoolExecutor | None, threads: int, fn: Any, items: list) -> list:
     """``fn`` over ``items`` in order, on the pool when there is more than one of each."""
-    if threads > 1 and len(items) > 1:
+    if pool is not None and threads > 1 and len(items) > 1:
         return list(pool.map(fn, items))
     return [fn(item) for item in items]
 
@@ -226,20 +249,18 @@ def select_query(
             scorer,
         )
 
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        parts = _map(pool, threads, scan, starts)
-        indices = np.concatenate([p[0] for p in parts])
-        approx = np.concatenate([p[1] for p in parts])
-        top = approx.max()
-        finalists = indices[approx >= top - _tolerance(top)]  # ascending: chunks come in order
-        if scorer is not None and len(finalists) > 1:
-            blocks = [
-                finalists[i : i + KERNEL_CHUNK] for i in range(0, len(finalists), KERNEL_CHUNK)
-            ]
-            exact = np.concatenate(_map(pool, threads, scorer.exact, blocks))
-            exact -= cost(query_set.take(finalists))
-            best = exact.max()
-            finalists = finalists[exact >= best - EXACT_TOLERANCE * max(1.0, abs(float(best)))]
+    pool = _pool(threads) if threads > 1 else None
+    parts = _map(pool, threads, scan, starts)
+    indices = np.concatenate([p[0] for p in parts])
+    approx = np.concatenate([p[1] for p in parts])
+    top = approx.max()
+    finalists = indices[approx >= top - _tolerance(top)]  # ascending: chunks come in order
+    if scorer is not None and len(finalists) > 1:
+        blocks = [finalists[i : i + KERNEL_CHUNK] for i in range(0, len(finalists), KERNEL_CHUNK)]
+        exact = np.concatenate(_map(pool, threads, scorer.exact, blocks))
+        exact -= cost(query_set.take(finalists))
+        best = exact.max()
+        finalists = finalists[exact >= best - EXACT_TOLERANCE * max(1.0, abs(float(best)))]
     values = np.concatenate(
         [
             score(
