@@ -7,12 +7,12 @@ installed (``pip install "dempref[fast]"``), the four most used scores are
 instead computed by fused float32 kernels (:mod:`dempref._kernels_numba`)
 that read each query's features once and keep everything else in registers:
 
-=============  ====================================  ==========================
-choice model   acquisition                           queries
-=============  ====================================  ==========================
-``strict``     ``information``, ``volume``           two options
-``weak``       ``information``, ``volume``           two options, ``delta <= 40``
-=============  ====================================  ==========================
+============  ===============================  ===============================
+choice model  acquisitions                     queries
+============  ===============================  ===============================
+``strict``    ``information``, ``volume``      two options
+``weak``      ``information``, ``volume``      two options, ``delta <= 40``
+============  ===============================  ===============================
 
 Learned ``beta`` and ``delta`` (one per sample) are covered. Everything else
 (rankings, best of ``K > 2``, the other acquisitions), and everything when
@@ -21,9 +21,11 @@ rescores its finalists with it in float64, so the chosen query is the float64
 argmax whichever path scanned the set.
 
 The kernels release the GIL and score a contiguous range of queries; the
-search spreads ranges over its own threads, as it does for NumPy chunks. That
-keeps ``n_threads`` exact and lets several selections (one per server
-request) run side by side without sharing numba's thread pool.
+search spreads ranges over its own pool of threads, as it does for NumPy
+chunks, rather than using numba's ``parallel=True``: numba keeps one thread
+pool per process whose default layer must not be entered from several
+threads at once, and a server runs several selections at once (one per
+request). The search's pool keeps ``n_threads`` exact and is shared fairly.
 """
 
 from __future__ import annotations
