@@ -187,7 +187,8 @@ def test_the_normalized_likelihood_ignores_a_common_offset_of_the_features(seed,
         belief = Belief(3, Strict(), beta_demo=2.0, demo_normalizer=features + offset)
         return belief.with_demonstrations(demos + offset).log_posterior(w)
 
-    np.testing.assert_allclose(log_p(shifted), log_p(np.zeros(3)), atol=1e-9)
+    # Exact in exact arithmetic; the log-partition runs in float32 (about 1e-6 relative).
+    np.testing.assert_allclose(log_p(shifted), log_p(np.zeros(3)), rtol=1e-5, atol=1e-4)
 
 
 def test_the_normalized_likelihood_needs_a_set_and_the_paper_form_refuses_one():
