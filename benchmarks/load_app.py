@@ -9,6 +9,10 @@ the whole run stops after ``--timeout`` seconds.
     python benchmarks/load_app.py                       # 50 sessions x 10 answers, 100,000 queries
     python benchmarks/load_app.py --think 5             # with 5 s of "watching" per question
     python benchmarks/load_app.py --think 5 --sweep     # and the most sessions keeping p95 <= 1 s
+    python benchmarks/load_app.py --workers 2           # two server processes on the database
+
+A 409 that is not "already answered" (an answer refused for no fault of the
+client) is counted as ``spurious_409``; a run passes with none.
 
 Latencies: ``query`` is GET /query (the next question, already chosen),
 ``answer`` is POST /answers (stores the answer, updates the belief, chooses the
@@ -73,7 +77,7 @@ def send(http, method, path, stats, **kwargs):
 
 def one_session(url, n_answers, think, deadline, rng_seed):
     rng = np.random.default_rng(rng_seed)
-    times = {"query": [], "answer": [], "next": [], "resent": 0}
+    times = {"query": [], "answer": [], "next": [], "resent": 0, "spurious_409": 0}
     with httpx.Client(base_url=url, timeout=120) as http:
         created = http.post("/api/sessions", json={"max_queries": n_answers, "cost": 0.0})
         created.raise_for_status()
@@ -104,6 +108,9 @@ def one_session(url, n_answers, think, deadline, rng_seed):
                 headers=headers,
                 json={"query_id": query["query_id"], "answer": int(rng.integers(0, 2))},
             )
+            if response.status_code == 409 and "already answered" not in response.text:
+                times["spurious_409"] += 1  # refused for no reason of the client's: ask again
+                continue
             if not (response.status_code == 409 and "already answered" in response.text):
                 response.raise_for_status()  # a 409 "already answered": the first one arrived
             last_answer = time.perf_counter() - start
@@ -130,6 +137,8 @@ def run_load(args, n_sessions):
             command += ["--cache-dir", args.cache_dir]
         if args.selection_threads:
             command += ["--selection-threads", str(args.selection_threads)]
+        if args.workers > 1:
+            command += ["--workers", str(args.workers)]
         started = time.monotonic()
         load_before = os.getloadavg()[0]
         process = subprocess.Popen(command, stdout=subprocess.DEVNULL, env=dict(os.environ))
@@ -179,6 +188,7 @@ def run_load(args, n_sessions):
         "unexpected": extra,
         "finished": sum(sent.values()) == n_sessions * args.answers,
         "resent": sum(t["resent"] for _, _, t in results),
+        "spurious_409": sum(t["spurious_409"] for _, _, t in results),
         "wall_seconds": round(wall, 1),
         "answers_per_second": round(sum(sent.values()) / wall, 2),
         "load_before": round(load_before, 2),
@@ -236,6 +246,7 @@ def main():
     parser.add_argument(
         "--selection-threads", type=int, default=None, help="passed to dempref serve"
     )
+    parser.add_argument("--workers", type=int, default=1, help="server processes (dempref serve)")
     parser.add_argument("--sweep", action="store_true", help="find the most sessions that pass")
     parser.add_argument("--target", type=float, default=1.0, help="p95 of next, seconds")
     parser.add_argument("--sweep-max", type=int, default=400, help="most sessions tried")
@@ -250,6 +261,7 @@ def main():
     summary = run_load(args, args.sessions)
     print(json.dumps(summary, indent=2), flush=True)
     ok = summary["lost"] == summary["duplicated"] == summary["unexpected"] == 0
+    ok = ok and summary["spurious_409"] == 0
     report = {"run": summary}
     if args.sweep:
         good, bad, tried = sweep(args, summary)
