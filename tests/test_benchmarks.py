@@ -51,3 +51,69 @@ def test_fetch_physics_benchmark_prints_the_breakdown_and_the_hull_trade():
     assert done.returncode == 0, done.stderr
     for text in ("ms per trajectory", "col_narrow", "contacts disabled", "max_hull_vertices   16"):
         assert text in done.stdout
+
+
+def test_load_benchmark_counts_answers_and_sweeps_within_its_bounds(tmp_path):
+    out = tmp_path / "load.json"
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(BENCHMARKS / "load_app.py"),
+            "--sessions",
+            "2",
+            "--answers",
+            "2",
+            "--queries",
+            "2000",
+            "--think",
+            "0.1",
+            "--sweep",
+            "--sweep-max",
+            "4",
+            "--sweep-runs",
+            "2",
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            "--json",
+            str(out),
+        ],  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(out.read_text())
+    assert report["run"]["answers_in_db"] == report["run"]["answers_sent"] == 4
+    assert report["run"]["lost"] == report["run"]["duplicated"] == 0
+    assert [run["sessions"] for run in report["sweep"]] == [2, 4]
+    assert report["largest_passing"] in (0, 2, 4)
+    assert "largest number of sessions" in done.stdout
+
+
+def test_upload_memory_benchmark_prints_every_case_and_the_bound():
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "upload_memory.py"), "--scale", "0.05"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    for case in ("tall frames", "many frames", "largest body", "zip bomb", "max features"):
+        assert case in done.stdout
+    assert "zip bomb: (25,000,000, 2) zeros" in done.stdout and "HTTP 400" in done.stdout
+    assert "bound: +400 MiB per upload: held" in done.stdout
+
+
+def test_reliability_benchmark_prints_both_tables_with_nothing_broken():
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "reliability.py"), "--quick"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "| HTTP upload (.npz) | 20 |" in done.stdout and "| learn --data | 20 |" in done.stdout
+    assert "| SIGKILL during a burst" in done.stdout and "| 2 workers" in done.stdout

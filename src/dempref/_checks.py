@@ -34,9 +34,14 @@ def as_float_array(
         allow_empty: whether a zero-length first axis is accepted.
 
     Raises:
-        InputError: if the value is not numeric, has the wrong number of
+        InputError: if the value is not numeric (complex values included: their
+            imaginary part would be dropped), has the wrong number of
             dimensions, is empty, or holds NaN or infinite entries.
     """
+    if isinstance(value, np.ndarray) and np.iscomplexobj(value):
+        raise InputError(
+            f"`{name}` holds complex numbers; it must be a real array of shape {shape_hint}."
+        )
     try:
         array = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError) as exc:
@@ -52,11 +57,29 @@ def as_float_array(
         )
     if not allow_empty and (array.size == 0 or array.shape[0] == 0):
         raise InputError(f"`{name}` is empty; expected shape {shape_hint} with at least one row.")
-    if not np.all(np.isfinite(array)):
+    # A sum is NaN or infinite if an entry is (or if finite entries overflow): checking it
+    # first spares a boolean temporary the size of the array (38 MiB for 5,000,000 queries).
+    if not np.isfinite(array.sum()) and not np.all(np.isfinite(array)):
         bad = np.argwhere(~np.isfinite(array))[0]
         raise InputError(
             f"`{name}` holds NaN or infinite values (first at index {tuple(int(i) for i in bad)}); "
             "all entries must be finite."
+        )
+    return array
+
+
+MAX_FEATURE = 1e100
+"""Largest feature magnitude accepted: products of weights with differences of larger
+features overflow float64 (to NaN likelihoods). Rescale such features."""
+
+
+def check_feature_scale(name: str, array: np.ndarray) -> np.ndarray:
+    """Return ``array`` after checking every entry is at most :data:`MAX_FEATURE` in size."""
+    if array.size and float(np.max(np.abs(array))) > MAX_FEATURE:
+        raise InputError(
+            f"`{name}` holds values as large as {float(np.max(np.abs(array))):.3g}; features "
+            f"must be at most {MAX_FEATURE:.0e} in magnitude. Rescale them (e.g. divide by "
+            "their standard deviation)."
         )
     return array
 

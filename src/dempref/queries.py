@@ -23,7 +23,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dempref._checks import as_float_array, check_positive_int
+from dempref._checks import as_float_array, check_feature_scale, check_positive_int
+from dempref.archives import read_npz
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator
 
@@ -154,6 +155,7 @@ class QuerySet:
     ) -> QuerySet:
         """A set of explicit queries, ``queries`` of shape ``(n_queries, K, d)``."""
         features = as_float_array("queries", queries, ndim=3, shape_hint="(n_queries, K, d)")
+        check_feature_scale("queries", features)
         if features.shape[1] < 2:
             raise InputError(
                 f"`queries` must have K >= 2 options per query; got shape {features.shape}."
@@ -188,6 +190,7 @@ class QuerySet:
                 ``max_pairs`` random ones drawn with ``rng``.
         """
         array = as_float_array("features", features, ndim=2, shape_hint="(n_trajectories, d)")
+        check_feature_scale("features", array)
         if pairs is None:
             pair_array = trajectory_pairs(len(array), max_pairs=max_pairs, rng=rng)
         else:
@@ -357,36 +360,32 @@ class QuerySet:
         file = Path(path)
         if not file.is_file():
             raise InputError(f"query-set file {str(file)!r} does not exist.")
-        try:
-            archive = np.load(file, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{str(file)!r} is not a readable .npz archive ({exc}).") from None
-        with archive:
-            keys = set(archive.files)
-            has_queries, has_features = "queries" in keys, "features" in keys
-            if has_queries == has_features:
-                raise InputError(
-                    f"{str(file)!r} must hold exactly one of the arrays 'queries' "
-                    f"(n_queries, K, d) or 'features' (n_trajectories, d); it holds "
-                    f"{sorted(keys) or 'no arrays'}."
-                )
-            params = archive["params"] if "params" in keys else None
-            names = archive["names"] if "names" in keys else None
-            metadata = {k[5:]: str(archive[k]) for k in keys if k.startswith("meta_")}
-            if has_queries:
-                return cls.from_queries(
-                    archive["queries"], params=params, names=names, metadata=metadata
-                )
-            pairs = archive["pairs"] if "pairs" in keys else None
-            return cls.from_features(
-                archive["features"],
-                params=params,
-                names=names,
-                pairs=pairs,
-                max_pairs=max_pairs,
-                rng=rng,
-                metadata=metadata,
+        archive = read_npz(file)
+        keys = set(archive)
+        has_queries, has_features = "queries" in keys, "features" in keys
+        if has_queries == has_features:
+            raise InputError(
+                f"{str(file)!r} must hold exactly one of the arrays 'queries' "
+                f"(n_queries, K, d) or 'features' (n_trajectories, d); it holds "
+                f"{sorted(keys) or 'no arrays'}."
             )
+        params = archive["params"] if "params" in keys else None
+        names = archive["names"] if "names" in keys else None
+        metadata = {k[5:]: str(archive[k]) for k in keys if k.startswith("meta_")}
+        if has_queries:
+            return cls.from_queries(
+                archive["queries"], params=params, names=names, metadata=metadata
+            )
+        pairs = archive["pairs"] if "pairs" in keys else None
+        return cls.from_features(
+            archive["features"],
+            params=params,
+            names=names,
+            pairs=pairs,
+            max_pairs=max_pairs,
+            rng=rng,
+            metadata=metadata,
+        )
 
 
 def _check_params(params: Any, leading: tuple[int, ...]) -> np.ndarray | None:

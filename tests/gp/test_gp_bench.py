@@ -14,10 +14,10 @@ def test_gp_bench_runs_next_to_its_references(tmp_path):
         text=True,
         check=True,
     )  # fmt: skip
-    assert "GP select information weak" in done.stdout
+    assert "select information weak, GP reward" in done.stdout
     rows = json.loads(out.read_text())
-    selections = [r for r in rows if r["operation"].startswith("GP select")]
+    selections = [r for r in rows if r["operation"].startswith("select")]
     assert len(selections) == 2 and all(r["same_choice"] for r in selections)
     assert all(r["n_queries"] == 2000 for r in selections)
     update = rows[-1]
-    assert update["operation"].startswith("GP belief update") and update["reference_seconds"] > 0
+    assert update["operation"].startswith("belief update, GP") and update["reference_seconds"] > 0

@@ -8,7 +8,13 @@ import numpy as np
 
 from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
 from dempref.choice import CHOICE_MODELS
-from dempref.cli._common import float_list, write_json
+from dempref.cli._common import (
+    check_output_file,
+    float_list,
+    nonnegative_int,
+    positive_int,
+    write_json,
+)
 from dempref.datasets import read_dataset
 from dempref.errors import InputError
 from dempref.metrics import alignment
@@ -48,9 +54,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the same as --demo-likelihood normalized",
     )
     parser.add_argument(
-        "--samples", type=int, default=100, metavar="M", help="belief samples (default 100)"
+        "--samples",
+        type=positive_int,
+        default=100,
+        metavar="M",
+        help="belief samples (default 100)",
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
     parser.add_argument(
         "--true-weights",
         type=float_list,
@@ -62,6 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_file("--json", args.json)
     dataset = read_dataset(args.data)
     choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
     try:

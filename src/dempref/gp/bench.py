@@ -7,7 +7,8 @@ computation in the same run:
   two-option queries (``d = 4``) with ``D`` random features and ``M = 100`` samples,
   through :class:`~dempref.gp.source.FeatureMappedQueries` (chunked, float32 scan,
   float64 rescoring), against materializing ``z`` of every option in float64 and
-  evaluating eq. (IG2) over the whole set at once;
+  evaluating eq. (IG2) by :func:`dempref.naive.best_query` (float64, the formula as
+  written);
 * one belief update (a warm-started :class:`~dempref.gp.belief.GaussianBelief` sample
   with the learner's settings) after one demonstration, normalized over 1,000
   trajectories, and 25 weak answers, against a single-chain random-walk
@@ -23,9 +24,10 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from dempref import naive
 from dempref.acquisition import get_acquisition
 from dempref.belief import BeliefSamples
-from dempref.bench import _best_time, reference_selection, reference_update
+from dempref.bench import _best_time, load_average, reference_update
 from dempref.choice import Strict, Weak
 from dempref.gp.belief import GP_SAMPLER, GaussianBelief
 from dempref.gp.features import RandomFeatures
@@ -53,23 +55,26 @@ def bench_gp_selection(
     acquisition = get_acquisition("information")
     rows = []
     for model in (Weak(beta=5.0), Strict(beta=5.0)):
+        load = load_average()
         seconds, selection = _best_time(
             lambda m=model: source.select(samples, m, acquisition), repeat
         )
         row = {
-            "operation": f"GP select information {model.name} (D={n_features}, M={n_samples})",
+            "operation": f"select information {model.name}, GP reward (D={n_features}, "
+            f"M={n_samples})",
             "n_queries": n_queries,
             "seconds": seconds,
             "cpus": os.cpu_count(),
+            "load": load,
         }
         if reference:
 
-            def naive(m: Any = model) -> int:
+            def materialized(m: Any = model) -> int:
                 with threadpool_limits(limits=1, user_api="blas"):
                     z = features(query_set.features)  # (n, 2, D) float64, all at once
-                    return reference_selection(z, samples.weights, m, "information")
+                    return naive.best_query(z, samples.weights, m, "information")
 
-            ref_seconds, ref_index = _best_time(naive, 1)
+            ref_seconds, ref_index = _best_time(materialized, 1)
             row.update(
                 reference_seconds=ref_seconds,
                 speedup=ref_seconds / seconds,
@@ -101,22 +106,24 @@ def bench_gp_update(
         belief = belief.with_answer(features(trajectories[[i, j]]), int(truth[j] > truth[i]))
     settings = GP_SAMPLER
     previous = belief.sample(settings, rng=1)
+    load = load_average()
     seconds, samples = _best_time(lambda: belief.sample(settings, rng=2, init=previous), repeat)
     row = {
-        "operation": f"GP belief update ({n_answers} answers + 1 demonstration over 1,000 "
+        "operation": f"belief update, GP reward ({n_answers} answers + 1 demonstration over 1,000 "
         f"trajectories, D={n_features}, M={settings.n_samples}, {settings.n_chains} chains, "
         f"burn-in {settings.burn_in}, thin {settings.thin}, warm start)",
         "seconds": seconds,
         "ess": samples.ess,
         "cpus": os.cpu_count(),
+        "load": load,
     }
     if reference:
 
-        def naive() -> np.ndarray:
+        def single_chain() -> np.ndarray:
             with threadpool_limits(limits=1, user_api="blas"):
                 return reference_update(belief, settings.n_samples, rng)
 
-        ref_seconds, _ = _best_time(naive, 1)
+        ref_seconds, _ = _best_time(single_chain, 1)
         row.update(reference_seconds=ref_seconds, speedup=ref_seconds / seconds)
     return row
 

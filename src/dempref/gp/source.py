@@ -40,7 +40,8 @@ class FeatureMappedQueries:
 
     Args:
         source: the discrete query set.
-        features: the random features ``z`` (fitted on ``source.d`` features).
+        features: the random features ``z`` (fitted on ``source.d`` features), kept as
+            ``feature_map``.
         cache_bytes: keep a trajectory set's float32 ``z`` when it is at most this big.
     """
 
@@ -59,7 +60,7 @@ class FeatureMappedQueries:
                 f"d = {source.d}."
             )
         self.source = source
-        self.features = features
+        self.feature_map = features
         self.cache_bytes = cache_bytes
 
     # ----- sizes --------------------------------------------------------------------------
@@ -79,7 +80,7 @@ class FeatureMappedQueries:
     @property
     def d(self) -> int:
         """Dimension ``D`` of the mapped features."""
-        return self.features.n_features
+        return self.feature_map.n_features
 
     # ----- mapped features ----------------------------------------------------------------
     @cached_property
@@ -91,22 +92,22 @@ class FeatureMappedQueries:
         size = len(self.source.features) * self.d * 4
         if size > self.cache_bytes:
             return None
-        return self.features(self.source.features, np.float32)
+        return self.feature_map(self.source.features, np.float32)
 
     def chunk(self, start: int, stop: int, dtype: Any = np.float64) -> np.ndarray:
         """``z``-features of queries ``start .. stop - 1``, ``(stop - start, K, D)``."""
         cached = self._trajectory_z
         if cached is not None and np.dtype(dtype) == np.float32:
             return cached[self.source.pairs[start:stop]]
-        return self.features(self.source.chunk(start, stop), dtype)
+        return self.feature_map(self.source.chunk(start, stop), dtype)
 
     def take(self, indices: Any) -> np.ndarray:
         """float64 ``z``-features of the queries at ``indices``, ``(len(indices), K, D)``."""
-        return self.features(self.source.take(indices))
+        return self.feature_map(self.source.take(indices))
 
     def query(self, index: int) -> np.ndarray:
         """float64 ``z``-features of one query, ``(K, D)``."""
-        return self.features(self.source.query(index))
+        return self.feature_map(self.source.query(index))
 
     def options(self, index: int) -> tuple[int, ...]:
         """Trajectory indices of a query's options (the wrapped set's)."""
@@ -115,11 +116,11 @@ class FeatureMappedQueries:
     @property
     def trajectory_features(self) -> np.ndarray:
         """``z`` of every trajectory of the wrapped set, ``(n_trajectories, D)``."""
-        return self.features(self.source.trajectory_features)
+        return self.feature_map(self.source.trajectory_features)
 
     def reference_trajectories(self, n: int, *, rng: RngLike = None) -> np.ndarray:
         """``z`` ``(min(n, N), D)`` of the wrapped set's reference trajectories."""
-        return self.features(self.source.reference_trajectories(n, rng=rng))
+        return self.feature_map(self.source.reference_trajectories(n, rng=rng))
 
     # ----- the QuerySource protocol -------------------------------------------------------
     def select(
@@ -149,6 +150,8 @@ class FeatureMappedQueries:
                 exclude=exclude,
                 rng=rng,
                 n_threads=n_threads,
+                # The fused kernels read a set's own feature arrays; z exists only per chunk.
+                kernel="numpy",
             )
 
 
