@@ -19,8 +19,45 @@ model of them): the value whose learning curves come closest to the DemPref auth
 runs (``dempref experiment calibration``); at 1, learning runs at about half their speed."""
 
 
+class _Answering:
+    """How a simulated user answers and is judged, given its ``true_rewards``, ``choice``,
+    ``answer_probabilities``, generator and counters."""
+
+    choice: ChoiceModel
+    n_wrong: int
+    n_about_equal: int
+    _generator: np.random.Generator
+
+    def true_rewards(self, query: np.ndarray) -> np.ndarray:
+        """True rewards ``(K,)`` of a query's options ``(K, d)``."""
+        raise NotImplementedError
+
+    def answer_probabilities(self, query: np.ndarray) -> np.ndarray:
+        """Probabilities of every answer to ``query`` ``(K, d)``."""
+        raise NotImplementedError
+
+    def is_wrong(self, query: np.ndarray, answer: int) -> bool:
+        """Whether ``answer`` put first an option whose true reward is below another's.
+
+        For a ranking, the option ranked first is judged; About Equal is never wrong.
+        """
+        top = _top_option(self.choice, answer, len(query))
+        if top is None:
+            return False
+        rewards = self.true_rewards(query)
+        return bool(rewards[top] < rewards.max())
+
+    def __call__(self, query: np.ndarray) -> int:
+        """Answer ``query`` ``(K, d)``, counting wrong and About Equal answers."""
+        p = self.answer_probabilities(np.asarray(query, dtype=np.float64))
+        answer = int(self._generator.choice(len(p), p=p))
+        self.n_wrong += self.is_wrong(query, answer)
+        self.n_about_equal += self.choice.name == "weak" and answer == ABOUT_EQUAL
+        return answer
+
+
 @dataclass(eq=False)
-class SimulatedUser:
+class SimulatedUser(_Answering):
     """A simulated person with true weights ``w*`` who answers by sampling ``choice``.
 
     Attributes:
@@ -57,24 +94,9 @@ class SimulatedUser:
         p = np.exp(log_p)
         return p / p.sum()
 
-    def is_wrong(self, query: np.ndarray, answer: int) -> bool:
-        """Whether ``answer`` put first an option whose true reward is below another's.
-
-        For a ranking, the option ranked first is judged; About Equal is never wrong.
-        """
-        top = _top_option(self.choice, answer, len(query))
-        if top is None:
-            return False
-        rewards = query @ self.weights
-        return bool(rewards[top] < rewards.max())
-
-    def __call__(self, query: np.ndarray) -> int:
-        """Answer ``query`` ``(K, d)``, counting wrong and About Equal answers."""
-        p = self.answer_probabilities(np.asarray(query, dtype=np.float64))
-        answer = int(self._generator.choice(len(p), p=p))
-        self.n_wrong += self.is_wrong(query, answer)
-        self.n_about_equal += self.choice.name == "weak" and answer == ABOUT_EQUAL
-        return answer
+    def true_rewards(self, query: np.ndarray) -> np.ndarray:
+        """True rewards ``w* . Phi`` ``(K,)`` of a query's options ``(K, d)``."""
+        return query @ self.weights
 
     def best_trajectories(self, features: np.ndarray, n: int) -> np.ndarray:
         """Indices of the ``n`` trajectories of ``features`` ``(N, d)`` with the highest true
@@ -95,7 +117,7 @@ def _top_option(choice: ChoiceModel, answer: int, n_options: int) -> int | None:
 
 
 @dataclass(eq=False)
-class RewardUser:
+class RewardUser(_Answering):
     """A simulated person whose true reward is any function of the trajectory features,
     answering by sampling ``choice`` on those rewards (e.g. a nonlinear ground truth).
 
@@ -130,26 +152,14 @@ class RewardUser:
     def answer_probabilities(self, query: np.ndarray) -> np.ndarray:
         """Probabilities of every answer to ``query`` ``(K, d)``."""
         # A choice model scores w . F; rewards as one feature with weight 1 are the same.
-        rewards = self.rewards(query)
+        rewards = self.true_rewards(query)
         log_p = self.choice.log_probs(np.ones((1, 1)), rewards[None, :, None])[0, 0]
         p = np.exp(log_p)
         return p / p.sum()
 
-    def is_wrong(self, query: np.ndarray, answer: int) -> bool:
-        """Whether ``answer`` put first an option whose true reward is below another's."""
-        top = _top_option(self.choice, answer, len(query))
-        if top is None:
-            return False
-        rewards = self.rewards(query)
-        return bool(rewards[top] < rewards.max())
-
-    def __call__(self, query: np.ndarray) -> int:
-        """Answer ``query`` ``(K, d)``, counting wrong and About Equal answers."""
-        p = self.answer_probabilities(np.asarray(query, dtype=np.float64))
-        answer = int(self._generator.choice(len(p), p=p))
-        self.n_wrong += self.is_wrong(query, answer)
-        self.n_about_equal += self.choice.name == "weak" and answer == ABOUT_EQUAL
-        return answer
+    def true_rewards(self, query: np.ndarray) -> np.ndarray:
+        """True rewards ``(K,)`` of a query's options ``(K, d)``."""
+        return self.rewards(query)
 
     def best_trajectories(self, features: np.ndarray, n: int) -> np.ndarray:
         """Indices of the ``n`` trajectories of ``features`` ``(N, d)`` with the highest true

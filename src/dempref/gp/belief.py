@@ -10,8 +10,10 @@ With random features ``z`` (:mod:`dempref.gp.features`) the reward is
 over ``z``-features of the demonstrations, of the trajectory set ``S`` and of the
 answered queries: the likelihood is :class:`dempref.belief.Belief`'s (normalized
 demonstrations; strict, weak or ranking answers), only the prior differs. Samples are
-drawn by elliptical slice sampling (:mod:`dempref.gp.sampler`), all chains at once,
-warm-started from the previous samples when ``init`` is given.
+drawn by elliptical slice sampling (:mod:`dempref.gp.sampler`) whose reference is a
+Gaussian with the posterior's curvature at the chains' mean (a Laplace-style fit that
+the sampler then corrects exactly), all chains at once, warm-started from the previous
+samples when ``init`` is given.
 
 Belief samples keep the axis order ``(n_samples, D)``; :class:`~dempref.belief.BeliefSamples`
 ``weights`` are the ``v``.
