@@ -5,7 +5,9 @@ Simulated users whose true reward is not linear in the features
 sharp penalty near the other car on Driver; a random GP draw on a synthetic trajectory
 set) and, as a control, linear users on every domain. Each user gives one
 demonstration (the best trajectory of the query set under its true reward) and
-answers weak queries (beta of the sweep, delta 1). Learners:
+answers weak queries (beta of the sweep, delta 1). Every learner weighs the
+demonstration by the normalized likelihood (whatever ``--demo-likelihood`` says: a GP
+reward has no other) with the sweep's ``beta_D``. Learners:
 
 - ``GP, IG, 1 demo``: DemPref with a GP reward (:class:`dempref.gp.GPReward`,
   defaults: RBF kernel, 200 random features, median lengthscale), information gain;
