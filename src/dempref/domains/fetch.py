@@ -411,12 +411,16 @@ class Fetch(Domain):
         height: int = 480,
         fps: int = 30,
         camera: str | None = None,
+        shadows: bool = True,
+        reflections: bool = True,
     ) -> list[np.ndarray]:
         """RGB frames ``(height, width, 3)`` uint8 of the arm, table, obstacle and goal.
 
         The 151 states (0.01 s apart) are subsampled to ``fps`` frames per second of
         simulated time (every 3rd state at 30 fps: 51 frames). ``camera``: a camera of
         the model by name, or ``None`` for a view from the front left of the robot.
+        Safe from any thread: frames are drawn on the process's GL thread
+        (:mod:`._mujoco`). ``shadows`` and ``reflections`` off make frames cheaper.
         """
         states = np.asarray(trajectory.states)
         model = self.model
@@ -445,6 +449,8 @@ class Fetch(Domain):
             width=width,
             height=height,
             camera=view,
+            shadows=shadows,
+            reflections=reflections,
         )
 
     def close(self) -> None:

@@ -268,11 +268,16 @@ class Tosser(Domain):
         height: int = 480,
         fps: int = 30,
         camera: str = "side",
+        shadows: bool = True,
+        reflections: bool = True,
     ) -> list[np.ndarray]:
         """Side-view RGB frames ``(height, width, 3)`` uint8 of a trajectory.
 
         The 1001 states (2 s) are subsampled to ``fps`` frames per second of
-        simulated time (every 17th state at 30 fps: 59 frames).
+        simulated time (every 17th state at 30 fps: 59 frames). Safe from any
+        thread: frames are drawn on the process's GL thread (:mod:`._mujoco`).
+        ``shadows`` and ``reflections`` off make a frame several times cheaper
+        (for previews).
         """
         states = np.asarray(trajectory.states)
         stride = frame_stride(self.dt, fps)
@@ -290,6 +295,8 @@ class Tosser(Domain):
             width=width,
             height=height,
             camera=camera,
+            shadows=shadows,
+            reflections=reflections,
         )
 
     def close(self) -> None:
