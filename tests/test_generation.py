@@ -136,6 +136,23 @@ def test_progress_reports_every_chunk_in_queries():
     assert calls == [(1000, N), (2000, N), (2500, N)]
 
 
+@pytest.mark.parametrize("domain", ["lds", "driver", "lunar_lander", "tosser", "fetch"])
+def test_progress_within_a_chunk_leaves_the_set_unchanged(domain):
+    """``on_progress`` reports every PROGRESS_BATCH queries inside a chunk; simulating in
+    those batches gives the same features, bit for bit."""
+    if domain in ("lunar_lander", "tosser", "fetch"):
+        pytest.importorskip("mujoco" if domain != "lunar_lander" else "Box2D")
+    n = generation.PROGRESS_BATCH + 20
+    calls = []
+    with_progress = generate_query_set(
+        domain, n, seed=4, jobs=1, on_progress=lambda done, total: calls.append((done, total))
+    )
+    assert calls == [(generation.PROGRESS_BATCH, n), (n, n)]
+    plain = generate_query_set(domain, n, seed=4, jobs=1)
+    np.testing.assert_array_equal(with_progress.features, plain.features)
+    np.testing.assert_array_equal(with_progress.params, plain.params)
+
+
 # ----- resuming --------------------------------------------------------------------------------
 def test_interrupted_run_resumes_without_redoing_finished_chunks(monkeypatch, tmp_path, reference):
     work = tmp_path / "parts"

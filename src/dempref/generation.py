@@ -53,6 +53,9 @@ FORMAT_VERSION = "1"
 DEFAULT_CHUNK_SIZE = 10_000
 """Queries per chunk. Part of a set's identity: another chunk size gives another set."""
 
+PROGRESS_BATCH = 100
+"""Queries simulated between two progress reports inside a chunk (``on_progress``)."""
+
 N_OPTIONS = 2
 """Trajectories per generated query."""
 
@@ -136,7 +139,12 @@ def chunk_rng(seed: int, index: int) -> np.random.Generator:
 
 
 def generate_chunk(
-    domain: Domain, seed: int, index: int, count: int
+    domain: Domain,
+    seed: int,
+    index: int,
+    count: int,
+    *,
+    on_progress: Callable[[int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Queries of chunk ``index``: ``count`` pairs of trajectories uniform in the box.
 
@@ -145,13 +153,25 @@ def generate_chunk(
         seed: seed of the whole set.
         index: the chunk's index, which selects its child seed.
         count: queries in the chunk.
+        on_progress: called as ``on_progress(n_done)`` with the queries of this chunk
+            simulated so far, every :data:`PROGRESS_BATCH` queries (the trajectories
+            are then simulated in batches of that size; each one's features are the
+            same either way).
 
     Returns:
         ``queries`` ``(count, 2, d)`` features and ``params`` ``(count, 2, n_params)``.
     """
     p = domain.n_params
     params = domain.sample_params(N_OPTIONS * count, rng=chunk_rng(seed, index))
-    features = domain.batch_features(params)
+    if on_progress is None:
+        features = domain.batch_features(params)
+    else:
+        step = N_OPTIONS * PROGRESS_BATCH
+        parts = []
+        for start in range(0, len(params), step):
+            parts.append(domain.batch_features(params[start : start + step]))
+            on_progress(min(start + step, len(params)) // N_OPTIONS)
+        features = np.concatenate(parts)
     return features.reshape(count, N_OPTIONS, domain.d), params.reshape(count, N_OPTIONS, p)
 
 
@@ -299,6 +319,7 @@ def iter_generation(
     chunk_size: int = DEFAULT_CHUNK_SIZE,
     work_dir: str | os.PathLike | None = None,
     address: str | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> Iterator[ChunkDone | QuerySet]:
     """Generate a query set: an iterator of a :class:`ChunkDone` per chunk, then the set.
 
@@ -322,6 +343,9 @@ def iter_generation(
         address: address of a running Ray cluster (``backend="ray"`` only);
             default: start a local Ray instance with ``jobs`` CPUs, or use the
             one this process is already connected to.
+        on_progress: called as ``on_progress(n_done, n)`` while chunks computed in
+            this process advance (every :data:`PROGRESS_BATCH` queries; with worker
+            processes or Ray, once per chunk), for a progress bar within a chunk.
 
     Returns:
         an iterator of :class:`ChunkDone`, one per chunk, then the
@@ -340,7 +364,7 @@ def iter_generation(
     _check_arguments(domain, n, seed, jobs, backend, chunk_size, address)
     if backend == "ray":
         _import_ray()
-    return _generate(domain, n, seed, jobs, backend, chunk_size, work_dir, address)
+    return _generate(domain, n, seed, jobs, backend, chunk_size, work_dir, address, on_progress)
 
 
 def _generate(
@@ -352,6 +376,7 @@ def _generate(
     chunk_size: int,
     work_dir: str | os.PathLike | None,
     address: str | None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> Iterator[ChunkDone | QuerySet]:
     model = make(domain)
     try:
@@ -381,10 +406,21 @@ def _generate(
             n_done += plan.count(index)
             yield ChunkDone(index, n_done, n, resumed=True)
 
+        reported, done_before = n_done, n_done
+
+        def report(done: int) -> None:  # each count once, chunk ends included
+            nonlocal reported
+            if on_progress is not None and done > reported:
+                reported = done
+                on_progress(done, n)
+
+        def within(k: int) -> None:
+            report(done_before + k)
+
         if backend == "ray":
             results = _run_ray(plan, todo, jobs, address)
         else:
-            results = _run_local(plan, todo, jobs, model)
+            results = _run_local(plan, todo, jobs, model, within if on_progress else None)
         # closing() stops the workers at once if we stop early (an error, or
         # the caller closing this generator), instead of whenever it is collected.
         with closing(results):
@@ -393,6 +429,8 @@ def _generate(
                     _write_chunk(plan, folder, index, chunk_queries, chunk_params)
                 store(index, chunk_queries, chunk_params)
                 n_done += plan.count(index)
+                report(n_done)
+                done_before = n_done
                 yield ChunkDone(index, n_done, n, resumed=False)
 
         if not np.all(stored):  # a bug, not a user error: never hand out unfilled memory
@@ -406,13 +444,19 @@ def _generate(
 
 
 def _run_local(
-    plan: _Plan, todo: list[int], jobs: int | None, model: Domain
+    plan: _Plan,
+    todo: list[int],
+    jobs: int | None,
+    model: Domain,
+    within: Callable[[int], None] | None = None,
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """Chunks in a process pool (in this process when one worker would do)."""
+    """Chunks in a process pool (in this process when one worker would do, reporting
+    ``within(n_done_in_chunk)`` as each chunk advances)."""
     n_workers = min(jobs or _available_cpus(), len(todo))
     if n_workers <= 1:
         for index in todo:
-            yield (index, *generate_chunk(model, plan.seed, index, plan.count(index)))
+            extra = {} if within is None else {"on_progress": within}
+            yield (index, *generate_chunk(model, plan.seed, index, plan.count(index), **extra))
         return
     # "spawn": a fresh interpreter per worker, so no simulator, GL context or
     # thread of this process is forked into the workers.
@@ -519,12 +563,13 @@ def generate_query_set(
     work_dir: str | os.PathLike | None = None,
     on_chunk: Callable[[int, int], None] | None = None,
     address: str | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> QuerySet:
     """Generate ``n`` random two-option queries of ``domain``; :func:`iter_generation` drained.
 
     Args:
-        domain, n, seed, jobs, backend, chunk_size, work_dir, address: as for
-            :func:`iter_generation`.
+        domain, n, seed, jobs, backend, chunk_size, work_dir, address, on_progress:
+            as for :func:`iter_generation`.
         on_chunk: called as ``on_chunk(n_done, n)`` after every chunk
             (queries done so far, resumed ones included, and the total).
 
@@ -541,6 +586,7 @@ def generate_query_set(
         chunk_size=chunk_size,
         work_dir=work_dir,
         address=address,
+        on_progress=on_progress,
     ):
         if isinstance(item, QuerySet):
             return item
@@ -589,6 +635,7 @@ def cached_query_set(
     jobs: int | None = None,
     cache_dir: str | os.PathLike | None = None,
     on_chunk: Callable[[int, int], None] | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> QuerySet:
     """The generated set of ``(domain, n, seed)``, from the cache or generated and cached.
 
@@ -602,6 +649,8 @@ def cached_query_set(
         domain, n, seed, jobs: as for :func:`generate_query_set` (local backend).
         cache_dir: the cache directory; default :func:`default_cache_dir`.
         on_chunk: progress callback ``on_chunk(n_done, n)``; not called on a cache hit.
+        on_progress: finer progress ``on_progress(n_done, n)`` (see
+            :func:`iter_generation`); not called on a cache hit.
 
     Returns:
         the set, ``features`` ``(n, 2, d)`` and ``params`` ``(n, 2, n_params)``.
@@ -622,7 +671,7 @@ def cached_query_set(
     path.parent.mkdir(parents=True, exist_ok=True)
     parts = path.with_name(path.name + ".parts")
     query_set = generate_query_set(
-        domain, n, seed=seed, jobs=jobs, work_dir=parts, on_chunk=on_chunk
+        domain, n, seed=seed, jobs=jobs, work_dir=parts, on_chunk=on_chunk, on_progress=on_progress
     )
     save_query_set(query_set, path)
     remove_work_dir(parts)
