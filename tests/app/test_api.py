@@ -275,7 +275,7 @@ def test_demonstrations_by_controls_params_and_trajectory(client, start_session)
     state = client.get(f"/api/sessions/{sid}", headers=headers).json()
     assert state["n_demonstrations"] == 4 and state["estimate"] != prior
     meta = client.get(f"/api/sessions/{sid}/media/d1", headers=headers).json()
-    assert meta["kind"] == "states" and meta["n_frames"] == 51
+    assert meta["kind"] == "drawn" and meta["drawer"] == "driver" and meta["n_frames"] == 51
     assert meta["states"][0] == [0.0, -0.3, np.pi / 2, 0.4]
 
 
@@ -377,7 +377,9 @@ def test_media_come_only_from_the_store(client, start_session):
     sid, headers = start_session(client, domain="lds")
     query = open_query(client, sid, headers)
     meta = client.get(query["options"][0]["player_url"], headers=headers).json()
-    assert meta["kind"] == "strip" and meta["n_frames"] == 26
+    # LDS is drawn by the browser from its states: 26 states of 6 values.
+    assert meta["kind"] == "drawn" and meta["drawer"] == "lds" and meta["n_frames"] == 26
+    assert np.asarray(meta["states"]).shape == (26, 6)
     strip = client.get(meta["strip_url"], headers=headers)
     assert strip.status_code == 200 and strip.headers["content-type"] == "image/jpeg"
     gif = client.get(query["options"][0]["media_url"], headers=headers)

@@ -3,7 +3,10 @@
 Each feature of a domain has a phrase for the option with the *larger* value
 ("keeps closer to the lane centre"). Differences are compared on the scale of
 the feature's spread over the query set, so the explanation names the
-features that really differ and calls the rest similar.
+features that really differ and calls the rest similar. One trajectory (a
+demonstration, the robot's choice) is described against the query set's
+trajectories the same way: the features where it ranks among the highest or
+lowest, with a phrase for each direction (:data:`LOWER`).
 """
 
 from __future__ import annotations
@@ -47,8 +50,46 @@ PHRASES: dict[str, dict[str, str]] = {
 }
 """Per domain and feature: what the option with the larger value does."""
 
+LOWER: dict[str, dict[str, str]] = {
+    "driver": {
+        "lane": "strays further from the lane centre",
+        "speed": "keeps closer to the target speed",
+        "heading": "turns further away from the road's direction",
+        "collision": "keeps further from the other car",
+    },
+    "lds": {
+        "speed1": "moves system 1 slower",
+        "dist1": "keeps system 1 closer to its target",
+        "speed2": "moves system 2 slower",
+        "dist2": "keeps system 2 closer to its target",
+        "speed3": "moves system 3 slower",
+        "dist3": "keeps system 3 closer to its target",
+    },
+    "lunar_lander": {
+        "pad_distance": "stays closer to the landing pad on average",
+        "angle": "tilts more",
+        "velocity": "moves slower",
+        "final_distance": "ends closer to the landing pad",
+    },
+    "tosser": {
+        "range": "throws the capsule less far",
+        "altitude": "throws the capsule less high",
+        "flips": "flips the capsule less often",
+        "basket": "lands the capsule further from the baskets",
+    },
+    "fetch": {
+        "goal": "stays closer to the goal on average",
+        "table": "keeps the gripper lower, nearer the table",
+        "obstacle": "comes closer to the box",
+    },
+}
+"""Per domain and feature: what a trajectory with a *smaller* value does."""
+
 SIMILAR = 0.15
 """Differences below this fraction of a feature's spread count as similar."""
+
+TYPICAL = (0.25, 0.75)
+"""A feature ranking between these fractions of the reference set is typical."""
 
 
 def feature_phrase(domain: str, name: str) -> str:
@@ -106,6 +147,59 @@ def explain(
     return {"text": text, "items": items}
 
 
-def describe(domain: str, feature_names: Sequence[str], features: np.ndarray) -> str:
-    """One line listing the features of one trajectory, e.g. for a kept demonstration."""
-    return ", ".join(f"{n} {v:+.2f}" for n, v in zip(feature_names, features, strict=True))
+def lower_phrase(domain: str, name: str) -> str:
+    """The phrase for a trajectory with a smaller value of feature ``name``."""
+    return LOWER.get(domain, {}).get(name, f"scores lower on {name.replace('_', ' ')}")
+
+
+def describe(
+    domain: str,
+    feature_names: Sequence[str],
+    features: np.ndarray,
+    reference: np.ndarray | None = None,
+    *,
+    max_items: int = 3,
+) -> str:
+    """One trajectory in plain words, compared with the trajectories of ``reference``.
+
+    Args:
+        domain: domain name (for the phrases).
+        feature_names: ``d`` names.
+        features: ``(d,)`` features of the trajectory.
+        reference: ``(N, d)`` features of typical trajectories (the query set's);
+            without it, the features are listed as numbers.
+        max_items: at most this many features named.
+
+    Returns:
+        e.g. "Compared with the robot's random tries, it keeps closer to the lane
+        centre and keeps further from the other car. Typical in speed and heading."
+    """
+    features = np.asarray(features, dtype=np.float64)
+    if reference is None or len(reference) == 0:
+        return ", ".join(f"{n} {v:+.2f}" for n, v in zip(feature_names, features, strict=True))
+    reference = np.asarray(reference, dtype=np.float64)
+    # Mid-rank of the value among the reference trajectories (ties count half).
+    rank = ((reference < features).sum(axis=0) + 0.5 * (reference == features).sum(axis=0)) / len(
+        reference
+    )
+    low, high = TYPICAL
+    items = []
+    for i in np.argsort(-np.abs(rank - 0.5), kind="stable"):
+        if rank[i] >= high:
+            items.append(feature_phrase(domain, feature_names[i]))
+        elif rank[i] <= low:
+            items.append(lower_phrase(domain, feature_names[i]))
+    named = items[:max_items]
+    typical = [
+        n.replace("_", " ") for n, r in zip(feature_names, rank, strict=True) if low < r < high
+    ]
+    if not named:
+        return "A typical try: like most of the robot's random tries in every respect."
+    text = "Compared with the robot's random tries, it " + _join(named) + "."
+    if typical:
+        text += f" Typical in {_join(typical)}."
+    return text
+
+
+def _join(parts: Sequence[str]) -> str:
+    return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]

@@ -6,7 +6,14 @@
 
 Authentication: ``POST /api/sessions`` returns a token; every other call on
 that session needs ``Authorization: Bearer <token>``, or the cookie the
-browser got with it. Request bodies are validated by the pydantic models
+browser got with it. ``GET /api/sessions/{id}/resume-link`` gives a link that
+carries the token, to continue the session in another browser (its page
+posts the token to ``/api/sessions/{id}/resume``, which sets the cookie).
+
+Heavy requests (belief updates, query search, renders) run in worker threads,
+at most ``compute_threads`` at once, and are counted as a person's work in
+progress: work done ahead of time (:mod:`dempref.app.speculation`) waits
+while any is. Request bodies are validated by the pydantic models
 below (strict types, finite numbers, bounded sizes); every user error gets a
 4xx with a message.
 """
@@ -28,6 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
 
 from dempref._checks import check_positive_int
 from dempref.app.sessions import (
+    DEFAULT_COST,
     SERVER_TELEOP_DOMAINS,
     TELEOP_DOMAINS,
     AppError,
@@ -67,7 +75,12 @@ class SessionRequest(Strict):
     query_type: Literal["weak", "strict"] = "weak"
     acquisition: Literal["information", "volume", "random"] = "information"
     max_queries: int = Field(20, ge=1, le=500)
-    cost: float = Field(0.0, ge=0.0, le=100.0, description="epsilon of the query cost (bits)")
+    cost: float | None = Field(
+        None,
+        ge=0.0,
+        le=100.0,
+        description="epsilon of the query cost (bits); default the domain's tuned value",
+    )
     cost_kind: Literal["constant", "interpretability"] = "constant"
     beta_demo: float = Field(0.2, ge=0.0, le=1000.0)
 
@@ -75,6 +88,12 @@ class SessionRequest(Strict):
 class SessionCreated(BaseModel):
     id: str
     token: str
+
+
+class PreparationRequest(Strict):
+    """The query set a session would use, to build before the session starts."""
+
+    domain: str = Field("driver", max_length=80, description="domain name or 'upload:<set id>'")
 
 
 class DemonstrationRequest(Strict):
@@ -219,9 +238,13 @@ def create_app(
         else check_positive_int("compute_threads", compute_threads)
     )
 
+    def counted(function: Any, *args: Any, **kwargs: Any) -> Any:
+        with manager.foreground.busy():
+            return function(*args, **kwargs)
+
     async def heavy(function: Any, *args: Any, **kwargs: Any) -> Any:
         return await anyio.to_thread.run_sync(
-            functools.partial(function, *args, **kwargs), limiter=limiter
+            functools.partial(counted, function, *args, **kwargs), limiter=limiter
         )
 
     app.add_middleware(_BodyLimit, max_body=MAX_BODY, max_upload=max_upload)
@@ -265,13 +288,26 @@ def create_app(
 
     @app.get("/api/domains", tags=["domains"])
     def domains() -> dict:
-        """The domains a session can use, the default first."""
+        """The domains a session can use, the default first, with each one's default cost
+        of a question and whether its query set is built."""
         listed = sorted(manager.domains, key=lambda n: (n != default_domain, n))
+        ready = {}
+        for name in listed:
+            found = manager.resources.preparation(manager.check_config({"domain": name}))
+            ready[name] = bool(found and found.status()["ready"])
         return {
             "default": default_domain,
             "domains": listed,
             "teleoperation": [*TELEOP_DOMAINS, *SERVER_TELEOP_DOMAINS],
+            "default_costs": {name: DEFAULT_COST.get(name, 0.0) for name in listed},
+            "ready": ready,
         }
+
+    @app.post("/api/preparations", status_code=202, tags=["domains"])
+    def prepare(body: PreparationRequest) -> dict:
+        """Start building the query set of a domain (if it is not built or being built);
+        its progress: ``ready``, ``fraction``, ``eta_seconds``. Poll with the same call."""
+        return manager.prepare(body.model_dump()).status()
 
     # ----- sessions ------------------------------------------------------------------------
     @app.post("/api/sessions", status_code=201, response_model=SessionCreated, tags=["sessions"])
@@ -286,6 +322,25 @@ def create_app(
     @app.get("/api/sessions/{session_id}", tags=["sessions"])
     def get_session(session_id: Session) -> dict:
         """State: numbers of demonstrations and answers, current estimate, ``done``."""
+        return manager.state(session_id)
+
+    @app.get("/api/sessions/{session_id}/resume-link", tags=["sessions"])
+    def resume_link(session_id: Session, request: Request) -> dict:
+        """A link that opens this session in another browser (it carries the token: share
+        it only with yourself)."""
+        return {"url": f"/#/resume/{session_id}/{_token(request, session_id)}"}
+
+    @app.post("/api/sessions/{session_id}/resume", tags=["sessions"])
+    def resume(session_id: Session, request: Request, response: Response) -> dict:
+        """Open the session in this browser: the token (``Authorization: Bearer``) becomes
+        its cookie. Returns the session's state."""
+        response.set_cookie(
+            f"dempref_{session_id}",
+            _token(request, session_id) or "",
+            httponly=True,
+            samesite="strict",
+            path="/",
+        )
         return manager.state(session_id)
 
     @app.post("/api/sessions/{session_id}/demonstrations", status_code=201, tags=["sessions"])
@@ -324,7 +379,7 @@ def create_app(
     @app.post("/api/sessions/{session_id}/teleop/{teleop_id}/step", tags=["teleoperation"])
     def step_teleop(session_id: Session, teleop_id: str, body: TeleopStepRequest) -> dict:
         """Hold ``action`` for ``repeat`` control steps; the poses reached and ``done``."""
-        return teleops.step(session_id, teleop_id, body.action, body.repeat)
+        return counted(teleops.step, session_id, teleop_id, body.action, body.repeat)
 
     @app.delete(
         "/api/sessions/{session_id}/teleop/{teleop_id}", status_code=204, tags=["teleoperation"]

@@ -9,11 +9,20 @@ served after a restart.
 
 Every demonstration and answer is committed to the store *before* the
 operation returns; the next query is then computed right away, so it is
-ready when the person asks for it.
+ready when the person asks for it. While the person watches a question, the
+next question for each possible answer is computed and rendered ahead of time
+at low priority (:mod:`dempref.app.speculation`); the answer adopts its
+outcome, which is exactly what computing it then would give.
+
+The manager's rooms: :class:`~dempref.app.resources.Resources` (domains and
+query sets, built once with progress), :class:`~dempref.app.players.Players`
+(animations), :class:`~dempref.app.speculation.Speculator` (work ahead of
+time).
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import hmac
 import secrets
@@ -30,19 +39,30 @@ import numpy as np
 
 from dempref._checks import check_positive_int
 from dempref.acquisition import ACQUISITIONS
-from dempref.app import media
+from dempref.app.errors import AppError, BadRequest, Conflict, Forbidden, NotFound
 from dempref.app.explain import describe, explain
+from dempref.app.players import Players
+from dempref.app.resources import UPLOAD_PREFIX, Preparation, Resources
+from dempref.app.speculation import Foreground, Outcome, Round, Speculator
 from dempref.app.store import Store
 from dempref.belief import SamplerSettings
 from dempref.choice import ABOUT_EQUAL, CHOICE_MODELS, make_choice_model
-from dempref.domains import Domain, make, names
-from dempref.errors import DemprefError, InputError
+from dempref.domains import Domain, names
+from dempref.errors import InputError
 from dempref.learner import Learner
 from dempref.queries import QuerySet
+from dempref.search import Selection
 from dempref.stopping import COSTS, make_cost
 
-UPLOAD_PREFIX = "upload:"
-"""Sessions on an uploaded trajectory set name their domain ``upload:<set id>``."""
+__all__ = [
+    "UPLOAD_PREFIX",
+    "AppError",
+    "BadRequest",
+    "Conflict",
+    "Forbidden",
+    "NotFound",
+    "SessionManager",
+]
 
 TELEOP_DOMAINS = ("driver",)
 """Domains the browser can teleoperate live (it replicates their dynamics)."""
@@ -54,37 +74,24 @@ FAST_DOMAINS = ("driver", "lds")
 """Domains whose features are vectorized: large query sets are generated in seconds.
 Simulator domains (MuJoCo, Box2D) get at most ``sim_queries`` candidates."""
 
+DEFAULT_COST = {
+    # epsilon (bits) of the query-independent cost tuned by `dempref experiment
+    # stopping-constant` (default scale: 8 tuning users, 30 weak queries, 20,000-query
+    # sets; docs/results/stopping-constant.md), the mean over the tuning users of the
+    # paper's rule. Lunar Lander is not in that experiment's defaults: its value is from
+    # the same experiment run with `--domains lunar_lander`. Re-running the experiment
+    # updates these numbers and nothing else.
+    "lds": 0.2555,
+    "driver": 0.1907,
+    "tosser": 0.1057,
+    "fetch": 0.1459,
+    "lunar_lander": 0.2583,
+}
+"""Default cost of a question per domain (constant cost; other sets: no cost)."""
 
-class AppError(DemprefError):
-    """An error with an HTTP status, raised by the session logic."""
-
-    status = 400
-
-    def __init__(self, message: str) -> None:
-        super().__init__(message)
-        self.message = message
-
-
-class BadRequest(AppError, ValueError):
-    """The request is well-formed but its values are not acceptable (400)."""
-
-
-class NotFound(AppError):
-    """No such session, study, participant or media (404)."""
-
-    status = 404
-
-
-class Forbidden(AppError):
-    """The token is missing or belongs to someone else (403)."""
-
-    status = 403
-
-
-class Conflict(AppError):
-    """The request does not fit the session's state: stale query, already answered (409)."""
-
-    status = 409
+OPTIMIZE_EVALUATIONS = {True: 4000, False: 600}
+"""Rollouts of the robot's choice on the result page, by ``Domain.smooth``: the
+simulator domains are 10-100 times slower per rollout (Fetch: 600 take about 6 s)."""
 
 
 def new_token() -> str:
@@ -100,7 +107,10 @@ def token_hash(token: str) -> str:
 def check_token(token: str | None, stored_hash: str) -> None:
     """Raise :class:`Forbidden` unless ``token`` hashes to ``stored_hash``."""
     if not token or not hmac.compare_digest(token_hash(token), stored_hash):
-        raise Forbidden("this session needs its own token: `Authorization: Bearer <token>`.")
+        raise Forbidden(
+            "this session belongs to the browser that started it: open its resume link "
+            "(offered on the session's pages) to continue it here."
+        )
 
 
 def default_config() -> dict[str, Any]:
@@ -109,24 +119,12 @@ def default_config() -> dict[str, Any]:
         "domain": "driver",
         "query_type": "weak",
         "acquisition": "information",
-        "cost": 0.0,
+        "cost": None,  # the domain's DEFAULT_COST
         "cost_kind": "constant",
         "max_queries": 20,
         "beta_demo": 0.2,
         "n_samples": 100,
     }
-
-
-def build_query_set(
-    domain: str, n: int, *, seed: int = 0, cache_dir: str | Path | None = None
-) -> QuerySet:
-    """The candidate queries of a domain: ``n`` random two-option queries with ``params``.
-
-    Uses :func:`dempref.generation.cached_query_set` (cached on disk).
-    """
-    from dempref.generation import cached_query_set
-
-    return cached_query_set(domain, n, seed=seed, jobs=1, cache_dir=cache_dir)
 
 
 @dataclass
@@ -152,8 +150,9 @@ class SessionManager:
         n_queries: size of a domain's generated query set for new sessions.
         query_seed: seed of the generated query sets.
         cache_dir: where generated query sets are cached (default dempref's cache).
-        prerender: render the options' animations in a background thread as
-            soon as a query is chosen.
+        prerender: render the options' animations as soon as a query is chosen, and
+            the next question for each answer while the person watches
+            (:mod:`dempref.app.speculation`); otherwise only when asked for.
         domains: the domains new sessions may use (default all registered).
         sim_queries: at most this many candidates for simulator domains (not
             in :data:`FAST_DOMAINS`), whose rollouts are slow.
@@ -186,64 +185,41 @@ class SessionManager:
         self.domains = tuple(domains or (n for n in names() if not n.endswith("_test")))
         self._live: dict[str, Live] = {}
         self._live_lock = threading.Lock()
-        self._build_locks: dict[str, threading.Lock] = {}
-        self._query_sets: dict[tuple, QuerySet] = {}
-        self._scales: dict[tuple, np.ndarray] = {}
-        self._domain_objects: dict[str, Domain] = {}
-        self._domain_locks: dict[str, threading.Lock] = {}
-        self._cache_lock = threading.Lock()
-        self._render_pool = ThreadPoolExecutor(max_workers=1) if prerender else None
-        self._render_backlog = 0
+        self.resources = Resources(store, cache_dir=cache_dir)
+        self.players = Players(store, self.resources, prerender=prerender)
+        self.foreground = Foreground()
+        self.speculator = Speculator(
+            self.foreground,
+            self._render_ahead,
+            self.players.cancel_background,
+            enabled=prerender,
+        )
+        self._results = ThreadPoolExecutor(1, thread_name_prefix="dempref-result")
 
     def close(self) -> None:
-        """Stop the background renderer and release the domains."""
-        if self._render_pool is not None:
-            self._render_pool.shutdown(wait=False, cancel_futures=True)
-        for domain in self._domain_objects.values():
-            domain.close()
+        """Stop the background work and release the domains."""
+        self.speculator.close()
+        self.players.close()
+        self._results.shutdown(wait=False, cancel_futures=True)
+        self.resources.close()
 
     # ----- shared resources ------------------------------------------------------------------
-    def _lock_for(self, table: dict[str, threading.Lock], key: str) -> threading.Lock:
-        with self._cache_lock:
-            return table.setdefault(key, threading.Lock())
-
     def domain(self, name: str) -> Domain:
-        """The shared domain object ``name`` (use with :meth:`domain_lock`)."""
-        with self._lock_for(self._domain_locks, name):
-            if name not in self._domain_objects:
-                self._domain_objects[name] = make(name)
-            return self._domain_objects[name]
+        """The shared domain object ``name`` (rollouts under :meth:`domain_lock`)."""
+        return self.resources.domain(name)
 
     def domain_lock(self, name: str) -> threading.Lock:
-        """Serializes rollouts and renders of a domain (simulators are not thread-safe)."""
-        return self._lock_for(self._domain_locks, name + "/sim")
+        """Serializes rollouts of a domain (simulators are not thread-safe)."""
+        return self.resources.domain_lock(name)
 
     def query_set(self, config: dict[str, Any]) -> QuerySet:
         """The session's query set (built once per process)."""
-        key = (config["domain"], config["n_queries"], config["query_seed"])
-        with self._lock_for(self._build_locks, repr(key)):
-            if key not in self._query_sets:
-                self._query_sets[key] = self._build(config)
-            return self._query_sets[key]
+        return self.resources.query_set(config)
 
-    def _build(self, config: dict[str, Any]) -> QuerySet:
-        name = config["domain"]
-        if name.startswith(UPLOAD_PREFIX):
-            stored = self.store.trajectory_set(name[len(UPLOAD_PREFIX) :])
-            if stored is None:
-                raise NotFound(f"trajectory set {name!r} does not exist.")
-            import io
-
-            features = np.load(io.BytesIO(stored[0]), allow_pickle=False)
-            return QuerySet.from_features(
-                features,
-                names=stored[1],
-                max_pairs=config["n_queries"],
-                rng=config["query_seed"],
-            )
-        return build_query_set(
-            name, config["n_queries"], seed=config["query_seed"], cache_dir=self.cache_dir
-        )
+    def prepare(self, request: dict[str, Any]) -> Preparation:
+        """Start building the query set a session with ``request`` would use (see
+        :class:`~dempref.app.resources.Preparation` for its progress)."""
+        return self.resources.prepare(self.check_config(request))
 
     def feature_names(self, config: dict[str, Any]) -> list[str]:
         """Names of the session's features."""
@@ -256,11 +232,12 @@ class SessionManager:
 
     def feature_scale(self, config: dict[str, Any]) -> np.ndarray:
         """Spread ``(d,)`` of each feature over the query set's trajectories."""
-        key = (config["domain"], config["n_queries"], config["query_seed"])
-        if key not in self._scales:
-            features = self.query_set(config).trajectory_features[:50_000]
-            self._scales[key] = features.std(axis=0)
-        return self._scales[key]
+        return self.resources.feature_scale(config)
+
+    def _describe(self, config: dict[str, Any], features: Any) -> str:
+        """One trajectory in words, against the query set's trajectories."""
+        reference = self.query_set(config).trajectory_features[:20_000]
+        return describe(config["domain"], self.feature_names(config), features, reference)
 
     # ----- creation ---------------------------------------------------------------------------
     def check_config(self, request: dict[str, Any]) -> dict[str, Any]:
@@ -285,6 +262,8 @@ class SessionManager:
                 raise BadRequest(
                     f"`{key}` must be one of {', '.join(sorted(table))}; got {config[key]!r}."
                 )
+        if config["cost"] is None:
+            config["cost"] = DEFAULT_COST.get(domain, 0.0)
         fast = domain in FAST_DOMAINS or domain.startswith(UPLOAD_PREFIX)
         config.setdefault(
             "n_queries", self.n_queries if fast else min(self.n_queries, self.sim_queries)
@@ -301,7 +280,8 @@ class SessionManager:
         participant_id: str | None = None,
         token: str | None = None,
     ) -> tuple[str, str]:
-        """Create a session; returns ``(id, token)``."""
+        """Create a session; returns ``(id, token)``. Waits for the query set if it is
+        being built (:meth:`prepare` starts that earlier and shows its progress)."""
         config = self.check_config(request)
         self.query_set(config)  # fail now, not at the first question, if it cannot be built
         session_id = secrets.token_hex(8)
@@ -313,6 +293,9 @@ class SessionManager:
             study_id=study_id,
             participant_id=participant_id,
         )
+        live = self.live(session_id)
+        with live.lock:
+            self._speculate(live, None)  # the first question, while they demonstrate
         return session_id, token
 
     def authenticate(self, session_id: str, token: str | None) -> None:
@@ -337,16 +320,16 @@ class SessionManager:
         )
 
     @staticmethod
-    def _seed_step(live: Live, step: int, purpose: int = 0) -> None:
+    def _seed(learner: Learner, config: dict[str, Any], step: int, purpose: int = 0) -> None:
         """Give the learner the generator of one step, so a replay draws the same numbers."""
-        live.learner.rng = np.random.default_rng([live.config["seed"], step, purpose])
+        learner.rng = np.random.default_rng([config["seed"], step, purpose])
 
     def live(self, session_id: str) -> Live:
         """The in-memory session, rebuilt from the store if needed."""
         with self._live_lock:
             if session_id in self._live:
                 return self._live[session_id]
-        with self._lock_for(self._build_locks, "session/" + session_id):
+        with self.resources.lock("session/" + session_id):
             with self._live_lock:
                 if session_id in self._live:
                     return self._live[session_id]
@@ -363,20 +346,51 @@ class SessionManager:
 
     def forget(self, session_id: str) -> None:
         """Drop the in-memory session (it is rebuilt from the store on next use)."""
+        self.speculator.drop(session_id)
         with self._live_lock:
             self._live.pop(session_id, None)
 
     def _apply(self, live: Live, seq: int, kind: str, payload: dict[str, Any]) -> None:
-        self._seed_step(live, seq)
         if kind == "demonstration":
+            self._seed(live.learner, live.config, seq)
             live.learner.add_demonstrations(np.asarray(payload["features"])[None, :])
+        else:
+            self._update(live.learner, live.config, seq, payload["index"], payload["answer"])
+        self._count(live, seq, kind, payload)
+
+    @staticmethod
+    def _count(live: Live, seq: int, kind: str, payload: dict[str, Any]) -> None:
+        if kind == "demonstration":
             live.n_demonstrations += 1
         else:
-            live.learner.update(int(payload["index"]), int(payload["answer"]))
             live.n_answers += 1
             if live.first_value is None:
                 live.first_value = float(payload["value"])
         live.n_events = seq
+
+    # The two steps of Algorithm 1 as functions of a learner, shared by the answers and
+    # by their speculative outcomes (which must compute exactly the same).
+    def _update(
+        self, learner: Learner, config: dict[str, Any], seq: int, index: int, answer: int
+    ) -> None:
+        self._seed(learner, config, seq)
+        learner.update(int(index), int(answer))
+
+    def _next_query(
+        self, learner: Learner, config: dict[str, Any], n_answers: int, n_events: int
+    ) -> tuple[Selection | None, str | None]:
+        """The next selection, or why the session ends (``budget``, ``exhausted``,
+        ``stopping_rule``)."""
+        if n_answers >= int(config["max_queries"]):
+            return None, "budget"
+        self._seed(learner, config, n_events, 1)
+        try:
+            selection = learner.select()
+        except InputError:
+            return None, "exhausted"
+        if learner.should_stop(selection):
+            return selection, "stopping_rule"
+        return selection, None
 
     # ----- state --------------------------------------------------------------------------------
     def state(self, session_id: str) -> dict[str, Any]:
@@ -418,6 +432,13 @@ class SessionManager:
         given = [x is not None for x in (params, controls, trajectory)]
         if sum(given) != 1:
             raise BadRequest("give exactly one of `params`, `controls` or `trajectory`.")
+        if trajectory is not None:
+            failed = self.players.failure(session_id, f"t{trajectory}")
+            if failed is not None:
+                raise Conflict(
+                    "this try was not kept: its animation could not be shown, so you could "
+                    f"not see what you picked ({failed}) Pick another one."
+                )
         with live.lock:
             if live.done_reason is not None:
                 raise Conflict("the session is finished; it takes no more demonstrations.")
@@ -434,13 +455,12 @@ class SessionManager:
                 self.forget(session_id)
                 raise Conflict("the session changed meanwhile; reload it.") from None
             self._apply(live, seq, "demonstration", payload)
+            self._speculate(live, None)  # the first question under the new prior
         return {
             "n_demonstrations": live.n_demonstrations,
             "features": payload["features"],
             "key": f"d{live.n_demonstrations}",
-            "description": describe(
-                live.config["domain"], self.feature_names(live.config), payload["features"]
-            ),
+            "description": self._describe(live.config, payload["features"]),
         }
 
     def _demonstration(
@@ -496,6 +516,8 @@ class SessionManager:
                 pending = self.store.pending(session_id)
                 if pending is None or pending.get("seq") != live.n_events:
                     pending = self._choose(live)
+                elif not self.speculator.watching(session_id, live.n_events):
+                    self._speculate(live, pending)  # e.g. after a restart
                 if pending is not None and pending.get("shown_at") is None:
                     pending["shown_at"] = time.time()
                     stored = {k: v for k, v in pending.items() if k not in ("query_id", "created")}
@@ -505,21 +527,25 @@ class SessionManager:
         return self._describe_query(live, pending)
 
     def _choose(self, live: Live) -> dict[str, Any] | None:
-        """Select the next query and store it as pending, or finish the session."""
-        reason = None
-        if live.n_answers >= int(live.config["max_queries"]):
-            reason = "budget"
+        """Select the next query (or take the one computed ahead) and store it as pending,
+        or finish the session."""
+        ahead = self.speculator.claim(live.id, live.n_events, None, None)
+        if ahead is not None:
+            _, selection, reason = ahead
         else:
-            self._seed_step(live, live.n_events, 1)
-            try:
-                selection = live.learner.select()
-            except InputError:
-                selection, reason = None, "exhausted"
-            if selection is not None and live.learner.should_stop(selection):
-                reason = "stopping_rule"
+            selection, reason = self._next_query(
+                live.learner, live.config, live.n_answers, live.n_events
+            )
+        return self._settle(live, selection, reason)
+
+    def _settle(
+        self, live: Live, selection: Selection | None, reason: str | None
+    ) -> dict[str, Any] | None:
+        """Store ``selection`` as the pending query and start its renders, or finish."""
         if reason is not None:
             self.store.set_done(live.id, reason)
             live.done_reason = reason
+            self._results.submit(self._warm_result, live.id)
             return None
         options = list(live.learner.query_set.options(selection.index))
         pending = {
@@ -536,8 +562,63 @@ class SessionManager:
         self.store.set_pending(live.id, query_id, pending)
         pending["query_id"] = query_id
         for option in options:
-            self._prerender(live.id, live.config, f"t{option}")
+            self.players.prerender(live.id, live.config, f"t{option}")
+        self._speculate(live, pending)
         return pending
+
+    # ----- ahead of time ------------------------------------------------------------------------
+    def _speculate(self, live: Live, pending: dict[str, Any] | None) -> None:
+        """Compute and render, in the background, what each answer to ``pending`` leads to
+        (``None``: the first question). Call with ``live.lock`` held."""
+        if not self.speculator.enabled or live.done_reason is not None:
+            return
+        config, base = live.config, _fork(live.learner)
+        n_answers, n_events = live.n_answers, live.n_events
+
+        def keys(selection: Selection | None, reason: str | None) -> list[str]:
+            if selection is None or reason is not None:
+                return []
+            return [f"t{o}" for o in base.query_set.options(selection.index)]
+
+        if pending is None:
+
+            def first(outcome: Outcome) -> tuple[None, Selection | None, str | None]:
+                selection, reason = self._next_query(_fork(base), config, n_answers, n_events)
+                outcome.keys = keys(selection, reason)
+                return None, selection, reason
+
+            self.speculator.submit(Round(live.id, n_events, None, [Outcome(None)], first))
+            return
+
+        index = int(pending["index"])
+
+        def after(outcome: Outcome) -> tuple[Learner, Selection | None, str | None]:
+            learner = _fork(base)
+            self._update(learner, config, n_events + 1, index, outcome.answer)
+            selection, reason = self._next_query(learner, config, n_answers + 1, n_events + 1)
+            outcome.keys = keys(selection, reason)
+            return learner, selection, reason
+
+        # Likeliest answer first: its mean probability under the belief samples.
+        log_probs = base.choice.log_probs(base.samples.weights, base.query_set.query(index)[None])
+        probabilities = np.exp(log_probs).mean(axis=0)[0]
+        answers = [0, 1, ABOUT_EQUAL] if config["query_type"] == "weak" else [0, 1]
+        outcomes = [Outcome(a, float(probabilities[a])) for a in answers]
+        self.speculator.submit(Round(live.id, n_events, index, outcomes, after))
+
+    def _render_ahead(self, session_id: str, key: str) -> None:
+        row = self.store.session(session_id)
+        if row is not None:
+            self.players.render_ahead(session_id, row.config, key)
+
+    def _warm_result(self, session_id: str) -> None:
+        """Compute the result page's robot choice now the session is finished."""
+        try:
+            with self.foreground.busy():
+                live = self.live(session_id)
+                self.players.prerender(live.id, live.config, self.robot_choice(live)["key"])
+        except (AppError, InputError, sqlite3.Error):
+            pass  # computed again, with the error shown, when the page asks
 
     def _describe_query(self, live: Live, pending: dict[str, Any]) -> dict[str, Any]:
         config = live.config
@@ -640,8 +721,18 @@ class SessionManager:
                 raise Conflict(
                     f"query {query_id!r} was already answered; nothing changed."
                 ) from None
-            self._apply(live, seq, "answer", payload)
-            self._choose(live)
+            ahead = self.speculator.claim(live.id, live.n_events, int(pending["index"]), code)
+            if ahead is not None:
+                learner, selection, reason = ahead
+                learner.n_threads = self.selection_threads
+                live.learner = learner
+                self._count(live, seq, "answer", payload)
+            else:
+                self._apply(live, seq, "answer", payload)
+                selection, reason = self._next_query(
+                    live.learner, live.config, live.n_answers, live.n_events
+                )
+            self._settle(live, selection, reason)
         return {"n_answers": live.n_answers, "done": live.done_reason is not None}
 
     @staticmethod
@@ -661,6 +752,8 @@ class SessionManager:
             if live.done_reason is None:
                 self.store.set_done(session_id, "user")
                 live.done_reason = "user"
+                self.speculator.drop(session_id)
+                self._results.submit(self._warm_result, session_id)
         return self.state(session_id)
 
     # ----- gallery, result ----------------------------------------------------------------------
@@ -671,6 +764,8 @@ class SessionManager:
         rng = np.random.default_rng([live.config["seed"], 1_000_000 + live.n_demonstrations])
         picks = rng.choice(len(features), size=min(n, len(features)), replace=False)
         names = self.feature_names(live.config)
+        for i in picks:
+            self.players.prerender(session_id, live.config, f"t{int(i)}")
         return {
             "trajectories": [
                 {
@@ -678,7 +773,7 @@ class SessionManager:
                     "player_url": f"/api/sessions/{session_id}/media/t{int(i)}",
                     "media_url": f"/api/sessions/{session_id}/media/t{int(i)}/animation.gif",
                     "features": dict(zip(names, features[i].tolist(), strict=True)),
-                    "description": describe(live.config["domain"], names, features[i]),
+                    "description": self._describe(live.config, features[i]),
                 }
                 for i in picks
             ]
@@ -706,7 +801,7 @@ class SessionManager:
                 "features": dict(zip(names, choice["features"], strict=True)),
                 "player_url": f"/api/sessions/{session_id}/media/{choice['key']}",
                 "media_url": f"/api/sessions/{session_id}/media/{choice['key']}/animation.gif",
-                "description": describe(live.config["domain"], names, choice["features"]),
+                "description": self._describe(live.config, choice["features"]),
             },
             "plot_url": f"/api/sessions/{session_id}/result/weights.png",
             "n_answers": live.n_answers,
@@ -720,9 +815,15 @@ class SessionManager:
         controls when :mod:`dempref.trajopt` applies, else the best of the query set
         (cached in the store per number of events)."""
         key = f"r{live.n_events}"
-        cached = self.store.media(live.id, key, "choice")
-        if cached is not None:
-            return cached[1]
+        with self.resources.lock(f"choice/{live.id}/{key}"):  # once, if asked twice at once
+            cached = self.store.media(live.id, key, "choice")
+            if cached is not None:
+                return cached[1]
+            choice = self._robot_choice(live, key)
+            self.store.put_media(live.id, key, "choice", b"", choice)
+        return choice
+
+    def _robot_choice(self, live: Live, key: str) -> dict[str, Any]:
         estimate = live.learner.samples.mean_direction()
         query_set = live.learner.query_set
         best = int(np.argmax(query_set.trajectory_features @ estimate))
@@ -734,13 +835,16 @@ class SessionManager:
         if not live.config["domain"].startswith(UPLOAD_PREFIX):
             from dempref.trajopt import optimize_trajectory
 
-            domain = self.domain(live.config["domain"])
-            with self.domain_lock(live.config["domain"]):
+            # Its own domain object, so that hundreds of rollouts do not hold up the
+            # animations and teleoperation of other sessions on the shared one.
+            name = live.config["domain"]
+            domain = self.domain(name + OPTIMIZER)
+            with self.domain_lock(name + OPTIMIZER):
                 optimized = optimize_trajectory(
                     domain,
                     estimate,
                     n_restarts=2,
-                    max_evaluations=4000,
+                    max_evaluations=OPTIMIZE_EVALUATIONS[bool(domain.smooth)],
                     rng=np.random.default_rng([live.config["seed"], live.n_events, 2]),
                 )
             if float(optimized.features @ estimate) > float(np.dot(choice["features"], estimate)):
@@ -750,7 +854,6 @@ class SessionManager:
                     "params": np.asarray(optimized.params).tolist(),
                     "features": np.asarray(optimized.features).tolist(),
                 }
-        self.store.put_media(live.id, key, "choice", b"", choice)
         return choice
 
     def weights_plot(self, session_id: str) -> bytes:
@@ -767,128 +870,13 @@ class SessionManager:
         return data
 
     # ----- media ------------------------------------------------------------------------------
-    def _trajectory(self, session_id: str, config: dict[str, Any], key: str) -> Any:
-        """The rollout named by a media key: ``t<i>`` (query set), ``d<k>`` (demonstration),
-        ``r<n>`` (robot's choice)."""
-        domain = self.domain(config["domain"])
-        kind, number = key[0], int(key[1:])
-        if kind == "t":
-            params = self.query_set(config).params
-            if params is None:
-                raise NotFound(f"media {key!r}: this query set has no trajectory parameters.")
-            flat = params.reshape(-1, params.shape[-1])
-            if not 0 <= number < len(flat):
-                raise NotFound(f"media {key!r} does not exist.")
-            return domain.rollout(flat[number])
-        if kind == "d":
-            demos = [e for e in self.store.events(session_id) if e.kind == "demonstration"]
-            if not 1 <= number <= len(demos):
-                raise NotFound(f"media {key!r} does not exist.")
-            payload = demos[number - 1].payload
-            if payload["source"] == "params":
-                return domain.rollout(np.asarray(payload["params"]))
-            if payload["source"] == "controls":
-                return domain.rollout_controls(np.asarray(payload["controls"]))
-            return self._trajectory(session_id, config, f"t{payload['trajectory']}")
-        choice = self.store.media(session_id, key, "choice")
-        if choice is None or "params" not in choice[1]:
-            raise NotFound(f"media {key!r} does not exist.")
-        return domain.rollout(np.asarray(choice[1]["params"]))
-
-    def _frames(self, session_id: str, config: dict[str, Any], key: str) -> tuple[list, float]:
-        if config["domain"].startswith(UPLOAD_PREFIX):
-            raise NotFound(f"media {key!r} of an uploaded set are stored as uploaded.")
-        domain = self.domain(config["domain"])
-        with self.domain_lock(config["domain"]):
-            trajectory = self._trajectory(session_id, config, key)
-            try:
-                frames = domain.render(trajectory)
-            except NotImplementedError:
-                raise NotFound(
-                    f"domain {config['domain']!r} cannot draw its trajectories."
-                ) from None
-        # Renderers may draw fewer frames than states (tosser): keep the real duration.
-        return media.subsample(frames, (len(trajectory.states) - 1) * domain.dt)
-
     def media(self, session_id: str, key: str, kind: str) -> tuple[bytes, dict[str, Any]]:
         """Media ``kind`` (``strip``, ``gif``, ``mp4``) of ``key``, rendered once and stored."""
-        config = self.store.session(session_id).config
-        if config["domain"].startswith(UPLOAD_PREFIX) and key.startswith("t"):
-            return self._uploaded_media(config, key, kind, session_id)
-        if config["domain"].startswith(UPLOAD_PREFIX) and key.startswith("d"):
-            demos = [e for e in self.store.events(session_id) if e.kind == "demonstration"]
-            number = int(key[1:])
-            if not 1 <= number <= len(demos):
-                raise NotFound(f"media {key!r} does not exist.")
-            key = f"t{demos[number - 1].payload['trajectory']}"
-            return self._uploaded_media(config, key, kind, session_id)
-        stored = self.store.media(session_id, key, kind)
-        if stored is not None:
-            return stored
-        frames, fps = self._frames(session_id, config, key)
-        if kind == "strip":
-            data, meta = media.strip(frames, fps)
-        elif kind == "gif":
-            data, meta = media.gif(frames, fps), {"fps": fps}
-        else:
-            data, meta = media.mp4(frames, fps), {"fps": fps}
-        self.store.put_media(session_id, key, kind, data, meta)
-        return data, meta
+        return self.players.media(session_id, key, kind)
 
     def player(self, session_id: str, key: str) -> dict[str, Any]:
-        """What the browser's player needs to show ``key``.
-
-        Driver trajectories are drawn by the browser itself from the states
-        (``kind: "states"``: no rendering, instant); others from a rendered
-        frame strip (``kind: "strip"``).
-        """
-        config = self.store.session(session_id).config
-        if config["domain"] in TELEOP_DOMAINS:
-            domain = self.domain(config["domain"])
-            with self.domain_lock(config["domain"]):
-                trajectory = self._trajectory(session_id, config, key)
-            return {
-                "kind": "states",
-                "domain": config["domain"],
-                "states": np.asarray(trajectory.states).tolist(),
-                "other_states": np.asarray(trajectory.extra["other_states"]).tolist(),
-                "n_frames": len(trajectory.states),
-                "fps": 1.0 / domain.dt,
-                "frame_width": 280,
-                "frame_height": 350,
-            }
-        _, meta = self.media(session_id, key, "strip")
-        return {"kind": "strip", **meta}
-
-    def _uploaded_media(
-        self, config: dict[str, Any], key: str, kind: str, session_id: str
-    ) -> tuple[bytes, dict[str, Any]]:
-        set_id = config["domain"][len(UPLOAD_PREFIX) :]
-        stored_kind = "strip" if kind == "strip" else "original"
-        stored = self.store.trajectory_media(set_id, int(key[1:]), stored_kind)
-        if stored is None:
-            raise NotFound(f"media {key!r} does not exist.")
-        return stored
-
-    def _prerender(self, session_id: str, config: dict[str, Any], key: str) -> None:
-        """Render a strip in the background, unless a backlog says the machine is busy."""
-        if config["domain"].startswith(UPLOAD_PREFIX) or config["domain"] in TELEOP_DOMAINS:
-            return  # uploads are stored rendered; the browser draws Driver itself
-        with self._cache_lock:
-            if self._render_pool is None or self._render_backlog > 4:
-                return
-            self._render_backlog += 1
-
-        def work() -> None:
-            try:
-                self.media(session_id, key, "strip")
-            except (DemprefError, NotImplementedError, sqlite3.Error):
-                pass  # rendered again, with the error shown, when the browser asks for it
-            finally:
-                with self._cache_lock:
-                    self._render_backlog -= 1
-
-        self._render_pool.submit(work)
+        """What the browser's player needs to show ``key`` (:meth:`Players.player`)."""
+        return self.players.player(session_id, key)
 
     # ----- export --------------------------------------------------------------------------
     def export(self, session_id: str) -> dict[str, Any]:
@@ -922,3 +910,17 @@ class SessionManager:
             "estimate": live.learner.samples.mean_direction().tolist(),
             "belief_samples": live.learner.samples.weights.tolist(),
         }
+
+
+OPTIMIZER = "#optimizer"
+"""Suffix of the domain objects that optimize the robot's choice (see :meth:`_robot_choice`)."""
+
+
+def _fork(learner: Learner) -> Learner:
+    """A copy of ``learner`` that an update or a selection leaves the original unchanged
+    by (beliefs and samples are immutable; the list of asked queries is copied), scanning
+    in one thread (the choice does not depend on the number of threads)."""
+    fork = copy.copy(learner)
+    fork.excluded = list(learner.excluded)
+    fork.n_threads = 1
+    return fork

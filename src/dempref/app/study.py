@@ -88,7 +88,9 @@ def _check_password(password: str | None, stored: str) -> None:
     if not password or not hmac.compare_digest(
         _password_hash(password, bytes.fromhex(salt)), stored
     ):
-        raise Forbidden("the experimenter password is wrong (header `X-Study-Password`).")
+        raise Forbidden(
+            "that is not the experimenter password of this study; check it and try again."
+        )
 
 
 class Studies:
@@ -346,12 +348,14 @@ def add_routes(app: FastAPI, manager: SessionManager) -> None:
     @app.get("/api/participants/{participant_id}/query", tags=["studies"])
     def next_step(participant_id: str, token: Token) -> dict:
         """The next question (``stage: question``), final comparison, or ``stage: done``."""
-        return studies.next(participant_id, token)
+        with manager.foreground.busy():
+            return studies.next(participant_id, token)
 
     @app.post("/api/participants/{participant_id}/answers", tags=["studies"])
     def answer(participant_id: str, token: Token, body: StudyAnswer) -> dict:
         """Answer the open question with the two survey items."""
-        return studies.answer(participant_id, token, body)
+        with manager.foreground.busy():
+            return studies.answer(participant_id, token, body)
 
     @app.post("/api/participants/{participant_id}/final", tags=["studies"])
     def final(participant_id: str, token: Token, body: FinalRating) -> dict:

@@ -1,0 +1,318 @@
+"""Work done ahead of time while a person watches: the next question for each answer.
+
+While a person watches the options of a question, the app computes, for each
+answer they may give, the belief update and the next question, and renders
+that question's options; when they answer, the next question is ready and
+playable at once. Before the first question (while they demonstrate) it
+computes and renders the first question the same way.
+
+How it behaves (a crowd load test builds on this):
+
+* **Lower priority than a person's requests.** All of it runs on one
+  background thread (at OS niceness +10 where the platform allows), never on
+  a thread that serves requests. Before every step — one outcome (belief
+  update and query selection, single-threaded), or one render — the thread
+  waits until no request of a person is in progress: the server counts its
+  heavy requests in and out of :class:`Foreground`. The renders it starts
+  carry a background :class:`~dempref.domains.rendering.RenderTicket`, so the
+  GL thread serves a person's renders first, frame by frame. Work done for
+  someone still watching thus yields to answers that are waiting; under a
+  crowd it does not happen, and each answer is computed when it comes, as
+  without speculation.
+* **Bounded.** One :class:`Round` per session, for its open question: a new
+  question replaces the session's round and cancels what is left of the old
+  one (steps not started are dropped, its background renders cancelled
+  through their tickets). At most :data:`MAX_ROUNDS` rounds wait in all (the
+  oldest is dropped beyond). A round holds one :class:`Outcome` per possible
+  answer (2 or 3; one for the first question) and renders at most the two
+  options of each.
+* **Exact.** An outcome is computed by the same code the answer would run
+  (the session manager's), on a copy of the session's learner, with the same
+  generators seeded from ``(seed, step)``: adopting it gives the belief and
+  the question that computing them on demand gives, and the event log still
+  replays to it after a restart. Outcomes are computed likeliest answer first
+  (mean probability of the answer under the current belief samples).
+* **Claimed by the answer.** :meth:`Speculator.claim` takes the answer's
+  outcome out of the session's round: done — used; being computed — waited
+  for; not started — the request computes it itself. The rest of the round is
+  cancelled, and renders of the chosen question still running are promoted to
+  the foreground by whoever asks for them.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+MAX_ROUNDS = 64
+"""Rounds (sessions with a question being watched) waiting for the background thread."""
+
+NICENESS = 10
+"""OS niceness of the background thread (Linux: per thread)."""
+
+
+class Foreground:
+    """Counts the requests of people in progress; background work waits until none is."""
+
+    def __init__(self) -> None:
+        self._n = 0
+        self._cond = threading.Condition()
+
+    @contextmanager
+    def busy(self) -> Iterator[None]:
+        """One request of a person in progress (use around its heavy work)."""
+        with self._cond:
+            self._n += 1
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._n -= 1
+                if self._n == 0:
+                    self._cond.notify_all()
+
+    @property
+    def pending(self) -> int:
+        """Requests in progress now."""
+        return self._n
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Wait until no request is in progress; False if ``timeout`` passed first."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self._n == 0, timeout)
+
+
+QUEUED, RUNNING, DONE = "queued", "running", "done"
+
+
+@dataclass(eq=False)
+class Outcome:
+    """What one answer (``None``: no answer, the first question) leads to.
+
+    Attributes:
+        answer: the answer code, or ``None``.
+        probability: its mean probability under the belief (the order of work).
+        state: ``queued``, ``running`` or ``done``.
+        value: what the computation returned (the manager's own result).
+        keys: media keys to render once computed.
+    """
+
+    answer: int | None
+    probability: float = 1.0
+    state: str = QUEUED
+    value: Any = None
+    error: BaseException | None = None
+    keys: list[str] = field(default_factory=list)
+    finished: threading.Event = field(default_factory=threading.Event)
+
+
+@dataclass(eq=False)
+class Round:
+    """The outcomes of one session's open question (at event count ``seq``, query ``index``).
+
+    ``compute(outcome)`` returns the outcome's value and sets ``outcome.keys``;
+    it runs on the background thread, or on the request's thread when claimed
+    before it started.
+    """
+
+    session_id: str
+    seq: int
+    index: int | None
+    outcomes: list[Outcome]
+    compute: Callable[[Outcome], Any]
+    cancelled: bool = False
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def start(self, outcome: Outcome) -> bool:
+        """Mark ``outcome`` as being computed, unless it was claimed or dropped."""
+        with self.lock:
+            if self.cancelled or outcome.state != QUEUED:
+                return False
+            outcome.state = RUNNING
+            return True
+
+    def run(self, outcome: Outcome) -> None:
+        try:
+            outcome.value = self.compute(outcome)
+        except BaseException as exc:  # noqa: BLE001 - the claimer recomputes and sees it
+            outcome.error = exc
+        with self.lock:
+            outcome.state = DONE
+        outcome.finished.set()
+
+
+class Speculator:
+    """The background thread and the rounds it works on.
+
+    Args:
+        foreground: the requests of people, which the thread yields to.
+        render: ``render(session_id, key)``: make a media key's player now, in
+            this thread, at background priority.
+        cancel_renders: ``cancel_renders(session_id, keys)``: drop background
+            renders nobody waits for.
+        enabled: speculate at all (off: every claim computes on demand).
+        max_rounds: rounds waiting at most.
+    """
+
+    def __init__(
+        self,
+        foreground: Foreground,
+        render: Callable[[str, str], None],
+        cancel_renders: Callable[[str, set[str]], None],
+        *,
+        enabled: bool = True,
+        max_rounds: int = MAX_ROUNDS,
+    ) -> None:
+        self.foreground = foreground
+        self.render = render
+        self.cancel_renders = cancel_renders
+        self.enabled = enabled
+        self.max_rounds = max_rounds
+        self._rounds: OrderedDict[str, Round] = OrderedDict()  # waiting, oldest first
+        self._current: dict[str, Round] = {}  # each session's latest round
+        self._cond = threading.Condition()
+        self._closed = False
+        self._thread: threading.Thread | None = None
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            for round_ in self._current.values():
+                round_.cancelled = True
+            self._cond.notify_all()
+
+    # ----- rounds ------------------------------------------------------------------------------
+    def submit(self, round_: Round) -> None:
+        """Work on ``round_`` in the background, replacing the session's earlier round."""
+        if not self.enabled or self._closed:
+            return
+        dropped = []
+        with self._cond:
+            old = self._current.get(round_.session_id)
+            if old is not None:
+                dropped.append(old)
+            self._rounds.pop(round_.session_id, None)
+            self._rounds[round_.session_id] = round_
+            self._current[round_.session_id] = round_
+            while len(self._rounds) > self.max_rounds:
+                _, oldest = self._rounds.popitem(last=False)
+                dropped.append(oldest)
+                if self._current.get(oldest.session_id) is oldest:
+                    del self._current[oldest.session_id]
+            self._ensure_thread()
+            self._cond.notify_all()
+        for old in dropped:
+            self._cancel(old)
+
+    def claim(self, session_id: str, seq: int, index: int | None, answer: int | None) -> Any:
+        """The value of the session's outcome for ``answer`` to the question at ``seq``
+        (``index``), computed now if the background thread had not started it; ``None``
+        if there is no such round. The rest of the round is cancelled."""
+        with self._cond:
+            round_ = self._current.get(session_id)
+            if round_ is None or round_.seq != seq or round_.index != index:
+                return None
+            del self._current[session_id]
+            self._rounds.pop(session_id, None)
+        outcome = next((o for o in round_.outcomes if o.answer == answer), None)
+        with round_.lock:
+            round_.cancelled = True  # nothing else of it starts
+            state = None if outcome is None else outcome.state
+            if state == QUEUED:
+                outcome.state = RUNNING
+        kept = set(outcome.keys) if outcome is not None else set()
+        self._cancel(round_, keep=kept)
+        if outcome is None:
+            return None
+        if state == QUEUED:
+            round_.run(outcome)  # on this thread, with this request's priority
+        else:
+            outcome.finished.wait()
+        if outcome.error is not None:
+            raise outcome.error
+        return outcome.value
+
+    def watching(self, session_id: str, seq: int) -> bool:
+        """Whether the session has a round for its question at event count ``seq``."""
+        with self._cond:
+            round_ = self._current.get(session_id)
+            return round_ is not None and round_.seq == seq
+
+    def drop(self, session_id: str) -> None:
+        """Forget the session's round (the session changed in a way it did not foresee)."""
+        with self._cond:
+            round_ = self._current.pop(session_id, None)
+            self._rounds.pop(session_id, None)
+        if round_ is not None:
+            self._cancel(round_)
+
+    def _cancel(self, round_: Round, keep: set[str] = frozenset()) -> None:
+        with round_.lock:
+            round_.cancelled = True
+            keys = {k for o in round_.outcomes for k in o.keys} - set(keep)
+        if keys:
+            self.cancel_renders(round_.session_id, keys)
+
+    # ----- the background thread ---------------------------------------------------------------
+    def _ensure_thread(self) -> None:
+        if self._thread is None or not self._thread.is_alive():
+            self._thread = threading.Thread(
+                target=self._loop, name="dempref-speculation", daemon=True
+            )
+            self._thread.start()
+
+    def _loop(self) -> None:
+        _lower_priority()
+        while True:
+            with self._cond:
+                while not self._rounds and not self._closed:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                _, round_ = self._rounds.popitem(last=False)
+            for step in _steps(round_, self.render):
+                self.foreground.wait_idle()
+                if round_.cancelled:
+                    break
+                step()
+
+    @property
+    def n_waiting(self) -> int:
+        """Rounds waiting for the background thread."""
+        return len(self._rounds)
+
+
+def _steps(round_: Round, render: Callable[[str, str], None]) -> Iterator[Callable[[], None]]:
+    """The round's work in order: every outcome (likeliest first), then their renders."""
+    ordered = sorted(round_.outcomes, key=lambda o: -o.probability)
+
+    def compute(outcome: Outcome) -> None:
+        if round_.start(outcome):  # now, not when listed: a claim may take it meanwhile
+            round_.run(outcome)
+
+    for outcome in ordered:
+        yield lambda outcome=outcome: compute(outcome)
+    seen: set[str] = set()
+    for outcome in ordered:
+        if outcome.state != DONE or outcome.error is not None:
+            continue
+        for key in outcome.keys:
+            if key not in seen:
+                seen.add(key)
+                yield lambda key=key: render(round_.session_id, key)
+
+
+def _lower_priority() -> None:
+    """Lower this thread's OS priority (Linux: niceness is per thread), where allowed."""
+    native_id = getattr(threading, "get_native_id", None)
+    if native_id is None or not hasattr(os, "setpriority"):
+        return
+    try:
+        os.setpriority(os.PRIO_PROCESS, native_id(), NICENESS)
+    except OSError:
+        pass  # not permitted here: the Foreground wait still orders the work
