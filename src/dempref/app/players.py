@@ -54,7 +54,7 @@ STRIP_OPTIONS: dict[str, dict[str, Any]] = {
 }
 """``Domain.render`` options of the server-rendered domains, for the web."""
 
-DRAWN_SIZE = {"driver": (280, 350), "lds": (480, 390), "lunar_lander": (480, 360)}
+DRAWN_SIZE = {"driver": (280, 350), "lds": (440, 400), "lunar_lander": (440, 330)}
 """Canvas size of the domains the browser draws itself (:mod:`static/app.js`)."""
 
 MAX_DRAWN_CACHED = 512

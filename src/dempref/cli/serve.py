@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
+from typing import TYPE_CHECKING
 
 from dempref.errors import DependencyNotInstalled
+
+if TYPE_CHECKING:
+    from dempref.app.sessions import SessionManager
 
 NAME = "serve"
 HELP = "run the web app: demonstrations and preference questions in the browser"
@@ -21,6 +26,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="SQLite file (default: ./dempref.sqlite)",
     )
     parser.add_argument("--domain", default="driver", help="domain proposed on the start page")
+    parser.add_argument(
+        "--prepare",
+        default=None,
+        metavar="D1,D2",
+        help="build these domains' query sets before serving (e.g. driver,fetch), so that "
+        "their first visitor does not wait; the --domain's set is always built",
+    )
     parser.add_argument(
         "--queries",
         type=int,
@@ -78,12 +90,47 @@ def run(args: argparse.Namespace) -> int:
         compute_threads=args.compute_threads,
         selection_threads=args.selection_threads,
     )
-    if args.domain not in app.state.manager.domains:
-        print(f"dempref serve: error: unknown domain {args.domain!r}", file=sys.stderr)
-        return 2
-    # Build the default domain's query set now, so the first person does not wait for it.
     manager = app.state.manager
-    manager.query_set(manager.check_config({"domain": args.domain}))
+    prepare = [args.domain] + [
+        name.strip() for name in (args.prepare or "").split(",") if name.strip()
+    ]
+    unknown = [name for name in prepare if name not in manager.domains]
+    if unknown:
+        print(
+            f"dempref serve: error: unknown domain {unknown[0]!r}; choose from "
+            f"{', '.join(manager.domains)}",
+            file=sys.stderr,
+        )
+        return 2
+    # Build the query sets now, so the first person does not wait for them.
+    for name in dict.fromkeys(prepare):
+        _prepare(manager, name)
     print(f"dempref serve: http://{args.host}:{args.port}/  (database {args.db})", flush=True)
     uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
     return 0
+
+
+def _prepare(manager: SessionManager, name: str) -> None:
+    """Build one domain's query set, printing its progress to stderr."""
+    preparation = manager.prepare({"domain": name})
+    shown = -1
+    while not preparation.future.done():
+        status = preparation.status()
+        tenth = int(10 * status["fraction"])
+        if status["n_total"] and tenth > shown:
+            shown = tenth
+            left = status["eta_seconds"]
+            eta = "" if left is None else f", about {left:.0f} s left"
+            print(
+                f"dempref serve: preparing {name}: {status['n_done']}/{status['n_total']} "
+                f"queries{eta}",
+                file=sys.stderr,
+                flush=True,
+            )
+        time.sleep(0.2)
+    preparation.future.result()  # raises what the build raised
+    print(
+        f"dempref serve: {name} ready ({preparation.status()['elapsed']:.1f} s)",
+        file=sys.stderr,
+        flush=True,
+    )

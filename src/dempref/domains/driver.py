@@ -204,8 +204,10 @@ class Driver(Domain):
     ) -> list[np.ndarray]:
         """Top view of the road and both cars, one frame per state, camera following the robot.
 
-        The camera keeps the road centred and follows the robot along the
-        road, showing more road ahead of it than behind.
+        The camera follows the robot along the road, showing more road ahead of
+        it than behind; sideways it keeps the road centred while the robot is
+        within half the view's half-width of the centre, and follows it beyond,
+        so a car that leaves the road stays in sight.
 
         Args:
             trajectory: a rollout of this domain (``extra["other_states"]`` is
@@ -226,12 +228,16 @@ class Driver(Domain):
         scale = float(pixels_per_unit)
         half_road = 1.5 * LANE_WIDTH
         frames = []
+        free = 0.5 * width / 2 / scale  # road units the robot may stray before the view follows
         for t in range(len(robot)):
             # The robot sits 30 % below the image centre: more road ahead.
             y_centre = robot[t, 1] + 0.3 * height / 2 / scale
+            x_centre = float(np.clip(0.0, robot[t, 0] - free, robot[t, 0] + free))
 
-            def px(x: float, y: float, y_centre: float = y_centre) -> tuple[float, float]:
-                return width / 2 + x * scale, height / 2 - (y - y_centre) * scale
+            def px(
+                x: float, y: float, y_centre: float = y_centre, x_centre: float = x_centre
+            ) -> tuple[float, float]:
+                return width / 2 + (x - x_centre) * scale, height / 2 - (y - y_centre) * scale
 
             image = Image.new("RGB", (width, height), (86, 140, 70))
             draw = ImageDraw.Draw(image)

@@ -10,7 +10,7 @@ let cleanup = [];
 function h(tag, attrs = {}, ...children) {
   const el = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) {
-    if (k === "onclick" || k === "onchange" || k === "oninput") el[k] = v;
+    if (k === "onclick" || k === "onchange" || k === "oninput" || k === "ontoggle") el[k] = v;
     else if (k === "text") el.textContent = v;
     else if (v !== false && v !== null && v !== undefined) el.setAttribute(k, v === true ? "" : v);
   }
@@ -36,6 +36,7 @@ async function api(path, options = {}) {
     init.body = JSON.stringify(options.json);
   }
   if (options.password) init.headers["X-Study-Password"] = options.password;
+  if (options.token) init.headers.Authorization = `Bearer ${options.token}`;
   const response = await fetch(path, init);
   const data = await response.json().catch(() => ({}));
   if (!response.ok) {
@@ -51,6 +52,9 @@ function onKey(handler) {
   cleanup.push(() => document.removeEventListener("keydown", handler));
 }
 
+// Keys typed into a form field are the field's, not the page's shortcuts.
+const typing = (e) => ["INPUT", "TEXTAREA", "SELECT"].includes(e.target.tagName);
+
 function page(title, step) {
   for (const f of cleanup) f();
   cleanup = [];
@@ -63,10 +67,55 @@ function page(title, step) {
 
 const plural = (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`;
 const fmt = (x, digits = 2) => (x === null || x === undefined ? "–" : Number(x).toFixed(digits));
+const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+
+// The page says when both options of a question (or the result) are playable: the
+// benchmark and the browser tests read this.
+function markPlayable(what) {
+  window.demprefPlayable = { ...what, at: performance.now() };
+  app.dataset.playable = String(what.number ?? what.kind);
+}
 
 // ----- synchronized animation players -----------------------------------------------------
-// An animation is a JPEG strip of frames in a grid (media.py); every player of a group
-// shows the frame of the same clock, so two options play, pause and replay together.
+// An animation is either a JPEG strip of frames in a grid (media.py), or drawn here from the
+// trajectory's states (players.py: Driver, LDS, Lunar Lander). Every player of a group
+// shows the frame of the same clock, so options play, pause and replay together; LDS
+// options share one y scale per subsystem.
+const DRAWERS = {
+  driver: (ctx, m, i) => Driver.draw(ctx, m.states[i], m.other_states[i], i),
+  lds: (ctx, m, i, group) => LDSPlot.draw(ctx, m, i, group.ldsScales()),
+  lunar_lander: (ctx, m, i) => Live.lunar_lander.draw(ctx, m.scene, m.poses[i], m.actions[i - 1], i, m.horizon),
+};
+
+// Display width (CSS px) and the narrowest a player may be squeezed to beside another one.
+function displaySize(meta) {
+  if (meta.kind === "drawn" && meta.drawer === "driver") return { width: meta.frame_width, min: 140 };
+  if (meta.kind === "drawn") return { width: meta.frame_width, min: 290 };
+  return { width: Math.min(440, Math.round(meta.frame_width * 1.35)), min: 290 };
+}
+
+function drawMessage(canvas, title, message) {
+  canvas.width = 320;
+  canvas.height = 200;
+  const ctx = canvas.getContext("2d");
+  ctx.fillStyle = "#fde8e8";
+  ctx.fillRect(0, 0, canvas.width, canvas.height);
+  ctx.fillStyle = "#8a1c1c";
+  ctx.font = "bold 15px system-ui, sans-serif";
+  ctx.fillText(title, 12, 28);
+  ctx.font = "13px system-ui, sans-serif";
+  let y = 52, lineText = "";
+  for (const word of message.split(/\s+/)) {
+    if (ctx.measureText(lineText + word).width > canvas.width - 24) {
+      ctx.fillText(lineText, 12, y);
+      y += 18;
+      lineText = "";
+    }
+    lineText += word + " ";
+  }
+  ctx.fillText(lineText, 12, y);
+}
+
 class PlayerGroup {
   constructor() {
     this.players = [];
@@ -74,41 +123,60 @@ class PlayerGroup {
     this.playing = false;
     this.last = null;
     this.raf = null;
+    this.scales = null;
     this.onchange = () => {};
     cleanup.push(() => this.pause());
   }
 
+  // Loads the animation of `url` into `canvas`; on failure the canvas says why, and the
+  // error is thrown to the caller (a gallery then does not offer that try).
   async add(canvas, url) {
-    const meta = await api(url);
-    let image = null;
-    if (meta.kind === "strip") {
-      image = new Image();
-      image.src = meta.strip_url;
-      await image.decode();
+    let meta, image = null;
+    try {
+      meta = await api(url);
+      if (meta.kind === "strip") {
+        image = new Image();
+        image.src = meta.strip_url;
+        await image.decode();
+      }
+    } catch (error) {
+      drawMessage(canvas, "This animation could not be shown", error.message || "the image did not load.");
+      canvas.dataset.failed = "true";
+      throw error;
     }
     canvas.width = meta.frame_width;
     canvas.height = meta.frame_height;
+    const size = displaySize(meta);
+    canvas.style.width = `${size.width}px`;
+    if (canvas.parentElement) canvas.parentElement.style.flex = `1 1 ${size.min}px`;
     const player = { canvas, meta, image };
     this.players.push(player);
+    this.scales = null;
     this.draw();
+    canvas.dataset.ready = "true";
     return player;
   }
 
+  ldsScales() {
+    if (!this.scales) this.scales = LDSPlot.scales(this.players.filter((p) => p.meta.drawer === "lds").map((p) => p.meta));
+    return this.scales;
+  }
+
   get duration() {
-    return Math.max(0, ...this.players.map((p) => p.meta.n_frames / p.meta.fps));
+    return Math.max(0, ...this.players.map((p) => (p.meta.n_frames - 1) / p.meta.fps));
   }
 
   draw() {
     for (const p of this.players) {
       const m = p.meta;
-      const i = Math.min(m.n_frames - 1, Math.floor(this.t * m.fps));
-      if (m.kind === "states") {
-        Driver.draw(p.canvas.getContext("2d"), m.states[i], m.other_states[i], i);
+      const i = Math.max(0, Math.min(m.n_frames - 1, Math.floor(this.t * m.fps)));
+      const ctx = p.canvas.getContext("2d");
+      if (m.kind === "drawn") {
+        DRAWERS[m.drawer](ctx, m, i, this);
         continue;
       }
       const sx = (i % m.columns) * m.frame_width;
       const sy = Math.floor(i / m.columns) * m.frame_height;
-      const ctx = p.canvas.getContext("2d");
       ctx.drawImage(p.image, sx, sy, m.frame_width, m.frame_height, 0, 0, m.frame_width, m.frame_height);
     }
   }
@@ -128,7 +196,7 @@ class PlayerGroup {
   }
 
   play() {
-    if (this.playing) return;
+    if (this.playing || !this.players.length) return;
     if (this.t >= this.duration) this.t = 0;
     this.playing = true;
     this.last = null;
@@ -154,10 +222,18 @@ class PlayerGroup {
     this.play();
   }
 
+  // Play / Pause and Replay buttons, and the keys their hint names (space, r) on this page.
   controls() {
-    const toggle = h("button", { class: "secondary", "data-testid": "play", onclick: () => this.toggle() }, "Pause");
+    const toggle = h("button", { class: "secondary", "data-testid": "play", onclick: () => this.toggle() }, "Play");
     const replay = h("button", { class: "secondary", "data-testid": "replay", onclick: () => this.replay() }, "Replay");
     this.onchange = () => (toggle.textContent = this.playing ? "Pause" : "Play");
+    onKey((e) => {
+      if (typing(e) || e.ctrlKey || e.metaKey || e.altKey) return;
+      if (e.key === " ") this.toggle();
+      else if (e.key === "r") this.replay();
+      else return;
+      e.preventDefault(); // no page scroll, and no second toggle by a focused button
+    });
     return h("div", { class: "player-controls" }, toggle, replay, h("span", { class: "hint" }, "space: play/pause · r: replay"));
   }
 }
@@ -169,22 +245,61 @@ async function route() {
     if (parts[0] === "s" && parts[2] === "demo") return await demoPage(parts[1]);
     if (parts[0] === "s" && parts[2] === "query") return await queryPage(parts[1]);
     if (parts[0] === "s" && parts[2] === "result") return await resultPage(parts[1]);
-    if (parts[0] === "study" && parts[1] === "new") return studyNewPage();
+    if (parts[0] === "resume") return await resumePage(parts[1], parts[2]);
+    if (parts[0] === "study" && parts[1] === "new") return await studyNewPage();
     if (parts[0] === "study" && parts[2] === "join") return await studyJoinPage(parts[1]);
     if (parts[0] === "study" && parts[2] === "dashboard") return await dashboardPage(parts[1]);
     if (parts[0] === "p" && parts[2] === "query") return await participantPage(parts[1]);
     return await startPage();
   } catch (error) {
+    if (error.status === 403 && parts[0] === "s") return otherBrowserPage(parts[1]);
     showError(error.message);
   }
 }
 window.addEventListener("hashchange", route);
 window.addEventListener("load", route);
 
+// A session opened where it was not started: say how to continue it here.
+function otherBrowserPage(id) {
+  const root = page("another browser", "Session");
+  root.append(h("div", { class: "card", "data-testid": "other-browser" },
+    h("h1", {}, "This session was started in another browser"),
+    h("p", {}, "Its demonstrations and answers are kept, but only the browser that started it can open it. To continue it here, go back to that browser and choose “Continue on another device” under the session; open the link it shows in this browser."),
+    h("p", {}, h("a", { href: "#/" }, "Or start a new session here"), ".")));
+  return root;
+}
+
+async function resumePage(id, token) {
+  const root = page("resume", "Session");
+  root.append(h("div", { class: "card" }, h("p", {}, "Opening the session…")));
+  const state = await api(`/api/sessions/${id}/resume`, { method: "POST", token });
+  history.replaceState(null, "", location.pathname); // the token leaves the address bar
+  location.hash = state.done ? `#/s/${id}/result` : state.n_answers ? `#/s/${id}/query` : `#/s/${id}/demo`;
+}
+
+// "Continue on another device": the session's resume link, fetched when opened.
+function resumeOffer(id) {
+  const out = h("div");
+  const details = h("details", { class: "resume", "data-testid": "resume" },
+    h("summary", {}, "Continue on another device"), out);
+  details.ontoggle = async () => {
+    if (!details.open || out.childElementCount) return;
+    try {
+      const { url } = await api(`/api/sessions/${id}/resume-link`);
+      const link = h("input", { readonly: true, value: location.origin + url, "data-testid": "resume-link", "aria-label": "resume link" });
+      const copy = h("button", { class: "secondary", onclick: () => navigator.clipboard && navigator.clipboard.writeText(link.value) }, "Copy");
+      out.append(h("p", { class: "hint" }, "Open this link in the other browser to continue this session there. Anyone with the link can continue it: keep it to yourself."), h("div", { class: "row" }, link, copy));
+    } catch (error) {
+      showError(error.message);
+    }
+  };
+  return details;
+}
+
 // ----- start ------------------------------------------------------------------------------
 async function startPage() {
   const root = page("start", "1 · Start");
-  const { domains, default: fallback } = await api("/api/domains");
+  const { domains, default: fallback, default_costs: costs } = await api("/api/domains");
   const field = (label, input, help) => h("label", {}, h("span", {}, label), input, help ? h("small", {}, help) : "");
   const domain = h("select", { name: "domain" }, domains.map((d) => h("option", { value: d, selected: d === fallback }, d)));
   const queryType = h("select", { name: "query_type" },
@@ -194,26 +309,31 @@ async function startPage() {
     h("option", { value: "information", selected: true }, "information gain"),
     h("option", { value: "volume" }, "volume removal"),
     h("option", { value: "random" }, "random"));
-  const cost = h("input", { name: "cost", type: "number", min: "0", max: "5", step: "0.01", value: "0.02" });
+  const cost = h("input", { name: "cost", type: "number", min: "0", max: "5", step: "any", value: String(costs[fallback] ?? 0) });
+  domain.onchange = () => {
+    if (domain.value in costs) cost.value = String(costs[domain.value]);
+  };
   const costKind = h("select", { name: "cost_kind" },
     h("option", { value: "constant", selected: true }, "the same for every question"),
     h("option", { value: "interpretability" }, "cheaper when one feature stands out"));
   const maxQueries = h("input", { name: "max_queries", type: "number", min: "1", max: "500", value: "20" });
   const start = h("button", { type: "submit", "data-testid": "start" }, "Start");
+  const preparing = h("div", { class: "preparing", "data-testid": "preparing", hidden: true });
   const form = h("form", { class: "card form" },
     h("h1", {}, "Teach the robot what you want"),
     h("p", {}, "First you may show the robot how you would do it (a demonstration). Then it asks you easy questions: which of two behaviours do you prefer? It stops by itself when more questions are not worth your time."),
     field("Robot", domain),
     field("Questions", queryType),
     field("How questions are chosen", acquisition),
-    field("Cost of a question (bits)", cost, "The robot stops when it expects to learn less than this from the next question (information gain only)."),
+    field("Cost of a question (bits)", cost, "The robot stops when it expects to learn less than this from the next question (information gain only). Each robot's default is tuned so that a typical session stops before the limit."),
     field("Cost kind", costKind),
     field("At most this many questions", maxQueries),
-    start);
+    start, preparing);
   form.onsubmit = async (event) => {
     event.preventDefault();
     start.disabled = true;
     try {
+      await prepare(domain.value, preparing);
       const session = await api("/api/sessions", {
         json: {
           domain: domain.value,
@@ -228,6 +348,7 @@ async function startPage() {
     } catch (error) {
       showError(error.message);
       start.disabled = false;
+      preparing.hidden = true;
     }
   };
   // An own trajectory set: features (.npz with 'features' (N, d), optionally 'names') and
@@ -260,8 +381,37 @@ async function startPage() {
   const own = h("details", { class: "card" },
     h("summary", {}, "Or use your own trajectory set"),
     h("p", { class: "hint" }, "An .npz file with an array 'features' of shape (N, d) (and optionally 'names'), and one GIF, MP4 or WebM per trajectory; the animations are matched to the features in the order of their file names."),
-    h("div", { class: "row" }, h("label", {}, "features ", npz), h("label", {}, "animations ", videos), upload), uploaded);
+    h("div", { class: "row wrap" }, h("label", {}, "features ", npz), h("label", {}, "animations ", videos), upload), uploaded);
   root.append(form, own, h("p", { class: "hint" }, "Running a study? ", h("a", { href: "#/study/new" }, "Set up a user study"), "."));
+}
+
+// The first session of a robot waits while its candidate questions are simulated: a bar
+// with the simulator's own progress and an estimate of the time left.
+async function prepare(domain, box) {
+  let status = await api("/api/preparations", { json: { domain } });
+  if (status.ready) return;
+  const fill = h("div", { class: "fill", style: "width:0%" });
+  const text = h("p", { class: "progress-text", "data-testid": "preparing-text" }, "Starting the simulator…");
+  box.replaceChildren(
+    h("h2", {}, `Preparing ${domain} for its first session`),
+    h("p", {}, "The robot simulates thousands of random tries to choose its questions from. This happens once; later sessions start at once."),
+    h("div", { class: "bar", role: "progressbar", "aria-label": "preparation" }, fill), text);
+  box.hidden = false;
+  while (!status.ready) {
+    if (status.failed) throw new Error(`The robot's questions could not be prepared: ${status.error}`);
+    const percent = Math.round(100 * status.fraction);
+    fill.style.width = `${percent}%`;
+    if (status.n_total) {
+      const left = status.eta_seconds === null ? "estimating the time left" : `about ${Math.max(1, Math.round(status.eta_seconds))} s left`;
+      text.textContent = `${status.n_done.toLocaleString()} of ${status.n_total.toLocaleString()} questions simulated (${percent} %) · ${left}`;
+    } else {
+      text.textContent = `Starting the simulator… (${Math.round(status.elapsed)} s)`;
+    }
+    await sleep(500);
+    status = await api("/api/preparations", { json: { domain } });
+  }
+  fill.style.width = "100%";
+  text.textContent = `Ready after ${Math.round(status.elapsed)} s.`;
 }
 
 // ----- demonstrations ------------------------------------------------------------------------
@@ -270,12 +420,12 @@ async function demoPage(id) {
   if (state.done) return (location.hash = `#/s/${id}/result`);
   if (state.n_answers > 0) return (location.hash = `#/s/${id}/query`);
   const root = page("demonstrate", "2 · Show the robot (optional)");
-  const kept = h("p", { class: "kept", "data-testid": "kept" }, `Demonstrations kept: ${state.n_demonstrations}`);
+  const kept = h("p", { class: "kept", "data-testid": "kept" }, `Demonstrations kept: ${state.n_demonstrations}.`);
   const next = h("button", { "data-testid": "to-questions", onclick: () => (location.hash = `#/s/${id}/query`) }, "Continue to the questions →");
   if (state.teleop_mode === "server" && Live[state.config.domain]) root.append(serverTeleop(id, kept, Live[state.config.domain]));
   else if (state.teleoperation) root.append(teleop(id, kept));
   else root.append(await gallery(id, state, kept));
-  root.append(h("div", { class: "card row" }, kept, next));
+  root.append(h("div", { class: "card row wrap" }, kept, next), resumeOffer(id));
 }
 
 // Shared by the live demonstrations: play frames 0..last of `draw`, `dt` seconds apart
@@ -321,8 +471,8 @@ function demoCard(title, help, canvas, side) {
 async function keepDemonstration(id, body, kept) {
   // Controls not given (stopped before the horizon) are padded with zeros by the server.
   const result = await api(`/api/sessions/${id}/demonstrations`, { json: body });
-  const last = result.description ? ` (last: ${result.description})` : "";
-  kept.textContent = `Demonstrations kept: ${result.n_demonstrations}${last}`;
+  const last = result.description ? ` The last one: ${result.description}` : "";
+  kept.textContent = `Demonstrations kept: ${result.n_demonstrations}.${last}`;
   return result;
 }
 
@@ -540,6 +690,7 @@ function serverTeleop(id, kept, robot) {
   return demoCard(robot.title, robot.help, canvas, [status, startBtn, replayBtn, keepBtn, discardBtn]);
 }
 
+
 async function gallery(id, state, kept) {
   const { trajectories } = await api(`/api/sessions/${id}/gallery?n=6`);
   const group = new PlayerGroup();
@@ -548,9 +699,9 @@ async function gallery(id, state, kept) {
     h("h1", {}, "Pick the behaviour closest to what you want"),
     h("p", {}, "This robot cannot be driven live; pick the best of these random tries as your demonstration, or skip."),
     group.controls(), grid);
-  for (const tr of trajectories) {
-    const canvas = h("canvas", { class: "thumb" });
-    const pick = h("button", { "data-testid": "pick", onclick: async () => {
+  const picks = trajectories.map((tr) => {
+    // Offered once its animation is drawn: nobody picks what they could not see.
+    const pick = h("button", { "data-testid": "pick", disabled: true, onclick: async () => {
       pick.disabled = true;
       try {
         await keepDemonstration(id, { trajectory: tr.trajectory }, kept);
@@ -560,18 +711,42 @@ async function gallery(id, state, kept) {
         pick.disabled = false;
       }
     } }, "Pick this one");
-    grid.append(h("figure", {}, canvas, h("figcaption", {}, tr.description), pick));
-  }
+    grid.append(h("figure", {}, h("canvas", { class: "thumb" }), h("figcaption", {}, tr.description), pick));
+    return pick;
+  });
   // Each try appears as soon as it is rendered; all of them play in step.
   const canvases = grid.querySelectorAll("canvas");
-  Promise.all(trajectories.map((tr, i) => group.add(canvases[i], tr.player_url)))
-    .then(() => group.play())
-    .catch((error) => showError(error.message));
+  Promise.allSettled(trajectories.map(async (tr, i) => {
+    await group.add(canvases[i], tr.player_url);
+    picks[i].disabled = false;
+  })).then((results) => {
+    const failed = results.filter((r) => r.status === "rejected");
+    if (failed.length) showError(`${plural(failed.length, "try")} could not be shown and cannot be picked: ${failed[0].reason.message}`);
+    group.play();
+  });
   return box;
 }
 
 // ----- questions ------------------------------------------------------------------------------
-async function renderQuestion(root, query, { onAnswer, onStop, survey }) {
+// How much the next question can still teach, on a fixed scale, with the cost as a line:
+// the robot stops by itself when the bar falls below the line.
+function meter(p) {
+  const information = p.acquisition === "information";
+  const text = h("div", { class: "progress-text" }, `Question ${p.number} of at most ${p.max_queries}`);
+  if (!information) return h("div", { class: "progress", "data-testid": "progress" }, text);
+  const top = Math.max(p.first_value || 0, p.value, 2 * p.cost, 1e-9);
+  const width = (x) => `${(100 * Math.max(0, Math.min(1, x / top))).toFixed(1)}%`;
+  text.append(` · this question can teach ${fmt(p.value)} bits, it costs ${fmt(p.cost)} bits`);
+  const bar = h("div", { class: "bar meter", title: "what this question can teach" },
+    h("div", { class: "fill", style: `width:${width(p.value)}` }));
+  if (p.stops_by_itself) bar.append(h("div", { class: "threshold", "data-testid": "threshold", style: `left:${width(p.cost)}`, title: "cost of a question" }));
+  return h("div", { class: "progress", "data-testid": "progress" }, text, bar,
+    h("small", {}, p.stops_by_itself
+      ? "The bar is what this question can teach; the line is its cost. The robot stops by itself when the bar falls below the line."
+      : "Without a cost the robot asks until the limit or until you stop."));
+}
+
+async function renderQuestion(root, query, { onAnswer, onStop, survey, footer }) {
   const group = new PlayerGroup();
   const canvases = query.options.map(() => h("canvas", { class: "option-canvas" }));
   const buttons = [];
@@ -600,21 +775,6 @@ async function renderQuestion(root, query, { onAnswer, onStop, survey }) {
   if (weak) buttons.push(h("button", { class: "answer secondary", "data-testid": "answer-equal", onclick: () => answer("about_equal") }, "About equal", h("kbd", {}, "0 / ↓")));
   const options = query.options.map((o, i) =>
     h("figure", { class: "option" }, h("figcaption", {}, h("strong", {}, o.label)), canvases[i]));
-  const p = query.progress;
-  let progress = "";
-  if (p) {
-    // How much the next question can still teach (its expected information against the
-    // first question's), and its cost: the robot stops when the information falls below it.
-    const fraction = p.first_value > 0 ? Math.max(0, Math.min(1, p.value / p.first_value)) : 0;
-    progress = h("div", { class: "progress", "data-testid": "progress" },
-      h("div", { class: "progress-text" },
-        `Question ${p.number} of at most ${p.max_queries}`,
-        p.acquisition === "information"
-          ? ` · expected information of this question ${fmt(p.value)} bits, cost ${fmt(p.cost)} bits`
-          : ""),
-      h("div", { class: "bar", title: "still to learn" }, h("div", { class: "fill", style: `width:${(100 * fraction).toFixed(1)}%` })),
-      h("small", {}, p.stops_by_itself ? "The bar shows how much this question can teach compared with the first one; the robot stops when it falls below the cost." : ""));
-  }
   const stop = onStop ? h("button", { class: "link", "data-testid": "stop", onclick: onStop }, "Stop here and see what the robot learned") : "";
   root.append(
     h("div", { class: "card" },
@@ -624,19 +784,19 @@ async function renderQuestion(root, query, { onAnswer, onStop, survey }) {
       group.controls(),
       survey ? survey.element : "",
       h("div", { class: "answers" }, buttons),
-      progress,
-      stop));
+      query.progress ? meter(query.progress) : "",
+      stop),
+    footer || "");
   onKey((e) => {
-    if (e.target.tagName === "INPUT") return;
+    if (typing(e)) return;
     if (e.key === "1" || e.key === "ArrowLeft") answer(0);
     else if (e.key === "2" || e.key === "ArrowRight") answer(1);
     else if (weak && (e.key === "0" || e.key === "ArrowDown")) answer("about_equal");
-    else if (e.key === " ") group.toggle();
-    else if (e.key === "r") group.replay();
     else return;
     e.preventDefault();
   });
   await Promise.all(query.options.map((o, i) => group.add(canvases[i], o.player_url)));
+  markPlayable({ number: query.number, query_id: query.query_id });
   group.play();
 }
 
@@ -646,6 +806,7 @@ async function queryPage(id) {
   const root = page("question", "3 · Answer questions");
   root.dataset.queryId = query.query_id;
   await renderQuestion(root, query, {
+    footer: resumeOffer(id),
     onAnswer: async (answer) => {
       await api(`/api/sessions/${id}/answers`, { json: { query_id: query.query_id, answer } });
       await queryPage(id);
@@ -674,33 +835,38 @@ async function resultPage(id) {
     h("tr", {}, h("td", {}, n), h("td", {}, fmt(r.mean[i])), h("td", {}, `± ${fmt(r.std[i])}`),
       h("td", {}, `${fmt(r.quantiles["0.05"][i])} … ${fmt(r.quantiles["0.95"][i])}`)));
   const group = new PlayerGroup();
-  const canvas = h("canvas", { class: "option-canvas" });
+  const canvas = h("canvas", { class: "option-canvas", "data-testid": "result-canvas" });
   const base = `/api/sessions/${id}/export`;
   root.append(
     h("div", { class: "card", "data-testid": "result" },
       h("h1", {}, "What the robot learned"),
       h("p", {}, `${plural(r.n_answers, "answer")} and ${plural(r.n_demonstrations, "demonstration")}; stopped because ${REASONS[r.reason] || "you asked to see the result"}.`),
       h("img", { src: r.plot_url, alt: "belief over the reward weights", class: "plot", "data-testid": "plot" }),
-      h("table", { class: "weights" }, h("tr", {}, h("th", {}, "feature"), h("th", {}, "weight (mean)"), h("th", {}, "uncertainty"), h("th", {}, "90 % interval")), rows)),
+      h("div", { class: "table-scroll" },
+        h("table", { class: "weights" }, h("tr", {}, h("th", {}, "feature"), h("th", {}, "weight (mean)"), h("th", {}, "uncertainty"), h("th", {}, "90 % interval")), rows))),
     h("div", { class: "card" },
       h("h2", {}, "What the robot would do now"),
-      h("p", {}, `${r.robot_choice.source}: ${r.robot_choice.description}`),
-      h("figure", { class: "option" }, canvas), group.controls()),
+      h("p", { "data-testid": "robot-choice" }, `${r.robot_choice.source[0].toUpperCase()}${r.robot_choice.source.slice(1)}. ${r.robot_choice.description}`),
+      h("div", { class: "options" }, h("figure", { class: "option" }, canvas)), group.controls()),
     h("div", { class: "card downloads" },
       h("h2", {}, "Downloads"),
       h("a", { href: `${base}?format=json`, download: "" }, "everything (JSON)"),
       h("a", { href: `${base}?format=csv&part=queries`, download: "" }, "questions and answers (CSV)"),
       h("a", { href: `${base}?format=csv&part=demonstrations`, download: "" }, "demonstrations (CSV)"),
       h("a", { href: `${base}?format=csv&part=samples`, download: "" }, "belief samples (CSV)"),
-      h("a", { href: "#/" }, "start again")));
+      h("a", { href: "#/" }, "start again")),
+    resumeOffer(id));
   await group.add(canvas, r.robot_choice.player_url);
+  markPlayable({ kind: "result" });
   group.play();
 }
 
 // ----- user study -----------------------------------------------------------------------------
-function studyNewPage() {
+async function studyNewPage() {
   const root = page("new study", "Study · set up");
-  const domain = h("input", { value: "driver" });
+  const { domains, default: fallback } = await api("/api/domains");
+  const domain = h("select", { name: "study-domain", "data-testid": "study-domain" },
+    domains.map((d) => h("option", { value: d, selected: d === fallback }, d)));
   const algorithms = h("input", { value: "information:weak, volume:weak", "data-testid": "study-algorithms" });
   const perAlgorithm = h("input", { type: "number", value: "10", min: "1", max: "100", "data-testid": "study-questions" });
   const password = h("input", { type: "password", value: "", "data-testid": "study-password" });
@@ -708,7 +874,7 @@ function studyNewPage() {
   const create = h("button", { type: "submit", "data-testid": "study-create" }, "Create the study");
   const form = h("form", { class: "card form" },
     h("h1", {}, "Set up a user study"),
-    h("label", {}, h("span", {}, "Domain"), domain),
+    h("label", {}, h("span", {}, "Robot"), domain),
     h("label", {}, h("span", {}, "Algorithms (acquisition:query type, comma-separated)"), algorithms),
     h("label", {}, h("span", {}, "Questions per algorithm"), perAlgorithm),
     h("label", {}, h("span", {}, "Experimenter password"), password),
@@ -723,6 +889,7 @@ function studyNewPage() {
       const study = await api("/api/studies", {
         json: { domain: domain.value, algorithms: algos, questions_per_algorithm: Number(perAlgorithm.value), password: password.value },
       });
+      showError(null);
       const join = `${location.origin}/#/study/${study.id}/join`;
       out.replaceChildren(
         h("p", {}, "Participants join at: ", h("a", { href: join, "data-testid": "join-link" }, join)),
@@ -809,15 +976,17 @@ async function finalPage(pid, next) {
 
 async function dashboardPage(studyId) {
   const root = page("dashboard", "Study · dashboard");
-  const password = h("input", { type: "password", placeholder: "experimenter password" });
+  const password = h("input", { type: "password", placeholder: "experimenter password", "aria-label": "experimenter password" });
   const out = h("div");
   const load = async () => {
     try {
       const d = await api(`/api/studies/${studyId}`, { password: password.value });
+      showError(null);
       out.replaceChildren(
-        h("p", {}, `${d.participants.length} participants · algorithms: ${d.config.algorithms.map((a) => a.name).join(", ")}`),
-        h("table", { class: "weights", "data-testid": "participants" }, h("tr", {}, h("th", {}, "participant"), h("th", {}, "answers"), h("th", {}, "finished")),
-          d.participants.map((p) => h("tr", {}, h("td", {}, p.id), h("td", {}, String(p.n_answers)), h("td", {}, p.finished ? "yes" : "no")))),
+        h("p", {}, `${plural(d.participants.length, "participant")} · algorithms: ${d.config.algorithms.map((a) => a.name).join(", ")}`),
+        h("div", { class: "table-scroll" },
+          h("table", { class: "weights", "data-testid": "participants" }, h("tr", {}, h("th", {}, "participant"), h("th", {}, "answers"), h("th", {}, "finished")),
+            d.participants.map((p) => h("tr", {}, h("td", {}, p.id), h("td", {}, String(p.n_answers)), h("td", {}, p.finished ? "yes" : "no"))))),
         h("button", { onclick: async () => {
           const data = await api(`/api/studies/${studyId}/export`, { password: password.value });
           const blob = new Blob([JSON.stringify(data, null, 2)], { type: "application/json" });
@@ -825,8 +994,14 @@ async function dashboardPage(studyId) {
           a.click();
         } }, "Export all responses (JSON)"));
     } catch (error) {
-      showError(error.message);
+      out.replaceChildren();
+      showError(error.status === 403 ? "That is not the experimenter password of this study. Check it and try again." : error.message);
     }
   };
-  root.append(h("div", { class: "card" }, h("h1", {}, "Study dashboard"), password, h("button", { onclick: load, "data-testid": "dashboard-open" }, "Open"), out));
+  const form = h("form", { class: "row wrap" }, password, h("button", { type: "submit", "data-testid": "dashboard-open" }, "Open"));
+  form.onsubmit = (event) => {
+    event.preventDefault();
+    load();
+  };
+  root.append(h("div", { class: "card" }, h("h1", {}, "Study dashboard"), form, out));
 }

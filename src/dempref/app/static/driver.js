@@ -51,12 +51,20 @@ const Driver = (() => {
     return states;
   }
 
+  // The camera's x: the road's centre while the robot is within half the view's half-width
+  // of it, else following the robot so it stays in sight (as Driver.render).
+  function cameraX(x, halfView) {
+    const free = 0.5 * halfView;
+    return x > free ? x - free : x < -free ? x + free : 0;
+  }
+
   // Top view, camera following the robot (as Driver.render: 400 px per road unit).
   function draw(ctx, robot, other, t) {
     const W = ctx.canvas.width, H = ctx.canvas.height;
     const scale = 400 * (W / 400);
     const yc = robot[1] + (0.3 * H) / 2 / scale;
-    const px = (x, y) => [W / 2 + x * scale, H / 2 - (y - yc) * scale];
+    const xc = cameraX(robot[0], W / 2 / scale);
+    const px = (x, y) => [W / 2 + (x - xc) * scale, H / 2 - (y - yc) * scale];
     ctx.fillStyle = "rgb(86,140,70)";
     ctx.fillRect(0, 0, W, H);
     const half = 1.5 * LANE_WIDTH;
@@ -115,5 +123,5 @@ const Driver = (() => {
     }
   }
 
-  return { DT, HORIZON, eulerStep, otherCarPlan, otherStates, rollout, draw };
+  return { DT, HORIZON, eulerStep, otherCarPlan, otherStates, rollout, draw, cameraX };
 })();

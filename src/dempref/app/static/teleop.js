@@ -6,7 +6,7 @@ const Live = (() => {
   // ----- Lunar Lander: ↑ main engine, ← / → side engines --------------------------------
   const lander = {
     title: "Land the lander the way you like it",
-    help: "Fire the main engine with ↑ and the side engines with ← and →. The flight lasts at most 3 seconds; it ends early when the lander crashes, lands or leaves the screen.",
+    help: "Fire the main engine with ↑ and the side engines with ← and →. The flight lasts at most 3 seconds; it ends early when the lander crashes, comes to rest or flies off the left or right edge. Above the top of the view, an arrow shows where it is.",
     startKeys: ["ArrowUp", "ArrowLeft", "ArrowRight"],
     idle: [-1, 0],
     action(keys) {
@@ -37,6 +37,22 @@ const Live = (() => {
         ctx.stroke();
         ctx.fillStyle = "#f2c12e";
         ctx.fillRect(X(x), Y(py + 1.6), 12, 7);
+      }
+      if (Y(pose.y) < 0) {
+        // Above the view (the episode goes on up there): an arrow at the top edge, and how high.
+        const x = Math.max(12, Math.min(W - 12, X(pose.x)));
+        ctx.fillStyle = "#8066e6";
+        ctx.beginPath();
+        ctx.moveTo(x, 4);
+        ctx.lineTo(x - 9, 20);
+        ctx.lineTo(x + 9, 20);
+        ctx.closePath();
+        ctx.fill();
+        ctx.fillStyle = "#fff";
+        ctx.font = "12px sans-serif";
+        ctx.fillText(`lander ${(pose.y - H / s).toFixed(1)} above the view`, Math.min(x + 12, W - 170), 17);
+        label(ctx, t, horizon, "#fff");
+        return;
       }
       ctx.save();
       ctx.translate(X(pose.x), Y(pose.y));
