@@ -85,8 +85,9 @@ def free_port():
 class Server:
     """``dempref serve`` as a subprocess on 127.0.0.1 (always stopped by the fixture)."""
 
-    def __init__(self, db, cache_dir, port=None, extra=()):
+    def __init__(self, db, cache_dir, port=None, extra=(), env=None):
         self.db, self.cache_dir, self.extra = db, cache_dir, list(extra)
+        self.env = dict(env or {})
         self.port = port or free_port()
         self.process = None
 
@@ -94,22 +95,25 @@ class Server:
     def url(self):
         return f"http://127.0.0.1:{self.port}"
 
-    def start(self, timeout=60):
+    def start(self, timeout=120):
         import httpx
 
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "dempref", "serve", "--port", str(self.port), "--db",
-             str(self.db), "--queries", str(N_QUERIES), "--cache-dir", str(self.cache_dir),
-             *self.extra],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            env=env,
-        )  # fmt: skip
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **self.env)
+        # A file, not a pipe: a pipe nobody reads would block a talkative server.
+        self.log = Path(str(self.db) + f".{self.port}.log")
+        with open(self.log, "wb") as log:
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "dempref", "serve", "--port", str(self.port), "--db",
+                 str(self.db), "--queries", str(N_QUERIES), "--cache-dir", str(self.cache_dir),
+                 *self.extra],
+                stdout=subprocess.DEVNULL,
+                stderr=log,
+                env=env,
+            )  # fmt: skip
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
-                raise RuntimeError(f"server exited: {self.process.stderr.read().decode()}")
+                raise RuntimeError(f"server exited: {self.log.read_text()}")
             try:
                 httpx.get(self.url + "/api/domains", timeout=1)
                 return self
@@ -130,8 +134,6 @@ class Server:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait(10)
-        if self.process and self.process.stderr:
-            self.process.stderr.close()
 
 
 @pytest.fixture
@@ -142,6 +144,21 @@ def server_factory(tmp_path, cache_dir):
         server = Server(tmp_path / "served.sqlite", cache_dir, **kwargs)
         servers.append(server)
         return server
+
+    yield make
+    for server in servers:
+        server.stop()
+
+
+@pytest.fixture(scope="module")
+def module_server(tmp_path_factory, cache_dir):
+    """``module_server(**kwargs)``: one started server shared by a module's tests."""
+    servers = []
+
+    def make(**kwargs):
+        db = tmp_path_factory.mktemp("served") / "served.sqlite"
+        servers.append(Server(db, cache_dir, **kwargs))
+        return servers[-1].start()
 
     yield make
     for server in servers:

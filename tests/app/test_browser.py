@@ -89,6 +89,7 @@ def test_browser_session_end_to_end(browser, server_factory, shot):
     page.goto(server.url + "/")
     page.wait_for_selector("[data-testid=start]")
     page.fill("input[name=max_queries]", "4")
+    page.fill("input[name=cost]", "0")  # no stopping before the 4th answer
     shot(page, "1-start")
     page.click("[data-testid=start]")
 
@@ -172,6 +173,11 @@ def test_browser_user_study(browser, server_factory, shot):
     errors = []
     page.on("pageerror", lambda error: errors.append(str(error)))
     page.goto(server.url + "/#/study/new")
+    page.wait_for_selector("[data-testid=study-domain]")
+    robots = page.eval_on_selector_all(
+        "[data-testid=study-domain] option", "os => os.map(o => o.value)"
+    )
+    assert {"driver", "lds", "fetch"} <= set(robots)  # a list, not free text
     page.fill("[data-testid=study-algorithms]", "information:weak, random:strict")
     page.fill("[data-testid=study-questions]", "1")
     page.fill("[data-testid=study-password]", "pass1234")
@@ -196,9 +202,15 @@ def test_browser_user_study(browser, server_factory, shot):
     page.wait_for_selector("text=All done")
     study_id = page.get_attribute("[data-study]", "data-study")
     page.goto(f"{server.url}/#/study/{study_id}/dashboard")
-    page.fill("input[type=password]", "pass1234")
+    page.fill("input[type=password]", "wrong-one")
     page.click("[data-testid=dashboard-open]")
+    page.wait_for_selector("#error:not([hidden])")
+    assert page.inner_text("#error").startswith("That is not the experimenter password")
+    page.fill("input[type=password]", "pass1234")
+    page.keyboard.press("Enter")
     page.wait_for_selector("[data-testid=participants] td")
+    assert page.is_hidden("#error")  # the old error is gone
+    assert "1 participant ·" in page.inner_text("#app")
     shot(page, "10-study-dashboard")
     assert "yes" in page.inner_text("[data-testid=participants]")
     assert not errors
@@ -276,3 +288,190 @@ def test_browser_gallery_pick_is_kept(browser, server_factory, shot):
     export = session_export(page, server)
     assert [d["source"] for d in export["demonstrations"]] == ["trajectory"]
     assert not errors
+
+
+# ----- every robot, through the real threaded server ---------------------------------------------
+# What a person sees: each question's two animations drawn and moving, the result's playing.
+CANVAS_STATS = """(selector) => Array.from(document.querySelectorAll(selector)).map((c) => {
+  const data = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+  let sum = 0, sum2 = 0, hash = 0;
+  for (let i = 0; i < data.length; i += 4) {
+    const y = 0.299 * data[i] + 0.587 * data[i + 1] + 0.114 * data[i + 2];
+    sum += y; sum2 += y * y;
+    hash = (hash * 31 + data[i] + 7 * data[i + 1] + 13 * data[i + 2]) % 1000000007;
+  }
+  const n = data.length / 4;
+  const std = Math.sqrt(Math.max(0, sum2 / n - (sum / n) ** 2));
+  return { std, hash, failed: c.dataset.failed === "true", width: c.width };
+})"""
+ROBOT_QUERIES = "150"  # small sets: a physics robot's first use takes seconds, not a minute
+
+
+def canvas_stats(page, selector):
+    return page.evaluate(CANVAS_STATS, selector)
+
+
+def assert_drawn_and_moving(page, selector, n):
+    """``n`` canvases drawn (luminance standard deviation over 8 of 255: not a blank or grey
+    box, nor a failure message) whose pictures change while they play."""
+    before = canvas_stats(page, selector)
+    assert len(before) == n
+    assert all(not s["failed"] and s["std"] > 8 for s in before), before
+    time.sleep(0.7)
+    after = canvas_stats(page, selector)
+    assert all(a["hash"] != b["hash"] for a, b in zip(after, before, strict=True)), (before, after)
+
+
+def wait_playable(page, number):
+    page.wait_for_function(
+        f"window.demprefPlayable && window.demprefPlayable.number === {number}", timeout=60_000
+    )
+
+
+def shoot_both_widths(page, shot, name):
+    shot(page, f"{name}-1280")
+    page.set_viewport_size({"width": 390, "height": 844})
+    time.sleep(0.3)
+    shot(page, f"{name}-390")
+    overflow = page.evaluate("document.documentElement.scrollWidth - window.innerWidth")
+    page.set_viewport_size({"width": 1280, "height": 900})
+    assert overflow <= 0, f"{name}: the page is {overflow} px wider than a 390 px screen"
+
+
+def demonstrate_driver(page):
+    page.wait_for_selector("[data-testid=drive-canvas]")
+    page.keyboard.down("ArrowUp")
+    time.sleep(0.5)
+    page.keyboard.up("ArrowUp")
+    page.wait_for_selector("[data-testid=drive-keep]:not([disabled])", timeout=15_000)
+    page.click("[data-testid=drive-keep]")
+
+
+def demonstrate_live(page, key):
+    page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=60_000)
+    page.keyboard.down(key)
+    time.sleep(0.5)
+    page.keyboard.up(key)
+    page.wait_for_selector("[data-testid=teleop-keep]:not([disabled])", timeout=15_000)
+    page.click("[data-testid=teleop-keep]")
+
+
+def demonstrate_gallery(page):
+    page.wait_for_selector("[data-testid=pick]:not([disabled])", timeout=60_000)
+    page.locator("[data-testid=pick]:not([disabled])").first.click()
+
+
+DEMONSTRATE = {
+    "driver": demonstrate_driver,
+    "lds": demonstrate_gallery,
+    "lunar_lander": lambda page: demonstrate_live(page, "ArrowUp"),
+    "tosser": demonstrate_gallery,
+    "fetch": lambda page: demonstrate_live(page, "ArrowRight"),
+}
+
+
+@pytest.fixture(scope="module")
+def robots_server(module_server):
+    return module_server(extra=["--queries", "2000", "--sim-queries", ROBOT_QUERIES])
+
+
+@pytest.mark.parametrize("robot", list(DEMONSTRATE))
+def test_every_robot_from_start_to_result(robot, browser, robots_server, shot):
+    """Start (the first use of a physics robot shows its preparation), demonstrate, answer
+    three questions whose two animations are drawn and move, and see the result play."""
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    errors, failures = [], []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.on("response", lambda r: failures.append(r.url) if r.status >= 500 else None)
+    page.goto(robots_server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", robot)
+    page.fill("input[name=max_queries]", "3")
+    page.fill("input[name=cost]", "0.01")  # a threshold on the meter; no stop within 3
+    page.click("[data-testid=start]")
+    if robot == "fetch":  # 300 MuJoCo rollouts: the progress bar shows while they run
+        page.wait_for_selector("[data-testid=preparing]:not([hidden])", timeout=30_000)
+    page.wait_for_selector("[data-testid=to-questions]", timeout=120_000)
+    DEMONSTRATE[robot](page)
+    wait_kept(page, 1)
+    assert "Compared with the robot's random tries" in page.inner_text("[data-testid=kept]")
+    page.click("[data-testid=to-questions]")
+
+    for number, key in ((1, "1"), (2, "2"), (3, "0")):
+        wait_playable(page, number)
+        assert_drawn_and_moving(page, ".option-canvas", 2)
+        assert page.locator("[data-testid=threshold]").count() == 1
+        if number == 1:
+            shoot_both_widths(page, shot, f"robot-{robot}-question")
+        page.keyboard.press(key)  # A, B, About equal
+
+    page.wait_for_function(
+        "window.demprefPlayable && window.demprefPlayable.kind === 'result'", timeout=120_000
+    )
+    assert_drawn_and_moving(page, "[data-testid=result-canvas]", 1)
+    page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
+    page.keyboard.press(" ")  # the hint's keys work here too: pause
+    assert page.inner_text("[data-testid=play]") == "Play"
+    shoot_both_widths(page, shot, f"robot-{robot}-result")
+    assert "3 answers and 1 demonstration;" in page.inner_text("[data-testid=result]")
+    export = session_export(page, robots_server)
+    assert [q["answer_label"] for q in export["queries"]] == ["A", "B", "about_equal"]
+    assert not errors and not failures, (errors, failures)
+
+
+def test_a_failed_render_is_a_message_and_its_pick_is_not_kept(browser, server_factory, shot):
+    """Without working offscreen GL, Tosser's animations fail: the page says why in place
+    of each animation, offers no pick, and the server refuses one (409, not 500)."""
+    server = server_factory(
+        extra=["--sim-queries", ROBOT_QUERIES], env={"MUJOCO_GL": "osmesa"}
+    ).start()  # no OSMesa library here: every MuJoCo render fails
+    page = browser.new_page(viewport={"width": 1100, "height": 900})
+    statuses = []
+    page.on("response", lambda r: statuses.append((r.status, r.url)))
+    page.goto(server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", "tosser")
+    page.click("[data-testid=start]")
+    page.wait_for_selector("#error:not([hidden])", timeout=60_000)
+    assert "could not be shown" in page.inner_text("#error")
+    assert page.locator("canvas[data-failed=true]").count() == 6
+    assert page.locator("[data-testid=pick]:not([disabled])").count() == 0
+    shot(page, "robot-failed-render-gallery")
+    gallery = session_export(page, server)["session"]["id"]
+    tried = page.request.get(f"{server.url}/api/sessions/{gallery}/gallery?n=6").json()
+    pick = page.request.post(
+        f"{server.url}/api/sessions/{gallery}/demonstrations",
+        data={"trajectory": tried["trajectories"][0]["trajectory"]},
+    )
+    assert pick.status == 409 and "not kept" in pick.json()["detail"]
+    assert session_export(page, server)["demonstrations"] == []
+    page.click("[data-testid=to-questions]")
+    page.wait_for_selector(".option-canvas[data-failed=true]", timeout=60_000)
+    page.wait_for_selector("#error:not([hidden])")
+    assert "could not be made" in page.inner_text("#error")
+    assert page.locator("[data-testid=answer-a]:not([disabled])").count() == 0
+    shot(page, "robot-failed-render-question")
+    assert not [s for s in statuses if s[0] == 500]  # no internal error anywhere
+    assert any(s[0] == 503 and "/media/" in s[1] for s in statuses)  # the animation's
+
+
+def test_a_session_opened_in_another_browser_explains_how_to_resume(browser, server_factory):
+    server = server_factory().start()
+    first = browser.new_context().new_page()
+    first.goto(server.url + "/")
+    first.wait_for_selector("[data-testid=start]")
+    first.click("[data-testid=start]")
+    first.wait_for_selector("[data-testid=to-questions]")
+    session_id = first.evaluate("location.hash.split('/')[2]")
+    other = browser.new_context().new_page()  # another browser: no cookie
+    other.goto(f"{server.url}/#/s/{session_id}/result")
+    other.wait_for_selector("[data-testid=other-browser]")
+    assert "Continue on another device" in other.inner_text("[data-testid=other-browser]")
+    first.click("[data-testid=resume] summary")
+    link = first.get_attribute("[data-testid=resume-link]", "value")
+    assert session_id in link
+    other.goto(link)
+    other.wait_for_selector("[data-testid=to-questions]")  # its demonstration page, opened
+    assert "token" not in other.url.lower() and session_id in other.url
+    state = other.request.get(f"{server.url}/api/sessions/{session_id}")
+    assert state.status == 200  # the cookie is set in the other browser now

@@ -65,7 +65,7 @@ function page(title, step) {
   return app;
 }
 
-const plural = (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`;
+const plural = (n, word, many = `${word}s`) => `${n} ${n === 1 ? word : many}`;
 const fmt = (x, digits = 2) => (x === null || x === undefined ? "–" : Number(x).toFixed(digits));
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
@@ -140,7 +140,7 @@ class PlayerGroup {
         await image.decode();
       }
     } catch (error) {
-      drawMessage(canvas, "This animation could not be shown", error.message || "the image did not load.");
+      drawMessage(canvas, "This animation could not be shown", "The reason is at the top of the page.");
       canvas.dataset.failed = "true";
       throw error;
     }
@@ -721,7 +721,7 @@ async function gallery(id, state, kept) {
     picks[i].disabled = false;
   })).then((results) => {
     const failed = results.filter((r) => r.status === "rejected");
-    if (failed.length) showError(`${plural(failed.length, "try")} could not be shown and cannot be picked: ${failed[0].reason.message}`);
+    if (failed.length) showError(`${plural(failed.length, "try", "tries")} could not be shown and cannot be picked: ${failed[0].reason.message}`);
     group.play();
   });
   return box;
@@ -795,7 +795,13 @@ async function renderQuestion(root, query, { onAnswer, onStop, survey, footer })
     else return;
     e.preventDefault();
   });
-  await Promise.all(query.options.map((o, i) => group.add(canvases[i], o.player_url)));
+  try {
+    await Promise.all(query.options.map((o, i) => group.add(canvases[i], o.player_url)));
+  } catch (error) {
+    busy = true; // nobody answers about what they could not see
+    buttons.forEach((b) => (b.disabled = true));
+    throw error;
+  }
   markPlayable({ number: query.number, query_id: query.query_id });
   group.play();
 }
