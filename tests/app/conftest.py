@@ -40,13 +40,8 @@ def make_client(tmp_path, cache_dir):
     clients = []
 
     def make(**kwargs):
-        app = create_app(
-            tmp_path / "app.sqlite",
-            n_queries=N_QUERIES,
-            cache_dir=cache_dir,
-            prerender=False,
-            **kwargs,
-        )
+        settings = {"n_queries": N_QUERIES, "cache_dir": cache_dir, "prerender": False}
+        app = create_app(tmp_path / "app.sqlite", **{**settings, **kwargs})
         client = TestClient(app)
         clients.append(client)
         return client

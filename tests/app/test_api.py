@@ -499,3 +499,127 @@ def test_bad_thread_settings_are_rejected_by_name(tmp_path, setting):
 
     with pytest.raises(InputError, match=setting):
         create_app(tmp_path / "app.sqlite", prerender=False, **{setting: 0})
+
+
+# ----- defaults, resuming, words, failed media ---------------------------------------------
+def test_the_default_cost_is_the_domains_tuned_epsilon(client, start_session):
+    from dempref.app.sessions import DEFAULT_COST
+
+    listed = client.get("/api/domains").json()["default_costs"]
+    assert listed == {name: DEFAULT_COST[name] for name in listed}
+    assert set(DEFAULT_COST) >= {"driver", "lds", "lunar_lander", "tosser", "fetch"}
+    sid, headers = start_session(client, domain="lds")
+    config = client.get(f"/api/sessions/{sid}", headers=headers).json()["config"]
+    assert config["cost"] == DEFAULT_COST["lds"] > 0
+    sid, headers = start_session(client, domain="lds", cost=0.0)  # an explicit cost wins
+    assert client.get(f"/api/sessions/{sid}", headers=headers).json()["config"]["cost"] == 0.0
+
+
+def test_a_resume_link_opens_the_session_in_another_browser(make_client, start_session):
+    first = make_client()
+    sid, headers = start_session(first)
+    link = first.get(f"/api/sessions/{sid}/resume-link", headers=headers).json()["url"]
+    assert link.startswith(f"/#/resume/{sid}/")
+    token = link.rsplit("/", 1)[1]
+    assert headers["Authorization"] == f"Bearer {token}"
+    other = make_client()  # no cookie: the session is closed to it, with a way in
+    refused = other.get(f"/api/sessions/{sid}")
+    assert refused.status_code == 403 and "resume link" in refused.json()["detail"]
+    resumed = other.post(
+        f"/api/sessions/{sid}/resume", headers={"Authorization": f"Bearer {token}"}
+    )
+    assert resumed.status_code == 200 and resumed.json()["id"] == sid
+    assert other.get(f"/api/sessions/{sid}").status_code == 200  # by its cookie now
+    assert other.post(f"/api/sessions/{sid}/resume").status_code == 200  # the cookie suffices
+    assert make_client().post(f"/api/sessions/{sid}/resume").status_code == 403
+    assert first.get(f"/api/sessions/{sid}/resume-link").status_code == 403  # no token
+
+
+def test_demonstrations_and_the_robots_choice_are_described_in_words(client, start_session):
+    sid, headers = start_session(client, max_queries=1)
+    kept = client.post(
+        f"/api/sessions/{sid}/demonstrations", headers=headers, json={"params": [0.0, 1.0] * 5}
+    ).json()
+    assert kept["description"].startswith("Compared with the robot's random tries, it ")
+    assert "+" not in kept["description"]  # words, not raw feature numbers
+    query = open_query(client, sid, headers)
+    answer(client, sid, headers, query["query_id"], 0)
+    result = client.get(f"/api/sessions/{sid}/result", headers=headers).json()
+    assert "random tries" in result["robot_choice"]["description"]
+
+
+def test_describe_names_the_extreme_features_against_a_brute_force_rank():
+    from dempref.app.explain import describe, feature_phrase, lower_phrase
+
+    rng = np.random.default_rng(0)
+    reference = rng.normal(size=(400, 4))
+    names = ["lane", "speed", "heading", "collision"]
+    trajectory = np.array([3.0, -3.0, 0.01, 0.6])  # top, bottom, middle, 73rd percentile
+    ranks = [np.mean([r < trajectory[i] for r in reference[:, i]]) for i in range(4)]
+    assert ranks[0] > 0.99 and ranks[1] < 0.01 and 0.25 < ranks[2] < 0.75
+    text = describe("driver", names, trajectory, reference)
+    assert feature_phrase("driver", "lane") in text and lower_phrase("driver", "speed") in text
+    assert text.endswith("Typical in heading and collision.") == (ranks[3] < 0.75)
+    assert describe("driver", names, np.median(reference, axis=0), reference).startswith(
+        "A typical try"
+    )
+    assert describe("driver", names, trajectory) == (
+        "lane +3.00, speed -3.00, heading +0.01, collision +0.60"
+    )  # without a reference set: the numbers
+
+
+def test_a_failed_render_is_a_503_with_words_and_its_pick_is_refused(
+    client, start_session, monkeypatch
+):
+    from dempref.app.players import Players
+    from dempref.domains._mujoco import RenderingUnavailable
+
+    def fail(self, session_id, config, key):
+        raise RenderingUnavailable("offscreen MuJoCo rendering is unavailable (no EGL)")
+
+    monkeypatch.setattr(Players, "_frames", fail)
+    sid, headers = start_session(client, domain="tosser")
+    tried = client.get(f"/api/sessions/{sid}/gallery?n=2", headers=headers).json()
+    first = tried["trajectories"][0]
+    player = client.get(first["player_url"], headers=headers)
+    assert player.status_code == 503
+    assert "could not be made (offscreen MuJoCo rendering is unavailable" in player.json()["detail"]
+    pick = client.post(
+        f"/api/sessions/{sid}/demonstrations",
+        headers=headers,
+        json={"trajectory": first["trajectory"]},
+    )
+    assert pick.status_code == 409 and "not kept" in pick.json()["detail"]
+    assert client.get(f"/api/sessions/{sid}", headers=headers).json()["n_demonstrations"] == 0
+    monkeypatch.undo()  # rendering works again: the same try renders and can be picked
+    assert client.get(first["player_url"], headers=headers).json()["kind"] == "strip"
+    pick = client.post(
+        f"/api/sessions/{sid}/demonstrations",
+        headers=headers,
+        json={"trajectory": first["trajectory"]},
+    )
+    assert pick.status_code == 201
+
+
+def test_concurrent_requests_for_one_animation_render_it_once(client, start_session, monkeypatch):
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from dempref.app.players import Players
+
+    calls = []
+    real = Players._frames
+
+    def counted(self, *args):
+        calls.append(args)
+        time.sleep(0.3)  # long enough for the others to find it in progress
+        return real(self, *args)
+
+    monkeypatch.setattr(Players, "_frames", counted)
+    sid, headers = start_session(client, domain="tosser")
+    key = f"t{open_query(client, sid, headers)['options'][0]['trajectory']}"
+    manager = client.app.state.manager
+    with ThreadPoolExecutor(4) as pool:  # four request threads at once
+        metas = list(pool.map(lambda _: manager.player(sid, key), range(4)))
+    assert len(calls) == 1 and all(m == metas[0] for m in metas)
+    assert metas[0]["kind"] == "strip" and metas[0]["frame_width"] == 320

@@ -43,7 +43,7 @@ class Preparation:
 
     domain: str
     n_queries: int
-    started: float = field(default_factory=time.monotonic)
+    started: float = field(default_factory=lambda: time.monotonic())
     n_done: int = 0
     n_total: int = 0
     finished: float | None = None

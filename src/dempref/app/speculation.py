@@ -177,7 +177,10 @@ class Speculator:
         self._current: dict[str, Round] = {}  # each session's latest round
         self._cond = threading.Condition()
         self._closed = False
+        self._working = False
         self._thread: threading.Thread | None = None
+        self.adopted = 0
+        """Claims that found their outcome computed or being computed in the background."""
 
     def close(self) -> None:
         with self._cond:
@@ -219,6 +222,7 @@ class Speculator:
                 return None
             del self._current[session_id]
             self._rounds.pop(session_id, None)
+            self._cond.notify_all()
         outcome = next((o for o in round_.outcomes if o.answer == answer), None)
         with round_.lock:
             round_.cancelled = True  # nothing else of it starts
@@ -233,6 +237,7 @@ class Speculator:
             round_.run(outcome)  # on this thread, with this request's priority
         else:
             outcome.finished.wait()
+            self.adopted += 1
         if outcome.error is not None:
             raise outcome.error
         return outcome.value
@@ -248,6 +253,7 @@ class Speculator:
         with self._cond:
             round_ = self._current.pop(session_id, None)
             self._rounds.pop(session_id, None)
+            self._cond.notify_all()
         if round_ is not None:
             self._cancel(round_)
 
@@ -274,12 +280,27 @@ class Speculator:
                     self._cond.wait()
                 if self._closed:
                     return
+            self.foreground.wait_idle()  # before choosing: the oldest round still waiting then
+            with self._cond:
+                if not self._rounds:
+                    continue
                 _, round_ = self._rounds.popitem(last=False)
-            for step in _steps(round_, self.render):
-                self.foreground.wait_idle()
-                if round_.cancelled:
-                    break
-                step()
+                self._working = True
+            try:
+                for step in _steps(round_, self.render):
+                    self.foreground.wait_idle()
+                    if round_.cancelled:
+                        break
+                    step()
+            finally:
+                with self._cond:
+                    self._working = False
+                    self._cond.notify_all()
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Wait until no round waits or is being worked on (tests, benchmarks)."""
+        with self._cond:
+            return self._cond.wait_for(lambda: not self._rounds and not self._working, timeout)
 
     @property
     def n_waiting(self) -> int:

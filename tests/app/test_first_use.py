@@ -1,0 +1,96 @@
+"""First use of a robot: its query set built in the background with the generator's progress."""
+
+import time
+
+import pytest
+
+from dempref.app import resources
+from dempref.app.resources import Preparation
+from dempref.cli import main
+
+
+def test_the_estimate_extrapolates_the_elapsed_time(monkeypatch):
+    clock = [100.0]
+    monkeypatch.setattr(resources.time, "monotonic", lambda: clock[0])
+    preparation = Preparation("fetch", 2000)
+    assert preparation.status()["eta_seconds"] is None  # no progress yet: no estimate
+    clock[0] = 110.0
+    preparation.progress(500, 2000)  # a quarter in 10 s: 30 s to go
+    status = preparation.status()
+    assert status["fraction"] == 0.25 and status["eta_seconds"] == 30.0
+    assert not status["ready"] and status["elapsed"] == 10.0
+    preparation.finished = 130.0
+    assert preparation.status()["ready"] and preparation.status()["fraction"] == 1.0
+
+
+def wait_ready(client, domain, timeout=120):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        status = client.post("/api/preparations", json={"domain": domain})
+        assert status.status_code == 202, status.text
+        if status.json()["ready"] or status.json()["failed"]:
+            return status.json()
+        time.sleep(0.1)
+    raise AssertionError("the preparation did not finish")
+
+
+def test_a_physics_set_is_prepared_with_the_generators_progress(make_client, tmp_path, monkeypatch):
+    pytest.importorskip("Box2D")
+    seen = []
+    original = Preparation.progress
+
+    def record(self, n_done, n_total):
+        seen.append((n_done, n_total))
+        original(self, n_done, n_total)
+
+    monkeypatch.setattr(Preparation, "progress", record)
+    client = make_client(cache_dir=tmp_path / "fresh", sim_queries=150)
+    assert client.get("/api/domains").json()["ready"]["lunar_lander"] is False
+    status = wait_ready(client, "lunar_lander")
+    assert status["ready"] and (status["n_done"], status["n_total"]) == (150, 150)
+    assert seen == [(100, 150), (150, 150)]  # every 100 queries, from inside the chunk
+    assert client.get("/api/domains").json()["ready"]["lunar_lander"] is True
+    again = client.post("/api/preparations", json={"domain": "lunar_lander"}).json()
+    assert again["ready"] and again["elapsed"] == status["elapsed"]  # built once
+    created = client.post("/api/sessions", json={"domain": "lunar_lander"})
+    assert created.status_code == 201
+
+
+def test_a_failed_build_says_why_and_is_tried_again(make_client, monkeypatch, tmp_path):
+    import dempref.generation as generation
+
+    real = generation.cached_query_set
+    calls = []
+
+    def flaky(*args, **kwargs):
+        calls.append(args)
+        if len(calls) == 1:
+            raise OSError("disk full")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(generation, "cached_query_set", flaky)
+    client = make_client(cache_dir=tmp_path / "flaky")
+    failed = wait_ready(client, "lds")
+    assert failed["failed"] and failed["error"] == "OSError: disk full"
+    assert wait_ready(client, "lds")["ready"] and len(calls) == 2
+
+
+def test_serve_refuses_an_unknown_domain_to_prepare(capsys, tmp_path):
+    code = main(["serve", "--db", str(tmp_path / "x.sqlite"), "--prepare", "driver,nope"])
+    assert code == 2
+    assert "unknown domain 'nope'" in capsys.readouterr().err
+
+
+def test_serve_prepare_prints_progress_then_ready(tmp_path, cache_dir, capsys):
+    from dempref.app.sessions import SessionManager
+    from dempref.app.store import Store
+    from dempref.cli.serve import _prepare
+
+    manager = SessionManager(Store(tmp_path / "p.sqlite"), n_queries=300, cache_dir=cache_dir)
+    try:
+        _prepare(manager, "lds")
+    finally:
+        manager.close()
+        manager.store.close()
+    assert "dempref serve: lds ready (" in capsys.readouterr().err
+    assert manager.resources.preparation(manager.check_config({"domain": "lds"})) is not None
