@@ -329,13 +329,17 @@ def wait_playable(page, number):
 
 
 def shoot_both_widths(page, shot, name):
+    """Screenshots at 1280 and 390 px; nothing wider than the screen from 360 px up."""
     shot(page, f"{name}-1280")
-    page.set_viewport_size({"width": 390, "height": 844})
-    time.sleep(0.3)
-    shot(page, f"{name}-390")
-    overflow = page.evaluate("document.documentElement.scrollWidth - window.innerWidth")
+    overflow = {}
+    for width in (390, 360):
+        page.set_viewport_size({"width": width, "height": 844})
+        time.sleep(0.3)
+        if width == 390:
+            shot(page, f"{name}-390")
+        overflow[width] = page.evaluate("document.documentElement.scrollWidth - innerWidth")
     page.set_viewport_size({"width": 1280, "height": 900})
-    assert overflow <= 0, f"{name}: the page is {overflow} px wider than a 390 px screen"
+    assert max(overflow.values()) <= 0, f"{name}: wider than the screen by {overflow} px"
 
 
 def demonstrate_driver(page):

@@ -9,8 +9,8 @@ computes and renders the first question the same way.
 How it behaves (a crowd load test builds on this):
 
 * **Lower priority than a person's requests.** All of it runs on one
-  background thread (at OS niceness +10 where the platform allows), never on
-  a thread that serves requests. Before every step — one outcome (belief
+  background thread (at :data:`NICENESS` more than the process, where the
+  platform allows), never on a thread that serves requests. Before every step — one outcome (belief
   update and query selection, single-threaded), or one render — the thread
   waits until no request of a person is in progress: the server counts its
   heavy requests in and out of :class:`Foreground`. The renders it starts
@@ -52,8 +52,12 @@ from typing import Any
 MAX_ROUNDS = 64
 """Rounds (sessions with a question being watched) waiting for the background thread."""
 
-NICENESS = 10
-"""OS niceness of the background thread (Linux: per thread)."""
+NICENESS = 4
+"""How much nicer than its process the background thread runs (Linux: per thread). Mild on
+purpose: the :class:`Foreground` wait already keeps it from starting work while a request
+runs, and this only tips the scheduler towards a request that arrives meanwhile (about 2.4
+to 1). A large value starves it behind any other batch work on the machine: at +10, behind
+two experiment workers at nice 5, a round of three LDS outcomes took 20-38 s here."""
 
 
 class Foreground:
@@ -329,11 +333,12 @@ def _steps(round_: Round, render: Callable[[str, str], None]) -> Iterator[Callab
 
 
 def _lower_priority() -> None:
-    """Lower this thread's OS priority (Linux: niceness is per thread), where allowed."""
+    """Lower this thread's OS priority by :data:`NICENESS` (Linux: niceness is per thread)."""
     native_id = getattr(threading, "get_native_id", None)
     if native_id is None or not hasattr(os, "setpriority"):
         return
     try:
-        os.setpriority(os.PRIO_PROCESS, native_id(), NICENESS)
+        tid = native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + NICENESS)
     except OSError:
         pass  # not permitted here: the Foreground wait still orders the work

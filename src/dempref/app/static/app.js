@@ -146,6 +146,7 @@ class PlayerGroup {
     }
     canvas.width = meta.frame_width;
     canvas.height = meta.frame_height;
+    canvas.dataset.duration = String((meta.n_frames - 1) / meta.fps); // seconds it plays
     const size = displaySize(meta);
     canvas.style.width = `${size.width}px`;
     if (canvas.parentElement) canvas.parentElement.style.flex = `1 1 ${size.min}px`;

@@ -1,0 +1,243 @@
+"""Time from an answer to the next question with both options playable, per robot, in Chromium.
+
+Starts ``dempref serve`` on 127.0.0.1 itself (a free port, a temporary
+database; query sets from ``--cache-dir``, built first with ``--prepare`` so
+that first use is not measured), then drives Debian's Chromium with Playwright
+as one person would: for each robot, start a session, skip the demonstration,
+and answer ``--questions`` questions. The person watches both options play
+once, thinks ``--think`` seconds, and answers as someone with fixed reward
+weights would (the better option, or About Equal when they are close). The time
+measured is the page's own clock from the key press to the moment both
+animations of the next question are loaded and drawn (``window.demprefPlayable``).
+
+The same run is repeated with ``--no-prerender`` (no rendering ahead, no
+speculative next questions: every answer is computed and rendered when it
+comes), the reference; the ratio of the medians is printed.
+
+    python benchmarks/playable.py                      # every robot, 15 questions, both servers
+    python benchmarks/playable.py --robots fetch --questions 30 --no-reference
+    python benchmarks/playable.py --first-use          # also: each robot's first-use wait
+
+``--first-use`` times building each robot's query set in a fresh cache (the
+first visitor's wait, at the server's default sizes).
+"""
+
+import argparse
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+]
+ROBOTS = ("driver", "lds", "lunar_lander", "tosser", "fetch")
+KEYS = {0: "1", 1: "2", "about_equal": "0"}
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def load():
+    return Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
+
+
+class Server:
+    def __init__(self, db, cache_dir, extra, log):
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        command = [sys.executable, "-m", "dempref", "serve", "--port", str(self.port), "--db",
+                   str(db), "--cache-dir", str(cache_dir), *extra]  # fmt: skip
+        env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+        self.log = log
+        with open(log, "w") as out:
+            self.process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=out, env=env)
+
+    def wait(self, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise SystemExit(f"the server exited:\n{Path(self.log).read_text()}")
+            try:
+                httpx.get(self.url + "/api/domains", timeout=2)
+                return self
+            except httpx.HTTPError:
+                time.sleep(0.5)
+        raise SystemExit("the server did not start in time")
+
+    def stop(self):
+        self.process.terminate()
+        try:
+            self.process.wait(20)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait(20)
+
+
+def person(query, weights):
+    """The answer of someone with reward weights ``weights`` (About Equal when close)."""
+    features = np.array([list(o["features"].values()) for o in query["options"]])
+    gap = float(weights @ (features[0] - features[1]))
+    scale = float(np.abs(weights @ features.T).mean()) + 1e-9
+    if "about_equal" in query["answers"] and abs(gap) < 0.05 * scale:
+        return "about_equal"
+    return 0 if gap > 0 else 1
+
+
+def session(page, url, robot, n_questions, think, seed):
+    """Answer ``n_questions`` questions of a new session; the latencies in seconds."""
+    page.goto(url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", robot)
+    page.fill("input[name=max_queries]", str(n_questions + 1))
+    page.fill("input[name=cost]", "0")  # no stopping: every question is measured
+    page.click("[data-testid=start]")
+    page.wait_for_selector("[data-testid=to-questions]", timeout=600_000)
+    session_id = page.evaluate("location.hash.split('/')[2]")
+    page.click("[data-testid=to-questions]")
+    rng = np.random.default_rng(seed)
+    weights, latencies = None, []
+    for number in range(1, n_questions + 1):
+        page.wait_for_function(
+            f"window.demprefPlayable && window.demprefPlayable.number === {number}",
+            timeout=600_000,
+        )
+        query = page.request.get(f"{url}/api/sessions/{session_id}/query").json()
+        if weights is None:
+            weights = rng.normal(size=len(query["options"][0]["features"]))
+            weights /= np.linalg.norm(weights)
+        # Watch both options once (they play from the moment they are playable), then think.
+        played = page.evaluate("(performance.now() - window.demprefPlayable.at) / 1000")
+        duration = page.evaluate(
+            "Math.max(...Array.from(document.querySelectorAll('.option-canvas')).map(c =>"
+            " Number(c.dataset.duration || 0)))"
+        )
+        time.sleep(max(0.0, duration - played) + think)
+        answer = person(query, weights)
+        start = page.evaluate("performance.now()")
+        page.keyboard.press(KEYS[answer])
+        page.wait_for_function(
+            f"(window.demprefPlayable && window.demprefPlayable.number === {number + 1})",
+            timeout=600_000,
+        )
+        latencies.append((page.evaluate("window.demprefPlayable.at") - start) / 1000)
+    return latencies
+
+
+def run(args, cache_dir, extra, label):
+    from playwright.sync_api import sync_playwright
+
+    with tempfile.TemporaryDirectory() as tmp:
+        server = Server(
+            Path(tmp) / "bench.sqlite",
+            cache_dir,
+            ["--prepare", ",".join(args.robots), *extra],
+            Path(tmp) / "server.log",
+        ).wait(args.timeout)
+        rows = {}
+        try:
+            with sync_playwright() as playwright:
+                browser = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+                for k, robot in enumerate(args.robots):
+                    page = browser.new_page(viewport={"width": 1280, "height": 900})
+                    before = load()
+                    latencies = session(page, server.url, robot, args.questions, args.think, k)
+                    rows[robot] = {"latencies": latencies, "load": (before, load())}
+                    page.close()
+                    print_row(label, robot, rows[robot], flush=True)
+                browser.close()
+        finally:
+            server.stop()
+    return rows
+
+
+def print_row(label, robot, row, flush=False):
+    seconds = np.asarray(row["latencies"])
+    p50, p95 = np.percentile(seconds, [50, 95])
+    print(
+        f"{label:<12} {robot:<13} {len(seconds):>3}   p50 {p50:6.3f} s   p95 {p95:6.3f} s   "
+        f"max {seconds.max():6.3f} s   load {row['load'][0]} -> {row['load'][1]}",
+        flush=flush,
+    )
+
+
+def first_use(args):
+    """Seconds to build each robot's query set in a fresh cache, at the server's defaults."""
+    times = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for robot in args.robots:
+            command = [sys.executable, "-c", (
+                "import sys, time; from dempref.app.sessions import SessionManager;"
+                "from dempref.app.store import Store; from dempref.cli.serve import _prepare;"
+                f"m = SessionManager(Store(':memory:'), cache_dir={str(Path(tmp))!r});"
+                f"t = time.perf_counter(); _prepare(m, {robot!r});"
+                "print(time.perf_counter() - t); m.close()"
+            )]  # fmt: skip
+            before = load()
+            done = subprocess.run(command, capture_output=True, text=True, check=True)
+            times[robot] = {"seconds": float(done.stdout.split()[-1]), "load": (before, load())}
+            ready = re.findall(r"ready \(([\d.]+) s\)", done.stderr)
+            print(
+                f"first use    {robot:<13} {times[robot]['seconds']:7.1f} s   "
+                f"(server's own figure {ready[-1] if ready else '?'} s)   "
+                f"load {before} -> {load()}",
+                flush=True,
+            )
+    return times
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated robots")
+    parser.add_argument("--questions", type=int, default=15, help="answers timed per robot")
+    parser.add_argument("--think", type=float, default=1.0, help="seconds after watching")
+    parser.add_argument("--cache-dir", default=None, help="query sets (default dempref's cache)")
+    parser.add_argument("--no-reference", action="store_true", help="skip --no-prerender")
+    parser.add_argument("--first-use", action="store_true", help="also time first use")
+    parser.add_argument("--timeout", type=float, default=1800, help="server start-up, s")
+    parser.add_argument("--json", default=None, help="write the figures here")
+    args = parser.parse_args()
+    args.robots = [r.strip() for r in args.robots.split(",") if r.strip()]
+    if not os.path.exists(CHROMIUM):
+        raise SystemExit(f"{CHROMIUM} is missing (apt-get install chromium)")
+    cache_dir = args.cache_dir or str(Path.home() / ".cache" / "dempref")
+    print(f"{os.cpu_count()} CPUs, load average {load()} at the start", flush=True)
+    figures = {}
+    if args.first_use:
+        figures["first_use"] = first_use(args)
+    figures["playable"] = run(args, cache_dir, [], "ahead")
+    if not args.no_reference:
+        figures["reference"] = run(args, cache_dir, ["--no-prerender"], "on demand")
+    print(f"\nanswer -> next question playable ({args.questions} answers per robot, "
+          f"think {args.think} s after watching)")  # fmt: skip
+    for robot in args.robots:
+        print_row("ahead", robot, figures["playable"][robot])
+        if "reference" in figures:
+            print_row("on demand", robot, figures["reference"][robot])
+            ratio = np.median(figures["reference"][robot]["latencies"]) / np.median(
+                figures["playable"][robot]["latencies"]
+            )
+            print(f"{'':<12} {robot:<13} median on demand / ahead: {ratio:.1f}x")
+    print(f"load average {load()} at the end")
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=1))
+
+
+if __name__ == "__main__":
+    main()
