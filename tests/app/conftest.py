@@ -58,6 +58,8 @@ def client(make_client):
 
 
 def _start_session(client, **config):
+    # Without the stopping rule unless a test asks for a cost: tests count their questions.
+    config.setdefault("cost", 0.0)
     response = client.post("/api/sessions", json=config)
     assert response.status_code == 201, response.text
     body = response.json()

@@ -508,7 +508,7 @@ def test_the_default_cost_is_the_domains_tuned_epsilon(client, start_session):
     listed = client.get("/api/domains").json()["default_costs"]
     assert listed == {name: DEFAULT_COST[name] for name in listed}
     assert set(DEFAULT_COST) >= {"driver", "lds", "lunar_lander", "tosser", "fetch"}
-    sid, headers = start_session(client, domain="lds")
+    sid, headers = start_session(client, domain="lds", cost=None)  # no cost given
     config = client.get(f"/api/sessions/{sid}", headers=headers).json()["config"]
     assert config["cost"] == DEFAULT_COST["lds"] > 0
     sid, headers = start_session(client, domain="lds", cost=0.0)  # an explicit cost wins

@@ -12,7 +12,8 @@ def test_sigkill_and_restart_lose_nothing(server_factory):
     with httpx.Client(base_url=server.url, timeout=30) as http:
         sessions = []
         for max_queries in (6, 3):
-            created = http.post("/api/sessions", json={"max_queries": max_queries}).json()
+            body = {"max_queries": max_queries, "cost": 0.0}  # no stop before the answers
+            created = http.post("/api/sessions", json=body).json()
             sessions.append((created["id"], {"Authorization": f"Bearer {created['token']}"}))
         http.cookies.clear()
         sid, headers = sessions[0]

@@ -28,7 +28,7 @@ def test_adopted_outcomes_are_what_the_answers_would_compute(tmp_path, cache_dir
     event log replays to the same belief after a restart."""
     ahead = manager(tmp_path / "ahead.sqlite", cache_dir, prerender=True)
     plain = manager(tmp_path / "plain.sqlite", cache_dir, prerender=False)
-    request = {"domain": domain, "seed": 123, "max_queries": 6}
+    request = {"domain": domain, "seed": 123, "max_queries": 6, "cost": 0.0}
     try:
         a, _ = ahead.create(request)
         b, _ = plain.create(request)
