@@ -219,7 +219,7 @@ def test_browser_user_study(browser, server_factory, shot):
 def test_browser_lander_teleoperation(browser, server_factory, shot):
     """Lunar Lander flown live with the arrow keys (the server steps Box2D), replayed and kept."""
     server, page, errors = demonstration_page(browser, server_factory, "lunar_lander")
-    page.wait_for_selector("[data-testid=teleop-canvas]")
+    page.wait_for_selector("[data-testid=teleop-canvas]", timeout=180_000)  # first use: a set
     page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=30_000)
     started = time.monotonic()
     page.keyboard.down("ArrowUp")  # starts the flight: main engine
@@ -253,7 +253,7 @@ def test_browser_lander_teleoperation(browser, server_factory, shot):
 def test_browser_fetch_teleoperation(browser, server_factory, shot):
     """The Fetch arm driven live (arrows move x/y, W lifts; the server steps MuJoCo), kept."""
     server, page, errors = demonstration_page(browser, server_factory, "fetch")
-    page.wait_for_selector("[data-testid=teleop-canvas]")
+    page.wait_for_selector("[data-testid=teleop-canvas]", timeout=180_000)  # first use: a set
     page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=60_000)
     page.keyboard.down("ArrowRight")  # starts the episode: +x
     time.sleep(0.5)
