@@ -137,12 +137,13 @@ def test_progress_reports_every_chunk_in_queries():
 
 
 @pytest.mark.parametrize("domain", ["lds", "driver", "lunar_lander", "tosser", "fetch"])
-def test_progress_within_a_chunk_leaves_the_set_unchanged(domain):
+def test_progress_within_a_chunk_leaves_the_set_unchanged(domain, monkeypatch):
     """``on_progress`` reports every PROGRESS_BATCH queries inside a chunk; simulating in
     those batches gives the same features, bit for bit."""
     if domain in ("lunar_lander", "tosser", "fetch"):
         pytest.importorskip("mujoco" if domain != "lunar_lander" else "Box2D")
-    n = generation.PROGRESS_BATCH + 20
+    monkeypatch.setattr(generation, "PROGRESS_BATCH", 10)  # small batches, few rollouts
+    n = generation.PROGRESS_BATCH + 5
     calls = []
     with_progress = generate_query_set(
         domain, n, seed=4, jobs=1, on_progress=lambda done, total: calls.append((done, total))

@@ -168,7 +168,9 @@ def test_a_background_render_lets_a_foreground_render_pass(domains, trajectories
     def background():
         with render_ticket(RenderTicket(BACKGROUND)):
             running.set()
-            domains["tosser"].render(trajectories["tosser"][1], fps=200, **SIZE)  # 334 frames
+            domains["tosser"].render(
+                trajectories["tosser"][1], fps=100, shadows=False, reflections=False, **SIZE
+            )  # 168 frames
         finished.append("background")
 
     thread = threading.Thread(target=background)

@@ -77,8 +77,15 @@ def run(args: argparse.Namespace) -> int:
         import uvicorn
     except ImportError:
         raise DependencyNotInstalled("uvicorn", "app") from None
+    from threadpoolctl import threadpool_limits
+
     from dempref.app.server import create_app
 
+    # The server's own threads (requests, query search, work ahead of time) already use
+    # the cores; OpenBLAS's worker threads on top of them made the small matrix products
+    # of a query search up to 25 times slower on a busy machine (LDS: 2.3 ms against
+    # 0.09 ms per 1,024 candidates; one selection 0.4-2.3 s instead of about 0.1 s).
+    threadpool_limits(limits=1, user_api="blas")
     app = create_app(
         args.db,
         n_queries=args.queries,
