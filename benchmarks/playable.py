@@ -208,6 +208,8 @@ def main():
     parser.add_argument("--questions", type=int, default=15, help="answers timed per robot")
     parser.add_argument("--think", type=float, default=1.0, help="seconds after watching")
     parser.add_argument("--cache-dir", default=None, help="query sets (default dempref's cache)")
+    parser.add_argument("--queries", type=int, default=None, help="serve's --queries")
+    parser.add_argument("--sim-queries", type=int, default=None, help="serve's --sim-queries")
     parser.add_argument("--no-reference", action="store_true", help="skip --no-prerender")
     parser.add_argument("--first-use", action="store_true", help="also time first use")
     parser.add_argument("--timeout", type=float, default=1800, help="server start-up, s")
@@ -218,12 +220,16 @@ def main():
         raise SystemExit(f"{CHROMIUM} is missing (apt-get install chromium)")
     cache_dir = args.cache_dir or str(Path.home() / ".cache" / "dempref")
     print(f"{os.cpu_count()} CPUs, load average {load()} at the start", flush=True)
+    sizes = [
+        *(["--queries", str(args.queries)] if args.queries else []),
+        *(["--sim-queries", str(args.sim_queries)] if args.sim_queries else []),
+    ]
     figures = {}
     if args.first_use:
         figures["first_use"] = first_use(args)
-    figures["playable"] = run(args, cache_dir, [], "ahead")
+    figures["playable"] = run(args, cache_dir, sizes, "ahead")
     if not args.no_reference:
-        figures["reference"] = run(args, cache_dir, ["--no-prerender"], "on demand")
+        figures["reference"] = run(args, cache_dir, [*sizes, "--no-prerender"], "on demand")
     print(f"\nanswer -> next question playable ({args.questions} answers per robot, "
           f"think {args.think} s after watching)")  # fmt: skip
     for robot in args.robots:

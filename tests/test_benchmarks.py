@@ -51,3 +51,29 @@ def test_fetch_physics_benchmark_prints_the_breakdown_and_the_hull_trade():
     assert done.returncode == 0, done.stderr
     for text in ("ms per trajectory", "col_narrow", "contacts disabled", "max_hull_vertices   16"):
         assert text in done.stdout
+
+
+def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):
+    import os
+
+    import pytest
+
+    if not os.path.exists("/usr/bin/chromium"):
+        pytest.skip("/usr/bin/chromium is missing (apt-get install chromium)")
+    pytest.importorskip("playwright")
+    out = tmp_path / "figures.json"
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "playable.py"), "--robots", "driver", "--questions",
+         "2", "--think", "0", "--queries", "300", "--cache-dir", str(tmp_path), "--json",
+         str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "median on demand / ahead" in done.stdout
+    figures = json.loads(out.read_text())
+    for mode in ("playable", "reference"):
+        latencies = figures[mode]["driver"]["latencies"]
+        assert len(latencies) == 2 and all(0 < x < 60 for x in latencies)
