@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref._checks import MAX_FEATURE
 from dempref.belief import DEMO_LIKELIHOODS, Belief
 from dempref.choice import (
     ABOUT_EQUAL,
@@ -251,7 +252,16 @@ def read_dataset(path: str | os.PathLike) -> Dataset:
     file = Path(path)
     if not file.is_file():
         raise InputError(f"dataset file {str(file)!r} does not exist.")
-    text = file.read_text(encoding="utf-8")
+    data = file.read_bytes()
+    if b"\0" in data:
+        raise InputError(f"{str(file)!r} is a binary file; expected a JSON-lines dataset (text).")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise InputError(
+            f"{str(file)!r}, line {line}: not UTF-8 text; a dataset file is UTF-8 JSON lines."
+        ) from None
     return parse_dataset(text.splitlines(), source=str(file))
 
 
@@ -265,6 +275,10 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
             entries.append((number, json.loads(line)))
         except json.JSONDecodeError as exc:
             raise InputError(f"{source}, line {number}: not valid JSON ({exc.msg}).") from None
+        except RecursionError:
+            raise InputError(
+                f"{source}, line {number}: JSON nested too deeply; records are flat objects."
+            ) from None
     if not entries:
         raise InputError(f"{source} is empty; expected a header line {{'format': '{FORMAT}'}}.")
     header_line, header = entries[0]
@@ -382,6 +396,11 @@ def _vector(value: Any, d: int, where: str) -> np.ndarray:
         array = None
     if array is None or array.shape != (d,) or not np.all(np.isfinite(array)):
         raise InputError(f"{where} must be a list of d = {d} finite numbers; got {value!r}.")
+    if np.max(np.abs(array)) > MAX_FEATURE:
+        raise InputError(
+            f"{where} holds a value as large as {np.max(np.abs(array)):.3g}; at most "
+            f"{MAX_FEATURE:.0e} in magnitude (rescale the features)."
+        )
     return array
 
 
@@ -396,6 +415,11 @@ def _options(value: Any, d: int, where: str) -> np.ndarray:
         )
     if not np.all(np.isfinite(array)):
         raise InputError(f"{where}: `options` holds NaN or infinite values.")
+    if np.max(np.abs(array)) > MAX_FEATURE:
+        raise InputError(
+            f"{where}: `options` holds a value as large as {np.max(np.abs(array)):.3g}; at most "
+            f"{MAX_FEATURE:.0e} in magnitude (rescale the features)."
+        )
     return array
 
 

@@ -42,12 +42,14 @@ def make_client(tmp_path, cache_dir):
     def make(**kwargs):
         settings = {"n_queries": N_QUERIES, "cache_dir": cache_dir, "prerender": False}
         app = create_app(tmp_path / "app.sqlite", **{**settings, **kwargs})
-        client = TestClient(app)
+        client = TestClient(app, base_url="http://127.0.0.1")
+        client.__enter__()  # one event loop for every request, as under uvicorn
         clients.append(client)
         return client
 
     yield make
     for client in clients:
+        client.__exit__(None, None, None)
         client.app.state.manager.close()
         client.app.state.manager.store.close()
 

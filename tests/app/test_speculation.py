@@ -6,8 +6,9 @@ import time
 import numpy as np
 import pytest
 
+from dempref.app.priority import Priority
 from dempref.app.sessions import SessionManager
-from dempref.app.speculation import DONE, QUEUED, Foreground, Outcome, Round, Speculator
+from dempref.app.speculation import DONE, QUEUED, Outcome, Round, Speculator
 from dempref.app.store import Store
 from dempref.choice import ABOUT_EQUAL
 
@@ -97,8 +98,7 @@ def make_round(recorder, session="s", seq=1, index=7, probabilities=(0.2, 0.7, 0
 @pytest.fixture
 def speculator():
     recorder = Recorder()
-    foreground = Foreground()
-    made = Speculator(foreground, recorder.render, recorder.cancel)
+    made = Speculator(Priority(), recorder.render, recorder.cancel)
     made.recorder = recorder
     yield made
     made.close()
@@ -117,7 +117,7 @@ def test_outcomes_likeliest_first_then_their_renders_in_the_background(speculato
 
 
 def test_background_work_waits_while_a_person_request_runs(speculator):
-    with speculator.foreground.busy():
+    with speculator.priority.foreground():
         speculator.submit(make_round(speculator.recorder))
         time.sleep(0.3)
         assert speculator.recorder.computed == []  # nothing while a request is in progress
@@ -127,7 +127,7 @@ def test_background_work_waits_while_a_person_request_runs(speculator):
 
 def test_a_claim_before_the_work_started_computes_it_on_the_request(speculator):
     round_ = make_round(speculator.recorder)
-    with speculator.foreground.busy():
+    with speculator.priority.foreground():
         speculator.submit(round_)
         assert speculator.claim("s", 1, 7, 2) == "value 2"
         assert speculator.recorder.computed == [(2, threading.current_thread().name)]
@@ -148,7 +148,7 @@ def test_a_claim_for_another_question_finds_nothing(speculator):
 def test_rounds_are_bounded_and_a_new_question_replaces_the_old(speculator):
     speculator.max_rounds = 2
     rec = speculator.recorder
-    with speculator.foreground.busy():
+    with speculator.priority.foreground():
         first = make_round(rec, session="a")
         speculator.submit(first)
         speculator.submit(make_round(rec, session="b"))
@@ -162,11 +162,3 @@ def test_rounds_are_bounded_and_a_new_question_replaces_the_old(speculator):
     assert speculator.claim("b", 1, 7, 0) is None  # replaced by its question at seq 3
     assert speculator.claim("b", 3, 7, 0) == "value 0"
     assert speculator.claim("c", 1, 7, 1) == "value 1"
-
-
-def test_foreground_counts_nested_requests():
-    foreground = Foreground()
-    with foreground.busy(), foreground.busy():
-        assert foreground.pending == 2
-        assert not foreground.wait_idle(0.05)
-    assert foreground.pending == 0 and foreground.wait_idle(0)

@@ -11,8 +11,15 @@ Every demonstration and answer is committed to the store *before* the
 operation returns; the next query is then computed right away, so it is
 ready when the person asks for it. While the person watches a question, the
 next question for each possible answer is computed and rendered ahead of time
-at low priority (:mod:`dempref.app.speculation`); the answer adopts its
-outcome, which is exactly what computing it then would give.
+(:mod:`dempref.app.speculation`); the answer adopts its outcome, which is
+exactly what computing it then would give. Answers come first: that work
+waits while an answer, a query or a demonstration is in flight
+(:mod:`dempref.app.priority`).
+
+Other processes may serve the same database. Before an operation decides
+anything, it compares the session's stored version with the one in memory
+and replays the events it missed (:meth:`SessionManager._refresh`), so every
+process decides from the committed log, exactly as one server would.
 
 The manager's rooms: :class:`~dempref.app.resources.Resources` (domains and
 query sets, built once with progress), :class:`~dempref.app.players.Players`
@@ -23,6 +30,7 @@ time).
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import hmac
 import secrets
@@ -42,8 +50,9 @@ from dempref.acquisition import ACQUISITIONS
 from dempref.app.errors import AppError, BadRequest, Conflict, Forbidden, NotFound
 from dempref.app.explain import describe, explain
 from dempref.app.players import Players
+from dempref.app.priority import Priority
 from dempref.app.resources import UPLOAD_PREFIX, Preparation, Resources
-from dempref.app.speculation import Foreground, Outcome, Round, Speculator
+from dempref.app.speculation import Outcome, Round, Speculator
 from dempref.app.store import Store
 from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
 from dempref.choice import ABOUT_EQUAL, CHOICE_MODELS, make_choice_model
@@ -141,6 +150,18 @@ class Live:
     done_reason: str | None = None
     first_value: float | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
+    version: int = -1  # never a stored version: the first refresh replays the whole log
+
+
+def _foreground(method: Callable) -> Callable:
+    """Run a method as foreground work of :attr:`SessionManager.priority` (someone waits)."""
+
+    @functools.wraps(method)
+    def wrapped(self: SessionManager, *args: Any, **kwargs: Any) -> Any:
+        with self.priority.foreground():
+            return method(self, *args, **kwargs)
+
+    return wrapped
 
 
 class SessionManager:
@@ -188,9 +209,11 @@ class SessionManager:
         self._live_lock = threading.Lock()
         self.resources = Resources(store, cache_dir=cache_dir)
         self.players = Players(store, self.resources, prerender=prerender)
-        self.foreground = Foreground()
+        # Answers first (dempref.app.priority): work ahead of time waits while an answer,
+        # a query or a demonstration is in flight.
+        self.priority = Priority()
         self.speculator = Speculator(
-            self.foreground,
+            self.priority,
             self._render_ahead,
             self.players.cancel_background,
             enabled=prerender,
@@ -306,6 +329,11 @@ class SessionManager:
         if row is None:
             raise NotFound(f"session {session_id!r} does not exist.")
         check_token(token, row.token_hash)
+        if row.study_id is not None:  # the study's endpoints enforce the survey and the blinding
+            raise Forbidden(
+                f"session {session_id!r} is part of a study; it is answered only through "
+                "/api/participants/{id}/query and /answers."
+            )
 
     # ----- the learner -----------------------------------------------------------------------
     def _new_learner(self, config: dict[str, Any]) -> Learner:
@@ -330,10 +358,17 @@ class SessionManager:
         learner.rng = np.random.default_rng([config["seed"], step, purpose])
 
     def live(self, session_id: str) -> Live:
-        """The in-memory session, rebuilt from the store if needed."""
+        """The in-memory session, rebuilt from the store if needed and brought up to the
+        committed log (which another process may have moved)."""
         with self._live_lock:
-            if session_id in self._live:
-                return self._live[session_id]
+            live = self._live.get(session_id)
+        if live is None:
+            live = self._build_live(session_id)
+        with live.lock:
+            self._refresh(live)
+        return live
+
+    def _build_live(self, session_id: str) -> Live:
         with self.resources.lock("session/" + session_id):
             with self._live_lock:
                 if session_id in self._live:
@@ -342,12 +377,24 @@ class SessionManager:
             if row is None:
                 raise NotFound(f"session {session_id!r} does not exist.")
             live = Live(session_id, row.config, self._new_learner(row.config))
-            for event in self.store.events(session_id):
-                self._apply(live, event.seq, event.kind, event.payload)
-            live.done_reason = row.done_reason
+            self._refresh(live)
             with self._live_lock:
                 self._live[session_id] = live
             return live
+
+    def _refresh(self, live: Live) -> None:
+        """Replay the events committed since ``live`` last looked (hold ``live.lock``).
+
+        The version is read before the events: an event committed in between is
+        replayed now and the next look finds nothing more to replay.
+        """
+        version, done_reason = self.store.version(live.id)
+        if version == live.version:
+            return
+        for event in self.store.events(live.id, after=live.n_events):
+            self._apply(live, event.seq, event.kind, event.payload)
+        live.done_reason = done_reason
+        live.version = version
 
     def forget(self, session_id: str) -> None:
         """Drop the in-memory session (it is rebuilt from the store on next use)."""
@@ -423,6 +470,7 @@ class SessionManager:
         }
 
     # ----- demonstrations ---------------------------------------------------------------------
+    @_foreground
     def add_demonstration(
         self,
         session_id: str,
@@ -445,6 +493,7 @@ class SessionManager:
                     f"not see what you picked ({failed}) Pick another one."
                 )
         with live.lock:
+            self._refresh(live)
             if live.done_reason is not None:
                 raise Conflict("the session is finished; it takes no more demonstrations.")
             if live.n_answers:
@@ -457,8 +506,10 @@ class SessionManager:
             try:
                 self.store.append_event(session_id, "demonstration", payload, expect_seq=seq)
             except sqlite3.IntegrityError:
-                self.forget(session_id)
-                raise Conflict("the session changed meanwhile; reload it.") from None
+                self._refresh(live)
+                raise Conflict(
+                    "the session changed meanwhile (another window or server); reload it."
+                ) from None
             self._apply(live, seq, "demonstration", payload)
             self._speculate(live, None)  # the first question under the new prior
         return {
@@ -513,10 +564,12 @@ class SessionManager:
         pending = self.store.pending(session_id)
         return pending is not None and pending.get("seq") == live.n_events
 
+    @_foreground
     def query(self, session_id: str) -> dict[str, Any]:
         """The pending query (chosen now if there is none), or ``{"done": True, "reason"}``."""
         live = self.live(session_id)
         with live.lock:
+            self._refresh(live)
             if live.done_reason is None:
                 pending = self.store.pending(session_id)
                 if pending is None or pending.get("seq") != live.n_events:
@@ -549,7 +602,7 @@ class SessionManager:
         """Store ``selection`` as the pending query and start its renders, or finish."""
         if reason is not None:
             self.store.set_done(live.id, reason)
-            live.done_reason = reason
+            self._refresh(live)  # the first reason stored stays, from whichever process
             self._results.submit(self._warm_result, live.id)
             return None
         options = list(live.learner.query_set.options(selection.index))
@@ -565,8 +618,13 @@ class SessionManager:
         }
         query_id = f"q{live.n_events + 1}-{selection.index}"
         self.store.set_pending(live.id, query_id, pending)
-        pending["query_id"] = query_id
-        for option in options:
+        # Serve what is stored: the first query chosen for this position, by any process.
+        stored = self.store.pending(live.id)
+        if stored is not None and stored.get("seq") == live.n_events:
+            pending = stored
+        else:  # the session moved on meanwhile; the caller refreshes and asks again
+            pending["query_id"], pending["created"] = query_id, time.time()
+        for option in pending["options"]:
             self.players.prerender(live.id, live.config, f"t{option}")
         self._speculate(live, pending)
         return pending
@@ -619,7 +677,7 @@ class SessionManager:
     def _warm_result(self, session_id: str) -> None:
         """Compute the result page's robot choice now the session is finished."""
         try:
-            with self.foreground.busy():
+            with self.priority.foreground():
                 live = self.live(session_id)
                 self.players.prerender(live.id, live.config, self.robot_choice(live)["key"])
         except (AppError, InputError, sqlite3.Error):
@@ -663,6 +721,7 @@ class SessionManager:
         }
 
     # ----- answers -----------------------------------------------------------------------------
+    @_foreground
     def answer(
         self,
         session_id: str,
@@ -681,6 +740,7 @@ class SessionManager:
         """
         live = self.live(session_id)
         with live.lock:
+            self._refresh(live)
             if live.done_reason is not None:
                 raise Conflict(f"the session is finished ({live.done_reason}); no query is open.")
             pending = self.store.pending(session_id)
@@ -721,8 +781,12 @@ class SessionManager:
                     expect_seq=seq,
                     extra=statements,
                 )
-            except sqlite3.IntegrityError:
-                self.forget(session_id)
+            except sqlite3.IntegrityError:  # another request (or process) wrote first
+                self._refresh(live)
+                if live.done_reason is not None:
+                    raise Conflict(
+                        f"the session is finished ({live.done_reason}); nothing changed."
+                    ) from None
                 raise Conflict(
                     f"query {query_id!r} was already answered; nothing changed."
                 ) from None
@@ -754,9 +818,10 @@ class SessionManager:
         """The person stops: the session is finished."""
         live = self.live(session_id)
         with live.lock:
+            self._refresh(live)
             if live.done_reason is None:
                 self.store.set_done(session_id, "user")
-                live.done_reason = "user"
+                self._refresh(live)
                 self.speculator.drop(session_id)
                 self._results.submit(self._warm_result, session_id)
         return self.state(session_id)

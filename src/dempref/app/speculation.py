@@ -10,13 +10,14 @@ How it behaves (a crowd load test builds on this):
 
 * **Lower priority than a person's requests.** All of it runs on one
   background thread (at :data:`NICENESS` more than the process, where the
-  platform allows), never on a thread that serves requests. Before every step — one outcome (belief
-  update and query selection, single-threaded), or one render — the thread
-  waits until no request of a person is in progress: the server counts its
-  heavy requests in and out of :class:`Foreground`. The renders it starts
-  carry a background :class:`~dempref.domains.rendering.RenderTicket`, so the
-  GL thread serves a person's renders first, frame by frame. Work done for
-  someone still watching thus yields to answers that are waiting; under a
+  platform allows), never on a thread that serves requests. Before every
+  step — one outcome (belief update and query selection, single-threaded),
+  or one render — the thread waits until no request of a person is in
+  flight: the server counts its heavy requests in and out of
+  :class:`~dempref.app.priority.Priority` (answers first). The renders it
+  starts carry a background :class:`~dempref.domains.rendering.RenderTicket`,
+  so the GL thread serves a person's renders first, frame by frame. Work done
+  for someone still watching thus yields to answers that are waiting; under a
   crowd it does not happen, and each answer is computed when it comes, as
   without speculation.
 * **Bounded.** One :class:`Round` per session, for its open question: a new
@@ -45,50 +46,19 @@ import os
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
+
+from dempref.app.priority import Priority
 
 MAX_ROUNDS = 64
 """Rounds (sessions with a question being watched) waiting for the background thread."""
 
 NICENESS = 4
 """How much nicer than its process the background thread runs (Linux: per thread). Mild on
-purpose: the :class:`Foreground` wait already keeps it from starting work while a request
-runs, and this only tips the scheduler towards a request that arrives meanwhile (about 2.4
-to 1). A large value starves it behind any other batch work on the machine: at +10, behind
-two experiment workers at nice 5, a round of three LDS outcomes took 20-38 s here."""
-
-
-class Foreground:
-    """Counts the requests of people in progress; background work waits until none is."""
-
-    def __init__(self) -> None:
-        self._n = 0
-        self._cond = threading.Condition()
-
-    @contextmanager
-    def busy(self) -> Iterator[None]:
-        """One request of a person in progress (use around its heavy work)."""
-        with self._cond:
-            self._n += 1
-        try:
-            yield
-        finally:
-            with self._cond:
-                self._n -= 1
-                if self._n == 0:
-                    self._cond.notify_all()
-
-    @property
-    def pending(self) -> int:
-        """Requests in progress now."""
-        return self._n
-
-    def wait_idle(self, timeout: float | None = None) -> bool:
-        """Wait until no request is in progress; False if ``timeout`` passed first."""
-        with self._cond:
-            return self._cond.wait_for(lambda: self._n == 0, timeout)
+purpose: the :class:`~dempref.app.priority.Priority` wait already keeps it from starting
+work while a request runs, and this only tips the scheduler towards a request that arrives
+meanwhile (about 2.4 to 1), without starving it behind other batch work on the machine."""
 
 
 QUEUED, RUNNING, DONE = "queued", "running", "done"
@@ -154,7 +124,7 @@ class Speculator:
     """The background thread and the rounds it works on.
 
     Args:
-        foreground: the requests of people, which the thread yields to.
+        priority: the requests of people in flight, which the thread yields to.
         render: ``render(session_id, key)``: make a media key's player now, in
             this thread, at background priority.
         cancel_renders: ``cancel_renders(session_id, keys)``: drop background
@@ -165,14 +135,14 @@ class Speculator:
 
     def __init__(
         self,
-        foreground: Foreground,
+        priority: Priority,
         render: Callable[[str, str], None],
         cancel_renders: Callable[[str, set[str]], None],
         *,
         enabled: bool = True,
         max_rounds: int = MAX_ROUNDS,
     ) -> None:
-        self.foreground = foreground
+        self.priority = priority
         self.render = render
         self.cancel_renders = cancel_renders
         self.enabled = enabled
@@ -284,7 +254,7 @@ class Speculator:
                     self._cond.wait()
                 if self._closed:
                     return
-            self.foreground.wait_idle()  # before choosing: the oldest round still waiting then
+            self.priority.wait_quiet()  # before choosing: the oldest round still waiting then
             with self._cond:
                 if not self._rounds:
                     continue
@@ -292,7 +262,7 @@ class Speculator:
                 self._working = True
             try:
                 for step in _steps(round_, self.render):
-                    self.foreground.wait_idle()
+                    self.priority.wait_quiet()
                     if round_.cancelled:
                         break
                     step()
@@ -341,4 +311,4 @@ def _lower_priority() -> None:
         tid = native_id()
         os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + NICENESS)
     except OSError:
-        pass  # not permitted here: the Foreground wait still orders the work
+        pass  # not permitted here: the Priority wait still orders the work

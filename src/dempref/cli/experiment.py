@@ -9,7 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
-from dempref.cli._common import progress
+from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
 from dempref.experiments import EXPERIMENTS, get
 from dempref.experiments.spec import BACKENDS, DEFAULT_BETA, Settings
 
@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="Q",
         help="queries in each domain's set (default 20,000)",
     )
-    parser.add_argument("--samples", type=int, default=100, metavar="M")
+    parser.add_argument("--samples", type=positive_int, default=100, metavar="M")
     parser.add_argument(
         "--beta",
         type=float,
@@ -78,7 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
         + ")",
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
     parser.add_argument(
         "--jobs", type=int, default=None, metavar="J", help="worker processes (default: all cores)"
     )
@@ -110,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         address=args.address,
     )
     names = list(EXPERIMENTS) if args.name == "all" else [args.name]
+    check_output_dir("--out", args.out)
     out = Path(args.out)
     for name in names:
         module = get(name)

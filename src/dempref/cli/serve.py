@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-from dempref.errors import DependencyNotInstalled
+from dempref.errors import DependencyNotInstalled, InputError
 
 if TYPE_CHECKING:
     from dempref.app.sessions import SessionManager
@@ -69,7 +71,55 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="threads one query selection may use (default: the number of CPUs, at most 4)",
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="server processes on the one database (default 1); they behave as one server",
+    )
+    parser.add_argument(
+        "--allowed-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a host name the app answers to besides the bound host and localhost "
+        "(repeatable); requests naming any other Host are refused",
+    )
     parser.add_argument("--log-level", default="warning", help="uvicorn log level")
+
+
+KEEP_ALIVE_SECONDS = 75
+"""Idle seconds before the server closes a connection. A person watches a question for
+several seconds before answering; with uvicorn's default of 5 s the connection would
+often close just as the answer is sent on it."""
+
+
+_ENVIRONMENT = "DEMPREF_SERVE_SETTINGS"
+"""How ``dempref serve --workers N`` hands its settings to the worker processes."""
+
+
+def _one_blas_thread() -> None:
+    """Hold BLAS to one thread in this server process.
+
+    The server's own threads (requests, query search, work ahead of time) already
+    use the cores; OpenBLAS's worker threads on top of them made the small matrix
+    products of a query search up to 25 times slower on a busy machine (LDS: 2.3 ms
+    against 0.09 ms per 1,024 candidates; one selection 0.4-2.3 s instead of 0.2 s).
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
+
+
+def worker_app() -> Any:
+    """The app of one worker process, from the settings the parent put in the environment."""
+    from dempref.app.server import create_app
+
+    _one_blas_thread()
+    settings = json.loads(os.environ[_ENVIRONMENT])
+    settings["allowed_hosts"] = tuple(settings["allowed_hosts"])
+    return create_app(**settings)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -77,26 +127,25 @@ def run(args: argparse.Namespace) -> int:
         import uvicorn
     except ImportError:
         raise DependencyNotInstalled("uvicorn", "app") from None
-    from threadpoolctl import threadpool_limits
-
     from dempref.app.server import create_app
 
-    # The server's own threads (requests, query search, work ahead of time) already use
-    # the cores; OpenBLAS's worker threads on top of them made the small matrix products
-    # of a query search up to 25 times slower on a busy machine (LDS: 2.3 ms against
-    # 0.09 ms per 1,024 candidates; one selection 0.4-2.3 s instead of about 0.1 s).
-    threadpool_limits(limits=1, user_api="blas")
-    app = create_app(
-        args.db,
-        n_queries=args.queries,
-        sim_queries=args.sim_queries,
-        query_seed=args.query_seed,
-        cache_dir=args.cache_dir,
-        prerender=not args.no_prerender,
-        default_domain=args.domain,
-        compute_threads=args.compute_threads,
-        selection_threads=args.selection_threads,
-    )
+    _one_blas_thread()
+    if args.workers < 1:
+        raise InputError(f"--workers must be at least 1; got {args.workers}.")
+    wildcard = args.host in ("0.0.0.0", "::", "")
+    settings = {
+        "db": str(args.db),
+        "n_queries": args.queries,
+        "sim_queries": args.sim_queries,
+        "query_seed": args.query_seed,
+        "cache_dir": None if args.cache_dir is None else str(args.cache_dir),
+        "prerender": not args.no_prerender,
+        "default_domain": args.domain,
+        "compute_threads": args.compute_threads,
+        "selection_threads": args.selection_threads,
+        "allowed_hosts": [*([] if wildcard else [args.host]), *args.allowed_host],
+    }
+    app = create_app(**{**settings, "allowed_hosts": tuple(settings["allowed_hosts"])})
     manager = app.state.manager
     prepare = [args.domain] + [
         name.strip() for name in (args.prepare or "").split(",") if name.strip()
@@ -109,11 +158,32 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    # Build the query sets now, so the first person does not wait for them.
+    # Build the query sets now (cached on disk for the workers too), so the first person
+    # does not wait for them.
     for name in dict.fromkeys(prepare):
         _prepare(manager, name)
     print(f"dempref serve: http://{args.host}:{args.port}/  (database {args.db})", flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+    if args.workers == 1:
+        uvicorn.run(
+            app,
+            host=args.host,
+            port=args.port,
+            log_level=args.log_level,
+            timeout_keep_alive=KEEP_ALIVE_SECONDS,
+        )
+        return 0
+    manager.close()  # the workers build their own; the query set is cached on disk now
+    manager.store.close()
+    os.environ[_ENVIRONMENT] = json.dumps(settings)
+    uvicorn.run(
+        f"{__name__}:worker_app",
+        factory=True,
+        workers=args.workers,
+        host=args.host,
+        port=args.port,
+        log_level=args.log_level,
+        timeout_keep_alive=KEEP_ALIVE_SECONDS,
+    )
     return 0
 
 
