@@ -77,9 +77,10 @@ class Recorder:
         self.computed, self.rendered, self.cancelled = [], [], []
         self.lock = threading.Lock()
 
-    def compute(self, outcome):
+    def compute(self, outcome, on_request):
         with self.lock:
             self.computed.append((outcome.answer, threading.current_thread().name))
+            self.on_request = on_request
         outcome.keys = [f"t{outcome.answer}"]
         return f"value {outcome.answer}"
 
@@ -131,6 +132,7 @@ def test_a_claim_before_the_work_started_computes_it_on_the_request(speculator):
         speculator.submit(round_)
         assert speculator.claim("s", 1, 7, 2) == "value 2"
         assert speculator.recorder.computed == [(2, threading.current_thread().name)]
+        assert speculator.recorder.on_request  # computed as the request would
     assert speculator.wait_idle(10)
     assert [o.state for o in round_.outcomes] == [QUEUED, QUEUED, DONE]  # the rest dropped
     assert speculator.adopted == 0

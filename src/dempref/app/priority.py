@@ -32,6 +32,7 @@ class Priority:
     def __init__(self) -> None:
         self._changed = threading.Condition()
         self._active = 0
+        self._entered = 0
 
     @property
     def active(self) -> int:
@@ -39,11 +40,18 @@ class Priority:
         with self._changed:
             return self._active
 
+    @property
+    def entered(self) -> int:
+        """Foreground operations started so far (one that came and went shows here)."""
+        with self._changed:
+            return self._entered
+
     @contextlib.contextmanager
     def foreground(self) -> Iterator[None]:
         """Mark the enclosed work as foreground (someone is waiting for it)."""
         with self._changed:
             self._active += 1
+            self._entered += 1
         try:
             yield
         finally:

@@ -645,8 +645,11 @@ class SessionManager:
 
         if pending is None:
 
-            def first(outcome: Outcome) -> tuple[None, Selection | None, str | None]:
-                selection, reason = self._next_query(_fork(base), config, n_answers, n_events)
+            def first(
+                outcome: Outcome, on_request: bool
+            ) -> tuple[None, Selection | None, str | None]:
+                learner = _fork(base, self.selection_threads if on_request else 1)
+                selection, reason = self._next_query(learner, config, n_answers, n_events)
                 outcome.keys = keys(selection, reason)
                 return None, selection, reason
 
@@ -655,8 +658,10 @@ class SessionManager:
 
         index = int(pending["index"])
 
-        def after(outcome: Outcome) -> tuple[Learner, Selection | None, str | None]:
-            learner = _fork(base)
+        def after(
+            outcome: Outcome, on_request: bool
+        ) -> tuple[Learner, Selection | None, str | None]:
+            learner = _fork(base, self.selection_threads if on_request else 1)
             self._update(learner, config, n_events + 1, index, outcome.answer)
             selection, reason = self._next_query(learner, config, n_answers + 1, n_events + 1)
             outcome.keys = keys(selection, reason)
@@ -986,11 +991,11 @@ OPTIMIZER = "#optimizer"
 """Suffix of the domain objects that optimize the robot's choice (see :meth:`_robot_choice`)."""
 
 
-def _fork(learner: Learner) -> Learner:
+def _fork(learner: Learner, n_threads: int | None = 1) -> Learner:
     """A copy of ``learner`` that an update or a selection leaves the original unchanged
     by (beliefs and samples are immutable; the list of asked queries is copied), scanning
-    in one thread (the choice does not depend on the number of threads)."""
+    in ``n_threads`` threads (the choice does not depend on the number of threads)."""
     fork = copy.copy(learner)
     fork.excluded = list(learner.excluded)
-    fork.n_threads = 1
+    fork.n_threads = n_threads
     return fork

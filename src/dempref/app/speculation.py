@@ -12,9 +12,10 @@ How it behaves (a crowd load test builds on this):
   background thread (at :data:`NICENESS` more than the process, where the
   platform allows), never on a thread that serves requests. Before every
   step — one outcome (belief update and query selection, single-threaded),
-  or one render — the thread waits until no request of a person is in
-  flight: the server counts its heavy requests in and out of
-  :class:`~dempref.app.priority.Priority` (answers first). The renders it
+  or one render — the thread waits until no request of a person has been in
+  flight for :data:`CALM` seconds: the server counts its heavy requests in
+  and out of :class:`~dempref.app.priority.Priority` (answers first). A
+  crowd leaves no such pause, so there the thread does nothing. The renders it
   starts carry a background :class:`~dempref.domains.rendering.RenderTicket`,
   so the GL thread serves a person's renders first, frame by frame. Work done
   for someone still watching thus yields to answers that are waiting; under a
@@ -44,12 +45,19 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 from dempref.app.priority import Priority
+
+CALM = 0.25
+"""Seconds without a request of a person before the background thread takes a step. A
+person watching a question leaves seconds; a crowd answering leaves fewer, shorter gaps,
+and a step (a query search, tens to hundreds of milliseconds) started in one would compete
+with the answers that come next."""
 
 MAX_ROUNDS = 64
 """Rounds (sessions with a question being watched) waiting for the background thread."""
@@ -89,16 +97,17 @@ class Outcome:
 class Round:
     """The outcomes of one session's open question (at event count ``seq``, query ``index``).
 
-    ``compute(outcome)`` returns the outcome's value and sets ``outcome.keys``;
-    it runs on the background thread, or on the request's thread when claimed
-    before it started.
+    ``compute(outcome, on_request)`` returns the outcome's value and sets
+    ``outcome.keys``; it runs on the background thread (``on_request`` false:
+    one thread, low priority), or on the request's thread when claimed before
+    it started (``on_request`` true: as fast as the request may go).
     """
 
     session_id: str
     seq: int
     index: int | None
     outcomes: list[Outcome]
-    compute: Callable[[Outcome], Any]
+    compute: Callable[[Outcome, bool], Any]
     cancelled: bool = False
     lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -110,9 +119,9 @@ class Round:
             outcome.state = RUNNING
             return True
 
-    def run(self, outcome: Outcome) -> None:
+    def run(self, outcome: Outcome, *, on_request: bool = False) -> None:
         try:
-            outcome.value = self.compute(outcome)
+            outcome.value = self.compute(outcome, on_request)
         except BaseException as exc:  # noqa: BLE001 - the claimer recomputes and sees it
             outcome.error = exc
         with self.lock:
@@ -208,7 +217,7 @@ class Speculator:
         if outcome is None:
             return None
         if state == QUEUED:
-            round_.run(outcome)  # on this thread, with this request's priority
+            round_.run(outcome, on_request=True)  # on this thread, as the request would
         else:
             outcome.finished.wait()
             self.adopted += 1
@@ -254,7 +263,7 @@ class Speculator:
                     self._cond.wait()
                 if self._closed:
                     return
-            self.priority.wait_quiet()  # before choosing: the oldest round still waiting then
+            self._wait_calm()  # before choosing: the oldest round still waiting then
             with self._cond:
                 if not self._rounds:
                     continue
@@ -262,7 +271,7 @@ class Speculator:
                 self._working = True
             try:
                 for step in _steps(round_, self.render):
-                    self.priority.wait_quiet()
+                    self._wait_calm()
                     if round_.cancelled:
                         break
                     step()
@@ -270,6 +279,15 @@ class Speculator:
                 with self._cond:
                     self._working = False
                     self._cond.notify_all()
+
+    def _wait_calm(self) -> None:
+        """Until no request of a person has been in flight for :data:`CALM` seconds."""
+        while not self._closed:
+            self.priority.wait_quiet()
+            seen = self.priority.entered
+            time.sleep(CALM)
+            if self.priority.active == 0 and self.priority.entered == seen:
+                return
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Wait until no round waits or is being worked on (tests, benchmarks)."""
