@@ -155,7 +155,10 @@ def run(args, cache_dir, extra, label):
             with sync_playwright() as playwright:
                 browser = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
                 for k, robot in enumerate(args.robots):
-                    page = browser.new_page(viewport={"width": 1280, "height": 900})
+                    # The benchmark's own waits evaluate strings, which the app's policy forbids.
+                    page = browser.new_page(
+                        bypass_csp=True, viewport={"width": 1280, "height": 900}
+                    )
                     before = load()
                     latencies = session(page, server.url, robot, args.questions, args.think, k)
                     rows[robot] = {"latencies": latencies, "load": (before, load())}
