@@ -4,7 +4,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from dempref.choice import ABOUT_EQUAL, Strict, Weak, check_answers, make_choice_model
+from dempref.choice import (
+    ABOUT_EQUAL,
+    Strict,
+    Weak,
+    answered_log_likelihood,
+    check_answers,
+    make_choice_model,
+)
 from dempref.errors import InputError
 
 finite = st.floats(-5, 5, allow_nan=False, allow_infinity=False)
@@ -116,3 +123,35 @@ def test_answers_are_validated():
     with pytest.raises(InputError, match="integers"):
         check_answers(Strict(), [0.5], 2)
     assert check_answers(Strict(), [2], 3).tolist() == [2]
+
+
+@given(
+    st.integers(2, 4).flatmap(weights_and_queries),
+    st.sampled_from(["strict", "weak", "ranking"]),
+    st.floats(0, 20),
+    st.floats(0, 5),
+    st.integers(0, 2**32 - 1),
+    st.booleans(),
+)
+def test_answered_log_likelihood_equals_the_picked_log_probs(wf, name, beta, delta, seed, per):
+    """The sampler's shortcut gives exactly the log-probabilities of the given answers."""
+    weights, features = wf
+    k = features.shape[1]
+    if name == "weak" and k != 2:
+        features = features[:, :2]
+        k = 2
+    model = {"strict": Strict(beta), "weak": Weak(beta, delta)}.get(name) or make_choice_model(
+        "rank", beta=beta
+    )
+    rng = np.random.default_rng(seed)
+    answers = rng.integers(0, model.n_answers(k), len(features))
+    params = {}
+    if per:  # one value per sample, as when beta and delta are learned
+        params["beta"] = rng.uniform(0, 20, len(weights))
+        if name == "weak":
+            params["delta"] = rng.uniform(0, 5, len(weights))
+    log_p = model.log_probs(weights, features, **params)
+    expected = np.take_along_axis(log_p, answers[None, :, None], axis=2)[..., 0].sum(axis=1)
+    got = answered_log_likelihood(model, weights, features, answers, **params)
+    assert got.shape == (len(weights),)
+    np.testing.assert_array_equal(got, expected)

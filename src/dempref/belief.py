@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from dempref._checks import as_float_array, check_choice, check_nonnegative, check_positive_int
-from dempref.choice import ChoiceModel, check_answers
+from dempref.choice import ChoiceModel, answered_log_likelihood, check_answers
 from dempref.diagnostics import Diagnostic, effective_sample_size
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator, unit_ball
@@ -288,9 +288,14 @@ class Belief:
         chain_params = {name: values[inside] for name, values in params.items()}
         total = self._log_demo_likelihood(w)
         if self.n_answers:
-            log_p = self.choice.log_probs(w, self.queries, **chain_params)
-            picked = np.take_along_axis(log_p, self.answers[None, :, None], axis=2)[..., 0]
-            total = total + picked.sum(axis=1)
+            total = total + answered_log_likelihood(
+                self.choice,
+                w,
+                self.queries,
+                self.answers,
+                differences=self._differences,
+                **chain_params,
+            )
         out[inside] = total
         return out
 
@@ -316,6 +321,13 @@ class Belief:
         np.subtract(logits, top, out=logits)
         np.exp(logits, out=logits)
         return top[:, 0].astype(np.float64) + np.log(logits.sum(axis=1, dtype=np.float64))
+
+    @functools.cached_property
+    def _differences(self) -> np.ndarray | None:
+        """``(d, n)`` option differences of two-option answered queries, kept for the sampler."""
+        if self.queries.shape[1] != 2:
+            return None
+        return np.ascontiguousarray((self.queries[:, 1, :] - self.queries[:, 0, :]).T)
 
     @functools.cached_property
     def _normalizer32(self) -> np.ndarray:

@@ -232,6 +232,57 @@ class Weak:
         return np.stack([log_p0, log_p1, log_gap + log_p0 + log_p1], axis=-1)
 
 
+def answered_log_likelihood(
+    choice: ChoiceModel,
+    weights: np.ndarray,
+    features: np.ndarray,
+    answers: np.ndarray,
+    *,
+    differences: np.ndarray | None = None,
+    beta: Any = None,
+    delta: Any = None,
+) -> np.ndarray:
+    """``sum_i log P(answers[i] | features[i], w)`` for every row of ``weights``.
+
+    The same numbers as picking the answers out of :meth:`ChoiceModel.log_probs`, but
+    two-option queries compute only the log-probability of the given answer: the belief
+    sampler calls this at every step, where that is most of the cost.
+
+    Args:
+        choice: the choice model.
+        weights: ``(M, d)``.
+        features: ``(n, K, d)`` the answered queries.
+        answers: ``(n,)`` their answers.
+        differences: ``(d, n)`` ``features[:, 1] - features[:, 0]`` transposed, if the
+            caller keeps it (two-option queries only).
+        beta, delta: overrides, as in :meth:`ChoiceModel.log_probs`.
+
+    Returns:
+        ``(M,)``.
+    """
+    two_options = features.shape[1] == 2 and choice.name in ("strict", "weak")
+    if not two_options:
+        log_p = choice.log_probs(weights, features, beta=beta, delta=delta)
+        return np.take_along_axis(log_p, answers[None, :, None], axis=2)[..., 0].sum(axis=1)
+    if differences is None:
+        differences = (features[:, 1, :] - features[:, 0, :]).T
+    b = _per_sample(choice.beta if beta is None else beta, features.dtype)
+    a = b * (weights @ differences)
+    if choice.name == "strict":
+        log_p0 = -_softplus(a)
+        return np.where(answers == 0, log_p0, log_p0 + a).sum(axis=1)
+    dl = _per_sample(choice.delta if delta is None else delta, features.dtype)
+    log_p0 = -_softplus(dl + a)
+    log_p1 = -_softplus(dl - a)
+    with np.errstate(divide="ignore"):
+        log_gap = 2 * dl + np.log(-np.expm1(-2 * np.asarray(dl)))
+    log_gap = np.maximum(log_gap, np.finfo(a.dtype).min / 4)
+    picked = np.where(
+        answers == 0, log_p0, np.where(answers == 1, log_p1, log_gap + log_p0 + log_p1)
+    )
+    return picked.sum(axis=1)
+
+
 MAX_RANKED_OPTIONS = 6
 """Largest ``K`` of a ranking query (``6! = 720`` answers)."""
 
