@@ -143,3 +143,12 @@ def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):
     for mode in ("playable", "reference"):
         latencies = figures[mode]["driver"]["latencies"]
         assert len(latencies) == 2 and all(0 < x < 60 for x in latencies)
+
+
+def test_peak_memory_of_a_selection_counts_from_just_before_it():
+    """The selection scans the set in chunks: its peak stays far below a copy of the set."""
+    from dempref.bench import peak_memory
+
+    row = peak_memory(1_000_000)  # a 61 MiB query array
+    assert row["peak_reset"], "VmHWM could not be reset; the peak would include building the set"
+    assert row["before_mib"] <= row["peak_mib"] < row["before_mib"] + row["queries_mib"] / 2

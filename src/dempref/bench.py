@@ -31,6 +31,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -242,14 +243,26 @@ def _memory_probe(n_queries: int) -> dict[str, float]:
     warm = QuerySet.from_queries(rng.standard_normal((1000, 2, 4)))
     select_query(warm, samples, Weak(), information)  # loads the kernels
     query_set = QuerySet.from_queries(rng.standard_normal((n_queries, 2, 4)))
+    # Building the set passes through a temporary copy; the peak of interest starts here.
+    peak_reset = _reset_peak()
     before = _status_mib("VmRSS")
     select_query(query_set, samples, Weak(), information)
     return {
         "peak_mib": current_peak_mib(),
+        "peak_reset": peak_reset,
         "before_mib": before,
         "queries_mib": query_set.features.nbytes / 2**20,
         "libraries_file_mib": _status_mib("RssFile"),
     }
+
+
+def _reset_peak() -> bool:
+    """Start ``VmHWM`` anew at the current resident set (Linux ``clear_refs``)."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        return False
+    return True
 
 
 def _status_mib(key: str) -> float:

@@ -73,8 +73,10 @@ def format_table(rows: list[dict]) -> str:
 def _cells(row: dict) -> list[str]:
     load = f"{row['load']:.1f}" if "load" in row else ""
     if "peak_mib" in row:
+        since = " during the selection" if row.get("peak_reset") else ""
         memory = (
-            f"{row['peak_mib']:.0f} MiB peak RSS ({row['before_mib']:.0f} before the selection, "
+            f"{row['peak_mib']:.0f} MiB peak RSS{since} ({row['before_mib']:.0f} before the "
+            "selection, "
             f"of which queries {row['queries_mib']:.0f}, file-backed library pages "
             f"{row['libraries_file_mib']:.0f})"
         )
