@@ -117,3 +117,38 @@ def test_reliability_benchmark_prints_both_tables_with_nothing_broken():
     assert done.returncode == 0, done.stdout + done.stderr
     assert "| HTTP upload (.npz) | 20 |" in done.stdout and "| learn --data | 20 |" in done.stdout
     assert "| SIGKILL during a burst" in done.stdout and "| 2 workers" in done.stdout
+
+
+def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):
+    import os
+
+    import pytest
+
+    if not os.path.exists("/usr/bin/chromium"):
+        pytest.skip("/usr/bin/chromium is missing (apt-get install chromium)")
+    pytest.importorskip("playwright")
+    out = tmp_path / "figures.json"
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "playable.py"), "--robots", "driver", "--questions",
+         "2", "--think", "0", "--queries", "300", "--cache-dir", str(tmp_path), "--json",
+         str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "median on demand / ahead" in done.stdout
+    figures = json.loads(out.read_text())
+    for mode in ("playable", "reference"):
+        latencies = figures[mode]["driver"]["latencies"]
+        assert len(latencies) == 2 and all(0 < x < 60 for x in latencies)
+
+
+def test_peak_memory_of_a_selection_counts_from_just_before_it():
+    """The selection scans the set in chunks: its peak stays far below a copy of the set."""
+    from dempref.bench import peak_memory
+
+    row = peak_memory(1_000_000)  # a 61 MiB query array
+    assert row["peak_reset"], "VmHWM could not be reset; the peak would include building the set"
+    assert row["before_mib"] <= row["peak_mib"] < row["before_mib"] + row["queries_mib"] / 2

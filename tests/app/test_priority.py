@@ -58,15 +58,16 @@ def test_only_the_background_thread_is_lowered():
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == before
 
 
-def test_a_prerender_waits_while_an_answer_is_in_flight(tmp_path, monkeypatch):
+def test_work_ahead_waits_while_an_answer_is_in_flight(tmp_path):
+    """A session's speculative next questions (dempref.app.speculation) start only once
+    no answer, query or demonstration is in flight."""
     manager = SessionManager(Store(tmp_path / "app.sqlite"), n_queries=300)
-    rendered = threading.Event()
-    monkeypatch.setattr(manager, "media", lambda *args, **kwargs: rendered.set())
     try:
         with manager.priority.foreground():  # an answer being processed
-            manager._prerender("s1", {"domain": "lds"}, "t0")
-            assert not rendered.wait(0.3)
-        assert rendered.wait(5)
+            manager.create({"domain": "lds", "cost": 0.0})
+            time.sleep(0.3)
+            assert manager.speculator.n_waiting == 1  # the first question, not started
+        assert manager.speculator.wait_idle(30)
     finally:
         manager.close()
         manager.store.close()

@@ -73,7 +73,7 @@ def test_the_participant_sees_no_configuration_and_gets_media_through_the_study(
     option = step.json()["query"]["options"][0]
     assert option["player_url"].startswith(f"/api/participants/{pid}/media/")
     meta = client.get(option["player_url"], headers=headers)
-    assert meta.status_code == 200 and meta.json()["kind"] == "states"
+    assert meta.status_code == 200 and meta.json()["kind"] == "drawn"
     other_pid, other_headers, _ = _join(client, _study_id(client, pid) and _study(client))
     assert client.get(option["player_url"], headers=other_headers).status_code == 403
     foreign = option["player_url"].replace(pid, other_pid)

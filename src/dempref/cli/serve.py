@@ -6,9 +6,13 @@ import argparse
 import json
 import os
 import sys
-from typing import Any
+import time
+from typing import TYPE_CHECKING, Any
 
 from dempref.errors import DependencyNotInstalled, InputError
+
+if TYPE_CHECKING:
+    from dempref.app.sessions import SessionManager
 
 NAME = "serve"
 HELP = "run the web app: demonstrations and preference questions in the browser"
@@ -24,6 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="SQLite file (default: ./dempref.sqlite)",
     )
     parser.add_argument("--domain", default="driver", help="domain proposed on the start page")
+    parser.add_argument(
+        "--prepare",
+        default=None,
+        metavar="D1,D2",
+        help="build these domains' query sets before serving (e.g. driver,fetch), so that "
+        "their first visitor does not wait; the --domain's set is always built",
+    )
     parser.add_argument(
         "--queries",
         type=int,
@@ -88,10 +99,24 @@ _ENVIRONMENT = "DEMPREF_SERVE_SETTINGS"
 """How ``dempref serve --workers N`` hands its settings to the worker processes."""
 
 
+def _one_blas_thread() -> None:
+    """Hold BLAS to one thread in this server process.
+
+    The server's own threads (requests, query search, work ahead of time) already
+    use the cores; OpenBLAS's worker threads on top of them made the small matrix
+    products of a query search up to 25 times slower on a busy machine (LDS: 2.3 ms
+    against 0.09 ms per 1,024 candidates; one selection 0.4-2.3 s instead of 0.2 s).
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
+
+
 def worker_app() -> Any:
     """The app of one worker process, from the settings the parent put in the environment."""
     from dempref.app.server import create_app
 
+    _one_blas_thread()
     settings = json.loads(os.environ[_ENVIRONMENT])
     settings["allowed_hosts"] = tuple(settings["allowed_hosts"])
     return create_app(**settings)
@@ -104,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
         raise DependencyNotInstalled("uvicorn", "app") from None
     from dempref.app.server import create_app
 
+    _one_blas_thread()
     if args.workers < 1:
         raise InputError(f"--workers must be at least 1; got {args.workers}.")
     wildcard = args.host in ("0.0.0.0", "::", "")
@@ -120,12 +146,22 @@ def run(args: argparse.Namespace) -> int:
         "allowed_hosts": [*([] if wildcard else [args.host]), *args.allowed_host],
     }
     app = create_app(**{**settings, "allowed_hosts": tuple(settings["allowed_hosts"])})
-    if args.domain not in app.state.manager.domains:
-        print(f"dempref serve: error: unknown domain {args.domain!r}", file=sys.stderr)
-        return 2
-    # Build the default domain's query set now, so the first person does not wait for it.
     manager = app.state.manager
-    manager.query_set(manager.check_config({"domain": args.domain}))
+    prepare = [args.domain] + [
+        name.strip() for name in (args.prepare or "").split(",") if name.strip()
+    ]
+    unknown = [name for name in prepare if name not in manager.domains]
+    if unknown:
+        print(
+            f"dempref serve: error: unknown domain {unknown[0]!r}; choose from "
+            f"{', '.join(manager.domains)}",
+            file=sys.stderr,
+        )
+        return 2
+    # Build the query sets now (cached on disk for the workers too), so the first person
+    # does not wait for them.
+    for name in dict.fromkeys(prepare):
+        _prepare(manager, name)
     print(f"dempref serve: http://{args.host}:{args.port}/  (database {args.db})", flush=True)
     if args.workers == 1:
         uvicorn.run(
@@ -149,3 +185,29 @@ def run(args: argparse.Namespace) -> int:
         timeout_keep_alive=KEEP_ALIVE_SECONDS,
     )
     return 0
+
+
+def _prepare(manager: SessionManager, name: str) -> None:
+    """Build one domain's query set, printing its progress to stderr."""
+    preparation = manager.prepare({"domain": name})
+    shown = -1
+    while not preparation.future.done():
+        status = preparation.status()
+        tenth = int(10 * status["fraction"])
+        if status["n_total"] and tenth > shown:
+            shown = tenth
+            left = status["eta_seconds"]
+            eta = "" if left is None else f", about {left:.0f} s left"
+            print(
+                f"dempref serve: preparing {name}: {status['n_done']}/{status['n_total']} "
+                f"queries{eta}",
+                file=sys.stderr,
+                flush=True,
+            )
+        time.sleep(0.2)
+    preparation.future.result()  # raises what the build raised
+    print(
+        f"dempref serve: {name} ready ({preparation.status()['elapsed']:.1f} s)",
+        file=sys.stderr,
+        flush=True,
+    )
