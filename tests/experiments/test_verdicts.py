@@ -179,3 +179,34 @@ def test_every_verdict_label_can_be_reached():
         if len(reached) == 4:
             break
     assert reached == {SUPPORTED, NOT_SIGNIFICANT, OPPOSITE, CONTRADICTED}
+
+
+def test_against_authors_lists_every_cell_below_theirs_and_skips_the_prior():
+    """A cell is a miss exactly when our mean is not above the authors' number."""
+    from dempref.experiments import demos
+    from dempref.experiments.results import Table
+
+    authors = demos.AUTHORS["driver"]
+    rows = []
+    for n in (0, 1, 3):
+        for run in range(4):
+            for q in range(26):
+                theirs = dict(zip(demos.AUTHORS_QUERIES, authors[n], strict=True)).get(q, 0.5)
+                # 1 demo: just above the authors everywhere; 0 and 3 demos: below at query 5.
+                value = theirs + 0.01 if n == 1 or q != 5 else theirs - 0.05
+                if n == 0 and q == 0:
+                    value = 0.0
+                rows.append(
+                    {
+                        "domain": "driver",
+                        "variant": demos.label(n, demos.MAIN),
+                        "run": run,
+                        "query": q,
+                        "alignment": value + 0.001 * run,
+                    }
+                )
+    _, misses = demos.against_authors(Table(rows))
+    assert [m.split(":")[0] for m in misses] == [
+        "driver, 0 demos, query 5",
+        "driver, 3 demos, query 5",
+    ]

@@ -85,16 +85,15 @@ Simulator domains (MuJoCo, Box2D) get at most ``sim_queries`` candidates."""
 
 DEFAULT_COST = {
     # epsilon (bits) of the query-independent cost tuned by `dempref experiment
-    # stopping-constant` (default scale: 8 tuning users, 30 weak queries, 20,000-query
-    # sets; docs/results/stopping-constant.md), the mean over the tuning users of the
-    # paper's rule. Lunar Lander is not in that experiment's defaults: its value is from
-    # the same experiment run with `--domains lunar_lander`. Re-running the experiment
-    # updates these numbers and nothing else.
-    "lds": 0.2555,
-    "driver": 0.1907,
-    "tosser": 0.1057,
-    "fetch": 0.1459,
-    "lunar_lander": 0.2583,
+    # stopping-constant --beta 1 --domains lds,driver,lunar_lander,tosser,fetch` (the app's
+    # choice model has beta = 1; 16 tuning users, 30 weak queries, 20,000-query sets;
+    # docs/results/stopping-constant-beta1/report.md): the mean over the tuning users of
+    # the paper's rule. Re-running the experiment updates these numbers and nothing else.
+    "lds": 0.2636,
+    "driver": 0.1832,
+    "tosser": 0.0941,
+    "fetch": 0.1568,
+    "lunar_lander": 0.2140,
 }
 """Default cost of a question per domain (constant cost; other sets: no cost)."""
 

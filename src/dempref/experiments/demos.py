@@ -170,18 +170,23 @@ def against_authors(table: Table) -> tuple[list[str], list[str]]:
                 if not curves.size:
                     continue
                 mean = np.nanmean(curves, axis=0)
+                error = np.nanstd(curves, axis=0, ddof=1) / np.sqrt(len(curves))
                 cells = []
                 for q, theirs in zip(AUTHORS_QUERIES, authors, strict=True):
                     if q >= len(mean):
                         cells.append("")
                         continue
                     ours = mean[q]
+                    if n == 0 and q == 0:
+                        # Nothing known yet: every learner's mean direction is the prior's, 0.
+                        cells.append(f"{ours:.2f} (prior)")
+                        continue
                     beaten = ours > theirs
                     cells.append(f"{ours:.2f}" + (" ✓" if beaten else ""))
                     if learner == MAIN and not beaten:
                         misses.append(
                             f"{domain}, {n} demo{'s' if n != 1 else ''}, query {q}: "
-                            f"{ours:.3f} vs the authors' {theirs:.2f}"
+                            f"{ours:.3f} ± {error[q]:.3f} vs the authors' {theirs:.2f}"
                         )
                 lines.append(f"| {domain} | {n} | {learner} | " + " | ".join(cells) + " |")
     return lines, misses
@@ -192,7 +197,9 @@ def tables(table: Table) -> str:
     lines = [
         "## Against the authors' saved runs",
         "",
-        "Mean alignment at queries 0 / 5 / 10 / 25; ✓ marks a cell above the authors'.",
+        "Mean alignment at queries 0 / 5 / 10 / 25; ✓ marks a cell above the authors'. "
+        "With no demonstration and no answer every learner is at its uniform prior "
+        "(alignment 0), so those cells are not compared.",
         "",
         *side,
         "",
