@@ -45,8 +45,10 @@ TEST_DOMAIN = {"fetch": "fetch_test"}
 N_TEST_RESTARTS = 4
 """Independent trajectory optimizations in the test variant; the robot executes the one its
 learned reward rates best (one optimization alone sometimes stops in a worse basin)."""
-TEST_EVALUATIONS: int | None = None
-"""Rollouts of each of those optimizations (``None``: the domain's default budget)."""
+TEST_EVALUATIONS: int | None = 1000
+"""Rollouts of each of those optimizations (``None``: the domain's default budget). Half of
+Fetch's default, so that the four restarts of a run cost what two full optimizations would
+(about 80 s of a core); the report's *optimizer missed* column says when that was short."""
 
 
 def variants() -> dict[str, dict[str, Any]]:
@@ -207,7 +209,10 @@ def tables(table: Table) -> str:
         "## Final alignment and test-variant reward",
         "",
         f"The robot executes the best, under its learned reward, of {N_TEST_RESTARTS} "
-        "independent trajectory optimizations in the test variant. *Optimizer missed*: runs "
+        "independent trajectory optimizations in the test variant"
+        + (f" ({TEST_EVALUATIONS:,} rollouts each)" if TEST_EVALUATIONS else "")
+        + ". The true optimum is the best of the same optimizations under the true "
+        "weights. *Optimizer missed*: runs "
         "whose learned reward rates the true optimum above what the optimizations found.",
         "",
         "| domain | variant | alignment | true reward in test variant | best of the restarts "
