@@ -151,3 +151,35 @@ def test_a_database_written_before_session_versions_replays_in_full(make_client,
     with sqlite3.connect(db) as connection:  # as an older dempref left it
         connection.execute("ALTER TABLE sessions DROP COLUMN version")
     assert make_client().get(f"/api/sessions/{sid}", headers=headers).json() == state
+
+
+@pytest.mark.parametrize("domain", ["lunar_lander", "fetch"])
+def test_a_teleoperation_episode_stepped_on_two_servers_is_one_episode(
+    make_client, start_session, domain
+):
+    """Steps alternating between two processes reach the poses one process reaches."""
+    first, second = make_client(), make_client()
+    action = [0.6, 0.3] if domain == "lunar_lander" else [0.5, -0.4, 0.2]
+
+    def episode(clients):
+        sid, auth = start_session(clients[0], domain=domain)
+        started = clients[0].post(f"/api/sessions/{sid}/teleop", headers=auth)
+        assert started.status_code == 201, started.text
+        url = f"/api/sessions/{sid}/teleop/{started.json()['teleop_id']}"
+        poses = []
+        for k in range(6):
+            client = clients[k % len(clients)]
+            step = client.post(url + "/step", json={"action": action, "repeat": 3}, headers=auth)
+            assert step.status_code == 200, step.text
+            poses += step.json()["poses"]
+            assert step.json()["t"] == len(poses)
+        return sid, auth, url, poses
+
+    _, _, _, alone = episode([first])
+    sid, auth, url, shared = episode([first, second])
+    assert len(shared) == len(alone) == 18
+    assert shared == alone  # the same simulator states, exactly
+    # Closed on one server, the episode is gone on the other one too.
+    assert second.delete(url, headers=auth).status_code == 204
+    step = first.post(url + "/step", json={"action": action}, headers=auth)
+    assert step.status_code == 404, step.text

@@ -254,7 +254,7 @@ def create_app(
         version="0.1.0",
     )
     app.state.manager = manager
-    teleops = TeleopManager()
+    teleops = TeleopManager(store=manager.store, domains=manager.domain)
     app.state.teleop = teleops
     limiter = anyio.CapacityLimiter(
         os.cpu_count() or 2
@@ -387,7 +387,8 @@ def create_app(
         """Start a live teleoperated episode (Lunar Lander, Fetch): the scene and first pose.
 
         Keep a demonstration by posting the per-step actions applied as ``controls``
-        to ``/demonstrations``; the episode itself is never stored.
+        to ``/demonstrations``. The episode's steps are kept only while it is live (so
+        that every server process can step it); it is forgotten when closed or idle.
         """
 
         def start() -> dict:

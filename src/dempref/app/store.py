@@ -47,6 +47,15 @@ CREATE TABLE IF NOT EXISTS events (
 );
 CREATE UNIQUE INDEX IF NOT EXISTS events_query ON events(session_id, query_id)
     WHERE query_id IS NOT NULL;
+CREATE TABLE IF NOT EXISTS teleop (
+    id TEXT PRIMARY KEY,
+    session_id TEXT NOT NULL,
+    domain TEXT NOT NULL,
+    steps TEXT NOT NULL,
+    t INTEGER NOT NULL,
+    reason TEXT,
+    touched REAL NOT NULL
+);
 CREATE TABLE IF NOT EXISTS pending (
     session_id TEXT PRIMARY KEY REFERENCES sessions(id),
     query_id TEXT NOT NULL,
@@ -179,6 +188,66 @@ class Store:
     def _query(self, sql: str, args: tuple = ()) -> list[tuple]:
         with self._lock:
             return self._db.execute(sql, args).fetchall()
+
+    # ----- live teleoperation episodes -----------------------------------------------------
+    def put_teleop(self, teleop_id: str, session_id: str, domain: str) -> None:
+        """Record a new live episode (no steps yet)."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO teleop (id, session_id, domain, steps, t, reason, touched)"
+                " VALUES (?, ?, ?, '[]', 0, NULL, ?)",
+                (teleop_id, session_id, domain, time.time()),
+            )
+
+    def teleop(self, teleop_id: str) -> dict[str, Any] | None:
+        """A live episode: ``session_id``, ``domain``, ``steps`` (``[action, count]`` pairs),
+        ``t`` (control steps taken), ``reason`` (why it ended, or ``None``), ``touched``."""
+        rows = self._query(
+            "SELECT session_id, domain, steps, t, reason, touched FROM teleop WHERE id = ?",
+            (teleop_id,),
+        )
+        if not rows:
+            return None
+        session_id, domain, steps, t, reason, touched = rows[0]
+        return {
+            "session_id": session_id,
+            "domain": domain,
+            "steps": json.loads(steps),
+            "t": t,
+            "reason": reason,
+            "touched": touched,
+        }
+
+    def advance_teleop(
+        self, teleop_id: str, before: int, steps: list, t: int, reason: str | None
+    ) -> bool:
+        """Store an episode's steps if it is still at step ``before`` (compare and set);
+        ``False`` if another process moved it meanwhile or it was closed."""
+        with self.transaction() as db:
+            changed = db.execute(
+                "UPDATE teleop SET steps = ?, t = ?, reason = ?, touched = ?"
+                " WHERE id = ? AND t = ? AND reason IS NULL",
+                (json.dumps(steps), t, reason, time.time(), teleop_id, before),
+            ).rowcount
+        return changed == 1
+
+    def teleop_ids(self, session_id: str) -> list[str]:
+        """The session's open episodes, least recently used first."""
+        rows = self._query(
+            "SELECT id FROM teleop WHERE session_id = ? ORDER BY touched", (session_id,)
+        )
+        return [row[0] for row in rows]
+
+    def count_teleop(self) -> int:
+        """Episodes stored, in every process."""
+        return self._query("SELECT COUNT(*) FROM teleop")[0][0]
+
+    def delete_teleop(self, teleop_ids: list[str], *, idle_before: float | None = None) -> None:
+        """Forget episodes by id, and every episode untouched since ``idle_before``."""
+        with self.transaction() as db:
+            db.executemany("DELETE FROM teleop WHERE id = ?", [(i,) for i in teleop_ids])
+            if idle_before is not None:
+                db.execute("DELETE FROM teleop WHERE touched < ?", (idle_before,))
 
     # ----- sessions ---------------------------------------------------------------------
     def create_session(

@@ -6,9 +6,15 @@ few control steps (:meth:`TeleopManager.step`), drawing the pose each answer
 returns. Each episode has its own simulator (a Gymnasium environment reset
 with the domain's fixed seed, or a MuJoCo ``MjData`` in Fetch's start state),
 so a recorded action sequence rolls out exactly as
-``domain.rollout_controls`` rolls it out later. Episodes live in memory only:
-the browser submits the recorded per-step controls through the ordinary
-``{"controls": ...}`` demonstration path when the person keeps one.
+``domain.rollout_controls`` rolls it out later. The browser submits the
+recorded per-step controls through the ordinary ``{"controls": ...}``
+demonstration path when the person keeps one.
+
+With a :class:`~dempref.app.store.Store`, every episode's steps are also kept in
+the database, so that several server processes serve one episode as one process
+would: a process that receives a step of an episode it has not simulated (or that
+another process advanced meanwhile) rebuilds it by replaying the stored steps, which
+is exact because the simulators are deterministic.
 
 Resources are bounded: at most :data:`MAX_PER_SESSION` episodes per session
 (starting another one closes the oldest), :data:`MAX_EPISODES` in all, and an
@@ -20,6 +26,7 @@ from __future__ import annotations
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +55,8 @@ class Episode:
     session_id: str
     domain: Domain
     sim: Any
+    name: str = ""
+    steps: list = field(default_factory=list)  # [action, count] pairs, as stored
     t: int = 0
     done: bool = False
     reason: str | None = None
@@ -123,8 +132,19 @@ class _FetchSim:
         pass
 
 
+def _make_sim(name: str, domain: Domain) -> Any:
+    return _LanderSim(domain) if name == "lunar_lander" else _FetchSim(domain)
+
+
 class TeleopManager:
-    """Live teleoperation episodes in memory, bounded in number and idle time."""
+    """Live teleoperation episodes, bounded in number and idle time.
+
+    Args:
+        store: keep each episode's steps in this database (several processes); ``None``
+            keeps episodes in this process only.
+        domains: the domain of a name, to rebuild an episode another process started
+            (with ``store``).
+    """
 
     def __init__(
         self,
@@ -132,10 +152,16 @@ class TeleopManager:
         max_per_session: int = MAX_PER_SESSION,
         max_episodes: int = MAX_EPISODES,
         idle_seconds: float = IDLE_SECONDS,
+        store: Any = None,
+        domains: Callable[[str], Domain] | None = None,
     ) -> None:
+        if store is not None and domains is None:
+            raise ValueError("a stored TeleopManager needs `domains` to rebuild episodes.")
         self.max_per_session = max_per_session
         self.max_episodes = max_episodes
         self.idle_seconds = idle_seconds
+        self.store = store
+        self.domains = domains
         self._episodes: dict[str, Episode] = {}
         self._lock = threading.Lock()
 
@@ -151,24 +177,40 @@ class TeleopManager:
         for episode in list(self._episodes.values()):
             if now - episode.touched > self.idle_seconds:
                 self._close(episode)
+        if self.store is not None:
+            self.store.delete_teleop([], idle_before=time.time() - self.idle_seconds)
 
     def start(self, session_id: str, domain_name: str, domain: Domain) -> dict[str, Any]:
         """Start an episode; returns its id, the scene to draw and the first pose."""
         if domain_name not in LIVE_DOMAINS:
             raise Conflict(f"domain {domain_name!r} has no live teleoperation on the server.")
-        sim = _LanderSim(domain) if domain_name == "lunar_lander" else _FetchSim(domain)
+        sim = _make_sim(domain_name, domain)
         with self._lock:
             self._expire()
-            own = sorted(
-                (e for e in self._episodes.values() if e.session_id == session_id),
-                key=lambda e: e.touched,
-            )
-            for episode in own[: max(0, len(own) - self.max_per_session + 1)]:
-                self._close(episode)
-            if len(self._episodes) >= self.max_episodes:
+            if self.store is None:
+                own = [
+                    e.id
+                    for e in sorted(self._episodes.values(), key=lambda e: e.touched)
+                    if e.session_id == session_id
+                ]
+                total = len(self._episodes)
+            else:
+                own = self.store.teleop_ids(session_id)
+            oldest = own[: max(0, len(own) - self.max_per_session + 1)]
+            for teleop_id in oldest:
+                if teleop_id in self._episodes:
+                    self._close(self._episodes[teleop_id])
+            if self.store is not None:
+                self.store.delete_teleop(oldest)
+                total = self.store.count_teleop()
+            else:
+                total -= len(oldest)
+            if total >= self.max_episodes:
                 sim.close()
                 raise Busy("too many live teleoperation episodes; try again in a minute.")
-            episode = Episode(secrets.token_hex(8), session_id, domain, sim)
+            episode = Episode(secrets.token_hex(8), session_id, domain, sim, domain_name)
+            if self.store is not None:
+                self.store.put_teleop(episode.id, session_id, domain_name)
             self._episodes[episode.id] = episode
         return {
             "teleop_id": episode.id,
@@ -181,13 +223,39 @@ class TeleopManager:
             "pose": sim.pose(),
         }
 
+    def _missing(self, teleop_id: str) -> NotFound:
+        return NotFound(f"teleoperation episode {teleop_id!r} does not exist (or expired).")
+
     def _get(self, session_id: str, teleop_id: str) -> Episode:
         with self._lock:
             self._expire()
             episode = self._episodes.get(teleop_id)
+            if episode is None and self.store is not None:
+                row = self.store.teleop(teleop_id)
+                if row is not None and row["session_id"] == session_id:
+                    # Started by another process: simulate it here from the stored steps.
+                    domain = self.domains(row["domain"])
+                    sim = _make_sim(row["domain"], domain)
+                    episode = Episode(teleop_id, session_id, domain, sim, row["domain"], t=-1)
+                    self._episodes[teleop_id] = episode
         if episode is None or episode.session_id != session_id:
-            raise NotFound(f"teleoperation episode {teleop_id!r} does not exist (or expired).")
+            raise self._missing(teleop_id)
         return episode
+
+    def _catch_up(self, episode: Episode) -> None:
+        """Bring the episode to the stored state (another process may have stepped it)."""
+        row = self.store.teleop(episode.id)
+        if row is None or row["session_id"] != episode.session_id:
+            raise self._missing(episode.id)
+        if row["t"] != episode.t or row["reason"] != (episode.reason if episode.done else None):
+            episode.sim.close()
+            episode.sim = _make_sim(episode.name, episode.domain)
+            for action, count in row["steps"]:
+                for _ in range(count):
+                    episode.sim.step(np.asarray(action, dtype=float))
+            episode.steps = [list(step) for step in row["steps"]]
+            episode.t = row["t"]
+            episode.done, episode.reason = row["reason"] is not None, row["reason"]
 
     def step(
         self, session_id: str, teleop_id: str, action: list[float], repeat: int = 1
@@ -201,9 +269,12 @@ class TeleopManager:
         episode = self._get(session_id, teleop_id)
         checked = episode.domain.check_controls([action], allow_short=True)[0]
         with episode.lock:
+            if self.store is not None:
+                self._catch_up(episode)
             if episode.done:
                 raise Conflict(f"teleoperation episode {teleop_id!r} has ended ({episode.reason}).")
             episode.touched = time.monotonic()
+            before = episode.t
             poses = []
             horizon = episode.domain.horizon
             for _ in range(repeat):
@@ -214,6 +285,15 @@ class TeleopManager:
                     episode.done = True
                     episode.reason = "ended" if ended else "horizon"
                     break
+            episode.steps.append([[float(v) for v in checked], len(poses)])
+            if self.store is not None and not self.store.advance_teleop(
+                teleop_id, before, episode.steps, episode.t, episode.reason
+            ):
+                episode.t = -1  # stale: the next request replays the stored steps
+                raise Conflict(
+                    f"teleoperation episode {teleop_id!r} was stepped or closed by another "
+                    "request at the same time; this step was not applied."
+                )
             return {
                 "applied": len(poses),
                 "t": episode.t,
@@ -227,8 +307,11 @@ class TeleopManager:
         episode = self._get(session_id, teleop_id)
         with self._lock:
             self._close(episode)
+            if self.store is not None:
+                self.store.delete_teleop([teleop_id])
 
     def close(self) -> None:
+        """Close this process's simulators (stored episodes stay for other processes)."""
         with self._lock:
             for episode in list(self._episodes.values()):
                 self._close(episode)
