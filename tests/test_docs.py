@@ -27,7 +27,10 @@ def test_every_linked_file_exists(markdown):
 
 
 def test_every_experiment_folder_has_its_raw_data():
-    for folder in [p.parent for p in RESULTS.glob("*/report.md")]:
+    folders = [p.parent for p in RESULTS.glob("*/report.md")]
+    assert folders, "docs/results holds no experiment folder"
+    assert (RESULTS / "README.md").is_file(), "docs/results has no table of the claims"
+    for folder in folders:
         for name in ("results.csv", "summary.json"):
             assert (folder / name).is_file(), f"{folder.name} has no {name}"
 
