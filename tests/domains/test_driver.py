@@ -138,7 +138,7 @@ def test_batch_blocks_give_the_same_features(domain, monkeypatch):
 
 
 def test_random_features_have_unit_spread(domain):
-    # The constants of DOMAINS.md are the standard deviations under random parameters.
+    # The authors' constants are the standard deviations under random parameters.
     features = domain.batch_features(domain.sample_params(20_000, rng=0))
     np.testing.assert_allclose(features.std(axis=0), 1.0, atol=0.03)
 

@@ -9,7 +9,7 @@ from dempref.domains import lds, make
 from dempref.domains.lds import LDS
 from dempref.errors import InputError
 
-A = (1.0, 0.5, 1.2)  # position gains of DOMAINS.md
+A = (1.0, 0.5, 1.2)  # position gains of the paper's LDS
 B = (1.0, 0.3, 1.5)  # input gains
 C_SPEED = (0.3805254, 0.11415762, 0.5707881)
 C_DIST = (4.072655, 0.94199475, 7.10111927)

@@ -14,7 +14,7 @@ from dempref.errors import InputError
 
 
 def reference_features(observations):
-    """Plain-Python features of DOMAINS.md, standardized with the recorded constants."""
+    """Plain-Python features of the paper's domain, standardized with the recorded constants."""
     n = len(observations)
     pad = angle = velocity = 0.0
     for t, o in enumerate(observations):

@@ -42,7 +42,7 @@ def reference_states(params: np.ndarray) -> np.ndarray:
 
 
 def features_by_hand(after_steps: np.ndarray) -> np.ndarray:
-    """DOMAINS.md's formulas, written out on the states after steps 0..999."""
+    """The paper's feature formulas, written out on the states after steps 0..999."""
     recorded = after_steps[200:1000]
     z, y, alpha = recorded[:, 2], recorded[:, 3], recorded[:, 4]
     flips = sum(abs(alpha[i] - alpha[i - 1]) for i in range(1, len(alpha)))

@@ -22,7 +22,7 @@ ROBOT_START = np.array([0.0, -0.3, np.pi / 2, 0.4])  # x, y, θ (rad), v (units/
 OTHER_START = np.array([0.17, 0.0, np.pi / 2, 0.41])
 OTHER_SPEED = 0.41  # units/s, the other car's cruising speed (acc command)
 
-# Normalizing constants of the four features (DOMAINS.md).
+# Normalizing constants of the four features (the authors' values).
 LANE_SCALE = 0.15343634
 SPEED_SCALE = 0.42202643
 HEADING_SCALE = 0.06112367
@@ -118,7 +118,7 @@ class Driver(Domain):
     ``collision = mean exp(-(7 Δx² + 3 Δy²)) / 0.15258019`` (robot minus other car).
 
     ## Version
-    * v1: as DOMAINS.md.
+    * v1: the DemPref paper's Driver.
     """
 
     name = "driver"

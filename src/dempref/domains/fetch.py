@@ -18,7 +18,9 @@ from dempref.errors import DependencyNotInstalled, InputError
 # ----- Gymnasium-Robotics' FetchReach, reproduced step for step -----------------------------
 # (gymnasium_robotics 1.4.2: envs/fetch/fetch_env.py, envs/fetch/reach.py, utils/mujoco_utils.py)
 MODEL_TIMESTEP = 0.002  # s, reach.xml's physics step (unchanged)
-N_SUBSTEPS = 5  # physics steps per control step: 5 x 2 ms = 0.01 s (DOMAINS.md; Gymnasium: 20)
+N_SUBSTEPS = (
+    5  # physics steps per control step: 5 x 2 ms = 0.01 s (the paper's Fetch; Gymnasium: 20)
+)
 ACTION_SCALE = 0.05  # m of mocap-target offset per unit of action
 GRIPPER_ROTATION = np.array([1.0, 0.0, 1.0, 0.0])  # added to the gripper's quaternion each step
 BASE_QPOS = {"robot0:slide0": 0.4049, "robot0:slide1": 0.48, "robot0:slide2": 0.0}  # m

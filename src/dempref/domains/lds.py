@@ -13,8 +13,8 @@ from dempref.errors import DependencyNotInstalled, InputError
 POSITION_GAIN = np.array([1.0, 0.5, 1.2])  # position change per unit of velocity per step
 INPUT_GAIN = np.array([1.0, 0.3, 1.5])  # velocity change per unit of input per step
 TARGET_POSITION = 1.0  # the dist features measure |p_k - 1|
-SPEED_SCALE = np.array([0.3805254, 0.11415762, 0.5707881])  # c_k of DOMAINS.md
-DIST_SCALE = np.array([4.072655, 0.94199475, 7.10111927])  # c'_k of DOMAINS.md
+SPEED_SCALE = np.array([0.3805254, 0.11415762, 0.5707881])  # c_k, the authors' speed scales
+DIST_SCALE = np.array([4.072655, 0.94199475, 7.10111927])  # c'_k, the authors' distance scales
 
 # Trajectories per block in `batch_features`, so that memory stays bounded.
 _BLOCK = 65_536
@@ -51,7 +51,7 @@ class LDS(Domain):
     ``c' = (4.072655, 0.94199475, 7.10111927)``.
 
     ## Version
-    * v1: as DOMAINS.md; each chunk holds 3 independent inputs (the original
+    * v1: the DemPref paper's LDS; each chunk holds 3 independent inputs (the original
       code held one scalar on all inputs).
     """
 

@@ -84,7 +84,7 @@ class LunarLander(GymDomain):
         seed: reset seed used at every reset.
 
     ## Version
-    * v1: as DOMAINS.md on Gymnasium 1.4 ``LunarLander-v3``.
+    * v1: the DemPref paper's Lunar Lander on Gymnasium 1.4 ``LunarLander-v3``.
     """
 
     name = "lunar_lander"

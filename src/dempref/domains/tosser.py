@@ -20,7 +20,7 @@ TOSS_STEPS = ((150, 175), (175, 200))  # steps of the first and second control c
 N_QPOS = 5  # hand_lift, hand_tilt, capsule_z, capsule_y, capsule_roll
 CAPSULE_Z, CAPSULE_Y, CAPSULE_ROLL = 2, 3, 4  # indices into qpos
 
-# Normalizing constants of DOMAINS.md (the authors' values); joint coordinates are
+# Normalizing constants (the authors' values); joint coordinates are
 # displacements from the capsule body's rest pose at (0, -0.08, 1) m.
 RANGE_SCALE = 0.25019166  # m of throw towards -y
 ALTITUDE_SCALE = 0.18554402  # m of height

@@ -2,7 +2,7 @@
   Tosser: a one-armed "hand" tosses a capsule towards two baskets.
 
   Written for dempref after the description of the DemPref paper's tosser
-  (Biyik et al.); see /work/shared/DOMAINS.md.  Units: metres, seconds,
+  (Biyik et al.).  Units: metres, seconds,
   radians, kilograms (geom densities default to 1000 kg/m^3).
 
   Coordinates: the throw goes towards -y, z is up, the hand tilts about x.

@@ -49,7 +49,7 @@ FIXED_WEIGHTS = {
     "lunar_lander": (-0.4, 0.4, -0.2, -0.7),
     "fetch": (-0.9, -0.3, 0.6),
 }
-"""Hand-tuned true weights of the paper's demonstration runs (DOMAINS.md)."""
+"""Hand-tuned true weights of the paper's demonstration runs (the authors' code)."""
 
 
 @functools.lru_cache(maxsize=8)
