@@ -47,6 +47,26 @@ def _softplus(x: np.ndarray) -> np.ndarray:
     return np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))
 
 
+def _strict_pair_terms(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Log-probabilities of options 0 and 1 of two-option strict queries, from the scaled
+    reward gaps ``a = beta (R_1 - R_0)``."""
+    log_p0 = -_softplus(a)
+    return log_p0, log_p0 + a
+
+
+def _weak_terms(a: np.ndarray, dl: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Log-probabilities of option 0, option 1 and About Equal of weak queries, from the
+    scaled reward gaps ``a`` and ``delta`` (a scalar or per-sample ``(M, 1)``)."""
+    log_p0 = -_softplus(dl + a)
+    log_p1 = -_softplus(dl - a)
+    with np.errstate(divide="ignore"):
+        # log(e^{2 delta} - 1) = 2 delta + log(1 - e^{-2 delta}), stable for large delta.
+        log_gap = 2 * dl + np.log(-np.expm1(-2 * np.asarray(dl)))
+    # delta = 0 makes About Equal impossible: a huge finite log keeps p * log p = 0.
+    log_gap = np.maximum(log_gap, np.finfo(a.dtype).min / 4)
+    return log_p0, log_p1, log_gap + log_p0 + log_p1
+
+
 def _per_sample(value: Any, dtype: np.dtype) -> np.ndarray | float:
     """A scalar stays a scalar; an array of shape ``(M,)`` broadcasts over ``(M, n)``."""
     array = np.asarray(value, dtype=dtype)
@@ -153,8 +173,7 @@ class Strict:
         b = _per_sample(self.beta if beta is None else beta, features.dtype)
         if features.shape[1] == 2:
             a = b * pair_differences(weights, features)
-            log_p0 = -_softplus(a)
-            return np.stack([log_p0, log_p0 + a], axis=-1)
+            return np.stack(_strict_pair_terms(a), axis=-1)
         scaled = rewards(weights, features) * (b[..., None] if np.ndim(b) else b)
         top = scaled.max(axis=2, keepdims=True)
         shifted = scaled - top
@@ -222,14 +241,7 @@ class Weak:
         b = _per_sample(self.beta if beta is None else beta, features.dtype)
         dl = _per_sample(self.delta if delta is None else delta, features.dtype)
         a = b * pair_differences(weights, features)
-        log_p0 = -_softplus(dl + a)
-        log_p1 = -_softplus(dl - a)
-        with np.errstate(divide="ignore"):
-            # log(e^{2 delta} - 1) = 2 delta + log(1 - e^{-2 delta}), stable for large delta.
-            log_gap = 2 * dl + np.log(-np.expm1(-2 * np.asarray(dl)))
-        # delta = 0 makes About Equal impossible: a huge finite log keeps p * log p = 0.
-        log_gap = np.maximum(log_gap, np.finfo(a.dtype).min / 4)
-        return np.stack([log_p0, log_p1, log_gap + log_p0 + log_p1], axis=-1)
+        return np.stack(_weak_terms(a, dl), axis=-1)
 
 
 def answered_log_likelihood(
@@ -269,17 +281,11 @@ def answered_log_likelihood(
     b = _per_sample(choice.beta if beta is None else beta, features.dtype)
     a = b * (weights @ differences)
     if choice.name == "strict":
-        log_p0 = -_softplus(a)
-        return np.where(answers == 0, log_p0, log_p0 + a).sum(axis=1)
+        log_p0, log_p1 = _strict_pair_terms(a)
+        return np.where(answers == 0, log_p0, log_p1).sum(axis=1)
     dl = _per_sample(choice.delta if delta is None else delta, features.dtype)
-    log_p0 = -_softplus(dl + a)
-    log_p1 = -_softplus(dl - a)
-    with np.errstate(divide="ignore"):
-        log_gap = 2 * dl + np.log(-np.expm1(-2 * np.asarray(dl)))
-    log_gap = np.maximum(log_gap, np.finfo(a.dtype).min / 4)
-    picked = np.where(
-        answers == 0, log_p0, np.where(answers == 1, log_p1, log_gap + log_p0 + log_p1)
-    )
+    log_p0, log_p1, log_about_equal = _weak_terms(a, dl)
+    picked = np.where(answers == 0, log_p0, np.where(answers == 1, log_p1, log_about_equal))
     return picked.sum(axis=1)
 
 
