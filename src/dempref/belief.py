@@ -102,13 +102,14 @@ class SamplerSettings:
         if self.n_samples % self.n_chains:
             raise InputError(
                 f"`n_samples` ({self.n_samples}) must be a multiple of `n_chains` "
-                f"({self.n_chains}); e.g. n_chains={_largest_divisor(self.n_samples, 20)}."
+                f"({self.n_chains}); e.g. n_chains={largest_divisor(self.n_samples, 20)}."
             )
         if not np.isfinite(self.proposal_scale) or self.proposal_scale <= 0:
             raise InputError(f"`proposal_scale` must be > 0; got {self.proposal_scale!r}.")
 
 
-def _largest_divisor(n: int, at_most: int) -> int:
+def largest_divisor(n: int, at_most: int) -> int:
+    """The largest divisor of ``n`` that is at most ``at_most`` (a number of chains)."""
     return max(k for k in range(1, min(n, at_most) + 1) if n % k == 0)
 
 
@@ -207,8 +208,12 @@ class Belief:
         for name in self.learn:
             if name not in LEARNABLE:
                 raise InputError(f"`learn` may name {LEARNABLE}; got {name!r}.")
-            if name == "delta" and self.choice.name != "weak":
-                raise InputError("delta can only be learned with weak queries (About Equal).")
+            if name not in getattr(self.choice, "learnable", LEARNABLE):
+                raise InputError(
+                    f"{name} cannot be learned with {self.choice.name} queries: only "
+                    f"{', '.join(self.choice.learnable)} can (delta needs weak queries, "
+                    "with About Equal)."
+                )
         for name in ("delta_max", "beta_max"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:

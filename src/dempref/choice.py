@@ -13,8 +13,11 @@ Answers are integers: the index of the chosen option, and for weak queries
 of ``itertools.permutations(range(K))``; :func:`ranking_to_answer` and
 :func:`answer_to_ranking` convert.
 
-Adding a model means one new class with ``name``, ``n_answers``,
-``check_options`` and ``log_probs`` and one line in :data:`CHOICE_MODELS`.
+Adding a model means one new class with ``name``, ``learnable`` (the parameters
+a belief may sample), ``about_equal`` (its "About Equal" answer, or ``None``),
+``n_answers``, ``check_options``, ``top_option``, ``answer_values`` /
+``encode_answer`` (answers as a person gives them in JSON) and ``log_probs``, and
+one line in :data:`CHOICE_MODELS`.
 
 References:
     Bıyık, Losey, Palan, Landolfi, Shevchuk, Sadigh. *Learning Reward Functions
@@ -97,6 +100,8 @@ class ChoiceModel(Protocol):
     """The protocol every choice model follows."""
 
     name: ClassVar[str]
+    learnable: ClassVar[tuple[str, ...]]
+    about_equal: ClassVar[int | None]
     beta: float
 
     def n_answers(self, n_options: int) -> int:
@@ -109,6 +114,14 @@ class ChoiceModel(Protocol):
 
     def top_option(self, answer: int, n_options: int) -> int | None:
         """The option an answer puts first, or ``None`` (About Equal)."""
+        ...
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """Every answer as a person gives it in JSON, in the order of the integer answers."""
+        ...
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        """The integer answer of ``value`` as given in JSON (:meth:`answer_values`)."""
         ...
 
     def log_probs(
@@ -134,10 +147,19 @@ class Strict:
     """
 
     name: ClassVar[str] = "strict"
+    learnable: ClassVar[tuple[str, ...]] = ("beta",)
+    about_equal: ClassVar[int | None] = None
     beta: float = 1.0
 
     def __post_init__(self) -> None:
         check_nonnegative("beta", self.beta)
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """The chosen option's index."""
+        return list(range(n_options))
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        return _encode_listed(self, value, n_options)
 
     def n_answers(self, n_options: int) -> int:
         return n_options
@@ -197,12 +219,21 @@ class Weak:
     """
 
     name: ClassVar[str] = "weak"
+    learnable: ClassVar[tuple[str, ...]] = ("delta", "beta")
+    about_equal: ClassVar[int | None] = ABOUT_EQUAL
     beta: float = 1.0
     delta: float = 1.0
 
     def __post_init__(self) -> None:
         check_nonnegative("beta", self.beta)
         check_nonnegative("delta", self.delta)
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """Option 0, option 1, or ``"about_equal"``."""
+        return [0, 1, "about_equal"]
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        return _encode_listed(self, value, n_options)
 
     def n_answers(self, n_options: int) -> int:
         return 3
@@ -399,10 +430,28 @@ class Ranking:
     """
 
     name: ClassVar[str] = "rank"
+    learnable: ClassVar[tuple[str, ...]] = ("beta",)
+    about_equal: ClassVar[int | None] = None
     beta: float = 1.0
 
     def __post_init__(self) -> None:
         check_nonnegative("beta", self.beta)
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """Every ranking (option indices, best first)."""
+        return [list(r) for r in permutations(n_options).tolist()]
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        """A ranking (a list of option indices, best first), or its integer answer."""
+        if isinstance(value, list | tuple):
+            if len(value) != n_options:
+                raise InputError(
+                    f"a ranking of K = {n_options} options lists {n_options} indices; "
+                    f"got {list(value)!r}."
+                )
+            return ranking_to_answer(value)
+        answer_to_ranking(value, n_options)  # checks the range
+        return int(value)
 
     def n_answers(self, n_options: int) -> int:
         return math.factorial(n_options)
@@ -465,12 +514,38 @@ CHOICE_MODELS: dict[str, type] = {"strict": Strict, "weak": Weak, "rank": Rankin
 """Choice models by name."""
 
 
-def make_choice_model(name: str, **params: float) -> ChoiceModel:
-    """Return the choice model called ``name`` (``"strict"``, ``"weak"`` or ``"rank"``)."""
+def model_parameters(name: str) -> tuple[str, ...]:
+    """The parameters of the choice model called ``name`` (e.g. ``("beta", "delta")``)."""
     check_choice("query", name, CHOICE_MODELS)
-    cls = CHOICE_MODELS[name]
-    accepted = {k: v for k, v in params.items() if k in cls.__dataclass_fields__}
-    return cls(**accepted)
+    return tuple(CHOICE_MODELS[name].__dataclass_fields__)
+
+
+def make_choice_model(name: str, **params: float) -> ChoiceModel:
+    """Return the choice model called ``name`` (``"strict"``, ``"weak"`` or ``"rank"``).
+
+    Raises:
+        InputError: for an unknown name, or a parameter the model does not have.
+    """
+    accepted = model_parameters(name)
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        raise InputError(
+            f"the {name!r} choice model has no parameter {', '.join(map(repr, unknown))}; "
+            f"it takes {', '.join(accepted)}."
+        )
+    return CHOICE_MODELS[name](**params)
+
+
+def _encode_listed(model: ChoiceModel, value: Any, n_options: int) -> int:
+    """The position of ``value`` among the model's :meth:`answer_values`."""
+    values = model.answer_values(n_options)
+    for answer, listed in enumerate(values):
+        if type(value) is type(listed) and value == listed:
+            return answer
+    raise InputError(
+        f"a {model.name} query with K = {n_options} is answered with one of "
+        f"{', '.join(map(repr, values))}; got {value!r}."
+    )
 
 
 def check_answers(model: ChoiceModel, answers: Any, n_options: int) -> np.ndarray:

@@ -55,6 +55,7 @@ from dempref.choice import (
     answer_to_ranking,
     check_answers,
     make_choice_model,
+    model_parameters,
     ranking_to_answer,
 )
 from dempref.errors import InputError
@@ -116,9 +117,12 @@ class Dataset:
 
     def choice_model(self, name: str | None = None, **overrides: float) -> ChoiceModel:
         """The file's choice model, or another one (``name``) with the file's parameters."""
+        name = name or self.choice["name"]
         params = {k: v for k, v in self.choice.items() if k != "name"}
         params.update({k: v for k, v in overrides.items() if v is not None})
-        return make_choice_model(name or self.choice["name"], **params)
+        # Another model keeps the file's parameters it shares (e.g. beta, not delta).
+        shared = model_parameters(name)
+        return make_choice_model(name, **{k: v for k, v in params.items() if k in shared})
 
     def belief(
         self,

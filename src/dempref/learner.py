@@ -20,6 +20,7 @@ import numpy as np
 
 from dempref._checks import check_choice, check_positive_int
 from dempref.acquisition import Acquisition, get_acquisition
+from dempref.batch import BATCH_METHODS
 from dempref.belief import (
     BETA_MAX,
     DELTA_MAX,
@@ -125,6 +126,7 @@ class Learner:
         delta_max, beta_max: upper ends of their uniform priors.
         sampler: Metropolis–Hastings settings.
         exclude_asked: never ask the same query twice (default).
+        batch_size, batch_method: the default batching of :meth:`iterate`.
         n_threads: threads one selection may use (scanning a discrete set);
             default the number of CPUs, at most 4.
         rng: Generator or seed.
@@ -147,6 +149,8 @@ class Learner:
         beta_max: float = BETA_MAX,
         sampler: SamplerSettings | None = None,
         exclude_asked: bool = True,
+        batch_size: int = 1,
+        batch_method: str = "greedy",
         n_threads: int | None = None,
         rng: RngLike = None,
     ) -> None:
@@ -159,6 +163,9 @@ class Learner:
         self.cost = cost
         self.sampler = sampler or SamplerSettings()
         self.exclude_asked = exclude_asked
+        self.batch_size = check_positive_int("batch_size", batch_size)
+        check_choice("batch_method", batch_method, BATCH_METHODS)
+        self.batch_method = batch_method
         self.n_threads = None if n_threads is None else check_positive_int("n_threads", n_threads)
         self.rng = as_generator(rng)
         self.excluded: list[int] = []
@@ -301,8 +308,9 @@ class Learner:
         true_weights: Any = None,
         use_answer: Callable[[int], bool] | None = None,
         history: History | None = None,
-        batch_size: int = 1,
-        batch_method: str = "greedy",
+        batch_size: int | None = None,
+        batch_method: str | None = None,
+        stopping: bool = True,
     ) -> Iterator[QueryRecord]:
         """Ask up to ``max_queries`` queries, yielding a record after each.
 
@@ -319,16 +327,31 @@ class Learner:
                 (:mod:`dempref.batch`), asks them all, then updates once.
                 The records of a batch share its alignment, and its
                 selection and sampling times are split evenly among them.
-            batch_method: a method of :data:`dempref.batch.BATCH_METHODS`.
+                Default: the learner's.
+            batch_method: a method of :data:`dempref.batch.BATCH_METHODS`;
+                default the learner's.
+            stopping: end the loop by the optimal-stopping rule (with a cost); with
+                ``False`` the records still carry each query's objective, so that
+                stopping can be evaluated afterwards on the whole run.
         """
         check_positive_int("max_queries", max_queries, minimum=0)
-        check_positive_int("batch_size", batch_size)
+        batch_size = check_positive_int(
+            "batch_size", self.batch_size if batch_size is None else batch_size
+        )
+        batch_method = self.batch_method if batch_method is None else batch_method
         history = history if history is not None else History()
         if true_weights is not None and history.initial_alignment is None:
             history.initial_alignment = alignment(true_weights, self.samples)
         if batch_size > 1:
             yield from self._iterate_batches(
-                user, max_queries, true_weights, use_answer, history, batch_size, batch_method
+                user,
+                max_queries,
+                true_weights,
+                use_answer,
+                history,
+                batch_size,
+                batch_method,
+                stopping,
             )
             return
         for number in range(1, max_queries + 1):
@@ -336,7 +359,7 @@ class Learner:
             selection = self.select()
             seconds_select = time.perf_counter() - start
             history.final_selection = selection
-            if self.should_stop(selection):
+            if stopping and self.should_stop(selection):
                 history.stopped_early = True
                 return
             answer = int(user(self.query_set.query(selection.index)))
@@ -384,6 +407,7 @@ class Learner:
         history: History,
         batch_size: int,
         batch_method: str,
+        stopping: bool,
     ) -> Iterator[QueryRecord]:
         number = 0
         while number < max_queries:
@@ -391,7 +415,7 @@ class Learner:
             selections = self.select_batch(min(batch_size, max_queries - number), batch_method)
             seconds_select = (time.perf_counter() - start) / len(selections)
             history.final_selection = selections[0]
-            if self.should_stop(selections[0]):
+            if stopping and self.should_stop(selections[0]):
                 history.stopped_early = True
                 return
             answers = [int(user(self.query_set.query(s.index))) for s in selections]
@@ -415,8 +439,9 @@ class Learner:
         max_queries: int,
         true_weights: Any = None,
         use_answer: Callable[[int], bool] | None = None,
-        batch_size: int = 1,
-        batch_method: str = "greedy",
+        batch_size: int | None = None,
+        batch_method: str | None = None,
+        stopping: bool = True,
     ) -> History:
         """Run :meth:`iterate` to the end and return the :class:`History`."""
         history = History()
@@ -428,6 +453,7 @@ class Learner:
             history=history,
             batch_size=batch_size,
             batch_method=batch_method,
+            stopping=stopping,
         ):
             pass
         return history

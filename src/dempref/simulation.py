@@ -1,29 +1,29 @@
 """One simulated learning run: a simulated user teaches a learner.
 
-This composes the library for the ``dempref simulate`` command and the
-experiments: the user's weights, demonstrations and answers, and the
-learner's own randomness come from independent child seeds of one seed, so
+This composes the library for ``dempref simulate``: a :class:`~dempref.learner_spec.LearnerSpec`,
+a simulated user and its demonstrations (:mod:`dempref.runs`), and the learner's own
+loop (:meth:`~dempref.learner.Learner.iterate`). The user's weights, demonstrations and
+answers, and the learner's randomness come from independent child seeds of one seed, so
 the same seed always gives the same run.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dempref._checks import as_float_array, check_choice, check_nonnegative, check_positive_int
-from dempref.batch import BATCH_METHODS
-from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
-from dempref.choice import make_choice_model
+from dempref import runs
+from dempref._checks import check_positive_int
 from dempref.datasets import Dataset
 from dempref.errors import InputError
 from dempref.learner import History, Learner, QueryRecord
+from dempref.learner_spec import LearnerSpec, make_learner
 from dempref.queries import QuerySet
-from dempref.seeding import unit_sphere
-from dempref.stopping import make_cost
+from dempref.runs import SeedTree, simulated_user
 from dempref.users import CALIBRATED_BETA, SimulatedUser
 
 MAX_QUERIES = 10_000
@@ -32,24 +32,20 @@ MAX_QUERIES = 10_000
 
 @dataclass(frozen=True)
 class SimulationConfig:
-    """Settings of one simulated run (the options of ``dempref simulate``)."""
+    """Settings of one simulated run (the options of ``dempref simulate``).
 
-    acquisition: str = "information"
-    query: str = "weak"
+    Attributes:
+        learner: the learner; its choice model, ``beta`` and ``delta`` are also the
+            simulated user's.
+        n_queries: the budget of queries.
+        n_demos: demonstrations the user gives before any query.
+        true_weights: the user's weights; default uniform on the unit sphere.
+    """
+
+    learner: LearnerSpec = field(default_factory=lambda: LearnerSpec(beta=CALIBRATED_BETA))
     n_queries: int = 20
     n_demos: int = 0
-    n_samples: int = 100
-    beta: float = CALIBRATED_BETA
-    delta: float = 1.0
-    beta_demo: float | None = None
-    demo_likelihood: str = "normalized"
-    cost: float | None = None
-    cost_kind: str = "constant"
     true_weights: tuple[float, ...] | None = None
-    learn: tuple[str, ...] = ()
-    sampler: SamplerSettings = field(default_factory=SamplerSettings)
-    batch_size: int = 1
-    batch_method: str = "greedy"
 
     def __post_init__(self) -> None:
         check_positive_int("queries", self.n_queries, minimum=0)
@@ -59,16 +55,6 @@ class SimulationConfig:
                 f"belief update); got {self.n_queries:,}."
             )
         check_positive_int("demos", self.n_demos, minimum=0)
-        check_positive_int("samples", self.n_samples)
-        check_nonnegative("beta", self.beta)
-        check_nonnegative("delta", self.delta)
-        if self.beta_demo is not None:
-            check_nonnegative("beta_demo", self.beta_demo)
-        check_choice("demo_likelihood", self.demo_likelihood, DEMO_LIKELIHOODS)
-        if self.cost is not None:
-            check_nonnegative("cost", self.cost)
-        check_positive_int("batch_size", self.batch_size)
-        check_choice("batch_method", self.batch_method, BATCH_METHODS)
 
 
 @dataclass
@@ -109,82 +95,45 @@ class SimulationResult:
         )
 
 
-def _sampler_for(config: SimulationConfig) -> SamplerSettings:
-    settings = config.sampler
-    if settings.n_samples == config.n_samples:
-        return settings
-    chains = max(
-        k
-        for k in range(1, min(config.n_samples, settings.n_chains) + 1)
-        if config.n_samples % k == 0
-    )
-    return SamplerSettings(
-        config.n_samples,
-        settings.burn_in,
-        settings.thin,
-        chains,
-        settings.proposal_scale,
-        settings.adapt,
-    )
-
-
 def simulate_iter(
     query_set: QuerySet,
     config: SimulationConfig,
     *,
     seed: int = 0,
-    demonstrations: Callable[[SimulatedUser, int], np.ndarray] | None = None,
+    domain: str | None = None,
+    demo_source: str = "optimize",
+    cache_dir: Path | None = None,
 ) -> Iterator[QueryRecord | SimulationResult]:
     """Run a simulation, yielding each :class:`QueryRecord`, then the :class:`SimulationResult`.
 
     Args:
         query_set: candidate queries.
         config: settings.
-        seed: seed of the run.
-        demonstrations: ``(user, L) -> (L, d)`` demonstration features; default
-            the user's ``L`` best trajectories of the set.
+        seed: seed of the run (:meth:`~dempref.runs.SeedTree.of_run`).
+        domain: the domain of the query set, for optimized demonstrations.
+        demo_source: ``"optimize"`` (trajectory optimization in ``domain`` under the
+            true weights; cached in ``cache_dir``) or ``"best-in-set"`` (the user's
+            best trajectories of the set; always without a domain).
+        cache_dir: where optimized demonstrations are cached (default dempref's cache).
     """
-    user_seed, learner_seed, answer_seed = np.random.SeedSequence(seed).spawn(3)
-    choice = make_choice_model(config.query, beta=config.beta, delta=config.delta)
-    if config.true_weights is not None:
-        weights = as_float_array("true_weights", config.true_weights, ndim=1, shape_hint="(d,)")
-        if len(weights) != query_set.d:
-            raise InputError(
-                f"`true_weights` has {len(weights)} values but the query set has "
-                f"d = {query_set.d} features."
-            )
-        user = SimulatedUser(weights, choice, np.random.default_rng(answer_seed))
-    else:
-        weights = unit_sphere(1, query_set.d, rng=np.random.default_rng(user_seed))[0]
-        user = SimulatedUser(weights, choice, np.random.default_rng(answer_seed))
-    demos = None
-    if config.n_demos:
-        if demonstrations is not None:
-            demos = demonstrations(user, config.n_demos)
-        else:
-            trajectories = query_set.trajectory_features
-            demos = trajectories[user.best_trajectories(trajectories, config.n_demos)]
-    cost = None if config.cost is None else make_cost(config.cost_kind, config.cost)
-    learner = Learner(
-        query_set,
-        choice,
-        acquisition=config.acquisition,
-        cost=cost,
-        demonstrations=demos,
-        beta_demo=config.beta_demo,
-        demo_likelihood=config.demo_likelihood,
-        learn=config.learn,
-        sampler=_sampler_for(config),
-        rng=np.random.default_rng(learner_seed),
+    seeds = SeedTree.of_run(seed)
+    spec = config.learner
+    user = simulated_user(spec, query_set.d, seeds, weights=config.true_weights)
+    demos = runs.demonstrations(
+        user,
+        config.n_demos,
+        source=demo_source,
+        query_set=query_set,
+        seed=seeds.demonstrations,
+        domain=domain,
+        cache_dir=cache_dir,
+    )
+    learner = make_learner(
+        spec, query_set, np.random.default_rng(seeds.learner), demonstrations=demos
     )
     history = History()
     yield from learner.iterate(
-        user,
-        max_queries=config.n_queries,
-        true_weights=user.weights,
-        history=history,
-        batch_size=config.batch_size,
-        batch_method=config.batch_method,
+        user, max_queries=config.n_queries, true_weights=user.weights, history=history
     )
     yield _result(user, learner, history)
 

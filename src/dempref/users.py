@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from dempref._checks import as_float_array
-from dempref.choice import ABOUT_EQUAL, ChoiceModel
+from dempref.choice import ChoiceModel
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator, unit_sphere
 
@@ -72,7 +72,7 @@ class SimulatedUser:
         p = self.answer_probabilities(np.asarray(query, dtype=np.float64))
         answer = int(self._generator.choice(len(p), p=p))
         self.n_wrong += self.is_wrong(query, answer)
-        self.n_about_equal += self.choice.name == "weak" and answer == ABOUT_EQUAL
+        self.n_about_equal += answer == self.choice.about_equal
         return answer
 
     def best_trajectories(self, features: np.ndarray, n: int) -> np.ndarray:
@@ -90,4 +90,4 @@ def _top_option(choice: ChoiceModel, answer: int, n_options: int) -> int | None:
     top_option = getattr(choice, "top_option", None)
     if top_option is not None:
         return top_option(answer, n_options)
-    return None if choice.name == "weak" and answer == ABOUT_EQUAL else int(answer)
+    return None if answer == getattr(choice, "about_equal", None) else int(answer)

@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
+from dempref.belief import DEMO_LIKELIHOODS
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     check_output_file,
@@ -17,6 +17,7 @@ from dempref.cli._common import (
 )
 from dempref.datasets import read_dataset
 from dempref.errors import InputError
+from dempref.learner_spec import LearnerSpec
 from dempref.metrics import alignment
 
 NAME = "learn"
@@ -86,8 +87,8 @@ def run(args: argparse.Namespace) -> int:
             f"{exc} The file's answers were given to {dataset.choice['name']!r} queries; "
             f"--query {choice.name} cannot read them all."
         ) from None
-    chains = max(k for k in range(1, min(args.samples, 25) + 1) if args.samples % k == 0)
-    samples = belief.sample(SamplerSettings(n_samples=args.samples, n_chains=chains), rng=args.seed)
+    sampler = LearnerSpec(n_samples=args.samples).sampler()
+    samples = belief.sample(sampler, rng=args.seed)
     true_weights = args.true_weights
     if true_weights is None and dataset.true_weights is not None:
         true_weights = dataset.true_weights

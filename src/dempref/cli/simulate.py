@@ -3,13 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
-
-import numpy as np
 
 from dempref.acquisition import ACQUISITIONS
 from dempref.batch import BATCH_METHODS
-from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS, SamplerSettings
+from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     check_output_file,
@@ -21,11 +18,12 @@ from dempref.cli._common import (
 )
 from dempref.datasets import write_dataset
 from dempref.errors import InputError
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
 from dempref.stopping import COSTS
 from dempref.tuples import DEFAULT_MAX_TUPLES, tuple_query_set
-from dempref.users import CALIBRATED_BETA, SimulatedUser
+from dempref.users import CALIBRATED_BETA
 
 NAME = "simulate"
 HELP = "simulate a user answering queries and report how well the reward is learned"
@@ -188,11 +186,16 @@ def run(args: argparse.Namespace) -> int:
     check_output_file("--data-out", args.data_out)
     config = config_from_args(args)
     query_set = load_query_set(args)
-    demonstrations = domain_demonstrations(args)
     bar = progress(config.n_queries, "querying", disable=args.quiet)
     result: SimulationResult | None = None
     with bar:
-        for item in simulate_iter(query_set, config, seed=args.seed, demonstrations=demonstrations):
+        for item in simulate_iter(
+            query_set,
+            config,
+            seed=args.seed,
+            domain=args.domain,
+            demo_source=args.demo_source,
+        ):
             if isinstance(item, SimulationResult):
                 result = item
             else:
@@ -210,24 +213,24 @@ def run(args: argparse.Namespace) -> int:
 
 def config_from_args(args: argparse.Namespace) -> SimulationConfig:
     """The :class:`SimulationConfig` the options describe."""
-    sampler = SamplerSettings()
     return SimulationConfig(
-        acquisition=args.acquisition,
-        query=args.query,
+        learner=LearnerSpec(
+            choice=args.query,
+            beta=args.beta,
+            delta=args.delta,
+            acquisition=args.acquisition,
+            cost=args.cost,
+            cost_kind=args.cost_kind,
+            demo_likelihood=args.demo_likelihood,
+            beta_demo=args.beta_demo,
+            learn=("delta",) if args.learn_delta else (),
+            n_samples=args.samples,
+            batch_size=args.batch_size,
+            batch_method=args.batch_method,
+        ),
         n_queries=args.queries,
         n_demos=args.demos,
-        n_samples=args.samples,
-        beta=args.beta,
-        delta=args.delta,
-        beta_demo=args.beta_demo,
-        demo_likelihood=args.demo_likelihood,
-        cost=args.cost,
-        cost_kind=args.cost_kind,
         true_weights=args.true_weights,
-        learn=("delta",) if args.learn_delta else (),
-        sampler=sampler,
-        batch_size=args.batch_size,
-        batch_method=args.batch_method,
     )
 
 
@@ -275,41 +278,11 @@ def _base_query_set(args: argparse.Namespace) -> QuerySet:
         )
 
 
-def domain_demonstrations(
-    args: argparse.Namespace,
-) -> Callable[[SimulatedUser, int], np.ndarray] | None:
-    """Demonstrations of a domain's simulated user; ``None``: the best trajectories of the set."""
-    if not args.domain or args.demo_source == "best-in-set":
-        return None
-    from dempref.domains import make
-    from dempref.trajopt import budget_for, optimize_trajectory
-
-    def demonstrate(user: SimulatedUser, n: int) -> np.ndarray:
-        domain = make(args.domain)
-        try:
-            seeds = np.random.SeedSequence([args.seed, 1]).spawn(n)
-            budget = budget_for(domain)
-            return np.stack(
-                [
-                    optimize_trajectory(
-                        domain,
-                        user.weights,
-                        rng=np.random.default_rng(seed),
-                        max_evaluations=budget,
-                    ).features
-                    for seed in seeds
-                ]
-            )
-        finally:
-            domain.close()
-
-    return demonstrate
-
-
 def summary(result: SimulationResult, config: SimulationConfig) -> str:
     """A few human-readable lines about a run."""
     lines = [
-        f"asked {result.queries_asked} {config.query} queries by {config.acquisition}"
+        f"asked {result.queries_asked} {config.learner.choice} queries by "
+        f"{config.learner.acquisition}"
         + (" (stopped early: no query was worth its cost)" if result.stopped_early else ""),
         f"alignment: {result.alignment[0]:.3f} before any query -> {result.alignment[-1]:.3f}",
         "true weights: " + ", ".join(f"{w:+.3f}" for w in result.true_weights),

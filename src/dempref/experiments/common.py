@@ -7,9 +7,6 @@ one row before any query (``query`` 0) and one row after each query.
 from __future__ import annotations
 
 import functools
-import hashlib
-import json
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,13 +15,13 @@ from typing import Any
 import numpy as np
 
 from dempref.belief import Belief, SamplerSettings
-from dempref.choice import ABOUT_EQUAL, make_choice_model
 from dempref.experiments.spec import RunSpec, Settings
-from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED, Learner
+from dempref.learner import NORMALIZER_SEED
+from dempref.learner_spec import LearnerSpec, make_learner
 from dempref.metrics import alignment
 from dempref.queries import QuerySet
-from dempref.seeding import unit_sphere
-from dempref.stopping import make_cost, typical_gap
+from dempref.runs import SeedTree, demonstrations, simulated_user
+from dempref.stopping import typical_gap
 from dempref.users import SimulatedUser
 
 COLUMNS = (
@@ -44,13 +41,6 @@ COLUMNS = (
 )
 """The columns of ``results.csv``, in order (experiments may add more after these)."""
 
-FIXED_WEIGHTS = {
-    "driver": (0.5, -0.2, 0.2, -0.7),
-    "lunar_lander": (-0.4, 0.4, -0.2, -0.7),
-    "fetch": (-0.9, -0.3, 0.6),
-}
-"""Hand-tuned true weights of the paper's demonstration runs (the authors' code)."""
-
 
 @functools.lru_cache(maxsize=8)
 def _query_set(domain: str, n: int, seed: int, cache_dir: str | None) -> QuerySet:
@@ -67,11 +57,54 @@ def query_set_for(domain: str, settings: Settings) -> QuerySet:
     return _query_set(domain, settings.query_set_size, settings.seed, cache)
 
 
+FIXED_WEIGHTS = {
+    "driver": (0.5, -0.2, 0.2, -0.7),
+    "lunar_lander": (-0.4, 0.4, -0.2, -0.7),
+    "fetch": (-0.9, -0.3, 0.6),
+}
+"""Hand-tuned true weights of the paper's demonstration runs (the authors' code)."""
+
+LEARNER_OPTIONS = {
+    "acquisition": "acquisition",
+    "query": "choice",
+    "beta": "beta",
+    "delta": "delta",
+    "beta_demo": "beta_demo",
+    "demo_likelihood": "demo_likelihood",
+    "learn": "learn",
+    "delta_max": "delta_max",
+    "cost": "cost",
+    "cost_kind": "cost_kind",
+}
+"""A variant's options that describe the learner, by the field of
+:class:`~dempref.learner_spec.LearnerSpec` they set."""
+
+
+def learner_spec(settings: Settings, **options: Any) -> LearnerSpec:
+    """The learner of a variant: the sweep's settings, then the variant's options
+    (``None`` keeps the sweep's value)."""
+    unknown = sorted(set(options) - set(LEARNER_OPTIONS))
+    if unknown:
+        raise ValueError(f"not learner options: {', '.join(unknown)}")
+    base = LearnerSpec(
+        beta=settings.beta,
+        demo_likelihood=settings.demo_likelihood,
+        beta_demo=settings.beta_demo,
+        n_samples=settings.samples,
+    )
+    changes = {LEARNER_OPTIONS[k]: v for k, v in options.items() if v is not None}
+    return base.replace(**changes)
+
+
 def sampler_for(settings: Settings) -> SamplerSettings:
     """Sampler settings keeping ``settings.samples`` samples."""
-    n = settings.samples
-    chains = max(k for k in range(1, min(n, 25) + 1) if n % k == 0)
-    return SamplerSettings(n_samples=n, n_chains=chains)
+    return learner_spec(settings).sampler()
+
+
+def run_seeds(spec: RunSpec, settings: Settings) -> SeedTree:
+    """The seeds of run ``spec.run``: they depend on the sweep's seed, the domain and the
+    run number only, so every variant of a domain teaches the same users (paired)."""
+    return SeedTree(*spec.seeds(settings.seed))
 
 
 @dataclass
@@ -86,88 +119,31 @@ def make_user(
     spec: RunSpec,
     settings: Settings,
     query_set: QuerySet,
+    learner: LearnerSpec,
     *,
-    query: str,
-    beta: float | None = None,
-    delta: float = 1.0,
     fixed_weights: bool = False,
     random_delta: tuple[float, float] | None = None,
     n_demos: int = 0,
     demo_source: str = "optimize",
 ) -> User:
-    """The user of run ``spec.run``: the same for every variant of a domain."""
-    user_seed, answer_seed, _, demo_seed = spec.seeds(settings.seed)
-    user_rng = np.random.default_rng(user_seed)
-    d = query_set.d
+    """The user of run ``spec.run``, answering by ``learner``'s choice model, beta and delta:
+    the same for every variant of a domain."""
+    seeds = run_seeds(spec, settings)
+    weights = None
     if fixed_weights:
         weights = np.asarray(FIXED_WEIGHTS[spec.domain], dtype=float)
         weights = weights / np.linalg.norm(weights)
-    else:
-        weights = unit_sphere(1, d, rng=user_rng)[0]
-    true_delta = delta if random_delta is None else float(user_rng.uniform(*random_delta))
-    beta = settings.beta if beta is None else beta
-    choice = make_choice_model(query, beta=beta, delta=true_delta)
-    person = SimulatedUser(weights, choice, np.random.default_rng(answer_seed))
-    demos = np.zeros((0, d))
-    if n_demos:
-        demos = demonstrations(
-            spec.domain, person, n_demos, demo_source, query_set, demo_seed, settings.cache_dir
-        )
-    return User(person, demos)
-
-
-def demonstrations(
-    domain: str,
-    person: SimulatedUser,
-    n: int,
-    source: str,
-    query_set: QuerySet,
-    seed: np.random.SeedSequence,
-    cache_dir: Path | None = None,
-) -> np.ndarray:
-    """``n`` demonstrations ``(n, d)``: optimized trajectories, or the best of the set.
-
-    Demonstration ``i`` is optimized from child seed ``i`` of ``seed``, so a user
-    who gives 1 or 3 demonstrations gives the same first one; optimized
-    demonstrations are cached on disk (in ``cache_dir``) because variants and
-    experiments share users.
-    """
-    if source == "best-in-set":
-        trajectories = query_set.trajectory_features
-        return trajectories[person.best_trajectories(trajectories, n)]
-    return np.stack(
-        [_optimized_demo(domain, person.weights, child, cache_dir) for child in seed.spawn(n)]
+    person = simulated_user(learner, query_set.d, seeds, weights=weights, random_delta=random_delta)
+    demos = demonstrations(
+        person,
+        n_demos,
+        source=demo_source,
+        query_set=query_set,
+        seed=seeds.demonstrations,
+        domain=spec.domain,
+        cache_dir=settings.cache_dir,
     )
-
-
-def _optimized_demo(
-    domain: str, weights: np.ndarray, seed: np.random.SeedSequence, cache_dir: Path | None
-) -> np.ndarray:
-    from dempref.domains import make
-    from dempref.trajopt import budget_for, optimize_trajectory
-
-    identity = [domain, np.round(weights, 12).tolist(), seed.entropy, list(seed.spawn_key)]
-    key = hashlib.sha256(json.dumps(identity).encode()).hexdigest()[:24]
-    path = (cache_dir or _default_cache()) / "demonstrations" / f"{domain}-{key}.npy"
-    if path.is_file():
-        return np.load(path)
-    env = make(domain)
-    try:
-        rng = np.random.default_rng(seed)
-        features = optimize_trajectory(
-            env, weights, rng=rng, max_evaluations=budget_for(env)
-        ).features
-    finally:
-        env.close()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npy")
-    np.save(tmp, features)
-    os.replace(tmp, path)
-    return features
-
-
-def _default_cache() -> Path:
-    return Path(os.environ.get("DEMPREF_CACHE", Path.home() / ".cache" / "dempref"))
+    return User(person, demos)
 
 
 def make_row(spec: RunSpec, query: int, **values: Any) -> dict[str, Any]:
@@ -208,47 +184,32 @@ def teach(
     spec: RunSpec,
     settings: Settings,
     *,
-    acquisition: str = "information",
-    query: str = "weak",
-    beta: float | None = None,
-    delta: float = 1.0,
-    beta_demo: float | None = None,
-    demo_likelihood: str | None = None,
     n_demos: int = 0,
     demo_source: str = "optimize",
     fixed_weights: bool = False,
     random_delta: tuple[float, float] | None = None,
-    learn: tuple[str, ...] = (),
-    delta_max: float | None = None,
-    cost: float | None = None,
-    cost_kind: str = "constant",
     cost_scale: float | str | None = None,
     demo_after: bool = False,
     drop_about_equal: bool = False,
     continuous: bool = False,
     known_delta: bool = False,
+    **learner_options: Any,
 ) -> Taught:
     """Teach the run's user under one variant; the rows, final samples and user.
 
-    Every run asks each query at most once.
+    Every run asks each query at most once, and none ends early: the rows record each
+    query's ``objective`` and ``cost``, so that stopping can be evaluated afterwards on
+    the whole curve.
 
     Args:
         spec: the run.
         settings: the sweep's settings.
-        acquisition, query, beta, delta: the learner's acquisition function and
-            assumed choice model; ``beta`` (default ``settings.beta``) is also
-            the simulated user's.
-        beta_demo, demo_likelihood, n_demos, demo_source: demonstrations
-            (defaults: the settings').
-        fixed_weights: use the paper's hand-tuned weights of the domain.
+        n_demos, demo_source: the user's demonstrations.
+        fixed_weights: use the domain's reference weights (the paper's hand-tuned ones).
         random_delta: the user's true delta is uniform on this range.
-        learn: human-model parameters learned jointly with ``w``; ``delta_max``
-            the upper end of delta's prior (default the belief's).
-        cost, cost_kind, cost_scale: the query cost (the rows record ``objective``
-            and ``cost``; the run does not stop early, so that stopping can be
-            evaluated afterwards on the whole curve). ``cost_scale`` divides the
-            feature gaps of the interpretability cost; ``"typical"``: the median
-            largest gap of the domain's query set (:func:`~dempref.stopping.typical_gap`).
+        cost_scale: divides the feature gaps of the interpretability cost;
+            ``"typical"``: the median largest gap of the domain's query set
+            (:func:`~dempref.stopping.typical_gap`).
         demo_after: choose queries from a belief without the demonstrations,
             but evaluate a belief that has them (Theorem 2's other order). The
             evaluated belief is sampled from the same seed as the learner of the
@@ -258,98 +219,93 @@ def teach(
             removed from the set.
         continuous: optimize each query instead of searching the discrete set.
         known_delta: the learner assumes the user's own (random) delta.
+        learner_options: the learner (:data:`LEARNER_OPTIONS`: ``acquisition``,
+            ``query``, ``beta`` — also the user's —, ``delta``, ``beta_demo``,
+            ``demo_likelihood``, ``learn``, ``delta_max``, ``cost``, ``cost_kind``).
     """
-    _, _, learner_seed, _ = spec.seeds(settings.seed)
-    beta = settings.beta if beta is None else beta
-    beta_demo = settings.beta_demo if beta_demo is None else beta_demo
-    demo_likelihood = demo_likelihood or settings.demo_likelihood
+    learner_seed = run_seeds(spec, settings).learner
+    learning = learner_spec(settings, **learner_options)
     source = _query_source(spec.domain, settings, continuous)
     discrete = query_set_for(spec.domain, settings)
     user = make_user(
         spec,
         settings,
         discrete,
-        query=query,
-        beta=beta,
-        delta=delta,
+        learning,
         fixed_weights=fixed_weights,
         random_delta=random_delta,
         n_demos=n_demos,
         demo_source=demo_source,
     )
     person = user.person
-    assumed_delta = getattr(person.choice, "delta", delta) if known_delta else delta
-    choice = make_choice_model(query, beta=beta, delta=assumed_delta)
-    sampler = sampler_for(settings)
+    if known_delta and hasattr(person.choice, "delta"):
+        learning = learning.replace(delta=person.choice.delta)
     if cost_scale == "typical":
         cost_scale = typical_gap(discrete.take(np.arange(min(len(discrete), 100_000))))
+    cost = None
+    if learning.cost is not None:
+        cost = learning.cost_function(scale=cost_scale)
     evaluation_rng = np.random.default_rng(learner_seed)
     learner_rng = np.random.default_rng(learner_seed.spawn(1)[0]) if demo_after else evaluation_rng
-    belief_options: dict[str, Any] = {"learn": learn}
-    if delta_max is not None:
-        belief_options["delta_max"] = delta_max
-    learner = Learner(
+    learner = make_learner(
+        learning,
         source,
-        choice,
-        acquisition=acquisition,
-        cost=None if cost is None else make_cost(cost_kind, cost, scale=cost_scale),
+        learner_rng,
         demonstrations=None if demo_after else user.demonstrations,
-        beta_demo=beta_demo,
-        demo_likelihood=demo_likelihood,
-        sampler=sampler,
-        rng=learner_rng,
-        exclude_asked=True,
-        **belief_options,
+        cost=cost,
     )
     evaluation = None
     if demo_after and len(user.demonstrations):
         normalizer = None
-        if demo_likelihood == "normalized":
-            normalizer = source.reference_trajectories(DEFAULT_NORMALIZER_SIZE, rng=NORMALIZER_SEED)
+        if learning.demo_likelihood == "normalized":
+            normalizer = source.reference_trajectories(
+                learning.demo_normalizer_size, rng=NORMALIZER_SEED
+            )
         evaluation = Belief(
             source.d,
-            choice,
-            beta_demo=beta_demo,
-            demo_likelihood=demo_likelihood,
+            learner.choice,
+            beta_demo=learning.beta_demo,
+            demo_likelihood=learning.demo_likelihood,
             demo_normalizer=normalizer,
-            **belief_options,
-        )
-        evaluation = evaluation.with_demonstrations(user.demonstrations)
-        eval_samples = evaluation.sample(sampler, rng=evaluation_rng)
+            learn=learning.learn,
+            delta_max=learning.delta_max,
+            beta_max=learning.beta_max,
+        ).with_demonstrations(user.demonstrations)
+        eval_samples = evaluation.sample(learner.sampler, rng=evaluation_rng)
     else:
         eval_samples = learner.samples
 
-    def row(query_number: int, **values: Any) -> dict[str, Any]:
-        return make_row(spec, query_number, **values)
-
-    rows = [row(0, alignment=alignment(person.weights, eval_samples))]
-    for number in range(1, spec.n_queries + 1):
-        start = time.perf_counter()
-        selection = learner.select()
-        features = source.query(selection.index)
-        answer = int(person(features))
-        use = not (drop_about_equal and answer == ABOUT_EQUAL and query == "weak")
-        learner.update(selection.index, answer, use=use)
+    about_equal = person.choice.about_equal
+    use_answer = (lambda a: a != about_equal) if drop_about_equal else None
+    rows = [make_row(spec, 0, alignment=alignment(person.weights, eval_samples))]
+    start = time.perf_counter()
+    records = learner.iterate(
+        person, max_queries=spec.n_queries, use_answer=use_answer, stopping=False
+    )
+    for record in records:
+        features = source.query(record.index)
         if evaluation is not None:
-            if use:
-                evaluation = evaluation.with_answer(features, answer)
-            eval_samples = evaluation.sample(sampler, rng=evaluation_rng, init=eval_samples)
+            if record.used:
+                evaluation = evaluation.with_answer(features, record.answer)
+            eval_samples = evaluation.sample(learner.sampler, rng=evaluation_rng, init=eval_samples)
         else:
             eval_samples = learner.samples
         rows.append(
-            row(
-                number,
-                query_index=int(selection.index),
+            make_row(
+                spec,
+                record.number,
+                query_index=int(record.index),
                 alignment=alignment(person.weights, eval_samples),
-                answer=answer,
-                wrong=int(person.is_wrong(features, answer)),
-                about_equal=int(query == "weak" and answer == ABOUT_EQUAL),
-                objective=selection.objective,
-                cost=selection.cost,
+                answer=record.answer,
+                wrong=int(person.is_wrong(features, record.answer)),
+                about_equal=int(record.answer == about_equal),
+                objective=record.objective,
+                cost=record.cost,
                 seconds=time.perf_counter() - start,
             )
         )
-    if random_delta is not None and query == "weak":
+        start = time.perf_counter()
+    if random_delta is not None and about_equal is not None:
         rows[-1]["true_delta"] = float(person.choice.delta)
         if eval_samples.delta is not None:
             rows[-1]["delta_mean"] = float(np.mean(eval_samples.delta))

@@ -23,6 +23,7 @@ import numpy as np
 
 from dempref.belief import DEFAULT_BETA_DEMO
 from dempref.experiments.common import (
+    learner_spec,
     make_row,
     make_user,
     query_set_for,
@@ -126,7 +127,14 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
         from dempref.irl import bayesian_irl
 
         query_set = query_set_for(spec.domain, settings)
-        user = make_user(spec, settings, query_set, query="strict", fixed_weights=True, n_demos=5)
+        user = make_user(
+            spec,
+            settings,
+            query_set,
+            learner_spec(settings, query="strict"),
+            fixed_weights=True,
+            n_demos=5,
+        )
         weights = user.person.weights
         samples = bayesian_irl(
             user.demonstrations,

@@ -1,0 +1,309 @@
+"""One description of a learner, used by the CLI, the experiments and the app.
+
+A :class:`LearnerSpec` is frozen, JSON-round-trippable data: the choice model and
+its parameters, the acquisition, the query cost, the demonstration likelihood,
+the sampler, exclusion and batching. Its constraints are declared once, in
+:data:`CONSTRAINTS` and :data:`RULES`, and checked when it is made, so every
+front end reports a bad setting with the same message. :func:`make_learner` is
+the one constructor of a :class:`~dempref.learner.Learner` from a spec.
+
+Front ends differ only in where the values come from: CLI flags, an experiment's
+variant (``dataclasses.replace(spec, ...)``), or the JSON a session stored.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+
+from dempref.acquisition import ACQUISITIONS
+from dempref.batch import BATCH_METHODS
+from dempref.belief import (
+    BETA_MAX,
+    DELTA_MAX,
+    DEMO_LIKELIHOODS,
+    LEARNABLE,
+    SamplerSettings,
+    largest_divisor,
+)
+from dempref.choice import CHOICE_MODELS, ChoiceModel, make_choice_model
+from dempref.errors import InputError
+from dempref.learner import DEFAULT_NORMALIZER_SIZE, Learner
+from dempref.queries import QuerySource
+from dempref.seeding import RngLike
+from dempref.stopping import COSTS, CostFunction, make_cost
+
+MAX_CHAINS = 25
+"""Most sampler chains: ``n_chains`` defaults to the largest divisor of ``n_samples``
+up to this."""
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """What one field accepts, and what to tell a person who gave something else."""
+
+    check: Callable[[Any], bool]
+    expected: str
+
+
+def _number(low: float, high: float = math.inf, *, optional: bool = False) -> Constraint:
+    def check(value: Any) -> bool:
+        if value is None:
+            return optional
+        return (
+            isinstance(value, int | float)
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and low <= value <= high
+        )
+
+    bound = f"a number >= {low:g}" if high == math.inf else f"a number in [{low:g}, {high:g}]"
+    return Constraint(check, bound + (" or null" if optional else ""))
+
+
+def _integer(low: int, *, optional: bool = False) -> Constraint:
+    def check(value: Any) -> bool:
+        if value is None:
+            return optional
+        return isinstance(value, int | np.integer) and not isinstance(value, bool) and value >= low
+
+    return Constraint(check, f"an integer >= {low}" + (" or null" if optional else ""))
+
+
+def _one_of(options: Any, *, optional: bool = False) -> Constraint:
+    names = sorted(options)
+
+    def check(value: Any) -> bool:
+        return (value is None and optional) or (isinstance(value, str) and value in options)
+
+    return Constraint(check, "one of " + ", ".join(repr(n) for n in names))
+
+
+def _flag() -> Constraint:
+    return Constraint(lambda value: isinstance(value, bool), "true or false")
+
+
+def _subset(options: tuple[str, ...]) -> Constraint:
+    def check(value: Any) -> bool:
+        return isinstance(value, tuple) and all(v in options for v in value)
+
+    return Constraint(check, "a list of names among " + ", ".join(repr(o) for o in options))
+
+
+@dataclass(frozen=True)
+class LearnerSpec:
+    """Everything that decides how a learner learns (not what it learns from).
+
+    Attributes:
+        choice: the choice model of the answers (:data:`~dempref.choice.CHOICE_MODELS`).
+        beta: its rationality; for simulated runs also the user's.
+        delta: the weak model's minimum perceivable difference.
+        acquisition: how a query is scored (:data:`~dempref.acquisition.ACQUISITIONS`).
+        cost: epsilon of the query cost; ``None``: no cost, no stopping rule.
+        cost_kind: ``"constant"`` or ``"interpretability"``.
+        cost_scale: the interpretability cost's scale of the feature gaps.
+        demo_likelihood: ``"normalized"`` or ``"paper"``.
+        beta_demo: rationality of demonstrations; ``None``: the likelihood's default.
+        demo_normalizer_size: trajectories a demonstration is compared with.
+        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
+        delta_max, beta_max: upper ends of their uniform priors.
+        n_samples: belief samples kept.
+        n_chains: sampler chains; ``None``: the largest divisor of ``n_samples``
+            up to :data:`MAX_CHAINS`.
+        burn_in, thin, proposal_scale, adapt: the Metropolis–Hastings sampler.
+        exclude_asked: never ask the same query twice.
+        batch_size: queries asked per belief update.
+        batch_method: how a batch is picked (:data:`~dempref.batch.BATCH_METHODS`).
+    """
+
+    choice: str = "weak"
+    beta: float = 1.0
+    delta: float = 1.0
+    acquisition: str = "information"
+    cost: float | None = None
+    cost_kind: str = "constant"
+    cost_scale: float | None = None
+    demo_likelihood: str = "normalized"
+    beta_demo: float | None = None
+    demo_normalizer_size: int = DEFAULT_NORMALIZER_SIZE
+    learn: tuple[str, ...] = ()
+    delta_max: float = DELTA_MAX
+    beta_max: float = BETA_MAX
+    n_samples: int = 100
+    n_chains: int | None = None
+    burn_in: int = 300
+    thin: int = 10
+    proposal_scale: float = 0.1
+    adapt: bool = True
+    exclude_asked: bool = True
+    batch_size: int = 1
+    batch_method: str = "greedy"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.learn, list):
+            object.__setattr__(self, "learn", tuple(self.learn))
+        for name, constraint in CONSTRAINTS.items():
+            value = getattr(self, name)
+            if not constraint.check(value):
+                raise InputError(f"`{name}` must be {constraint.expected}; got {value!r}.")
+        for applies, message in RULES:
+            if applies(self):
+                raise InputError(message)
+
+    # ----- what the spec builds ---------------------------------------------------------------
+    def choice_model(self) -> ChoiceModel:
+        """The choice model, with this spec's ``beta`` (and ``delta`` for weak queries)."""
+        params = {"beta": self.beta}
+        if "delta" in CHOICE_MODELS[self.choice].__dataclass_fields__:
+            params["delta"] = self.delta
+        return make_choice_model(self.choice, **params)
+
+    def cost_function(self, *, scale: float | None = None) -> CostFunction | None:
+        """The query cost, or ``None`` without one; ``scale`` overrides ``cost_scale``."""
+        if self.cost is None:
+            return None
+        scale = self.cost_scale if scale is None else scale
+        return make_cost(self.cost_kind, self.cost, scale=scale)
+
+    def sampler(self) -> SamplerSettings:
+        """The sampler's settings."""
+        chains = self.n_chains or largest_divisor(self.n_samples, MAX_CHAINS)
+        return SamplerSettings(
+            self.n_samples, self.burn_in, self.thin, chains, self.proposal_scale, self.adapt
+        )
+
+    # ----- as data ------------------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict of every field."""
+        data = asdict(self)
+        data["learn"] = list(self.learn)
+        return data
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> LearnerSpec:
+        """The spec a :meth:`to_json` dict (or part of one) describes; missing fields take
+        their defaults, unknown ones are refused."""
+        if not isinstance(data, Mapping):
+            raise InputError(f"a learner specification is a JSON object; got {data!r}.")
+        unknown = sorted(set(data) - FIELDS)
+        if unknown:
+            raise InputError(
+                f"unknown learner setting(s) {', '.join(map(repr, unknown))}; expected some of "
+                + ", ".join(sorted(FIELDS))
+                + "."
+            )
+        values = dict(data)
+        if isinstance(values.get("learn"), list):
+            values["learn"] = tuple(values["learn"])
+        return cls(**values)
+
+    def replace(self, **changes: Any) -> LearnerSpec:
+        """A copy with ``changes`` (checked like a new spec; unknown names are refused)."""
+        unknown = sorted(set(changes) - FIELDS)
+        if unknown:
+            raise InputError(
+                f"unknown learner setting(s) {', '.join(map(repr, unknown))}; expected some of "
+                + ", ".join(sorted(FIELDS))
+                + "."
+            )
+        return replace(self, **changes)
+
+
+CONSTRAINTS: dict[str, Constraint] = {
+    "choice": _one_of(CHOICE_MODELS),
+    "beta": _number(0.0),
+    "delta": _number(0.0),
+    "acquisition": _one_of(ACQUISITIONS),
+    "cost": _number(0.0, optional=True),
+    "cost_kind": _one_of(COSTS),
+    "cost_scale": Constraint(
+        lambda v: v is None or (_number(0.0).check(v) and v > 0), "a number > 0 or null"
+    ),
+    "demo_likelihood": _one_of(DEMO_LIKELIHOODS),
+    "beta_demo": _number(0.0, optional=True),
+    "demo_normalizer_size": _integer(1),
+    "learn": _subset(LEARNABLE),
+    "delta_max": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
+    "beta_max": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
+    "n_samples": _integer(1),
+    "n_chains": _integer(1, optional=True),
+    "burn_in": _integer(0),
+    "thin": _integer(1),
+    "proposal_scale": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a number > 0"),
+    "adapt": _flag(),
+    "exclude_asked": _flag(),
+    "batch_size": _integer(1),
+    "batch_method": _one_of(BATCH_METHODS),
+}
+"""What each field accepts, checked when a spec is made."""
+
+RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
+    (
+        lambda s: "delta" in s.learn and s.choice != "weak",
+        "`learn` names 'delta', which only weak queries (with About Equal) have; "
+        "use choice='weak' or drop 'delta' from `learn`.",
+    ),
+    (
+        lambda s: s.cost_scale is not None and s.cost_kind != "interpretability",
+        "`cost_scale` scales the interpretability cost's feature gaps; "
+        "set cost_kind='interpretability' or drop `cost_scale`.",
+    ),
+    (
+        lambda s: s.n_chains is not None and s.n_samples % s.n_chains != 0,
+        "`n_samples` must be a multiple of `n_chains`; drop `n_chains` to use the largest "
+        "divisor of `n_samples` up to 25.",
+    ),
+)
+"""Settings that are valid alone but not together, with the fix."""
+
+FIELDS = frozenset(f.name for f in fields(LearnerSpec))
+
+
+def make_learner(
+    spec: LearnerSpec,
+    source: QuerySource,
+    rng: RngLike = None,
+    *,
+    demonstrations: Any = None,
+    demo_normalizer: Any = None,
+    cost: CostFunction | None = None,
+    n_threads: int | None = None,
+) -> Learner:
+    """The learner ``spec`` describes, on the queries of ``source``.
+
+    Args:
+        spec: the learner's settings.
+        source: candidate queries (a query set or any query source).
+        rng: the learner's Generator or seed (its sampler and random choices).
+        demonstrations: ``(L, d)`` features the belief starts from.
+        demo_normalizer: ``(N, d)`` trajectories to normalize demonstrations over;
+            default ``spec.demo_normalizer_size`` trajectories of ``source``.
+        cost: a cost function that replaces the spec's (e.g. one whose scale was
+            measured on the query set).
+        n_threads: threads one selection may use (a property of the machine, not
+            of the learner).
+    """
+    return Learner(
+        source,
+        spec.choice_model(),
+        acquisition=spec.acquisition,
+        cost=cost if cost is not None else spec.cost_function(),
+        demonstrations=demonstrations,
+        beta_demo=spec.beta_demo,
+        demo_likelihood=spec.demo_likelihood,
+        demo_normalizer=demo_normalizer,
+        demo_normalizer_size=spec.demo_normalizer_size,
+        learn=spec.learn,
+        delta_max=spec.delta_max,
+        beta_max=spec.beta_max,
+        sampler=spec.sampler(),
+        exclude_asked=spec.exclude_asked,
+        batch_size=spec.batch_size,
+        batch_method=spec.batch_method,
+        n_threads=n_threads,
+        rng=rng,
+    )

@@ -1,0 +1,145 @@
+"""Simulated users and their demonstrations, built from one tree of seeds.
+
+``dempref simulate``, the experiments and the benchmarks draw a simulated user
+the same way: its true weights (and, when it is random, its delta) from one
+seed, its answers from another, its demonstrations from a third; the learner
+gets a fourth. The roots differ (a run's seed, or a sweep's seed with the
+domain and the run number), the tree does not.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dempref._checks import as_float_array
+from dempref.errors import InputError
+from dempref.learner_spec import LearnerSpec
+from dempref.queries import QuerySet
+from dempref.seeding import unit_sphere
+from dempref.users import SimulatedUser
+
+DEMO_SOURCES = ("optimize", "best-in-set")
+"""Where a simulated user's demonstrations come from: trajectory optimization under its
+true weights, or its best trajectories of the query set."""
+
+
+@dataclass(frozen=True)
+class SeedTree:
+    """The independent seeds of one simulated run.
+
+    Attributes:
+        user: the true weights (then a random delta).
+        answers: the user's answers.
+        learner: the learner's sampler and choices.
+        demonstrations: demonstration ``i`` is optimized from its child ``i``, so a
+            user who gives 1 or 3 demonstrations gives the same first one.
+    """
+
+    user: np.random.SeedSequence
+    answers: np.random.SeedSequence
+    learner: np.random.SeedSequence
+    demonstrations: np.random.SeedSequence
+
+    @classmethod
+    def of_run(cls, seed: int) -> SeedTree:
+        """The seeds of a ``dempref simulate`` run of seed ``seed``."""
+        user, learner, answers = np.random.SeedSequence(seed).spawn(3)
+        return cls(user, answers, learner, np.random.SeedSequence([seed, 1]))
+
+
+def simulated_user(
+    spec: LearnerSpec,
+    d: int,
+    seeds: SeedTree,
+    *,
+    weights: Any = None,
+    random_delta: tuple[float, float] | None = None,
+) -> SimulatedUser:
+    """A simulated user who answers by ``spec``'s choice model, beta and delta.
+
+    Args:
+        spec: the choice model, its ``beta`` and ``delta``.
+        d: feature dimension.
+        seeds: the run's seeds.
+        weights: true weights ``(d,)``; default uniform on the unit sphere.
+        random_delta: the user's delta is uniform on this range instead.
+    """
+    rng = np.random.default_rng(seeds.user)
+    if weights is None:
+        weights = unit_sphere(1, d, rng=rng)[0]
+    else:
+        weights = as_float_array("true_weights", weights, ndim=1, shape_hint="(d,)")
+    if len(weights) != d:
+        raise InputError(
+            f"`true_weights` has {len(weights)} values but the query set has d = {d} features."
+        )
+    if random_delta is not None:
+        spec = spec.replace(delta=float(rng.uniform(*random_delta)))
+    return SimulatedUser(weights, spec.choice_model(), np.random.default_rng(seeds.answers))
+
+
+def demonstrations(
+    person: SimulatedUser,
+    n: int,
+    *,
+    source: str,
+    query_set: QuerySet,
+    seed: np.random.SeedSequence,
+    domain: str | None = None,
+    cache_dir: Path | None = None,
+) -> np.ndarray:
+    """``n`` demonstrations ``(n, d)`` of ``person``: optimized trajectories of ``domain``,
+    or the person's best trajectories of the query set.
+
+    Optimized demonstrations are cached on disk (in ``cache_dir``), keyed by the
+    domain, the weights and the seed, because runs and experiments share users.
+    """
+    if source not in DEMO_SOURCES:
+        raise InputError(f"`demo_source` must be one of {', '.join(DEMO_SOURCES)}; got {source!r}.")
+    if not n:
+        return np.zeros((0, query_set.d))
+    if source == "best-in-set" or domain is None:
+        trajectories = query_set.trajectory_features
+        return trajectories[person.best_trajectories(trajectories, n)]
+    # The children that seed.spawn(n) would give, without changing `seed`.
+    children = [
+        np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, i)) for i in range(n)
+    ]
+    return np.stack([_optimized_demo(domain, person.weights, c, cache_dir) for c in children])
+
+
+def _optimized_demo(
+    domain: str, weights: np.ndarray, seed: np.random.SeedSequence, cache_dir: Path | None
+) -> np.ndarray:
+    from dempref.domains import make
+    from dempref.trajopt import budget_for, optimize_trajectory
+
+    identity = [domain, np.round(weights, 12).tolist(), seed.entropy, list(seed.spawn_key)]
+    key = hashlib.sha256(json.dumps(identity).encode()).hexdigest()[:24]
+    path = (cache_dir or _default_cache()) / "demonstrations" / f"{domain}-{key}.npy"
+    if path.is_file():
+        return np.load(path)
+    env = make(domain)
+    try:
+        rng = np.random.default_rng(seed)
+        features = optimize_trajectory(
+            env, weights, rng=rng, max_evaluations=budget_for(env)
+        ).features
+    finally:
+        env.close()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npy")
+    np.save(tmp, features)
+    os.replace(tmp, path)
+    return features
+
+
+def _default_cache() -> Path:
+    return Path(os.environ.get("DEMPREF_CACHE", Path.home() / ".cache" / "dempref"))

@@ -1,0 +1,158 @@
+"""The learner specification: declared constraints, JSON round trips, one constructor."""
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dempref.belief import SamplerSettings
+from dempref.choice import Strict, Weak, make_choice_model
+from dempref.errors import InputError
+from dempref.learner import Learner
+from dempref.learner_spec import CONSTRAINTS, FIELDS, LearnerSpec, make_learner
+from dempref.queries import QuerySet
+from dempref.runs import SeedTree, demonstrations, simulated_user
+from dempref.stopping import ConstantCost, InterpretabilityCost
+
+specs = st.builds(
+    LearnerSpec,
+    choice=st.sampled_from(["strict", "weak", "rank"]),
+    beta=st.floats(0, 50),
+    delta=st.floats(0, 5),
+    acquisition=st.sampled_from(["information", "volume", "random", "maxmin"]),
+    cost=st.none() | st.floats(0, 3),
+    cost_kind=st.sampled_from(["constant", "interpretability"]),
+    demo_likelihood=st.sampled_from(["normalized", "paper"]),
+    beta_demo=st.none() | st.floats(0, 100),
+    n_samples=st.integers(1, 500),
+    batch_size=st.integers(1, 5),
+    exclude_asked=st.booleans(),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(specs)
+def test_a_spec_survives_a_json_round_trip(spec):
+    text = json.dumps(spec.to_json())
+    assert LearnerSpec.from_json(json.loads(text)) == spec
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 2000))
+def test_the_number_of_chains_is_the_largest_divisor_up_to_25(n):
+    chains = LearnerSpec(n_samples=n).sampler().n_chains
+    brute = [k for k in range(1, 26) if n % k == 0]
+    assert chains == max(brute)
+
+
+BAD = {
+    "choice": "pairwise",
+    "beta": -1.0,
+    "delta": float("nan"),
+    "acquisition": "entropy",
+    "cost": -0.5,
+    "cost_kind": "linear",
+    "demo_likelihood": "boltzmann",
+    "beta_demo": float("inf"),
+    "demo_normalizer_size": 0,
+    "learn": ("gamma",),
+    "n_samples": 0,
+    "n_chains": 0,
+    "burn_in": -1,
+    "thin": 0,
+    "proposal_scale": 0.0,
+    "adapt": "yes",
+    "exclude_asked": 1,
+    "batch_size": 0,
+    "batch_method": "best",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_a_bad_value_is_refused_naming_the_field(name):
+    with pytest.raises(InputError, match=f"`{name}` must be"):
+        LearnerSpec(**{name: BAD[name]})
+
+
+def test_every_field_has_a_declared_constraint():
+    assert set(CONSTRAINTS) == set(FIELDS)
+
+
+def test_unknown_settings_are_refused():
+    with pytest.raises(InputError, match="unknown learner setting.*'bogus'"):
+        LearnerSpec.from_json({"choice": "weak", "bogus": 1})
+    with pytest.raises(InputError, match="'query'"):
+        LearnerSpec().replace(query="weak")
+
+
+@pytest.mark.parametrize(
+    ("changes", "fix"),
+    [
+        ({"choice": "strict", "learn": ("delta",)}, "use choice='weak'"),
+        ({"cost": 1.0, "cost_scale": 2.0}, "cost_kind='interpretability'"),
+        ({"n_samples": 100, "n_chains": 30}, "multiple of `n_chains`"),
+    ],
+)
+def test_settings_that_do_not_go_together_are_refused_with_the_fix(changes, fix):
+    with pytest.raises(InputError, match=fix):
+        LearnerSpec(**changes)
+
+
+def test_the_spec_builds_its_choice_model_and_cost():
+    assert LearnerSpec(choice="weak", beta=3.0, delta=0.4).choice_model() == Weak(3.0, 0.4)
+    assert LearnerSpec(choice="strict", beta=2.0, delta=0.4).choice_model() == Strict(2.0)
+    assert LearnerSpec().cost_function() is None
+    assert LearnerSpec(cost=0.3).cost_function() == ConstantCost(0.3)
+    cost = LearnerSpec(cost=0.3, cost_kind="interpretability").cost_function(scale=2.0)
+    assert cost == InterpretabilityCost(0.3, 2.0)
+
+
+def test_a_choice_model_refuses_a_parameter_it_does_not_have():
+    with pytest.raises(InputError, match="no parameter 'bogus'"):
+        make_choice_model("strict", bogus=1)
+    with pytest.raises(InputError, match="no parameter 'delta'"):
+        make_choice_model("strict", delta=1.0)
+
+
+def _query_set(seed=0, n=60, d=3):
+    rng = np.random.default_rng(seed)
+    return QuerySet.from_features(rng.normal(size=(n, d)), rng=seed)
+
+
+def test_make_learner_is_the_learner_the_spec_describes():
+    query_set = _query_set()
+    spec = LearnerSpec(choice="weak", beta=2.0, acquisition="volume", n_samples=40, cost=0.1)
+    built = make_learner(spec, query_set, 7)
+    by_hand = Learner(
+        query_set,
+        Weak(2.0, 1.0),
+        acquisition="volume",
+        cost=ConstantCost(0.1),
+        sampler=SamplerSettings(n_samples=40, n_chains=20),
+        rng=7,
+    )
+    np.testing.assert_array_equal(built.samples.weights, by_hand.samples.weights)
+    assert built.select().index == by_hand.select().index
+
+
+def test_the_same_seed_tree_gives_the_same_user_and_demonstrations():
+    query_set = _query_set()
+    spec = LearnerSpec(choice="weak", beta=5.0)
+    a = simulated_user(spec, 3, SeedTree.of_run(4), random_delta=(0.0, 2.0))
+    b = simulated_user(spec, 3, SeedTree.of_run(4), random_delta=(0.0, 2.0))
+    c = simulated_user(spec, 3, SeedTree.of_run(5), random_delta=(0.0, 2.0))
+    np.testing.assert_array_equal(a.weights, b.weights)
+    assert a.choice == b.choice and 0.0 <= a.choice.delta <= 2.0
+    assert not np.array_equal(a.weights, c.weights)
+    assert [a(query_set.query(i)) for i in range(20)] == [b(query_set.query(i)) for i in range(20)]
+    seeds = SeedTree.of_run(4)
+    first = demonstrations(a, 2, source="best-in-set", query_set=query_set, seed=seeds.user)
+    rewards = query_set.trajectory_features @ a.weights
+    np.testing.assert_array_equal(first @ a.weights, np.sort(rewards)[::-1][:2])
+
+
+def test_a_user_with_weights_of_the_wrong_size_is_refused():
+    with pytest.raises(InputError, match="d = 3"):
+        simulated_user(LearnerSpec(), 3, SeedTree.of_run(0), weights=[1.0, 0.0])
