@@ -220,7 +220,8 @@ def train_policy(
     options = {"verbose": 0, "device": "cpu", "seed": seed, **(algorithm_kwargs or {})}
     model = cls("MlpPolicy", env, **options)
     if not options["verbose"] and options.get("tensorboard_log") is None:
-        # SB3's default logger makes an empty /tmp/SB3-<time> folder per run; log nowhere.
+        # SB3's default logger makes an empty SB3-<time> folder per run in the temporary
+        # directory; log nowhere.
         from stable_baselines3.common.logger import Logger
 
         model.set_logger(Logger(folder=None, output_formats=[]))
