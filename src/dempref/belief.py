@@ -34,6 +34,9 @@ Prior of the learned human-model parameters: ``delta`` uniform on
 assumed beyond non-negativity and a generous bound that keeps the posterior
 proper (with only "About Equal" answers the likelihood grows without bound
 in ``delta``).
+
+Every formula of the belief and of the sampler's steps is written out in
+``docs/model.md``.
 """
 
 from __future__ import annotations

@@ -4,7 +4,8 @@ A cost function maps candidate queries ``(n, K, d)`` to costs ``(n,)``; one
 whose class sets ``depends_on_features = False`` (a constant) spares the query
 search from reading each chunk's features when a fused kernel scores them. The
 learner maximizes ``objective(Q) - c(Q)`` and stops when that maximum is
-negative: by Theorem 3 this is optimal for information gain.
+negative: by Theorem 3 this is optimal for information gain. The formulas
+are in ``docs/model.md``.
 """
 
 from __future__ import annotations

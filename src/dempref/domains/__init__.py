@@ -1,7 +1,8 @@
 """Simulation domains: ``dempref.domains.make(name)`` returns one by name.
 
 Domains are imported lazily, so that ``import dempref`` needs neither MuJoCo
-nor Box2D; each factory imports its module on first use.
+nor Box2D; each factory imports its module on first use. Each domain's
+dynamics, features and constants are written out in ``docs/domains.md``.
 """
 
 from __future__ import annotations
