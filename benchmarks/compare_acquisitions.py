@@ -22,8 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from dempref.acquisition import ACQUISITIONS
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, simulate
+from dempref.users import CALIBRATED_BETA
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,7 +42,8 @@ def query_sets(include_driver: bool) -> dict[str, QuerySet]:
 def run(name: str, query_set: QuerySet, acquisition: str, seeds: int, n_queries: int) -> dict:
     curves, selects = [], []
     for seed in range(seeds):
-        config = SimulationConfig(acquisition=acquisition, query="strict", n_queries=n_queries)
+        learner = LearnerSpec(choice="strict", acquisition=acquisition, beta=CALIBRATED_BETA)
+        config = SimulationConfig(learner=learner, n_queries=n_queries)
         result = simulate(query_set, config, seed=seed)
         curves.append(result.alignment)
         selects.extend(r["seconds_select"] for r in result.records)

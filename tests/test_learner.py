@@ -6,9 +6,10 @@ import pytest
 from dempref.choice import Strict, Weak
 from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, simulate
-from dempref.users import SimulatedUser
+from dempref.users import CALIBRATED_BETA, SimulatedUser
 
 SEEDS = range(8)
 N_QUERIES = 10
@@ -32,7 +33,8 @@ def curves(synthetic):
         ("volume", "strict"),
         ("random", "strict"),
     ]:
-        config = SimulationConfig(acquisition=acquisition, query=query, n_queries=N_QUERIES)
+        learner = LearnerSpec(choice=query, acquisition=acquisition, beta=CALIBRATED_BETA)
+        config = SimulationConfig(learner=learner, n_queries=N_QUERIES)
         out[acquisition, query] = np.array(
             [simulate(synthetic, config, seed=s).alignment for s in SEEDS]
         )
@@ -67,8 +69,9 @@ def test_same_seed_same_run(synthetic):
 
 
 def test_demonstrations_inform_the_prior(synthetic):
-    no_demo = SimulationConfig(n_queries=0, beta_demo=5.0)
-    demo = SimulationConfig(n_queries=0, n_demos=3, beta_demo=5.0)
+    learner = LearnerSpec(beta=CALIBRATED_BETA, beta_demo=5.0)
+    no_demo = SimulationConfig(learner=learner, n_queries=0)
+    demo = SimulationConfig(learner=learner, n_queries=0, n_demos=3)
     before = np.mean([simulate(synthetic, no_demo, seed=s).alignment[0] for s in range(5)])
     after = np.mean([simulate(synthetic, demo, seed=s).alignment[0] for s in range(5)])
     assert after > before + 0.3

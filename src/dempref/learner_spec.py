@@ -61,7 +61,9 @@ def _number(low: float, high: float = math.inf, *, optional: bool = False) -> Co
             and low <= value <= high
         )
 
-    bound = f"a number >= {low:g}" if high == math.inf else f"a number in [{low:g}, {high:g}]"
+    bound = f"a finite number >= {low:g}"
+    if high != math.inf:
+        bound = f"a number in [{low:g}, {high:g}]"
     return Constraint(check, bound + (" or null" if optional else ""))
 
 
@@ -221,7 +223,7 @@ CONSTRAINTS: dict[str, Constraint] = {
     "cost": _number(0.0, optional=True),
     "cost_kind": _one_of(COSTS),
     "cost_scale": Constraint(
-        lambda v: v is None or (_number(0.0).check(v) and v > 0), "a number > 0 or null"
+        lambda v: v is None or (_number(0.0).check(v) and v > 0), "a finite number > 0 or null"
     ),
     "demo_likelihood": _one_of(DEMO_LIKELIHOODS),
     "beta_demo": _number(0.0, optional=True),
@@ -233,7 +235,7 @@ CONSTRAINTS: dict[str, Constraint] = {
     "n_chains": _integer(1, optional=True),
     "burn_in": _integer(0),
     "thin": _integer(1),
-    "proposal_scale": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a number > 0"),
+    "proposal_scale": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
     "adapt": _flag(),
     "exclude_asked": _flag(),
     "batch_size": _integer(1),
