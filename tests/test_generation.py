@@ -13,11 +13,11 @@ from dempref import generation
 from dempref.cli import main
 from dempref.domains import make
 from dempref.errors import DependencyNotInstalled, InputError
+from dempref.files import cache_dir
 from dempref.generation import (
     cache_path,
     cached_query_set,
     chunk_path,
-    default_cache_dir,
     generate_query_set,
     iter_generation,
 )
@@ -261,12 +261,12 @@ def test_stale_cache_is_regenerated(monkeypatch, tmp_path, tamper):
 
 def test_cache_directory_from_env_var_then_home(monkeypatch, tmp_path):
     monkeypatch.setenv("DEMPREF_CACHE", str(tmp_path / "env-cache"))
-    assert default_cache_dir() == tmp_path / "env-cache"
+    assert cache_dir() == tmp_path / "env-cache"
     cached_query_set("lds", 10, seed=1, jobs=1)
     assert (tmp_path / "env-cache" / "query-sets" / "lds-n10-seed1.npz").is_file()
     monkeypatch.delenv("DEMPREF_CACHE")
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    assert default_cache_dir() == tmp_path / "home" / ".cache" / "dempref"
+    assert cache_dir() == tmp_path / "home" / ".cache" / "dempref"
 
 
 # ----- errors ----------------------------------------------------------------------------------

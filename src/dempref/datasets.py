@@ -58,6 +58,7 @@ from dempref.choice import (
     ranking_to_answer,
 )
 from dempref.errors import InputError
+from dempref.files import atomic_write_text
 
 FORMAT = "dempref-dataset"
 """The ``format`` field of the header line."""
@@ -234,10 +235,7 @@ def write_dataset(path: str | os.PathLike, dataset: Dataset) -> Path:
     """Write ``dataset`` as a ``dempref-dataset`` JSON-lines file (atomically)."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text("\n".join(dataset_lines(dataset)) + "\n", encoding="utf-8")
-    os.replace(tmp, out)
-    return out
+    return atomic_write_text(out, "\n".join(dataset_lines(dataset)) + "\n")
 
 
 # ----- reading -------------------------------------------------------------------------------

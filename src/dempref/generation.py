@@ -28,7 +28,6 @@ import importlib.metadata
 import logging
 import os
 import signal
-import uuid
 import zipfile
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -41,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref import files
 from dempref._checks import check_choice, check_positive_int
 from dempref.domains import make, names
 from dempref.domains.base import Domain
@@ -60,9 +60,6 @@ N_OPTIONS = 2
 """Trajectories per generated query."""
 
 BACKENDS = ("local", "ray")
-
-CACHE_ENV = "DEMPREF_CACHE"
-"""Environment variable naming the cache directory of :func:`cached_query_set`."""
 
 _CHUNK_KEYS = ("queries", "params")
 
@@ -199,17 +196,6 @@ def chunk_path(work_dir: Path, index: int) -> Path:
     return Path(work_dir) / f"chunk-{index:05d}.npz"
 
 
-def _write_atomic(path: Path, write: Callable[[Path], Any]) -> None:
-    # A unique temporary name, so that two runs sharing a directory never
-    # write the same temporary file; os.replace makes the result appear whole.
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def _write_chunk(
     plan: _Plan, work_dir: Path, index: int, queries: np.ndarray, params: np.ndarray
 ) -> None:
@@ -221,7 +207,7 @@ def _write_chunk(
 
     # Again, in case a concurrent run of the same set finished and removed it.
     work_dir.mkdir(parents=True, exist_ok=True)
-    _write_atomic(chunk_path(work_dir, index), write)
+    files.atomic_write(chunk_path(work_dir, index), write)
 
 
 def _read_chunk(
@@ -256,25 +242,13 @@ def remove_work_dir(work_dir: str | os.PathLike) -> None:
         return
     for path in folder.glob("chunk-*.npz"):
         path.unlink(missing_ok=True)
-    for path in folder.glob(".chunk-*.tmp"):
-        if not _writer_alive(path):  # another run may be writing it right now
+    for path in folder.glob(".chunk-*.tmp*"):
+        if not files.writer_alive(path):  # another run may be writing it right now
             path.unlink(missing_ok=True)
     try:
         folder.rmdir()
     except OSError:
         pass  # the user keeps other files there, or another run is writing
-
-
-def _writer_alive(tmp: Path) -> bool:
-    """Whether the process named in a temporary file's name (``.name.PID-xxxx.tmp``) runs."""
-    try:
-        pid = int(tmp.name.rsplit(".", 2)[-2].split("-")[0])
-        os.kill(pid, 0)
-    except (ValueError, IndexError, ProcessLookupError):
-        return False
-    except PermissionError:
-        return True  # it exists, run by someone else
-    return True
 
 
 # ----- generation ------------------------------------------------------------------------------
@@ -596,17 +570,11 @@ def generate_query_set(
 
 
 # ----- cache -----------------------------------------------------------------------------------
-def default_cache_dir() -> Path:
-    """``$DEMPREF_CACHE`` if set, else ``~/.cache/dempref``."""
-    configured = os.environ.get(CACHE_ENV)
-    return Path(configured).expanduser() if configured else Path.home() / ".cache" / "dempref"
-
-
 def cache_path(
     domain: str, n: int, *, seed: int = 0, cache_dir: str | os.PathLike | None = None
 ) -> Path:
     """The cache file of a set: ``{cache_dir}/query-sets/{domain}-n{n}-seed{seed}.npz``."""
-    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    root = Path(cache_dir) if cache_dir is not None else files.cache_dir()
     return root / "query-sets" / f"{domain}-n{n}-seed{seed}.npz"
 
 
@@ -647,7 +615,7 @@ def cached_query_set(
 
     Args:
         domain, n, seed, jobs: as for :func:`generate_query_set` (local backend).
-        cache_dir: the cache directory; default :func:`default_cache_dir`.
+        cache_dir: the cache directory; default :func:`dempref.files.cache_dir`.
         on_chunk: progress callback ``on_chunk(n_done, n)``; not called on a cache hit.
         on_progress: finer progress ``on_progress(n_done, n)`` (see
             :func:`iter_generation`); not called on a cache hit.
@@ -684,5 +652,4 @@ def save_query_set(query_set: QuerySet, path: str | os.PathLike, *, compress: bo
     ``compress``: as for :meth:`QuerySet.save`."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out, lambda tmp: query_set.save(tmp, compress=compress))
-    return out
+    return query_set.save(out, compress=compress)

@@ -26,6 +26,7 @@ import numpy as np
 from dempref._checks import as_float_array, check_feature_scale, check_positive_int
 from dempref.archives import read_npz
 from dempref.errors import InputError
+from dempref.files import atomic_write
 from dempref.seeding import RngLike, as_generator
 
 DEFAULT_MAX_PAIRS = 500_000
@@ -323,7 +324,8 @@ class QuerySet:
 
     # ----- files ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike, *, compress: bool = False) -> Path:
-        """Write the set to an ``.npz`` file and return its path.
+        """Write the set to an ``.npz`` file atomically (:func:`dempref.files.atomic_write`)
+        and return its path.
 
         ``compress``: deflate the arrays. Random features barely compress (about
         5 % smaller) and deflating costs about 6 s per 1,000,000 trajectories, so
@@ -341,10 +343,13 @@ class QuerySet:
             arrays["names"] = np.array(self.names)
         for key, value in self.metadata.items():
             arrays[f"meta_{key}"] = np.array(str(value))
-        tmp = out.with_name(out.name + ".tmp.npz")
-        (np.savez_compressed if compress else np.savez)(tmp, **arrays)
-        os.replace(tmp, out)
-        return out
+        savez = np.savez_compressed if compress else np.savez
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as file:  # a file, so numpy adds no ".npz" to the name
+                savez(file, **arrays)
+
+        return atomic_write(out, write)
 
     @classmethod
     def load(

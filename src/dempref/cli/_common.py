@@ -12,6 +12,7 @@ from typing import Any
 from tqdm import tqdm
 
 from dempref.errors import InputError
+from dempref.files import atomic_write_text
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -102,7 +103,4 @@ def write_json(path: str | os.PathLike, payload: Any) -> Path:
     """Write ``payload`` as indented JSON atomically and return the path."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=2) + "\n")
-    os.replace(tmp, out)
-    return out
+    return atomic_write_text(out, json.dumps(payload, indent=2) + "\n")

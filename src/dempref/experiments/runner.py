@@ -22,6 +22,7 @@ from dempref.experiments import get
 from dempref.experiments.base import execute, plan
 from dempref.experiments.report import write_outputs
 from dempref.experiments.spec import RunSpec, Settings
+from dempref.files import atomic_write_text
 
 Progress = Callable[[int, int], None]
 
@@ -33,11 +34,9 @@ def _run_one(name: str, spec: RunSpec, settings: Settings) -> list[dict[str, Any
 def _write_rows(out_dir: Path, spec: RunSpec, rows: list[dict[str, Any]]) -> None:
     path = out_dir / spec.filename
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(
-        json.dumps({"spec": spec.__dict__ | {"options": list(spec.options)}, "rows": rows})
+    atomic_write_text(
+        path, json.dumps({"spec": spec.__dict__ | {"options": list(spec.options)}, "rows": rows})
     )
-    os.replace(tmp, path)
 
 
 def _read_rows(out_dir: Path, spec: RunSpec) -> list[dict[str, Any]] | None:
