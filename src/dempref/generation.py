@@ -25,26 +25,22 @@ per ``(domain, n, seed)``, so that experiments reuse them.
 from __future__ import annotations
 
 import importlib.metadata
-import logging
 import os
-import signal
 import zipfile
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import closing
 from dataclasses import dataclass
-from itertools import islice
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dempref import files
+from dempref import files, parallel
 from dempref._checks import check_choice, check_positive_int
 from dempref.domains import make, names
 from dempref.domains.base import Domain
-from dempref.errors import DependencyNotInstalled, InputError
+from dempref.errors import InputError
+from dempref.parallel import BACKENDS
 from dempref.queries import QuerySet
 
 FORMAT_VERSION = "1"
@@ -58,8 +54,6 @@ PROGRESS_BATCH = 100
 
 N_OPTIONS = 2
 """Trajectories per generated query."""
-
-BACKENDS = ("local", "ray")
 
 _CHUNK_KEYS = ("queries", "params")
 
@@ -176,12 +170,6 @@ def generate_chunk(
 _WORKER_DOMAINS: dict[str, Domain] = {}
 
 
-def _ignore_sigint() -> None:
-    # Ctrl-C reaches the whole process group; the parent alone handles it
-    # (it stops the workers), so the workers print no tracebacks.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _chunk_task(domain_name: str, seed: int, index: int, count: int) -> tuple[Any, ...]:
     """Worker entry point: build the domain once per process, by name, then one chunk."""
     domain = _WORKER_DOMAINS.get(domain_name)
@@ -252,13 +240,6 @@ def remove_work_dir(work_dir: str | os.PathLike) -> None:
 
 
 # ----- generation ------------------------------------------------------------------------------
-def _available_cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
 def _check_arguments(
     domain: str,
     n: int,
@@ -337,7 +318,7 @@ def iter_generation(
     # before a caller draws a progress bar or starts anything.
     _check_arguments(domain, n, seed, jobs, backend, chunk_size, address)
     if backend == "ray":
-        _import_ray()
+        parallel.import_ray()
     return _generate(domain, n, seed, jobs, backend, chunk_size, work_dir, address, on_progress)
 
 
@@ -391,10 +372,9 @@ def _generate(
         def within(k: int) -> None:
             report(done_before + k)
 
-        if backend == "ray":
-            results = _run_ray(plan, todo, jobs, address)
-        else:
-            results = _run_local(plan, todo, jobs, model, within if on_progress else None)
+        results = _chunks(
+            plan, todo, backend, jobs, address, model, within if on_progress else None
+        )
         # closing() stops the workers at once if we stop early (an error, or
         # the caller closing this generator), instead of whenever it is collected.
         with closing(results):
@@ -417,113 +397,28 @@ def _generate(
         model.close()
 
 
-def _run_local(
+def _chunks(
     plan: _Plan,
     todo: list[int],
+    backend: str,
     jobs: int | None,
+    address: str | None,
     model: Domain,
     within: Callable[[int], None] | None = None,
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """Chunks in a process pool (in this process when one worker would do, reporting
-    ``within(n_done_in_chunk)`` as each chunk advances)."""
-    n_workers = min(jobs or _available_cpus(), len(todo))
-    if n_workers <= 1:
+    """Chunks ``(index, queries, params)`` as they finish, by :func:`dempref.parallel.run_tasks`;
+    in this process when one local worker would do, reporting ``within(n_done_in_chunk)``
+    as each chunk advances."""
+    if backend == "local" and parallel.n_local_workers(jobs, len(todo)) <= 1:
         for index in todo:
             extra = {} if within is None else {"on_progress": within}
             yield (index, *generate_chunk(model, plan.seed, index, plan.count(index), **extra))
         return
-    # "spawn": a fresh interpreter per worker, so no simulator, GL context or
-    # thread of this process is forked into the workers.
-    executor = ProcessPoolExecutor(
-        n_workers, mp_context=get_context("spawn"), initializer=_ignore_sigint
-    )
-    finished = False
-    try:
-        pending: set[Future] = set()
-        queue = iter(todo)
-        # At most two chunks per worker in flight, so finished chunks are
-        # collected (and written) while the others run.
-        for index in queue:
-            pending.add(
-                executor.submit(_chunk_task, plan.domain, plan.seed, index, plan.count(index))
-            )
-            if len(pending) >= 2 * n_workers:
-                break
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in sorted(done, key=lambda f: f.result()[0]):
-                yield future.result()
-                nxt = next(queue, None)
-                if nxt is not None:
-                    pending.add(
-                        executor.submit(_chunk_task, plan.domain, plan.seed, nxt, plan.count(nxt))
-                    )
-        finished = True
-    finally:
-        if finished:
-            executor.shutdown(wait=True)
-        else:  # an error, Ctrl-C or the caller stopped: do not wait for running chunks
-            _stop_workers(executor)
-
-
-def _stop_workers(executor: ProcessPoolExecutor) -> None:
-    """Cancel the queued chunks and end the workers now, running chunks included."""
-    terminate = getattr(executor, "terminate_workers", None)  # Python >= 3.14
-    if terminate is not None:
-        terminate()
-        return
-    # Before 3.14 there is no public way; shutdown() forgets the processes, so
-    # take them first.
-    processes = list((getattr(executor, "_processes", None) or {}).values())
-    executor.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(timeout=10)
-
-
-def _import_ray() -> Any:
-    try:
-        import ray
-    except ImportError:
-        raise DependencyNotInstalled("ray", "ray") from None
-    return ray
-
-
-def _run_ray(
-    plan: _Plan, todo: list[int], jobs: int | None, address: str | None
-) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """Chunks as Ray tasks, one task per chunk, at most ``jobs`` at a time."""
-    ray = _import_ray()
-    if not todo:
-        return
-    started = not ray.is_initialized()
-    if started:
-        if address is None:
-            ray.init(num_cpus=jobs, include_dashboard=False, logging_level=logging.WARNING)
-        else:
-            ray.init(address=address, logging_level=logging.WARNING)
-    try:
-        task = ray.remote(num_cpus=1)(_chunk_task)
-        window = jobs or len(todo)
-        queue = iter(todo)
-        pending = [
-            task.remote(plan.domain, plan.seed, index, plan.count(index))
-            for index in islice(queue, window)
-        ]
-        try:
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                yield tuple(ray.get(done[0]))
-                nxt = next(queue, None)
-                if nxt is not None:
-                    pending.append(task.remote(plan.domain, plan.seed, nxt, plan.count(nxt)))
-        finally:
-            for ref in pending:  # empty unless stopped early
-                ray.cancel(ref, force=True)
-    finally:
-        if started:
-            ray.shutdown()
+    tasks = [(plan.domain, plan.seed, index, plan.count(index)) for index in todo]
+    results = parallel.run_tasks(_chunk_task, tasks, backend=backend, jobs=jobs, address=address)
+    with closing(results):
+        for _, chunk in results:
+            yield chunk
 
 
 def generate_query_set(

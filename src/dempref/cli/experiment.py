@@ -11,7 +11,8 @@ from pathlib import Path
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
 from dempref.experiments import EXPERIMENTS, get
-from dempref.experiments.spec import BACKENDS, DEFAULT_BETA, Settings
+from dempref.experiments.spec import DEFAULT_BETA, Settings
+from dempref.parallel import BACKENDS
 
 NAME = "experiment"
 HELP = "reproduce an experiment of the paper (results.csv, summary.json, figures, report.md)"

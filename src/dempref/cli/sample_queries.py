@@ -9,13 +9,13 @@ from pathlib import Path
 from dempref.cli._common import check_output_file, nonnegative_int, progress
 from dempref.domains import names
 from dempref.generation import (
-    BACKENDS,
     DEFAULT_CHUNK_SIZE,
     ChunkDone,
     iter_generation,
     remove_work_dir,
     save_query_set,
 )
+from dempref.parallel import BACKENDS
 from dempref.queries import QuerySet
 
 NAME = "sample-queries"

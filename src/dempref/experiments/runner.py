@@ -10,19 +10,17 @@ number of jobs.
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
-from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from dempref.errors import DependencyNotInstalled
 from dempref.experiments import get
 from dempref.experiments.base import execute, plan
 from dempref.experiments.report import write_outputs
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.files import atomic_write_text
+from dempref.parallel import run_tasks
 
 Progress = Callable[[int, int], None]
 
@@ -47,54 +45,6 @@ def _read_rows(out_dir: Path, spec: RunSpec) -> list[dict[str, Any]] | None:
         return json.loads(path.read_text())["rows"]
     except (ValueError, KeyError):
         return None  # a damaged file is run again
-
-
-def _local(
-    name: str, specs: list[RunSpec], settings: Settings
-) -> Iterator[tuple[RunSpec, list[dict[str, Any]]]]:
-    jobs = settings.jobs or os.cpu_count() or 1
-    if jobs == 1 or len(specs) == 1:
-        for spec in specs:
-            yield spec, _run_one(name, spec, settings)
-        return
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-        futures = {pool.submit(_run_one, name, spec, settings): spec for spec in specs}
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                yield futures[future], future.result()
-
-
-def _ray(
-    name: str, specs: list[RunSpec], settings: Settings
-) -> Iterator[tuple[RunSpec, list[dict[str, Any]]]]:
-    try:
-        import ray
-    except ImportError:
-        raise DependencyNotInstalled("ray", "ray") from None
-    started = not ray.is_initialized()
-    if started:
-        if settings.address:
-            ray.init(address=settings.address, log_to_driver=False)
-        else:
-            ray.init(
-                num_cpus=settings.jobs or os.cpu_count() or 1,
-                log_to_driver=False,
-                include_dashboard=False,
-            )
-    try:
-        remote = ray.remote(_run_one)
-        refs = {remote.remote(name, spec, settings): spec for spec in specs}
-        pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                yield refs[ref], ray.get(ref)
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def _prepare_query_sets(module: Any, specs: list[RunSpec], settings: Settings) -> None:
@@ -136,8 +86,15 @@ def run_experiment(
         progress(len(rows), len(specs))
     if pending:
         _prepare_query_sets(module, pending, settings)
-        backend = _ray if settings.backend == "ray" else _local
-        for spec, result in backend(name, pending, settings):
+        results = run_tasks(
+            _run_one,
+            [(name, spec, settings) for spec in pending],
+            backend=settings.backend,
+            jobs=settings.jobs,
+            address=settings.address,
+        )
+        for position, result in results:
+            spec = pending[position]
             _write_rows(out, spec, result)
             rows[spec] = result
             if progress:

@@ -11,9 +11,8 @@ import numpy as np
 
 from dempref._checks import check_choice, check_nonnegative, check_positive_int
 from dempref.belief import DEMO_LIKELIHOODS
+from dempref.parallel import BACKENDS
 from dempref.users import CALIBRATED_BETA
-
-BACKENDS = ("local", "ray")
 
 DEFAULT_BETA = CALIBRATED_BETA
 """Rationality of the simulated users' answers (and the learner's model of them)."""
