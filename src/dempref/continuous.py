@@ -59,20 +59,20 @@ from dempref.belief import BeliefSamples
 from dempref.choice import ChoiceModel
 from dempref.domains.base import Domain
 from dempref.errors import InputError
+from dempref.optimize import (
+    FD_STEP,
+    Tracker,
+    check_search_arguments,
+    fd_gradient,
+    fd_stencil,
+    resolve_method,
+    restart_points,
+    run_restarts,
+)
 from dempref.queries import QuerySet, trajectory_pairs
 from dempref.search import Selection, score
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import ConstantCost, CostFunction
-from dempref.trajopt import (
-    FD_STEP,
-    _check_search_args,
-    _gradient,
-    _resolve_method,
-    _search,
-    _starts,
-    _stencil,
-    _Tracker,
-)
 
 DEFAULT_QUERY_EVALUATIONS = 10_000
 """Default budget of rolled-out trajectories per optimized query."""
@@ -170,13 +170,13 @@ def optimize_query(
     n_options = check_positive_int("n_options", n_options, minimum=2)
     choice.check_options(n_options)
     _check_samples(samples, domain.d)
-    budget = _check_search_args(n_restarts, maxiter, max_evaluations, n_random, fd_step)
+    budget = check_search_arguments(n_restarts, maxiter, max_evaluations, n_random, fd_step)
     if budget < n_options:
         raise InputError(
             f"`max_evaluations` must allow at least one query of {n_options} trajectories; "
             f"got {budget}."
         )
-    resolved = _resolve_method(domain, method)
+    resolved = resolve_method(domain, method)
     generator = as_generator(rng)
     if acquisition.is_random:
         params = domain.sample_params(n_options, rng=generator)
@@ -185,7 +185,7 @@ def optimize_query(
     n_params, k = domain.n_params, n_options
     low, high = (np.tile(b, k) for b in domain.bounds)
     step = fd_step * (high - low)
-    tracker = _Tracker(budget, rollouts_per_point=k)
+    tracker = Tracker(budget, rollouts_per_point=k)
     # Random draws of an acquisition (e.g. Thompson sampling) are made once per query.
     context = acquisition.context(samples, generator)
 
@@ -204,7 +204,7 @@ def optimize_query(
         # that one trajectory, so 2D trajectories (not 2DK) are rolled out beside the K.
         n = len(x)
         option = np.arange(n) // n_params
-        plus, minus, span = _stencil(x, low, high, step)
+        plus, minus, span = fd_stencil(x, low, high, step)
         moved = np.vstack([plus, minus]).reshape(2 * n, k, n_params)
         moved = moved[np.arange(2 * n), np.tile(option, 2)]
         tracker.charge_rollouts(k + 2 * n)
@@ -214,7 +214,7 @@ def optimize_query(
         queries[1 + np.arange(2 * n), np.tile(option, 2)] = moved_features
         result = objectives(queries)
         tracker.record(np.vstack([x[None], plus, minus]), result)
-        return float(result[0]), _gradient(result[1 : n + 1], result[n + 1 :], span)
+        return float(result[0]), fd_gradient(result[1 : n + 1], result[n + 1 :], span)
 
     n_trajectories = max(k, min(n_random, budget))
     trajectories = domain.sample_params(n_trajectories, rng=generator)
@@ -224,14 +224,14 @@ def optimize_query(
     candidate_points = trajectories[options].reshape(len(options), k * n_params)
     candidate_values = objectives(features[options])
     tracker.record(candidate_points, candidate_values)
-    starts = _starts(
+    starts = restart_points(
         candidate_points,
         candidate_values,
         n_restarts,
         lambda n: domain.sample_params(n * k, rng=generator).reshape(n, k * n_params),
         generator,
     )
-    _search(
+    run_restarts(
         tracker,
         starts,
         low,
@@ -282,8 +282,8 @@ class ContinuousQueries:
     ) -> None:
         self.domain = domain
         self._n_options = check_positive_int("n_options", n_options, minimum=2)
-        _check_search_args(n_restarts, maxiter, max_evaluations, n_random, fd_step)
-        _resolve_method(domain, method)
+        check_search_arguments(n_restarts, maxiter, max_evaluations, n_random, fd_step)
+        resolve_method(domain, method)
         self.settings: dict[str, Any] = {
             "n_restarts": n_restarts,
             "method": method,

@@ -65,29 +65,26 @@ References:
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
-try:
-    from threadpoolctl import threadpool_limits
-except ImportError:  # optional; without it BLAS keeps its default threads
-    threadpool_limits = None
-
-from dempref._checks import as_float_array, check_choice, check_positive_int
+from dempref._checks import as_float_array, check_positive_int
 from dempref.domains.base import Domain
 from dempref.errors import InputError
+from dempref.optimize import (
+    DEFAULT_MAX_EVALUATIONS,
+    FD_STEP,
+    Tracker,
+    check_search_arguments,
+    fd_gradient,
+    fd_stencil,
+    resolve_method,
+    restart_points,
+    run_restarts,
+)
 from dempref.seeding import RngLike, as_generator
-
-METHODS = ("auto", "lbfgsb", "cmaes")
-"""Search methods of :func:`optimize_trajectory` and :func:`dempref.continuous.optimize_query`."""
-
-DEFAULT_MAX_EVALUATIONS = 20_000
-"""Default budget of rolled-out trajectories per optimization."""
 
 PHYSICS_MAX_EVALUATIONS = 2_000
 """A practical budget for domains that are not smooth (simulated physics, ~10-30 s)."""
@@ -96,286 +93,6 @@ PHYSICS_MAX_EVALUATIONS = 2_000
 def budget_for(domain: Domain) -> int:
     """The default rollout budget for ``domain``: smaller for physics simulations."""
     return DEFAULT_MAX_EVALUATIONS if domain.smooth else PHYSICS_MAX_EVALUATIONS
-
-
-FD_STEP = 1e-5
-"""Default finite-difference step, as a fraction of each parameter's range."""
-
-CMAES_SIGMA = 0.3
-"""Initial CMA-ES step size, as a fraction of each parameter's range."""
-
-_CMAES_TOLX = 1e-7  # a restart ends once every search axis is this small (normalized box)
-
-
-# ----- the shared machinery (also used by dempref.continuous) -------------------------------
-class _BudgetExhausted(Exception):
-    """Raised inside an objective when the evaluation allowance is spent."""
-
-
-class _Tracker:
-    """The best point evaluated so far and the trajectories rolled out, under a budget.
-
-    Args:
-        budget: the most trajectories that may be rolled out in total.
-        rollouts_per_point: trajectories rolled out per evaluated point (1 for
-            a trajectory, ``K`` for a query).
-    """
-
-    def __init__(self, budget: int, rollouts_per_point: int) -> None:
-        self.budget = budget
-        self.rollouts_per_point = rollouts_per_point
-        self.limit = budget
-        self.spent = 0
-        self.best_point: np.ndarray | None = None
-        self.best_value = -np.inf
-
-    def affordable(self) -> int:
-        """How many more points fit within the current limit."""
-        return max(0, (self.limit - self.spent) // self.rollouts_per_point)
-
-    def charge(self, n_points: int) -> None:
-        """Account for evaluating ``n_points`` points, or raise if they do not fit."""
-        self.charge_rollouts(n_points * self.rollouts_per_point)
-
-    def charge_rollouts(self, n_rollouts: int) -> None:
-        """Account for ``n_rollouts`` trajectories, or raise if they do not fit."""
-        if self.spent + n_rollouts > self.limit:
-            raise _BudgetExhausted
-        self.spent += n_rollouts
-
-    def record(self, points: np.ndarray, values: np.ndarray) -> None:
-        """Remember the best of ``points`` ``(n, D)`` with ``values`` ``(n,)``."""
-        finite = np.where(np.isfinite(values), values, -np.inf)
-        best = int(np.argmax(finite))
-        if finite[best] > self.best_value or self.best_point is None:
-            self.best_value = float(finite[best])
-            self.best_point = np.array(points[best], dtype=np.float64)
-
-
-def _stencil(
-    x: np.ndarray, low: np.ndarray, high: np.ndarray, step: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Finite-difference points of ``x`` ``(D,)`` within the box.
-
-    Returns:
-        ``plus`` and ``minus`` ``(D, D)`` (row ``i`` moves coordinate ``i`` up or
-        down by ``step[i]``, clipped to the box: one-sided at a bound) and the
-        distances ``span`` ``(D,)`` between them (0 for a fixed coordinate).
-    """
-    eye = np.eye(len(x))
-    up = np.minimum(x + step, high)
-    down = np.maximum(x - step, low)
-    plus = x + eye * (up - x)
-    minus = x + eye * (down - x)
-    return plus, minus, up - down
-
-
-def _gradient(values_plus: np.ndarray, values_minus: np.ndarray, span: np.ndarray) -> np.ndarray:
-    """Finite-difference gradient ``(D,)``; 0 along fixed coordinates."""
-    return np.divide(values_plus - values_minus, span, out=np.zeros_like(span), where=span > 0)
-
-
-def _single_blas_thread() -> contextlib.AbstractContextManager:
-    """Limit BLAS to one thread while searching, when ``threadpoolctl`` is installed.
-
-    The searches make thousands of tiny BLAS calls (SciPy's L-BFGS-B, small
-    matrix products); OpenBLAS's worker threads then cost far more than they
-    save, and on a busy machine made L-BFGS-B ~50 times slower (1.4 ms instead
-    of 0.03 ms per iteration, 2 cores). ``OPENBLAS_NUM_THREADS=1`` does the same.
-    """
-    if threadpool_limits is None:
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
-
-
-def _run_lbfgsb(
-    value_and_gradient: Callable[[np.ndarray], tuple[float, np.ndarray]],
-    start: np.ndarray,
-    low: np.ndarray,
-    high: np.ndarray,
-    maxiter: int,
-) -> None:
-    """Maximize from ``start`` with L-BFGS-B; results live in the caller's tracker."""
-
-    def negative(x: np.ndarray) -> tuple[float, np.ndarray]:
-        value, gradient = value_and_gradient(np.clip(x, low, high))
-        if not np.isfinite(value):
-            return np.inf, np.zeros_like(x)
-        return -value, -gradient
-
-    try:
-        minimize(
-            negative,
-            start,
-            jac=True,
-            method="L-BFGS-B",
-            bounds=list(zip(low, high, strict=True)),
-            options={"maxiter": maxiter},
-        )
-    except _BudgetExhausted:
-        pass
-
-
-def _reflect(u: np.ndarray) -> np.ndarray:
-    """Mirror points of the normalized box's periodic extension back into ``[0, 1]``."""
-    return 1.0 - np.abs(np.mod(u, 2.0) - 1.0)
-
-
-def _run_cmaes(
-    values: Callable[[np.ndarray], np.ndarray],
-    start: np.ndarray,
-    low: np.ndarray,
-    high: np.ndarray,
-    maxiter: int,
-    rng: np.random.Generator,
-    sigma0: float = CMAES_SIGMA,
-) -> None:
-    """Maximize from ``start`` with CMA-ES (Hansen 2016, Table 1 defaults); results live in
-    the caller's tracker. ``values`` maps points ``(n, D)`` to values ``(n,)``."""
-    width = high - low
-    free = width > 0
-    n_dim = int(free.sum())
-    if n_dim == 0:
-        return
-    lam = 4 + int(3 * np.log(n_dim))
-    mu = lam // 2
-    weights = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
-    weights /= weights.sum()
-    mueff = 1.0 / np.sum(weights**2)
-    cc = (4 + mueff / n_dim) / (n_dim + 4 + 2 * mueff / n_dim)
-    cs = (mueff + 2) / (n_dim + mueff + 5)
-    c1 = 2 / ((n_dim + 1.3) ** 2 + mueff)
-    cmu = min(1 - c1, 2 * (mueff - 2 + 1 / mueff) / ((n_dim + 2) ** 2 + mueff))
-    damps = 1 + 2 * max(0.0, np.sqrt((mueff - 1) / (n_dim + 1)) - 1) + cs
-    chi_n = np.sqrt(n_dim) * (1 - 1 / (4 * n_dim) + 1 / (21 * n_dim**2))
-
-    mean = (start[free] - low[free]) / width[free]
-    sigma = sigma0
-    path_c, path_s = np.zeros(n_dim), np.zeros(n_dim)
-    axes, scales = np.eye(n_dim), np.ones(n_dim)
-    cov = np.eye(n_dim)
-    point = start.copy()
-    patience = 20 + int(30 * n_dim / lam)
-    best, since_best = -np.inf, 0
-    for generation in range(maxiter):
-        steps = (rng.standard_normal((lam, n_dim)) * scales) @ axes.T
-        candidates = np.repeat(point[None], lam, axis=0)
-        candidates[:, free] = low[free] + _reflect(mean + sigma * steps) * width[free]
-        try:
-            fitness = values(candidates)
-        except _BudgetExhausted:
-            return
-        fitness = np.where(np.isfinite(fitness), fitness, -np.inf)
-        order = np.argsort(-fitness, kind="stable")
-        if fitness[order[0]] > best + 1e-9 * max(1.0, abs(best)):
-            best, since_best = fitness[order[0]], 0
-        else:
-            since_best += 1
-        chosen = steps[order[:mu]]
-        step_w = weights @ chosen
-        mean = mean + sigma * step_w
-        path_s = (1 - cs) * path_s + np.sqrt(cs * (2 - cs) * mueff) * (
-            axes @ ((axes.T @ step_w) / scales)
-        )
-        norm_s = np.linalg.norm(path_s)
-        h_sigma = norm_s / np.sqrt(1 - (1 - cs) ** (2 * (generation + 1))) / chi_n < 1.4 + 2 / (
-            n_dim + 1
-        )
-        path_c = (1 - cc) * path_c + h_sigma * np.sqrt(cc * (2 - cc) * mueff) * step_w
-        cov = (
-            (1 - c1 - cmu) * cov
-            + c1 * (np.outer(path_c, path_c) + (1 - h_sigma) * cc * (2 - cc) * cov)
-            + cmu * (chosen.T * weights) @ chosen
-        )
-        # The period of the mirrored box is 2: a larger step is plain random search.
-        sigma = min(sigma * np.exp((cs / damps) * (norm_s / chi_n - 1)), 1.0)
-        eigenvalues, axes = np.linalg.eigh((cov + cov.T) / 2)
-        scales = np.sqrt(np.maximum(eigenvalues, 1e-20))
-        if sigma * scales.max() < _CMAES_TOLX or since_best > patience:
-            return
-
-
-def _starts(
-    points: np.ndarray,
-    values: np.ndarray,
-    n_restarts: int,
-    draw: Callable[[int], np.ndarray],
-    rng: np.random.Generator,
-) -> list[np.ndarray]:
-    """Starting points: the best half of the restarts from the random batch's best points,
-    the rest from its other members (uniformly random points), topped up by ``draw(n)``."""
-    order = np.argsort(-np.where(np.isfinite(values), values, -np.inf), kind="stable")
-    n_best = min((n_restarts + 1) // 2, len(order))
-    rest = order[n_best:]
-    n_rest = min(n_restarts - n_best, len(rest))
-    picked = np.concatenate([order[:n_best], rng.choice(rest, size=n_rest, replace=False)])
-    starts = [points[i] for i in picked.astype(np.int64)]
-    if len(starts) < n_restarts:
-        starts.extend(draw(n_restarts - len(starts)))
-    return starts
-
-
-def _resolve_method(domain: Domain, method: str) -> str:
-    """``"lbfgsb"`` or ``"cmaes"`` for ``method`` on ``domain``."""
-    check_choice("method", method, METHODS)
-    if method != "auto":
-        return method
-    return "lbfgsb" if domain.smooth else "cmaes"
-
-
-def _search(
-    tracker: _Tracker,
-    starts: list[np.ndarray],
-    low: np.ndarray,
-    high: np.ndarray,
-    *,
-    method: str,
-    maxiter: int,
-    rng: np.random.Generator,
-    values: Callable[[np.ndarray], np.ndarray],
-    value_and_gradient: Callable[[np.ndarray], tuple[float, np.ndarray]],
-) -> None:
-    """Run one local search per start until the budget is spent.
-
-    L-BFGS-B restarts converge quickly; each may use an even share of what is
-    left, so that one slow restart cannot starve the others. A CMA-ES restart
-    needs many generations: it may use all that is left and ends when it
-    converges or stagnates (no better point for ``20 + 30 D / λ`` generations),
-    or after ``maxiter`` generations, as in Hansen's restart strategies.
-    """
-    with _single_blas_thread():
-        for i, start in enumerate(starts):
-            if method == "lbfgsb":
-                share = (tracker.budget - tracker.spent) // (len(starts) - i)
-                tracker.limit = tracker.spent + share
-                _run_lbfgsb(value_and_gradient, start, low, high, maxiter)
-            else:
-                tracker.limit = tracker.budget
-                _run_cmaes(values, start, low, high, maxiter, rng)
-            if tracker.spent + tracker.rollouts_per_point > tracker.budget:
-                break
-    tracker.limit = tracker.budget
-
-
-def _check_search_args(
-    n_restarts: int,
-    maxiter: int,
-    max_evaluations: int | None,
-    n_random: int | None,
-    fd_step: float,
-) -> int:
-    """Validate the shared search arguments; return the budget."""
-    check_positive_int("n_restarts", n_restarts, minimum=0)
-    check_positive_int("maxiter", maxiter)
-    if n_random is not None:
-        check_positive_int("n_random", n_random)
-    if not (isinstance(fd_step, int | float) and np.isfinite(fd_step) and 0 < fd_step < 0.5):
-        raise InputError(
-            f"`fd_step` must be a fraction of each parameter's range in (0, 0.5); got {fd_step!r}."
-        )
-    if max_evaluations is None:
-        return DEFAULT_MAX_EVALUATIONS
-    return check_positive_int("max_evaluations", max_evaluations)
 
 
 # ----- trajectories -------------------------------------------------------------------------
@@ -451,12 +168,12 @@ def optimize_trajectory(
         InputError: if ``weights`` is not ``(d,)`` or an argument is out of range.
     """
     w = check_weights(weights, domain.d)
-    budget = _check_search_args(n_restarts, maxiter, max_evaluations, n_random, fd_step)
-    resolved = _resolve_method(domain, method)
+    budget = check_search_arguments(n_restarts, maxiter, max_evaluations, n_random, fd_step)
+    resolved = resolve_method(domain, method)
     generator = as_generator(rng)
     low, high = domain.bounds
     step = fd_step * (high - low)
-    tracker = _Tracker(budget, rollouts_per_point=1)
+    tracker = Tracker(budget, rollouts_per_point=1)
 
     def values(points: np.ndarray) -> np.ndarray:
         tracker.charge(len(points))
@@ -465,22 +182,22 @@ def optimize_trajectory(
         return rewards
 
     def value_and_gradient(x: np.ndarray) -> tuple[float, np.ndarray]:
-        plus, minus, span = _stencil(x, low, high, step)
+        plus, minus, span = fd_stencil(x, low, high, step)
         rewards = values(np.vstack([x[None], plus, minus]))
         n = len(x)
-        return float(rewards[0]), _gradient(rewards[1 : n + 1], rewards[n + 1 :], span)
+        return float(rewards[0]), fd_gradient(rewards[1 : n + 1], rewards[n + 1 :], span)
 
     n_batch = min(1_000, max(1, budget // 10)) if n_random is None else min(n_random, budget)
     batch = domain.sample_params(n_batch, rng=generator)
     batch_rewards = values(batch)
-    starts = _starts(
+    starts = restart_points(
         batch,
         batch_rewards,
         n_restarts,
         lambda n: domain.sample_params(n, rng=generator),
         generator,
     )
-    _search(
+    run_restarts(
         tracker,
         starts,
         low,
