@@ -231,7 +231,7 @@ def main():
     kills, sessions = (1, 4) if args.quick else (3, 10)
     import numpy as np
 
-    from dempref.app import media
+    from dempref import media
 
     GIF = media.gif([np.full((8, 8, 3), 40 * k, dtype=np.uint8) for k in range(3)], 5.0)
     load = os.getloadavg()[0]

@@ -462,13 +462,13 @@ def test_restarted_server_replays_the_same_belief_and_question(make_client, star
 
 # ----- uploaded trajectory sets ---------------------------------------------------------------
 def _upload(client, n=4, d=3, files=None, features=None):
-    from dempref.app import media as app_media
+    from dempref import media
 
     buffer = io.BytesIO()
     rng = np.random.default_rng(0)
     np.savez(buffer, features=rng.normal(size=(n, d)) if features is None else features)
     frames = [np.full((16, 16, 3), 40 * k, dtype=np.uint8) for k in range(5)]
-    gif = app_media.gif(frames, 5.0)
+    gif = media.gif(frames, 5.0)
     if files is None:
         files = [(f"traj{i}.gif", gif) for i in range(n)]
     parts = [("features", ("set.npz", buffer.getvalue(), "application/octet-stream"))]

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dempref.app import media as app_media
+from dempref import media
 
 
 def _npz(**arrays):
@@ -22,7 +22,7 @@ def _npz(**arrays):
 def _gif(n_frames=5, size=16):
     rng = np.random.default_rng(n_frames)  # noise: no two frames alike, none merged
     frames = [rng.integers(0, 256, (size, size, 3), dtype=np.uint8) for _ in range(n_frames)]
-    return app_media.gif(frames, 5.0)
+    return media.gif(frames, 5.0)
 
 
 def _post(client, archive, files):
@@ -158,7 +158,7 @@ def test_long_animations_keep_at_most_max_frames_in_the_strip(client, start_sess
     assert response.status_code == 201, response.text
     sid, headers = start_session(client, domain=response.json()["domain"])
     meta = client.get(f"/api/sessions/{sid}/media/t0", headers=headers).json()
-    assert 60 <= meta["n_frames"] <= app_media.MAX_FRAMES
+    assert 60 <= meta["n_frames"] <= media.MAX_FRAMES
 
 
 def test_a_chunked_json_body_over_the_limit_is_a_413(client):

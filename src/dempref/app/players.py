@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.app import media
+from dempref import media
 from dempref.app.errors import NotFound as MediaMissing
 from dempref.app.errors import Unavailable as MediaUnavailable
 from dempref.app.resources import UPLOAD_PREFIX, Resources
