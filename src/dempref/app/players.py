@@ -8,7 +8,7 @@ Two kinds of player (:meth:`Players.player`):
   on one scale.
 * ``"strip"``: frames rendered on the server (Tosser, Fetch: MuJoCo on the GL
   thread) at a size and rate suited to the web (:data:`STRIP_OPTIONS`), sent
-  as one JPEG grid (:mod:`dempref.app.media`). Uploaded sets' strips were made
+  as one JPEG grid (:mod:`dempref.media`). Uploaded sets' strips were made
   when they were uploaded.
 
 Renders are deduplicated: a key (``t<i>`` a trajectory of the query set,
