@@ -36,6 +36,8 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from dempref.files import cache_dir as default_cache_dir
+
 CHROMIUM = "/usr/bin/chromium"
 ARGS = [
     "--headless",
@@ -221,7 +223,7 @@ def main():
     args.robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     if not os.path.exists(CHROMIUM):
         raise SystemExit(f"{CHROMIUM} is missing (apt-get install chromium)")
-    cache_dir = args.cache_dir or str(Path.home() / ".cache" / "dempref")
+    cache_dir = args.cache_dir or str(default_cache_dir())
     print(f"{os.cpu_count()} CPUs, load average {load()} at the start", flush=True)
     sizes = [
         *(["--queries", str(args.queries)] if args.queries else []),
