@@ -13,8 +13,8 @@ first ``n`` queries of any larger set of the same seed.
 
 Chunks run in worker processes (``backend="local"``, started with "spawn") or
 as Ray tasks (``backend="ray"``; on a cluster, every node needs the same
-dempref installed); each worker builds the domain by name, so no simulator
-object crosses a process boundary. With a ``work_dir`` every finished chunk is
+dempref installed), by :func:`dempref.parallel.run_tasks`; each worker builds
+the domain by name, so no simulator object crosses a process boundary. With a ``work_dir`` every finished chunk is
 written there atomically (``chunk-00000.npz``, ...), and a rerun skips the
 chunks already there: an interrupted run resumes where it stopped.
 
