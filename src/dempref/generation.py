@@ -14,9 +14,10 @@ first ``n`` queries of any larger set of the same seed.
 Chunks run in worker processes (``backend="local"``, started with "spawn") or
 as Ray tasks (``backend="ray"``; on a cluster, every node needs the same
 dempref installed), by :func:`dempref.parallel.run_tasks`; each worker builds
-the domain by name, so no simulator object crosses a process boundary. With a ``work_dir`` every finished chunk is
-written there atomically (``chunk-00000.npz``, ...), and a rerun skips the
-chunks already there: an interrupted run resumes where it stopped.
+the domain by name, so no simulator object crosses a process boundary. With a
+``work_dir`` every finished chunk is written there atomically
+(``chunk-00000.npz``, ...), and a rerun skips the chunks already there: an
+interrupted run resumes where it stopped.
 
 :func:`cached_query_set` keeps generated sets in a cache directory, one file
 per ``(domain, n, seed)``, so that experiments reuse them.
