@@ -42,6 +42,10 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from dempref.learner_spec import LearnerSpec
+from dempref.runs import SeedTree, simulated_user
+from dempref.users import CALIBRATED_BETA
+
 
 def free_port():
     with socket.socket() as s:
@@ -75,8 +79,16 @@ def send(http, method, path, stats, **kwargs):
         return http.request(method, path, **kwargs)
 
 
+def simulated_answer(person, query):
+    """The answer a simulated person gives to a query of the API, as the API takes it."""
+    features = np.array([list(option["features"].values()) for option in query["options"]])
+    return query["answers"][person(features)]
+
+
 def one_session(url, n_answers, think, deadline, rng_seed):
     rng = np.random.default_rng(rng_seed)
+    seeds = SeedTree.of_run(rng_seed)
+    person = None  # a simulated user of the library's, made when the features' size is known
     times = {"query": [], "answer": [], "next": [], "resent": 0, "spurious_409": 0}
     with httpx.Client(base_url=url, timeout=120) as http:
         created = http.post("/api/sessions", json={"max_queries": n_answers, "cost": 0.0})
@@ -97,6 +109,9 @@ def one_session(url, n_answers, think, deadline, rng_seed):
             query = query.json()
             if query["done"]:
                 break
+            if person is None:
+                spec = LearnerSpec(choice="weak", beta=CALIBRATED_BETA)
+                person = simulated_user(spec, len(query["options"][0]["features"]), seeds)
             if think:
                 time.sleep(rng.uniform(0.5, 1.5) * think)
             start = time.perf_counter()
@@ -106,7 +121,7 @@ def one_session(url, n_answers, think, deadline, rng_seed):
                 f"/api/sessions/{body['id']}/answers",
                 times,
                 headers=headers,
-                json={"query_id": query["query_id"], "answer": int(rng.integers(0, 2))},
+                json={"query_id": query["query_id"], "answer": simulated_answer(person, query)},
             )
             if response.status_code == 409 and "already answered" not in response.text:
                 times["spurious_409"] += 1  # refused for no reason of the client's: ask again

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dempref import files
 from dempref._checks import as_float_array
 from dempref.errors import InputError
 from dempref.learner_spec import LearnerSpec
@@ -123,7 +123,7 @@ def _optimized_demo(
 
     identity = [domain, np.round(weights, 12).tolist(), seed.entropy, list(seed.spawn_key)]
     key = hashlib.sha256(json.dumps(identity).encode()).hexdigest()[:24]
-    path = (cache_dir or _default_cache()) / "demonstrations" / f"{domain}-{key}.npy"
+    path = (cache_dir or files.cache_dir()) / "demonstrations" / f"{domain}-{key}.npy"
     if path.is_file():
         return np.load(path)
     env = make(domain)
@@ -135,11 +135,5 @@ def _optimized_demo(
     finally:
         env.close()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npy")
-    np.save(tmp, features)
-    os.replace(tmp, path)
+    files.atomic_write(path, lambda tmp: np.save(tmp, features))
     return features
-
-
-def _default_cache() -> Path:
-    return Path(os.environ.get("DEMPREF_CACHE", Path.home() / ".cache" / "dempref"))
