@@ -76,6 +76,7 @@ def fused_scorer(
     acquisition: Any,
     *,
     kernel: str = "auto",
+    params: BeliefParams | None = None,
 ) -> FusedScorer | None:
     """A fused scorer of ``query_set`` under ``samples``, or ``None`` for the NumPy path.
 
@@ -87,6 +88,8 @@ def fused_scorer(
         kernel: ``"auto"`` (the kernel when one applies and numba is
             installed), ``"numba"`` (the kernel or an error), ``"numpy"``
             (never the kernel).
+        params: the belief's kernel parameters (:func:`belief_params` of
+            ``samples`` and ``choice``) when they are already computed.
 
     Returns:
         The :class:`FusedScorer`, or ``None``.
@@ -107,7 +110,9 @@ def fused_scorer(
             raise InputError(f"kernel='numba' does not cover this selection: {reason}.")
     if reason or module is None:
         return None
-    return _bind(module, query_set, samples, choice, acquisition.name == "information")
+    if params is None:
+        params = belief_params(samples, choice)
+    return _bind(module, query_set, params, acquisition.name == "information")
 
 
 def _not_covered(query_set: Any, samples: Any, choice: Any, acquisition: Any) -> str:
@@ -204,31 +209,54 @@ class FusedScorer:
 _IMPLICIT = np.zeros((0, 2), dtype=np.int64)
 
 
-def _bind(
-    module: ModuleType, query_set: Any, samples: Any, choice: Any, information: bool
-) -> FusedScorer:
+@dataclass(frozen=True, eq=False)
+class BeliefParams:
+    """What a fused kernel reads of one belief, whatever the query set.
+
+    Attributes:
+        weak: weak queries (else strict).
+        params: float64 ``(weights_t, delta, gap, log_gap)``, as in :class:`FusedScorer`.
+        params32: the same in float32.
+    """
+
+    weak: bool
+    params: tuple[np.ndarray, ...]
+    params32: tuple[np.ndarray, ...]
+
+
+def belief_params(samples: Any, choice: Any) -> BeliefParams:
+    """The kernels' parameters of ``samples`` ``(M, d)`` under ``choice``: computed once per
+    selection, however many query sets or chunks it scores."""
     beta = _per_sample(samples, choice, "beta")
     weights_t = np.ascontiguousarray(
         (np.asarray(samples.weights, dtype=np.float64) * beta[:, None]).T
     )
-    features = np.ascontiguousarray(query_set.features, dtype=np.float64)
-    if query_set.pairs is not None:
-        trajectories = features
-        pairs = np.ascontiguousarray(query_set.pairs, dtype=np.int64)
-    else:  # query q is rows 2q, 2q + 1 of the flattened (n, 2, d) array: a view, no copy
-        trajectories, pairs = features.reshape(-1, query_set.d), None
     weak = choice.name == "weak"
     delta = _per_sample(samples, choice, "delta") if weak else np.zeros(len(beta))
     gap = np.expm1(2 * delta)
     with np.errstate(divide="ignore"):
         log_gap = np.where(gap > 0, np.log(gap), 0.0)
     params = (weights_t, delta, gap, log_gap)
+    return BeliefParams(
+        weak, params, tuple(np.ascontiguousarray(a, dtype=np.float32) for a in params)
+    )
+
+
+def _bind(
+    module: ModuleType, query_set: Any, belief: BeliefParams, information: bool
+) -> FusedScorer:
+    features = np.ascontiguousarray(query_set.features, dtype=np.float64)
+    if query_set.pairs is not None:
+        trajectories = features
+        pairs = np.ascontiguousarray(query_set.pairs, dtype=np.int64)
+    else:  # query q is rows 2q, 2q + 1 of the flattened (n, 2, d) array: a view, no copy
+        trajectories, pairs = features.reshape(-1, query_set.d), None
     return FusedScorer(
         module,
-        weak,
+        belief.weak,
         information,
         trajectories,
         pairs,
-        params,
-        tuple(np.ascontiguousarray(a, dtype=np.float32) for a in params),
+        belief.params,
+        belief.params32,
     )
