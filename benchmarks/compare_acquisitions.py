@@ -62,7 +62,8 @@ def time_selections(query_set: QuerySet, repeats: int = 5) -> list[str]:
     from dempref.batch import BATCH_METHODS, select_batch
     from dempref.belief import Belief, SamplerSettings
     from dempref.choice import Strict
-    from dempref.search import select_query
+    from dempref.objective import Objective
+    from dempref.search import select_query, select_random
     from dempref.users import SimulatedUser
 
     rng = np.random.default_rng(0)
@@ -83,15 +84,20 @@ def time_selections(query_set: QuerySet, repeats: int = 5) -> list[str]:
     rows = []
     for name in ACQUISITIONS:
         acquisition = get_acquisition(name)
-        seconds = median_seconds(
-            lambda a=acquisition: select_query(query_set, samples, Strict(), a, rng=3)
-        )
+        if acquisition.is_random:
+            seconds = median_seconds(lambda: select_random(query_set, rng=3))
+        else:
+            seconds = median_seconds(
+                lambda a=acquisition: select_query(
+                    query_set, Objective(samples, Strict(), a, rng=3)
+                )
+            )
         rows.append(f"| {name} | one query | {seconds:.4f} |")
     information = get_acquisition("information")
     for method in BATCH_METHODS:
         seconds = median_seconds(
             lambda m=method: select_batch(
-                query_set, samples, Strict(), information, batch_size=10, method=m
+                query_set, Objective(samples, Strict(), information), batch_size=10, method=m
             )
         )
         rows.append(f"| information | batch of 10 by {method} (B = 100) | {seconds:.4f} |")

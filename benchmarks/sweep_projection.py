@@ -68,6 +68,7 @@ def _use_stand_ins(stand_ins: dict[str, str]) -> None:
     from dempref.acquisition import get_acquisition
     from dempref.belief import BeliefSamples
     from dempref.choice import Strict, Weak
+    from dempref.objective import Objective
     from dempref.search import select_query
 
     rng = np.random.default_rng(0)
@@ -75,7 +76,7 @@ def _use_stand_ins(stand_ins: dict[str, str]) -> None:
     for model in (Strict(), Weak()):
         for name in ("information", "volume"):
             samples = BeliefSamples(rng.normal(size=(10, 3)))
-            select_query(warm, samples, model, get_acquisition(name))
+            select_query(warm, Objective(samples, model, get_acquisition(name)))
 
 
 _LOADED: dict[str, QuerySet] = {}

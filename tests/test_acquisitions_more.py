@@ -20,8 +20,9 @@ from dempref.acquisition import (
 from dempref.belief import BeliefSamples
 from dempref.choice import Strict, Weak
 from dempref.errors import InputError
+from dempref.objective import Objective
 from dempref.queries import QuerySet
-from dempref.search import score, select_query
+from dempref.search import select_query
 
 finite = st.floats(-3, 3, allow_nan=False, allow_infinity=False)
 NEW = ["maxmin", "disagreement", "regret", "max-regret", "thompson"]
@@ -36,9 +37,8 @@ SHARP = Strict(beta=5.0)
 
 def values(name, weights, queries, choice=SHARP, rng=0):
     samples = BeliefSamples(np.asarray(weights, dtype=float))
-    acquisition = get_acquisition(name)
-    context = acquisition.context(samples, np.random.default_rng(rng))
-    return score(samples, np.asarray(queries, dtype=float), choice, acquisition, context=context)
+    objective = Objective(samples, choice, get_acquisition(name), rng=np.random.default_rng(rng))
+    return objective.values(np.asarray(queries, dtype=float))
 
 
 def literal_disagreement(p, w):
@@ -152,7 +152,7 @@ def test_thompson_asks_the_optimal_trajectories_of_its_draws():
     query_set = QuerySet.from_features(features)
     samples = BeliefSamples(np.array([[1.0, 0.0], [0.0, 1.0]]))
     acquisition = get_acquisition("thompson")
-    selection = select_query(query_set, samples, Strict(), acquisition, rng=0)
+    selection = select_query(query_set, Objective(samples, Strict(), acquisition, rng=0))
     assert set(query_set.options(selection.index)) == {1, 2}
     context = prepare_thompson(samples, np.random.default_rng(0))
     assert sorted(map(tuple, context)) == [(0.0, 1.0), (1.0, 0.0)]
@@ -174,7 +174,7 @@ def test_search_skips_probabilities_when_not_needed(name):
     rng = np.random.default_rng(0)
     query_set = QuerySet.from_features(rng.normal(size=(12, 3)))
     samples = BeliefSamples(unit(rng.normal(size=(10, 3))))
-    select_query(query_set, samples, NoProbabilities(), get_acquisition(name), rng=0)
+    select_query(query_set, Objective(samples, NoProbabilities(), get_acquisition(name), rng=0))
 
 
 @pytest.mark.parametrize("name", NEW)
@@ -185,19 +185,20 @@ def test_selection_does_not_depend_on_chunks_or_threads(name):
     acquisition = get_acquisition(name)
     picks = {
         select_query(
-            query_set, samples, Strict(), acquisition, rng=7, chunk_size=c, n_threads=t
+            query_set, Objective(samples, Strict(), acquisition, rng=7), chunk_size=c, n_threads=t
         ).index
         for c, t in [(1024, 1), (7, 1), (7, 2), (50, 2)]
     }
     assert len(picks) == 1
 
 
-def test_score_needs_the_context_of_a_prepared_acquisition():
+def test_the_objective_draws_the_context_once_and_refuses_the_random_baseline():
     samples = BeliefSamples(np.eye(2))
-    with pytest.raises(InputError, match="needs its `context`"):
-        score(samples, np.ones((1, 2, 2)), Strict(), get_acquisition("thompson"))
-    with pytest.raises(InputError, match="random acquisition"):
-        score(samples, np.ones((1, 2, 2)), Strict(), get_acquisition("random"))
+    objective = Objective(samples, Strict(), get_acquisition("thompson"), rng=3)
+    expected = prepare_thompson(samples, np.random.default_rng(3))
+    np.testing.assert_array_equal(objective.context, expected)
+    with pytest.raises(InputError, match="random acquisition has no per-query value"):
+        Objective(samples, Strict(), get_acquisition("random"))
 
 
 def test_thompson_needs_k_samples():

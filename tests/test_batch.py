@@ -5,6 +5,7 @@ from dempref.acquisition import get_acquisition
 from dempref.batch import (
     BATCH_METHODS,
     query_distances,
+    random_candidates,
     select_batch,
     successive_elimination,
     top_candidates,
@@ -14,6 +15,7 @@ from dempref.choice import Strict
 from dempref.cli import main
 from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.objective import Objective
 from dempref.queries import QuerySet
 from dempref.search import select_query
 from dempref.tuples import tuple_query_set
@@ -42,7 +44,10 @@ def mean_pairwise_distance(query_set, selections):
 def test_every_method_returns_b_distinct_queries(problem, method):
     query_set, samples = problem
     batch = select_batch(
-        query_set, samples, Strict(), get_acquisition("information"), batch_size=6, method=method
+        query_set,
+        Objective(samples, Strict(), get_acquisition("information")),
+        batch_size=6,
+        method=method,
     )
     indices = [s.index for s in batch]
     assert len(indices) == 6 == len(set(indices))
@@ -53,8 +58,8 @@ def test_every_method_returns_b_distinct_queries(problem, method):
 def test_greedy_batch_starts_with_the_single_best_query(problem):
     query_set, samples = problem
     acquisition = get_acquisition("information")
-    best = select_query(query_set, samples, Strict(), acquisition)
-    batch = select_batch(query_set, samples, Strict(), acquisition, batch_size=3)
+    best = select_query(query_set, Objective(samples, Strict(), acquisition))
+    batch = select_batch(query_set, Objective(samples, Strict(), acquisition), batch_size=3)
     assert batch[0].index == best.index
 
 
@@ -62,8 +67,10 @@ def test_greedy_batch_starts_with_the_single_best_query(problem):
 def test_diverse_methods_spread_out_more_than_greedy(problem, method):
     query_set, samples = problem
     acquisition = get_acquisition("information")
-    greedy = select_batch(query_set, samples, Strict(), acquisition, batch_size=5)
-    diverse = select_batch(query_set, samples, Strict(), acquisition, batch_size=5, method=method)
+    greedy = select_batch(query_set, Objective(samples, Strict(), acquisition), batch_size=5)
+    diverse = select_batch(
+        query_set, Objective(samples, Strict(), acquisition), batch_size=5, method=method
+    )
     assert mean_pairwise_distance(query_set, diverse) > mean_pairwise_distance(query_set, greedy)
 
 
@@ -94,9 +101,7 @@ def test_boundary_medoids_need_two_options():
     with pytest.raises(InputError, match="boundary medoids need two-option queries"):
         select_batch(
             query_set,
-            samples,
-            Strict(),
-            get_acquisition("information"),
+            Objective(samples, Strict(), get_acquisition("information")),
             batch_size=3,
             method="boundary-medoids",
         )
@@ -106,19 +111,25 @@ def test_batch_arguments_are_checked(problem):
     query_set, samples = problem
     acquisition = get_acquisition("volume")
     with pytest.raises(InputError, match="`reduced_size` \\(2\\) must be at least `batch_size`"):
-        select_batch(query_set, samples, Strict(), acquisition, batch_size=3, reduced_size=2)
+        select_batch(
+            query_set, Objective(samples, Strict(), acquisition), batch_size=3, reduced_size=2
+        )
     with pytest.raises(InputError, match="`batch_method` must be one of"):
-        select_batch(query_set, samples, Strict(), acquisition, batch_size=3, method="kmeans")
+        select_batch(
+            query_set, Objective(samples, Strict(), acquisition), batch_size=3, method="kmeans"
+        )
 
 
 def test_top_candidates_respects_exclusions_and_random_picks(problem):
     query_set, samples = problem
     info = get_acquisition("information")
-    index, values, _ = top_candidates(query_set, samples, Strict(), info, 5)
+    index, values, _ = top_candidates(query_set, Objective(samples, Strict(), info), 5)
     assert np.all(np.diff(values) <= 0)
-    again, _, _ = top_candidates(query_set, samples, Strict(), info, 5, exclude=index[:2])
+    again, _, _ = top_candidates(
+        query_set, Objective(samples, Strict(), info), 5, exclude=index[:2]
+    )
     np.testing.assert_array_equal(again[:3], index[2:])
-    picks, _, _ = top_candidates(query_set, samples, Strict(), get_acquisition("random"), 5, rng=0)
+    picks, _, _ = random_candidates(query_set, 5, rng=0)
     assert len(set(picks.tolist())) == 5
 
 

@@ -10,14 +10,14 @@ from dempref.continuous import ContinuousQueries, optimize_query
 from dempref.domains import make
 from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.objective import Objective
 from dempref.queries import QuerySet
-from dempref.search import score, select_query
+from dempref.search import select_query
 from dempref.stopping import InterpretabilityCost
 from dempref.users import SimulatedUser
 
 INFORMATION = get_acquisition("information")
 VOLUME = get_acquisition("volume")
-RANDOM = get_acquisition("random")
 FAST = {"n_restarts": 2, "max_evaluations": 2_000, "n_random": 32}
 
 
@@ -45,39 +45,43 @@ def random_set_objective(domain, samples, choice, acquisition, n_trajectories, r
     """The best value of a discrete set of random queries built from ``n_trajectories``."""
     params = domain.sample_params(n_trajectories, rng=rng)
     queries = domain.batch_features(params).reshape(n_trajectories // 2, 2, -1)
-    return select_query(QuerySet.from_queries(queries), samples, choice, acquisition).value
+    return select_query(
+        QuerySet.from_queries(queries), Objective(samples, choice, acquisition)
+    ).value
 
 
 @pytest.mark.parametrize("name", ["lds", "driver"])
 @pytest.mark.parametrize("choice", [Strict(), Weak()], ids=["strict", "weak"])
 def test_optimized_query_beats_a_random_set_of_the_same_budget(domains, beliefs, name, choice):
     domain, samples = domains[name], beliefs[name]
-    params, features, value = optimize_query(domain, samples, choice, INFORMATION, rng=0, **FAST)
+    params, features, value = optimize_query(
+        domain, Objective(samples, choice, INFORMATION), rng=0, **FAST
+    )
     baseline = random_set_objective(domain, samples, choice, INFORMATION, 2_000, rng=5)
     assert value >= baseline
     assert params.shape == (2, domain.n_params) and features.shape == (2, domain.d)
     low, high = domain.bounds
     assert np.all(params >= low) and np.all(params <= high)
     np.testing.assert_allclose(features, domain.batch_features(params), atol=1e-12)
-    assert value == pytest.approx(score(samples, features[None], choice, INFORMATION)[0])
+    assert value == pytest.approx(Objective(samples, choice, INFORMATION).values(features[None])[0])
 
 
 def test_the_search_improves_on_its_starting_point(domains, beliefs):
     domain, samples = domains["lds"], beliefs["lds"]
     for acquisition in (INFORMATION, VOLUME):
-        start = optimize_query(domain, samples, Weak(), acquisition, rng=3, n_restarts=0)
-        refined = optimize_query(domain, samples, Weak(), acquisition, rng=3, **FAST)
+        start = optimize_query(domain, Objective(samples, Weak(), acquisition), rng=3, n_restarts=0)
+        refined = optimize_query(domain, Objective(samples, Weak(), acquisition), rng=3, **FAST)
         assert refined.value >= start.value
-    start = optimize_query(domain, samples, Weak(), INFORMATION, rng=3, n_restarts=0)
-    refined = optimize_query(domain, samples, Weak(), INFORMATION, rng=3, **FAST)
+    start = optimize_query(domain, Objective(samples, Weak(), INFORMATION), rng=3, n_restarts=0)
+    refined = optimize_query(domain, Objective(samples, Weak(), INFORMATION), rng=3, **FAST)
     assert refined.value > start.value + 1e-3
 
 
 def test_information_gain_queries_beat_random_ones(domains, beliefs):
     domain, samples = domains["driver"], beliefs["driver"]
-    optimized = optimize_query(domain, samples, Strict(), INFORMATION, rng=1, **FAST)
+    optimized = optimize_query(domain, Objective(samples, Strict(), INFORMATION), rng=1, **FAST)
     random_queries = domain.batch_features(domain.sample_params(400, rng=2)).reshape(200, 2, -1)
-    random_values = score(samples, random_queries, Strict(), INFORMATION)
+    random_values = Objective(samples, Strict(), INFORMATION).values(random_queries)
     assert optimized.value > random_values.max()
     assert optimized.value > 1.5 * random_values.mean()
 
@@ -86,13 +90,15 @@ def test_gradient_free_search_and_more_options(domains, beliefs):
     domain, samples = domains["lds"], beliefs["lds"]
     for n_options in (2, 3):
         start = optimize_query(
-            domain, samples, Strict(), INFORMATION, n_options=n_options, n_restarts=0, rng=4
+            domain,
+            Objective(samples, Strict(), INFORMATION),
+            n_options=n_options,
+            n_restarts=0,
+            rng=4,
         )
         result = optimize_query(
             domain,
-            samples,
-            Strict(),
-            INFORMATION,
+            Objective(samples, Strict(), INFORMATION),
             n_options=n_options,
             method="cmaes",
             rng=4,
@@ -104,8 +110,8 @@ def test_gradient_free_search_and_more_options(domains, beliefs):
 
 def test_same_seed_same_query(domains, beliefs):
     domain, samples = domains["driver"], beliefs["driver"]
-    a = optimize_query(domain, samples, Weak(), INFORMATION, rng=9, **FAST)
-    b = optimize_query(domain, samples, Weak(), INFORMATION, rng=9, **FAST)
+    a = optimize_query(domain, Objective(samples, Weak(), INFORMATION), rng=9, **FAST)
+    b = optimize_query(domain, Objective(samples, Weak(), INFORMATION), rng=9, **FAST)
     np.testing.assert_array_equal(a.params, b.params)
     assert a.value == b.value
 
@@ -114,7 +120,7 @@ def test_cost_enters_the_objective(domains, beliefs):
     domain, samples = domains["lds"], beliefs["lds"]
     cost = InterpretabilityCost(0.1)
     source = ContinuousQueries(domain, **FAST)
-    selection = source.select(samples, Weak(), INFORMATION, cost=cost, rng=0)
+    selection = source.select(Objective(samples, Weak(), INFORMATION, cost), rng=0)
     query = source.query(selection.index)
     assert selection.cost == pytest.approx(cost(query[None])[0])
     assert selection.objective == pytest.approx(selection.value - selection.cost)
@@ -126,7 +132,7 @@ def test_continuous_queries_is_a_growing_query_source(domains, beliefs):
     assert source.n_options == 2 and source.d == 6 and len(source) == 0
     assert source.trajectory_features.shape == (0, 6)
     for i in range(2):
-        selection = source.select(samples, Weak(), INFORMATION, exclude=[0], rng=i)
+        selection = source.select(Objective(samples, Weak(), INFORMATION), exclude=[0], rng=i)
         assert selection.index == i
     assert source.trajectory_features.shape == (4, 6)
     assert source.trajectory_params.shape == (4, domain.n_params)
@@ -139,10 +145,10 @@ def test_continuous_queries_is_a_growing_query_source(domains, beliefs):
         source.query(2)
 
 
-def test_random_acquisition_gives_uniform_random_queries(domains, beliefs):
-    domain, samples = domains["driver"], beliefs["driver"]
+def test_random_selection_gives_uniform_random_queries(domains):
+    domain = domains["driver"]
     source = ContinuousQueries(domain)
-    selections = [source.select(samples, Strict(), RANDOM, rng=s) for s in range(200)]
+    selections = [source.select_random(rng=s) for s in range(200)]
     assert all(s.value == 0.0 and s.objective == 0.0 for s in selections)
     params = source.trajectory_params
     low, high = domain.bounds
@@ -176,20 +182,22 @@ def test_learner_runs_with_continuous_queries_and_learns(domains):
 def test_errors_have_clear_messages(domains, beliefs):
     domain, samples = domains["lds"], beliefs["lds"]
     with pytest.raises(InputError, match=r"weak queries have exactly K = 2 options.*got K = 3"):
-        optimize_query(domain, samples, Weak(), INFORMATION, n_options=3)
+        optimize_query(domain, Objective(samples, Weak(), INFORMATION), n_options=3)
     with pytest.raises(InputError, match="weak queries have exactly K = 2"):
         Learner(ContinuousQueries(domain, n_options=3), Weak(), rng=0)
     with pytest.raises(InputError, match="`n_options` must be an integer >= 2"):
         ContinuousQueries(domain, n_options=1)
     wrong_d = BeliefSamples(weights=np.zeros((10, 4)))
     with pytest.raises(InputError, match="belief samples have d = 4 but the domain has d = 6"):
-        optimize_query(domain, wrong_d, Strict(), INFORMATION)
+        optimize_query(domain, Objective(wrong_d, Strict(), INFORMATION))
     with pytest.raises(InputError, match="`samples` must be a BeliefSamples"):
-        optimize_query(domain, np.zeros((10, 6)), Strict(), INFORMATION)
+        Objective(np.zeros((10, 6)), Strict(), INFORMATION)
     with pytest.raises(InputError, match="`method` must be one of"):
         ContinuousQueries(domain, method="adam")
     with pytest.raises(InputError, match="`max_evaluations` must allow at least one query of 3"):
-        optimize_query(domain, samples, Strict(), INFORMATION, n_options=3, max_evaluations=2)
+        optimize_query(
+            domain, Objective(samples, Strict(), INFORMATION), n_options=3, max_evaluations=2
+        )
     with pytest.raises(InputError, match="no query has been optimized yet"):
         ContinuousQueries(domain).to_query_set()
 
@@ -205,9 +213,7 @@ def test_acquisitions_with_a_per_selection_context_work_continuously():
     for name in ("thompson", "regret", "disagreement"):
         found = optimize_query(
             make("lds"),
-            samples,
-            Strict(),
-            get_acquisition(name),
+            Objective(samples, Strict(), get_acquisition(name), rng=0),
             n_restarts=1,
             max_evaluations=400,
             rng=0,

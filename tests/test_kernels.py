@@ -10,8 +10,9 @@ from dempref.belief import BeliefSamples
 from dempref.choice import Ranking, Strict, Weak
 from dempref.errors import InputError
 from dempref.kernels import COVERED, MAX_DELTA, fused_scorer, numba_available
+from dempref.objective import Objective
 from dempref.queries import QuerySet
-from dempref.search import RESCORE_TOLERANCE, score, select_query
+from dempref.search import RESCORE_TOLERANCE, select_query
 from dempref.stopping import ConstantCost, InterpretabilityCost
 
 pytestmark = pytest.mark.skipif(not numba_available(), reason="numba is not installed")
@@ -30,7 +31,7 @@ def make_model(name, beta, delta):
 def reference(query_set, samples, model, acquisition):
     """NumPy float64 values of every query: the search's reference path."""
     features = query_set.take(np.arange(query_set.n_queries))
-    return score(samples, features, model, get_acquisition(acquisition))
+    return Objective(samples, model, get_acquisition(acquisition)).values(features)
 
 
 def check_against_reference(query_set, samples, model, acquisition):
@@ -43,7 +44,7 @@ def check_against_reference(query_set, samples, model, acquisition):
     np.testing.assert_allclose(exact, expected, rtol=0, atol=1e-12)
     for kernel in ("numba", "numpy"):
         chosen = select_query(
-            query_set, samples, model, get_acquisition(acquisition), kernel=kernel
+            query_set, Objective(samples, model, get_acquisition(acquisition)), kernel=kernel
         )
         assert chosen.index == int(np.argmax(expected)), kernel
         assert chosen.value == pytest.approx(expected.max(), abs=1e-12)
@@ -139,7 +140,9 @@ def test_many_near_ties_of_strict_volume_removal_still_give_the_float64_argmax()
     samples = BeliefSamples(rng.normal(size=(100, 4)) * 0.5)
     expected = reference(query_set, samples, Strict(), "volume")
     assert np.sum(expected >= expected.max() - RESCORE_TOLERANCE) > 1000
-    chosen = select_query(query_set, samples, Strict(), get_acquisition("volume"), kernel="numba")
+    chosen = select_query(
+        query_set, Objective(samples, Strict(), get_acquisition("volume")), kernel="numba"
+    )
     assert chosen.index == int(np.argmax(expected))
 
 
@@ -152,12 +155,12 @@ def test_costs_and_exclusions_on_the_kernel_path(cost, pair):
     model = make_model(pair[0], 1.5, 0.8)
     acquisition = get_acquisition(pair[1])
     features = query_set.take(np.arange(query_set.n_queries))
-    objective = score(samples, features, model, acquisition) - cost(features)
+    objective = Objective(samples, model, acquisition, cost)(features)
     best = int(np.argmax(objective))
     objective[best] = -np.inf
     runner_up = int(np.argmax(objective))
     chosen = select_query(
-        query_set, samples, model, acquisition, cost=cost, exclude=[best], kernel="numba"
+        query_set, Objective(samples, model, acquisition, cost), exclude=[best], kernel="numba"
     )
     assert chosen.index == runner_up
     assert chosen.objective == pytest.approx(objective[runner_up], abs=1e-12)
@@ -178,6 +181,8 @@ def test_cases_without_a_kernel_fall_back_or_say_why():
     assert fused_scorer(pairs, samples, far, information) is None
     # The NumPy path still chooses, and the same query as the brute force.
     expected = reference(pairs, samples, far, "information")
-    assert select_query(pairs, samples, far, information).index == int(np.argmax(expected))
+    assert select_query(pairs, Objective(samples, far, information)).index == int(
+        np.argmax(expected)
+    )
     with pytest.raises(InputError, match="kernel"):
-        select_query(pairs, samples, Weak(), information, kernel="fortran")
+        select_query(pairs, Objective(samples, Weak(), information), kernel="fortran")

@@ -10,8 +10,9 @@ from dempref.acquisition import get_acquisition
 from dempref.belief import BeliefSamples
 from dempref.choice import Strict, Weak
 from dempref.errors import InputError
+from dempref.objective import Objective
 from dempref.queries import QuerySet
-from dempref.search import select_query
+from dempref.search import select_query, select_random
 from dempref.stopping import ConstantCost, InterpretabilityCost
 
 
@@ -35,7 +36,7 @@ def test_selection_is_the_brute_force_argmax(seed, acquisition, model, chunk, co
     qs = QuerySet.from_features(trajectories)
     samples = BeliefSamples(rng.normal(size=(30, 3)) * 0.5)
     sel = select_query(
-        qs, samples, model, get_acquisition(acquisition), cost=cost, chunk_size=chunk
+        qs, Objective(samples, model, get_acquisition(acquisition), cost), chunk_size=chunk
     )
     index, best = brute_force(
         qs.take(np.arange(qs.n_queries)), samples.weights, model, acquisition, cost
@@ -51,7 +52,10 @@ def test_threads_and_chunks_do_not_change_the_choice():
     samples = BeliefSamples(rng.normal(size=(100, 4)) * 0.5)
     picks = {
         select_query(
-            qs, samples, Weak(), get_acquisition("information"), chunk_size=c, n_threads=t
+            qs,
+            Objective(samples, Weak(), get_acquisition("information")),
+            chunk_size=c,
+            n_threads=t,
         ).index
         for c in (333, 1024, 20_000)
         for t in (1, 2)
@@ -65,39 +69,39 @@ def test_bad_thread_count_is_rejected_by_name(bad):
     qs = QuerySet.from_queries(rng.normal(size=(50, 2, 3)))
     samples = BeliefSamples(rng.normal(size=(10, 3)))
     with pytest.raises(InputError, match="n_threads"):
-        select_query(qs, samples, Weak(), get_acquisition("information"), n_threads=bad)
+        select_query(qs, Objective(samples, Weak(), get_acquisition("information")), n_threads=bad)
 
 
 def test_exclusion_and_random_baseline():
     rng = np.random.default_rng(2)
     qs = QuerySet.from_queries(rng.normal(size=(50, 2, 2)))
     samples = BeliefSamples(rng.normal(size=(20, 2)) * 0.5)
-    best = select_query(qs, samples, Strict(), get_acquisition("information")).index
-    second = select_query(qs, samples, Strict(), get_acquisition("information"), exclude=[best])
+    best = select_query(qs, Objective(samples, Strict(), get_acquisition("information"))).index
+    second = select_query(
+        qs, Objective(samples, Strict(), get_acquisition("information")), exclude=[best]
+    )
     assert second.index != best
-    picks = {
-        select_query(
-            qs, samples, Strict(), get_acquisition("random"), rng=s, exclude=range(1, 50)
-        ).index
-        for s in range(5)
-    }
+    picks = {select_random(qs, rng=s, exclude=range(1, 50)).index for s in range(5)}
     assert picks == {0}
-    spread = {
-        select_query(qs, samples, Strict(), get_acquisition("random"), rng=s).index
-        for s in range(40)
-    }
+    spread = {select_random(qs, rng=s).index for s in range(40)}
     assert len(spread) > 20
     with pytest.raises(InputError, match="every query"):
-        select_query(qs, samples, Strict(), get_acquisition("information"), exclude=range(50))
+        select_query(
+            qs, Objective(samples, Strict(), get_acquisition("information")), exclude=range(50)
+        )
 
 
 def test_mismatched_inputs_give_clear_errors():
     qs = QuerySet.from_queries(np.zeros((3, 3, 2)))
     with pytest.raises(InputError, match="K = 2"):
-        select_query(qs, BeliefSamples(np.zeros((4, 2))), Weak(), get_acquisition("volume"))
+        select_query(
+            qs, Objective(BeliefSamples(np.zeros((4, 2))), Weak(), get_acquisition("volume"))
+        )
     qs2 = QuerySet.from_queries(np.zeros((3, 2, 5)))
     with pytest.raises(InputError, match="d = 2"):
-        select_query(qs2, BeliefSamples(np.zeros((4, 2))), Weak(), get_acquisition("volume"))
+        select_query(
+            qs2, Objective(BeliefSamples(np.zeros((4, 2))), Weak(), get_acquisition("volume"))
+        )
 
 
 def test_without_numba_the_numpy_path_chooses_and_a_kernel_request_names_the_extra():
@@ -111,13 +115,15 @@ from dempref.choice import Weak
 from dempref.errors import DependencyNotInstalled
 from dempref.kernels import numba_available
 from dempref.queries import QuerySet
+from dempref.objective import Objective
 from dempref.search import select_query
 rng = np.random.default_rng(0)
 qs = QuerySet.from_queries(rng.normal(size=(3000, 2, 4)))
 samples = BeliefSamples(rng.normal(size=(50, 4)) * 0.5)
-print(numba_available(), select_query(qs, samples, Weak(), get_acquisition("information")).index)
+objective = Objective(samples, Weak(), get_acquisition("information"))
+print(numba_available(), select_query(qs, objective).index)
 try:
-    select_query(qs, samples, Weak(), get_acquisition("information"), kernel="numba")
+    select_query(qs, objective, kernel="numba")
 except DependencyNotInstalled as error:
     print(error)
 """
@@ -142,7 +148,11 @@ def _select_in_child(queue):
     rng = np.random.default_rng(6)
     qs = QuerySet.from_queries(rng.normal(size=(5000, 2, 3)))
     samples = BeliefSamples(rng.normal(size=(20, 3)) * 0.5)
-    queue.put(select_query(qs, samples, Weak(), get_acquisition("information"), n_threads=2).index)
+    queue.put(
+        select_query(
+            qs, Objective(samples, Weak(), get_acquisition("information")), n_threads=2
+        ).index
+    )
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="fork is the Linux default")
@@ -152,7 +162,9 @@ def test_a_forked_child_selects_with_its_own_scanning_threads():
     rng = np.random.default_rng(6)
     qs = QuerySet.from_queries(rng.normal(size=(5000, 2, 3)))
     samples = BeliefSamples(rng.normal(size=(20, 3)) * 0.5)
-    here = select_query(qs, samples, Weak(), get_acquisition("information"), n_threads=2).index
+    here = select_query(
+        qs, Objective(samples, Weak(), get_acquisition("information")), n_threads=2
+    ).index
     context = multiprocessing.get_context("fork")
     queue = context.Queue()
     child = context.Process(target=_select_in_child, args=(queue,))

@@ -5,6 +5,7 @@ from dempref.acquisition import get_acquisition
 from dempref.choice import Weak
 from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.objective import Objective
 from dempref.queries import QuerySet
 from dempref.search import select_query
 from dempref.stopping import ConstantCost, InterpretabilityCost, make_cost
@@ -34,7 +35,7 @@ def _learner(cost, seed=0):
 def test_stops_exactly_when_the_best_objective_is_negative(margin):
     probe = _learner(None)
     best_ig = select_query(
-        probe.query_set, probe.samples, probe.choice, get_acquisition("information")
+        probe.query_set, Objective(probe.samples, probe.choice, get_acquisition("information"))
     ).value
     learner = _learner(ConstantCost(best_ig + margin))
     user = SimulatedUser(np.array([1.0, 0.0, 0.0]), Weak(), rng=0)

@@ -1,8 +1,10 @@
 r"""Batch query selection: ``b`` queries to ask at once (e.g. for crowdsourcing).
 
 Every method first keeps the ``reduced_size`` (``B``, default 100) best
-candidates by the chosen acquisition function minus cost
-(:func:`top_candidates`), then picks ``b`` of them:
+candidates by an :class:`~dempref.objective.Objective`, the acquisition
+function minus cost (:func:`top_candidates`), then picks ``b`` of them (the
+random baseline, :func:`select_random_batch`, draws the ``B`` candidates
+uniformly instead, :func:`random_candidates`):
 
 * ``greedy``: the ``b`` best (what one-at-a-time selection would rank first);
   the queries are often near-duplicates that carry the same information;
@@ -23,8 +25,9 @@ depends only on differences), minimized over the order of the options. For
 \cdot \sqrt2`, the distance of Bıyık & Sadigh made independent of which option
 is shown first.
 
-Everything is deterministic given ``rng`` (used only by acquisitions that
-draw, such as Thompson sampling, and the random baseline).
+Everything is deterministic given the objective (whose random draws, for
+Thompson sampling, are made once when it is made), and the random baseline
+given its ``rng``.
 
 References:
     Bıyık, Sadigh, *Batch Active Preference-Based Learning of Reward
@@ -45,12 +48,10 @@ from typing import Any
 import numpy as np
 
 from dempref._checks import check_choice, check_positive_int
-from dempref.acquisition import Acquisition
-from dempref.belief import BeliefSamples
-from dempref.choice import ChoiceModel
 from dempref.errors import InputError
+from dempref.objective import Objective, Selection
 from dempref.queries import QuerySet
-from dempref.search import DEFAULT_CHUNK, Selection, score
+from dempref.search import DEFAULT_CHUNK
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import ConstantCost, CostFunction
 
@@ -61,50 +62,32 @@ DEFAULT_REDUCED_SIZE = 100
 # ----- candidates --------------------------------------------------------------------------
 def top_candidates(
     query_set: QuerySet,
-    samples: BeliefSamples,
-    choice: ChoiceModel,
-    acquisition: Acquisition,
+    objective: Objective,
     n_top: int,
     *,
-    cost: CostFunction | None = None,
     exclude: Any = None,
-    rng: RngLike = None,
     chunk_size: int = DEFAULT_CHUNK,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The ``n_top`` candidates of highest ``acquisition - cost``, best first.
+    """The ``n_top`` candidates of highest ``objective`` (value minus cost), best first.
 
-    Scored in float64 chunks; the acquisition's context is prepared once.
-    Ties go to the lower index. For the random baseline: ``n_top`` distinct
-    uniform picks with value 0.
+    Scored in float64 chunks. Ties go to the lower index.
 
     Returns:
         ``(indices, values, costs)``, each ``(n_top,)`` (fewer if the set,
         less the excluded queries, is smaller).
     """
     check_positive_int("n_top", n_top)
-    cost = cost or ConstantCost(0.0)
-    choice.check_options(query_set.n_options)
+    objective.choice.check_options(query_set.n_options)
     n = query_set.n_queries
-    allowed = np.ones(n, dtype=bool)
-    if exclude is not None and len(np.atleast_1d(exclude)):
-        allowed[np.asarray(exclude, dtype=np.int64)] = False
-    if not allowed.any():
-        raise InputError("every query of the set is excluded; nothing is left to ask.")
-    generator = as_generator(rng)
-    if acquisition.is_random:
-        pool = np.flatnonzero(allowed)
-        picks = generator.choice(pool, size=min(n_top, len(pool)), replace=False)
-        costs = cost(query_set.take(picks))
-        return picks.astype(np.int64), np.zeros(len(picks)), np.asarray(costs, dtype=float)
-    context = acquisition.context(samples, generator)
+    allowed = _allowed(n, exclude)
     kept_index = np.zeros(0, dtype=np.int64)
     kept_value = np.zeros(0)
     kept_cost = np.zeros(0)
     for start in range(0, n, chunk_size):
         stop = min(start + chunk_size, n)
         features = query_set.chunk(start, stop, np.float64)
-        values = np.asarray(score(samples, features, choice, acquisition, context=context), float)
-        costs = np.asarray(cost(features), dtype=float)
+        values = np.asarray(objective.values(features), dtype=float)
+        costs = np.asarray(objective.costs(features), dtype=float)
         index = np.arange(start, stop)[allowed[start:stop]]
         values, costs = values[allowed[start:stop]], costs[allowed[start:stop]]
         kept_index = np.concatenate([kept_index, index])
@@ -119,6 +102,40 @@ def top_candidates(
             )
     order = _best_first(kept_value - kept_cost, kept_index)
     return kept_index[order], kept_value[order], kept_cost[order]
+
+
+def random_candidates(
+    query_set: QuerySet,
+    n_top: int,
+    *,
+    cost: CostFunction | None = None,
+    exclude: Any = None,
+    rng: RngLike = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The random baseline's candidates: ``n_top`` distinct uniform picks, value 0.
+
+    One draw of ``rng`` (``choice`` without replacement) among the queries not excluded.
+
+    Returns:
+        ``(indices, values, costs)``, each ``(n_top,)`` (fewer if fewer are left), in
+        the order drawn.
+    """
+    check_positive_int("n_top", n_top)
+    cost = cost or ConstantCost(0.0)
+    pool = np.flatnonzero(_allowed(query_set.n_queries, exclude))
+    picks = as_generator(rng).choice(pool, size=min(n_top, len(pool)), replace=False)
+    costs = cost(query_set.take(picks))
+    return picks.astype(np.int64), np.zeros(len(picks)), np.asarray(costs, dtype=float)
+
+
+def _allowed(n: int, exclude: Any) -> np.ndarray:
+    """``(n,)`` mask of the queries that may be asked."""
+    allowed = np.ones(n, dtype=bool)
+    if exclude is not None and len(np.atleast_1d(exclude)):
+        allowed[np.asarray(exclude, dtype=np.int64)] = False
+    if not allowed.any():
+        raise InputError("every query of the set is excluded; nothing is left to ask.")
+    return allowed
 
 
 def _best_first(objective: np.ndarray, index: np.ndarray) -> np.ndarray:
@@ -300,9 +317,37 @@ BATCH_METHODS: dict[str, Callable[..., np.ndarray]] = {
 
 def select_batch(
     query_set: QuerySet,
-    samples: BeliefSamples,
-    choice: ChoiceModel,
-    acquisition: Acquisition,
+    objective: Objective,
+    *,
+    batch_size: int,
+    method: str = "greedy",
+    reduced_size: int = DEFAULT_REDUCED_SIZE,
+    gamma: float = 1.0,
+    exclude: Any = None,
+) -> list[Selection]:
+    """``batch_size`` distinct queries to ask at once, best objective first.
+
+    Args:
+        query_set, objective, exclude: as for :func:`dempref.search.select_query`.
+        batch_size: ``b``, the number of queries.
+        method: a key of :data:`BATCH_METHODS`.
+        reduced_size: ``B >= b``, the candidates the method picks from.
+        gamma: the DPP's value exponent.
+
+    Returns:
+        ``b`` :class:`~dempref.objective.Selection` (fewer only if fewer queries
+        are left to ask).
+
+    Raises:
+        InputError: for an unknown method, ``b < 1`` or ``reduced_size < b``.
+    """
+    size = _check_batch(batch_size, method, reduced_size, gamma)
+    candidates = top_candidates(query_set, objective, size, exclude=exclude)
+    return _pick(query_set, candidates, batch_size, method, gamma)
+
+
+def select_random_batch(
+    query_set: QuerySet,
     *,
     batch_size: int,
     method: str = "greedy",
@@ -312,23 +357,22 @@ def select_batch(
     exclude: Any = None,
     rng: RngLike = None,
 ) -> list[Selection]:
-    """``batch_size`` distinct queries to ask at once, best objective first.
+    """The random baseline's batch: the method of :func:`select_batch` applied to
+    uniformly drawn candidates (:func:`random_candidates`), value 0.
 
     Args:
-        query_set, samples, choice, acquisition, cost, exclude, rng: as for
-            :func:`dempref.search.select_query`.
-        batch_size: ``b``, the number of queries.
-        method: a key of :data:`BATCH_METHODS`.
-        reduced_size: ``B >= b``, the candidates the method picks from.
-        gamma: the DPP's value exponent.
-
-    Returns:
-        ``b`` :class:`~dempref.search.Selection` (fewer only if fewer queries
-        are left to ask).
-
-    Raises:
-        InputError: for an unknown method, ``b < 1`` or ``reduced_size < b``.
+        query_set, batch_size, method, reduced_size, gamma, exclude: as for
+            :func:`select_batch`.
+        cost: cost function ``(n, K, d) -> (n,)``; default zero.
+        rng: Generator or seed of the draw.
     """
+    size = _check_batch(batch_size, method, reduced_size, gamma)
+    candidates = random_candidates(query_set, size, cost=cost, exclude=exclude, rng=rng)
+    return _pick(query_set, candidates, batch_size, method, gamma)
+
+
+def _check_batch(batch_size: int, method: str, reduced_size: int, gamma: float) -> int:
+    """Validate the batch arguments; the number of candidates to keep."""
     check_positive_int("batch_size", batch_size)
     check_choice("batch_method", method, BATCH_METHODS)
     check_positive_int("reduced_size", reduced_size)
@@ -339,10 +383,18 @@ def select_batch(
         )
     if not np.isfinite(gamma) or gamma < 0:
         raise InputError(f"`gamma` must be a finite number >= 0; got {gamma!r}.")
-    size = reduced_size if method != "greedy" else batch_size
-    index, values, costs = top_candidates(
-        query_set, samples, choice, acquisition, size, cost=cost, exclude=exclude, rng=rng
-    )
+    return reduced_size if method != "greedy" else batch_size
+
+
+def _pick(
+    query_set: QuerySet,
+    candidates: tuple[np.ndarray, np.ndarray, np.ndarray],
+    batch_size: int,
+    method: str,
+    gamma: float,
+) -> list[Selection]:
+    """The method's ``batch_size`` picks among ``(indices, values, costs)``, in their order."""
+    index, values, costs = candidates
     b = min(batch_size, len(index))
     features = query_set.take(index)
     distances = query_distances(features) if method != "greedy" else np.zeros((0, 0))

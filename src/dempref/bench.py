@@ -40,7 +40,7 @@ from dempref import naive
 from dempref.acquisition import get_acquisition
 from dempref.belief import Belief, BeliefSamples, SamplerSettings
 from dempref.choice import ChoiceModel, Ranking, Strict, Weak
-from dempref.kernels import fused_scorer
+from dempref.objective import Objective
 from dempref.queries import QuerySet
 from dempref.search import select_query
 
@@ -146,7 +146,9 @@ def bench_selection(
         n = min(n_queries, case.max_queries or n_queries)
         query_set = QuerySet.from_queries(sets[case.n_options][:n])
         acquisition = get_acquisition(case.acquisition)
-        has_kernel = fused_scorer(query_set, samples, case.choice, acquisition) is not None
+        has_kernel = (
+            Objective(samples, case.choice, acquisition).fused_scorer(query_set) is not None
+        )
         row: dict[str, Any] = {
             "operation": f"select {case.label}",
             "n_queries": n,
@@ -155,12 +157,12 @@ def bench_selection(
         }
         fns = {
             "dempref": lambda q=query_set, c=case.choice, a=acquisition: select_query(
-                q, samples, c, a, rng=seed
+                q, Objective(samples, c, a, rng=seed)
             )
         }
         if has_kernel:
             fns["numpy"] = lambda q=query_set, c=case.choice, a=acquisition: select_query(
-                q, samples, c, a, rng=seed, kernel="numpy"
+                q, Objective(samples, c, a, rng=seed), kernel="numpy"
             )
         fns["dempref"]()  # the first call may compile (or load) the kernel
         timed = _alternating_best(fns, repeat)
@@ -241,12 +243,12 @@ def _memory_probe(n_queries: int) -> dict[str, float]:
     samples = BeliefSamples(rng.standard_normal((100, 4)) / 2)
     information = get_acquisition("information")
     warm = QuerySet.from_queries(rng.standard_normal((1000, 2, 4)))
-    select_query(warm, samples, Weak(), information)  # loads the kernels
+    select_query(warm, Objective(samples, Weak(), information))  # loads the kernels
     query_set = QuerySet.from_queries(rng.standard_normal((n_queries, 2, 4)))
     # Building the set passes through a temporary copy; the peak of interest starts here.
     peak_reset = _reset_peak()
     before = _status_mib("VmRSS")
-    select_query(query_set, samples, Weak(), information)
+    select_query(query_set, Objective(samples, Weak(), information))
     return {
         "peak_mib": current_peak_mib(),
         "peak_reset": peak_reset,

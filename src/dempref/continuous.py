@@ -3,7 +3,8 @@ r"""Continuous query optimization: each query's trajectories optimized anew.
 Instead of scanning a precomputed set of queries, the ``K`` trajectories of a
 query are chosen jointly, as one vector of ``K · n_params`` trajectory
 parameters inside the domain's box, to maximize the acquisition value minus
-the cost under the current belief samples (the DemPref paper's appendix
+the cost under the current belief samples, an
+:class:`~dempref.objective.Objective` (the DemPref paper's appendix
 *Comparison of Information Gain and Volume Removal without Query Space
 Discretization*, and the continuous search of Sadigh et al. 2017):
 
@@ -11,8 +12,9 @@ Discretization*, and the continuous search of Sadigh et al. 2017):
     (\theta_1, \dots, \theta_K)^* = \arg\max_{\theta_k \in [\ell, u]}
     f\big(\Phi(\theta_1), \dots, \Phi(\theta_K); \Omega\big) - c(Q)
 
-with ``f`` the acquisition (:func:`dempref.search.score`: information gain,
-eq. (IG2), or volume removal, eq. (VR2)) over the belief samples ``Ω``.
+with ``f`` the acquisition (information gain, eq. (IG2), or volume removal,
+eq. (VR2)) over the belief samples ``Ω``. The random baseline,
+:func:`random_query`, draws the parameters uniformly in the box instead.
 
 The search is the one of :mod:`dempref.trajopt`:
 
@@ -23,9 +25,10 @@ The search is the one of :mod:`dempref.trajopt`:
    and from random ones: L-BFGS-B for smooth domains (LDS, Driver), whose
    finite-difference gradient perturbs one parameter of one trajectory at a
    time, so the ``K + 2Kp`` trajectories of a gradient are one
-   ``batch_features`` call and its ``2Kp + 1`` queries one ``score`` call;
-   CMA-ES, gradient-free, for the others (Tosser, Lunar Lander, Fetch), each
-   generation of queries one ``batch_features`` and one ``score`` call.
+   ``batch_features`` call and its ``2Kp + 1`` queries one call of the
+   objective; CMA-ES, gradient-free, for the others (Tosser, Lunar Lander,
+   Fetch), each generation of queries one ``batch_features`` and one call of
+   the objective.
 
 The budget counts rolled-out trajectories (``max_evaluations``, default
 :data:`DEFAULT_QUERY_EVALUATIONS`) and is never exceeded; the best query
@@ -49,18 +52,16 @@ References:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from dempref._checks import check_positive_int
-from dempref.acquisition import Acquisition
-from dempref.belief import BeliefSamples
-from dempref.choice import ChoiceModel
 from dempref.domains.base import Domain
 from dempref.errors import InputError
+from dempref.objective import Objective, Selection
 from dempref.queries import QuerySet, trajectory_pairs
-from dempref.search import Selection, score
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import ConstantCost, CostFunction
 from dempref.trajopt import (
@@ -87,7 +88,7 @@ class OptimizedQuery(NamedTuple):
         params: ``(K, n_params)`` the options' trajectory parameters.
         features: ``(K, d)`` their features.
         value: the acquisition value of the query (bits for information gain),
-            without the cost; 0 for the random acquisition.
+            without the cost; 0 for a random query (:func:`random_query`).
     """
 
     params: np.ndarray
@@ -95,18 +96,11 @@ class OptimizedQuery(NamedTuple):
     value: float
 
 
-def _check_samples(samples: Any, d: int) -> BeliefSamples:
-    weights = getattr(samples, "weights", None)
-    if not isinstance(weights, np.ndarray) or weights.ndim != 2:
+def _check_dimension(objective: Objective, d: int) -> None:
+    if objective.d != d:
         raise InputError(
-            "`samples` must be a BeliefSamples (e.g. `learner.samples` or "
-            f"`belief.sample()`); got {type(samples).__name__}."
+            f"belief samples have d = {objective.d} but the domain has d = {d} features."
         )
-    if weights.shape[1] != d:
-        raise InputError(
-            f"belief samples have d = {weights.shape[1]} but the domain has d = {d} features."
-        )
-    return samples
 
 
 def _candidate_options(n_trajectories: int, n_options: int, rng: np.random.Generator) -> np.ndarray:
@@ -121,12 +115,9 @@ def _candidate_options(n_trajectories: int, n_options: int, rng: np.random.Gener
 
 def optimize_query(
     domain: Domain,
-    samples: BeliefSamples,
-    choice: ChoiceModel,
-    acquisition: Acquisition,
+    objective: Objective,
     *,
     n_options: int = 2,
-    cost: CostFunction | None = None,
     n_restarts: int = 4,
     method: str = "auto",
     maxiter: int = 100,
@@ -135,20 +126,17 @@ def optimize_query(
     fd_step: float = FD_STEP,
     rng: RngLike = None,
 ) -> OptimizedQuery:
-    r"""The query of ``n_options`` trajectories maximizing ``acquisition - cost``.
+    r"""The query of ``n_options`` trajectories maximizing ``objective`` (value minus cost).
 
     .. math:: \max_{\theta_1..\theta_K \in [\ell, u]} f(\Phi(\theta_1), \dots,
         \Phi(\theta_K); \Omega) - c(Q)
 
     Args:
         domain: the domain whose trajectories form the query.
-        samples: belief samples, weights ``(M, d)``.
-        choice: the human choice model (``Weak`` needs ``n_options = 2``).
-        acquisition: information gain or volume removal; the random
-            acquisition returns a uniform random query (parameters uniform in
-            the box) with value 0.
+        objective: the :class:`~dempref.objective.Objective` (belief samples,
+            choice model, acquisition and cost) of this selection; ``Weak``
+            needs ``n_options = 2``.
         n_options: ``K``, trajectories per query.
-        cost: cost of queries ``(n, K, d) -> (n,)``; default zero.
         n_restarts: local searches (0: the best random candidate).
         method: ``"auto"``, ``"lbfgsb"`` or ``"cmaes"`` (see :mod:`dempref.trajopt`).
         maxiter: iterations (L-BFGS-B) or generations (CMA-ES) per restart.
@@ -157,7 +145,7 @@ def optimize_query(
         n_random: random trajectories whose pairs (or ``K``-tuples) are the
             first candidates (capped by the budget).
         fd_step: finite-difference step as a fraction of each parameter's range.
-        rng: Generator or seed; the same seed gives the same query.
+        rng: Generator or seed of the search; the same seed gives the same query.
 
     Returns:
         An :class:`OptimizedQuery` ``(params (K, n_params), features (K, d), value)``.
@@ -168,8 +156,8 @@ def optimize_query(
             of range.
     """
     n_options = check_positive_int("n_options", n_options, minimum=2)
-    choice.check_options(n_options)
-    _check_samples(samples, domain.d)
+    objective.choice.check_options(n_options)
+    _check_dimension(objective, domain.d)
     budget = _check_search_args(n_restarts, maxiter, max_evaluations, n_random, fd_step)
     if budget < n_options:
         raise InputError(
@@ -178,24 +166,15 @@ def optimize_query(
         )
     resolved = _resolve_method(domain, method)
     generator = as_generator(rng)
-    if acquisition.is_random:
-        params = domain.sample_params(n_options, rng=generator)
-        return OptimizedQuery(params, domain.batch_features(params), 0.0)
-    cost = cost or ConstantCost(0.0)
     n_params, k = domain.n_params, n_options
     low, high = (np.tile(b, k) for b in domain.bounds)
     step = fd_step * (high - low)
     tracker = _Tracker(budget, rollouts_per_point=k)
-    # Random draws of an acquisition (e.g. Thompson sampling) are made once per query.
-    context = acquisition.context(samples, generator)
-
-    def objectives(queries: np.ndarray) -> np.ndarray:
-        return score(samples, queries, choice, acquisition, context=context) - cost(queries)
 
     def values(points: np.ndarray) -> np.ndarray:
         tracker.charge(len(points))
         features = domain.batch_features(points.reshape(-1, n_params))
-        result = objectives(features.reshape(len(points), k, -1))
+        result = objective(features.reshape(len(points), k, -1))
         tracker.record(points, result)
         return result
 
@@ -212,7 +191,7 @@ def optimize_query(
         base, moved_features = features[:k], features[k:]
         queries = np.repeat(base[None], 1 + 2 * n, axis=0)
         queries[1 + np.arange(2 * n), np.tile(option, 2)] = moved_features
-        result = objectives(queries)
+        result = objective(queries)
         tracker.record(np.vstack([x[None], plus, minus]), result)
         return float(result[0]), _gradient(result[1 : n + 1], result[n + 1 :], span)
 
@@ -222,7 +201,7 @@ def optimize_query(
     features = domain.batch_features(trajectories)
     options = _candidate_options(n_trajectories, k, generator)
     candidate_points = trajectories[options].reshape(len(options), k * n_params)
-    candidate_values = objectives(features[options])
+    candidate_values = objective(features[options])
     tracker.record(candidate_points, candidate_values)
     starts = _starts(
         candidate_points,
@@ -244,8 +223,16 @@ def optimize_query(
     )
     params = np.clip(tracker.best_point, low, high).reshape(k, n_params)
     best_features = domain.batch_features(params)
-    value = float(score(samples, best_features[None], choice, acquisition, context=context)[0])
+    value = float(objective.values(best_features[None])[0])
     return OptimizedQuery(params, best_features, value)
+
+
+def random_query(domain: Domain, *, n_options: int = 2, rng: RngLike = None) -> OptimizedQuery:
+    """The random baseline: ``n_options`` trajectories with parameters uniform in the
+    domain's box (one ``sample_params`` draw of ``rng``), value 0."""
+    n_options = check_positive_int("n_options", n_options, minimum=2)
+    params = domain.sample_params(n_options, rng=as_generator(rng))
+    return OptimizedQuery(params, domain.batch_features(params), 0.0)
 
 
 class ContinuousQueries:
@@ -358,22 +345,16 @@ class ContinuousQueries:
 
     def select(
         self,
-        samples: BeliefSamples,
-        choice: ChoiceModel,
-        acquisition: Acquisition,
+        objective: Objective,
         *,
-        cost: CostFunction | None = None,
-        exclude: Any = None,
+        exclude: Sequence[int] | None = None,
         rng: RngLike = None,
         n_threads: int | None = None,
     ) -> Selection:
-        """Optimize a new query under ``samples``, keep it, and return its selection.
+        """Optimize a new query maximizing ``objective``, keep it, and return its selection.
 
         Args:
-            samples: belief samples, weights ``(M, d)``.
-            choice: the human choice model.
-            acquisition: the acquisition function (random: a uniform random query).
-            cost: cost of queries ``(n, K, d) -> (n,)``; default zero.
+            objective: the :class:`~dempref.objective.Objective` of this selection.
             exclude: ignored: every optimized query is a new one (accepted for
                 the :class:`~dempref.queries.QuerySource` protocol).
             rng: Generator or seed of the search.
@@ -381,20 +362,32 @@ class ContinuousQueries:
                 for the protocol).
 
         Returns:
-            A :class:`~dempref.search.Selection` whose ``index`` is the new
-            query's (``n_queries - 1``); ``value`` 0 for the random acquisition.
+            A :class:`~dempref.objective.Selection` whose ``index`` is the new
+            query's (``n_queries - 1``).
         """
         params, features, value = optimize_query(
-            self.domain,
-            samples,
-            choice,
-            acquisition,
-            n_options=self.n_options,
-            cost=cost,
-            rng=rng,
-            **self.settings,
+            self.domain, objective, n_options=self.n_options, rng=rng, **self.settings
         )
-        query_cost = float((cost or ConstantCost(0.0))(features[None])[0])
+        return self._keep(params, features, value, objective.cost)
+
+    def select_random(
+        self,
+        cost: CostFunction | None = None,
+        *,
+        exclude: Sequence[int] | None = None,
+        rng: RngLike = None,
+    ) -> Selection:
+        """A new query of uniform random trajectories (:func:`random_query`), kept; value 0.
+
+        ``exclude`` is ignored, as for :meth:`select`.
+        """
+        params, features, value = random_query(self.domain, n_options=self.n_options, rng=rng)
+        return self._keep(params, features, value, cost or ConstantCost(0.0))
+
+    def _keep(
+        self, params: np.ndarray, features: np.ndarray, value: float, cost: CostFunction
+    ) -> Selection:
+        query_cost = float(cost(features[None])[0])
         self._params.append(params)
         self._features.append(features)
         return Selection(self.n_queries - 1, value, query_cost, value - query_cost)

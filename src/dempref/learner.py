@@ -31,8 +31,8 @@ from dempref.belief import (
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError
 from dempref.metrics import alignment
+from dempref.objective import Objective, Selection
 from dempref.queries import QuerySource
-from dempref.search import Selection
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import CostFunction, should_stop
 
@@ -181,12 +181,11 @@ class Learner:
 
     # ----- one step at a time (the app uses these) -----------------------------------------
     def select(self) -> Selection:
-        """The best query under the current belief."""
+        """The best query under the current belief (a uniform pick for ``"random"``)."""
+        if self.acquisition.is_random:
+            return self.query_set.select_random(self.cost, exclude=self.excluded, rng=self.rng)
         return self.query_set.select(
-            self.samples,
-            self.choice,
-            self.acquisition,
-            cost=self.cost,
+            Objective(self.samples, self.choice, self.acquisition, self.cost, rng=self.rng),
             exclude=self.excluded,
             rng=self.rng,
             n_threads=self.n_threads,
@@ -205,7 +204,7 @@ class Learner:
         See :func:`dempref.batch.select_batch` for the methods. Needs a
         discrete :class:`~dempref.queries.QuerySet` as the query source.
         """
-        from dempref.batch import DEFAULT_REDUCED_SIZE, select_batch
+        from dempref.batch import DEFAULT_REDUCED_SIZE, select_batch, select_random_batch
         from dempref.queries import QuerySet
 
         if not isinstance(self.query_set, QuerySet):
@@ -213,19 +212,17 @@ class Learner:
                 "batch selection needs a discrete query set (a QuerySet); this learner's "
                 f"queries come from {type(self.query_set).__name__}."
             )
-        return select_batch(
-            self.query_set,
-            self.samples,
-            self.choice,
-            self.acquisition,
-            batch_size=batch_size,
-            method=method,
-            reduced_size=max(reduced_size or DEFAULT_REDUCED_SIZE, batch_size),
-            gamma=gamma,
-            cost=self.cost,
-            exclude=self.excluded,
-            rng=self.rng,
-        )
+        settings = {
+            "batch_size": batch_size,
+            "method": method,
+            "reduced_size": max(reduced_size or DEFAULT_REDUCED_SIZE, batch_size),
+            "gamma": gamma,
+            "exclude": self.excluded,
+        }
+        if self.acquisition.is_random:
+            return select_random_batch(self.query_set, cost=self.cost, rng=self.rng, **settings)
+        objective = Objective(self.samples, self.choice, self.acquisition, self.cost, rng=self.rng)
+        return select_batch(self.query_set, objective, **settings)
 
     def should_stop(self, selection: Selection) -> bool:
         """Theorem 3: stop when the best objective is negative (information gain with a cost)."""

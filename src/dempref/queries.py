@@ -16,57 +16,89 @@ into ``features``).
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from dempref._checks import as_float_array, check_feature_scale, check_positive_int
 from dempref.archives import read_npz
 from dempref.errors import InputError
+from dempref.objective import Objective, Selection
+from dempref.search import select_query, select_random
 from dempref.seeding import RngLike, as_generator
+from dempref.stopping import CostFunction
 
 DEFAULT_MAX_PAIRS = 500_000
 """Beyond this many pairs, a trajectory set's pairs are a random subset."""
 
 
+@runtime_checkable
 class QuerySource(Protocol):
-    """Where a learner's queries come from: a discrete :class:`QuerySet`, or a
-    source that optimizes each query anew (``dempref.continuous``).
+    """Where a learner's queries come from: a discrete :class:`QuerySet` (its pairs or
+    K-tuples), or a source that optimizes each query anew
+    (:class:`dempref.continuous.ContinuousQueries`).
 
-    ``select`` returns a :class:`dempref.search.Selection` whose ``index``
-    then names the query in ``query`` and ``options``; ``n_threads`` bounds
-    the threads it may use (``None``: the source's default).
+    ``select`` maximizes an :class:`~dempref.objective.Objective`;
+    ``select_random`` is the random baseline. Both return a
+    :class:`~dempref.objective.Selection` whose ``index`` then names the query
+    in ``query`` and ``options``. ``exclude`` lists queries not to ask again
+    (the learner's history, not part of the objective), ``rng`` is the
+    source's own randomness (the random pick, or the random starts of an
+    optimizer) and ``n_threads`` bounds the threads a selection may use
+    (``None``: the source's default).
     """
 
     @property
-    def n_options(self) -> int: ...
+    def n_options(self) -> int:
+        """Options per query ``K``."""
+        ...
 
     @property
-    def d(self) -> int: ...
+    def d(self) -> int:
+        """Feature dimension."""
+        ...
 
     @property
-    def trajectory_features(self) -> np.ndarray: ...
+    def trajectory_features(self) -> np.ndarray:
+        """Features ``(n_trajectories, d)`` of the trajectories that ``options`` index."""
+        ...
 
-    def reference_trajectories(self, n: int, *, rng: RngLike = None) -> np.ndarray: ...
+    def reference_trajectories(self, n: int, *, rng: RngLike = None) -> np.ndarray:
+        """Features ``(<= n, d)`` of trajectories a demonstration is compared with."""
+        ...
 
-    def query(self, index: int) -> np.ndarray: ...
+    def query(self, index: int) -> np.ndarray:
+        """Features ``(K, d)`` of query ``index``."""
+        ...
 
-    def options(self, index: int) -> tuple[int, ...]: ...
+    def options(self, index: int) -> tuple[int, ...]:
+        """Trajectory indices of a query's options (into ``trajectory_features``)."""
+        ...
 
     def select(
         self,
-        samples: Any,
-        choice: Any,
-        acquisition: Any,
+        objective: Objective,
         *,
-        cost: Any = None,
-        exclude: Any = None,
+        exclude: Sequence[int] | None = None,
         rng: RngLike = None,
         n_threads: int | None = None,
-    ) -> Any: ...
+    ) -> Selection:
+        """The query maximizing ``objective``."""
+        ...
+
+    def select_random(
+        self,
+        cost: CostFunction | None = None,
+        *,
+        exclude: Sequence[int] | None = None,
+        rng: RngLike = None,
+    ) -> Selection:
+        """A query drawn uniformly with ``rng`` (the random baseline), value 0."""
+        ...
 
 
 def _pair_from_index(k: np.ndarray, n: int) -> np.ndarray:
@@ -292,34 +324,31 @@ class QuerySet:
 
     def select(
         self,
-        samples: Any,
-        choice: Any,
-        acquisition: Any,
+        objective: Objective,
         *,
-        cost: Any = None,
-        exclude: Any = None,
+        exclude: Sequence[int] | None = None,
         rng: RngLike = None,
         n_threads: int | None = None,
-    ) -> Any:
+    ) -> Selection:
         """The best query of the set: :func:`dempref.search.select_query` on this set.
 
         This method is the :class:`QuerySource` protocol that the learner uses,
         so that other sources (continuous query optimization) can stand in for
-        a discrete set. ``n_threads``: threads scanning the set (default: the
-        number of CPUs, at most 4).
+        a discrete set. ``rng``: unused, the scan is deterministic (accepted for
+        the protocol; the objective made its draws). ``n_threads``: threads
+        scanning the set (default: the number of CPUs, at most 4).
         """
-        from dempref.search import select_query  # search builds on this module
+        return select_query(self, objective, exclude=exclude, n_threads=n_threads)
 
-        return select_query(
-            self,
-            samples,
-            choice,
-            acquisition,
-            cost=cost,
-            exclude=exclude,
-            rng=rng,
-            n_threads=n_threads,
-        )
+    def select_random(
+        self,
+        cost: CostFunction | None = None,
+        *,
+        exclude: Sequence[int] | None = None,
+        rng: RngLike = None,
+    ) -> Selection:
+        """A query of the set drawn uniformly: :func:`dempref.search.select_random`."""
+        return select_random(self, cost=cost, exclude=exclude, rng=rng)
 
     # ----- files ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike, *, compress: bool = False) -> Path:

@@ -9,12 +9,19 @@ The float32 error is about 1e-6, a hundred times smaller than the tolerance,
 so the result is the float64 argmax (ties go to the lowest index).
 
 The scan uses a fused float32 kernel (:mod:`dempref.kernels`) where one
-applies and numba is installed, and the NumPy path (:func:`score`) otherwise;
-``kernel=`` of :func:`select_query` chooses. After a kernel's scan the
+applies and numba is installed, and the NumPy path
+(:meth:`dempref.objective.Objective.values`) otherwise; ``kernel=`` of
+:func:`select_query` chooses. After a kernel's scan the
 finalists are first scored by its float64 twin (fast where the finalists are
 many, as for strict volume removal, whose values crowd near the trivial
 query's 1/2), and only those within ``EXACT_TOLERANCE`` of its best go to the
 NumPy reference: the result is still the NumPy float64 argmax.
+
+What is maximized is an :class:`~dempref.objective.Objective` (value minus
+cost, prepared once per selection); :func:`select_random` is the random
+baseline, a uniform pick that scores nothing. Both take any candidate set
+with the :class:`CandidateSet` shape (:class:`dempref.queries.QuerySet` is
+one), so this module does not import the query sets that select through it.
 """
 
 from __future__ import annotations
@@ -22,20 +29,27 @@ from __future__ import annotations
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from dempref._checks import check_positive_int
-from dempref.acquisition import Acquisition
-from dempref.belief import BeliefSamples
-from dempref.choice import ChoiceModel
 from dempref.errors import InputError
-from dempref.kernels import FusedScorer, fused_scorer
-from dempref.queries import QuerySet
+from dempref.kernels import FusedScorer
+from dempref.objective import Objective, Selection
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import ConstantCost, CostFunction
+
+__all__ = [
+    "DEFAULT_CHUNK",
+    "EXACT_TOLERANCE",
+    "KERNEL_CHUNK",
+    "RESCORE_TOLERANCE",
+    "CandidateSet",
+    "Selection",
+    "select_query",
+    "select_random",
+]
 
 DEFAULT_CHUNK = 1024
 KERNEL_CHUNK = 8192
@@ -67,87 +81,58 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_pools)
 
 
-@dataclass(frozen=True)
-class Selection:
-    """The chosen query.
+class CandidateSet(Protocol):
+    """Candidate queries as the search reads them (a :class:`dempref.queries.QuerySet`)."""
 
-    Attributes:
-        index: index of the query in the set.
-        value: its acquisition value (bits for information gain).
-        cost: its cost.
-        objective: ``value - cost``, the quantity maximized.
-    """
+    @property
+    def n_queries(self) -> int: ...
 
-    index: int
-    value: float
-    cost: float
-    objective: float
+    @property
+    def n_options(self) -> int: ...
 
+    @property
+    def d(self) -> int: ...
 
-def answer_probabilities(
-    samples: BeliefSamples, features: np.ndarray, choice: ChoiceModel
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(p, log_p)`` of shape ``(M, n, A)`` for queries ``(n, K, d)`` under the samples."""
-    dtype = features.dtype
-    params = {k: v.astype(dtype) for k, v in samples.choice_params().items()}
-    log_p = choice.log_probs(samples.weights.astype(dtype, copy=False), features, **params)
-    return np.exp(log_p), log_p
+    def chunk(self, start: int, stop: int, dtype: Any = np.float64) -> np.ndarray: ...
+
+    def take(self, indices: Any) -> np.ndarray: ...
 
 
-def score(
-    samples: BeliefSamples,
-    features: np.ndarray,
-    choice: ChoiceModel,
-    acquisition: Acquisition,
-    *,
-    context: Any = None,
-) -> np.ndarray:
-    """Acquisition values ``(n,)`` of explicit queries ``(n, K, d)``, unchunked, in their dtype.
-
-    ``context`` is the acquisition's per-selection context
-    (``acquisition.context(samples, rng)``); for functions with a ``prepare``
-    step it must be given, and it is computed once for all chunks of a scan.
-    """
-    if acquisition.is_random:
-        raise InputError("the random acquisition has no per-query value to score.")
-    if acquisition.prepare is not None and context is None:
-        raise InputError(
-            f"the {acquisition.name!r} acquisition needs its `context`; pass "
-            "context=acquisition.context(samples, rng)."
-        )
-    p = log_p = None
-    if acquisition.needs_probabilities:
-        p, log_p = answer_probabilities(samples, features, choice)
-    return acquisition.values(p, log_p, features, context)
+def _excluded(n: int, exclude: Any) -> np.ndarray | None:
+    """``(n,)`` mask of the excluded queries, or ``None`` when none is."""
+    if exclude is None or not len(np.atleast_1d(exclude)):
+        return None
+    excluded = np.zeros(n, dtype=bool)
+    excluded[np.asarray(exclude, dtype=np.int64)] = True
+    if excluded.all():
+        raise InputError("every query of the set is excluded; nothing is left to ask.")
+    return excluded
 
 
 def _scan_chunk(
     start: int,
     stop: int,
-    query_set: QuerySet,
-    samples: BeliefSamples,
-    choice: ChoiceModel,
-    acquisition: Acquisition,
-    cost: CostFunction,
+    query_set: CandidateSet,
+    objective: Objective,
     excluded: np.ndarray | None,
-    context: Any = None,
     scorer: FusedScorer | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Candidates of one chunk within the tolerance of the chunk's best: (indices, objectives)."""
     if scorer is None:
-        features = query_set.chunk(start, stop, np.float32)
-        objective = score(samples, features, choice, acquisition, context=context) - cost(features)
-    elif getattr(cost, "depends_on_features", True):
-        objective = scorer.scan(start, stop) - cost(query_set.chunk(start, stop, np.float32))
+        values = objective(query_set.chunk(start, stop, np.float32))
+    elif objective.costs_depend_on_features:
+        values = scorer.scan(start, stop) - objective.costs(
+            query_set.chunk(start, stop, np.float32)
+        )
     else:  # the features are only read inside the kernel
-        objective = scorer.scan(start, stop) - np.float32(cost(query_set.take([start]))[0])
+        values = scorer.scan(start, stop) - np.float32(objective.costs(query_set.take([start]))[0])
     if excluded is not None:
-        objective[excluded[start:stop]] = -np.inf
-    top = objective.max()
+        values[excluded[start:stop]] = -np.inf
+    top = values.max()
     if not np.isfinite(top):
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=objective.dtype)
-    near = np.flatnonzero(objective >= top - _tolerance(top))
-    return near + start, objective[near]
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=values.dtype)
+    near = np.flatnonzero(values >= top - _tolerance(top))
+    return near + start, values[near]
 
 
 def _map(pool: ThreadPoolExecutor | None, threads: int, fn: Any, items: list) -> list:
@@ -162,30 +147,22 @@ def _tolerance(best: float) -> float:
 
 
 def select_query(
-    query_set: QuerySet,
-    samples: BeliefSamples,
-    choice: ChoiceModel,
-    acquisition: Acquisition,
+    query_set: CandidateSet,
+    objective: Objective,
     *,
-    cost: CostFunction | None = None,
     exclude: Any = None,
-    rng: RngLike = None,
     chunk_size: int | None = None,
     n_threads: int | None = None,
     kernel: str = "auto",
 ) -> Selection:
-    """The query of ``query_set`` maximizing ``acquisition - cost`` under ``samples``.
+    """The query of ``query_set`` maximizing ``objective`` (acquisition value minus cost).
 
     Args:
         query_set: the candidates.
-        samples: belief samples.
-        choice: the human choice model.
-        acquisition: the acquisition function.
-        cost: cost function ``(n, K, d) -> (n,)``; default zero.
+        objective: the :class:`~dempref.objective.Objective` of this selection
+            (its random draws, e.g. Thompson sampling's, were made when it was
+            made, so the result does not depend on ``chunk_size`` or ``n_threads``).
         exclude: indices of queries not to ask (e.g. dropped ones).
-        rng: randomness for the random baseline and for acquisitions that
-            draw (Thompson sampling): drawn once per selection, so the result
-            does not depend on ``chunk_size`` or ``n_threads``.
         chunk_size: candidates scored at once; default :data:`DEFAULT_CHUNK`
             on the NumPy path (memory ``O(chunk_size * M)``) and
             :data:`KERNEL_CHUNK` with a fused kernel (memory ``O(chunk_size)``).
@@ -195,36 +172,17 @@ def select_query(
             path); see :mod:`dempref.kernels`. The result is the same.
 
     Returns:
-        The :class:`Selection`; for the random baseline, a uniform pick with
-        value 0.
+        The :class:`~dempref.objective.Selection`.
     """
-    cost = cost or ConstantCost(0.0)
-    choice.check_options(query_set.n_options)
-    if samples.weights.shape[1] != query_set.d:
+    objective.choice.check_options(query_set.n_options)
+    if objective.d != query_set.d:
         raise InputError(
-            f"belief samples have d = {samples.weights.shape[1]} but the queries have "
+            f"belief samples have d = {objective.d} but the queries have "
             f"d = {query_set.d} features."
         )
     n = query_set.n_queries
-    excluded = None
-    if exclude is not None and len(np.atleast_1d(exclude)):
-        excluded = np.zeros(n, dtype=bool)
-        excluded[np.asarray(exclude, dtype=np.int64)] = True
-        if excluded.all():
-            raise InputError("every query of the set is excluded; nothing is left to ask.")
-    if acquisition.is_random:
-        allowed = np.flatnonzero(~excluded) if excluded is not None else None
-        generator = as_generator(rng)
-        index = int(
-            allowed[generator.integers(len(allowed))]
-            if allowed is not None
-            else generator.integers(n)
-        )
-        c = float(cost(query_set.take([index]))[0])
-        return Selection(index, 0.0, c, -c)
-
-    context = acquisition.context(samples, as_generator(rng))
-    scorer = fused_scorer(query_set, samples, choice, acquisition, kernel=kernel)
+    excluded = _excluded(n, exclude)
+    scorer = objective.fused_scorer(query_set, kernel=kernel)
     if chunk_size is None:
         chunk_size = DEFAULT_CHUNK if scorer is None else KERNEL_CHUNK
     chunk_size = check_positive_int("chunk_size", chunk_size)
@@ -237,16 +195,7 @@ def select_query(
 
     def scan(start: int) -> tuple[np.ndarray, np.ndarray]:
         return _scan_chunk(
-            start,
-            min(start + chunk_size, n),
-            query_set,
-            samples,
-            choice,
-            acquisition,
-            cost,
-            excluded,
-            context,
-            scorer,
+            start, min(start + chunk_size, n), query_set, objective, excluded, scorer
         )
 
     pool = _pool(threads) if threads > 1 else None
@@ -258,22 +207,16 @@ def select_query(
     if scorer is not None and len(finalists) > 1:
         blocks = [finalists[i : i + KERNEL_CHUNK] for i in range(0, len(finalists), KERNEL_CHUNK)]
         exact = np.concatenate(_map(pool, threads, scorer.exact, blocks))
-        exact -= cost(query_set.take(finalists))
+        exact -= objective.costs(query_set.take(finalists))
         best = exact.max()
         finalists = finalists[exact >= best - EXACT_TOLERANCE * max(1.0, abs(float(best)))]
     values = np.concatenate(
         [
-            score(
-                samples,
-                query_set.take(finalists[i : i + DEFAULT_CHUNK]),
-                choice,
-                acquisition,
-                context=context,
-            )
+            objective.values(query_set.take(finalists[i : i + DEFAULT_CHUNK]))
             for i in range(0, len(finalists), DEFAULT_CHUNK)
         ]
     )
-    costs = cost(query_set.take(finalists))
+    costs = objective.costs(query_set.take(finalists))
     best = int(np.argmax(values - costs))
     return Selection(
         int(finalists[best]),
@@ -281,3 +224,36 @@ def select_query(
         float(costs[best]),
         float(values[best] - costs[best]),
     )
+
+
+def select_random(
+    query_set: CandidateSet,
+    *,
+    cost: CostFunction | None = None,
+    exclude: Any = None,
+    rng: RngLike = None,
+) -> Selection:
+    """The random baseline: a query of ``query_set`` drawn uniformly, value 0.
+
+    One draw of ``rng`` (``integers``) among the queries not excluded.
+
+    Args:
+        query_set: the candidates.
+        cost: cost function ``(n, K, d) -> (n,)``; default zero.
+        exclude: indices of queries not to ask.
+        rng: Generator or seed of the draw.
+
+    Returns:
+        The :class:`~dempref.objective.Selection`: value 0, objective ``-cost``.
+    """
+    cost = cost or ConstantCost(0.0)
+    n = query_set.n_queries
+    excluded = _excluded(n, exclude)
+    generator = as_generator(rng)
+    if excluded is None:
+        index = int(generator.integers(n))
+    else:
+        allowed = np.flatnonzero(~excluded)
+        index = int(allowed[generator.integers(len(allowed))])
+    c = float(cost(query_set.take([index]))[0])
+    return Selection(index, 0.0, c, -c)
