@@ -372,7 +372,9 @@ class Acquisition:
 
     @property
     def is_random(self) -> bool:
-        """Whether this is the random baseline (no per-query value)."""
+        """Whether this is the name of the random baseline: it has no per-query value,
+        so no :class:`~dempref.objective.Objective`; the learner selects with the
+        source's ``select_random`` instead."""
         return self.score is None and self.evaluate is None
 
     def context(self, samples: Any, rng: np.random.Generator) -> Any:
