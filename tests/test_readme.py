@@ -22,3 +22,16 @@ def test_readme_opens_with_exactly_two_commands():
 def test_ci_runs_the_readme_test_command_verbatim():
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert opening_commands()[1] in [line.strip() for line in ci]
+
+
+def test_the_learning_from_python_examples_run():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Learning from Python", 1)[1].split("\n### ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) >= 2
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), namespace)  # noqa: S102 - our own README
+    assert namespace["same"] == namespace["spec"]
+    assert namespace["faster"].n_samples == 50
+    assert namespace["history"].alignments[-1] > 0.5  # 20 answers teach the direction
