@@ -10,13 +10,17 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-from dempref.domains.base import Domain, Trajectory, make, names, register
+from dempref.domains.base import Domain, Trajectory, domain_class, make, names, register
 
 
 def _lazy(module: str, cls: str) -> Callable[..., Domain]:
-    def factory(**kwargs: Any) -> Domain:
-        return getattr(importlib.import_module(f"dempref.domains.{module}"), cls)(**kwargs)
+    def domain_class() -> type[Domain]:
+        return getattr(importlib.import_module(f"dempref.domains.{module}"), cls)
 
+    def factory(**kwargs: Any) -> Domain:
+        return domain_class()(**kwargs)
+
+    factory.domain_class = domain_class  # type: ignore[attr-defined]  # read by domain_class()
     return factory
 
 
@@ -27,4 +31,4 @@ register("tosser", _lazy("tosser", "Tosser"))
 register("fetch", _lazy("fetch", "Fetch"))
 register("fetch_test", _lazy("fetch", "FetchTest"))
 
-__all__ = ["Domain", "Trajectory", "make", "names", "register"]
+__all__ = ["Domain", "Trajectory", "domain_class", "make", "names", "register"]

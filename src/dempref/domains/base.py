@@ -15,9 +15,9 @@ implement :meth:`Domain.rollout_controls` and :meth:`Domain.trajectory_features`
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -57,6 +57,19 @@ class Domain(ABC):
         smooth: whether features change smoothly with the parameters, so that
             gradient-based optimization works (simulated contact physics and
             episodes that end early are not smooth).
+        teleoperation: how a person demonstrates live: ``"browser"`` (the page
+            replicates the dynamics and steps them itself), ``"server"`` (the page
+            sends the keys and the server steps the simulator), or None (no live
+            teleoperation: the person picks a demonstration from a gallery).
+        speed: ``"fast"`` when the features of many trajectories are computed
+            vectorized (a 100,000-query set in seconds), ``"slow"`` when a
+            simulator steps every rollout (the app then offers fewer candidates).
+        phrases: per feature name, what a trajectory with a larger and with a
+            smaller value of it does, in plain words (``(larger, smaller)``); the
+            app explains queries with them. Features without one get a generic
+            phrase.
+        reference_weights: hand-tuned true weights ``(d,)`` of the paper's
+            demonstration runs (not normalized), or None when the domain has none.
     """
 
     name: ClassVar[str]
@@ -69,6 +82,10 @@ class Domain(ABC):
     initial_low: ClassVar[np.ndarray] = np.zeros(0)
     initial_high: ClassVar[np.ndarray] = np.zeros(0)
     smooth: ClassVar[bool] = True
+    teleoperation: ClassVar[Literal["browser", "server"] | None] = None
+    speed: ClassVar[Literal["fast", "slow"]] = "slow"
+    phrases: ClassVar[Mapping[str, tuple[str, str]]] = {}
+    reference_weights: ClassVar[tuple[float, ...] | None] = None
 
     # ----- sizes -----------------------------------------------------------------
     @property
@@ -208,9 +225,32 @@ def register(name: str, factory: Callable[..., Domain]) -> None:
     _REGISTRY[name] = factory
 
 
-def names() -> list[str]:
-    """Names of the registered domains."""
-    return sorted(_REGISTRY)
+def names(*, registration_order: bool = False) -> list[str]:
+    """Names of the registered domains, sorted (or in the order they were registered)."""
+    return list(_REGISTRY) if registration_order else sorted(_REGISTRY)
+
+
+def domain_class(name: str) -> type[Domain]:
+    """The class of domain ``name``, whose attributes are the domain's facts
+    (:attr:`Domain.teleoperation`, :attr:`Domain.speed`, ...), without making one.
+
+    A factory registered by :mod:`dempref.domains` imports the class's module; a
+    class registered as its own factory is returned as is; any other factory is
+    called once to see the class of what it makes.
+    """
+    if name not in _REGISTRY:
+        raise InputError(f"unknown domain {name!r}; expected one of {', '.join(names())}.")
+    factory = _REGISTRY[name]
+    if isinstance(factory, type) and issubclass(factory, Domain):
+        return factory
+    load = getattr(factory, "domain_class", None)
+    if load is not None:
+        return load()
+    domain = factory()
+    try:
+        return type(domain)
+    finally:
+        domain.close()
 
 
 def make(name: str, **kwargs: Any) -> Domain:

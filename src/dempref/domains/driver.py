@@ -128,6 +128,21 @@ class Driver(Domain):
     n_chunks = 5
     control_low = np.array([-1.0, -1.0])  # steer (rad per unit of distance), acc (units/s²)
     control_high = np.array([1.0, 1.0])
+    teleoperation = "browser"  # the page replicates these dynamics (static/driver.js)
+    speed = "fast"  # features vectorized over trajectories
+    phrases = {
+        "lane": ("keeps closer to the lane centre", "strays further from the lane centre"),
+        "speed": (
+            "drives slower (further from the target speed)",
+            "keeps closer to the target speed",
+        ),
+        "heading": (
+            "points more straight along the road",
+            "turns further away from the road's direction",
+        ),
+        "collision": ("comes closer to the other car", "keeps further from the other car"),
+    }
+    reference_weights = (0.5, -0.2, 0.2, -0.7)  # the paper's demonstration runs
 
     def __init__(self) -> None:
         plan = other_car_plan(self.horizon)

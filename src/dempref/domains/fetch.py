@@ -290,6 +290,16 @@ class Fetch(Domain):
     control_low = np.array([-1.0, -1.0, -1.0])  # x 0.05 m of target offset per step
     control_high = np.array([1.0, 1.0, 1.0])
     scene: ClassVar[FetchScene] = TRAIN_SCENE
+    teleoperation = "server"  # MuJoCo runs on the server (dempref.app.teleop)
+    phrases = {
+        "goal": ("stays further from the goal on average", "stays closer to the goal on average"),
+        "table": (
+            "keeps the gripper higher above the table",
+            "keeps the gripper lower, nearer the table",
+        ),
+        "obstacle": ("keeps further from the box", "comes closer to the box"),
+    }
+    reference_weights = (-0.9, -0.3, 0.6)  # the paper's demonstration runs
 
     def __init__(self, *, n_threads: int = 2) -> None:
         self.n_threads = check_positive_int("n_threads", n_threads)

@@ -62,6 +62,15 @@ class LDS(Domain):
     n_chunks = 5
     control_low = np.array([-0.1, -0.2, -0.1])
     control_high = np.array([0.1, 0.2, 0.1])
+    speed = "fast"  # features vectorized over trajectories
+    phrases = {
+        "speed1": ("moves system 1 faster", "moves system 1 slower"),
+        "dist1": ("keeps system 1 further from its target", "keeps system 1 closer to its target"),
+        "speed2": ("moves system 2 faster", "moves system 2 slower"),
+        "dist2": ("keeps system 2 further from its target", "keeps system 2 closer to its target"),
+        "speed3": ("moves system 3 faster", "moves system 3 slower"),
+        "dist3": ("keeps system 3 further from its target", "keeps system 3 closer to its target"),
+    }
 
     # ----- dynamics -------------------------------------------------------------------
     def rollout_controls(

@@ -94,6 +94,17 @@ class LunarLander(GymDomain):
     n_chunks = 10
     control_low = np.array([-1.0, -1.0])
     control_high = np.array([1.0, 1.0])
+    teleoperation = "server"  # Box2D runs on the server (dempref.app.teleop)
+    phrases = {
+        "pad_distance": (
+            "stays further from the landing pad on average",
+            "stays closer to the landing pad on average",
+        ),
+        "angle": ("stays more upright", "tilts more"),  # 15 exp(-|angle|): larger is upright
+        "velocity": ("moves faster", "moves slower"),
+        "final_distance": ("ends further from the landing pad", "ends closer to the landing pad"),
+    }
+    reference_weights = (-0.4, 0.4, -0.2, -0.7)  # the paper's demonstration runs
 
     def __init__(self, *, seed: int = 0) -> None:
         super().__init__(

@@ -124,6 +124,15 @@ class Tosser(Domain):
     # hand_lift (m), hand_tilt (rad), capsule_z (m), capsule_y (m), capsule_roll (rad)
     initial_low = np.array([-0.2, -0.785, -0.1, -0.1, -1.5])
     initial_high = np.array([0.2, 0.785, 0.1, -0.07, 1.5])
+    phrases = {
+        "range": ("throws the capsule further", "throws the capsule less far"),
+        "altitude": ("throws the capsule higher", "throws the capsule less high"),
+        "flips": ("flips the capsule more often", "flips the capsule less often"),
+        "basket": (  # exp(-3 distance): larger is closer
+            "lands the capsule closer to a basket",
+            "lands the capsule further from the baskets",
+        ),
+    }
 
     def __init__(self, *, n_threads: int = 2, batch_size: int = 256) -> None:
         self.n_threads = check_positive_int("n_threads", n_threads)
