@@ -536,7 +536,7 @@ def test_bad_thread_settings_are_rejected_by_name(tmp_path, setting):
 
 # ----- defaults, resuming, words, failed media ---------------------------------------------
 def test_the_default_cost_is_the_domains_tuned_epsilon(client, start_session):
-    from dempref.app.sessions import DEFAULT_COST
+    from dempref.app.config import DEFAULT_COST
 
     listed = client.get("/api/domains").json()["default_costs"]
     assert listed == {name: DEFAULT_COST[name] for name in listed}

@@ -6,7 +6,8 @@ the feature's spread over the query set, so the explanation names the
 features that really differ and calls the rest similar. One trajectory (a
 demonstration, the robot's choice) is described against the query set's
 trajectories the same way: the features where it ranks among the highest or
-lowest, with a phrase for each direction (:data:`LOWER`).
+lowest, with a phrase for each direction. The phrases are the domain's own
+(``Domain.phrases``: per feature, what a larger and a smaller value does).
 """
 
 from __future__ import annotations
@@ -15,75 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-PHRASES: dict[str, dict[str, str]] = {
-    "driver": {
-        "lane": "keeps closer to the lane centre",
-        "speed": "drives slower (further from the target speed)",
-        "heading": "points more straight along the road",
-        "collision": "comes closer to the other car",
-    },
-    "lds": {
-        "speed1": "moves system 1 faster",
-        "dist1": "keeps system 1 further from its target",
-        "speed2": "moves system 2 faster",
-        "dist2": "keeps system 2 further from its target",
-        "speed3": "moves system 3 faster",
-        "dist3": "keeps system 3 further from its target",
-    },
-    "lunar_lander": {
-        "pad_distance": "stays further from the landing pad on average",
-        "angle": "stays more upright",  # 15 exp(-|angle|): larger is more upright
-        "velocity": "moves faster",
-        "final_distance": "ends further from the landing pad",
-    },
-    "tosser": {
-        "range": "throws the capsule further",
-        "altitude": "throws the capsule higher",
-        "flips": "flips the capsule more often",
-        "basket": "lands the capsule closer to a basket",  # exp(-3 distance)
-    },
-    "fetch": {
-        "goal": "stays further from the goal on average",
-        "table": "keeps the gripper higher above the table",
-        "obstacle": "keeps further from the box",
-    },
-}
-"""Per domain and feature: what the option with the larger value does."""
-
-LOWER: dict[str, dict[str, str]] = {
-    "driver": {
-        "lane": "strays further from the lane centre",
-        "speed": "keeps closer to the target speed",
-        "heading": "turns further away from the road's direction",
-        "collision": "keeps further from the other car",
-    },
-    "lds": {
-        "speed1": "moves system 1 slower",
-        "dist1": "keeps system 1 closer to its target",
-        "speed2": "moves system 2 slower",
-        "dist2": "keeps system 2 closer to its target",
-        "speed3": "moves system 3 slower",
-        "dist3": "keeps system 3 closer to its target",
-    },
-    "lunar_lander": {
-        "pad_distance": "stays closer to the landing pad on average",
-        "angle": "tilts more",
-        "velocity": "moves slower",
-        "final_distance": "ends closer to the landing pad",
-    },
-    "tosser": {
-        "range": "throws the capsule less far",
-        "altitude": "throws the capsule less high",
-        "flips": "flips the capsule less often",
-        "basket": "lands the capsule further from the baskets",
-    },
-    "fetch": {
-        "goal": "stays closer to the goal on average",
-        "table": "keeps the gripper lower, nearer the table",
-        "obstacle": "comes closer to the box",
-    },
-}
-"""Per domain and feature: what a trajectory with a *smaller* value does."""
+from dempref.app.facts import domain_facts
 
 SIMILAR = 0.15
 """Differences below this fraction of a feature's spread count as similar."""
@@ -94,7 +27,8 @@ TYPICAL = (0.25, 0.75)
 
 def feature_phrase(domain: str, name: str) -> str:
     """The phrase for the option with the larger value of feature ``name``."""
-    return PHRASES.get(domain, {}).get(name, f"scores higher on {name.replace('_', ' ')}")
+    found = domain_facts(domain).phrases.get(name)
+    return found[0] if found else f"scores higher on {name.replace('_', ' ')}"
 
 
 def explain(
@@ -149,7 +83,8 @@ def explain(
 
 def lower_phrase(domain: str, name: str) -> str:
     """The phrase for a trajectory with a smaller value of feature ``name``."""
-    return LOWER.get(domain, {}).get(name, f"scores lower on {name.replace('_', ' ')}")
+    found = domain_facts(domain).phrases.get(name)
+    return found[1] if found else f"scores lower on {name.replace('_', ' ')}"
 
 
 def describe(

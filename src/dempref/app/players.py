@@ -1,4 +1,5 @@
-"""What the browser's player shows for a trajectory, rendered once per session and stored.
+"""The media service: what the browser's player shows for a trajectory, rendered once per
+session and stored; the owner of every render and render ahead of time.
 
 Two kinds of player (:meth:`Players.player`):
 
@@ -292,11 +293,12 @@ class Players:
             return
         self._pool.submit(self._ahead, session_id, config, key, FOREGROUND)
 
-    def render_ahead(self, session_id: str, config: dict[str, Any], key: str) -> None:
+    def render_ahead(self, session_id: str, key: str) -> None:
         """Make ``key``'s player in this thread at background priority (speculation)."""
-        if config["domain"].startswith(UPLOAD_PREFIX):
+        row = self.store.session(session_id)
+        if row is None or row.config["domain"].startswith(UPLOAD_PREFIX):
             return
-        self._ahead(session_id, config, key, BACKGROUND)
+        self._ahead(session_id, row.config, key, BACKGROUND)
 
     def _ahead(self, session_id: str, config: dict[str, Any], key: str, priority: int) -> None:
         try:

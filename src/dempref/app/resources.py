@@ -1,5 +1,9 @@
 """Shared resources of the app: domain objects, query sets built once, with their progress.
 
+Besides the domain objects, the cache answers what a session needs to know of its
+query set: its feature names and spread, and one trajectory described in words
+against its trajectories.
+
 Building a simulator domain's query set takes a while on first use (Fetch: about
 a minute for 2,000 queries here). :meth:`Resources.prepare` starts the build in
 a background thread and returns a :class:`Preparation` whose progress is the
@@ -21,12 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from dempref.app.errors import NotFound
+from dempref.app.explain import describe
+from dempref.app.facts import UPLOAD_PREFIX
 from dempref.domains import Domain, make
 from dempref.errors import DemprefError
 from dempref.queries import QuerySet
-
-UPLOAD_PREFIX = "upload:"
-"""Sessions on an uploaded trajectory set name their domain ``upload:<set id>``."""
 
 
 @dataclass
@@ -169,8 +173,6 @@ class Resources:
     def _make(self, config: dict[str, Any], preparation: Preparation) -> QuerySet:
         name = config["domain"]
         if name.startswith(UPLOAD_PREFIX):
-            from dempref.app.sessions import NotFound
-
             stored = self.store.trajectory_set(name[len(UPLOAD_PREFIX) :])
             if stored is None:
                 raise NotFound(f"trajectory set {name!r} does not exist.")
@@ -199,3 +201,17 @@ class Resources:
             with self._lock:
                 self._scales[key] = found
         return found
+
+    def feature_names(self, config: dict[str, Any]) -> list[str]:
+        """Names of the session's features."""
+        query_set = self.query_set(config)
+        if query_set.names is not None:
+            return list(query_set.names)
+        if config["domain"].startswith(UPLOAD_PREFIX):
+            return [f"feature {i + 1}" for i in range(query_set.d)]
+        return list(self.domain(config["domain"]).feature_names)
+
+    def describe(self, config: dict[str, Any], features: Any) -> str:
+        """One trajectory ``(d,)`` in words, against the query set's trajectories."""
+        reference = self.query_set(config).trajectory_features[:20_000]
+        return describe(config["domain"], self.feature_names(config), features, reference)

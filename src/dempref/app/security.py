@@ -16,19 +16,25 @@
 - every response carries a Content-Security-Policy for the app's own origin,
   ``X-Content-Type-Options: nosniff`` and ``Referrer-Policy``.
 
+A session (and a study's participant) is opened by an unguessable token
+(:func:`new_token`) of which the store keeps only the hash (:func:`token_hash`).
+
 :class:`RateLimits` counts attempts per client in the store, so every worker
 process on the database sees the same counts.
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
+import secrets
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import urlsplit
 
-from dempref.app.sessions import AppError
+from dempref.app.errors import AppError, Forbidden
 from dempref.app.store import Store
 
 DEFAULT_HOSTS = ("localhost", "127.0.0.1", "::1")
@@ -182,3 +188,23 @@ class RateLimits:
     def count(self, limit: RateLimit, client: str) -> None:
         """Count one attempt of ``client``."""
         self.store.rate_count(limit.name, client, time.time())
+
+
+# ----- tokens ---------------------------------------------------------------------------
+def new_token() -> str:
+    """An unguessable token (256 bits)."""
+    return secrets.token_urlsafe(32)
+
+
+def token_hash(token: str) -> str:
+    """What the store keeps of a token."""
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+def check_token(token: str | None, stored_hash: str) -> None:
+    """Raise :class:`Forbidden` unless ``token`` hashes to ``stored_hash``."""
+    if not token or not hmac.compare_digest(token_hash(token), stored_hash):
+        raise Forbidden(
+            "this session belongs to the browser that started it: open its resume link "
+            "(offered on the session's pages) to continue it here."
+        )

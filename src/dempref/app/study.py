@@ -16,23 +16,22 @@ import hmac
 import itertools
 import secrets
 import sqlite3
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
-from fastapi import Depends, FastAPI, Request, Response
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr
+from pydantic import Field, StrictBool, StrictInt, StrictStr
 
-from dempref.app.security import PASSWORD_LIMIT, STUDY_LIMIT, RateLimits
-from dempref.app.sessions import (
-    BadRequest,
-    Conflict,
-    Forbidden,
-    NotFound,
-    SessionManager,
+from dempref.app.config import Acquisition, QueryType, Strict
+from dempref.app.errors import Conflict, Forbidden, NotFound
+from dempref.app.security import (
+    PASSWORD_LIMIT,
+    STUDY_LIMIT,
+    RateLimits,
     check_token,
     new_token,
     token_hash,
 )
+from dempref.app.sessions import SessionManager
 
 ITEM_EASY = "It was easy to choose between the trajectories"
 ITEM_DIFFERENCE = "Can you tell the difference between the options?"
@@ -41,19 +40,15 @@ ITEM_FINAL = (
 )
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
-
-
-class Algorithm(_Strict):
+class Algorithm(Strict):
     """One algorithm of a study."""
 
-    acquisition: Literal["information", "volume", "random"] = "information"
-    query_type: Literal["weak", "strict"] = "weak"
+    acquisition: Acquisition = "information"
+    query_type: QueryType = "weak"
     name: str | None = Field(None, max_length=60)
 
 
-class StudyRequest(_Strict):
+class StudyRequest(Strict):
     """A new study."""
 
     domain: str = Field("driver", max_length=80)
@@ -65,7 +60,7 @@ class StudyRequest(_Strict):
     beta_demo: float | None = Field(None, ge=0.0, le=1000.0)
 
 
-class StudyAnswer(_Strict):
+class StudyAnswer(Strict):
     """An answer to the participant's open question, with the two survey items."""
 
     query_id: str = Field(max_length=100)
@@ -74,7 +69,7 @@ class StudyAnswer(_Strict):
     distinguishable: StrictBool = Field(description=ITEM_DIFFERENCE)
 
 
-class FinalRating(_Strict):
+class FinalRating(Strict):
     """The final 7-point comparison of the current pair of algorithms."""
 
     rating: int = Field(ge=1, le=7)
@@ -347,87 +342,4 @@ def _participant_urls(item: dict[str, Any], participant_id: str, session_id: str
             item[key] = item[key].replace(hidden, shown, 1)
 
 
-def add_routes(app: FastAPI, manager: SessionManager, heavy: Any) -> None:
-    """Add the study routes to the app (``heavy`` runs work in the compute threads)."""
-    from dempref.app.server import _check_key, media_response, player_links
-
-    studies = Studies(manager)
-
-    def password(request: Request) -> str | None:
-        return request.headers.get("x-study-password")
-
-    def client(request: Request) -> str:
-        return request.client.host if request.client else ""
-
-    def participant_token(participant_id: str, request: Request) -> str | None:
-        header = request.headers.get("authorization", "")
-        if header.lower().startswith("bearer "):
-            return header[7:].strip()
-        return request.cookies.get(f"dempref_p_{participant_id}")
-
-    Password = Annotated[str | None, Depends(password)]
-    Client = Annotated[str, Depends(client)]
-    Token = Annotated[str | None, Depends(participant_token)]
-
-    @app.post("/api/studies", status_code=201, tags=["studies"])
-    def create_study(body: StudyRequest, who: Client) -> dict:
-        """Define a study; the password protects its dashboard and export."""
-        study_id = studies.create(body, who)
-        return {"id": study_id, "join_url": f"/#/study/{study_id}/join"}
-
-    @app.get("/api/studies/{study_id}", tags=["studies"])
-    def dashboard(study_id: str, secret: Password, who: Client) -> dict:
-        """Participants and their progress (header ``X-Study-Password``)."""
-        return studies.dashboard(study_id, secret, who)
-
-    @app.get("/api/studies/{study_id}/export", tags=["studies"])
-    def export(study_id: str, secret: Password, who: Client) -> dict:
-        """All responses: answers, timings, survey items, final comparisons."""
-        return studies.export(study_id, secret, who)
-
-    @app.post("/api/studies/{study_id}/participants", status_code=201, tags=["studies"])
-    def join(study_id: str, response: Response) -> dict:
-        """Join a study (the link participants get); returns the participant's token."""
-        participant_id, token, _ = studies.join(study_id)
-        response.set_cookie(
-            f"dempref_p_{participant_id}", token, httponly=True, samesite="strict", path="/"
-        )
-        return {"id": participant_id, "token": token}
-
-    @app.get("/api/participants/{participant_id}/query", tags=["studies"])
-    def next_step(participant_id: str, token: Token) -> dict:
-        """The next question (``stage: question``), final comparison, or ``stage: done``."""
-        with manager.priority.foreground():
-            return studies.next(participant_id, token)
-
-    @app.post("/api/participants/{participant_id}/answers", tags=["studies"])
-    def answer(participant_id: str, token: Token, body: StudyAnswer) -> dict:
-        """Answer the open question with the two survey items."""
-        with manager.priority.foreground():
-            return studies.answer(participant_id, token, body)
-
-    @app.post("/api/participants/{participant_id}/final", tags=["studies"])
-    def final(participant_id: str, token: Token, body: FinalRating) -> dict:
-        """The final 7-point comparison of the current pair of algorithms."""
-        return studies.final(participant_id, token, body)
-
-    @app.get("/api/participants/{participant_id}/media/{session_id}/{key}", tags=["studies"])
-    async def participant_media(
-        participant_id: str, session_id: str, key: str, token: Token
-    ) -> dict:
-        """Player metadata of an option shown to the participant."""
-        studies.session_of(participant_id, token, session_id)
-        _check_key(key)
-        meta = await heavy(manager.player, session_id, key)
-        return player_links(meta, f"/api/participants/{participant_id}/media/{session_id}/{key}")
-
-    @app.get("/api/participants/{participant_id}/media/{session_id}/{key}/{name}", tags=["studies"])
-    async def participant_media_file(
-        participant_id: str, session_id: str, key: str, name: str, token: Token
-    ) -> Response:
-        """A media file of an option shown to the participant."""
-        studies.session_of(participant_id, token, session_id)
-        return await media_response(heavy, manager, session_id, key, name)
-
-
-__all__ = ["BadRequest", "Studies", "add_routes"]
+__all__ = ["Studies"]

@@ -32,8 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.app.sessions import SERVER_TELEOP_DOMAINS as LIVE_DOMAINS
-from dempref.app.sessions import AppError, Conflict, NotFound
+from dempref.app.errors import AppError, Conflict, NotFound
 from dempref.domains import Domain
 
 MAX_PER_SESSION = 2
@@ -182,7 +181,7 @@ class TeleopManager:
 
     def start(self, session_id: str, domain_name: str, domain: Domain) -> dict[str, Any]:
         """Start an episode; returns its id, the scene to draw and the first pose."""
-        if domain_name not in LIVE_DOMAINS:
+        if domain.teleoperation != "server":
             raise Conflict(f"domain {domain_name!r} has no live teleoperation on the server.")
         sim = _make_sim(domain_name, domain)
         with self._lock:

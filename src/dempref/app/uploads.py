@@ -19,7 +19,7 @@ from pathlib import PurePath
 import numpy as np
 
 from dempref.app import media
-from dempref.app.sessions import BadRequest
+from dempref.app.errors import BadRequest
 from dempref.app.store import Store
 from dempref.archives import Member, read_npz
 from dempref.errors import DependencyNotInstalled, InputError

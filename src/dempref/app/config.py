@@ -1,0 +1,182 @@
+"""The learner configuration of a session: defaults, request model, checks, the learner.
+
+A session's configuration is a JSON dict (stored with the session, replayed
+after a restart). This module is the only place that knows its fields: their
+defaults (:func:`default_config`), the HTTP body that asks for one
+(:class:`SessionRequest`), the checks that complete and validate a request
+(:func:`check_config`), and the construction of the session's
+:class:`~dempref.learner.Learner` from it (:func:`new_learner`).
+"""
+
+from __future__ import annotations
+
+import secrets
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from dempref.acquisition import ACQUISITIONS
+from dempref.app.errors import BadRequest
+from dempref.app.facts import UPLOAD_PREFIX, domain_facts
+from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
+from dempref.choice import CHOICE_MODELS, make_choice_model
+from dempref.domains import names
+from dempref.learner import Learner
+from dempref.queries import QuerySet
+from dempref.stopping import COSTS, make_cost
+
+QueryType = Literal["weak", "strict"]
+"""The choice models a session offers."""
+Acquisition = Literal["information", "volume", "random"]
+"""The acquisition functions a session offers."""
+
+DEFAULT_COST = {
+    # epsilon (bits) of the query-independent cost tuned by `dempref experiment
+    # stopping-constant --beta 1 --domains lds,driver,lunar_lander,tosser,fetch` (the app's
+    # choice model has beta = 1; 16 tuning users, 30 weak queries, 20,000-query sets;
+    # docs/results/stopping-constant-beta1/report.md): the mean over the tuning users of
+    # the paper's rule. Re-running the experiment updates these numbers and nothing else.
+    "lds": 0.2636,
+    "driver": 0.1832,
+    "tosser": 0.0941,
+    "fetch": 0.1568,
+    "lunar_lander": 0.2140,
+}
+"""Default cost of a question per domain (constant cost; other sets: no cost)."""
+
+
+class Strict(BaseModel):
+    """Request bodies: no unknown fields, no type coercion, no NaN or infinity."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+
+class SessionRequest(Strict):
+    """A new session."""
+
+    domain: str = Field("driver", max_length=80, description="domain name or 'upload:<set id>'")
+    query_type: QueryType = "weak"
+    acquisition: Acquisition = "information"
+    max_queries: int = Field(20, ge=1, le=500)
+    cost: float | None = Field(
+        None,
+        ge=0.0,
+        le=100.0,
+        description="epsilon of the query cost (bits); default the domain's tuned value",
+    )
+    cost_kind: Literal["constant", "interpretability"] = "constant"
+    demo_likelihood: Literal["normalized", "paper"] = Field(
+        "normalized",
+        description="compare a demonstration with the query set's trajectories, or the "
+        "paper's unnormalized term",
+    )
+    beta_demo: float | None = Field(
+        None, ge=0.0, le=1000.0, description="rationality of demonstrations; null: the default"
+    )
+
+
+def default_config() -> dict[str, Any]:
+    """Defaults of a session's configuration."""
+    return {
+        "domain": "driver",
+        "query_type": "weak",
+        "acquisition": "information",
+        "cost": None,  # the domain's DEFAULT_COST
+        "cost_kind": "constant",
+        "max_queries": 20,
+        "demo_likelihood": "normalized",
+        "beta_demo": None,
+        "n_samples": 100,
+    }
+
+
+def offered_domains() -> tuple[str, ...]:
+    """The registered domains a server offers by default (not the test variants)."""
+    return tuple(n for n in names() if not n.endswith("_test"))
+
+
+@dataclass(frozen=True)
+class Offer:
+    """What new sessions of a server may use, and the query sets they get.
+
+    Attributes:
+        domains: the domains new sessions may use.
+        n_queries: size of a domain's generated query set.
+        sim_queries: at most this many candidates for slow domains
+            (``Domain.speed == "slow"``), whose rollouts step a simulator.
+        query_seed: seed of the generated query sets.
+    """
+
+    domains: tuple[str, ...]
+    n_queries: int = 100_000
+    sim_queries: int = 2000
+    query_seed: int = 0
+
+
+def check_config(request: dict[str, Any], offer: Offer, store: Any) -> dict[str, Any]:
+    """A complete, validated configuration from a (partial) request.
+
+    Args:
+        request: fields of :func:`default_config`; None or missing takes the default.
+        offer: the server's domains and query-set sizes.
+        store: the app's store (uploaded trajectory sets).
+
+    Raises:
+        BadRequest: a field names something the server does not offer.
+    """
+    config = default_config()
+    config.update({k: v for k, v in request.items() if v is not None})
+    domain = config["domain"]
+    if domain.startswith(UPLOAD_PREFIX):
+        if store.trajectory_set(domain[len(UPLOAD_PREFIX) :]) is None:
+            raise BadRequest(f"`domain` {domain!r}: no such uploaded trajectory set.")
+    elif domain not in offer.domains:
+        raise BadRequest(
+            f"`domain` must be one of {', '.join(offer.domains)} or 'upload:<set id>'; "
+            f"got {domain!r}."
+        )
+    for key, table in (
+        ("query_type", CHOICE_MODELS),
+        ("acquisition", ACQUISITIONS),
+        ("cost_kind", COSTS),
+        ("demo_likelihood", DEMO_LIKELIHOODS),
+    ):
+        if config[key] not in table:
+            raise BadRequest(
+                f"`{key}` must be one of {', '.join(sorted(table))}; got {config[key]!r}."
+            )
+    if config["cost"] is None:
+        config["cost"] = DEFAULT_COST.get(domain, 0.0)
+    fast = domain.startswith(UPLOAD_PREFIX) or domain_facts(domain).speed == "fast"
+    config.setdefault(
+        "n_queries", offer.n_queries if fast else min(offer.n_queries, offer.sim_queries)
+    )
+    config.setdefault("query_seed", offer.query_seed)
+    config.setdefault("seed", secrets.randbelow(2**31))
+    return config
+
+
+def new_learner(config: dict[str, Any], query_set: QuerySet, *, n_threads: int | None) -> Learner:
+    """The learner of a session with ``config`` over its query set, before any event.
+
+    Args:
+        config: a configuration from :func:`check_config` (or stored by one).
+        query_set: the session's query set.
+        n_threads: threads one query selection may use (None: the learner's default).
+    """
+    return Learner(
+        query_set,
+        make_choice_model(config["query_type"]),
+        acquisition=config["acquisition"],
+        cost=make_cost(config["cost_kind"], float(config["cost"])),
+        # A person's demonstration is compared with the trajectories of the session's
+        # query set. Sessions stored before the choice existed replay with the paper's form.
+        demo_likelihood=config.get("demo_likelihood", "paper"),
+        beta_demo=None if config["beta_demo"] is None else float(config["beta_demo"]),
+        sampler=SamplerSettings(n_samples=int(config["n_samples"]), n_chains=25),
+        exclude_asked=True,
+        n_threads=n_threads,
+        rng=np.random.default_rng([config["seed"], 0]),
+    )

@@ -1,0 +1,329 @@
+"""The questions of a session: which query to ask, its answers, and when to stop.
+
+The pending query is stored, so the same question is served after a restart
+and by every process. Every answer is committed to the store *before* the
+operation returns; the next query is then computed right away, so it is ready
+when the person asks for it. While the person watches a question, the next
+question for each possible answer is computed and rendered ahead of time
+(:mod:`dempref.app.speculation`); the answer adopts its outcome, which is
+exactly what computing it then would give. A session ends when its budget is
+spent, its query set is exhausted, the stopping rule says so, or the person
+stops.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from dempref.acquisition import ACQUISITIONS
+from dempref.app.errors import BadRequest, Conflict
+from dempref.app.explain import explain
+from dempref.app.players import Players
+from dempref.app.replay import Live, SessionLog, count, fork, next_query, update
+from dempref.app.resources import Resources
+from dempref.app.results import Results
+from dempref.app.speculation import Outcome, Round, Speculator
+from dempref.app.store import Store
+from dempref.choice import ABOUT_EQUAL
+from dempref.learner import Learner
+from dempref.search import Selection
+
+
+class Questions:
+    """Chooses, serves and takes the answers of a session's questions.
+
+    Args:
+        store: the database (events and the pending query).
+        resources: domains and query sets.
+        log: the sessions in memory.
+        players: the media service (a query's options are rendered once chosen).
+        speculator: the work ahead of time.
+        results: a finished session's result is computed ahead of time.
+        selection_threads: threads one query selection may use when someone waits.
+    """
+
+    def __init__(
+        self,
+        store: Store,
+        resources: Resources,
+        log: SessionLog,
+        players: Players,
+        speculator: Speculator,
+        results: Results,
+        *,
+        selection_threads: int | None,
+    ) -> None:
+        self.store = store
+        self.resources = resources
+        self.log = log
+        self.players = players
+        self.speculator = speculator
+        self.results = results
+        self.selection_threads = selection_threads
+
+    # ----- the open question -------------------------------------------------------------
+    def query_ready(self, session_id: str) -> bool:
+        """Whether :meth:`query` is cheap now: the session is in memory and its open
+        question is chosen (or it is finished)."""
+        live = self.log.cached(session_id)
+        if live is None:
+            return False
+        if live.done_reason is not None:
+            return True
+        pending = self.store.pending(session_id)
+        return pending is not None and pending.get("seq") == live.n_events
+
+    def query(self, session_id: str) -> dict[str, Any]:
+        """The pending query (chosen now if there is none), or ``{"done": True, "reason"}``."""
+        live = self.log.live(session_id)
+        with live.lock:
+            self.log.refresh(live)
+            if live.done_reason is None:
+                pending = self.store.pending(session_id)
+                if pending is None or pending.get("seq") != live.n_events:
+                    pending = self._choose(live)
+                elif not self.speculator.watching(session_id, live.n_events):
+                    self.speculate(live, pending)  # e.g. after a restart
+                if pending is not None and pending.get("shown_at") is None:
+                    pending["shown_at"] = time.time()
+                    stored = {k: v for k, v in pending.items() if k not in ("query_id", "created")}
+                    self.store.update_pending(session_id, pending["query_id"], stored)
+            if live.done_reason is not None:
+                return {"done": True, "reason": live.done_reason, "n_answers": live.n_answers}
+        return self._describe_query(live, pending)
+
+    def _choose(self, live: Live) -> dict[str, Any] | None:
+        """Select the next query (or take the one computed ahead) and store it as pending,
+        or finish the session."""
+        ahead = self.speculator.claim(live.id, live.n_events, None, None)
+        if ahead is not None:
+            _, selection, reason = ahead
+        else:
+            selection, reason = next_query(live.learner, live.config, live.n_answers, live.n_events)
+        return self._settle(live, selection, reason)
+
+    def _settle(
+        self, live: Live, selection: Selection | None, reason: str | None
+    ) -> dict[str, Any] | None:
+        """Store ``selection`` as the pending query and start its renders, or finish."""
+        if reason is not None:
+            self.store.set_done(live.id, reason)
+            self.log.refresh(live)  # the first reason stored stays, from whichever process
+            self.results.warm(live.id)
+            return None
+        options = list(live.learner.query_set.options(selection.index))
+        pending = {
+            "seq": live.n_events,
+            "number": live.n_answers + 1,
+            "index": selection.index,
+            "options": options,
+            "value": selection.value,
+            "cost": selection.cost,
+            "objective": selection.objective,
+            "shown_at": None,
+        }
+        query_id = f"q{live.n_events + 1}-{selection.index}"
+        self.store.set_pending(live.id, query_id, pending)
+        # Serve what is stored: the first query chosen for this position, by any process.
+        stored = self.store.pending(live.id)
+        if stored is not None and stored.get("seq") == live.n_events:
+            pending = stored
+        else:  # the session moved on meanwhile; the caller refreshes and asks again
+            pending["query_id"], pending["created"] = query_id, time.time()
+        for option in pending["options"]:
+            self.players.prerender(live.id, live.config, f"t{option}")
+        self.speculate(live, pending)
+        return pending
+
+    def _describe_query(self, live: Live, pending: dict[str, Any]) -> dict[str, Any]:
+        config = live.config
+        features = live.learner.query_set.query(pending["index"])
+        names = self.resources.feature_names(config)
+        scale = self.resources.feature_scale(config)
+        base = f"/api/sessions/{live.id}/media"
+        return {
+            "done": False,
+            "query_id": pending["query_id"],
+            "number": pending["number"],
+            "options": [
+                {
+                    "label": label,
+                    "trajectory": option,
+                    "media_url": f"{base}/t{option}/animation.gif",
+                    "player_url": f"{base}/t{option}",
+                    "features": dict(zip(names, f.tolist(), strict=True)),
+                }
+                for label, option, f in zip("AB", pending["options"], features, strict=True)
+            ],
+            "answers": [0, 1, "about_equal"] if config["query_type"] == "weak" else [0, 1],
+            "explanation": explain(config["domain"], names, features, scale),
+            "progress": {
+                "number": pending["number"],
+                "max_queries": int(config["max_queries"]),
+                "acquisition": config["acquisition"],
+                "value": pending["value"],
+                "cost": pending["cost"],
+                "objective": pending["objective"],
+                "first_value": live.first_value
+                if live.first_value is not None
+                else pending["value"],
+                "stops_by_itself": bool(
+                    ACQUISITIONS[config["acquisition"]].supports_stopping and config["cost"] > 0
+                ),
+            },
+        }
+
+    # ----- ahead of time -------------------------------------------------------------------
+    def speculate(self, live: Live, pending: dict[str, Any] | None) -> None:
+        """Compute and render, in the background, what each answer to ``pending`` leads to
+        (``None``: the first question). Call with ``live.lock`` held."""
+        if not self.speculator.enabled or live.done_reason is not None:
+            return
+        config, base = live.config, fork(live.learner)
+        n_answers, n_events = live.n_answers, live.n_events
+
+        def keys(selection: Selection | None, reason: str | None) -> list[str]:
+            if selection is None or reason is not None:
+                return []
+            return [f"t{o}" for o in base.query_set.options(selection.index)]
+
+        if pending is None:
+
+            def first(
+                outcome: Outcome, on_request: bool
+            ) -> tuple[None, Selection | None, str | None]:
+                learner = fork(base, self.selection_threads if on_request else 1)
+                selection, reason = next_query(learner, config, n_answers, n_events)
+                outcome.keys = keys(selection, reason)
+                return None, selection, reason
+
+            self.speculator.submit(Round(live.id, n_events, None, [Outcome(None)], first))
+            return
+
+        index = int(pending["index"])
+
+        def after(
+            outcome: Outcome, on_request: bool
+        ) -> tuple[Learner, Selection | None, str | None]:
+            learner = fork(base, self.selection_threads if on_request else 1)
+            update(learner, config, n_events + 1, index, outcome.answer)
+            selection, reason = next_query(learner, config, n_answers + 1, n_events + 1)
+            outcome.keys = keys(selection, reason)
+            return learner, selection, reason
+
+        # Likeliest answer first: its mean probability under the belief samples.
+        log_probs = base.choice.log_probs(base.samples.weights, base.query_set.query(index)[None])
+        probabilities = np.exp(log_probs).mean(axis=0)[0]
+        answers = [0, 1, ABOUT_EQUAL] if config["query_type"] == "weak" else [0, 1]
+        outcomes = [Outcome(a, float(probabilities[a])) for a in answers]
+        self.speculator.submit(Round(live.id, n_events, index, outcomes, after))
+
+    # ----- answers ---------------------------------------------------------------------------
+    def answer(
+        self,
+        session_id: str,
+        query_id: str,
+        answer: int | str,
+        *,
+        extra: Callable[[dict[str, Any]], list[tuple[str, tuple]]] | None = None,
+    ) -> dict[str, Any]:
+        """Record an answer (committed), update the belief and choose the next query.
+
+        Args:
+            session_id: the session.
+            query_id: the pending query's id.
+            answer: ``0`` (A), ``1`` (B) or ``"about_equal"`` (weak queries).
+            extra: statements to commit in the same transaction (a study's survey).
+        """
+        live = self.log.live(session_id)
+        with live.lock:
+            self.log.refresh(live)
+            if live.done_reason is not None:
+                raise Conflict(f"the session is finished ({live.done_reason}); no query is open.")
+            pending = self.store.pending(session_id)
+            if pending is None or pending.get("seq") != live.n_events:
+                pending = self._choose(live)
+            answered = {e.query_id for e in self.store.events(session_id) if e.query_id}
+            if query_id in answered:
+                raise Conflict(f"query {query_id!r} was already answered; nothing changed.")
+            if pending is None or pending["query_id"] != query_id:
+                current = pending["query_id"] if pending else None
+                raise Conflict(
+                    f"query {query_id!r} is not the open question (that is {current!r}); "
+                    "GET the query again."
+                )
+            code = answer_code(live.config, answer)
+            now = time.time()
+            shown = pending.get("shown_at") or pending["created"]
+            payload = {
+                "number": pending["number"],
+                "index": pending["index"],
+                "options": pending["options"],
+                "answer": code,
+                "value": pending["value"],
+                "cost": pending["cost"],
+                "objective": pending["objective"],
+                "shown_at": shown,
+                "answered_at": now,
+                "seconds_to_answer": now - shown,
+            }
+            seq = live.n_events + 1
+            statements = extra(payload) if extra is not None else None
+            try:
+                self.store.append_event(
+                    session_id,
+                    "answer",
+                    payload,
+                    query_id=query_id,
+                    expect_seq=seq,
+                    extra=statements,
+                )
+            except sqlite3.IntegrityError:  # another request (or process) wrote first
+                self.log.refresh(live)
+                if live.done_reason is not None:
+                    raise Conflict(
+                        f"the session is finished ({live.done_reason}); nothing changed."
+                    ) from None
+                raise Conflict(
+                    f"query {query_id!r} was already answered; nothing changed."
+                ) from None
+            ahead = self.speculator.claim(live.id, live.n_events, int(pending["index"]), code)
+            if ahead is not None:
+                learner, selection, reason = ahead
+                learner.n_threads = self.selection_threads
+                live.learner = learner
+                count(live, seq, "answer", payload)
+            else:
+                self.log.apply(live, seq, "answer", payload)
+                selection, reason = next_query(
+                    live.learner, live.config, live.n_answers, live.n_events
+                )
+            self._settle(live, selection, reason)
+        return {"n_answers": live.n_answers, "done": live.done_reason is not None}
+
+    def stop(self, session_id: str) -> None:
+        """The person stops: the session is finished."""
+        live = self.log.live(session_id)
+        with live.lock:
+            self.log.refresh(live)
+            if live.done_reason is None:
+                self.store.set_done(session_id, "user")
+                self.log.refresh(live)
+                self.speculator.drop(session_id)
+                self.results.warm(session_id)
+
+
+def answer_code(config: dict[str, Any], answer: int | str) -> int:
+    """The stored code of an answer: 0 (A), 1 (B) or :data:`~dempref.choice.ABOUT_EQUAL`."""
+    if answer in (0, 1) and not isinstance(answer, bool):
+        return int(answer)
+    if answer == "about_equal":
+        if config["query_type"] != "weak":
+            raise BadRequest("'about_equal' is only an answer to weak queries.")
+        return ABOUT_EQUAL
+    raise BadRequest(f"`answer` must be 0 (A), 1 (B) or 'about_equal'; got {answer!r}.")

@@ -1,0 +1,181 @@
+"""The session log and its replay: a session in memory is its stored events applied in order.
+
+A session is a stored configuration plus an event log (demonstrations, then
+answers). Its :class:`~dempref.learner.Learner` lives in memory
+(:class:`Live`) and is rebuilt from the log after a restart. Every operation
+that draws random numbers gets its own generator seeded from ``(seed, step)``
+(:func:`seed_step`), so replaying the log gives the identical belief.
+
+Other processes may serve the same database. Before an operation decides
+anything, it compares the session's stored version with the one in memory and
+replays the events it missed (:meth:`SessionLog.refresh`), so every process
+decides from the committed log, exactly as one server would.
+
+The two steps of Algorithm 1 are functions of a learner here (:func:`update`,
+:func:`next_query`), shared by the answers and by their outcomes computed ahead
+of time (:mod:`dempref.app.speculation`), which must compute exactly the same.
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dempref.app.config import new_learner
+from dempref.app.errors import NotFound
+from dempref.app.resources import Resources
+from dempref.app.store import Store
+from dempref.errors import InputError
+from dempref.learner import Learner
+from dempref.search import Selection
+
+
+@dataclass
+class Live:
+    """A session in memory: its learner and a lock serializing its operations."""
+
+    id: str
+    config: dict[str, Any]
+    learner: Learner
+    n_demonstrations: int = 0
+    n_answers: int = 0
+    n_events: int = 0
+    done_reason: str | None = None
+    first_value: float | None = None
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    version: int = -1  # never a stored version: the first refresh replays the whole log
+
+
+def seed_step(learner: Learner, config: dict[str, Any], step: int, purpose: int = 0) -> None:
+    """Give the learner the generator of one step, so a replay draws the same numbers."""
+    learner.rng = np.random.default_rng([config["seed"], step, purpose])
+
+
+def update(learner: Learner, config: dict[str, Any], seq: int, index: int, answer: int) -> None:
+    """Condition ``learner`` on the answer of event ``seq`` to query ``index``."""
+    seed_step(learner, config, seq)
+    learner.update(int(index), int(answer))
+
+
+def next_query(
+    learner: Learner, config: dict[str, Any], n_answers: int, n_events: int
+) -> tuple[Selection | None, str | None]:
+    """The next selection, or why the session ends (``budget``, ``exhausted``,
+    ``stopping_rule``)."""
+    if n_answers >= int(config["max_queries"]):
+        return None, "budget"
+    seed_step(learner, config, n_events, 1)
+    try:
+        selection = learner.select()
+    except InputError:
+        return None, "exhausted"
+    if learner.should_stop(selection):
+        return selection, "stopping_rule"
+    return selection, None
+
+
+def fork(learner: Learner, n_threads: int | None = 1) -> Learner:
+    """A copy of ``learner`` that an update or a selection leaves the original unchanged
+    by (beliefs and samples are immutable; the list of asked queries is copied), scanning
+    in ``n_threads`` threads (the choice does not depend on the number of threads)."""
+    fork = copy.copy(learner)
+    fork.excluded = list(learner.excluded)
+    fork.n_threads = n_threads
+    return fork
+
+
+def count(live: Live, seq: int, kind: str, payload: dict[str, Any]) -> None:
+    """Count event ``seq`` in ``live`` (its learner already holds it)."""
+    if kind == "demonstration":
+        live.n_demonstrations += 1
+    else:
+        live.n_answers += 1
+        if live.first_value is None:
+            live.first_value = float(payload["value"])
+    live.n_events = seq
+
+
+class SessionLog:
+    """The sessions of this process in memory, each brought up to its committed log.
+
+    Args:
+        store: the database.
+        resources: domains and query sets (a session's learner is built over its set).
+        selection_threads: threads one query selection may use (the learners'
+            ``n_threads``).
+    """
+
+    def __init__(
+        self, store: Store, resources: Resources, *, selection_threads: int | None
+    ) -> None:
+        self.store = store
+        self.resources = resources
+        self.selection_threads = selection_threads
+        self._live: dict[str, Live] = {}
+        self._lock = threading.Lock()
+
+    def live(self, session_id: str) -> Live:
+        """The in-memory session, rebuilt from the store if needed and brought up to the
+        committed log (which another process may have moved)."""
+        live = self.cached(session_id)
+        if live is None:
+            live = self._build(session_id)
+        with live.lock:
+            self.refresh(live)
+        return live
+
+    def cached(self, session_id: str) -> Live | None:
+        """The in-memory session as it is, if this process holds it."""
+        with self._lock:
+            return self._live.get(session_id)
+
+    def _build(self, session_id: str) -> Live:
+        with self.resources.lock("session/" + session_id):
+            with self._lock:
+                if session_id in self._live:
+                    return self._live[session_id]
+            row = self.store.session(session_id)
+            if row is None:
+                raise NotFound(f"session {session_id!r} does not exist.")
+            learner = new_learner(
+                row.config,
+                self.resources.query_set(row.config),
+                n_threads=self.selection_threads,
+            )
+            live = Live(session_id, row.config, learner)
+            self.refresh(live)
+            with self._lock:
+                self._live[session_id] = live
+            return live
+
+    def refresh(self, live: Live) -> None:
+        """Replay the events committed since ``live`` last looked (hold ``live.lock``).
+
+        The version is read before the events: an event committed in between is
+        replayed now and the next look finds nothing more to replay.
+        """
+        version, done_reason = self.store.version(live.id)
+        if version == live.version:
+            return
+        for event in self.store.events(live.id, after=live.n_events):
+            self.apply(live, event.seq, event.kind, event.payload)
+        live.done_reason = done_reason
+        live.version = version
+
+    def apply(self, live: Live, seq: int, kind: str, payload: dict[str, Any]) -> None:
+        """Condition the learner on event ``seq`` and count it."""
+        if kind == "demonstration":
+            seed_step(live.learner, live.config, seq)
+            live.learner.add_demonstrations(np.asarray(payload["features"])[None, :])
+        else:
+            update(live.learner, live.config, seq, payload["index"], payload["answer"])
+        count(live, seq, kind, payload)
+
+    def forget(self, session_id: str) -> None:
+        """Drop the in-memory session (it is rebuilt from the store on next use)."""
+        with self._lock:
+            self._live.pop(session_id, None)

@@ -1,0 +1,201 @@
+"""What a session has learned: the weights, the robot's choice, the belief plot, the export.
+
+The robot's choice is the trajectory best under the current estimate: optimized
+over the domain's controls when :mod:`dempref.trajopt` applies, else the best
+of the query set. It is computed once per number of events and stored, and
+computed ahead of time when a session finishes (:meth:`Results.warm`), so the
+result page opens at once.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from dempref.app.errors import AppError
+from dempref.app.facts import UPLOAD_PREFIX
+from dempref.app.players import Players
+from dempref.app.priority import Priority
+from dempref.app.replay import Live, SessionLog
+from dempref.app.resources import Resources
+from dempref.app.store import Store
+from dempref.choice import ABOUT_EQUAL
+from dempref.errors import InputError
+
+OPTIMIZE_EVALUATIONS = {True: 4000, False: 600}
+"""Rollouts of the robot's choice on the result page, by ``Domain.smooth``: the
+simulator domains are 10-100 times slower per rollout (Fetch: 600 take about 6 s)."""
+
+OPTIMIZER = "#optimizer"
+"""Suffix of the domain objects that optimize the robot's choice (see
+:meth:`Results.robot_choice`)."""
+
+
+class Results:
+    """The result page and the export of sessions.
+
+    Args:
+        store: the database (the robot's choice and the plot are stored per session).
+        resources: domains and query sets.
+        log: the sessions in memory.
+        players: the media service (the robot's choice is rendered ahead of time).
+        priority: a finished session's result is computed as foreground work.
+    """
+
+    def __init__(
+        self,
+        store: Store,
+        resources: Resources,
+        log: SessionLog,
+        players: Players,
+        priority: Priority,
+    ) -> None:
+        self.store = store
+        self.resources = resources
+        self.log = log
+        self.players = players
+        self.priority = priority
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="dempref-result")
+
+    def close(self) -> None:
+        """Drop the results not computed yet."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def warm(self, session_id: str) -> None:
+        """Compute the result page's robot choice now, in the background (the session is
+        finished)."""
+        self._pool.submit(self._warm, session_id)
+
+    def _warm(self, session_id: str) -> None:
+        try:
+            with self.priority.foreground():
+                live = self.log.live(session_id)
+                self.players.prerender(live.id, live.config, self.robot_choice(live)["key"])
+        except (AppError, InputError, sqlite3.Error):
+            pass  # computed again, with the error shown, when the page asks
+
+    def result(self, session_id: str) -> dict[str, Any]:
+        """The learned weights with their spread, and the trajectory the robot now chooses."""
+        live = self.log.live(session_id)
+        samples = live.learner.samples
+        estimate = samples.mean_direction()
+        names = self.resources.feature_names(live.config)
+        choice = self.robot_choice(live)
+        return {
+            "feature_names": names,
+            "estimate": estimate.tolist(),
+            "mean": samples.weights.mean(axis=0).tolist(),
+            "std": samples.weights.std(axis=0).tolist(),
+            "quantiles": {
+                q: np.quantile(samples.weights, float(q), axis=0).tolist()
+                for q in ("0.05", "0.25", "0.5", "0.75", "0.95")
+            },
+            "samples": samples.weights.tolist(),
+            "robot_choice": {
+                "source": choice["source"],
+                "features": dict(zip(names, choice["features"], strict=True)),
+                "player_url": f"/api/sessions/{session_id}/media/{choice['key']}",
+                "media_url": f"/api/sessions/{session_id}/media/{choice['key']}/animation.gif",
+                "description": self.resources.describe(live.config, choice["features"]),
+            },
+            "plot_url": f"/api/sessions/{session_id}/result/weights.png",
+            "n_answers": live.n_answers,
+            "n_demonstrations": live.n_demonstrations,
+            "done": live.done_reason is not None,
+            "reason": live.done_reason,
+        }
+
+    def robot_choice(self, live: Live) -> dict[str, Any]:
+        """The trajectory best under the current estimate: optimized over the domain's
+        controls when :mod:`dempref.trajopt` applies, else the best of the query set
+        (cached in the store per number of events)."""
+        key = f"r{live.n_events}"
+        with self.resources.lock(f"choice/{live.id}/{key}"):  # once, if asked twice at once
+            cached = self.store.media(live.id, key, "choice")
+            if cached is not None:
+                return cached[1]
+            choice = self._robot_choice(live, key)
+            self.store.put_media(live.id, key, "choice", b"", choice)
+        return choice
+
+    def _robot_choice(self, live: Live, key: str) -> dict[str, Any]:
+        estimate = live.learner.samples.mean_direction()
+        query_set = live.learner.query_set
+        best = int(np.argmax(query_set.trajectory_features @ estimate))
+        choice = {
+            "source": "best of the query set",
+            "key": f"t{best}",
+            "features": query_set.trajectory_features[best].tolist(),
+        }
+        if not live.config["domain"].startswith(UPLOAD_PREFIX):
+            from dempref.trajopt import optimize_trajectory
+
+            # Its own domain object, so that hundreds of rollouts do not hold up the
+            # animations and teleoperation of other sessions on the shared one.
+            name = live.config["domain"]
+            domain = self.resources.domain(name + OPTIMIZER)
+            with self.resources.domain_lock(name + OPTIMIZER):
+                optimized = optimize_trajectory(
+                    domain,
+                    estimate,
+                    n_restarts=2,
+                    max_evaluations=OPTIMIZE_EVALUATIONS[bool(domain.smooth)],
+                    rng=np.random.default_rng([live.config["seed"], live.n_events, 2]),
+                )
+            if float(optimized.features @ estimate) > float(np.dot(choice["features"], estimate)):
+                choice = {
+                    "source": "optimized under the learned reward",
+                    "key": key,
+                    "params": np.asarray(optimized.params).tolist(),
+                    "features": np.asarray(optimized.features).tolist(),
+                }
+        return choice
+
+    def weights_plot(self, session_id: str) -> bytes:
+        """PNG of the belief over the weights (stored per number of events)."""
+        from dempref.app.plots import weights_png
+
+        live = self.log.live(session_id)
+        key = f"p{live.n_events}"
+        stored = self.store.media(session_id, key, "png")
+        if stored is not None:
+            return stored[0]
+        names = self.resources.feature_names(live.config)
+        data = weights_png(live.learner.samples.weights, names)
+        self.store.put_media(session_id, key, "png", data, {})
+        return data
+
+    def export(self, session_id: str) -> dict[str, Any]:
+        """Everything of a session: configuration, demonstrations, queries with answers and
+        timings, and the belief samples."""
+        live = self.log.live(session_id)
+        row = self.store.session(session_id)
+        names = self.resources.feature_names(live.config)
+        query_set = live.learner.query_set
+        demonstrations, queries = [], []
+        for event in self.store.events(session_id):
+            if event.kind == "demonstration":
+                demonstrations.append({"seq": event.seq, "created": event.created, **event.payload})
+            else:
+                payload = dict(event.payload)
+                code = payload["answer"]
+                payload["answer_label"] = "about_equal" if code == ABOUT_EQUAL else "AB"[code]
+                payload["features"] = query_set.query(payload["index"]).tolist()
+                queries.append({"seq": event.seq, "query_id": event.query_id, **payload})
+        return {
+            "session": {
+                "id": session_id,
+                "created": row.created,
+                "config": live.config,
+                "done": live.done_reason is not None,
+                "reason": live.done_reason,
+            },
+            "feature_names": names,
+            "demonstrations": demonstrations,
+            "queries": queries,
+            "estimate": live.learner.samples.mean_direction().tolist(),
+            "belief_samples": live.learner.samples.weights.tolist(),
+        }

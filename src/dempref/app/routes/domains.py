@@ -1,0 +1,69 @@
+"""Routes of the page, the domains a session can use and the building of their query sets."""
+
+from pathlib import Path
+
+from fastapi import APIRouter
+from fastapi.responses import FileResponse, Response
+from pydantic import Field
+
+from dempref.app.config import DEFAULT_COST, Strict, offered_domains
+from dempref.app.facts import domain_facts
+from dempref.app.sessions import SessionManager
+from dempref.domains import names
+
+STATIC = Path(__file__).resolve().parents[1] / "static"
+
+
+class PreparationRequest(Strict):
+    """The query set a session would use, to build before the session starts."""
+
+    domain: str = Field("driver", max_length=80, description="domain name or 'upload:<set id>'")
+
+
+def teleoperated_domains() -> list[str]:
+    """The registered domains (not the test variants) a person can teleoperate, in the
+    order they were registered."""
+    offered = set(offered_domains())
+    return [
+        name
+        for name in names(registration_order=True)
+        if name in offered and domain_facts(name).teleoperation is not None
+    ]
+
+
+def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
+    """The routes of the page and the domains."""
+    routes = APIRouter()
+
+    @routes.get("/", include_in_schema=False)
+    def index() -> FileResponse:
+        return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
+
+    @routes.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> Response:
+        return Response(status_code=204)
+
+    @routes.get("/api/domains", tags=["domains"])
+    def domains() -> dict:
+        """The domains a session can use, the default first, with each one's default cost
+        of a question and whether its query set is built."""
+        listed = sorted(manager.domains, key=lambda n: (n != default_domain, n))
+        ready = {}
+        for name in listed:
+            found = manager.resources.preparation(manager.check_config({"domain": name}))
+            ready[name] = bool(found and found.status()["ready"])
+        return {
+            "default": default_domain,
+            "domains": listed,
+            "teleoperation": teleoperated_domains(),
+            "default_costs": {name: DEFAULT_COST.get(name, 0.0) for name in listed},
+            "ready": ready,
+        }
+
+    @routes.post("/api/preparations", status_code=202, tags=["domains"])
+    def prepare(body: PreparationRequest) -> dict:
+        """Start building the query set of a domain (if it is not built or being built);
+        its progress: ``ready``, ``fraction``, ``eta_seconds``. Poll with the same call."""
+        return manager.prepare(body.model_dump()).status()
+
+    return routes

@@ -1,0 +1,97 @@
+"""Routes of the user-study mode (:mod:`dempref.app.study`): studies, participants, their
+questions, answers, final comparisons and media."""
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Request, Response
+
+from dempref.app.routes import Heavy
+from dempref.app.routes.media import check_key, media_response, player_links
+from dempref.app.sessions import SessionManager
+from dempref.app.study import FinalRating, Studies, StudyAnswer, StudyRequest
+
+
+def router(manager: SessionManager, heavy: Heavy) -> APIRouter:
+    """The routes of the user-study mode."""
+    routes = APIRouter()
+    studies = Studies(manager)
+
+    def password(request: Request) -> str | None:
+        return request.headers.get("x-study-password")
+
+    def client(request: Request) -> str:
+        return request.client.host if request.client else ""
+
+    def participant_token(participant_id: str, request: Request) -> str | None:
+        header = request.headers.get("authorization", "")
+        if header.lower().startswith("bearer "):
+            return header[7:].strip()
+        return request.cookies.get(f"dempref_p_{participant_id}")
+
+    Password = Annotated[str | None, Depends(password)]
+    Client = Annotated[str, Depends(client)]
+    Token = Annotated[str | None, Depends(participant_token)]
+
+    @routes.post("/api/studies", status_code=201, tags=["studies"])
+    def create_study(body: StudyRequest, who: Client) -> dict:
+        """Define a study; the password protects its dashboard and export."""
+        study_id = studies.create(body, who)
+        return {"id": study_id, "join_url": f"/#/study/{study_id}/join"}
+
+    @routes.get("/api/studies/{study_id}", tags=["studies"])
+    def dashboard(study_id: str, secret: Password, who: Client) -> dict:
+        """Participants and their progress (header ``X-Study-Password``)."""
+        return studies.dashboard(study_id, secret, who)
+
+    @routes.get("/api/studies/{study_id}/export", tags=["studies"])
+    def export(study_id: str, secret: Password, who: Client) -> dict:
+        """All responses: answers, timings, survey items, final comparisons."""
+        return studies.export(study_id, secret, who)
+
+    @routes.post("/api/studies/{study_id}/participants", status_code=201, tags=["studies"])
+    def join(study_id: str, response: Response) -> dict:
+        """Join a study (the link participants get); returns the participant's token."""
+        participant_id, token, _ = studies.join(study_id)
+        response.set_cookie(
+            f"dempref_p_{participant_id}", token, httponly=True, samesite="strict", path="/"
+        )
+        return {"id": participant_id, "token": token}
+
+    @routes.get("/api/participants/{participant_id}/query", tags=["studies"])
+    def next_step(participant_id: str, token: Token) -> dict:
+        """The next question (``stage: question``), final comparison, or ``stage: done``."""
+        with manager.priority.foreground():
+            return studies.next(participant_id, token)
+
+    @routes.post("/api/participants/{participant_id}/answers", tags=["studies"])
+    def answer(participant_id: str, token: Token, body: StudyAnswer) -> dict:
+        """Answer the open question with the two survey items."""
+        with manager.priority.foreground():
+            return studies.answer(participant_id, token, body)
+
+    @routes.post("/api/participants/{participant_id}/final", tags=["studies"])
+    def final(participant_id: str, token: Token, body: FinalRating) -> dict:
+        """The final 7-point comparison of the current pair of algorithms."""
+        return studies.final(participant_id, token, body)
+
+    @routes.get("/api/participants/{participant_id}/media/{session_id}/{key}", tags=["studies"])
+    async def participant_media(
+        participant_id: str, session_id: str, key: str, token: Token
+    ) -> dict:
+        """Player metadata of an option shown to the participant."""
+        studies.session_of(participant_id, token, session_id)
+        check_key(key)
+        meta = await heavy(manager.player, session_id, key)
+        return player_links(meta, f"/api/participants/{participant_id}/media/{session_id}/{key}")
+
+    @routes.get(
+        "/api/participants/{participant_id}/media/{session_id}/{key}/{name}", tags=["studies"]
+    )
+    async def participant_media_file(
+        participant_id: str, session_id: str, key: str, name: str, token: Token
+    ) -> Response:
+        """A media file of an option shown to the participant."""
+        studies.session_of(participant_id, token, session_id)
+        return await media_response(heavy, manager, session_id, key, name)
+
+    return routes
