@@ -8,7 +8,7 @@ The app reads them here, without making the domain.
 
 from __future__ import annotations
 
-from dempref.domains import Domain, domain_class
+from dempref.domains import Domain, domain_class, names
 from dempref.errors import DependencyNotInstalled
 
 UPLOAD_PREFIX = "upload:"
@@ -18,11 +18,11 @@ UPLOAD_PREFIX = "upload:"
 def domain_facts(name: str) -> type[Domain]:
     """The class of the app's domain ``name``, whose attributes are the domain's facts.
 
-    An uploaded trajectory set, and a domain whose optional dependencies are not
-    installed, get the base class and its defaults: no teleoperation, slow,
-    generic phrases.
+    An uploaded trajectory set (or any name no domain is registered under), and a
+    domain whose optional dependencies are not installed, get the base class and
+    its defaults: no teleoperation, slow, generic phrases.
     """
-    if name.startswith(UPLOAD_PREFIX):
+    if name.startswith(UPLOAD_PREFIX) or name not in names():
         return Domain
     try:
         return domain_class(name)
