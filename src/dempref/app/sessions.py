@@ -25,12 +25,9 @@ from __future__ import annotations
 
 import functools
 import secrets
-import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from dempref._checks import check_positive_int
 from dempref.app.config import Offer, check_config, offered_domains
@@ -47,7 +44,6 @@ from dempref.app.security import check_token, new_token, token_hash
 from dempref.app.speculation import Speculator
 from dempref.app.store import Store
 from dempref.domains import Domain
-from dempref.queries import QuerySet
 
 __all__ = [
     "UPLOAD_PREFIX",
@@ -156,26 +152,10 @@ class SessionManager:
         """The shared domain object ``name`` (rollouts under :meth:`domain_lock`)."""
         return self.resources.domain(name)
 
-    def domain_lock(self, name: str) -> threading.Lock:
-        """Serializes rollouts of a domain (simulators are not thread-safe)."""
-        return self.resources.domain_lock(name)
-
-    def query_set(self, config: dict[str, Any]) -> QuerySet:
-        """The session's query set (built once per process)."""
-        return self.resources.query_set(config)
-
     def prepare(self, request: dict[str, Any]) -> Preparation:
         """Start building the query set a session with ``request`` would use (see
         :class:`~dempref.app.resources.Preparation` for its progress)."""
         return self.resources.prepare(self.check_config(request))
-
-    def feature_names(self, config: dict[str, Any]) -> list[str]:
-        """Names of the session's features."""
-        return self.resources.feature_names(config)
-
-    def feature_scale(self, config: dict[str, Any]) -> np.ndarray:
-        """Spread ``(d,)`` of each feature over the query set's trajectories."""
-        return self.resources.feature_scale(config)
 
     # ----- creation ---------------------------------------------------------------------------
     def check_config(self, request: dict[str, Any]) -> dict[str, Any]:
@@ -194,7 +174,7 @@ class SessionManager:
         """Create a session; returns ``(id, token)``. Waits for the query set if it is
         being built (:meth:`prepare` starts that earlier and shows its progress)."""
         config = self.check_config(request)
-        self.query_set(config)  # fail now, not at the first question, if it cannot be built
+        self.resources.query_set(config)  # fail now, not at the first question
         session_id = secrets.token_hex(8)
         token = token or new_token()
         self.store.create_session(
@@ -240,7 +220,7 @@ class SessionManager:
         return {
             "id": session_id,
             "config": {k: v for k, v in live.config.items() if k != "seed"},
-            "feature_names": self.feature_names(live.config),
+            "feature_names": self.resources.feature_names(live.config),
             "teleoperation": mode is not None,
             "teleop_mode": mode,
             "n_demonstrations": live.n_demonstrations,
@@ -299,10 +279,6 @@ class SessionManager:
     def result(self, session_id: str) -> dict[str, Any]:
         """The learned weights with their spread, and the trajectory the robot now chooses."""
         return self.results.result(session_id)
-
-    def robot_choice(self, live: Live) -> dict[str, Any]:
-        """The trajectory best under the current estimate (:meth:`Results.robot_choice`)."""
-        return self.results.robot_choice(live)
 
     def weights_plot(self, session_id: str) -> bytes:
         """PNG of the belief over the weights (stored per number of events)."""
