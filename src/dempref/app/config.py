@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from dempref.acquisition import ACQUISITIONS
 from dempref.app.errors import BadRequest
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
+from dempref.app.store import Store
 from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
 from dempref.choice import CHOICE_MODELS, make_choice_model
 from dempref.domains import names
@@ -115,7 +116,7 @@ class Offer:
     query_seed: int = 0
 
 
-def check_config(request: dict[str, Any], offer: Offer, store: Any) -> dict[str, Any]:
+def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[str, Any]:
     """A complete, validated configuration from a (partial) request.
 
     Args:

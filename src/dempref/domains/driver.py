@@ -128,7 +128,7 @@ class Driver(Domain):
     n_chunks = 5
     control_low = np.array([-1.0, -1.0])  # steer (rad per unit of distance), acc (units/s²)
     control_high = np.array([1.0, 1.0])
-    teleoperation = "browser"  # the page replicates these dynamics (static/driver.js)
+    teleoperation = "browser"  # the page replicates these dynamics (dempref/app/static/driver.js)
     speed = "fast"  # features vectorized over trajectories
     phrases = {
         "lane": ("keeps closer to the lane centre", "strays further from the lane centre"),
