@@ -119,8 +119,10 @@ def test_ranking_encoding_errors_name_the_argument():
 
 def test_rank_is_registered_and_the_belief_learns_from_rankings():
     assert CHOICE_MODELS["rank"] is Ranking
-    model = make_choice_model("rank", beta=2.0, delta=1.0)
+    model = make_choice_model("rank", beta=2.0)
     assert model == Ranking(beta=2.0)
+    with pytest.raises(InputError, match="no parameter 'delta'"):
+        make_choice_model("rank", beta=2.0, delta=1.0)  # a ranking has no About Equal
     w_true = np.array([1.0, 0.0])
     belief = Belief(2, model)
     query = np.array([[1.0, 0.0], [0.0, 0.0], [-1.0, 0.0]])

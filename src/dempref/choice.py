@@ -30,6 +30,7 @@ References:
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -517,7 +518,7 @@ CHOICE_MODELS: dict[str, type] = {"strict": Strict, "weak": Weak, "rank": Rankin
 def model_parameters(name: str) -> tuple[str, ...]:
     """The parameters of the choice model called ``name`` (e.g. ``("beta", "delta")``)."""
     check_choice("query", name, CHOICE_MODELS)
-    return tuple(CHOICE_MODELS[name].__dataclass_fields__)
+    return tuple(f.name for f in dataclasses.fields(CHOICE_MODELS[name]))
 
 
 def make_choice_model(name: str, **params: float) -> ChoiceModel:

@@ -30,7 +30,7 @@ from dempref.belief import (
     SamplerSettings,
     largest_divisor,
 )
-from dempref.choice import CHOICE_MODELS, ChoiceModel, make_choice_model
+from dempref.choice import CHOICE_MODELS, ChoiceModel, make_choice_model, model_parameters
 from dempref.errors import InputError
 from dempref.learner import DEFAULT_NORMALIZER_SIZE, Learner
 from dempref.queries import QuerySource
@@ -160,7 +160,7 @@ class LearnerSpec:
     def choice_model(self) -> ChoiceModel:
         """The choice model, with this spec's ``beta`` (and ``delta`` for weak queries)."""
         params = {"beta": self.beta}
-        if "delta" in CHOICE_MODELS[self.choice].__dataclass_fields__:
+        if "delta" in model_parameters(self.choice):
             params["delta"] = self.delta
         return make_choice_model(self.choice, **params)
 

@@ -36,13 +36,18 @@ def test_the_facts_of_the_built_in_domains():
     }
 
 
-def test_the_reference_weights_are_the_experiments_hand_tuned_weights():
-    from dempref.experiments.common import FIXED_WEIGHTS
+HAND_TUNED = {
+    "driver": (0.5, -0.2, 0.2, -0.7),
+    "lunar_lander": (-0.4, 0.4, -0.2, -0.7),
+    "fetch": (-0.9, -0.3, 0.6),
+}
+"""The true weights of the paper's demonstration runs (the authors' code)."""
 
+
+def test_the_reference_weights_are_the_papers_hand_tuned_weights():
     for name in BUILT_IN:
-        expected = FIXED_WEIGHTS.get(name.removesuffix("_test"))
+        expected = HAND_TUNED.get(name.removesuffix("_test"))
         assert domain_class(name).reference_weights == expected, name
-    assert {n for n in BUILT_IN if domain_class(n).reference_weights} >= set(FIXED_WEIGHTS)
 
 
 def test_the_class_is_found_without_making_a_domain(monkeypatch):

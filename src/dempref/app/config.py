@@ -21,17 +21,31 @@ from dempref.acquisition import ACQUISITIONS
 from dempref.app.errors import BadRequest
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
 from dempref.app.store import Store
-from dempref.belief import DEMO_LIKELIHOODS, SamplerSettings
+from dempref.belief import DEMO_LIKELIHOODS
 from dempref.choice import CHOICE_MODELS, make_choice_model
 from dempref.domains import names
+from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec, make_learner
 from dempref.queries import QuerySet
-from dempref.stopping import COSTS, make_cost
+from dempref.stopping import COSTS
 
-QueryType = Literal["weak", "strict"]
-"""The choice models a session offers."""
-Acquisition = Literal["information", "volume", "random"]
-"""The acquisition functions a session offers."""
+
+def _answered_by_buttons(name: str) -> bool:
+    """Whether a person answers the model's two-option queries by one button per answer
+    (an option, or About Equal), as the page asks; a ranking is not such an answer."""
+    model = make_choice_model(name)
+    return all(isinstance(v, int | str) for v in model.answer_values(2))
+
+
+QUERY_TYPES = tuple(name for name in CHOICE_MODELS if _answered_by_buttons(name))
+"""The choice models a session offers: those of the library answered by a button."""
+ACQUISITION_NAMES = tuple(ACQUISITIONS)
+"""The acquisition functions a session offers: every one of the library's."""
+QueryType = Literal[QUERY_TYPES]  # type: ignore[valid-type]
+Acquisition = Literal[ACQUISITION_NAMES]  # type: ignore[valid-type]
+CostKind = Literal[tuple(COSTS)]  # type: ignore[valid-type]
+DemoLikelihood = Literal[DEMO_LIKELIHOODS]  # type: ignore[valid-type]
 
 DEFAULT_COST = {
     # epsilon (bits) of the query-independent cost tuned by `dempref experiment
@@ -67,8 +81,8 @@ class SessionRequest(Strict):
         le=100.0,
         description="epsilon of the query cost (bits); default the domain's tuned value",
     )
-    cost_kind: Literal["constant", "interpretability"] = "constant"
-    demo_likelihood: Literal["normalized", "paper"] = Field(
+    cost_kind: CostKind = "constant"
+    demo_likelihood: DemoLikelihood = Field(
         "normalized",
         description="compare a demonstration with the query set's trajectories, or the "
         "paper's unnormalized term",
@@ -139,7 +153,7 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
             f"got {domain!r}."
         )
     for key, table in (
-        ("query_type", CHOICE_MODELS),
+        ("query_type", QUERY_TYPES),
         ("acquisition", ACQUISITIONS),
         ("cost_kind", COSTS),
         ("demo_likelihood", DEMO_LIKELIHOODS),
@@ -150,6 +164,10 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
             )
     if config["cost"] is None:
         config["cost"] = DEFAULT_COST.get(domain, 0.0)
+    try:
+        config["learner"] = learner_spec(config).to_json()
+    except InputError as exc:
+        raise BadRequest(str(exc)) from None
     fast = domain.startswith(UPLOAD_PREFIX) or domain_facts(domain).speed == "fast"
     config.setdefault(
         "n_queries", offer.n_queries if fast else min(offer.n_queries, offer.sim_queries)
@@ -157,6 +175,25 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
     config.setdefault("query_seed", offer.query_seed)
     config.setdefault("seed", secrets.randbelow(2**31))
     return config
+
+
+def learner_spec(config: dict[str, Any]) -> LearnerSpec:
+    """The learner specification of a session: the one it stored (``config["learner"]``),
+    or, for a session stored before specifications, the one its fields describe."""
+    if "learner" in config:
+        return LearnerSpec.from_json(config["learner"])
+    return LearnerSpec(
+        choice=config["query_type"],
+        acquisition=config["acquisition"],
+        cost=float(config["cost"]),
+        cost_kind=config["cost_kind"],
+        # A person's demonstration is compared with the trajectories of the session's
+        # query set. Sessions stored before the choice existed replay with the paper's form.
+        demo_likelihood=config.get("demo_likelihood", "paper"),
+        beta_demo=None if config["beta_demo"] is None else float(config["beta_demo"]),
+        n_samples=int(config["n_samples"]),
+        n_chains=25,
+    )
 
 
 def new_learner(config: dict[str, Any], query_set: QuerySet, *, n_threads: int | None) -> Learner:
@@ -167,17 +204,9 @@ def new_learner(config: dict[str, Any], query_set: QuerySet, *, n_threads: int |
         query_set: the session's query set.
         n_threads: threads one query selection may use (None: the learner's default).
     """
-    return Learner(
+    return make_learner(
+        learner_spec(config),
         query_set,
-        make_choice_model(config["query_type"]),
-        acquisition=config["acquisition"],
-        cost=make_cost(config["cost_kind"], float(config["cost"])),
-        # A person's demonstration is compared with the trajectories of the session's
-        # query set. Sessions stored before the choice existed replay with the paper's form.
-        demo_likelihood=config.get("demo_likelihood", "paper"),
-        beta_demo=None if config["beta_demo"] is None else float(config["beta_demo"]),
-        sampler=SamplerSettings(n_samples=int(config["n_samples"]), n_chains=25),
-        exclude_asked=True,
+        np.random.default_rng([config["seed"], 0]),
         n_threads=n_threads,
-        rng=np.random.default_rng([config["seed"], 0]),
     )

@@ -29,7 +29,8 @@ from dempref.app.resources import Resources
 from dempref.app.results import Results
 from dempref.app.speculation import Outcome, Round, Speculator
 from dempref.app.store import Store
-from dempref.choice import ABOUT_EQUAL
+from dempref.choice import ChoiceModel
+from dempref.errors import InputError
 from dempref.learner import Learner
 from dempref.search import Selection
 
@@ -160,7 +161,7 @@ class Questions:
                 }
                 for label, option, f in zip("AB", pending["options"], features, strict=True)
             ],
-            "answers": [0, 1, "about_equal"] if config["query_type"] == "weak" else [0, 1],
+            "answers": live.learner.choice.answer_values(len(features)),
             "explanation": explain(config["domain"], names, features, scale),
             "progress": {
                 "number": pending["number"],
@@ -219,7 +220,7 @@ class Questions:
         # Likeliest answer first: its mean probability under the belief samples.
         log_probs = base.choice.log_probs(base.samples.weights, base.query_set.query(index)[None])
         probabilities = np.exp(log_probs).mean(axis=0)[0]
-        answers = [0, 1, ABOUT_EQUAL] if config["query_type"] == "weak" else [0, 1]
+        answers = range(base.choice.n_answers(len(base.query_set.query(index))))
         outcomes = [Outcome(a, float(probabilities[a])) for a in answers]
         self.speculator.submit(Round(live.id, n_events, index, outcomes, after))
 
@@ -257,7 +258,7 @@ class Questions:
                     f"query {query_id!r} is not the open question (that is {current!r}); "
                     "GET the query again."
                 )
-            code = answer_code(live.config, answer)
+            code = answer_code(live.learner.choice, answer)
             now = time.time()
             shown = pending.get("shown_at") or pending["created"]
             payload = {
@@ -318,12 +319,14 @@ class Questions:
                 self.results.warm(session_id)
 
 
-def answer_code(config: dict[str, Any], answer: int | str) -> int:
-    """The stored code of an answer: 0 (A), 1 (B) or :data:`~dempref.choice.ABOUT_EQUAL`."""
-    if answer in (0, 1) and not isinstance(answer, bool):
-        return int(answer)
-    if answer == "about_equal":
-        if config["query_type"] != "weak":
-            raise BadRequest("'about_equal' is only an answer to weak queries.")
-        return ABOUT_EQUAL
-    raise BadRequest(f"`answer` must be 0 (A), 1 (B) or 'about_equal'; got {answer!r}.")
+def answer_code(choice: ChoiceModel, answer: int | str) -> int:
+    """The stored code of an answer to a two-option query, as the choice model encodes it:
+    0 (A), 1 (B) or its About Equal answer (:data:`~dempref.choice.ABOUT_EQUAL`)."""
+    if answer == "about_equal" and choice.about_equal is None:
+        raise BadRequest("'about_equal' is only an answer to weak queries.")
+    try:
+        return choice.encode_answer(answer, 2)
+    except InputError:
+        raise BadRequest(
+            f"`answer` must be 0 (A), 1 (B) or 'about_equal'; got {answer!r}."
+        ) from None

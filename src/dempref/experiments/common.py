@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 
 from dempref.belief import Belief, SamplerSettings
+from dempref.domains import domain_class
+from dempref.errors import InputError
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.learner import NORMALIZER_SEED
 from dempref.learner_spec import LearnerSpec, make_learner
@@ -56,13 +58,6 @@ def query_set_for(domain: str, settings: Settings) -> QuerySet:
     cache = str(settings.cache_dir) if settings.cache_dir else None
     return _query_set(domain, settings.query_set_size, settings.seed, cache)
 
-
-FIXED_WEIGHTS = {
-    "driver": (0.5, -0.2, 0.2, -0.7),
-    "lunar_lander": (-0.4, 0.4, -0.2, -0.7),
-    "fetch": (-0.9, -0.3, 0.6),
-}
-"""Hand-tuned true weights of the paper's demonstration runs (the authors' code)."""
 
 LEARNER_OPTIONS = {
     "acquisition": "acquisition",
@@ -131,7 +126,13 @@ def make_user(
     seeds = run_seeds(spec, settings)
     weights = None
     if fixed_weights:
-        weights = np.asarray(FIXED_WEIGHTS[spec.domain], dtype=float)
+        reference = domain_class(spec.domain).reference_weights
+        if reference is None:
+            raise InputError(
+                f"domain {spec.domain!r} has no reference weights for `fixed_weights`; "
+                "use random users (fixed_weights=False)."
+            )
+        weights = np.asarray(reference, dtype=float)
         weights = weights / np.linalg.norm(weights)
     person = simulated_user(learner, query_set.d, seeds, weights=weights, random_delta=random_delta)
     demos = demonstrations(
@@ -205,7 +206,7 @@ def teach(
         spec: the run.
         settings: the sweep's settings.
         n_demos, demo_source: the user's demonstrations.
-        fixed_weights: use the domain's reference weights (the paper's hand-tuned ones).
+        fixed_weights: use the domain's ``reference_weights`` (the paper's hand-tuned ones).
         random_delta: the user's true delta is uniform on this range.
         cost_scale: divides the feature gaps of the interpretability cost;
             ``"typical"``: the median largest gap of the domain's query set
