@@ -76,3 +76,15 @@ def test_domain_class_of_registered_classes_and_plain_factories(monkeypatch):
 def test_a_domain_without_facts_takes_the_defaults():
     assert (Domain.teleoperation, Domain.speed, dict(Domain.phrases)) == (None, "slow", {})
     assert Domain.reference_weights is None
+
+
+def test_the_registry_refuses_unknown_names_and_arguments():
+    from dempref.domains import make
+    from dempref.errors import InputError
+
+    with pytest.raises(InputError, match="unknown domain 'lsd'"):
+        make("lsd")
+    with pytest.raises(InputError, match="takes no argument 'bogus'; it takes none"):
+        make("lds", bogus=1)
+    with pytest.raises(InputError, match="takes no argument 'bogus'; it takes n_threads"):
+        make("fetch", bogus=1, n_threads=1)

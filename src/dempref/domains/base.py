@@ -14,6 +14,7 @@ implement :meth:`Domain.rollout_controls` and :meth:`Domain.trajectory_features`
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -254,7 +255,23 @@ def domain_class(name: str) -> type[Domain]:
 
 
 def make(name: str, **kwargs: Any) -> Domain:
-    """Return a new domain by name, e.g. ``make("driver")``."""
+    """Return a new domain by name, e.g. ``make("driver")``.
+
+    Raises:
+        InputError: for an unknown name, or an argument the domain does not take.
+    """
     if name not in _REGISTRY:
         raise InputError(f"unknown domain {name!r}; expected one of {', '.join(names())}.")
+    if kwargs:
+        parameters = inspect.signature(domain_class(name)).parameters.values()
+        if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+            accepted = [
+                p.name for p in parameters if p.kind is not inspect.Parameter.VAR_POSITIONAL
+            ]
+            unknown = sorted(set(kwargs) - set(accepted))
+            if unknown:
+                raise InputError(
+                    f"domain {name!r} takes no argument {', '.join(map(repr, unknown))}; "
+                    + (f"it takes {', '.join(accepted)}." if accepted else "it takes none.")
+                )
     return _REGISTRY[name](**kwargs)
