@@ -191,13 +191,7 @@ class LearnerSpec:
         their defaults, unknown ones are refused."""
         if not isinstance(data, Mapping):
             raise InputError(f"a learner specification is a JSON object; got {data!r}.")
-        unknown = sorted(set(data) - FIELDS)
-        if unknown:
-            raise InputError(
-                f"unknown learner setting(s) {', '.join(map(repr, unknown))}; expected some of "
-                + ", ".join(sorted(FIELDS))
-                + "."
-            )
+        _refuse_unknown(data)
         values = dict(data)
         if isinstance(values.get("learn"), list):
             values["learn"] = tuple(values["learn"])
@@ -205,13 +199,7 @@ class LearnerSpec:
 
     def replace(self, **changes: Any) -> LearnerSpec:
         """A copy with ``changes`` (checked like a new spec; unknown names are refused)."""
-        unknown = sorted(set(changes) - FIELDS)
-        if unknown:
-            raise InputError(
-                f"unknown learner setting(s) {', '.join(map(repr, unknown))}; expected some of "
-                + ", ".join(sorted(FIELDS))
-                + "."
-            )
+        _refuse_unknown(changes)
         return replace(self, **changes)
 
 
@@ -263,6 +251,16 @@ RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
 """Settings that are valid alone but not together, with the fix."""
 
 FIELDS = frozenset(f.name for f in fields(LearnerSpec))
+
+
+def _refuse_unknown(names: Any) -> None:
+    unknown = sorted(set(names) - FIELDS)
+    if unknown:
+        raise InputError(
+            f"unknown learner setting(s) {', '.join(map(repr, unknown))}; expected some of "
+            + ", ".join(sorted(FIELDS))
+            + "."
+        )
 
 
 def make_learner(
