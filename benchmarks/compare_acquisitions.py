@@ -25,6 +25,7 @@ from dempref.acquisition import ACQUISITIONS
 from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, simulate
+from dempref.strategies import STRATEGY_NAMES
 from dempref.users import CALIBRATED_BETA
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,17 +86,13 @@ def time_selections(query_set: QuerySet, repeats: int = 5) -> list[str]:
         return float(np.median(times))
 
     rows = []
-    for name in ACQUISITIONS:
-        acquisition = get_acquisition(name)
-        if acquisition.is_random:
-            seconds = median_seconds(lambda: select_random(query_set, rng=3))
-        else:
-            seconds = median_seconds(
-                lambda a=acquisition: select_query(
-                    query_set, Objective(samples, Strict(), a, rng=3)
-                )
-            )
+    for name, acquisition in ACQUISITIONS.items():
+        seconds = median_seconds(
+            lambda a=acquisition: select_query(query_set, Objective(samples, Strict(), a, rng=3))
+        )
         rows.append(f"| {name} | one query | {seconds:.4f} |")
+    seconds = median_seconds(lambda: select_random(query_set, rng=3))
+    rows.append(f"| random | one query | {seconds:.4f} |")
     information = get_acquisition("information")
     for method in BATCH_METHODS:
         seconds = median_seconds(
@@ -117,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--queries", type=int, default=20)
     parser.add_argument("--no-driver", action="store_true")
-    parser.add_argument("--acquisitions", default=",".join(ACQUISITIONS))
+    parser.add_argument("--acquisitions", default=",".join(STRATEGY_NAMES))
     parser.add_argument("--out", default=None, help="also write the table to this file")
     parser.add_argument(
         "--timing", action="store_true", help="only time selections (fixed belief, M = 100)"

@@ -113,6 +113,7 @@ def test_information_gain_equals_exact_mutual_information_of_a_discrete_belief(n
 
 def test_acquisition_registry():
     assert get_acquisition("information").supports_stopping
-    assert get_acquisition("random").is_random
+    with pytest.raises(InputError, match="acquisition"):
+        get_acquisition("random")  # a selection strategy, not an acquisition
     with pytest.raises(InputError, match="acquisition"):
         get_acquisition("entropy")

@@ -77,7 +77,7 @@ def test_every_new_acquisition_is_registered_with_a_cited_docstring():
     }
     for name in NEW:
         acquisition = ACQUISITIONS[name]
-        assert acquisition.name == name and not acquisition.is_random
+        assert acquisition.name == name
         assert not acquisition.supports_stopping
         assert any(year in functions[name].__doc__ for year in ("2017", "2019", "2020"))
     assert not ACQUISITIONS["regret"].needs_probabilities
@@ -197,8 +197,8 @@ def test_the_objective_draws_the_context_once_and_refuses_the_random_baseline():
     objective = Objective(samples, Strict(), get_acquisition("thompson"), rng=3)
     expected = prepare_thompson(samples, np.random.default_rng(3))
     np.testing.assert_array_equal(objective.context, expected)
-    with pytest.raises(InputError, match="random acquisition has no per-query value"):
-        Objective(samples, Strict(), get_acquisition("random"))
+    with pytest.raises(InputError, match="Random selection is a strategy of its own"):
+        Objective(samples, Strict(), "random")
 
 
 def test_thompson_needs_k_samples():

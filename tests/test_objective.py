@@ -74,8 +74,8 @@ def test_brute_force_argmax_over_a_small_set():
 def test_objective_checks_its_inputs():
     with pytest.raises(InputError, match="`samples` must be a BeliefSamples"):
         Objective(np.zeros((4, 2)), Strict(), get_acquisition("information"))
-    with pytest.raises(InputError, match="random acquisition has no per-query value"):
-        Objective(BeliefSamples(np.zeros((4, 2))), Strict(), get_acquisition("random"))
+    with pytest.raises(InputError, match="Random selection is a strategy of its own"):
+        Objective(BeliefSamples(np.zeros((4, 2))), Strict(), "random")
 
 
 # ----- random selection: the draws of the null acquisition it replaces -------------------------

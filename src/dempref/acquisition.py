@@ -351,8 +351,9 @@ class Acquisition:
 
     Attributes:
         name: the CLI name.
-        score: ``(p, log_p) -> (n,)``, the simple form; ``None`` for the random
-            baseline or when ``evaluate`` is given.
+        score: ``(p, log_p) -> (n,)``, the simple form; ``None`` when ``evaluate``
+            is given. (The random baseline is not an acquisition: it is a selection
+            strategy of its own, :class:`dempref.strategies.RandomQuery`.)
         supports_stopping: whether the optimal-stopping rule is meaningful for it
             (Theorem 3 holds for information gain only).
         evaluate: ``(p, log_p, features, context) -> (n,)``, the extended form
@@ -370,13 +371,6 @@ class Acquisition:
     prepare: Prepare | None = None
     needs_probabilities: bool = True
 
-    @property
-    def is_random(self) -> bool:
-        """Whether this is the name of the random baseline: it has no per-query value,
-        so no :class:`~dempref.objective.Objective`; the learner selects with the
-        source's ``select_random`` instead."""
-        return self.score is None and self.evaluate is None
-
     def context(self, samples: Any, rng: np.random.Generator) -> Any:
         """The per-selection context: ``prepare(samples, rng)``, or ``None``."""
         return None if self.prepare is None else self.prepare(samples, rng)
@@ -392,14 +386,13 @@ class Acquisition:
         if self.evaluate is not None:
             return self.evaluate(p, log_p, features, context)
         if self.score is None:
-            raise InputError("the random acquisition has no per-query value to score.")
+            raise InputError(f"acquisition {self.name!r} has neither `score` nor `evaluate`.")
         return self.score(p, log_p)
 
 
 ACQUISITIONS: dict[str, Acquisition] = {
     "information": Acquisition("information", information_gain, supports_stopping=True),
     "volume": Acquisition("volume", volume_removal, supports_stopping=False),
-    "random": Acquisition("random", None, supports_stopping=False),
     "maxmin": Acquisition("maxmin", maxmin_volume_removal, supports_stopping=False),
     "disagreement": Acquisition(
         "disagreement",

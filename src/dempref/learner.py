@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from dempref._checks import check_choice, check_positive_int
-from dempref.acquisition import Acquisition, get_acquisition
+from dempref.acquisition import Acquisition
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
     BETA_MAX,
@@ -32,10 +32,11 @@ from dempref.belief import (
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError
 from dempref.metrics import alignment
-from dempref.objective import Objective, Selection
+from dempref.objective import Selection
 from dempref.queries import QuerySource
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import CostFunction, should_stop
+from dempref.strategies import Maximize, Strategy, query_strategy
 
 Answerer = Callable[[np.ndarray], int]
 """Anything that answers a query ``(K, d)`` with an integer answer."""
@@ -157,9 +158,8 @@ class Learner:
         choice.check_options(query_set.n_options)
         self.query_set = query_set
         self.choice = choice
-        self.acquisition = (
-            get_acquisition(acquisition) if isinstance(acquisition, str) else acquisition
-        )
+        self.strategy: Strategy = query_strategy(acquisition)
+        self.acquisition: Acquisition | None = getattr(self.strategy, "acquisition", None)
         self.cost = cost
         self.sampler = sampler or SamplerSettings()
         self.exclude_asked = exclude_asked
@@ -188,11 +188,13 @@ class Learner:
 
     # ----- one step at a time (the app uses these) -----------------------------------------
     def select(self) -> Selection:
-        """The best query under the current belief (a uniform pick for ``"random"``)."""
-        if self.acquisition.is_random:
-            return self.query_set.select_random(self.cost, exclude=self.excluded, rng=self.rng)
-        return self.query_set.select(
-            Objective(self.samples, self.choice, self.acquisition, self.cost, rng=self.rng),
+        """The next query by the learner's strategy: the best under the current belief, or
+        a uniform pick for ``"random"``."""
+        return self.strategy.select(
+            self.query_set,
+            self.samples,
+            self.choice,
+            cost=self.cost,
             exclude=self.excluded,
             rng=self.rng,
             n_threads=self.n_threads,
@@ -226,16 +228,16 @@ class Learner:
             "gamma": gamma,
             "exclude": self.excluded,
         }
-        if self.acquisition.is_random:
+        if not isinstance(self.strategy, Maximize):
             return select_random_batch(self.query_set, cost=self.cost, rng=self.rng, **settings)
-        objective = Objective(self.samples, self.choice, self.acquisition, self.cost, rng=self.rng)
+        objective = self.strategy.objective(self.samples, self.choice, self.cost, self.rng)
         return select_batch(self.query_set, objective, **settings)
 
     def should_stop(self, selection: Selection) -> bool:
         """Theorem 3: stop when the best objective is negative (information gain with a cost)."""
         return (
             self.cost is not None
-            and self.acquisition.supports_stopping
+            and self.strategy.supports_stopping
             and should_stop(selection.objective)
         )
 

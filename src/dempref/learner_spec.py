@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from dempref.acquisition import ACQUISITIONS
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
     BETA_MAX,
@@ -36,6 +35,7 @@ from dempref.learner import DEFAULT_NORMALIZER_SIZE, Learner
 from dempref.queries import QuerySource
 from dempref.seeding import RngLike
 from dempref.stopping import COSTS, CostFunction, make_cost
+from dempref.strategies import STRATEGY_NAMES
 
 MAX_CHAINS = 25
 """Most sampler chains: ``n_chains`` defaults to the largest divisor of ``n_samples``
@@ -104,7 +104,9 @@ class LearnerSpec:
         choice: the choice model of the answers (:data:`~dempref.choice.CHOICE_MODELS`).
         beta: its rationality; for simulated runs also the user's.
         delta: the weak model's minimum perceivable difference.
-        acquisition: how a query is scored (:data:`~dempref.acquisition.ACQUISITIONS`).
+        acquisition: how a query is chosen: an acquisition of
+            :data:`~dempref.acquisition.ACQUISITIONS`, or ``"random"``
+            (:data:`~dempref.strategies.STRATEGY_NAMES`).
         cost: epsilon of the query cost; ``None``: no cost, no stopping rule.
         cost_kind: ``"constant"`` or ``"interpretability"``.
         cost_scale: the interpretability cost's scale of the feature gaps.
@@ -207,7 +209,7 @@ CONSTRAINTS: dict[str, Constraint] = {
     "choice": _one_of(CHOICE_MODELS),
     "beta": _number(0.0),
     "delta": _number(0.0),
-    "acquisition": _one_of(ACQUISITIONS),
+    "acquisition": _one_of(STRATEGY_NAMES),
     "cost": _number(0.0, optional=True),
     "cost_kind": _one_of(COSTS),
     "cost_scale": Constraint(

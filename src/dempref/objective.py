@@ -89,10 +89,11 @@ class Objective:
                 "`samples` must be a BeliefSamples (e.g. `learner.samples` or "
                 f"`belief.sample()`); got {type(samples).__name__}."
             )
-        if acquisition.is_random:
+        if not isinstance(acquisition, Acquisition):
             raise InputError(
-                "the random acquisition has no per-query value to maximize; random "
-                "selection is a strategy of its own: call the source's `select_random`."
+                f"`acquisition` must be an Acquisition (e.g. get_acquisition('information')); "
+                f"got {acquisition!r}. Random selection is a strategy of its own "
+                "(dempref.strategies.RandomQuery)."
             )
         self.samples = samples
         self.choice = choice

@@ -17,7 +17,6 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from dempref.acquisition import ACQUISITIONS
 from dempref.app.errors import BadRequest
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
 from dempref.app.store import Store
@@ -29,6 +28,7 @@ from dempref.learner import Learner
 from dempref.learner_spec import LearnerSpec, make_learner
 from dempref.queries import QuerySet
 from dempref.stopping import COSTS
+from dempref.strategies import STRATEGY_NAMES
 
 
 def _answered_by_buttons(name: str) -> bool:
@@ -40,8 +40,8 @@ def _answered_by_buttons(name: str) -> bool:
 
 QUERY_TYPES = tuple(name for name in CHOICE_MODELS if _answered_by_buttons(name))
 """The choice models a session offers: those of the library answered by a button."""
-ACQUISITION_NAMES = tuple(ACQUISITIONS)
-"""The acquisition functions a session offers: every one of the library's."""
+ACQUISITION_NAMES = STRATEGY_NAMES
+"""How a session may choose its questions: every acquisition of the library's, or random."""
 QueryType = Literal[QUERY_TYPES]  # type: ignore[valid-type]
 Acquisition = Literal[ACQUISITION_NAMES]  # type: ignore[valid-type]
 CostKind = Literal[tuple(COSTS)]  # type: ignore[valid-type]
@@ -154,7 +154,7 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
         )
     for key, table in (
         ("query_type", QUERY_TYPES),
-        ("acquisition", ACQUISITIONS),
+        ("acquisition", STRATEGY_NAMES),
         ("cost_kind", COSTS),
         ("demo_likelihood", DEMO_LIKELIHOODS),
     ):

@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from dempref.acquisition import ACQUISITIONS
 from dempref.app.errors import BadRequest, Conflict
 from dempref.app.explain import explain
 from dempref.app.players import Players
@@ -174,7 +173,7 @@ class Questions:
                 if live.first_value is not None
                 else pending["value"],
                 "stops_by_itself": bool(
-                    ACQUISITIONS[config["acquisition"]].supports_stopping and config["cost"] > 0
+                    live.learner.strategy.supports_stopping and config["cost"] > 0
                 ),
             },
         }

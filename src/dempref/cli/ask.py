@@ -15,6 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dempref.strategies import STRATEGY_NAMES
+
 NAME = "ask"
 HELP = "answer preference questions at the terminal (animations written to files)"
 
@@ -27,9 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--session", default=None, metavar="ID", help="resume this session")
     parser.add_argument("--out", default="dempref-media", metavar="DIR", help="animation files")
     parser.add_argument("--query", choices=["weak", "strict"], default="weak")
-    parser.add_argument(
-        "--acquisition", choices=["information", "volume", "random"], default="information"
-    )
+    parser.add_argument("--acquisition", choices=STRATEGY_NAMES, default="information")
     parser.add_argument("--max-queries", type=int, default=20, metavar="N")
     parser.add_argument("--cost", type=float, default=0.0, help="query cost epsilon (bits)")
     parser.add_argument("--queries", type=int, default=100_000, metavar="N", help="query-set size")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from dempref.acquisition import ACQUISITIONS
 from dempref.batch import BATCH_METHODS
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.choice import CHOICE_MODELS
@@ -22,6 +21,7 @@ from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
 from dempref.stopping import COSTS
+from dempref.strategies import STRATEGY_NAMES
 from dempref.tuples import DEFAULT_MAX_TUPLES, tuple_query_set
 from dempref.users import CALIBRATED_BETA
 
@@ -97,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="greedy",
         help="how a batch is picked among the best candidates (default greedy)",
     )
-    parser.add_argument("--acquisition", choices=sorted(ACQUISITIONS), default="information")
+    parser.add_argument("--acquisition", choices=sorted(STRATEGY_NAMES), default="information")
     parser.add_argument(
         "--query",
         choices=sorted(CHOICE_MODELS),

@@ -1,0 +1,97 @@
+"""How a learner picks its next query: maximize an acquisition, or draw one at random.
+
+A strategy has one job, ``select``: given the query source and the belief, return the
+next :class:`~dempref.objective.Selection`. :class:`Maximize` binds an
+:class:`~dempref.objective.Objective` (acquisition minus cost) and lets the source find
+its best query; :class:`RandomQuery`, the baseline, asks the source for a uniform pick
+and needs no belief. A learner is configured by a strategy's name: an acquisition of
+:data:`~dempref.acquisition.ACQUISITIONS`, or ``"random"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from dempref._checks import check_choice
+from dempref.acquisition import ACQUISITIONS, Acquisition
+from dempref.objective import Objective, Selection
+from dempref.stopping import CostFunction
+
+RANDOM = "random"
+"""The name of the random baseline."""
+
+STRATEGY_NAMES = (*ACQUISITIONS, RANDOM)
+"""Every name a learner's ``acquisition`` may take."""
+
+
+@dataclass(frozen=True)
+class Maximize:
+    """Ask the query maximizing ``acquisition - cost`` under the belief."""
+
+    acquisition: Acquisition
+
+    @property
+    def name(self) -> str:
+        return self.acquisition.name
+
+    @property
+    def supports_stopping(self) -> bool:
+        """Whether the optimal-stopping rule holds (information gain)."""
+        return self.acquisition.supports_stopping
+
+    def select(
+        self,
+        source: Any,
+        samples: Any,
+        choice: Any,
+        *,
+        cost: CostFunction | None,
+        exclude: Sequence[int],
+        rng: Any,
+        n_threads: int | None = None,
+    ) -> Selection:
+        objective = self.objective(samples, choice, cost, rng)
+        return source.select(objective, exclude=exclude, rng=rng, n_threads=n_threads)
+
+    def objective(
+        self, samples: Any, choice: Any, cost: CostFunction | None, rng: Any
+    ) -> Objective:
+        """The bound objective of one selection."""
+        return Objective(samples, choice, self.acquisition, cost, rng=rng)
+
+
+@dataclass(frozen=True)
+class RandomQuery:
+    """Ask a query drawn uniformly by the source (the random baseline; value 0)."""
+
+    name: ClassVar[str] = RANDOM
+    supports_stopping: ClassVar[bool] = False
+
+    def select(
+        self,
+        source: Any,
+        samples: Any,
+        choice: Any,
+        *,
+        cost: CostFunction | None,
+        exclude: Sequence[int],
+        rng: Any,
+        n_threads: int | None = None,
+    ) -> Selection:
+        return source.select_random(cost, exclude=exclude, rng=rng)
+
+
+Strategy = Maximize | RandomQuery
+
+
+def query_strategy(acquisition: str | Acquisition) -> Strategy:
+    """The strategy of a name (an acquisition of the registry, or ``"random"``), or of an
+    :class:`~dempref.acquisition.Acquisition`."""
+    if isinstance(acquisition, Acquisition):
+        return Maximize(acquisition)
+    if acquisition == RANDOM:
+        return RandomQuery()
+    check_choice("acquisition", acquisition, STRATEGY_NAMES)
+    return Maximize(ACQUISITIONS[acquisition])
