@@ -5,6 +5,8 @@ import io
 import numpy as np
 import pytest
 
+from dempref.strategies import STRATEGY_NAMES
+
 pytest.importorskip("fastapi")
 pytest.importorskip("httpx")
 
@@ -259,8 +261,9 @@ def test_person_can_stop(client, start_session):
     assert open_query(client, sid, headers)["done"] is True
 
 
-@pytest.mark.parametrize("acquisition", ["volume", "random"])
+@pytest.mark.parametrize("acquisition", [n for n in STRATEGY_NAMES if n != "information"])
 def test_other_acquisitions(client, start_session, acquisition):
+    """Every strategy of the library, offered by the app's schema, asks and takes answers."""
     sid, headers = start_session(client, acquisition=acquisition, cost=0.5)
     for _ in range(2):
         query = open_query(client, sid, headers)
