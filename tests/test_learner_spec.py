@@ -156,3 +156,18 @@ def test_the_same_seed_tree_gives_the_same_user_and_demonstrations():
 def test_a_user_with_weights_of_the_wrong_size_is_refused():
     with pytest.raises(InputError, match="d = 3"):
         simulated_user(LearnerSpec(), 3, SeedTree.of_run(0), weights=[1.0, 0.0])
+
+
+def test_choice_models_declare_what_a_belief_may_learn_and_its_prior():
+    from dempref.belief import BETA_MAX, DELTA_MAX, Belief
+    from dempref.choice import Ranking
+
+    assert Weak.learnable == {"delta": DELTA_MAX, "beta": BETA_MAX}
+    assert Strict.learnable == Ranking.learnable == {"beta": BETA_MAX}
+    assert Weak.about_equal == 2 and Strict.about_equal is None
+    assert Weak().encode_answer("about_equal", 2) == 2
+    assert Ranking().encode_answer([2, 0, 1], 3) == Ranking().answer_values(3).index([2, 0, 1])
+    with pytest.raises(InputError, match="one of 0, 1"):
+        Strict().encode_answer("about_equal", 2)
+    with pytest.raises(InputError, match="delta cannot be learned with strict queries"):
+        Belief(2, Strict(), learn=("delta",))

@@ -48,7 +48,13 @@ from typing import Any
 import numpy as np
 
 from dempref._checks import as_float_array, check_choice, check_nonnegative, check_positive_int
-from dempref.choice import ChoiceModel, answered_log_likelihood, check_answers
+from dempref.choice import (
+    BETA_PRIOR_MAX,
+    DELTA_PRIOR_MAX,
+    ChoiceModel,
+    answered_log_likelihood,
+    check_answers,
+)
 from dempref.diagnostics import Diagnostic, effective_sample_size
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator, unit_ball
@@ -56,11 +62,11 @@ from dempref.seeding import RngLike, as_generator, unit_ball
 LEARNABLE = ("delta", "beta")
 """Human-model parameters that can be sampled jointly with ``w``."""
 
-DELTA_MAX = 5.0
-"""Default upper end of the uniform prior of a learned ``delta``."""
+DELTA_MAX = DELTA_PRIOR_MAX
+"""Default upper end of the uniform prior of a learned ``delta`` (declared by the weak model)."""
 
-BETA_MAX = 10.0
-"""Default upper end of the uniform prior of a learned ``beta``."""
+BETA_MAX = BETA_PRIOR_MAX
+"""Default upper end of the uniform prior of a learned ``beta`` (declared by the models)."""
 
 DEMO_LIKELIHOODS = ("normalized", "paper")
 """The demonstration likelihoods, by name."""

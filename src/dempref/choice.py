@@ -14,10 +14,11 @@ of ``itertools.permutations(range(K))``; :func:`ranking_to_answer` and
 :func:`answer_to_ranking` convert.
 
 Adding a model means one new class with ``name``, ``learnable`` (the parameters
-a belief may sample), ``about_equal`` (its "About Equal" answer, or ``None``),
-``n_answers``, ``check_options``, ``top_option``, ``answer_values`` /
-``encode_answer`` (answers as a person gives them in JSON) and ``log_probs``, and
-one line in :data:`CHOICE_MODELS`.
+a belief may sample, each with the upper end of its uniform prior),
+``about_equal`` (its "About Equal" answer, or ``None``), ``n_answers``,
+``check_options``, ``top_option``, ``answer_values`` / ``encode_answer``
+(answers as a person gives them in JSON) and ``log_probs``, and one line in
+:data:`CHOICE_MODELS`.
 
 References:
     Bıyık, Losey, Palan, Landolfi, Shevchuk, Sadigh. *Learning Reward Functions
@@ -44,6 +45,12 @@ from dempref.errors import InputError
 
 ABOUT_EQUAL = 2
 """The answer that means "About Equal" in a weak query (options are 0 and 1)."""
+
+BETA_PRIOR_MAX = 10.0
+"""Upper end of the uniform prior of a learned ``beta`` (every model has one)."""
+
+DELTA_PRIOR_MAX = 5.0
+"""Upper end of the uniform prior of a learned ``delta`` (weak queries)."""
 
 
 def _softplus(x: np.ndarray) -> np.ndarray:
@@ -101,7 +108,7 @@ class ChoiceModel(Protocol):
     """The protocol every choice model follows."""
 
     name: ClassVar[str]
-    learnable: ClassVar[tuple[str, ...]]
+    learnable: ClassVar[dict[str, float]]
     about_equal: ClassVar[int | None]
     beta: float
 
@@ -148,7 +155,7 @@ class Strict:
     """
 
     name: ClassVar[str] = "strict"
-    learnable: ClassVar[tuple[str, ...]] = ("beta",)
+    learnable: ClassVar[dict[str, float]] = {"beta": BETA_PRIOR_MAX}
     about_equal: ClassVar[int | None] = None
     beta: float = 1.0
 
@@ -220,7 +227,7 @@ class Weak:
     """
 
     name: ClassVar[str] = "weak"
-    learnable: ClassVar[tuple[str, ...]] = ("delta", "beta")
+    learnable: ClassVar[dict[str, float]] = {"delta": DELTA_PRIOR_MAX, "beta": BETA_PRIOR_MAX}
     about_equal: ClassVar[int | None] = ABOUT_EQUAL
     beta: float = 1.0
     delta: float = 1.0
@@ -431,7 +438,7 @@ class Ranking:
     """
 
     name: ClassVar[str] = "rank"
-    learnable: ClassVar[tuple[str, ...]] = ("beta",)
+    learnable: ClassVar[dict[str, float]] = {"beta": BETA_PRIOR_MAX}
     about_equal: ClassVar[int | None] = None
     beta: float = 1.0
 
