@@ -22,8 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from dempref.acquisition import ACQUISITIONS
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, simulate
+from dempref.strategies import STRATEGY_NAMES
+from dempref.users import CALIBRATED_BETA
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,7 +43,8 @@ def query_sets(include_driver: bool) -> dict[str, QuerySet]:
 def run(name: str, query_set: QuerySet, acquisition: str, seeds: int, n_queries: int) -> dict:
     curves, selects = [], []
     for seed in range(seeds):
-        config = SimulationConfig(acquisition=acquisition, query="strict", n_queries=n_queries)
+        learner = LearnerSpec(choice="strict", acquisition=acquisition, beta=CALIBRATED_BETA)
+        config = SimulationConfig(learner=learner, n_queries=n_queries)
         result = simulate(query_set, config, seed=seed)
         curves.append(result.alignment)
         selects.extend(r["seconds_select"] for r in result.records)
@@ -62,7 +66,8 @@ def time_selections(query_set: QuerySet, repeats: int = 5) -> list[str]:
     from dempref.batch import BATCH_METHODS, select_batch
     from dempref.belief import Belief, SamplerSettings
     from dempref.choice import Strict
-    from dempref.search import select_query
+    from dempref.objective import Objective
+    from dempref.search import select_query, select_random
     from dempref.users import SimulatedUser
 
     rng = np.random.default_rng(0)
@@ -81,17 +86,18 @@ def time_selections(query_set: QuerySet, repeats: int = 5) -> list[str]:
         return float(np.median(times))
 
     rows = []
-    for name in ACQUISITIONS:
-        acquisition = get_acquisition(name)
+    for name, acquisition in ACQUISITIONS.items():
         seconds = median_seconds(
-            lambda a=acquisition: select_query(query_set, samples, Strict(), a, rng=3)
+            lambda a=acquisition: select_query(query_set, Objective(samples, Strict(), a, rng=3))
         )
         rows.append(f"| {name} | one query | {seconds:.4f} |")
+    seconds = median_seconds(lambda: select_random(query_set, rng=3))
+    rows.append(f"| random | one query | {seconds:.4f} |")
     information = get_acquisition("information")
     for method in BATCH_METHODS:
         seconds = median_seconds(
             lambda m=method: select_batch(
-                query_set, samples, Strict(), information, batch_size=10, method=m
+                query_set, Objective(samples, Strict(), information), batch_size=10, method=m
             )
         )
         rows.append(f"| information | batch of 10 by {method} (B = 100) | {seconds:.4f} |")
@@ -108,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--queries", type=int, default=20)
     parser.add_argument("--no-driver", action="store_true")
-    parser.add_argument("--acquisitions", default=",".join(ACQUISITIONS))
+    parser.add_argument("--acquisitions", default=",".join(STRATEGY_NAMES))
     parser.add_argument("--out", default=None, help="also write the table to this file")
     parser.add_argument(
         "--timing", action="store_true", help="only time selections (fixed belief, M = 100)"

@@ -34,6 +34,9 @@ Prior of the learned human-model parameters: ``delta`` uniform on
 assumed beyond non-negativity and a generous bound that keeps the posterior
 proper (with only "About Equal" answers the likelihood grows without bound
 in ``delta``).
+
+Every formula of the belief and of the sampler's steps is written out in
+``docs/model.md``.
 """
 
 from __future__ import annotations
@@ -45,7 +48,13 @@ from typing import Any
 import numpy as np
 
 from dempref._checks import as_float_array, check_choice, check_nonnegative, check_positive_int
-from dempref.choice import ChoiceModel, answered_log_likelihood, check_answers
+from dempref.choice import (
+    BETA_PRIOR_MAX,
+    DELTA_PRIOR_MAX,
+    ChoiceModel,
+    answered_log_likelihood,
+    check_answers,
+)
 from dempref.diagnostics import Diagnostic, effective_sample_size
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator, unit_ball
@@ -53,11 +62,11 @@ from dempref.seeding import RngLike, as_generator, unit_ball
 LEARNABLE = ("delta", "beta")
 """Human-model parameters that can be sampled jointly with ``w``."""
 
-DELTA_MAX = 5.0
-"""Default upper end of the uniform prior of a learned ``delta``."""
+DELTA_MAX = DELTA_PRIOR_MAX
+"""Default upper end of the uniform prior of a learned ``delta`` (declared by the weak model)."""
 
-BETA_MAX = 10.0
-"""Default upper end of the uniform prior of a learned ``beta``."""
+BETA_MAX = BETA_PRIOR_MAX
+"""Default upper end of the uniform prior of a learned ``beta`` (declared by the models)."""
 
 DEMO_LIKELIHOODS = ("normalized", "paper")
 """The demonstration likelihoods, by name."""
@@ -102,13 +111,14 @@ class SamplerSettings:
         if self.n_samples % self.n_chains:
             raise InputError(
                 f"`n_samples` ({self.n_samples}) must be a multiple of `n_chains` "
-                f"({self.n_chains}); e.g. n_chains={_largest_divisor(self.n_samples, 20)}."
+                f"({self.n_chains}); e.g. n_chains={largest_divisor(self.n_samples, 20)}."
             )
         if not np.isfinite(self.proposal_scale) or self.proposal_scale <= 0:
             raise InputError(f"`proposal_scale` must be > 0; got {self.proposal_scale!r}.")
 
 
-def _largest_divisor(n: int, at_most: int) -> int:
+def largest_divisor(n: int, at_most: int) -> int:
+    """The largest divisor of ``n`` that is at most ``at_most`` (a number of chains)."""
     return max(k for k in range(1, min(n, at_most) + 1) if n % k == 0)
 
 
@@ -207,8 +217,12 @@ class Belief:
         for name in self.learn:
             if name not in LEARNABLE:
                 raise InputError(f"`learn` may name {LEARNABLE}; got {name!r}.")
-            if name == "delta" and self.choice.name != "weak":
-                raise InputError("delta can only be learned with weak queries (About Equal).")
+            if name not in getattr(self.choice, "learnable", LEARNABLE):
+                raise InputError(
+                    f"{name} cannot be learned with {self.choice.name} queries: only "
+                    f"{', '.join(self.choice.learnable)} can (delta needs weak queries, "
+                    "with About Equal)."
+                )
         for name in ("delta_max", "beta_max"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:

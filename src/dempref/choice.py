@@ -13,8 +13,12 @@ Answers are integers: the index of the chosen option, and for weak queries
 of ``itertools.permutations(range(K))``; :func:`ranking_to_answer` and
 :func:`answer_to_ranking` convert.
 
-Adding a model means one new class with ``name``, ``n_answers``,
-``check_options`` and ``log_probs`` and one line in :data:`CHOICE_MODELS`.
+Adding a model means one new class with ``name``, ``learnable`` (the parameters
+a belief may sample, each with the upper end of its uniform prior),
+``about_equal`` (its "About Equal" answer, or ``None``), ``n_answers``,
+``check_options``, ``top_option``, ``answer_values`` / ``encode_answer``
+(answers as a person gives them in JSON) and ``log_probs``, and one line in
+:data:`CHOICE_MODELS`.
 
 References:
     Bıyık, Losey, Palan, Landolfi, Shevchuk, Sadigh. *Learning Reward Functions
@@ -27,6 +31,7 @@ References:
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -41,10 +46,36 @@ from dempref.errors import InputError
 ABOUT_EQUAL = 2
 """The answer that means "About Equal" in a weak query (options are 0 and 1)."""
 
+BETA_PRIOR_MAX = 10.0
+"""Upper end of the uniform prior of a learned ``beta`` (every model has one)."""
+
+DELTA_PRIOR_MAX = 5.0
+"""Upper end of the uniform prior of a learned ``delta`` (weak queries)."""
+
 
 def _softplus(x: np.ndarray) -> np.ndarray:
     """``log(1 + exp(x))`` without overflow, in the dtype of ``x``."""
     return np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))
+
+
+def _strict_pair_terms(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Log-probabilities of options 0 and 1 of two-option strict queries, from the scaled
+    reward gaps ``a = beta (R_1 - R_0)``."""
+    log_p0 = -_softplus(a)
+    return log_p0, log_p0 + a
+
+
+def _weak_terms(a: np.ndarray, dl: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Log-probabilities of option 0, option 1 and About Equal of weak queries, from the
+    scaled reward gaps ``a`` and ``delta`` (a scalar or per-sample ``(M, 1)``)."""
+    log_p0 = -_softplus(dl + a)
+    log_p1 = -_softplus(dl - a)
+    with np.errstate(divide="ignore"):
+        # log(e^{2 delta} - 1) = 2 delta + log(1 - e^{-2 delta}), stable for large delta.
+        log_gap = 2 * dl + np.log(-np.expm1(-2 * np.asarray(dl)))
+    # delta = 0 makes About Equal impossible: a huge finite log keeps p * log p = 0.
+    log_gap = np.maximum(log_gap, np.finfo(a.dtype).min / 4)
+    return log_p0, log_p1, log_gap + log_p0 + log_p1
 
 
 def _per_sample(value: Any, dtype: np.dtype) -> np.ndarray | float:
@@ -77,6 +108,8 @@ class ChoiceModel(Protocol):
     """The protocol every choice model follows."""
 
     name: ClassVar[str]
+    learnable: ClassVar[dict[str, float]]
+    about_equal: ClassVar[int | None]
     beta: float
 
     def n_answers(self, n_options: int) -> int:
@@ -89,6 +122,14 @@ class ChoiceModel(Protocol):
 
     def top_option(self, answer: int, n_options: int) -> int | None:
         """The option an answer puts first, or ``None`` (About Equal)."""
+        ...
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """Every answer as a person gives it in JSON, in the order of the integer answers."""
+        ...
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        """The integer answer of ``value`` as given in JSON (:meth:`answer_values`)."""
         ...
 
     def log_probs(
@@ -114,10 +155,19 @@ class Strict:
     """
 
     name: ClassVar[str] = "strict"
+    learnable: ClassVar[dict[str, float]] = {"beta": BETA_PRIOR_MAX}
+    about_equal: ClassVar[int | None] = None
     beta: float = 1.0
 
     def __post_init__(self) -> None:
         check_nonnegative("beta", self.beta)
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """The chosen option's index."""
+        return list(range(n_options))
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        return _encode_listed(self, value, n_options)
 
     def n_answers(self, n_options: int) -> int:
         return n_options
@@ -153,8 +203,7 @@ class Strict:
         b = _per_sample(self.beta if beta is None else beta, features.dtype)
         if features.shape[1] == 2:
             a = b * pair_differences(weights, features)
-            log_p0 = -_softplus(a)
-            return np.stack([log_p0, log_p0 + a], axis=-1)
+            return np.stack(_strict_pair_terms(a), axis=-1)
         scaled = rewards(weights, features) * (b[..., None] if np.ndim(b) else b)
         top = scaled.max(axis=2, keepdims=True)
         shifted = scaled - top
@@ -178,12 +227,21 @@ class Weak:
     """
 
     name: ClassVar[str] = "weak"
+    learnable: ClassVar[dict[str, float]] = {"delta": DELTA_PRIOR_MAX, "beta": BETA_PRIOR_MAX}
+    about_equal: ClassVar[int | None] = ABOUT_EQUAL
     beta: float = 1.0
     delta: float = 1.0
 
     def __post_init__(self) -> None:
         check_nonnegative("beta", self.beta)
         check_nonnegative("delta", self.delta)
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """Option 0, option 1, or ``"about_equal"``."""
+        return [0, 1, "about_equal"]
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        return _encode_listed(self, value, n_options)
 
     def n_answers(self, n_options: int) -> int:
         return 3
@@ -222,14 +280,7 @@ class Weak:
         b = _per_sample(self.beta if beta is None else beta, features.dtype)
         dl = _per_sample(self.delta if delta is None else delta, features.dtype)
         a = b * pair_differences(weights, features)
-        log_p0 = -_softplus(dl + a)
-        log_p1 = -_softplus(dl - a)
-        with np.errstate(divide="ignore"):
-            # log(e^{2 delta} - 1) = 2 delta + log(1 - e^{-2 delta}), stable for large delta.
-            log_gap = 2 * dl + np.log(-np.expm1(-2 * np.asarray(dl)))
-        # delta = 0 makes About Equal impossible: a huge finite log keeps p * log p = 0.
-        log_gap = np.maximum(log_gap, np.finfo(a.dtype).min / 4)
-        return np.stack([log_p0, log_p1, log_gap + log_p0 + log_p1], axis=-1)
+        return np.stack(_weak_terms(a, dl), axis=-1)
 
 
 def answered_log_likelihood(
@@ -269,17 +320,11 @@ def answered_log_likelihood(
     b = _per_sample(choice.beta if beta is None else beta, features.dtype)
     a = b * (weights @ differences)
     if choice.name == "strict":
-        log_p0 = -_softplus(a)
-        return np.where(answers == 0, log_p0, log_p0 + a).sum(axis=1)
+        log_p0, log_p1 = _strict_pair_terms(a)
+        return np.where(answers == 0, log_p0, log_p1).sum(axis=1)
     dl = _per_sample(choice.delta if delta is None else delta, features.dtype)
-    log_p0 = -_softplus(dl + a)
-    log_p1 = -_softplus(dl - a)
-    with np.errstate(divide="ignore"):
-        log_gap = 2 * dl + np.log(-np.expm1(-2 * np.asarray(dl)))
-    log_gap = np.maximum(log_gap, np.finfo(a.dtype).min / 4)
-    picked = np.where(
-        answers == 0, log_p0, np.where(answers == 1, log_p1, log_gap + log_p0 + log_p1)
-    )
+    log_p0, log_p1, log_about_equal = _weak_terms(a, dl)
+    picked = np.where(answers == 0, log_p0, np.where(answers == 1, log_p1, log_about_equal))
     return picked.sum(axis=1)
 
 
@@ -393,10 +438,28 @@ class Ranking:
     """
 
     name: ClassVar[str] = "rank"
+    learnable: ClassVar[dict[str, float]] = {"beta": BETA_PRIOR_MAX}
+    about_equal: ClassVar[int | None] = None
     beta: float = 1.0
 
     def __post_init__(self) -> None:
         check_nonnegative("beta", self.beta)
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """Every ranking (option indices, best first)."""
+        return [list(r) for r in permutations(n_options).tolist()]
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        """A ranking (a list of option indices, best first), or its integer answer."""
+        if isinstance(value, list | tuple):
+            if len(value) != n_options:
+                raise InputError(
+                    f"a ranking of K = {n_options} options lists {n_options} indices; "
+                    f"got {list(value)!r}."
+                )
+            return ranking_to_answer(value)
+        answer_to_ranking(value, n_options)  # checks the range
+        return int(value)
 
     def n_answers(self, n_options: int) -> int:
         return math.factorial(n_options)
@@ -459,12 +522,38 @@ CHOICE_MODELS: dict[str, type] = {"strict": Strict, "weak": Weak, "rank": Rankin
 """Choice models by name."""
 
 
-def make_choice_model(name: str, **params: float) -> ChoiceModel:
-    """Return the choice model called ``name`` (``"strict"``, ``"weak"`` or ``"rank"``)."""
+def model_parameters(name: str) -> tuple[str, ...]:
+    """The parameters of the choice model called ``name`` (e.g. ``("beta", "delta")``)."""
     check_choice("query", name, CHOICE_MODELS)
-    cls = CHOICE_MODELS[name]
-    accepted = {k: v for k, v in params.items() if k in cls.__dataclass_fields__}
-    return cls(**accepted)
+    return tuple(f.name for f in dataclasses.fields(CHOICE_MODELS[name]))
+
+
+def make_choice_model(name: str, **params: float) -> ChoiceModel:
+    """Return the choice model called ``name`` (``"strict"``, ``"weak"`` or ``"rank"``).
+
+    Raises:
+        InputError: for an unknown name, or a parameter the model does not have.
+    """
+    accepted = model_parameters(name)
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        raise InputError(
+            f"the {name!r} choice model has no parameter {', '.join(map(repr, unknown))}; "
+            f"it takes {', '.join(accepted)}."
+        )
+    return CHOICE_MODELS[name](**params)
+
+
+def _encode_listed(model: ChoiceModel, value: Any, n_options: int) -> int:
+    """The position of ``value`` among the model's :meth:`answer_values`."""
+    values = model.answer_values(n_options)
+    for answer, listed in enumerate(values):
+        if type(value) is type(listed) and value == listed:
+            return answer
+    raise InputError(
+        f"a {model.name} query with K = {n_options} is answered with one of "
+        f"{', '.join(map(repr, values))}; got {value!r}."
+    )
 
 
 def check_answers(model: ChoiceModel, answers: Any, n_options: int) -> np.ndarray:

@@ -55,9 +55,11 @@ from dempref.choice import (
     answer_to_ranking,
     check_answers,
     make_choice_model,
+    model_parameters,
     ranking_to_answer,
 )
 from dempref.errors import InputError
+from dempref.files import atomic_write_text
 
 FORMAT = "dempref-dataset"
 """The ``format`` field of the header line."""
@@ -116,9 +118,12 @@ class Dataset:
 
     def choice_model(self, name: str | None = None, **overrides: float) -> ChoiceModel:
         """The file's choice model, or another one (``name``) with the file's parameters."""
+        name = name or self.choice["name"]
         params = {k: v for k, v in self.choice.items() if k != "name"}
         params.update({k: v for k, v in overrides.items() if v is not None})
-        return make_choice_model(name or self.choice["name"], **params)
+        # Another model keeps the file's parameters it shares (e.g. beta, not delta).
+        shared = model_parameters(name)
+        return make_choice_model(name, **{k: v for k, v in params.items() if k in shared})
 
     def belief(
         self,
@@ -234,10 +239,7 @@ def write_dataset(path: str | os.PathLike, dataset: Dataset) -> Path:
     """Write ``dataset`` as a ``dempref-dataset`` JSON-lines file (atomically)."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text("\n".join(dataset_lines(dataset)) + "\n", encoding="utf-8")
-    os.replace(tmp, out)
-    return out
+    return atomic_write_text(out, "\n".join(dataset_lines(dataset)) + "\n")
 
 
 # ----- reading -------------------------------------------------------------------------------

@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dempref._checks import check_choice, check_positive_int
-from dempref.acquisition import Acquisition, get_acquisition
+from dempref.acquisition import Acquisition
+from dempref.batch import BATCH_METHODS
 from dempref.belief import (
     BETA_MAX,
     DELTA_MAX,
@@ -31,10 +32,11 @@ from dempref.belief import (
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError
 from dempref.metrics import alignment
+from dempref.objective import Selection
 from dempref.queries import QuerySource
-from dempref.search import Selection
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import CostFunction, should_stop
+from dempref.strategies import Maximize, Strategy, query_strategy
 
 if TYPE_CHECKING:
     from dempref.gp.reward import GPReward
@@ -135,6 +137,7 @@ class Learner:
             (``samples.weights`` are then the ``v``). Queries, answers and
             demonstrations are given in ``Phi`` either way.
         exclude_asked: never ask the same query twice (default).
+        batch_size, batch_method: the default batching of :meth:`iterate`.
         n_threads: threads one selection may use (scanning a discrete set);
             default the number of CPUs, at most 4.
         rng: Generator or seed.
@@ -158,15 +161,16 @@ class Learner:
         sampler: SamplerSettings | None = None,
         reward: GPReward | None = None,
         exclude_asked: bool = True,
+        batch_size: int = 1,
+        batch_method: str = "greedy",
         n_threads: int | None = None,
         rng: RngLike = None,
     ) -> None:
         choice.check_options(query_set.n_options)
         self.query_set = query_set
         self.choice = choice
-        self.acquisition = (
-            get_acquisition(acquisition) if isinstance(acquisition, str) else acquisition
-        )
+        self.strategy: Strategy = query_strategy(acquisition)
+        self.acquisition: Acquisition | None = getattr(self.strategy, "acquisition", None)
         self.cost = cost
         # The reward model's one seam: the search and the belief see its features.
         self.reward = None if reward is None else reward.bind(query_set)
@@ -174,6 +178,9 @@ class Learner:
         default_sampler = SamplerSettings() if self.reward is None else self.reward.sampler
         self.sampler = sampler or default_sampler
         self.exclude_asked = exclude_asked
+        self.batch_size = check_positive_int("batch_size", batch_size)
+        check_choice("batch_method", batch_method, BATCH_METHODS)
+        self.batch_method = batch_method
         self.n_threads = None if n_threads is None else check_positive_int("n_threads", n_threads)
         self.rng = as_generator(rng)
         self.excluded: list[int] = []
@@ -212,11 +219,12 @@ class Learner:
 
     # ----- one step at a time (the app uses these) -----------------------------------------
     def select(self) -> Selection:
-        """The best query under the current belief."""
-        return self._search.select(
+        """The next query by the learner's strategy: the best under the current belief, or
+        a uniform pick for ``"random"``."""
+        return self.strategy.select(
+            self._search,
             self.samples,
             self.choice,
-            self.acquisition,
             cost=self.cost,
             exclude=self.excluded,
             rng=self.rng,
@@ -236,7 +244,7 @@ class Learner:
         See :func:`dempref.batch.select_batch` for the methods. Needs a
         discrete :class:`~dempref.queries.QuerySet` as the query source.
         """
-        from dempref.batch import DEFAULT_REDUCED_SIZE, select_batch
+        from dempref.batch import DEFAULT_REDUCED_SIZE, select_batch, select_random_batch
         from dempref.queries import QuerySet
 
         if not isinstance(self.query_set, QuerySet):
@@ -252,25 +260,24 @@ class Learner:
                 "which a GP reward's z-space (D dimensions) cannot afford; use greedy, "
                 "medoids, dpp or successive-elimination."
             )
-        return select_batch(
-            self._search,  # type: ignore[arg-type]  # a GP reward's set in z-space reads alike
-            self.samples,
-            self.choice,
-            self.acquisition,
-            batch_size=batch_size,
-            method=method,
-            reduced_size=max(reduced_size or DEFAULT_REDUCED_SIZE, batch_size),
-            gamma=gamma,
-            cost=self.cost,
-            exclude=self.excluded,
-            rng=self.rng,
-        )
+        source: Any = self._search  # a GP reward's set in z-space reads as a QuerySet does
+        settings = {
+            "batch_size": batch_size,
+            "method": method,
+            "reduced_size": max(reduced_size or DEFAULT_REDUCED_SIZE, batch_size),
+            "gamma": gamma,
+            "exclude": self.excluded,
+        }
+        if not isinstance(self.strategy, Maximize):
+            return select_random_batch(source, cost=self.cost, rng=self.rng, **settings)
+        objective = self.strategy.objective(self.samples, self.choice, self.cost, self.rng)
+        return select_batch(source, objective, **settings)
 
     def should_stop(self, selection: Selection) -> bool:
         """Theorem 3: stop when the best objective is negative (information gain with a cost)."""
         return (
             self.cost is not None
-            and self.acquisition.supports_stopping
+            and self.strategy.supports_stopping
             and should_stop(selection.objective)
         )
 
@@ -344,8 +351,9 @@ class Learner:
         true_weights: Any = None,
         use_answer: Callable[[int], bool] | None = None,
         history: History | None = None,
-        batch_size: int = 1,
-        batch_method: str = "greedy",
+        batch_size: int | None = None,
+        batch_method: str | None = None,
+        stopping: bool = True,
     ) -> Iterator[QueryRecord]:
         """Ask up to ``max_queries`` queries, yielding a record after each.
 
@@ -362,10 +370,18 @@ class Learner:
                 (:mod:`dempref.batch`), asks them all, then updates once.
                 The records of a batch share its alignment, and its
                 selection and sampling times are split evenly among them.
-            batch_method: a method of :data:`dempref.batch.BATCH_METHODS`.
+                Default: the learner's.
+            batch_method: a method of :data:`dempref.batch.BATCH_METHODS`;
+                default the learner's.
+            stopping: end the loop by the optimal-stopping rule (with a cost); with
+                ``False`` the records still carry each query's objective, so that
+                stopping can be evaluated afterwards on the whole run.
         """
         check_positive_int("max_queries", max_queries, minimum=0)
-        check_positive_int("batch_size", batch_size)
+        batch_size = check_positive_int(
+            "batch_size", self.batch_size if batch_size is None else batch_size
+        )
+        batch_method = self.batch_method if batch_method is None else batch_method
         if true_weights is not None and self.reward is not None:
             raise InputError(
                 "`true_weights` (the alignment metric) needs the linear reward; a GP reward "
@@ -377,7 +393,14 @@ class Learner:
             history.initial_alignment = alignment(true_weights, self.samples)
         if batch_size > 1:
             yield from self._iterate_batches(
-                user, max_queries, true_weights, use_answer, history, batch_size, batch_method
+                user,
+                max_queries,
+                true_weights,
+                use_answer,
+                history,
+                batch_size,
+                batch_method,
+                stopping,
             )
             return
         for number in range(1, max_queries + 1):
@@ -385,7 +408,7 @@ class Learner:
             selection = self.select()
             seconds_select = time.perf_counter() - start
             history.final_selection = selection
-            if self.should_stop(selection):
+            if stopping and self.should_stop(selection):
                 history.stopped_early = True
                 return
             answer = int(user(self.query_set.query(selection.index)))
@@ -433,6 +456,7 @@ class Learner:
         history: History,
         batch_size: int,
         batch_method: str,
+        stopping: bool,
     ) -> Iterator[QueryRecord]:
         number = 0
         while number < max_queries:
@@ -440,7 +464,7 @@ class Learner:
             selections = self.select_batch(min(batch_size, max_queries - number), batch_method)
             seconds_select = (time.perf_counter() - start) / len(selections)
             history.final_selection = selections[0]
-            if self.should_stop(selections[0]):
+            if stopping and self.should_stop(selections[0]):
                 history.stopped_early = True
                 return
             answers = [int(user(self.query_set.query(s.index))) for s in selections]
@@ -464,8 +488,9 @@ class Learner:
         max_queries: int,
         true_weights: Any = None,
         use_answer: Callable[[int], bool] | None = None,
-        batch_size: int = 1,
-        batch_method: str = "greedy",
+        batch_size: int | None = None,
+        batch_method: str | None = None,
+        stopping: bool = True,
     ) -> History:
         """Run :meth:`iterate` to the end and return the :class:`History`."""
         history = History()
@@ -477,6 +502,7 @@ class Learner:
             history=history,
             batch_size=batch_size,
             batch_method=batch_method,
+            stopping=stopping,
         ):
             pass
         return history

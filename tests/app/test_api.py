@@ -5,6 +5,8 @@ import io
 import numpy as np
 import pytest
 
+from dempref.strategies import STRATEGY_NAMES
+
 pytest.importorskip("fastapi")
 pytest.importorskip("httpx")
 
@@ -259,8 +261,9 @@ def test_person_can_stop(client, start_session):
     assert open_query(client, sid, headers)["done"] is True
 
 
-@pytest.mark.parametrize("acquisition", ["volume", "random"])
+@pytest.mark.parametrize("acquisition", [n for n in STRATEGY_NAMES if n != "information"])
 def test_other_acquisitions(client, start_session, acquisition):
+    """Every strategy of the library, offered by the app's schema, asks and takes answers."""
     sid, headers = start_session(client, acquisition=acquisition, cost=0.5)
     for _ in range(2):
         query = open_query(client, sid, headers)
@@ -462,13 +465,13 @@ def test_restarted_server_replays_the_same_belief_and_question(make_client, star
 
 # ----- uploaded trajectory sets ---------------------------------------------------------------
 def _upload(client, n=4, d=3, files=None, features=None):
-    from dempref.app import media as app_media
+    from dempref import media
 
     buffer = io.BytesIO()
     rng = np.random.default_rng(0)
     np.savez(buffer, features=rng.normal(size=(n, d)) if features is None else features)
     frames = [np.full((16, 16, 3), 40 * k, dtype=np.uint8) for k in range(5)]
-    gif = app_media.gif(frames, 5.0)
+    gif = media.gif(frames, 5.0)
     if files is None:
         files = [(f"traj{i}.gif", gif) for i in range(n)]
     parts = [("features", ("set.npz", buffer.getvalue(), "application/octet-stream"))]
@@ -536,7 +539,7 @@ def test_bad_thread_settings_are_rejected_by_name(tmp_path, setting):
 
 # ----- defaults, resuming, words, failed media ---------------------------------------------
 def test_the_default_cost_is_the_domains_tuned_epsilon(client, start_session):
-    from dempref.app.sessions import DEFAULT_COST
+    from dempref.app.config import DEFAULT_COST
 
     listed = client.get("/api/domains").json()["default_costs"]
     assert listed == {name: DEFAULT_COST[name] for name in listed}

@@ -11,8 +11,9 @@ from dempref.choice import Strict, Weak
 from dempref.errors import InputError
 from dempref.gp.features import RandomFeatures
 from dempref.gp.source import FeatureMappedQueries
+from dempref.objective import Objective
 from dempref.queries import QuerySet
-from dempref.search import select_query
+from dempref.search import select_query, select_random
 from dempref.stopping import ConstantCost, InterpretabilityCost
 
 
@@ -43,10 +44,9 @@ def test_the_adapter_chooses_the_query_that_materialized_z_features_choose(
     samples = BeliefSamples(np.random.default_rng(seed).normal(size=(30, z.n_features)))
     acquisition_ = get_acquisition(acquisition)
     exclude = [0, 5, 7]
-    ours = queries.select(samples, choice, acquisition_, exclude=exclude, rng=1, n_threads=2)
-    reference = select_query(
-        materialized, samples, choice, acquisition_, exclude=exclude, rng=1, n_threads=1
-    )
+    objective = Objective(samples, choice, acquisition_, rng=1)
+    ours = queries.select(objective, exclude=exclude, n_threads=2)
+    reference = select_query(materialized, objective, exclude=exclude, n_threads=1)
     assert ours.index == reference.index
     assert ours.value == pytest.approx(reference.value, rel=1e-9, abs=1e-12)
     np.testing.assert_allclose(queries.query(ours.index), materialized.query(ours.index))
@@ -82,9 +82,18 @@ def test_query_dependent_costs_and_continuous_sources_are_refused():
     samples = BeliefSamples(np.zeros((4, z.n_features)))
     information = get_acquisition("information")
     with pytest.raises(InputError, match="constant query cost"):
-        queries.select(samples, Weak(), information, cost=InterpretabilityCost(0.1))
-    queries.select(samples, Weak(), information, cost=ConstantCost(0.1))
+        queries.select(Objective(samples, Weak(), information, InterpretabilityCost(0.1)))
+    with pytest.raises(InputError, match="constant query cost"):
+        queries.select_random(InterpretabilityCost(0.1), rng=0)
+    queries.select(Objective(samples, Weak(), information, ConstantCost(0.1)))
     with pytest.raises(InputError, match="discrete query set"):
         FeatureMappedQueries(object(), z)
     with pytest.raises(InputError, match="d = 3"):
         FeatureMappedQueries(QuerySet.from_features(np.zeros((5, 2))), z)
+
+
+def test_a_random_pick_is_the_wrapped_sets_draw():
+    source, _, queries = mapped("pairs", 3)
+    ours = queries.select_random(ConstantCost(0.5), exclude=[1, 2], rng=7)
+    reference = select_random(source, cost=ConstantCost(0.5), exclude=[1, 2], rng=7)
+    assert ours == reference

@@ -1,4 +1,5 @@
-"""What the browser's player shows for a trajectory, rendered once per session and stored.
+"""The media service: what the browser's player shows for a trajectory, rendered once per
+session and stored; the owner of every render and render ahead of time.
 
 Two kinds of player (:meth:`Players.player`):
 
@@ -8,7 +9,7 @@ Two kinds of player (:meth:`Players.player`):
   on one scale.
 * ``"strip"``: frames rendered on the server (Tosser, Fetch: MuJoCo on the GL
   thread) at a size and rate suited to the web (:data:`STRIP_OPTIONS`), sent
-  as one JPEG grid (:mod:`dempref.app.media`). Uploaded sets' strips were made
+  as one JPEG grid (:mod:`dempref.media`). Uploaded sets' strips were made
   when they were uploaded.
 
 Renders are deduplicated: a key (``t<i>`` a trajectory of the query set,
@@ -32,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.app import media
+from dempref import media
 from dempref.app.errors import NotFound as MediaMissing
 from dempref.app.errors import Unavailable as MediaUnavailable
 from dempref.app.resources import UPLOAD_PREFIX, Resources
@@ -292,11 +293,12 @@ class Players:
             return
         self._pool.submit(self._ahead, session_id, config, key, FOREGROUND)
 
-    def render_ahead(self, session_id: str, config: dict[str, Any], key: str) -> None:
+    def render_ahead(self, session_id: str, key: str) -> None:
         """Make ``key``'s player in this thread at background priority (speculation)."""
-        if config["domain"].startswith(UPLOAD_PREFIX):
+        row = self.store.session(session_id)
+        if row is None or row.config["domain"].startswith(UPLOAD_PREFIX):
             return
-        self._ahead(session_id, config, key, BACKGROUND)
+        self._ahead(session_id, row.config, key, BACKGROUND)
 
     def _ahead(self, session_id: str, config: dict[str, Any], key: str, priority: int) -> None:
         try:

@@ -22,7 +22,7 @@ ROBOT_START = np.array([0.0, -0.3, np.pi / 2, 0.4])  # x, y, θ (rad), v (units/
 OTHER_START = np.array([0.17, 0.0, np.pi / 2, 0.41])
 OTHER_SPEED = 0.41  # units/s, the other car's cruising speed (acc command)
 
-# Normalizing constants of the four features (DOMAINS.md).
+# Normalizing constants of the four features (the authors' values).
 LANE_SCALE = 0.15343634
 SPEED_SCALE = 0.42202643
 HEADING_SCALE = 0.06112367
@@ -118,7 +118,7 @@ class Driver(Domain):
     ``collision = mean exp(-(7 Δx² + 3 Δy²)) / 0.15258019`` (robot minus other car).
 
     ## Version
-    * v1: as DOMAINS.md.
+    * v1: the DemPref paper's Driver.
     """
 
     name = "driver"
@@ -128,6 +128,21 @@ class Driver(Domain):
     n_chunks = 5
     control_low = np.array([-1.0, -1.0])  # steer (rad per unit of distance), acc (units/s²)
     control_high = np.array([1.0, 1.0])
+    teleoperation = "browser"  # the page replicates these dynamics (dempref/app/static/driver.js)
+    speed = "fast"  # features vectorized over trajectories
+    phrases = {
+        "lane": ("keeps closer to the lane centre", "strays further from the lane centre"),
+        "speed": (
+            "drives slower (further from the target speed)",
+            "keeps closer to the target speed",
+        ),
+        "heading": (
+            "points more straight along the road",
+            "turns further away from the road's direction",
+        ),
+        "collision": ("comes closer to the other car", "keeps further from the other car"),
+    }
+    reference_weights = (0.5, -0.2, 0.2, -0.7)  # the paper's demonstration runs
 
     def __init__(self) -> None:
         plan = other_car_plan(self.horizon)

@@ -20,7 +20,7 @@ TOSS_STEPS = ((150, 175), (175, 200))  # steps of the first and second control c
 N_QPOS = 5  # hand_lift, hand_tilt, capsule_z, capsule_y, capsule_roll
 CAPSULE_Z, CAPSULE_Y, CAPSULE_ROLL = 2, 3, 4  # indices into qpos
 
-# Normalizing constants of DOMAINS.md (the authors' values); joint coordinates are
+# Normalizing constants (the authors' values); joint coordinates are
 # displacements from the capsule body's rest pose at (0, -0.08, 1) m.
 RANGE_SCALE = 0.25019166  # m of throw towards -y
 ALTITUDE_SCALE = 0.18554402  # m of height
@@ -124,6 +124,15 @@ class Tosser(Domain):
     # hand_lift (m), hand_tilt (rad), capsule_z (m), capsule_y (m), capsule_roll (rad)
     initial_low = np.array([-0.2, -0.785, -0.1, -0.1, -1.5])
     initial_high = np.array([0.2, 0.785, 0.1, -0.07, 1.5])
+    phrases = {
+        "range": ("throws the capsule further", "throws the capsule less far"),
+        "altitude": ("throws the capsule higher", "throws the capsule less high"),
+        "flips": ("flips the capsule more often", "flips the capsule less often"),
+        "basket": (  # exp(-3 distance): larger is closer
+            "lands the capsule closer to a basket",
+            "lands the capsule further from the baskets",
+        ),
+    }
 
     def __init__(self, *, n_threads: int = 2, batch_size: int = 256) -> None:
         self.n_threads = check_positive_int("n_threads", n_threads)

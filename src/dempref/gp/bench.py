@@ -32,6 +32,7 @@ from dempref.choice import Strict, Weak
 from dempref.gp.belief import GP_SAMPLER, GaussianBelief
 from dempref.gp.features import RandomFeatures
 from dempref.gp.source import FeatureMappedQueries
+from dempref.objective import Objective
 from dempref.queries import QuerySet
 
 
@@ -57,7 +58,7 @@ def bench_gp_selection(
     for model in (Weak(beta=5.0), Strict(beta=5.0)):
         load = load_average()
         seconds, selection = _best_time(
-            lambda m=model: source.select(samples, m, acquisition), repeat
+            lambda m=model: source.select(Objective(samples, m, acquisition)), repeat
         )
         row = {
             "operation": f"select information {model.name}, GP reward (D={n_features}, "

@@ -4,8 +4,11 @@
 (explicit queries, or pairs of a trajectory set) and presents every query's
 options as ``z(Phi)`` ``(K, D)``: what :func:`dempref.search.select_query` and
 :mod:`dempref.batch` read (``n_queries``, ``n_options``, ``d``, ``chunk``,
-``take``), so the existing search scores GP rewards unchanged. Indices and
-options are the wrapped set's.
+``take``), so the existing search scores GP rewards unchanged. It is a
+:class:`~dempref.queries.QuerySource`: :meth:`~FeatureMappedQueries.select`
+maximizes an :class:`~dempref.objective.Objective` bound to samples of ``v``
+(``d = D``), and :meth:`~FeatureMappedQueries.select_random` draws as the
+wrapped set would. Indices and options are the wrapped set's.
 
 Nothing of size ``n_queries x D`` is kept: explicit queries are mapped one
 chunk at a time; a trajectory set's ``z`` is computed once per trajectory and
@@ -19,6 +22,7 @@ a query-dependent cost such as the interpretability cost is defined on ``Phi``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cached_property
 from typing import Any
 
@@ -27,9 +31,11 @@ from threadpoolctl import threadpool_limits
 
 from dempref.errors import InputError
 from dempref.gp.features import RandomFeatures
+from dempref.objective import Objective, Selection
 from dempref.queries import QuerySet
+from dempref.search import select_query, select_random
 from dempref.seeding import RngLike
-from dempref.stopping import ConstantCost
+from dempref.stopping import ConstantCost, CostFunction
 
 CACHE_BYTES = 256 * 2**20
 """Largest float32 ``z`` of a trajectory set kept in memory (256 MiB)."""
@@ -125,37 +131,38 @@ class FeatureMappedQueries:
     # ----- the QuerySource protocol -------------------------------------------------------
     def select(
         self,
-        samples: Any,
-        choice: Any,
-        acquisition: Any,
+        objective: Objective,
         *,
-        cost: Any = None,
-        exclude: Any = None,
+        exclude: Sequence[int] | None = None,
         rng: RngLike = None,
         n_threads: int | None = None,
-    ) -> Any:
-        """The best query: :func:`dempref.search.select_query` on the mapped set."""
-        from dempref.search import select_query
-
-        check_cost(cost)
+    ) -> Selection:
+        """The query maximizing ``objective`` (bound to samples of ``v``, ``d = D``):
+        :func:`dempref.search.select_query` on the mapped set. ``rng``: unused, as for
+        :meth:`dempref.queries.QuerySet.select`."""
+        check_cost(objective.cost)
         # The search already spreads chunks over threads; BLAS threads on top of them
         # (z is wide enough for OpenBLAS to start its own) made a scan ~10x slower here.
         with threadpool_limits(limits=1, user_api="blas"):
+            # The fused kernels read a set's own feature arrays; z exists only per chunk.
             return select_query(
-                self,  # type: ignore[arg-type]  # duck-typed: the search reads chunk/take/sizes
-                samples,
-                choice,
-                acquisition,
-                cost=cost,
-                exclude=exclude,
-                rng=rng,
-                n_threads=n_threads,
-                # The fused kernels read a set's own feature arrays; z exists only per chunk.
-                kernel="numpy",
+                self, objective, exclude=exclude, n_threads=n_threads, kernel="numpy"
             )
 
+    def select_random(
+        self,
+        cost: CostFunction | None = None,
+        *,
+        exclude: Sequence[int] | None = None,
+        rng: RngLike = None,
+    ) -> Selection:
+        """A query drawn uniformly: :func:`dempref.search.select_random` (the same draw as
+        on the wrapped set)."""
+        check_cost(cost)
+        return select_random(self, cost=cost, exclude=exclude, rng=rng)
 
-def check_cost(cost: Any) -> None:
+
+def check_cost(cost: CostFunction | None) -> None:
     """Refuse costs that read a query's features (they would get ``z`` instead of ``Phi``)."""
     if cost is not None and not isinstance(cost, ConstantCost):
         raise InputError(
