@@ -31,7 +31,7 @@ from dempref.belief import (
 )
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError
-from dempref.metrics import alignment
+from dempref.metrics import alignment, linear_fits
 from dempref.objective import Selection
 from dempref.queries import QuerySource
 from dempref.seeding import RngLike, as_generator
@@ -54,6 +54,11 @@ while a belief update costs about 3x / 7x that of no demonstration with 1,000 / 
 
 NORMALIZER_SEED = 0
 """Seed of the draw of those trajectories from the query source."""
+
+FIT_SIZE = 1_000
+"""Trajectories of the query source on which a GP reward's samples are fitted linearly
+for the alignment metric (:func:`dempref.metrics.fitted_alignment`), drawn with seed
+``NORMALIZER_SEED``."""
 
 
 @dataclass(frozen=True)
@@ -217,6 +222,32 @@ class Learner:
         mean over samples is the posterior-mean reward (the reward is linear in the weights)."""
         return self.samples.weights @ np.atleast_2d(self._reward_features(features)).T
 
+    def linear_weights(self) -> np.ndarray:
+        """Weights ``(M, d)`` in the trajectory features, one per belief sample: the samples
+        themselves for the linear reward; for a GP reward each sample's least-squares
+        linear fit over :data:`FIT_SIZE` trajectories of the source
+        (:func:`dempref.metrics.linear_fits`)."""
+        if self.reward is None:
+            return self.samples.weights
+        trajectories = self.query_set.reference_trajectories(FIT_SIZE, rng=NORMALIZER_SEED)
+        return linear_fits(self.reward_samples(trajectories), trajectories)
+
+    def estimate(self) -> np.ndarray:
+        """The point estimate ``(d,)``: the unit-norm mean of :meth:`linear_weights`."""
+        if self.reward is None:
+            return self.samples.mean_direction()
+        mean = self.linear_weights().mean(axis=0)
+        norm = np.linalg.norm(mean)
+        return mean / norm if norm > 0 else mean
+
+    def alignment(self, true_weights: Any) -> float:
+        """Alignment of the belief with ``true_weights`` ``(d,)``
+        (:func:`dempref.metrics.alignment`); for a GP reward, of :meth:`linear_weights`
+        (what :func:`dempref.metrics.fitted_alignment` measures)."""
+        if self.reward is None:
+            return alignment(true_weights, self.samples)
+        return alignment(true_weights, self.linear_weights())
+
     # ----- one step at a time (the app uses these) -----------------------------------------
     def select(self) -> Selection:
         """The next query by the learner's strategy: the best under the current belief, or
@@ -360,7 +391,7 @@ class Learner:
         Args:
             user: answers a query's features ``(K, d)`` with an integer.
             max_queries: the budget.
-            true_weights: for the alignment metric (simulations).
+            true_weights: for the alignment metric (simulations; :meth:`alignment`).
             use_answer: decides from an answer whether it enters the belief
                 (default: always).
             history: filled in as the loop runs (initial alignment, records,
@@ -382,15 +413,9 @@ class Learner:
             "batch_size", self.batch_size if batch_size is None else batch_size
         )
         batch_method = self.batch_method if batch_method is None else batch_method
-        if true_weights is not None and self.reward is not None:
-            raise InputError(
-                "`true_weights` (the alignment metric) needs the linear reward; a GP reward "
-                "has no weight vector to align. Evaluate it with dempref.metrics.kendall_tau "
-                "or normalized_regret on learner.reward_samples(features)."
-            )
         history = history if history is not None else History()
         if true_weights is not None and history.initial_alignment is None:
-            history.initial_alignment = alignment(true_weights, self.samples)
+            history.initial_alignment = self.alignment(true_weights)
         if batch_size > 1:
             yield from self._iterate_batches(
                 user,
@@ -416,7 +441,7 @@ class Learner:
             start = time.perf_counter()
             self.update(selection.index, answer, use=use)
             seconds_sample = time.perf_counter() - start
-            value = None if true_weights is None else alignment(true_weights, self.samples)
+            value = None if true_weights is None else self.alignment(true_weights)
             record = self._record(
                 number, selection, answer, use, value, seconds_select, seconds_sample
             )
@@ -472,7 +497,7 @@ class Learner:
             start = time.perf_counter()
             self.update_batch([s.index for s in selections], answers, use=uses)
             seconds_sample = (time.perf_counter() - start) / len(selections)
-            value = None if true_weights is None else alignment(true_weights, self.samples)
+            value = None if true_weights is None else self.alignment(true_weights)
             for selection, answer, use in zip(selections, answers, uses, strict=True):
                 number += 1
                 record = self._record(

@@ -87,18 +87,18 @@ def normalized_regret(learned: Any, true: Any) -> float:
     return float((b.max() - b[int(np.argmax(a))]) / gap)
 
 
-def fitted_alignment(true_weights: Any, rewards: Any, features: Any) -> float:
-    r"""Alignment of rewards that are not linear: each sample's least-squares linear fit.
+def linear_fits(rewards: Any, features: Any) -> np.ndarray:
+    r"""Each sample's least-squares linear fit of rewards that are not linear.
 
     For each sample ``m`` the rewards ``R[m]`` of trajectories with features ``Phi``
-    ``(N, d)`` are fitted by ``w_m . Phi + c_m``; the result is the mean cosine between
-    ``w*`` and the ``w_m``, as :func:`alignment` is for linear samples. For linear
-    rewards ``R[m] = w_m . Phi`` it equals :func:`alignment` (up to the fit's rounding).
+    ``(N, d)`` are fitted by ``w_m . Phi + c_m``.
 
     Args:
-        true_weights: ``(d,)``.
         rewards: ``(M, N)`` rewards of the trajectories under each sample.
         features: ``(N, d)`` their features (``N > d``).
+
+    Returns:
+        The weights ``w_m``, ``(M, d)`` (the offsets ``c_m`` are dropped).
     """
     phi = as_float_array("features", features, ndim=2, shape_hint="(N, d)")
     values = as_float_array("rewards", rewards, ndim=2, shape_hint="(M, N)")
@@ -109,4 +109,20 @@ def fitted_alignment(true_weights: Any, rewards: Any, features: Any) -> float:
         )
     design = np.column_stack([phi, np.ones(len(phi))])
     coefficients, *_ = np.linalg.lstsq(design, values.T, rcond=None)
-    return alignment(true_weights, coefficients[:-1].T)
+    return coefficients[:-1].T
+
+
+def fitted_alignment(true_weights: Any, rewards: Any, features: Any) -> float:
+    r"""Alignment of rewards that are not linear: of each sample's least-squares linear fit
+    (:func:`linear_fits`).
+
+    The mean cosine between ``w*`` and the fitted ``w_m``, as :func:`alignment` is for
+    linear samples. For linear rewards ``R[m] = w_m . Phi`` it equals :func:`alignment`
+    (up to the fit's rounding).
+
+    Args:
+        true_weights: ``(d,)``.
+        rewards: ``(M, N)`` rewards of the trajectories under each sample.
+        features: ``(N, d)`` their features (``N > d``).
+    """
+    return alignment(true_weights, linear_fits(rewards, features))

@@ -7,7 +7,7 @@ from dempref.choice import Weak
 from dempref.errors import InputError
 from dempref.gp import GaussianBelief, GPReward
 from dempref.learner import Learner
-from dempref.metrics import kendall_tau
+from dempref.metrics import fitted_alignment, kendall_tau
 from dempref.queries import QuerySet
 from dempref.users import RewardUser
 
@@ -72,15 +72,22 @@ def test_demonstrations_answers_and_rewards_are_given_in_phi():
 
 def test_what_a_gp_reward_refuses():
     x, query_set = one_d_set()
-    learner = Learner(query_set, Weak(), reward=GPReward(n_features=20), rng=0)
-    with pytest.raises(InputError, match="alignment"):
-        learner.run(lambda q: 0, max_queries=1, true_weights=[1.0])
     with pytest.raises(InputError, match="normalized likelihood"):
         Learner(query_set, Weak(), reward=GPReward(), demo_likelihood="paper")
     with pytest.raises(InputError, match="even"):
         GPReward(n_features=21)
     with pytest.raises(InputError, match="lengthscale"):
         GPReward(lengthscale="short")
+
+
+def test_the_alignment_of_a_gp_reward_is_that_of_its_linear_fits():
+    x, query_set = one_d_set()
+    learner = Learner(query_set, Weak(beta=5.0), reward=GPReward(n_features=40), rng=0)
+    history = learner.run(lambda q: int(q[1, 0] > q[0, 0]), max_queries=3, true_weights=[1.0])
+    fits = learner.linear_weights()
+    assert fits.shape == (100, 1)
+    assert history.alignments[-1] == fitted_alignment([1.0], learner.reward_samples(x), x)
+    assert learner.estimate() == pytest.approx(np.sign(fits.mean(axis=0)))
 
 
 def test_batches_of_queries_with_a_gp_reward():
