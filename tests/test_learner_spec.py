@@ -1,6 +1,7 @@
 """The learner specification: declared constraints, JSON round trips, one constructor."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from hypothesis import strategies as st
 from dempref.belief import SamplerSettings
 from dempref.choice import Strict, Weak, make_choice_model
 from dempref.errors import InputError
+from dempref.gp import GP_SAMPLER, GPReward
 from dempref.learner import Learner
 from dempref.learner_spec import CONSTRAINTS, FIELDS, LearnerSpec, make_learner
 from dempref.queries import QuerySet
@@ -48,6 +50,12 @@ def test_the_number_of_chains_is_the_largest_divisor_up_to_25(n):
 
 
 BAD = {
+    "reward": "neural",
+    "gp_kernel": "periodic",
+    "gp_features": 201,
+    "gp_lengthscale": "short",
+    "gp_signal": 0.0,
+    "gp_seed": -1,
     "choice": "pairwise",
     "beta": -1.0,
     "delta": float("nan"),
@@ -72,8 +80,9 @@ BAD = {
 
 @pytest.mark.parametrize("name", sorted(BAD))
 def test_a_bad_value_is_refused_naming_the_field(name):
+    reward = {"reward": "gp"} if name.startswith("gp_") else {}
     with pytest.raises(InputError, match=f"`{name}` must be"):
-        LearnerSpec(**{name: BAD[name]})
+        LearnerSpec(**reward, **{name: BAD[name]})
 
 
 def test_every_field_has_a_declared_constraint():
@@ -93,6 +102,11 @@ def test_unknown_settings_are_refused():
         ({"choice": "strict", "learn": ("delta",)}, "use choice='weak'"),
         ({"cost": 1.0, "cost_scale": 2.0}, "cost_kind='interpretability'"),
         ({"n_samples": 100, "n_chains": 30}, "multiple of `n_chains`"),
+        ({"gp_features": 100}, "set reward='gp'"),
+        ({"reward": "gp", "learn": ("delta",)}, "drop `learn`"),
+        ({"reward": "gp", "demo_likelihood": "paper"}, "demo_likelihood='normalized'"),
+        ({"reward": "gp", "cost": 0.1, "cost_kind": "interpretability"}, "cost_kind='constant'"),
+        ({"reward": "gp", "batch_method": "boundary-medoids"}, "use greedy"),
     ],
 )
 def test_settings_that_do_not_go_together_are_refused_with_the_fix(changes, fix):
@@ -133,6 +147,36 @@ def test_make_learner_is_the_learner_the_spec_describes():
         sampler=SamplerSettings(n_samples=40, n_chains=20),
         rng=7,
     )
+    np.testing.assert_array_equal(built.samples.weights, by_hand.samples.weights)
+    assert built.select().index == by_hand.select().index
+
+
+def test_the_reward_is_a_field_linear_by_default():
+    linear = LearnerSpec(n_samples=40)
+    assert linear.reward == "linear" and linear.reward_model() is None
+    assert linear.sampler() == SamplerSettings(n_samples=40, n_chains=20)  # burn-in 300, thin 10
+    gp = LearnerSpec(reward="gp", gp_features=60, gp_lengthscale=0.5, gp_kernel="matern52")
+    assert gp.reward_model() == GPReward(kernel="matern52", lengthscale=0.5, n_features=60)
+    assert gp.sampler() == replace(GP_SAMPLER, n_samples=100, n_chains=100)
+    assert gp.replace(n_samples=40, burn_in=20).sampler() == replace(
+        GP_SAMPLER, n_samples=40, n_chains=40, burn_in=20
+    )
+    assert LearnerSpec.from_json(json.loads(json.dumps(gp.to_json()))) == gp
+
+
+def test_make_learner_builds_the_gp_learner_the_spec_describes():
+    query_set = _query_set()
+    spec = LearnerSpec(reward="gp", gp_features=30, n_samples=20, acquisition="volume")
+    built = make_learner(spec, query_set, 3)
+    by_hand = Learner(
+        query_set,
+        Weak(1.0, 1.0),
+        acquisition="volume",
+        reward=GPReward(n_features=30),
+        sampler=replace(GP_SAMPLER, n_samples=20, n_chains=20),
+        rng=3,
+    )
+    assert built.samples.weights.shape == (20, 30)
     np.testing.assert_array_equal(built.samples.weights, by_hand.samples.weights)
     assert built.select().index == by_hand.select().index
 

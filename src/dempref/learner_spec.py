@@ -1,8 +1,9 @@
 """One description of a learner, used by the CLI, the experiments and the app.
 
-A :class:`LearnerSpec` is frozen, JSON-round-trippable data: the choice model and
-its parameters, the acquisition, the query cost, the demonstration likelihood,
-the sampler, exclusion and batching. Its constraints are declared once, in
+A :class:`LearnerSpec` is frozen, JSON-round-trippable data: the reward model
+(linear, or a Gaussian process and its settings), the choice model and its
+parameters, the acquisition, the query cost, the demonstration likelihood, the
+sampler, exclusion and batching. Its constraints are declared once, in
 :data:`CONSTRAINTS` and :data:`RULES`, and checked when it is made, so every
 front end reports a bad setting with the same message. :func:`make_learner` is
 the one constructor of a :class:`~dempref.learner.Learner` from a spec.
@@ -31,6 +32,9 @@ from dempref.belief import (
 )
 from dempref.choice import CHOICE_MODELS, ChoiceModel, make_choice_model, model_parameters
 from dempref.errors import InputError
+from dempref.gp import GP_SAMPLER, GPReward
+from dempref.gp.features import MEDIAN
+from dempref.gp.kernels import KERNELS
 from dempref.learner import DEFAULT_NORMALIZER_SIZE, Learner
 from dempref.queries import QuerySource
 from dempref.seeding import RngLike
@@ -38,8 +42,17 @@ from dempref.stopping import COSTS, CostFunction, make_cost
 from dempref.strategies import STRATEGY_NAMES
 
 MAX_CHAINS = 25
-"""Most sampler chains: ``n_chains`` defaults to the largest divisor of ``n_samples``
-up to this."""
+"""Most sampler chains of the linear reward: ``n_chains`` defaults to the largest divisor
+of ``n_samples`` up to this."""
+
+REWARDS = ("linear", "gp")
+"""The reward models: ``w . Phi`` on the unit ball, or a Gaussian process over the
+features (:mod:`dempref.gp`)."""
+
+LINEAR_SAMPLER = SamplerSettings()
+"""The linear reward's Metropolis–Hastings defaults (``burn_in``, ``thin``)."""
+
+_GP_DEFAULTS = GPReward()
 
 
 @dataclass(frozen=True)
@@ -101,6 +114,13 @@ class LearnerSpec:
     """Everything that decides how a learner learns (not what it learns from).
 
     Attributes:
+        reward: the reward model (:data:`REWARDS`): ``"linear"`` (default) or ``"gp"``.
+        gp_kernel: a GP reward's kernel (:data:`dempref.gp.kernels.KERNELS`).
+        gp_features: ``D``, its random Fourier features (even).
+        gp_lengthscale: its lengthscale in standardized feature units, or ``"median"``
+            (the median distance between standardized trajectories).
+        gp_signal: its signal scale, the prior standard deviation of a trajectory's reward.
+        gp_seed: the seed of its random frequencies.
         choice: the choice model of the answers (:data:`~dempref.choice.CHOICE_MODELS`).
         beta: its rationality; for simulated runs also the user's.
         delta: the weak model's minimum perceivable difference.
@@ -116,14 +136,24 @@ class LearnerSpec:
         learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
         delta_max, beta_max: upper ends of their uniform priors.
         n_samples: belief samples kept.
-        n_chains: sampler chains; ``None``: the largest divisor of ``n_samples``
-            up to :data:`MAX_CHAINS`.
-        burn_in, thin, proposal_scale, adapt: the Metropolis–Hastings sampler.
+        n_chains: sampler chains; ``None``: the reward's default (linear: the largest
+            divisor of ``n_samples`` up to :data:`MAX_CHAINS`; GP: one chain per sample).
+        burn_in, thin: steps of the sampler before the first kept sample and between
+            kept samples; ``None``: the reward's default (linear: Metropolis–Hastings,
+            :data:`LINEAR_SAMPLER`; GP: elliptical slice sampling warm-started from the
+            previous samples, :data:`dempref.gp.GP_SAMPLER`).
+        proposal_scale, adapt: the Metropolis–Hastings proposal (unused by a GP reward).
         exclude_asked: never ask the same query twice.
         batch_size: queries asked per belief update.
         batch_method: how a batch is picked (:data:`~dempref.batch.BATCH_METHODS`).
     """
 
+    reward: str = "linear"
+    gp_kernel: str = _GP_DEFAULTS.kernel
+    gp_features: int = _GP_DEFAULTS.n_features
+    gp_lengthscale: float | str = MEDIAN
+    gp_signal: float = _GP_DEFAULTS.signal
+    gp_seed: int = _GP_DEFAULTS.seed
     choice: str = "weak"
     beta: float = 1.0
     delta: float = 1.0
@@ -139,8 +169,8 @@ class LearnerSpec:
     beta_max: float = BETA_MAX
     n_samples: int = 100
     n_chains: int | None = None
-    burn_in: int = 300
-    thin: int = 10
+    burn_in: int | None = None
+    thin: int | None = None
     proposal_scale: float = 0.1
     adapt: bool = True
     exclude_asked: bool = True
@@ -173,11 +203,33 @@ class LearnerSpec:
         scale = self.cost_scale if scale is None else scale
         return make_cost(self.cost_kind, self.cost, scale=scale)
 
+    def reward_model(self) -> GPReward | None:
+        """What :class:`~dempref.learner.Learner` takes as ``reward``: ``None`` for the
+        linear reward, a :class:`~dempref.gp.GPReward` for a GP."""
+        if self.reward == "linear":
+            return None
+        return GPReward(
+            kernel=self.gp_kernel,
+            lengthscale=self.gp_lengthscale,
+            signal=float(self.gp_signal),
+            n_features=self.gp_features,
+            seed=self.gp_seed,
+        )
+
     def sampler(self) -> SamplerSettings:
-        """The sampler's settings."""
-        chains = self.n_chains or largest_divisor(self.n_samples, MAX_CHAINS)
+        """The sampler's settings (the reward's defaults where a field is ``None``)."""
+        if self.reward == "linear":
+            defaults = LINEAR_SAMPLER
+            chains = self.n_chains or largest_divisor(self.n_samples, MAX_CHAINS)
+        else:
+            defaults, chains = GP_SAMPLER, self.n_chains or self.n_samples
         return SamplerSettings(
-            self.n_samples, self.burn_in, self.thin, chains, self.proposal_scale, self.adapt
+            self.n_samples,
+            defaults.burn_in if self.burn_in is None else self.burn_in,
+            defaults.thin if self.thin is None else self.thin,
+            chains,
+            self.proposal_scale,
+            self.adapt,
         )
 
     # ----- as data ------------------------------------------------------------------------------
@@ -205,7 +257,24 @@ class LearnerSpec:
         return replace(self, **changes)
 
 
+def _even(low: int) -> Constraint:
+    integer = _integer(low)
+    return Constraint(lambda v: integer.check(v) and v % 2 == 0, f"an even integer >= {low}")
+
+
+def _positive() -> Constraint:
+    return Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0")
+
+
 CONSTRAINTS: dict[str, Constraint] = {
+    "reward": _one_of(REWARDS),
+    "gp_kernel": _one_of(KERNELS),
+    "gp_features": _even(2),
+    "gp_lengthscale": Constraint(
+        lambda v: v == MEDIAN or _positive().check(v), f"a finite number > 0 or {MEDIAN!r}"
+    ),
+    "gp_signal": _positive(),
+    "gp_seed": _integer(0),
     "choice": _one_of(CHOICE_MODELS),
     "beta": _number(0.0),
     "delta": _number(0.0),
@@ -223,8 +292,8 @@ CONSTRAINTS: dict[str, Constraint] = {
     "beta_max": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
     "n_samples": _integer(1),
     "n_chains": _integer(1, optional=True),
-    "burn_in": _integer(0),
-    "thin": _integer(1),
+    "burn_in": _integer(0, optional=True),
+    "thin": _integer(1, optional=True),
     "proposal_scale": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
     "adapt": _flag(),
     "exclude_asked": _flag(),
@@ -232,6 +301,14 @@ CONSTRAINTS: dict[str, Constraint] = {
     "batch_method": _one_of(BATCH_METHODS),
 }
 """What each field accepts, checked when a spec is made."""
+
+GP_FIELDS = ("gp_kernel", "gp_features", "gp_lengthscale", "gp_signal", "gp_seed")
+"""The fields that only a GP reward reads."""
+
+
+def _gp(spec: LearnerSpec) -> bool:
+    return spec.reward == "gp"
+
 
 RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
     (
@@ -245,6 +322,31 @@ RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
         "set cost_kind='interpretability' or drop `cost_scale`.",
     ),
     (
+        lambda s: not _gp(s) and any(getattr(s, f) != _GP_DEFAULTS_BY_FIELD[f] for f in GP_FIELDS),
+        "the `gp_*` settings describe a GP reward; set reward='gp' or drop them.",
+    ),
+    (
+        lambda s: _gp(s) and bool(s.learn),
+        "a GP reward's belief does not learn human-model parameters; drop `learn` "
+        "(fix delta and beta) or use reward='linear'.",
+    ),
+    (
+        lambda s: _gp(s) and s.demo_likelihood == "paper",
+        "a GP reward weighs demonstrations by the normalized likelihood over a trajectory "
+        "set; use demo_likelihood='normalized' or reward='linear'.",
+    ),
+    (
+        lambda s: _gp(s) and s.cost is not None and s.cost_kind != "constant",
+        "a GP reward supports only a constant query cost (the search scores z(Phi), not "
+        "Phi); use cost_kind='constant' or reward='linear'.",
+    ),
+    (
+        lambda s: _gp(s) and s.batch_method == "boundary-medoids",
+        "boundary-medoids needs the convex hull of the queries' feature differences, which "
+        "a GP reward's z-space cannot afford; use greedy, medoids, dpp or "
+        "successive-elimination.",
+    ),
+    (
         lambda s: s.n_chains is not None and s.n_samples % s.n_chains != 0,
         "`n_samples` must be a multiple of `n_chains`; drop `n_chains` to use the largest "
         "divisor of `n_samples` up to 25.",
@@ -253,6 +355,7 @@ RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
 """Settings that are valid alone but not together, with the fix."""
 
 FIELDS = frozenset(f.name for f in fields(LearnerSpec))
+_GP_DEFAULTS_BY_FIELD = {f.name: f.default for f in fields(LearnerSpec) if f.name in GP_FIELDS}
 
 
 def _refuse_unknown(names: Any) -> None:
@@ -303,6 +406,7 @@ def make_learner(
         delta_max=spec.delta_max,
         beta_max=spec.beta_max,
         sampler=spec.sampler(),
+        reward=spec.reward_model(),
         exclude_asked=spec.exclude_asked,
         batch_size=spec.batch_size,
         batch_method=spec.batch_method,
