@@ -51,6 +51,23 @@ def test_simulate_writes_the_documented_json(tmp_path, capsys):
     assert np.linalg.norm(result["estimate"]) == pytest.approx(1.0)
 
 
+def test_simulate_with_a_gp_reward(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    args = ["simulate", "--features", EXAMPLE, "--reward", "gp", "--gp-features", "40",
+            "--gp-lengthscale", "1.5", "--queries", "3", "--samples", "20", "--demos", "1",
+            "--seed", "2", "--true-weights", "1,0,0,0", "--json", str(out), "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    assert "gp reward" in capsys.readouterr().out
+    result = json.loads(out.read_text())
+    # Alignment and the estimate are of each sample's linear fit over the trajectories.
+    assert len(result["alignment"]) == 4 and -1 <= result["alignment"][-1] <= 1
+    assert len(result["estimate"]) == 4
+    assert np.linalg.norm(result["estimate"]) == pytest.approx(1.0)
+    main(args[:-2] + [str(tmp_path / "again.json"), "--quiet"])
+    again = json.loads((tmp_path / "again.json").read_text())
+    assert again["alignment"] == result["alignment"] and again["answers"] == result["answers"]
+
+
 def test_simulate_with_fixed_weights_cost_and_stopping(tmp_path):
     out = tmp_path / "run.json"
     assert (
@@ -85,6 +102,11 @@ def test_simulate_with_fixed_weights_cost_and_stopping(tmp_path):
         (["--features", EXAMPLE, "--delta", "-2"], "`delta` must be a finite number >= 0"),
         (["--features", EXAMPLE, "--true-weights", "1,2"], "has 2 values"),
         (["--features", EXAMPLE, "--samples", "0"], "--samples: must be an integer >= 1"),
+        (["--features", EXAMPLE, "--gp-features", "50"], "set reward='gp'"),
+        (["--features", EXAMPLE, "--reward", "gp", "--gp-features", "51"], "an even integer"),
+        (["--features", EXAMPLE, "--reward", "gp", "--gp-lengthscale", "x"], "or 'median'"),
+        (["--features", EXAMPLE, "--reward", "gp", "--learn-delta"], "drop `learn`"),
+        (["--features", EXAMPLE, "--reward", "gp", "--data-out", "d.jsonl"], "--reward linear"),
         ([], "--features"),
     ],
 )

@@ -82,11 +82,15 @@ class SimulationResult:
     def to_dataset(self, *, feature_names: Any = None) -> Dataset:
         """The run's demonstrations, queries and answers as a :class:`~dempref.datasets.Dataset`.
 
-        Only results of :func:`simulate` / :func:`simulate_iter` know their belief.
+        Only results of :func:`simulate` / :func:`simulate_iter` of a linear reward know
+        their belief (a GP reward's belief holds ``z``-features, not the trajectories').
         """
         belief = getattr(self, "_belief", None)
         if belief is None:
-            raise InputError("this result does not hold its belief; rerun the simulation.")
+            raise InputError(
+                "this result does not hold a belief over trajectory features (a GP reward's "
+                "is over z-features); rerun the simulation with the linear reward."
+            )
         return Dataset.from_belief(
             belief,
             feature_names=feature_names,
@@ -148,7 +152,7 @@ def _result(user: SimulatedUser, learner: Learner, history: History) -> Simulati
     records = history.records
     result = SimulationResult(
         true_weights=(user.weights / np.linalg.norm(user.weights)).tolist(),
-        estimate=learner.samples.mean_direction().tolist(),
+        estimate=learner.estimate().tolist(),
         alignment=history.alignments,
         answers=[r.answer for r in records],
         objective=[r.objective for r in records],
@@ -161,5 +165,6 @@ def _result(user: SimulatedUser, learner: Learner, history: History) -> Simulati
         ess=learner.samples.ess,
         records=[asdict(r) for r in records],
     )
-    result._belief = learner.belief  # not a field: kept out of the JSON
+    if learner.reward is None:
+        result._belief = learner.belief  # not a field: kept out of the JSON
     return result

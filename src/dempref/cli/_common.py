@@ -104,3 +104,71 @@ def write_json(path: str | os.PathLike, payload: Any) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     return atomic_write_text(out, json.dumps(payload, indent=2) + "\n")
+
+
+def _lengthscale(text: str) -> float | str:
+    """A GP lengthscale: a number, or ``median`` (an argparse type)."""
+    if text == "median":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'median'; got {text!r}") from None
+
+
+def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--reward linear|gp`` and the GP's settings; unset options keep the
+    :class:`~dempref.learner_spec.LearnerSpec` defaults."""
+    from dempref.gp.kernels import KERNELS
+    from dempref.learner_spec import REWARDS, LearnerSpec
+
+    defaults = LearnerSpec(reward="gp")
+    group = parser.add_argument_group("reward model")
+    group.add_argument(
+        "--reward",
+        choices=REWARDS,
+        default="linear",
+        help="linear (default): w . Phi on the unit ball; gp: a Gaussian-process reward "
+        "over standardized features (random Fourier features)",
+    )
+    group.add_argument(
+        "--gp-kernel", choices=KERNELS, default=None, help=f"default {defaults.gp_kernel}"
+    )
+    group.add_argument(
+        "--gp-features",
+        type=positive_int,
+        default=None,
+        metavar="D",
+        help=f"random Fourier features, even (default {defaults.gp_features})",
+    )
+    group.add_argument(
+        "--gp-lengthscale",
+        type=_lengthscale,
+        default=None,
+        metavar="L",
+        help="in standardized feature units, or 'median' (default: the median distance "
+        "between standardized trajectories)",
+    )
+    group.add_argument(
+        "--gp-signal",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"prior standard deviation of a trajectory's reward (default {defaults.gp_signal:g})",
+    )
+    group.add_argument(
+        "--gp-seed",
+        type=nonnegative_int,
+        default=None,
+        metavar="S",
+        help=f"seed of the random frequencies (default {defaults.gp_seed})",
+    )
+
+
+def reward_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The :class:`~dempref.learner_spec.LearnerSpec` fields of the reward options given
+    (``--gp-features`` sets ``gp_features``, and so on)."""
+    from dempref.learner_spec import GP_FIELDS
+
+    given = {name: getattr(args, name) for name in GP_FIELDS}
+    return {"reward": args.reward, **{k: v for k, v in given.items() if v is not None}}

@@ -6,6 +6,7 @@ import argparse
 
 from dempref import bench
 from dempref.cli._common import check_output_file, write_json
+from dempref.learner_spec import REWARDS
 
 NAME = "bench"
 HELP = "time query selection and belief updates against naive references"
@@ -22,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--reward",
-        choices=("linear", "gp"),
+        choices=REWARDS,
         default="linear",
         help="linear (default): w . Phi; gp: a GP reward with 200 random features",
     )

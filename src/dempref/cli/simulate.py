@@ -8,11 +8,13 @@ from dempref.batch import BATCH_METHODS
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
+    add_reward_arguments,
     check_output_file,
     float_list,
     nonnegative_int,
     positive_int,
     progress,
+    reward_settings,
     write_json,
 )
 from dempref.datasets import write_dataset
@@ -97,6 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="greedy",
         help="how a batch is picked among the best candidates (default greedy)",
     )
+    add_reward_arguments(parser)
     parser.add_argument("--acquisition", choices=sorted(STRATEGY_NAMES), default="information")
     parser.add_argument(
         "--query",
@@ -185,6 +188,11 @@ def run(args: argparse.Namespace) -> int:
     check_output_file("--json", args.json)
     check_output_file("--data-out", args.data_out)
     config = config_from_args(args)
+    if args.data_out and config.learner.reward != "linear":
+        raise InputError(
+            "--data-out writes the belief's trajectory features, and a GP reward's belief "
+            "holds z-features; drop --data-out or use --reward linear."
+        )
     query_set = load_query_set(args)
     bar = progress(config.n_queries, "querying", disable=args.quiet)
     result: SimulationResult | None = None
@@ -215,6 +223,7 @@ def config_from_args(args: argparse.Namespace) -> SimulationConfig:
     """The :class:`SimulationConfig` the options describe."""
     return SimulationConfig(
         learner=LearnerSpec(
+            **reward_settings(args),
             choice=args.query,
             beta=args.beta,
             delta=args.delta,
@@ -283,6 +292,7 @@ def summary(result: SimulationResult, config: SimulationConfig) -> str:
     lines = [
         f"asked {result.queries_asked} {config.learner.choice} queries by "
         f"{config.learner.acquisition}"
+        + (f", {config.learner.reward} reward" if config.learner.reward != "linear" else "")
         + (" (stopped early: no query was worth its cost)" if result.stopped_early else ""),
         f"alignment: {result.alignment[0]:.3f} before any query -> {result.alignment[-1]:.3f}",
         "true weights: " + ", ".join(f"{w:+.3f}" for w in result.true_weights),
