@@ -9,8 +9,9 @@ answers weak queries (beta of the sweep, delta 1). Every learner weighs the
 demonstration by the normalized likelihood (whatever ``--demo-likelihood`` says: a GP
 reward has no other) with the sweep's ``beta_D``. Learners:
 
-- ``GP, IG, 1 demo``: DemPref with a GP reward (:class:`dempref.gp.GPReward`,
-  defaults: RBF kernel, 200 random features, median lengthscale), information gain;
+- ``GP, IG, 1 demo``: DemPref with a GP reward (the sweep's learner with
+  ``reward="gp"`` and the specification's GP defaults: RBF kernel, 200 random features,
+  median lengthscale), information gain;
 - ``GP, IG, 0 demos``, ``GP, random, 1 demo``, ``GP, VR, 1 demo``: the same without
   the demonstration, or with random / volume-removal queries;
 - ``linear, IG, 1 demo``: linear DemPref (unit ball, information gain).
@@ -38,22 +39,18 @@ from __future__ import annotations
 import functools
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dempref.belief import SamplerSettings
-from dempref.choice import ABOUT_EQUAL, Weak
 from dempref.experiments.base import runs_of
-from dempref.experiments.common import make_row, query_set_for, sampler_for
+from dempref.experiments.common import learner_spec, make_row, query_set_for, run_seeds
 from dempref.experiments.plots import _panels, _save
 from dempref.experiments.results import Finding, Table, findings_from_pairs, mean_se
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.truths import DOMAIN_TRUTHS, make_truth
-from dempref.gp import GP_SAMPLER, GPReward
-from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec, make_learner
 from dempref.metrics import alignment, fitted_alignment, kendall_tau, normalized_regret
 from dempref.queries import QuerySet
 from dempref.users import RewardUser
@@ -80,6 +77,8 @@ LEARNERS = {
     GP_VR: {"reward": "gp", "acquisition": "volume", "n_demos": 1},
     LINEAR: {"reward": "linear", "acquisition": "information", "n_demos": 1},
 }
+"""Each learner as changes of the sweep's :class:`~dempref.learner_spec.LearnerSpec`
+(``reward``, ``acquisition``), and the user's demonstrations."""
 MARGIN = 0.05
 """N4's margin: the GP learner may trail linear DemPref by this much on the linear control."""
 CLAIM_QUERY = 20
@@ -149,37 +148,34 @@ def held_out(domain: str, seed: int) -> np.ndarray:
         env.close()
 
 
-def _sampler(settings: Settings, reward: str) -> SamplerSettings:
-    if reward == "linear":
-        return sampler_for(settings)
-    return replace(GP_SAMPLER, n_samples=settings.samples, n_chains=settings.samples)
+def learner_of(settings: Settings, options: dict[str, Any]) -> LearnerSpec:
+    """The sweep's learner with a variant's reward and acquisition: weak queries with
+    delta 1, demonstrations by the normalized likelihood (a GP reward has no other)."""
+    return learner_spec(settings, query="weak", delta=1.0).replace(
+        reward=options["reward"],
+        acquisition=options["acquisition"],
+        demo_likelihood="normalized",
+    )
 
 
 # ----- one run --------------------------------------------------------------------------------
 def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
     options = spec.option_dict
-    user_seed, answer_seed, learner_seed, _ = spec.seeds(settings.seed)
+    seeds = run_seeds(spec, settings)
+    learning = learner_of(settings, options)
     source = query_set_of(spec.domain, settings)
     reference = source.reference_trajectories(REFERENCE_SIZE, rng=0)
     truth = make_truth(
-        options["truth"], reference, np.random.default_rng(user_seed), names=source.names or ()
+        options["truth"], reference, np.random.default_rng(seeds.user), names=source.names or ()
     )
-    choice = Weak(beta=settings.beta, delta=1.0)
-    user = RewardUser(truth, choice, rng=np.random.default_rng(answer_seed))
+    user = RewardUser(truth, learning.choice_model(), rng=np.random.default_rng(seeds.answers))
     demonstrations = None
     if options["n_demos"]:
         trajectories = source.trajectory_features
         demonstrations = trajectories[user.best_trajectories(trajectories, options["n_demos"])]
-    gp = options["reward"] == "gp"
-    learner = Learner(
-        source,
-        choice,
-        acquisition=options["acquisition"],
-        demonstrations=demonstrations,
-        beta_demo=settings.beta_demo,
-        sampler=_sampler(settings, options["reward"]),
-        reward=GPReward() if gp else None,
-        rng=np.random.default_rng(learner_seed),
+    gp = learning.reward == "gp"
+    learner = make_learner(
+        learning, source, np.random.default_rng(seeds.learner), demonstrations=demonstrations
     )
     test = held_out(spec.domain, settings.seed)
     true_rewards = truth(test)
@@ -201,27 +197,25 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
         return out
 
     rows = [make_row(spec, 0, truth=options["truth"], **measures())]
-    for number in range(1, spec.n_queries + 1):
-        start = time.perf_counter()
-        selection = learner.select()
-        features = source.query(selection.index)
-        answer = int(user(features))
-        learner.update(selection.index, answer)
+    start = time.perf_counter()
+    for record in learner.iterate(user, max_queries=spec.n_queries, stopping=False):
+        features = source.query(record.index)
         rows.append(
             make_row(
                 spec,
-                number,
+                record.number,
                 truth=options["truth"],
-                query_index=int(selection.index),
-                answer=answer,
-                wrong=int(user.is_wrong(features, answer)),
-                about_equal=int(answer == ABOUT_EQUAL),
-                objective=selection.objective,
-                cost=selection.cost,
+                query_index=int(record.index),
+                answer=record.answer,
+                wrong=int(user.is_wrong(features, record.answer)),
+                about_equal=int(record.answer == user.choice.about_equal),
+                objective=record.objective,
+                cost=record.cost,
                 seconds=time.perf_counter() - start,
                 **measures(),
             )
         )
+        start = time.perf_counter()
     return rows
 
 
