@@ -7,6 +7,10 @@ from ``reference_size`` trajectories of the source, drawn with a fixed seed so
 that the feature map does not depend on the learner's randomness, and the
 result holds everything the learner needs: the map ``Phi -> z``, the source in
 ``z``-space for the search, the Gaussian-prior belief and its sampler settings.
+
+The CLI, the experiments and the app describe it by the ``gp_*`` fields of a
+:class:`~dempref.learner_spec.LearnerSpec` with ``reward="gp"``
+(:meth:`~dempref.learner_spec.LearnerSpec.reward_model` makes the :class:`GPReward`).
 """
 
 from __future__ import annotations
