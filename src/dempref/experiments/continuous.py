@@ -31,5 +31,5 @@ def findings(table: Table) -> list[Finding]:
             f"VR {q}",
         )
     return out + better_findings(
-        table, "H5", "weak beats strict (IG, continuous)", "IG weak", "IG strict"
+        table, "H5/H6", "weak beats strict (IG, continuous)", "IG weak", "IG strict"
     )
