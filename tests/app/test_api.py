@@ -45,6 +45,8 @@ def test_front_end_is_served(client):
     domains = client.get("/api/domains").json()
     assert domains["default"] == "driver" and "lds" in domains["domains"]
     assert not any(name.endswith("_test") for name in domains["domains"])
+    assert domains["acquisitions"] == list(STRATEGY_NAMES)  # what the library offers
+    assert domains["query_types"] == ["strict", "weak"]  # rankings are not a button each
 
 
 # ----- sessions ------------------------------------------------------------------------------

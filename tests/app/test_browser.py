@@ -9,6 +9,8 @@ import time
 import numpy as np
 import pytest
 
+from dempref.strategies import STRATEGY_NAMES
+
 CHROMIUM = "/usr/bin/chromium"
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium)", allow_module_level=True)
@@ -105,6 +107,12 @@ def test_browser_session_end_to_end(browser, server_factory, shot):
     page.wait_for_selector("[data-testid=start]")
     page.fill("input[name=max_queries]", "4")
     page.fill("input[name=cost]", "0")  # no stopping before the 4th answer
+    offered = page.eval_on_selector_all(
+        "select[name=acquisition] option", "options => options.map(o => o.value)"
+    )
+    assert offered == list(STRATEGY_NAMES)  # the page offers every strategy of the library
+    assert page.input_value("select[name=acquisition]") == "information"
+    assert page.input_value("select[name=query_type]") == "weak"
     shot(page, "1-start")
     page.click("[data-testid=start]")
 

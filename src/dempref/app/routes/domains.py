@@ -6,7 +6,13 @@ from fastapi import APIRouter
 from fastapi.responses import FileResponse, Response
 from pydantic import Field
 
-from dempref.app.config import DEFAULT_COST, Strict, offered_domains
+from dempref.app.config import (
+    ACQUISITION_NAMES,
+    DEFAULT_COST,
+    QUERY_TYPES,
+    Strict,
+    offered_domains,
+)
 from dempref.app.facts import domain_facts
 from dempref.app.sessions import SessionManager
 from dempref.domains import names
@@ -46,7 +52,8 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
     @routes.get("/api/domains", tags=["domains"])
     def domains() -> dict:
         """The domains a session can use, the default first, with each one's default cost
-        of a question and whether its query set is built."""
+        of a question and whether its query set is built; and the ways of choosing
+        questions and the question types a session can use (the library's)."""
         listed = sorted(manager.domains, key=lambda n: (n != default_domain, n))
         ready = {}
         for name in listed:
@@ -58,6 +65,8 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
             "teleoperation": teleoperated_domains(),
             "default_costs": {name: DEFAULT_COST.get(name, 0.0) for name in listed},
             "ready": ready,
+            "acquisitions": list(ACQUISITION_NAMES),
+            "query_types": list(QUERY_TYPES),
         }
 
     @routes.post("/api/preparations", status_code=202, tags=["domains"])

@@ -300,16 +300,17 @@ function resumeOffer(id) {
 // ----- start ------------------------------------------------------------------------------
 async function startPage() {
   const root = page("start", "1 · Start");
-  const { domains, default: fallback, default_costs: costs } = await api("/api/domains");
+  const offered = await api("/api/domains");
+  const { domains, default: fallback, default_costs: costs } = offered;
   const field = (label, input, help) => h("label", {}, h("span", {}, label), input, help ? h("small", {}, help) : "");
   const domain = h("select", { name: "domain" }, domains.map((d) => h("option", { value: d, selected: d === fallback }, d)));
+  // The server lists what the library offers; a few names get words, the rest show as named.
+  const queryWords = { weak: "weak — A, B or About Equal", strict: "strict — A or B" };
+  const acquisitionWords = { information: "information gain", volume: "volume removal", "max-regret": "maximum regret", thompson: "Thompson sampling" };
   const queryType = h("select", { name: "query_type" },
-    h("option", { value: "weak", selected: true }, "weak — A, B or About Equal"),
-    h("option", { value: "strict" }, "strict — A or B"));
+    offered.query_types.map((q) => h("option", { value: q, selected: q === "weak" }, queryWords[q] ?? q)));
   const acquisition = h("select", { name: "acquisition" },
-    h("option", { value: "information", selected: true }, "information gain"),
-    h("option", { value: "volume" }, "volume removal"),
-    h("option", { value: "random" }, "random"));
+    offered.acquisitions.map((a) => h("option", { value: a, selected: a === "information" }, acquisitionWords[a] ?? a)));
   const cost = h("input", { name: "cost", type: "number", min: "0", max: "5", step: "any", value: String(costs[fallback] ?? 0) });
   domain.onchange = () => {
     if (domain.value in costs) cost.value = String(costs[domain.value]);
