@@ -140,16 +140,14 @@ def _stop_workers(executor: ProcessPoolExecutor) -> None:
     if terminate is not None:
         terminate()
         return
-    # Before 3.14 there is no public way. End the workers first: the pool's manager
-    # thread then sees them gone, marks the pool broken and exits, so the shutdown
-    # below returns and nothing is left for the interpreter to wait on at exit (a
-    # shutdown(wait=False) before the workers end can leave that thread waiting).
+    # Before 3.14 there is no public way; shutdown() forgets the processes, so
+    # take them first.
     processes = list((getattr(executor, "_processes", None) or {}).values())
+    executor.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
     for process in processes:
         process.join(timeout=10)
-    executor.shutdown(wait=True, cancel_futures=True)
 
 
 def _run_ray(
