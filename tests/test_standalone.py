@@ -204,7 +204,7 @@ SLASH = "/"
 @pytest.mark.parametrize(
     "path",
     [
-        SLASH + "work/shared/SPEC.md",
+        SLASH + "work/elsewhere/notes.md",
         SLASH + "tmp/run-3/out.json",
         SLASH + "root/.cache/dempref",
         SLASH + "home/alice/dempref/README.md",
