@@ -222,6 +222,25 @@ class Learner:
         mean over samples is the posterior-mean reward (the reward is linear in the weights)."""
         return self.samples.weights @ np.atleast_2d(self._reward_features(features)).T
 
+    def mean_reward(self, features: Any, *, chunk: int = 20_000) -> np.ndarray:
+        """The posterior-mean reward ``(N,)`` of trajectories ``(N, d)``: the reward under
+        the mean of the samples, as the reward is linear in the weights (chunks of
+        ``chunk`` trajectories, so a large set's ``z`` is never held at once)."""
+        phi = np.atleast_2d(np.asarray(features, dtype=np.float64))
+        mean = self.samples.weights.mean(axis=0)
+        if not len(phi):
+            return np.zeros(0)
+        return np.concatenate(
+            [self._reward_features(phi[i : i + chunk]) @ mean for i in range(0, len(phi), chunk)]
+        )
+
+    def answer_probabilities(self, index: int) -> np.ndarray:
+        """Each answer's probability to query ``index`` ``(n_answers,)``: its mean over the
+        belief samples (the posterior predictive), with the reward's features."""
+        query = self._reward_features(self.query_set.query(index))
+        log_probs = self.choice.log_probs(self.samples.weights, query[None])  # (M, 1, A)
+        return np.exp(log_probs).mean(axis=0)[0]
+
     def linear_weights(self) -> np.ndarray:
         """Weights ``(M, d)`` in the trajectory features, one per belief sample: the samples
         themselves for the linear reward; for a GP reward each sample's least-squares

@@ -65,6 +65,7 @@ References:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -103,7 +104,7 @@ class OptimizedTrajectory:
     Attributes:
         params: ``(n_params,)`` the best parameters found, inside the box.
         features: ``(d,)`` their features.
-        reward: ``weights · features``.
+        reward: ``weights · features`` (or the ``reward`` function's value).
         n_evaluations: trajectories rolled out by the search.
         method: ``"lbfgsb"`` or ``"cmaes"``, the search that ran.
     """
@@ -125,10 +126,40 @@ def check_weights(weights: Any, d: int) -> np.ndarray:
     return array
 
 
+def _reward_of_features(
+    weights: Any, reward: Callable[[np.ndarray], np.ndarray] | None, d: int
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Features ``(n, d)`` -> rewards ``(n,)``: ``weights · Φ``, or ``reward``, whichever
+    was given (exactly one)."""
+    if (weights is None) == (reward is None):
+        given = "neither" if weights is None else "both"
+        raise InputError(
+            f"give exactly one of `weights` ((d,) reward weights) and `reward` (a function "
+            f"of features (n, d)); got {given}."
+        )
+    if reward is None:
+        w = check_weights(weights, d)
+        return lambda features: features @ w
+    if not callable(reward):
+        raise InputError(f"`reward` must be a function of features (n, d); got {reward!r}.")
+
+    def checked(features: np.ndarray) -> np.ndarray:
+        values = np.asarray(reward(features), dtype=np.float64)
+        if values.shape != (len(features),) or not np.all(np.isfinite(values)):
+            raise InputError(
+                f"`reward` must give one finite reward per trajectory, shape "
+                f"({len(features)},); got shape {values.shape}."
+            )
+        return values
+
+    return checked
+
+
 def optimize_trajectory(
     domain: Domain,
-    weights: Any,
+    weights: Any = None,
     *,
+    reward: Callable[[np.ndarray], np.ndarray] | None = None,
     n_restarts: int = 8,
     method: str = "auto",
     maxiter: int = 200,
@@ -141,6 +172,9 @@ def optimize_trajectory(
 
     .. math:: \theta^* = \arg\max_{\theta \in [\ell, u]} w \cdot \Phi(\theta)
 
+    or, with ``reward`` instead of ``weights``, any reward of the features
+    :math:`r(\Phi(\theta))` (a nonlinear reward's posterior mean, say).
+
     A random batch of ``n_random`` parameter vectors is evaluated, then
     ``n_restarts`` local searches (L-BFGS-B with batched finite differences,
     or CMA-ES) start from its best and from random members; see the module
@@ -148,7 +182,8 @@ def optimize_trajectory(
 
     Args:
         domain: the domain whose parameter box is searched.
-        weights: ``(d,)`` reward weights.
+        weights: ``(d,)`` reward weights (or None, with ``reward``).
+        reward: instead of ``weights``: features ``(n, d)`` -> rewards ``(n,)``.
         n_restarts: local searches (0: the best of the random batch).
         method: ``"auto"``, ``"lbfgsb"`` or ``"cmaes"``.
         maxiter: iterations (L-BFGS-B) or generations (CMA-ES) per restart.
@@ -167,7 +202,7 @@ def optimize_trajectory(
     Raises:
         InputError: if ``weights`` is not ``(d,)`` or an argument is out of range.
     """
-    w = check_weights(weights, domain.d)
+    of_features = _reward_of_features(weights, reward, domain.d)
     budget = check_search_arguments(n_restarts, maxiter, max_evaluations, n_random, fd_step)
     resolved = resolve_method(domain, method)
     generator = as_generator(rng)
@@ -177,7 +212,7 @@ def optimize_trajectory(
 
     def values(points: np.ndarray) -> np.ndarray:
         tracker.charge(len(points))
-        rewards = domain.batch_features(points) @ w
+        rewards = of_features(domain.batch_features(points))
         tracker.record(points, rewards)
         return rewards
 
@@ -213,7 +248,7 @@ def optimize_trajectory(
     return OptimizedTrajectory(
         params=params,
         features=features,
-        reward=float(features @ w),
+        reward=float(of_features(features[None])[0]),
         n_evaluations=tracker.spent,
         method=resolved,
     )

@@ -402,10 +402,13 @@ def robots_server(module_server):
     return module_server(extra=["--queries", "2000", "--sim-queries", ROBOT_QUERIES])
 
 
+@pytest.mark.parametrize("reward", ["linear", "gp"])
 @pytest.mark.parametrize("robot", list(DEMONSTRATE))
-def test_every_robot_from_start_to_result(robot, browser, robots_server, shot):
+def test_every_robot_from_start_to_result(robot, reward, browser, robots_server, shot):
     """Start (the first use of a physics robot shows its preparation), demonstrate, answer
-    three questions whose two animations are drawn and move, and see the result play."""
+    three questions whose two animations are drawn and move, and see the result play: the
+    belief over the weights (linear reward), or the reward along each feature, in a plot
+    and in words (GP reward)."""
     page = browser.new_page(viewport={"width": 1280, "height": 900})
     errors, failures = [], []
     page.on("pageerror", lambda error: errors.append(str(error)))
@@ -413,6 +416,7 @@ def test_every_robot_from_start_to_result(robot, browser, robots_server, shot):
     page.goto(robots_server.url + "/")
     page.wait_for_selector("[data-testid=start]")
     page.select_option("select[name=domain]", robot)
+    page.select_option("select[name=reward]", reward)
     page.fill("input[name=max_queries]", "3")
     page.fill("input[name=cost]", "0.01")  # a threshold on the meter; no stop within 3
     page.click("[data-testid=start]")
@@ -428,7 +432,7 @@ def test_every_robot_from_start_to_result(robot, browser, robots_server, shot):
         wait_playable(page, number)
         assert_drawn_and_moving(page, ".option-canvas", 2)
         assert page.locator("[data-testid=threshold]").count() == 1
-        if number == 1:
+        if number == 1 and reward == "linear":
             shoot_both_widths(page, shot, f"robot-{robot}-question")
         page.keyboard.press(key)  # A, B, About equal
 
@@ -439,9 +443,20 @@ def test_every_robot_from_start_to_result(robot, browser, robots_server, shot):
     page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
     page.keyboard.press(" ")  # the hint's keys work here too: pause
     assert page.inner_text("[data-testid=play]") == "Play"
-    shoot_both_widths(page, shot, f"robot-{robot}-result")
+    shoot_both_widths(page, shot, f"robot-{robot}-{reward}-result")
     assert "3 answers and 1 demonstration;" in page.inner_text("[data-testid=result]")
     export = session_export(page, robots_server)
+    names = export["feature_names"]
+    plot = page.get_attribute("[data-testid=plot]", "alt")
+    if reward == "gp":  # one row in words per feature, beside the plot of the reward
+        assert plot == "the learned reward along each feature"
+        rows = page.locator("[data-testid=learned-feature]")
+        assert rows.count() == len(names)
+        assert [rows.nth(i).locator("td").first.inner_text() for i in range(len(names))] == names
+    else:
+        assert plot == "belief over the reward weights"
+        assert page.locator("[data-testid=learned-feature]").count() == 0
+    assert export["session"]["config"]["reward"] == reward
     assert [q["answer_label"] for q in export["queries"]] == ["A", "B", "about_equal"]
     assert not errors and not failures, (errors, failures)
 

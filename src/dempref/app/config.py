@@ -25,7 +25,7 @@ from dempref.choice import CHOICE_MODELS, make_choice_model
 from dempref.domains import names
 from dempref.errors import InputError
 from dempref.learner import Learner
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner_spec import REWARDS, LearnerSpec, make_learner
 from dempref.queries import QuerySet
 from dempref.stopping import COSTS
 from dempref.strategies import STRATEGY_NAMES
@@ -46,6 +46,7 @@ QueryType = Literal[QUERY_TYPES]  # type: ignore[valid-type]
 Acquisition = Literal[ACQUISITION_NAMES]  # type: ignore[valid-type]
 CostKind = Literal[tuple(COSTS)]  # type: ignore[valid-type]
 DemoLikelihood = Literal[DEMO_LIKELIHOODS]  # type: ignore[valid-type]
+Reward = Literal[REWARDS]  # type: ignore[valid-type]
 
 DEFAULT_COST = {
     # epsilon (bits) of the query-independent cost tuned by `dempref experiment
@@ -90,6 +91,11 @@ class SessionRequest(Strict):
     beta_demo: float | None = Field(
         None, ge=0.0, le=1000.0, description="rationality of demonstrations; null: the default"
     )
+    reward: Reward = Field(
+        "linear",
+        description="the reward model: linear in the features, or a Gaussian process "
+        "(any smooth function of them; constant cost and normalized demonstrations only)",
+    )
 
 
 def default_config() -> dict[str, Any]:
@@ -103,6 +109,7 @@ def default_config() -> dict[str, Any]:
         "max_queries": 20,
         "demo_likelihood": "normalized",
         "beta_demo": None,
+        "reward": "linear",
         "n_samples": 100,
     }
 
@@ -157,6 +164,7 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
         ("acquisition", STRATEGY_NAMES),
         ("cost_kind", COSTS),
         ("demo_likelihood", DEMO_LIKELIHOODS),
+        ("reward", REWARDS),
     ):
         if config[key] not in table:
             raise BadRequest(
@@ -182,7 +190,9 @@ def learner_spec(config: dict[str, Any]) -> LearnerSpec:
     or, for a session stored before specifications, the one its fields describe."""
     if "learner" in config:
         return LearnerSpec.from_json(config["learner"])
+    reward = config.get("reward", "linear")
     return LearnerSpec(
+        reward=reward,
         choice=config["query_type"],
         acquisition=config["acquisition"],
         cost=float(config["cost"]),
@@ -192,7 +202,7 @@ def learner_spec(config: dict[str, Any]) -> LearnerSpec:
         demo_likelihood=config.get("demo_likelihood", "paper"),
         beta_demo=None if config["beta_demo"] is None else float(config["beta_demo"]),
         n_samples=int(config["n_samples"]),
-        n_chains=25,
+        n_chains=25 if reward == "linear" else None,  # a GP reward: one chain per sample
     )
 
 

@@ -18,8 +18,6 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from dempref.app.errors import BadRequest, Conflict
 from dempref.app.explain import explain
 from dempref.app.players import Players
@@ -217,8 +215,7 @@ class Questions:
             return learner, selection, reason
 
         # Likeliest answer first: its mean probability under the belief samples.
-        log_probs = base.choice.log_probs(base.samples.weights, base.query_set.query(index)[None])
-        probabilities = np.exp(log_probs).mean(axis=0)[0]
+        probabilities = base.answer_probabilities(index)
         answers = range(base.choice.n_answers(len(base.query_set.query(index))))
         outcomes = [Outcome(a, float(probabilities[a])) for a in answers]
         self.speculator.submit(Round(live.id, n_events, index, outcomes, after))

@@ -1,6 +1,12 @@
 """What a session has learned: the weights, the robot's choice, the belief plot, the export.
 
-The robot's choice is the trajectory best under the current estimate: optimized
+A session with a linear reward shows its belief over the weights. One with a GP
+reward has no weight per feature: it shows the learned reward along each feature
+and over the two that matter most (:mod:`dempref.app.learned`), and its weights
+are each sample's least-squares linear fit (labelled as such).
+
+The robot's choice is the trajectory best under the current estimate (a GP
+reward: its posterior mean): optimized
 over the domain's controls when :mod:`dempref.trajopt` applies, else the best
 of the query set. It is computed once per number of events and stored, and
 computed ahead of time when a session finishes (:meth:`Results.warm`), so the
@@ -15,8 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from dempref.app.errors import AppError
+from dempref.app.errors import AppError, BadRequest
 from dempref.app.facts import UPLOAD_PREFIX
+from dempref.app.learned import dependence, summarize, top_two
 from dempref.app.players import Players
 from dempref.app.priority import Priority
 from dempref.app.replay import Live, SessionLog
@@ -78,22 +85,27 @@ class Results:
             pass  # computed again, with the error shown, when the page asks
 
     def result(self, session_id: str) -> dict[str, Any]:
-        """The learned weights with their spread, and the trajectory the robot now chooses."""
+        """The learned weights with their spread (a GP reward: its linear fits, and the
+        reward along each feature), and the trajectory the robot now chooses."""
         live = self.log.live(session_id)
-        samples = live.learner.samples
-        estimate = samples.mean_direction()
+        learner = live.learner
+        weights = learner.linear_weights()
         names = self.resources.feature_names(live.config)
         choice = self.robot_choice(live)
+        gp = learner.reward is not None
         return {
+            "reward": "gp" if gp else "linear",
             "feature_names": names,
-            "estimate": estimate.tolist(),
-            "mean": samples.weights.mean(axis=0).tolist(),
-            "std": samples.weights.std(axis=0).tolist(),
+            "estimate": learner.estimate().tolist(),
+            "weights_are": "linear fits of the learned reward" if gp else "belief samples",
+            "mean": weights.mean(axis=0).tolist(),
+            "std": weights.std(axis=0).tolist(),
             "quantiles": {
-                q: np.quantile(samples.weights, float(q), axis=0).tolist()
+                q: np.quantile(weights, float(q), axis=0).tolist()
                 for q in ("0.05", "0.25", "0.5", "0.75", "0.95")
             },
-            "samples": samples.weights.tolist(),
+            "samples": weights.tolist(),
+            "features": summarize(learner, names) if gp else None,
             "robot_choice": {
                 "source": choice["source"],
                 "features": dict(zip(names, choice["features"], strict=True)),
@@ -101,7 +113,8 @@ class Results:
                 "media_url": f"/api/sessions/{session_id}/media/{choice['key']}/animation.gif",
                 "description": self.resources.describe(live.config, choice["features"]),
             },
-            "plot_url": f"/api/sessions/{session_id}/result/weights.png",
+            "plot_url": f"/api/sessions/{session_id}/result/"
+            + ("reward.png" if gp else "weights.png"),
             "n_answers": live.n_answers,
             "n_demonstrations": live.n_demonstrations,
             "done": live.done_reason is not None,
@@ -122,9 +135,23 @@ class Results:
         return choice
 
     def _robot_choice(self, live: Live, key: str) -> dict[str, Any]:
-        estimate = live.learner.samples.mean_direction()
-        query_set = live.learner.query_set
-        best = int(np.argmax(query_set.trajectory_features @ estimate))
+        learner = live.learner
+        query_set = learner.query_set
+        if learner.reward is None:
+            estimate = learner.samples.mean_direction()
+            rewards = query_set.trajectory_features @ estimate
+            objective: dict[str, Any] = {"weights": estimate}
+
+            def reward_of(features: np.ndarray) -> float:
+                return float(np.dot(features, estimate))
+        else:
+            rewards = learner.mean_reward(query_set.trajectory_features)
+            objective = {"reward": learner.mean_reward}
+
+            def reward_of(features: np.ndarray) -> float:
+                return float(learner.mean_reward(features)[0])
+
+        best = int(np.argmax(rewards))
         choice = {
             "source": "best of the query set",
             "key": f"t{best}",
@@ -140,12 +167,12 @@ class Results:
             with self.resources.domain_lock(name + OPTIMIZER):
                 optimized = optimize_trajectory(
                     domain,
-                    estimate,
+                    **objective,
                     n_restarts=2,
                     max_evaluations=OPTIMIZE_EVALUATIONS[bool(domain.smooth)],
                     rng=np.random.default_rng([live.config["seed"], live.n_events, 2]),
                 )
-            if float(optimized.features @ estimate) > float(np.dot(choice["features"], estimate)):
+            if reward_of(optimized.features) > reward_of(np.asarray(choice["features"])):
                 choice = {
                     "source": "optimized under the learned reward",
                     "key": key,
@@ -159,12 +186,39 @@ class Results:
         from dempref.app.plots import weights_png
 
         live = self.log.live(session_id)
+        if live.learner.reward is not None:
+            raise BadRequest(
+                "this session's reward is a Gaussian process, which has no weight per "
+                f"feature; its plot is /api/sessions/{session_id}/result/reward.png."
+            )
         key = f"p{live.n_events}"
         stored = self.store.media(session_id, key, "png")
         if stored is not None:
             return stored[0]
         names = self.resources.feature_names(live.config)
         data = weights_png(live.learner.samples.weights, names)
+        self.store.put_media(session_id, key, "png", data, {})
+        return data
+
+    def reward_plot(self, session_id: str) -> bytes:
+        """PNG of the learned reward along each feature and over the two that matter most
+        (stored per number of events); for any reward."""
+        from dempref.app.plots import reward_png
+
+        live = self.log.live(session_id)
+        key = f"g{live.n_events}"
+        stored = self.store.media(session_id, key, "png")
+        if stored is not None:
+            return stored[0]
+        names = self.resources.feature_names(live.config)
+        summary = summarize(live.learner, names)
+        pair = top_two(summary)
+        data = reward_png(
+            summary,
+            None
+            if pair is None
+            else ((names[pair[0]], names[pair[1]]), dependence(live.learner, pair)),
+        )
         self.store.put_media(session_id, key, "png", data, {})
         return data
 
@@ -196,6 +250,9 @@ class Results:
             "feature_names": names,
             "demonstrations": demonstrations,
             "queries": queries,
-            "estimate": live.learner.samples.mean_direction().tolist(),
+            "estimate": live.learner.estimate().tolist(),
             "belief_samples": live.learner.samples.weights.tolist(),
+            "belief_names": names
+            if live.learner.reward is None
+            else [f"v{i}" for i in range(live.learner.samples.weights.shape[1])],
         }

@@ -215,7 +215,7 @@ class SessionManager:
     def state(self, session_id: str) -> dict[str, Any]:
         """The session's state: counts, current estimate, ``done``."""
         live = self.live(session_id)
-        samples = live.learner.samples
+        weights = live.learner.linear_weights()  # a GP reward: its samples' linear fits
         mode = domain_facts(live.config["domain"]).teleoperation
         return {
             "id": session_id,
@@ -225,8 +225,8 @@ class SessionManager:
             "teleop_mode": mode,
             "n_demonstrations": live.n_demonstrations,
             "n_answers": live.n_answers,
-            "estimate": samples.mean_direction().tolist(),
-            "uncertainty": samples.weights.std(axis=0).tolist(),
+            "estimate": live.learner.estimate().tolist(),
+            "uncertainty": weights.std(axis=0).tolist(),
             "done": live.done_reason is not None,
             "reason": live.done_reason,
         }
@@ -283,6 +283,10 @@ class SessionManager:
     def weights_plot(self, session_id: str) -> bytes:
         """PNG of the belief over the weights (stored per number of events)."""
         return self.results.weights_plot(session_id)
+
+    def reward_plot(self, session_id: str) -> bytes:
+        """PNG of the learned reward along each feature (stored per number of events)."""
+        return self.results.reward_plot(session_id)
 
     def export(self, session_id: str) -> dict[str, Any]:
         """Everything of a session (:meth:`Results.export`)."""

@@ -10,6 +10,7 @@ from dempref.app.config import (
     ACQUISITION_NAMES,
     DEFAULT_COST,
     QUERY_TYPES,
+    REWARDS,
     Strict,
     offered_domains,
 )
@@ -53,7 +54,8 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
     def domains() -> dict:
         """The domains a session can use, the default first, with each one's default cost
         of a question and whether its query set is built; and the ways of choosing
-        questions and the question types a session can use (the library's)."""
+        questions, the question types and the reward models a session can use (the
+        library's)."""
         listed = sorted(manager.domains, key=lambda n: (n != default_domain, n))
         ready = {}
         for name in listed:
@@ -67,6 +69,7 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
             "ready": ready,
             "acquisitions": list(ACQUISITION_NAMES),
             "query_types": list(QUERY_TYPES),
+            "rewards": list(REWARDS),
         }
 
     @routes.post("/api/preparations", status_code=202, tags=["domains"])

@@ -171,6 +171,12 @@ def router(
         """A plot of the belief: the weight samples of each feature."""
         return Response(await heavy(manager.weights_plot, session_id), media_type="image/png")
 
+    @routes.get("/api/sessions/{session_id}/result/reward.png", tags=["sessions"])
+    async def reward_plot(session_id: Session) -> Response:
+        """A plot of the learned reward along each feature (the others at their medians,
+        with a band over the belief) and over the two that matter most."""
+        return Response(await heavy(manager.reward_plot, session_id), media_type="image/png")
+
     @routes.get("/api/sessions/{session_id}/export", tags=["sessions"])
     def export(
         session_id: Session,
@@ -218,7 +224,7 @@ def export_csv(data: dict[str, Any], part: str) -> str:
         for d in data["demonstrations"]:
             writer.writerow([d["seq"], d["source"], d["created"]] + d["features"])
     else:
-        writer.writerow(["sample"] + names)
+        writer.writerow(["sample"] + data["belief_names"])
         for i, w in enumerate(data["belief_samples"]):
             writer.writerow([i] + w)
     return out.getvalue()

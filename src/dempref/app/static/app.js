@@ -318,6 +318,15 @@ async function startPage() {
   const costKind = h("select", { name: "cost_kind" },
     h("option", { value: "constant", selected: true }, "the same for every question"),
     h("option", { value: "interpretability" }, "cheaper when one feature stands out"));
+  const rewardWords = { linear: "a weight per feature (linear)", gp: "any smooth function of the features (Gaussian process)" };
+  const reward = h("select", { name: "reward", "data-testid": "reward" },
+    offered.rewards.map((r) => h("option", { value: r, selected: r === "linear" }, rewardWords[r] ?? r)));
+  // A GP reward's questions all cost the same: the interpretability cost is defined on weights.
+  reward.onchange = () => {
+    const gp = reward.value === "gp";
+    if (gp) costKind.value = "constant";
+    costKind.disabled = gp;
+  };
   const maxQueries = h("input", { name: "max_queries", type: "number", min: "1", max: "500", value: "20" });
   const start = h("button", { type: "submit", "data-testid": "start" }, "Start");
   const preparing = h("div", { class: "preparing", "data-testid": "preparing", hidden: true });
@@ -327,6 +336,7 @@ async function startPage() {
     field("Robot", domain),
     field("Questions", queryType),
     field("How questions are chosen", acquisition),
+    field("What the robot learns", reward, "A Gaussian process can learn preferences such as \u201ca speed inside a band\u201d that no weight per feature can express; it needs more questions."),
     field("Cost of a question (bits)", cost, "The robot stops when it expects to learn less than this from the next question (information gain only). Each robot's default is tuned so that a typical session stops before the limit."),
     field("Cost kind", costKind),
     field("At most this many questions", maxQueries),
@@ -343,6 +353,7 @@ async function startPage() {
           acquisition: acquisition.value,
           cost: Number(cost.value),
           cost_kind: costKind.value,
+          reward: reward.value,
           max_queries: Math.round(Number(maxQueries.value)),
         },
       });
@@ -839,19 +850,15 @@ async function resultPage(id) {
   root.append(h("div", { class: "card" }, h("p", {}, "Computing what the robot learned…")));
   const r = await api(`/api/sessions/${id}/result`);
   root.replaceChildren();
-  const rows = r.feature_names.map((n, i) =>
-    h("tr", {}, h("td", {}, n), h("td", {}, fmt(r.mean[i])), h("td", {}, `± ${fmt(r.std[i])}`),
-      h("td", {}, `${fmt(r.quantiles["0.05"][i])} … ${fmt(r.quantiles["0.95"][i])}`)));
   const group = new PlayerGroup();
   const canvas = h("canvas", { class: "option-canvas", "data-testid": "result-canvas" });
   const base = `/api/sessions/${id}/export`;
+  const learned = r.reward === "gp" ? learnedFunction(r) : learnedWeights(r);
   root.append(
     h("div", { class: "card", "data-testid": "result" },
       h("h1", {}, "What the robot learned"),
       h("p", {}, `${plural(r.n_answers, "answer")} and ${plural(r.n_demonstrations, "demonstration")}; stopped because ${REASONS[r.reason] || "you asked to see the result"}.`),
-      h("img", { src: r.plot_url, alt: "belief over the reward weights", class: "plot", "data-testid": "plot" }),
-      h("div", { class: "table-scroll" },
-        h("table", { class: "weights" }, h("tr", {}, h("th", {}, "feature"), h("th", {}, "weight (mean)"), h("th", {}, "uncertainty"), h("th", {}, "90 % interval")), rows))),
+      ...learned),
     h("div", { class: "card" },
       h("h2", {}, "What the robot would do now"),
       h("p", { "data-testid": "robot-choice" }, `${r.robot_choice.source[0].toUpperCase()}${r.robot_choice.source.slice(1)}. ${r.robot_choice.description}`),
@@ -867,6 +874,37 @@ async function resultPage(id) {
   await group.add(canvas, r.robot_choice.player_url);
   markPlayable({ kind: "result" });
   group.play();
+}
+
+// A linear reward: the belief over each feature's weight.
+function learnedWeights(r) {
+  const rows = r.feature_names.map((n, i) =>
+    h("tr", {}, h("td", {}, n), h("td", {}, fmt(r.mean[i])), h("td", {}, `± ${fmt(r.std[i])}`),
+      h("td", {}, `${fmt(r.quantiles["0.05"][i])} … ${fmt(r.quantiles["0.95"][i])}`)));
+  return [
+    h("a", { href: r.plot_url, target: "_blank", title: "open the plot at full size" },
+      h("img", { src: r.plot_url, alt: "belief over the reward weights", class: "plot", "data-testid": "plot" })),
+    h("div", { class: "table-scroll" },
+      h("table", { class: "weights" }, h("tr", {}, h("th", {}, "feature"), h("th", {}, "weight (mean)"), h("th", {}, "uncertainty"), h("th", {}, "90 % interval")), rows)),
+  ];
+}
+
+// A GP reward: no weight per feature; the reward along each feature, in words and a plot.
+function learnedFunction(r) {
+  const percent = (x) => `${Math.round(100 * x)} %`;
+  const rows = r.features.map((f) =>
+    h("tr", { "data-testid": "learned-feature" }, h("td", {}, f.feature), h("td", {}, f.phrase),
+      h("td", {}, `${fmt(f.effect)} (${fmt(f.effect_interval[0])} … ${fmt(f.effect_interval[1])})`),
+      h("td", {}, percent(f.certainty))));
+  return [
+    h("p", {}, "The robot learned a reward that may be any smooth function of the features. Each panel shows how the reward changes along one feature, the others held at typical values; the band is where 90 % of the robot's belief lies. The last panel shows the two features that matter most together."),
+    h("a", { href: r.plot_url, target: "_blank", title: "open the plot at full size" },
+      h("img", { src: r.plot_url, alt: "the learned reward along each feature", class: "plot", "data-testid": "plot" })),
+    h("div", { class: "table-scroll" },
+      h("table", { class: "weights" },
+        h("tr", {}, h("th", {}, "feature"), h("th", {}, "what you seem to want"), h("th", {}, "how much it matters (90 % interval)"), h("th", {}, "how sure")),
+        rows)),
+  ];
 }
 
 // ----- user study -----------------------------------------------------------------------------
