@@ -143,3 +143,27 @@ def test_ray_missing_is_reported_when_called(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray fails
     with pytest.raises(DependencyNotInstalled, match="ray"):
         run_tasks(operator.mul, TASKS, backend="ray")
+
+
+@pytest.mark.skipif(sys.version_info >= (3, 14), reason="3.14 pools end their own workers")
+def test_a_worker_ended_while_sending_a_result_leaves_no_thread_waiting():
+    """The state of a pool whose worker was ended halfway through sending a result: the
+    manager thread has read a message's length and waits for the rest. Stopping the pool
+    must end that thread, or the interpreter waits for it at exit."""
+    import os
+    import struct
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    executor = ProcessPoolExecutor(1, mp_context=get_context("spawn"))
+    running = executor.submit(time.sleep, 60)
+    deadline = time.monotonic() + 60
+    while not running.running() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    manager = executor._executor_manager_thread
+    writer = executor._result_queue._writer
+    os.write(writer.fileno(), struct.pack("!i", 1000) + b"x" * 10)  # 10 of 1,000 bytes
+    time.sleep(0.5)  # the manager thread is now blocked in the middle of the message
+    parallel._stop_workers(executor)
+    manager.join(timeout=20)
+    assert not manager.is_alive()

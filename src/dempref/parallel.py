@@ -140,14 +140,21 @@ def _stop_workers(executor: ProcessPoolExecutor) -> None:
     if terminate is not None:
         terminate()
         return
-    # Before 3.14 there is no public way; shutdown() forgets the processes, so
-    # take them first.
+    # Before 3.14 there is no public way; shutdown() forgets the processes and the
+    # result queue, so take them first.
     processes = list((getattr(executor, "_processes", None) or {}).values())
+    results = getattr(executor, "_result_queue", None)
     executor.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
     for process in processes:
         process.join(timeout=10)
+    # A worker ended while it sent a result leaves the pool's manager thread reading the
+    # rest of that message for ever (and the interpreter waits for that thread at exit):
+    # this process holds the queue's last write end, and closing it ends that read.
+    writer = getattr(results, "_writer", None)
+    if writer is not None:
+        writer.close()
 
 
 def _run_ray(
