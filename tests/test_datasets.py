@@ -132,3 +132,41 @@ def test_learn_explains_answers_another_model_cannot_read(tmp_path, capsys):
     )
     assert main(["learn", "--data", str(path), "--query", "strict"]) == 2
     assert "cannot read them all" in capsys.readouterr().err
+
+
+def test_learn_relearns_a_file_with_a_gp_reward(tmp_path, capsys):
+    data = tmp_path / "run.jsonl"
+    out = tmp_path / "learned.json"
+    args = ["--features", "examples/synthetic.npz", "--queries", "15", "--demos", "1"]
+    assert main(["simulate", *args, "--seed", "3", "--quiet", "--data-out", str(data)]) == 0
+    capsys.readouterr()
+    learn = ["learn", "--data", str(data), "--seed", "5"]
+    assert main([*learn, "--reward", "gp", "--gp-features", "100", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "a GP reward (D = 100)" in printed and "estimate (of the linear fits)" in printed
+    result = json.loads(out.read_text())
+    assert np.asarray(result["samples"]).shape == (100, 100)  # samples of v
+    assert np.asarray(result["linear_fits"]).shape == (100, 4)
+    assert [f["feature"] for f in result["features"]] == result["feature_names"]
+    assert result["reward"]["n_features"] == 100
+    # The simulated person's reward is linear: the GP's linear fits point the same way.
+    assert result["alignment"] > 0.8
+    assert main([*learn, "--reward", "gp", "--demo-likelihood", "paper"]) == 2
+    assert "demo_likelihood 'normalized'" in capsys.readouterr().err
+
+
+def test_a_gp_reward_is_standardized_on_the_options_of_a_file_without_trajectories(tmp_path):
+    from dempref.datasets import read_dataset
+    from dempref.gp import GPReward
+
+    path = tmp_path / "answers.jsonl"
+    options = [[[0.0, 1.0], [1.0, 0.0]], [[0.5, 0.5], [1.0, 0.0]], [[0.0, 1.0], [0.2, 0.9]]]
+    lines = [header()] + [record(kind="query", options=o, answer=0) for o in options]
+    path.write_text("\n".join(lines) + "\n")
+    dataset = read_dataset(path)
+    reference = dataset.reference_set().trajectory_features
+    assert len(reference) == 4  # the distinct options shown
+    bound = GPReward(n_features=20).bind(dataset.reference_set())
+    belief = dataset.belief(reward=bound)
+    assert belief.d == 20 and belief.n_answers == 3
+    np.testing.assert_allclose(belief.queries[0], bound.map(np.asarray(options[0])))

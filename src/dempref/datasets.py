@@ -42,7 +42,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -60,6 +60,10 @@ from dempref.choice import (
 )
 from dempref.errors import InputError
 from dempref.files import atomic_write_text
+from dempref.queries import QuerySet
+
+if TYPE_CHECKING:
+    from dempref.gp.reward import BoundGPReward
 
 FORMAT = "dempref-dataset"
 """The ``format`` field of the header line."""
@@ -131,6 +135,7 @@ class Dataset:
         *,
         beta_demo: float | None = None,
         demo_likelihood: str | None = None,
+        reward: BoundGPReward | None = None,
     ) -> Belief:
         """The belief conditioned on everything in the file (answers with ``used``).
 
@@ -138,32 +143,64 @@ class Dataset:
             choice: the model of the answers; default the file's.
             beta_demo: default the file's.
             demo_likelihood: ``"normalized"`` (over ``trajectories``) or ``"paper"``;
-                default the file's.
+                default the file's (with a GP reward, always ``"normalized"``).
+            reward: a GP reward bound to the file's trajectories
+                (:meth:`reference_set`); the belief is then over its ``v``, and every
+                feature vector is seen through its map ``z``.
 
         Raises:
             InputError: if an answer is not valid for ``choice`` (e.g. About
                 Equal for a strict model), or ``"normalized"`` without trajectories.
         """
         model = choice or self.choice_model()
-        likelihood = demo_likelihood or self.likelihood
-        if likelihood == "normalized" and self.trajectories is None:
+        likelihood = demo_likelihood or (self.likelihood if reward is None else "normalized")
+        if reward is not None and likelihood == "paper":
+            raise InputError(
+                "a GP reward weighs demonstrations by the normalized likelihood over "
+                "the file's trajectory records; use demo_likelihood 'normalized'."
+            )
+        needs_normalizer = reward is None or len(self.demonstrations)
+        if likelihood == "normalized" and self.trajectories is None and needs_normalizer:
             raise InputError(
                 "the normalized demonstration likelihood needs a trajectory sample, and the "
-                "file has no 'trajectory' records; use demo_likelihood 'paper'."
+                "file has no 'trajectory' records; use demo_likelihood 'paper'"
+                + (" and the linear reward." if reward is not None else ".")
             )
-        belief = Belief(
-            self.d,
-            model,
-            beta_demo=self.beta_demo if beta_demo is None else beta_demo,
-            demo_likelihood=likelihood,
-            demo_normalizer=self.trajectories if likelihood == "normalized" else None,
+
+        def seen(features: np.ndarray) -> np.ndarray:
+            return features if reward is None else reward.map(features)
+
+        options = {
+            "beta_demo": self.beta_demo if beta_demo is None else beta_demo,
+            "demo_likelihood": likelihood,
+            "demo_normalizer": None
+            if likelihood != "normalized" or self.trajectories is None
+            else seen(self.trajectories),
+        }
+        belief = (
+            Belief(self.d, model, **options) if reward is None else reward.belief(model, **options)
         )
         if len(self.demonstrations):
-            belief = belief.with_demonstrations(self.demonstrations)
+            belief = belief.with_demonstrations(seen(self.demonstrations))
         for query, answer, use in zip(self.queries, self.answers, self.used, strict=True):
             if use:
-                belief = belief.with_answer(query, int(answer))
+                belief = belief.with_answer(seen(query), int(answer))
         return belief
+
+    def reference_set(self) -> QuerySet:
+        """The file's trajectories as a set: its trajectory records, or else every option
+        it shows and every demonstration (what a GP reward is standardized on)."""
+        if self.trajectories is not None:
+            trajectories = self.trajectories
+        else:
+            shown = self.queries.reshape(-1, self.d) if len(self.queries) else np.zeros((0, self.d))
+            trajectories = np.unique(np.vstack([shown, self.demonstrations]), axis=0)
+        if len(trajectories) < 2:
+            raise InputError(
+                f"the file has {len(trajectories)} distinct trajectories; a GP reward is "
+                "standardized on at least 2."
+            )
+        return QuerySet.from_features(trajectories, max_pairs=1)
 
     @classmethod
     def from_belief(

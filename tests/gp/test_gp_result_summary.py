@@ -1,4 +1,4 @@
-"""The result page's reading of a learned reward (dempref.app.learned), the learner's
+"""The result page's reading of a learned reward (dempref.learned), the learner's
 posterior-mean reward and answer probabilities, and trajectory optimization under any
 reward of the features."""
 
@@ -7,11 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dempref.app.learned import SURE, phrase, shape, summarize, top_two
 from dempref.choice import Strict, Weak
 from dempref.domains import make
 from dempref.errors import InputError
 from dempref.gp import GPReward
+from dempref.learned import SURE, phrase, shape, summarize, top_two
 from dempref.learner import Learner
 from dempref.queries import QuerySet
 from dempref.trajopt import optimize_trajectory
@@ -68,7 +68,12 @@ def bowl_learner(n_queries=40):
 
 
 def test_the_summary_reads_a_bowl_and_a_slope_from_a_taught_gp_reward():
-    summary = summarize(bowl_learner(), ["target", "slope", "ignored"])
+    learner = bowl_learner()
+    summary = summarize(
+        learner.reward_samples,
+        learner.query_set.trajectory_features,
+        ["target", "slope", "ignored"],
+    )
     target, slope, ignored = summary
     assert target["shape"] == "peak" and target["optimum"] == pytest.approx(0.5, abs=0.35)
     assert slope["shape"] == "increasing" and slope["certainty"] > 0.9

@@ -53,7 +53,7 @@ def reward_png(
 ) -> bytes:
     """The learned reward along each feature, and over the two that matter most, as PNG.
 
-    One panel per feature of ``summary`` (:func:`dempref.app.learned.summarize`): the
+    One panel per feature of ``summary`` (:func:`dempref.learned.summarize`): the
     posterior-mean curve with its 5-95 % band over the belief samples, on a shared
     scale so that the panels compare; then, with ``pair`` (the two features' names and
     their :class:`~dempref.gp.partial_dependence.PartialDependence`), a map of the mean

@@ -2,7 +2,7 @@
 
 A session with a linear reward shows its belief over the weights. One with a GP
 reward has no weight per feature: it shows the learned reward along each feature
-and over the two that matter most (:mod:`dempref.app.learned`), and its weights
+and over the two that matter most (:mod:`dempref.learned`), and its weights
 are each sample's least-squares linear fit (labelled as such).
 
 The robot's choice is the trajectory best under the current estimate (a GP
@@ -23,7 +23,6 @@ import numpy as np
 
 from dempref.app.errors import AppError, BadRequest
 from dempref.app.facts import UPLOAD_PREFIX
-from dempref.app.learned import dependence, summarize, top_two
 from dempref.app.players import Players
 from dempref.app.priority import Priority
 from dempref.app.replay import Live, SessionLog
@@ -31,10 +30,16 @@ from dempref.app.resources import Resources
 from dempref.app.store import Store
 from dempref.choice import ABOUT_EQUAL
 from dempref.errors import InputError
+from dempref.learned import dependence, summarize, top_two
+from dempref.learner import Learner
 
 OPTIMIZE_EVALUATIONS = {True: 4000, False: 600}
 """Rollouts of the robot's choice on the result page, by ``Domain.smooth``: the
 simulator domains are 10-100 times slower per rollout (Fetch: 600 take about 6 s)."""
+
+READING_SIZE = 2_000
+"""Trajectories of the query set (a fixed draw) over which the learned reward is read
+along each feature: the grids and the other features' medians."""
 
 OPTIMIZER = "#optimizer"
 """Suffix of the domain objects that optimize the robot's choice (see
@@ -105,7 +110,9 @@ class Results:
                 for q in ("0.05", "0.25", "0.5", "0.75", "0.95")
             },
             "samples": weights.tolist(),
-            "features": summarize(learner, names) if gp else None,
+            "features": summarize(learner.reward_samples, _reading_set(learner), names)
+            if gp
+            else None,
             "robot_choice": {
                 "source": choice["source"],
                 "features": dict(zip(names, choice["features"], strict=True)),
@@ -211,13 +218,14 @@ class Results:
         if stored is not None:
             return stored[0]
         names = self.resources.feature_names(live.config)
-        summary = summarize(live.learner, names)
+        rewards, trajectories = live.learner.reward_samples, _reading_set(live.learner)
+        summary = summarize(rewards, trajectories, names)
         pair = top_two(summary)
         data = reward_png(
             summary,
             None
             if pair is None
-            else ((names[pair[0]], names[pair[1]]), dependence(live.learner, pair)),
+            else ((names[pair[0]], names[pair[1]]), dependence(rewards, trajectories, pair)),
         )
         self.store.put_media(session_id, key, "png", data, {})
         return data
@@ -256,3 +264,9 @@ class Results:
             if live.learner.reward is None
             else [f"v{i}" for i in range(live.learner.samples.weights.shape[1])],
         }
+
+
+def _reading_set(learner: Learner) -> np.ndarray:
+    """The trajectories the result page reads the learned reward over (the same at every
+    visit)."""
+    return learner.query_set.reference_trajectories(READING_SIZE, rng=0)

@@ -9,16 +9,19 @@ import numpy as np
 from dempref.belief import DEMO_LIKELIHOODS
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
+    add_reward_arguments,
     check_output_file,
     float_list,
     nonnegative_int,
     positive_int,
+    reward_settings,
     write_json,
 )
 from dempref.datasets import read_dataset
 from dempref.errors import InputError
+from dempref.learned import summarize
 from dempref.learner_spec import LearnerSpec
-from dempref.metrics import alignment
+from dempref.metrics import alignment, linear_fits
 
 NAME = "learn"
 HELP = "learn a reward offline from recorded demonstrations and answers (a dataset file)"
@@ -70,15 +73,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="for the alignment (default: the file's true_weights, if any)",
     )
     parser.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
+    add_reward_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     check_output_file("--json", args.json)
+    spec = LearnerSpec(n_samples=args.samples, **reward_settings(args))
     dataset = read_dataset(args.data)
     choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
+    reward_model = spec.reward_model()
+    reward = None if reward_model is None else reward_model.bind(dataset.reference_set())
     try:
         belief = dataset.belief(
-            choice, beta_demo=args.beta_demo, demo_likelihood=args.demo_likelihood
+            choice,
+            beta_demo=args.beta_demo,
+            demo_likelihood=args.demo_likelihood,
+            reward=reward,
         )
     except InputError as exc:
         if choice.name == dataset.choice["name"]:
@@ -87,8 +97,7 @@ def run(args: argparse.Namespace) -> int:
             f"{exc} The file's answers were given to {dataset.choice['name']!r} queries; "
             f"--query {choice.name} cannot read them all."
         ) from None
-    sampler = LearnerSpec(n_samples=args.samples).sampler()
-    samples = belief.sample(sampler, rng=args.seed)
+    samples = belief.sample(spec.sampler(), rng=args.seed)
     true_weights = args.true_weights
     if true_weights is None and dataset.true_weights is not None:
         true_weights = dataset.true_weights
@@ -96,15 +105,32 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             f"--true-weights has {len(true_weights)} values but the data have d = {dataset.d}."
         )
-    estimate = samples.mean_direction()
-    value = None if true_weights is None else alignment(true_weights, samples)
     names = dataset.feature_names or tuple(f"f{i}" for i in range(dataset.d))
+    weights, summary = np.asarray(samples.weights), None
+    if reward is not None:  # no weight per feature: each sample's linear fit, and the shapes
+        trajectories = dataset.reference_set().trajectory_features
+
+        def rewards(features: np.ndarray) -> np.ndarray:
+            return reward.rewards(samples, features)
+
+        weights = linear_fits(rewards(trajectories), trajectories)
+        summary = summarize(rewards, trajectories, names)
+    mean = weights.mean(axis=0)
+    estimate = mean / (np.linalg.norm(mean) or 1.0)
+    value = None if true_weights is None else alignment(true_weights, weights)
     lines = [
         f"learned from {len(dataset.demonstrations)} demonstrations and "
-        f"{belief.n_answers} {choice.name} answers ({dataset.n_queries - belief.n_answers} unused)",
-        "estimate: " + ", ".join(f"{n} {w:+.3f}" for n, w in zip(names, estimate, strict=True)),
+        f"{belief.n_answers} {choice.name} answers ({dataset.n_queries - belief.n_answers} unused)"
+        + ("" if reward is None else f", a GP reward (D = {reward.d})"),
+        ("estimate (of the linear fits): " if reward is not None else "estimate: ")
+        + ", ".join(f"{n} {w:+.3f}" for n, w in zip(names, estimate, strict=True)),
         f"acceptance rate {samples.acceptance_rate:.2f}, ESS {samples.ess:.0f}",
     ]
+    for feature in summary or ():
+        lines.append(
+            f"  {feature['feature']}: {feature['phrase']} (effect {feature['effect']:.2f}, "
+            f"{feature['certainty']:.0%} of the samples agree)"
+        )
     if value is not None:
         lines.append(f"alignment: {value:.3f}")
     lines += [f"warning: {d.message}" for d in samples.diagnostics]
@@ -122,7 +148,16 @@ def run(args: argparse.Namespace) -> int:
                 "samples": np.asarray(samples.weights).tolist(),
                 "acceptance_rate": samples.acceptance_rate,
                 "ess": samples.ess,
-            },
+            }
+            | (
+                {}
+                if reward is None
+                else {
+                    "reward": spec.reward_model().to_dict(),
+                    "linear_fits": weights.tolist(),
+                    "features": summary,
+                }
+            ),
         )
     return 0
 

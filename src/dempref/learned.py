@@ -17,7 +17,9 @@ centred) and three readable facts drawn from it:
   direction (for a monotone shape) or whose optimum lies in the same
   third of the range (for an interior one).
 
-Pure functions of a learner and a set of trajectories; no I/O.
+Pure functions of the belief's rewards (``features -> (M, N)``, e.g.
+:meth:`dempref.learner.Learner.reward_samples`) and a set of trajectories; no I/O.
+The app's result page and ``dempref learn`` print them.
 """
 
 from __future__ import annotations
@@ -27,14 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.gp.partial_dependence import PartialDependence, partial_dependence
-from dempref.learner import Learner
-
-REFERENCE_SIZE = 2_000
-"""Trajectories of the query set that give the grids and the other features' medians."""
-
-REFERENCE_SEED = 0
-"""Seed of their draw, so that the page shows the same grid at every visit."""
+from dempref.gp.partial_dependence import PartialDependence, RewardSamples, partial_dependence
 
 GRID_SIZE = 25
 """Points of each feature's grid."""
@@ -50,16 +45,12 @@ SMALL = 0.05
 """An effect below this fraction of the largest effect counts as "little effect"."""
 
 
-def reference(learner: Learner) -> np.ndarray:
-    """The trajectories ``(<= REFERENCE_SIZE, d)`` the page's curves are drawn over."""
-    return learner.query_set.reference_trajectories(REFERENCE_SIZE, rng=REFERENCE_SEED)
-
-
-def dependence(learner: Learner, features: int | tuple[int, int]) -> PartialDependence:
-    """The learned reward along one feature (or two), with its band over samples."""
-    return partial_dependence(
-        learner.reward_samples, reference(learner), features, grid_size=GRID_SIZE
-    )
+def dependence(
+    rewards: RewardSamples, trajectories: np.ndarray, features: int | tuple[int, int]
+) -> PartialDependence:
+    """The learned reward along one feature (or two) over ``trajectories`` ``(N, d)``,
+    with its band over samples."""
+    return partial_dependence(rewards, trajectories, features, grid_size=GRID_SIZE)
 
 
 def shape(grid: np.ndarray, curve: np.ndarray, effect: float) -> tuple[str, float | None]:
@@ -78,10 +69,18 @@ def _third(grid: np.ndarray, where: np.ndarray) -> np.ndarray:
     return np.clip(((where - grid[0]) / (grid[-1] - grid[0] + 1e-300) * 3).astype(int), 0, 2)
 
 
-def summarize(learner: Learner, names: Sequence[str]) -> list[dict[str, Any]]:
+def summarize(
+    rewards: RewardSamples, trajectories: np.ndarray, names: Sequence[str]
+) -> list[dict[str, Any]]:
     """Per feature: its partial dependence (grid, mean, 5-95 % band), effect with its
-    interval, shape with its place, certainty, and a phrase; in the features' order."""
-    curves = [dependence(learner, i) for i in range(len(names))]
+    interval, shape with its place, certainty, and a phrase; in the features' order.
+
+    Args:
+        rewards: features ``(N, d)`` -> rewards ``(M, N)`` under each belief sample.
+        trajectories: ``(N, d)`` the set the grids and the other features come from.
+        names: the ``d`` features' names.
+    """
+    curves = [dependence(rewards, trajectories, i) for i in range(len(names))]
     effects = [float(np.ptp(c.mean)) for c in curves]
     largest = max(effects) if effects else 0.0
     out = []
