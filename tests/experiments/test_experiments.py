@@ -141,3 +141,44 @@ def test_the_two_orders_agree_exactly_before_any_query(tmp_path):
     first, after = rows[order.FIRST], rows[order.AFTER]
     assert first[0]["alignment"] == after[0]["alignment"]
     assert [r["alignment"] for r in first[1:]] != [r["alignment"] for r in after[1:]]
+
+
+GP_TAKES = {"ig-vs-vr", "about-equal", "calibration", "stopping-constant"}
+"""The experiments all of whose variants a GP reward can take."""
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_a_gp_sweep_runs_or_is_refused_before_anything_runs(tmp_path, name):
+    from dempref.errors import InputError
+
+    out = tmp_path / name
+    settings = replace(tiny(tmp_path, name, reward="gp"), runs=1, queries=2)
+    if name not in GP_TAKES:
+        with pytest.raises(InputError, match="--reward linear"):
+            run_experiment(name, settings, out)
+        assert not out.exists()  # refused before the first run
+        return
+    run_experiment(name, settings, out)
+    rows = read_rows(out / "results.csv")
+    values = np.array([float(r["alignment"]) for r in rows])
+    assert np.all(np.abs(values) <= 1.0) and len(set(values.round(9))) > 1
+    assert "a Gaussian process" in (out / "report.md").read_text()
+
+
+def test_a_gp_sweep_reports_the_alignment_of_the_gp_learners_linear_fits(tmp_path):
+    from dempref.experiments.common import query_set_for, teach
+    from dempref.learner import FIT_SIZE, NORMALIZER_SEED
+    from dempref.learner_spec import LearnerSpec
+    from dempref.metrics import alignment, linear_fits
+
+    settings = tiny(tmp_path, "ig-vs-vr", reward="gp")
+    spec = RunSpec("ig-vs-vr", "lds", "IG weak", 0, 2, (("query", "weak"),))
+    taught = teach(spec, settings, query="weak")
+    assert taught.samples.weights.shape == (20, LearnerSpec(reward="gp").gp_features)
+    # By hand: the final samples of v, their rewards over the fit trajectories, the fits.
+    query_set = query_set_for("lds", settings)
+    bound = LearnerSpec(reward="gp").reward_model().bind(query_set)
+    trajectories = query_set.reference_trajectories(FIT_SIZE, rng=NORMALIZER_SEED)
+    fits = linear_fits(bound.rewards(taught.samples, trajectories), trajectories)
+    expected = alignment(taught.user.person.weights, fits)
+    assert taught.rows[-1]["alignment"] == pytest.approx(expected, abs=1e-12)

@@ -12,6 +12,7 @@ from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
 from dempref.experiments import EXPERIMENTS, get
 from dempref.experiments.spec import DEFAULT_BETA, Settings
+from dempref.learner_spec import REWARDS
 from dempref.parallel import BACKENDS
 
 NAME = "experiment"
@@ -55,6 +56,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="queries in each domain's set (default 20,000)",
     )
     parser.add_argument("--samples", type=positive_int, default=100, metavar="M")
+    parser.add_argument(
+        "--reward",
+        choices=REWARDS,
+        default="linear",
+        help="the learners' reward model: linear (default) or gp (a Gaussian-process "
+        "reward with its defaults; an experiment with a variant it cannot take is refused "
+        "before it runs)",
+    )
     parser.add_argument(
         "--beta",
         type=float,
@@ -104,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         beta=args.beta,
         demo_likelihood=args.demo_likelihood,
         beta_demo=args.beta_demo,
+        reward=args.reward,
         seed=args.seed,
         domains=args.domains,
         jobs=args.jobs,

@@ -82,6 +82,7 @@ def learner_spec(settings: Settings, **options: Any) -> LearnerSpec:
     if unknown:
         raise ValueError(f"not learner options: {', '.join(unknown)}")
     base = LearnerSpec(
+        reward=settings.reward,
         beta=settings.beta,
         demo_likelihood=settings.demo_likelihood,
         beta_demo=settings.beta_demo,
@@ -89,6 +90,31 @@ def learner_spec(settings: Settings, **options: Any) -> LearnerSpec:
     )
     changes = {LEARNER_OPTIONS[k]: v for k, v in options.items() if v is not None}
     return base.replace(**changes)
+
+
+NOT_WITH_GP = {
+    "demo_after": "evaluates a second, linear belief beside the learner's",
+    "continuous": "optimizes each query over the features, which a GP reward's search does not",
+}
+"""The run options of :func:`teach` a GP reward cannot take, and why."""
+
+
+def check_variant(settings: Settings, label: str, options: dict[str, Any]) -> None:
+    """Raise :class:`InputError` naming variant ``label`` if its learner (the sweep's
+    settings, then its options) is not a valid :class:`LearnerSpec`, or it asks for a
+    run option the sweep's reward cannot take."""
+    learner = {k: v for k, v in options.items() if k in LEARNER_OPTIONS}
+    try:
+        learner_spec(settings, **learner)
+        if settings.reward != "linear":
+            for key, why in NOT_WITH_GP.items():
+                if options.get(key):
+                    raise InputError(f"it sets {key}, which {why}.")
+    except InputError as exc:
+        raise InputError(
+            f"variant {label!r} cannot run with reward {settings.reward!r}: {exc} "
+            "Run it with --reward linear."
+        ) from None
 
 
 def sampler_for(settings: Settings) -> SamplerSettings:
@@ -278,7 +304,14 @@ def teach(
 
     about_equal = person.choice.about_equal
     use_answer = (lambda a: a != about_equal) if drop_about_equal else None
-    rows = [make_row(spec, 0, alignment=alignment(person.weights, eval_samples))]
+
+    def aligned(samples: Any) -> float:
+        # A GP reward's samples are of v: its alignment is that of their linear fits.
+        if learner.reward is not None:
+            return learner.alignment(person.weights)
+        return alignment(person.weights, samples)
+
+    rows = [make_row(spec, 0, alignment=aligned(eval_samples))]
     start = time.perf_counter()
     records = learner.iterate(
         person, max_queries=spec.n_queries, use_answer=use_answer, stopping=False
@@ -296,7 +329,7 @@ def teach(
                 spec,
                 record.number,
                 query_index=int(record.index),
-                alignment=alignment(person.weights, eval_samples),
+                alignment=aligned(eval_samples),
                 answer=record.answer,
                 wrong=int(person.is_wrong(features, record.answer)),
                 about_equal=int(record.answer == about_equal),

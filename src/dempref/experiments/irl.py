@@ -36,6 +36,9 @@ from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED
 from dempref.metrics import alignment
 
 NAME = "irl"
+REWARDS = ("linear",)
+"""The sweep's reward models (``--reward``) this experiment takes; ``REWARD_NOTE`` says why."""
+REWARD_NOTE = "its IRL baseline and the robot it trains in the test variant use linear weights"
 TITLE = "DemPref vs Bayesian IRL, evaluated on the Fetch test variant (H3, H4)"
 DOMAINS = ("fetch",)
 DEFAULT_QUERIES = 15

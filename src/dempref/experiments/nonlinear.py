@@ -56,6 +56,9 @@ from dempref.queries import QuerySet
 from dempref.users import RewardUser
 
 NAME = "nonlinear"
+REWARDS = ("linear",)
+"""The sweep's reward models (``--reward``) this experiment takes; ``REWARD_NOTE`` says why."""
+REWARD_NOTE = "it compares the linear and the GP reward itself, variant by variant"
 TITLE = "Nonlinear rewards: DemPref with a GP reward (N1-N4)"
 DOMAINS = ("lds", "driver", "synthetic")
 DEFAULT_QUERIES = 20

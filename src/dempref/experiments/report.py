@@ -112,6 +112,15 @@ def write_outputs(
         "",
         f"Experiment `{module.NAME}` of dempref. Settings:",
         "",
+        *(
+            [
+                f"Every learner's reward is `{settings.reward}` (a Gaussian process); its "
+                "alignment is that of each belief sample's least-squares linear fit.",
+                "",
+            ]
+            if settings.reward != "linear"
+            else []
+        ),
         "```json",
         json.dumps(
             settings.describe() | {"queries": settings.queries or module.DEFAULT_QUERIES},

@@ -15,11 +15,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from dempref.errors import InputError
 from dempref.experiments import get
 from dempref.experiments.base import execute, plan
+from dempref.experiments.common import check_variant
 from dempref.experiments.report import write_outputs
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.files import atomic_write_text
+from dempref.learner_spec import REWARDS
 from dempref.parallel import run_tasks
 
 Progress = Callable[[int, int], None]
@@ -63,6 +66,21 @@ def _prepare_query_sets(module: Any, specs: list[RunSpec], settings: Settings) -
         )
 
 
+def check_plan(module: Any, specs: list[RunSpec], settings: Settings) -> None:
+    """Refuse, before anything runs, a sweep whose reward model an experiment or one of
+    its variants cannot take (its ``REWARDS``; default every reward)."""
+    if settings.reward not in getattr(module, "REWARDS", REWARDS):
+        raise InputError(
+            f"experiment {module.NAME!r} does not take reward {settings.reward!r}: "
+            f"{module.REWARD_NOTE}; run it with --reward linear."
+        )
+    seen = set()
+    for spec in specs:
+        if (spec.variant, spec.options) not in seen:
+            seen.add((spec.variant, spec.options))
+            check_variant(settings, spec.variant, spec.option_dict)
+
+
 def run_experiment(
     name: str, settings: Settings, out_dir: str | os.PathLike, progress: Progress | None = None
 ) -> dict[str, Path]:
@@ -75,9 +93,10 @@ def run_experiment(
         progress: called with ``(finished runs, all runs)``.
     """
     module = get(name)
+    specs = plan(module, settings)
+    check_plan(module, specs, settings)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    specs = plan(module, settings)
     rows: dict[RunSpec, list[dict[str, Any]]] = {}
     for spec in specs:
         found = _read_rows(out, spec)

@@ -11,6 +11,7 @@ import numpy as np
 
 from dempref._checks import check_choice, check_nonnegative, check_positive_int
 from dempref.belief import DEMO_LIKELIHOODS
+from dempref.learner_spec import REWARDS
 from dempref.parallel import BACKENDS
 from dempref.users import CALIBRATED_BETA
 
@@ -43,6 +44,9 @@ class Settings:
             (``"normalized"`` or ``"paper"``) unless a variant sets it.
         beta_demo: ``beta_D`` unless a variant sets it; ``None``: the
             likelihood's default.
+        reward: the learners' reward model, ``"linear"`` (default) or ``"gp"`` (with
+            the GP's defaults); an experiment with a variant a GP reward cannot take
+            is refused before it runs (:func:`dempref.experiments.common.check_variant`).
     """
 
     runs: int | None = None
@@ -58,6 +62,7 @@ class Settings:
     beta: float = DEFAULT_BETA
     demo_likelihood: str = "normalized"
     beta_demo: float | None = None
+    reward: str = "linear"
 
     def __post_init__(self) -> None:
         if self.runs is not None:
@@ -74,6 +79,7 @@ class Settings:
         check_choice("demo_likelihood", self.demo_likelihood, DEMO_LIKELIHOODS)
         if self.beta_demo is not None:
             check_nonnegative("beta_demo", self.beta_demo)
+        check_choice("reward", self.reward, REWARDS)
 
     def paper_scale(self, paper_runs: int = PAPER_RUNS) -> Settings:
         """The paper's numbers: ``paper_runs`` runs and 500,000-query sets."""
