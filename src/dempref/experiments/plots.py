@@ -21,10 +21,18 @@ def _pyplot():
     return plt
 
 
+MAX_COLUMNS = 4
+"""Panels per row of a figure; more wrap to further rows."""
+
+
 def _panels(n: int):
     plt = _pyplot()
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
-    return plt, fig, axes[0]
+    columns = min(n, MAX_COLUMNS)
+    rows = -(-n // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.4 * rows), squeeze=False)
+    for extra in axes.ravel()[n:]:
+        extra.set_visible(False)
+    return plt, fig, axes.ravel()[:n]
 
 
 def _save(fig: Any, legend_axes: Any, title: str, path: Path) -> Path:
