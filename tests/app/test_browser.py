@@ -413,6 +413,7 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     errors, failures = [], []
     page.on("pageerror", lambda error: errors.append(str(error)))
     page.on("response", lambda r: failures.append(r.url) if r.status >= 500 else None)
+    ready = page.request.get(robots_server.url + "/api/domains").json()["ready"][robot]
     page.goto(robots_server.url + "/")
     page.wait_for_selector("[data-testid=start]")
     page.select_option("select[name=domain]", robot)
@@ -420,7 +421,7 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     page.fill("input[name=max_queries]", "3")
     page.fill("input[name=cost]", "0.01")  # a threshold on the meter; no stop within 3
     page.click("[data-testid=start]")
-    if robot == "fetch":  # 300 MuJoCo rollouts: the progress bar shows while they run
+    if robot == "fetch" and not ready:  # first use: the progress bar shows while it builds
         page.wait_for_selector("[data-testid=preparing]:not([hidden])", timeout=30_000)
     page.wait_for_selector("[data-testid=to-questions]", timeout=120_000)
     DEMONSTRATE[robot](page)
