@@ -39,7 +39,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
-import httpx
+import httpx2 as httpx
 import numpy as np
 
 from dempref.learner_spec import LearnerSpec

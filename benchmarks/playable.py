@@ -33,7 +33,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import httpx
+import httpx2 as httpx
 import numpy as np
 
 from dempref.files import cache_dir as default_cache_dir

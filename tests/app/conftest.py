@@ -95,7 +95,7 @@ class Server:
         return f"http://127.0.0.1:{self.port}"
 
     def start(self, timeout=120):
-        import httpx
+        import httpx2 as httpx
 
         env = dict(os.environ, PYTHONUNBUFFERED="1", **self.env)
         # A file, not a pipe: a pipe nobody reads would block a talkative server.

@@ -8,7 +8,7 @@ import pytest
 from dempref.strategies import STRATEGY_NAMES
 
 pytest.importorskip("fastapi")
-pytest.importorskip("httpx")
+pytest.importorskip("httpx2")
 
 
 def open_query(client, sid, headers):

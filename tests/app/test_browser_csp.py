@@ -16,7 +16,7 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-net
 
 
 def test_the_app_runs_under_its_csp_without_violations(server_factory):
-    import httpx
+    import httpx2 as httpx
 
     server = server_factory().start()
     with sync_api.sync_playwright() as playwright:

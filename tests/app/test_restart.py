@@ -3,7 +3,7 @@ database; every session resumes with the same question and nothing is lost."""
 
 import pytest
 
-httpx = pytest.importorskip("httpx")
+httpx = pytest.importorskip("httpx2")
 pytest.importorskip("uvicorn")
 
 

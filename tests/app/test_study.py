@@ -4,7 +4,7 @@ password-protected dashboard and export."""
 import pytest
 
 pytest.importorskip("fastapi")
-pytest.importorskip("httpx")
+pytest.importorskip("httpx2")
 
 STUDY = {
     "domain": "driver",
