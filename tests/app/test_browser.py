@@ -426,7 +426,10 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     page.wait_for_selector("[data-testid=to-questions]", timeout=120_000)
     DEMONSTRATE[robot](page)
     wait_kept(page, 1)
-    assert "Compared with the robot's random tries" in page.inner_text("[data-testid=kept]")
+    # The kept try is described against the robot's random tries (a gallery's first try
+    # may be a typical one, described as such).
+    kept = page.inner_text("[data-testid=kept]")
+    assert "Compared with the robot's random tries, it " in kept or "A typical try" in kept
     page.click("[data-testid=to-questions]")
 
     for number, key in ((1, "1"), (2, "2"), (3, "0")):
