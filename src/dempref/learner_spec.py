@@ -121,6 +121,7 @@ class LearnerSpec:
             (the median distance between standardized trajectories).
         gp_signal: its signal scale, the prior standard deviation of a trajectory's reward.
         gp_seed: the seed of its random frequencies.
+        gp_linear: the prior scale of a linear part added to it (0: none).
         choice: the choice model of the answers (:data:`~dempref.choice.CHOICE_MODELS`).
         beta: its rationality; for simulated runs also the user's.
         delta: the weak model's minimum perceivable difference.
@@ -154,6 +155,7 @@ class LearnerSpec:
     gp_lengthscale: float | str = MEDIAN
     gp_signal: float = _GP_DEFAULTS.signal
     gp_seed: int = _GP_DEFAULTS.seed
+    gp_linear: float = _GP_DEFAULTS.linear
     choice: str = "weak"
     beta: float = 1.0
     delta: float = 1.0
@@ -214,6 +216,7 @@ class LearnerSpec:
             signal=float(self.gp_signal),
             n_features=self.gp_features,
             seed=self.gp_seed,
+            linear=float(self.gp_linear),
         )
 
     def sampler(self) -> SamplerSettings:
@@ -275,6 +278,7 @@ CONSTRAINTS: dict[str, Constraint] = {
     ),
     "gp_signal": _positive(),
     "gp_seed": _integer(0),
+    "gp_linear": _number(0.0),
     "choice": _one_of(CHOICE_MODELS),
     "beta": _number(0.0),
     "delta": _number(0.0),
@@ -302,7 +306,7 @@ CONSTRAINTS: dict[str, Constraint] = {
 }
 """What each field accepts, checked when a spec is made."""
 
-GP_FIELDS = ("gp_kernel", "gp_features", "gp_lengthscale", "gp_signal", "gp_seed")
+GP_FIELDS = ("gp_kernel", "gp_features", "gp_lengthscale", "gp_signal", "gp_seed", "gp_linear")
 """The fields that only a GP reward reads."""
 
 

@@ -122,3 +122,27 @@ def test_bad_input_names_what_is_wrong():
     z = RandomFeatures.fit(trajectories, n_features=10)
     with pytest.raises(InputError, match="d = 3"):
         z(np.zeros((4, 2)))
+
+
+@settings(max_examples=20)
+@given(seed=st.integers(0, 10_000), d=st.integers(1, 5), linear=st.floats(0.1, 3.0))
+def test_a_linear_part_adds_the_standardized_features_and_the_linear_kernel(seed, d, linear):
+    rng = np.random.default_rng(seed)
+    trajectories = rng.normal(size=(200, d)) * rng.uniform(0.5, 3, d) + rng.normal(size=d)
+    plain = RandomFeatures.fit(trajectories, n_features=40, rng=seed)
+    with_linear = RandomFeatures.fit(trajectories, n_features=40, linear=linear, rng=seed)
+    x, y = trajectories[:7], trajectories[7:12]
+    assert with_linear.n_features == 40 + d
+    z = with_linear(x)
+    np.testing.assert_array_equal(z[:, :40], plain(x))  # the same stationary part
+    standardized = (x - trajectories.mean(axis=0)) / trajectories.std(axis=0)
+    np.testing.assert_allclose(z[:, 40:], standardized * linear / np.sqrt(d), atol=1e-12)
+    # Its exact kernel adds lambda^2 x^.y^ / d, which the linear features give exactly.
+    added = with_linear.kernel_matrix(x, y) - plain.kernel_matrix(x, y)
+    np.testing.assert_allclose(added, z[:, 40:] @ with_linear(y)[:, 40:].T, atol=1e-10)
+    np.testing.assert_allclose(with_linear(x, dtype=np.float32), z, atol=1e-5)
+
+
+def test_a_negative_linear_part_is_refused():
+    with pytest.raises(InputError, match="`linear` must be a finite number >= 0"):
+        RandomFeatures.fit(np.eye(3), linear=-1.0)

@@ -163,6 +163,13 @@ def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help=f"seed of the random frequencies (default {defaults.gp_seed})",
     )
+    group.add_argument(
+        "--gp-linear",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"prior scale of a linear part added to the GP (default {defaults.gp_linear:g}: none)",
+    )
 
 
 def reward_settings(args: argparse.Namespace) -> dict[str, Any]:

@@ -14,7 +14,9 @@ reward has no other) with the sweep's ``beta_D``. Learners:
   median lengthscale), information gain;
 - ``GP, IG, 0 demos``, ``GP, random, 1 demo``, ``GP, VR, 1 demo``: the same without
   the demonstration, or with random / volume-removal queries;
-- ``linear, IG, 1 demo``: linear DemPref (unit ball, information gain).
+- ``linear, IG, 1 demo``: linear DemPref (unit ball, information gain);
+- ``GP + linear part, IG, 1 demo``: the GP learner whose prior adds a linear reward of
+  scale 1 (``gp_linear=1``) to the stationary kernel.
 
 Measures, on 1,000 held-out trajectories of the domain (not in the query set), of the
 posterior-mean learned reward: ``tau``, Kendall's tau with the true reward;
@@ -32,6 +34,8 @@ Claims, each a paired comparison per (domain, truth) judged by
   (mean tau over queries);
 - N4: on the linear control the GP learner is within :data:`MARGIN` of linear DemPref
   after 20 queries (tau, and alignment): "GP + margin beats linear".
+
+N1 and N4 are also judged for the GP learner with a linear part.
 """
 
 from __future__ import annotations
@@ -66,12 +70,13 @@ DEFAULT_RUNS = 16
 OWN_QUERY_SETS = ("synthetic",)
 """Domains whose query sets this module makes itself (the runner does not generate them)."""
 
-GP, GP_NO_DEMO, GP_RANDOM, GP_VR, LINEAR = (
+GP, GP_NO_DEMO, GP_RANDOM, GP_VR, LINEAR, GP_LINEAR = (
     "GP, IG, 1 demo",
     "GP, IG, 0 demos",
     "GP, random, 1 demo",
     "GP, VR, 1 demo",
     "linear, IG, 1 demo",
+    "GP + linear part, IG, 1 demo",
 )
 LEARNERS = {
     GP: {"reward": "gp", "acquisition": "information", "n_demos": 1},
@@ -79,6 +84,7 @@ LEARNERS = {
     GP_RANDOM: {"reward": "gp", "acquisition": "random", "n_demos": 1},
     GP_VR: {"reward": "gp", "acquisition": "volume", "n_demos": 1},
     LINEAR: {"reward": "linear", "acquisition": "information", "n_demos": 1},
+    GP_LINEAR: {"reward": "gp", "acquisition": "information", "n_demos": 1, "gp_linear": 1.0},
 }
 """Each learner as changes of the sweep's :class:`~dempref.learner_spec.LearnerSpec`
 (``reward``, ``acquisition``), and the user's demonstrations."""
@@ -158,6 +164,7 @@ def learner_of(settings: Settings, options: dict[str, Any]) -> LearnerSpec:
         reward=options["reward"],
         acquisition=options["acquisition"],
         demo_likelihood="normalized",
+        **({"gp_linear": options["gp_linear"]} if "gp_linear" in options else {}),
     )
 
 
@@ -266,21 +273,25 @@ def findings(table: Table) -> list[Finding]:
     def at_query(table_: Table, d: str, v: str, column: str) -> np.ndarray:
         return _at(table_, d, v, column, query)
 
-    out = findings_from_pairs(
-        "N1",
-        f"on nonlinear truths the GP learner ranks trajectories better than linear DemPref "
-        f"after {query} queries",
-        pairs(nonlinear, GP, LINEAR, "tau", at_query),
-        what=f"Kendall tau at query {query}, {GP} vs {LINEAR}",
-    )
-    regret = {k: (b, a) for k, (a, b) in pairs(nonlinear, GP, LINEAR, "regret", at_query).items()}
-    out += findings_from_pairs(
-        "N1",
-        f"on nonlinear truths the GP learner's best trajectory has lower regret than linear "
-        f"DemPref's after {query} queries",
-        regret,
-        what=f"regret at query {query}, {LINEAR} vs {GP}",
-    )
+    out: list[Finding] = []
+    for who, learner in _GP_LEARNERS:
+        if not _present(table, learner):
+            continue
+        out += findings_from_pairs(
+            "N1",
+            f"on nonlinear truths the {who} ranks trajectories better than linear DemPref "
+            f"after {query} queries",
+            pairs(nonlinear, learner, LINEAR, "tau", at_query),
+            what=f"Kendall tau at query {query}, {learner} vs {LINEAR}",
+        )
+        worse = pairs(nonlinear, learner, LINEAR, "regret", at_query)
+        out += findings_from_pairs(
+            "N1",
+            f"on nonlinear truths the {who}'s best trajectory has lower regret than linear "
+            f"DemPref's after {query} queries",
+            {k: (b, a) for k, (a, b) in worse.items()},
+            what=f"regret at query {query}, {LINEAR} vs {learner}",
+        )
     out += findings_from_pairs(
         "N2",
         "a demonstration speeds up the GP learner",
@@ -294,18 +305,28 @@ def findings(table: Table) -> list[Finding]:
             pairs(cases, GP, other, "tau", _mean_over_queries),
             what=f"mean Kendall tau over queries, {GP} vs {other}",
         )
-    for column in ("tau", "alignment"):
-        within = {
-            k: (a + MARGIN, b) for k, (a, b) in pairs(linear, GP, LINEAR, column, at_query).items()
-        }
-        out += findings_from_pairs(
-            "N4",
-            f"on the linear control the GP learner is within {MARGIN} ({column}) of linear "
-            f"DemPref after {query} queries",
-            within,
-            what=f"{column} at query {query}, {GP} + {MARGIN} vs {LINEAR}",
-        )
+    for who, learner in _GP_LEARNERS:
+        if not _present(table, learner):
+            continue
+        for column in ("tau", "alignment"):
+            gap = pairs(linear, learner, LINEAR, column, at_query)
+            out += findings_from_pairs(
+                "N4",
+                f"on the linear control the {who} is within {MARGIN} ({column}) of linear "
+                f"DemPref after {query} queries",
+                {k: (a + MARGIN, b) for k, (a, b) in gap.items()},
+                what=f"{column} at query {query}, {learner} + {MARGIN} vs {LINEAR}",
+            )
     return out
+
+
+_GP_LEARNERS = (("GP learner", GP), ("GP learner with a linear part", GP_LINEAR))
+"""The learners N1 and N4 judge, with the words their claims use."""
+
+
+def _present(table: Table, learner: str) -> bool:
+    """Whether the table has runs of ``learner`` (a record may predate a learner)."""
+    return any(table.curves(d, label(t, learner)).size for d, t in _cases(table))
 
 
 def metric_figure(table: Table, path: Path, column: str, ylabel: str) -> Path:

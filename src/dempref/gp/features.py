@@ -18,6 +18,14 @@ draw from (an approximation of) the GP prior, exact as ``D`` grows. Because
 stopping apply unchanged with ``z(Phi)`` as the features and ``v`` as the
 weights; only the prior changes (a Gaussian instead of the unit ball).
 
+With a *linear part* (``linear`` = :math:`\lambda > 0`) the map also carries
+the standardized features themselves, :math:`z(x) = [\,z_{\rm RFF}(x),\;
+\lambda \, (x - \mu) / (s \sqrt d)\,]`, so the prior is the sum of the stationary
+GP and a linear reward with prior standard deviation about :math:`\lambda` per
+trajectory: kernel :math:`k(x, y) + \lambda^2 \, \hat x \cdot \hat y / d`
+(:math:`\hat x = (x - \mu) / s`). A reward that is nearly linear is then
+learned through ``d`` weights instead of being built from many bumps.
+
 The paired cosine and sine of each frequency make the estimate depend on
 ``x - y`` only (no random phases), which halves its variance for the same
 ``D`` (Sutherland and Schneider, 2015).
@@ -60,6 +68,7 @@ class RandomFeatures:
         lengthscale: ``(d,)`` lengthscales, in standardized units.
         signal: the signal scale ``sigma`` (prior standard deviation of ``f``).
         frequencies: ``(D / 2, d)`` spectral draws at unit lengthscale.
+        linear: ``lambda``, the prior scale of the linear part (0: none).
     """
 
     kernel: str
@@ -68,11 +77,14 @@ class RandomFeatures:
     lengthscale: np.ndarray
     signal: float
     frequencies: np.ndarray
+    linear: float = 0.0
 
     def __post_init__(self) -> None:
         check_choice("kernel", self.kernel, KERNELS)
         if not np.isfinite(self.signal) or self.signal <= 0:
             raise InputError(f"`signal` must be a finite number > 0; got {self.signal!r}.")
+        if not np.isfinite(self.linear) or self.linear < 0:
+            raise InputError(f"`linear` must be a finite number >= 0; got {self.linear!r}.")
 
     @classmethod
     def fit(
@@ -83,6 +95,7 @@ class RandomFeatures:
         lengthscale: float | str | Any = MEDIAN,
         signal: float = 1.0,
         n_features: int = 200,
+        linear: float = 0.0,
         rng: RngLike = 0,
     ) -> RandomFeatures:
         """Random features standardized on ``trajectories`` ``(N, d)``.
@@ -95,6 +108,7 @@ class RandomFeatures:
                 :data:`MEDIAN_SAMPLE` standardized trajectories).
             signal: the signal scale ``sigma``.
             n_features: ``D``, an even number (``D / 2`` frequencies).
+            linear: the prior scale of a linear part (0: none; it adds ``d`` features).
             rng: draws the frequencies (and the median's subsample).
         """
         features = as_float_array("trajectories", trajectories, ndim=2, shape_hint="(N, d)")
@@ -115,7 +129,7 @@ class RandomFeatures:
         else:
             lengths = check_lengthscale(lengthscale, d)
         frequencies = spectral_frequencies(kernel, n_features // 2, d, rng=generator)
-        return cls(kernel, mean, scale, lengths, float(signal), frequencies)
+        return cls(kernel, mean, scale, lengths, float(signal), frequencies, float(linear))
 
     # ----- sizes --------------------------------------------------------------------------
     @property
@@ -125,8 +139,8 @@ class RandomFeatures:
 
     @property
     def n_features(self) -> int:
-        """Dimension ``D`` of ``z``."""
-        return 2 * len(self.frequencies)
+        """Dimension of ``z``: ``D``, plus ``d`` with a linear part."""
+        return 2 * len(self.frequencies) + (self.d if self.linear > 0 else 0)
 
     # ----- the map ------------------------------------------------------------------------
     @cached_property
@@ -151,17 +165,23 @@ class RandomFeatures:
         lead = array.shape[:-1]
         angles = (array.reshape(-1, self.d) @ matrix - offset).astype(dtype, copy=False)
         half = len(self.frequencies)
-        out = np.empty((len(angles), 2 * half), dtype=dtype)
+        out = np.empty((len(angles), self.n_features), dtype=dtype)
         np.cos(angles, out=out[:, :half])
-        np.sin(angles, out=out[:, half:])
-        out *= dtype_scalar(self.signal / np.sqrt(half), dtype)
-        return out.reshape(*lead, 2 * half)
+        np.sin(angles, out=out[:, half : 2 * half])
+        out[:, : 2 * half] *= dtype_scalar(self.signal / np.sqrt(half), dtype)
+        if self.linear > 0:
+            standardized = (array.reshape(-1, self.d) - self.mean) / self.scale
+            out[:, 2 * half :] = standardized * (self.linear / np.sqrt(self.d))
+        return out.reshape(*lead, self.n_features)
 
     def kernel_matrix(self, x: Any, y: Any) -> np.ndarray:
         """The exact kernel ``(n, m)`` that ``z(x) @ z(y).T`` approximates, on raw features."""
         a = (np.asarray(x, dtype=np.float64) - self.mean) / self.scale
         b = (np.asarray(y, dtype=np.float64) - self.mean) / self.scale
-        return exact_kernel(self.kernel, a, b, lengthscale=self.lengthscale, signal=self.signal)
+        stationary = exact_kernel(
+            self.kernel, a, b, lengthscale=self.lengthscale, signal=self.signal
+        )
+        return stationary + (self.linear**2 / self.d) * (a @ b.T)
 
 
 def dtype_scalar(value: float, dtype: Any) -> Any:

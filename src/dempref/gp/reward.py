@@ -45,6 +45,9 @@ class GPReward:
         n_features: ``D``, random Fourier features (even).
         seed: seed of the frequencies.
         reference_size: trajectories of the source that give the standardization.
+        linear: the prior scale of a linear part added to the GP (0: none), about the
+            prior standard deviation of a trajectory's reward under it; it adds ``d``
+            features to ``z`` (see :mod:`dempref.gp.features`).
     """
 
     kernel: str = "rbf"
@@ -53,6 +56,7 @@ class GPReward:
     n_features: int = 200
     seed: int = 0
     reference_size: int = 2_000
+    linear: float = 0.0
 
     def __post_init__(self) -> None:
         check_choice("kernel", self.kernel, KERNELS)
@@ -68,6 +72,8 @@ class GPReward:
             raise InputError(f"`n_features` must be even; got {self.n_features}.")
         check_positive_int("seed", self.seed, minimum=0)
         check_positive_int("reference_size", self.reference_size, minimum=2)
+        if not np.isfinite(self.linear) or self.linear < 0:
+            raise InputError(f"`linear` must be a finite number >= 0; got {self.linear!r}.")
 
     def fit(self, trajectories: Any) -> RandomFeatures:
         """The random features standardized on ``trajectories`` ``(N, d)``."""
@@ -77,6 +83,7 @@ class GPReward:
             lengthscale=self.lengthscale,
             signal=self.signal,
             n_features=self.n_features,
+            linear=self.linear,
             rng=self.seed,
         )
 
