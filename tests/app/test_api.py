@@ -553,6 +553,18 @@ def test_the_default_cost_is_the_domains_tuned_epsilon(client, start_session):
     assert client.get(f"/api/sessions/{sid}", headers=headers).json()["config"]["cost"] == 0.0
 
 
+def test_a_gp_session_gets_the_cost_tuned_for_a_gp_reward(client, start_session):
+    from dempref.app.config import DEFAULT_COST, DEFAULT_GP_COST
+
+    by_reward = client.get("/api/domains").json()["default_costs_by_reward"]
+    assert by_reward["linear"] == client.get("/api/domains").json()["default_costs"]
+    assert by_reward["gp"] == {name: DEFAULT_GP_COST[name] for name in by_reward["gp"]}
+    assert set(DEFAULT_GP_COST) == set(DEFAULT_COST)
+    sid, headers = start_session(client, domain="lds", reward="gp", cost=None)
+    config = client.get(f"/api/sessions/{sid}", headers=headers).json()["config"]
+    assert config["cost"] == DEFAULT_GP_COST["lds"] != DEFAULT_COST["lds"]
+
+
 def test_a_resume_link_opens_the_session_in_another_browser(make_client, start_session):
     first = make_client()
     sid, headers = start_session(first)
@@ -661,3 +673,28 @@ def test_concurrent_requests_for_one_animation_render_it_once(client, start_sess
         metas = list(pool.map(lambda _: manager.player(sid, key), range(4)))
     assert len(calls) == 1 and all(m == metas[0] for m in metas)
     assert metas[0]["kind"] == "strip" and metas[0]["frame_width"] == 320
+
+
+@pytest.mark.parametrize(
+    ("folder", "table"),
+    [
+        ("stopping-constant-beta1", "DEFAULT_COST"),
+        ("stopping-constant-beta1-gp", "DEFAULT_GP_COST"),
+    ],
+)
+def test_the_default_costs_are_the_tuning_experiments_epsilons(folder, table):
+    """Each table is the tuned epsilon of its experiment's committed report, domain by
+    domain (re-running the experiment and not the table, or the reverse, fails here)."""
+    import re
+    from pathlib import Path
+
+    from dempref.app import config
+
+    report = Path(__file__).resolve().parents[2] / "docs" / "results" / folder / "report.md"
+    tuned = {
+        m.group(1): float(m.group(2))
+        for m in re.finditer(
+            r"^\| (\w+) \| [^|]+ \| [^|]+ \| (\d+\.\d+) \(\d+\) \|", report.read_text(), re.M
+        )
+    }
+    assert tuned == getattr(config, table)

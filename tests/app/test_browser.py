@@ -418,6 +418,9 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     page.wait_for_selector("[data-testid=start]")
     page.select_option("select[name=domain]", robot)
     page.select_option("select[name=reward]", reward)
+    # The cost field shows the robot's default for the chosen reward.
+    costs = page.request.get(robots_server.url + "/api/domains").json()["default_costs_by_reward"]
+    assert float(page.input_value("input[name=cost]")) == pytest.approx(costs[reward][robot])
     page.fill("input[name=max_queries]", "3")
     page.fill("input[name=cost]", "0.01")  # a threshold on the meter; no stop within 3
     page.click("[data-testid=start]")

@@ -60,7 +60,28 @@ DEFAULT_COST = {
     "fetch": 0.1568,
     "lunar_lander": 0.2140,
 }
-"""Default cost of a question per domain (constant cost; other sets: no cost)."""
+"""Default cost of a question per domain, linear reward (constant cost; other sets: no cost)."""
+
+DEFAULT_GP_COST = {
+    # The same tuning with the GP reward: `dempref experiment stopping-constant --beta 1
+    # --reward gp --domains lds,driver,lunar_lander,tosser,fetch`
+    # (docs/results/stopping-constant-beta1-gp/report.md).
+    "lds": 0.2444,
+    "driver": 0.2665,
+    "tosser": 0.2990,
+    "fetch": 0.1953,
+    "lunar_lander": 0.2398,
+}
+"""Default cost of a question per domain with a GP reward."""
+
+DEFAULT_COSTS = {"linear": DEFAULT_COST, "gp": DEFAULT_GP_COST}
+"""The default costs by reward model."""
+
+
+def default_cost(domain: str, reward: str = "linear") -> float:
+    """The default cost of a question of a session on ``domain`` with ``reward`` (0 for an
+    uploaded set)."""
+    return DEFAULT_COSTS[reward].get(domain, 0.0)
 
 
 class Strict(BaseModel):
@@ -104,7 +125,7 @@ def default_config() -> dict[str, Any]:
         "domain": "driver",
         "query_type": "weak",
         "acquisition": "information",
-        "cost": None,  # the domain's DEFAULT_COST
+        "cost": None,  # the domain's default_cost for the reward
         "cost_kind": "constant",
         "max_queries": 20,
         "demo_likelihood": "normalized",
@@ -171,7 +192,7 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
                 f"`{key}` must be one of {', '.join(sorted(table))}; got {config[key]!r}."
             )
     if config["cost"] is None:
-        config["cost"] = DEFAULT_COST.get(domain, 0.0)
+        config["cost"] = default_cost(domain, config["reward"])
     try:
         config["learner"] = learner_spec(config).to_json()
     except InputError as exc:

@@ -8,10 +8,11 @@ from pydantic import Field
 
 from dempref.app.config import (
     ACQUISITION_NAMES,
-    DEFAULT_COST,
+    DEFAULT_COSTS,
     QUERY_TYPES,
     REWARDS,
     Strict,
+    default_cost,
     offered_domains,
 )
 from dempref.app.facts import domain_facts
@@ -65,7 +66,11 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
             "default": default_domain,
             "domains": listed,
             "teleoperation": teleoperated_domains(),
-            "default_costs": {name: DEFAULT_COST.get(name, 0.0) for name in listed},
+            "default_costs": {name: default_cost(name) for name in listed},
+            "default_costs_by_reward": {
+                reward: {name: default_cost(name, reward) for name in listed}
+                for reward in DEFAULT_COSTS
+            },
             "ready": ready,
             "acquisitions": list(ACQUISITION_NAMES),
             "query_types": list(QUERY_TYPES),

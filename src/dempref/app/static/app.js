@@ -301,7 +301,7 @@ function resumeOffer(id) {
 async function startPage() {
   const root = page("start", "1 · Start");
   const offered = await api("/api/domains");
-  const { domains, default: fallback, default_costs: costs } = offered;
+  const { domains, default: fallback, default_costs_by_reward: costsByReward } = offered;
   const field = (label, input, help) => h("label", {}, h("span", {}, label), input, help ? h("small", {}, help) : "");
   const domain = h("select", { name: "domain" }, domains.map((d) => h("option", { value: d, selected: d === fallback }, d)));
   // The server lists what the library offers; a few names get words, the rest show as named.
@@ -311,10 +311,13 @@ async function startPage() {
     offered.query_types.map((q) => h("option", { value: q, selected: q === "weak" }, queryWords[q] ?? q)));
   const acquisition = h("select", { name: "acquisition" },
     offered.acquisitions.map((a) => h("option", { value: a, selected: a === "information" }, acquisitionWords[a] ?? a)));
-  const cost = h("input", { name: "cost", type: "number", min: "0", max: "5", step: "any", value: String(costs[fallback] ?? 0) });
-  domain.onchange = () => {
+  const cost = h("input", { name: "cost", type: "number", min: "0", max: "5", step: "any", value: String(costsByReward.linear[fallback] ?? 0) });
+  // Each robot's default cost, tuned for each reward model; set when either changes.
+  const defaultCost = () => {
+    const costs = costsByReward[reward.value] ?? costsByReward.linear;
     if (domain.value in costs) cost.value = String(costs[domain.value]);
   };
+  domain.onchange = defaultCost;
   const costKind = h("select", { name: "cost_kind" },
     h("option", { value: "constant", selected: true }, "the same for every question"),
     h("option", { value: "interpretability" }, "cheaper when one feature stands out"));
@@ -326,6 +329,7 @@ async function startPage() {
     const gp = reward.value === "gp";
     if (gp) costKind.value = "constant";
     costKind.disabled = gp;
+    defaultCost();
   };
   const maxQueries = h("input", { name: "max_queries", type: "number", min: "1", max: "500", value: "20" });
   const start = h("button", { type: "submit", "data-testid": "start" }, "Start");
