@@ -144,21 +144,8 @@ class Results:
     def _robot_choice(self, live: Live, key: str) -> dict[str, Any]:
         learner = live.learner
         query_set = learner.query_set
-        if learner.reward is None:
-            estimate = learner.samples.mean_direction()
-            rewards = query_set.trajectory_features @ estimate
-            objective: dict[str, Any] = {"weights": estimate}
-
-            def reward_of(features: np.ndarray) -> float:
-                return float(np.dot(features, estimate))
-        else:
-            rewards = learner.mean_reward(query_set.trajectory_features)
-            objective = {"reward": learner.mean_reward}
-
-            def reward_of(features: np.ndarray) -> float:
-                return float(learner.mean_reward(features)[0])
-
-        best = int(np.argmax(rewards))
+        rewards_of = learner.mean_reward  # the posterior-mean reward, of either model
+        best = int(np.argmax(rewards_of(query_set.trajectory_features)))
         choice = {
             "source": "best of the query set",
             "key": f"t{best}",
@@ -171,15 +158,22 @@ class Results:
             # animations and teleoperation of other sessions on the shared one.
             name = live.config["domain"]
             domain = self.resources.domain(name + OPTIMIZER)
+            # A linear reward is optimized by its weights (the estimate), another by itself.
+            target: dict[str, Any] = (
+                {"weights": learner.samples.mean_direction()}
+                if learner.reward is None
+                else {"reward": rewards_of}
+            )
             with self.resources.domain_lock(name + OPTIMIZER):
                 optimized = optimize_trajectory(
                     domain,
-                    **objective,
+                    **target,
                     n_restarts=2,
                     max_evaluations=OPTIMIZE_EVALUATIONS[bool(domain.smooth)],
                     rng=np.random.default_rng([live.config["seed"], live.n_events, 2]),
                 )
-            if reward_of(optimized.features) > reward_of(np.asarray(choice["features"])):
+            found, kept = rewards_of(np.stack([optimized.features, choice["features"]]))
+            if found > kept:
                 choice = {
                     "source": "optimized under the learned reward",
                     "key": key,

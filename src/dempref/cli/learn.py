@@ -82,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
     dataset = read_dataset(args.data)
     choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
     reward_model = spec.reward_model()
-    reward = None if reward_model is None else reward_model.bind(dataset.reference_set())
+    reference = dataset.reference_set() if reward_model is not None else None
+    reward = None if reward_model is None else reward_model.bind(reference)
     try:
         belief = dataset.belief(
             choice,
@@ -108,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     names = dataset.feature_names or tuple(f"f{i}" for i in range(dataset.d))
     weights, summary = np.asarray(samples.weights), None
     if reward is not None:  # no weight per feature: each sample's linear fit, and the shapes
-        trajectories = dataset.reference_set().trajectory_features
+        trajectories = reference.trajectory_features
 
         def rewards(features: np.ndarray) -> np.ndarray:
             return reward.rewards(samples, features)

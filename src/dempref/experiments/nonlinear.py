@@ -164,7 +164,7 @@ def learner_of(settings: Settings, options: dict[str, Any]) -> LearnerSpec:
         reward=options["reward"],
         acquisition=options["acquisition"],
         demo_likelihood="normalized",
-        **({"gp_linear": options["gp_linear"]} if "gp_linear" in options else {}),
+        gp_linear=options.get("gp_linear", 0.0),
     )
 
 
