@@ -105,11 +105,16 @@ def check(name, result):
     agree(result, json.loads(path.read_text()), name)
 
 
+RECORDED_BETA = ["--beta", "5"]
+"""The records were made when the simulated users' (and the learner's) default beta was 5;
+the commands now say so, since the default is the paper's 1 (a later flag wins)."""
+
+
 def simulate(tmp_path, cache, args, extra=()):
     out = tmp_path / "out.json"
     dempref(
-        "simulate", *args, "--queries", "4", "--samples", "40", "--seed", "3", "--quiet",
-        "--json", str(out), *extra, cache=cache,
+        "simulate", *RECORDED_BETA, *args, "--queries", "4", "--samples", "40", "--seed", "3",
+        "--quiet", "--json", str(out), *extra, cache=cache,
     )  # fmt: skip
     return strip(json.loads(out.read_text()))
 

@@ -283,6 +283,110 @@ class Weak:
         return np.stack(_weak_terms(a, dl), axis=-1)
 
 
+@dataclass(frozen=True)
+class StrictHinge:
+    r"""Strict two-option preference under a hinge likelihood (the DemPref authors' learner).
+
+    The likelihood of an answer, as the belief weighs it, is a hinge on the scaled reward
+    gap: with ``x = beta (R_chosen - R_other)``,
+
+    .. math:: \log L(q \mid Q, w) = \min(0, x)
+
+    so an answer consistent with ``w`` costs nothing and an inconsistent one costs
+    linearly. It is not a probability: ``L(0) + L(1) = 1 + e^{-|x|} > 1``. The predictive
+    probabilities that the acquisitions and a simulated person use are the hinge values
+    normalized over the two answers,
+
+    .. math:: P(q = k \mid Q, w) = L(k) / (L(0) + L(1)),
+
+    which equal the likelihood up to a factor that depends on ``w`` (so a belief built from
+    :meth:`log_probs` would differ from one built from :meth:`answer_log_likelihood`; the
+    belief uses the latter).
+
+    Args:
+        beta: scale of the reward gap inside the hinge, ``>= 0`` (the authors used 5).
+    """
+
+    name: ClassVar[str] = "strict-hinge"
+    learnable: ClassVar[dict[str, float]] = {}
+    about_equal: ClassVar[int | None] = None
+    beta: float = 5.0
+
+    def __post_init__(self) -> None:
+        check_nonnegative("beta", self.beta)
+
+    def answer_values(self, n_options: int) -> list[Any]:
+        """The chosen option's index."""
+        return list(range(n_options))
+
+    def encode_answer(self, value: Any, n_options: int) -> int:
+        return _encode_listed(self, value, n_options)
+
+    def n_answers(self, n_options: int) -> int:
+        return n_options
+
+    def check_options(self, n_options: int) -> None:
+        if n_options != 2:
+            raise InputError(
+                f"strict-hinge queries have exactly K = 2 options; got K = {n_options}. "
+                "Use the strict model for larger queries."
+            )
+
+    def top_option(self, answer: int, n_options: int) -> int | None:
+        """The chosen option."""
+        return int(answer)
+
+    def _gaps(self, weights: np.ndarray, features: np.ndarray, beta: Any) -> np.ndarray:
+        self.check_options(features.shape[1])
+        b = _per_sample(self.beta if beta is None else beta, features.dtype)
+        return b * pair_differences(weights, features)
+
+    def log_probs(
+        self,
+        weights: np.ndarray,
+        features: np.ndarray,
+        *,
+        beta: Any = None,
+        delta: Any = None,
+    ) -> np.ndarray:
+        """Normalized predictive log-probabilities of picking option 0 or 1.
+
+        Args:
+            weights: ``(M, d)``.
+            features: ``(n, 2, d)``.
+            beta: overrides the model's ``beta``; a scalar or ``(M,)``.
+            delta: ignored.
+
+        Returns:
+            ``(M, n, 2)``.
+        """
+        a = self._gaps(weights, features, beta)  # beta (R_1 - R_0)
+        log_total = np.log1p(np.exp(-np.abs(a)))  # log(L(0) + L(1)) = log(1 + e^{-|a|})
+        return np.stack([np.minimum(0, -a) - log_total, np.minimum(0, a) - log_total], axis=-1)
+
+    def answer_log_likelihood(
+        self,
+        weights: np.ndarray,
+        features: np.ndarray,
+        answers: np.ndarray,
+        *,
+        beta: Any = None,
+        delta: Any = None,
+    ) -> np.ndarray:
+        """``sum_i min(0, beta (R_chosen - R_other))`` for every row of ``weights``; ``(M,)``.
+
+        Args:
+            weights: ``(M, d)``.
+            features: ``(n, 2, d)`` the answered queries.
+            answers: ``(n,)`` their answers (0 or 1).
+            beta: overrides the model's ``beta``.
+            delta: ignored.
+        """
+        a = self._gaps(weights, features, beta)
+        sign = np.where(np.asarray(answers) == 1, 1.0, -1.0).astype(features.dtype)
+        return np.minimum(0, sign * a).sum(axis=1)
+
+
 def answered_log_likelihood(
     choice: ChoiceModel,
     weights: np.ndarray,
@@ -311,6 +415,10 @@ def answered_log_likelihood(
     Returns:
         ``(M,)``.
     """
+    own = getattr(choice, "answer_log_likelihood", None)
+    if own is not None:
+        # A model whose likelihood is not its predictive probabilities says so itself.
+        return own(weights, features, answers, beta=beta, delta=delta)
     two_options = features.shape[1] == 2 and choice.name in ("strict", "weak")
     if not two_options:
         log_p = choice.log_probs(weights, features, beta=beta, delta=delta)
@@ -518,7 +626,12 @@ class Ranking:
         return log_p
 
 
-CHOICE_MODELS: dict[str, type] = {"strict": Strict, "weak": Weak, "rank": Ranking}
+CHOICE_MODELS: dict[str, type] = {
+    "strict": Strict,
+    "weak": Weak,
+    "rank": Ranking,
+    "strict-hinge": StrictHinge,
+}
 """Choice models by name."""
 
 

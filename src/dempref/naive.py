@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from dempref.errors import InputError
+
 SLAB = 20_000
 """Queries evaluated at once by a reference."""
 
@@ -31,7 +33,16 @@ def probabilities(features: np.ndarray, weights: np.ndarray, model: Any) -> np.n
     Returns:
         ``(M, n, A)`` float64.
     """
+    if model.name not in ("weak", "strict", "rank", "strict-hinge"):
+        raise InputError(
+            f"the naive reference has no formula for the {model.name!r} choice model; it "
+            "computes strict, weak, rank and strict-hinge queries only."
+        )
     rewards = model.beta * np.einsum("md,nkd->mnk", weights, features)
+    if model.name == "strict-hinge":
+        gap = rewards[..., 1] - rewards[..., 0]
+        hinge = np.stack([np.minimum(1, np.exp(-gap)), np.minimum(1, np.exp(gap))], axis=-1)
+        return hinge / hinge.sum(axis=-1, keepdims=True)
     if model.name == "weak":
         diff = rewards[..., 1] - rewards[..., 0]
         p0 = 1 / (1 + np.exp(model.delta + diff))

@@ -61,6 +61,7 @@ def simulated_user(
     *,
     weights: Any = None,
     random_delta: tuple[float, float] | None = None,
+    beta: float | None = None,
 ) -> SimulatedUser:
     """A simulated user who answers by ``spec``'s choice model, beta and delta.
 
@@ -70,6 +71,7 @@ def simulated_user(
         seeds: the run's seeds.
         weights: true weights ``(d,)``; default uniform on the unit sphere.
         random_delta: the user's delta is uniform on this range instead.
+        beta: the user's own rationality (``math.inf``: noiseless) instead of ``spec``'s.
     """
     rng = np.random.default_rng(seeds.user)
     if weights is None:
@@ -82,7 +84,9 @@ def simulated_user(
         )
     if random_delta is not None:
         spec = spec.replace(delta=float(rng.uniform(*random_delta)))
-    return SimulatedUser(weights, spec.choice_model(), np.random.default_rng(seeds.answers))
+    return SimulatedUser(
+        weights, spec.choice_model(), np.random.default_rng(seeds.answers), beta=beta
+    )
 
 
 def demonstrations(

@@ -24,7 +24,7 @@ from dempref.learner import History, Learner, QueryRecord
 from dempref.learner_spec import LearnerSpec, make_learner
 from dempref.queries import QuerySet
 from dempref.runs import SeedTree, simulated_user
-from dempref.users import CALIBRATED_BETA, SimulatedUser
+from dempref.users import SimulatedUser, check_user_beta
 
 MAX_QUERIES = 10_000
 """Most queries of one simulated run (a run of more would take hours)."""
@@ -35,19 +35,23 @@ class SimulationConfig:
     """Settings of one simulated run (the options of ``dempref simulate``).
 
     Attributes:
-        learner: the learner; its choice model, ``beta`` and ``delta`` are also the
-            simulated user's.
+        learner: the learner; its choice model and ``delta`` are also the simulated
+            user's, and its ``beta`` too unless ``user_beta`` is given.
         n_queries: the budget of queries.
         n_demos: demonstrations the user gives before any query.
         true_weights: the user's weights; default uniform on the unit sphere.
+        user_beta: the simulated user's rationality (``math.inf``: always the better
+            option); ``None``: the learner's ``beta``.
     """
 
-    learner: LearnerSpec = field(default_factory=lambda: LearnerSpec(beta=CALIBRATED_BETA))
+    learner: LearnerSpec = field(default_factory=LearnerSpec)
     n_queries: int = 20
     n_demos: int = 0
     true_weights: tuple[float, ...] | None = None
+    user_beta: float | None = None
 
     def __post_init__(self) -> None:
+        check_user_beta(self.user_beta)
         check_positive_int("queries", self.n_queries, minimum=0)
         if self.n_queries > MAX_QUERIES:
             raise InputError(
@@ -122,7 +126,9 @@ def simulate_iter(
     """
     seeds = SeedTree.of_run(seed)
     spec = config.learner
-    user = simulated_user(spec, query_set.d, seeds, weights=config.true_weights)
+    user = simulated_user(
+        spec, query_set.d, seeds, weights=config.true_weights, beta=config.user_beta
+    )
     demos = runs.demonstrations(
         user,
         config.n_demos,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -13,10 +14,19 @@ from dempref.choice import ChoiceModel
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator, unit_sphere
 
-CALIBRATED_BETA = 5.0
-"""Rationality of the simulated users of the CLI and the experiments (and the learner's
-model of them): the value whose learning curves come closest to the DemPref authors' saved
-runs (``dempref experiment calibration``); at 1, learning runs at about half their speed."""
+DEFAULT_BETA = 1.0
+"""Rationality of a simulated person's answers unless told otherwise: the paper's choice
+model, ``P(k) ∝ exp(R_k)`` (and the app's model of a person)."""
+
+NOISELESS = math.inf
+"""``beta`` of a simulated person who always picks the better option."""
+
+_LIMIT_BETA = 1e200
+"""The finite stand-in for ``beta = inf``: every choice model depends on ``beta`` through
+``beta (R_k - R_j)``, so at this scale any reward gap above ~1e-150 is decided with
+certainty, while an exact tie keeps the model's own tie probabilities (for a weak query,
+``P(A) = P(B) = 1 / (1 + e^delta)`` and About Equal the rest): the limit as ``beta``
+grows, computed by the model's own log-space formula."""
 
 
 class _Answering:
@@ -63,8 +73,12 @@ class SimulatedUser(_Answering):
     Attributes:
         weights: ``(d,)`` true reward weights.
         choice: the choice model the user answers by (with the user's own
-            ``beta`` and ``delta``).
+            ``delta``, and ``beta`` unless ``beta`` is given).
         rng: Generator or seed for the answers.
+        beta: the user's rationality, overriding ``choice.beta`` (keyword only);
+            :data:`NOISELESS` (``math.inf``) for a user who always picks the option of
+            higher true reward (an exact tie is answered as the model answers a tie:
+            at random between the options, or by the weak model's About Equal rule).
         n_wrong: answers so far that picked an option of lower true reward.
         n_about_equal: "About Equal" answers so far.
     """
@@ -74,13 +88,20 @@ class SimulatedUser(_Answering):
     rng: Any = None
     n_wrong: int = 0
     n_about_equal: int = 0
+    beta: float | None = field(default=None, kw_only=True)
     _generator: np.random.Generator = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.weights = as_float_array("true_weights", self.weights, ndim=1, shape_hint="(d,)")
         if not np.linalg.norm(self.weights) > 0:
             raise InputError("`true_weights` must not be the zero vector.")
+        self.beta = check_user_beta(self.beta)
         self._generator = as_generator(self.rng)
+
+    @property
+    def rationality(self) -> float:
+        """The beta the user answers with: ``beta`` if given, else the choice model's."""
+        return float(self.choice.beta) if self.beta is None else self.beta
 
     @classmethod
     def random(cls, d: int, choice: ChoiceModel, *, rng: RngLike = None) -> SimulatedUser:
@@ -90,7 +111,9 @@ class SimulatedUser(_Answering):
 
     def answer_probabilities(self, query: np.ndarray) -> np.ndarray:
         """Probabilities of every answer to ``query`` ``(K, d)``."""
-        log_p = self.choice.log_probs(self.weights[None], query[None])[0, 0]
+        beta = self.rationality
+        beta = _LIMIT_BETA if math.isinf(beta) else beta
+        log_p = self.choice.log_probs(self.weights[None], query[None], beta=beta)[0, 0]
         p = np.exp(log_p)
         return p / p.sum()
 
@@ -106,6 +129,23 @@ class SimulatedUser(_Answering):
         if n > len(features):
             raise InputError(f"cannot demonstrate {n} trajectories from a set of {len(features)}.")
         return best_in_set(features, self.weights, n)
+
+
+def check_user_beta(beta: Any) -> float | None:
+    """Return a simulated user's ``beta`` (``None``: the choice model's) after checking it is
+    a number ``>= 0`` or ``math.inf``."""
+    if beta is None:
+        return None
+    try:
+        value = float(beta)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(beta, bool) or math.isnan(value) or value < 0 or value == -math.inf:
+        raise InputError(
+            f"the simulated user's `beta` must be a number >= 0, or inf for a user who always "
+            f"picks the better option; got {beta!r}."
+        )
+    return value
 
 
 def _top_option(choice: ChoiceModel, answer: int, n_options: int) -> int | None:

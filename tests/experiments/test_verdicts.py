@@ -181,32 +181,31 @@ def test_every_verdict_label_can_be_reached():
     assert reached == {SUPPORTED, NOT_SIGNIFICANT, OPPOSITE, CONTRADICTED}
 
 
-def test_against_authors_lists_every_cell_below_theirs_and_skips_the_prior():
-    """A cell is a miss exactly when our mean is not above the authors' number."""
+def test_like_for_like_says_within_two_standard_errors_only_when_it_is():
+    """A cell agrees with the authors' saved run exactly when |ours - theirs| <= 2 s.e."""
     from dempref.experiments import demos
     from dempref.experiments.results import Table
 
     authors = demos.AUTHORS["driver"]
+    spread = np.array([-0.02, -0.01, 0.01, 0.02])  # s.e. of the mean = 0.00913
+    offsets = {0: 0.0, 1: 0.015, 3: 0.05}  # within (0, 0.015 < 0.018) / outside (0.05)
     rows = []
     for n in (0, 1, 3):
         for run in range(4):
             for q in range(26):
                 theirs = dict(zip(demos.AUTHORS_QUERIES, authors[n], strict=True)).get(q, 0.5)
-                # 1 demo: just above the authors everywhere; 0 and 3 demos: below at query 5.
-                value = theirs + 0.01 if n == 1 or q != 5 else theirs - 0.05
-                if n == 0 and q == 0:
-                    value = 0.0
                 rows.append(
                     {
                         "domain": "driver",
-                        "variant": demos.label(n, demos.MAIN),
+                        "variant": demos.label(n),
                         "run": run,
                         "query": q,
-                        "alignment": value + 0.001 * run,
+                        "alignment": theirs + offsets[n] + spread[run],
                     }
                 )
-    _, misses = demos.against_authors(Table(rows))
-    assert [m.split(":")[0] for m in misses] == [
-        "driver, 0 demos, query 5",
-        "driver, 3 demos, query 5",
-    ]
+    cells = demos.like_for_like(Table(rows))
+    assert len(cells) == 3 * len(demos.AUTHORS_QUERIES)
+    for cell in cells:
+        assert cell["difference"] == pytest.approx(offsets[cell["demos"]])
+        assert cell["se"] == pytest.approx(np.std(spread, ddof=1) / 2)
+        assert cell["within_2se"] == (cell["demos"] != 3)

@@ -76,6 +76,19 @@ def _check_writable_dir(option: str, folder: Path, shown: str) -> None:
         raise InputError(f"{option} {shown!r} cannot be written ({reason}).") from None
 
 
+def user_beta(text: str) -> float:
+    """A simulated user's rationality: a number >= 0, or ``inf`` (an argparse type)."""
+    from dempref.users import check_user_beta
+
+    try:
+        return float(check_user_beta(text))  # type: ignore[arg-type]
+    except InputError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number >= 0, or inf for a user who always picks the better option; "
+            f"got {text!r}"
+        ) from None
+
+
 def float_list(text: str) -> tuple[float, ...]:
     """Parse ``"0.5,-0.2,0.1"`` into floats (an argparse type)."""
     try:

@@ -9,11 +9,19 @@ from dataclasses import replace
 from pathlib import Path
 
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
-from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
+from dempref.cli._common import (
+    check_output_dir,
+    nonnegative_int,
+    positive_int,
+    progress,
+    user_beta,
+)
+from dempref.errors import InputError
 from dempref.experiments import EXPERIMENTS, get
-from dempref.experiments.spec import DEFAULT_BETA, Settings
+from dempref.experiments.spec import PROTOCOLS, Settings
 from dempref.learner_spec import REWARDS
 from dempref.parallel import BACKENDS
+from dempref.users import DEFAULT_BETA
 
 NAME = "experiment"
 HELP = "reproduce an experiment of the paper (results.csv, summary.json, figures, report.md)"
@@ -35,25 +43,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="domains (default: the experiment's)",
     )
     parser.add_argument(
+        "--protocol",
+        choices=(*PROTOCOLS, "all", "custom"),
+        default=None,
+        help="authors (what the authors' code did), paper (what the paper says), ours (our "
+        "stronger learners), all of them (default, each into OUT/PROTOCOL), or custom: your "
+        "own settings from the flags below (the default when a model flag such as --beta is "
+        "given)",
+    )
+    parser.add_argument(
         "--runs",
-        type=int,
+        type=positive_int,
         default=None,
         metavar="R",
-        help="simulated users per variant (default: the experiment's, 16 or 30)",
+        help="simulated users per variant (default: the protocol's or the experiment's)",
     )
     parser.add_argument(
         "--queries",
-        type=int,
+        type=positive_int,
         default=None,
         metavar="N",
-        help="queries per run (default: the experiment's)",
+        help="queries per run (default: the protocol's or the experiment's)",
     )
     parser.add_argument(
         "--query-set-size",
-        type=int,
-        default=20_000,
+        type=positive_int,
+        default=None,
         metavar="Q",
-        help="queries in each domain's set (default 20,000)",
+        help="queries in each domain's set (default: the protocol's; 20,000 for a custom sweep)",
     )
     parser.add_argument("--samples", type=positive_int, default=100, metavar="M")
     parser.add_argument(
@@ -64,22 +81,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "reward with its defaults; an experiment with a variant it cannot take is refused "
         "before it runs)",
     )
-    parser.add_argument(
+    model = parser.add_argument_group(
+        "model (fixed by a protocol; giving one makes a custom sweep)",
+    )
+    model.add_argument(
         "--beta",
         type=float,
-        default=DEFAULT_BETA,
+        default=None,
         metavar="B",
-        help=f"rationality of the simulated users, also the learners' model (default "
-        f"{DEFAULT_BETA:g}, calibrated against the authors' runs by the calibration experiment)",
+        help=f"the learners' model of the answers' rationality (default {DEFAULT_BETA:g}, the "
+        "paper's choice model); also the simulated users' unless --user-beta is given",
     )
-    parser.add_argument(
+    model.add_argument(
+        "--user-beta",
+        type=user_beta,
+        default=None,
+        metavar="B",
+        help="the simulated users' rationality: a number >= 0, or inf for users who always "
+        "pick the better option (default: --beta)",
+    )
+    model.add_argument(
         "--demo-likelihood",
         choices=DEMO_LIKELIHOODS,
-        default="normalized",
+        default=None,
         help="demonstration likelihood of learners whose variant does not set one "
         "(default normalized)",
     )
-    parser.add_argument(
+    model.add_argument(
         "--beta-demo",
         type=float,
         default=None,
@@ -97,48 +125,91 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--paper-scale",
         action="store_true",
-        help="the paper's numbers: 100 runs (30 for demos), 500,000-query sets",
+        help="the paper's scale: each protocol's paper runs (100 users; 8 for the authors' "
+        "demonstrations runs) and 500,000-query sets where they fit (each report says)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def run(args: argparse.Namespace) -> int:
-    from dempref.experiments.runner import run_experiment
+MODEL_FLAGS = {
+    "beta": "--beta",
+    "user_beta": "--user-beta",
+    "demo_likelihood": "--demo-likelihood",
+    "beta_demo": "--beta-demo",
+}
+"""The model settings a protocol fixes, by their flags."""
+SCALE_FLAGS = ("runs", "queries", "query_set_size")
 
-    settings = Settings(
+
+def run(args: argparse.Namespace) -> int:
+    from dempref.experiments.protocols import protocols_of
+
+    given_model = [k for k in MODEL_FLAGS if getattr(args, k) is not None]
+    given_scale = frozenset(k for k in SCALE_FLAGS if getattr(args, k) is not None)
+    if args.protocol not in (None, "custom") and given_model:
+        flags = ", ".join(MODEL_FLAGS[k] for k in given_model)
+        raise InputError(
+            f"--protocol {args.protocol} fixes the model; drop {flags}, or use --protocol custom."
+        )
+    base = Settings(
         runs=args.runs,
         queries=args.queries,
-        query_set_size=args.query_set_size,
         samples=args.samples,
-        beta=args.beta,
-        demo_likelihood=args.demo_likelihood,
-        beta_demo=args.beta_demo,
         reward=args.reward,
         seed=args.seed,
         domains=args.domains,
         jobs=args.jobs,
         backend=args.backend,
         address=args.address,
+        **{k: getattr(args, k) for k in given_model},
+        **({"query_set_size": args.query_set_size} if args.query_set_size else {}),
     )
     names = list(EXPERIMENTS) if args.name == "all" else [args.name]
     check_output_dir("--out", args.out)
     out = Path(args.out)
     for name in names:
         module = get(name)
-        chosen = settings
-        if args.paper_scale:
-            chosen = settings.paper_scale(getattr(module, "PAPER_RUNS", 100))
-            if args.runs:
-                chosen = replace(chosen, runs=args.runs)
         target = out / name if len(names) > 1 else out
-        start = time.perf_counter()
-        with progress(1, name, disable=args.quiet, unit="run") as bar:
+        declared = protocols_of(module)
+        wanted = args.protocol or ("custom" if given_model or not declared else "all")
+        if wanted == "custom":
+            chosen = base
+            if args.paper_scale:
+                chosen = base.paper_scale(getattr(module, "PAPER_RUNS", 100))
+                if args.runs:
+                    chosen = replace(chosen, runs=args.runs)
+            _run(name, chosen, target, args.quiet)
+            continue
+        if wanted != "all" and wanted not in declared:
+            raise InputError(
+                f"experiment {name!r} has no {wanted!r} protocol; it has "
+                f"{', '.join(declared) or 'none'} (or run --protocol custom)."
+            )
+        for protocol_name in declared if wanted == "all" else [wanted]:
+            protocol = declared[protocol_name]
+            folder = target / protocol_name
+            if protocol.unavailable or protocol.same_as:
+                from dempref.experiments.runner import write_unavailable
 
-            def on_progress(done: int, total: int) -> None:
-                bar.total = total
-                bar.n = done
-                bar.refresh()
-
-            paths = run_experiment(name, chosen, target, on_progress)
-        print(f"{name}: {paths['report']} ({time.perf_counter() - start:.0f} s)", file=sys.stdout)
+                report = write_unavailable(module, protocol, folder)
+                print(f"{name} ({protocol_name}): not run on its own, {report}", file=sys.stdout)
+                continue
+            chosen = protocol.apply(base, explicit=given_scale, paper_scale=args.paper_scale)
+            _run(name, chosen, folder, args.quiet, label=f"{name} ({protocol_name})")
     return 0
+
+
+def _run(name: str, settings: Settings, target: Path, quiet: bool, label: str = "") -> None:
+    from dempref.experiments.runner import run_experiment
+
+    label = label or name
+    start = time.perf_counter()
+    with progress(1, label, disable=quiet, unit="run") as bar:
+
+        def on_progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.n = done
+            bar.refresh()
+
+        paths = run_experiment(name, settings, target, on_progress)
+    print(f"{label}: {paths['report']} ({time.perf_counter() - start:.0f} s)", file=sys.stdout)

@@ -15,6 +15,7 @@ from dempref.cli._common import (
     positive_int,
     progress,
     reward_settings,
+    user_beta,
     write_json,
 )
 from dempref.datasets import write_dataset
@@ -25,7 +26,7 @@ from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
 from dempref.stopping import COSTS
 from dempref.strategies import STRATEGY_NAMES
 from dempref.tuples import DEFAULT_MAX_TUPLES, tuple_query_set
-from dempref.users import CALIBRATED_BETA
+from dempref.users import DEFAULT_BETA
 
 NAME = "simulate"
 HELP = "simulate a user answering queries and report how well the reward is learned"
@@ -132,9 +133,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--beta",
         type=float,
-        default=CALIBRATED_BETA,
-        help=f"rationality of the simulated user's answers, also the learner's model "
-        f"(default {CALIBRATED_BETA:g})",
+        default=DEFAULT_BETA,
+        help=f"rationality in the learner's model of the answers (default {DEFAULT_BETA:g}, "
+        "the paper's choice model); also the simulated user's unless --user-beta is given",
+    )
+    parser.add_argument(
+        "--user-beta",
+        type=user_beta,
+        default=None,
+        metavar="B",
+        help="rationality of the simulated user's answers: a number >= 0, or inf for a user "
+        "who always picks the better option (default: --beta)",
     )
     parser.add_argument(
         "--delta", type=float, default=1.0, help="minimum perceivable difference of weak queries"
@@ -240,6 +249,7 @@ def config_from_args(args: argparse.Namespace) -> SimulationConfig:
         n_queries=args.queries,
         n_demos=args.demos,
         true_weights=args.true_weights,
+        user_beta=args.user_beta,
     )
 
 

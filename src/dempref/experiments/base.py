@@ -1,8 +1,9 @@
 """What every experiment module provides, and the defaults they share.
 
 An experiment is a module with ``NAME``, ``TITLE``, ``DOMAINS``,
-``DEFAULT_QUERIES``, ``variants()`` (label -> options of
-:func:`~dempref.experiments.common.learning_rows`), and optionally
+``DEFAULT_QUERIES``, ``variants(protocol)`` (label -> options of
+:func:`~dempref.experiments.common.learning_rows` under a protocol of its ``PROTOCOLS``,
+or ``None`` for a custom sweep), and optionally ``PROTOCOLS``,
 ``run(spec, settings)``, ``figures(table, out_dir)``,
 ``findings(table)``, ``tables(table)`` and ``DEFAULT_RUNS`` /
 ``PAPER_RUNS``; :func:`plan` and the runner do the rest.
@@ -24,6 +25,19 @@ def runs_of(module: ModuleType, settings: Settings) -> int:
     return settings.runs or getattr(module, "DEFAULT_RUNS", DEFAULT_RUNS)
 
 
+def variants_of(module: ModuleType, settings: Settings) -> dict[str, dict[str, Any]]:
+    """The variants of an experiment under the sweep's protocol: label -> options, the
+    protocol's options first and each variant's own over them."""
+    if settings.protocol is None:
+        return module.variants(None)
+    from dempref.experiments.protocols import protocol_of
+
+    shared = dict(protocol_of(module, settings.protocol).options)
+    return {
+        label: shared | options for label, options in module.variants(settings.protocol).items()
+    }
+
+
 def plan(module: ModuleType, settings: Settings) -> list[RunSpec]:
     """The runs of an experiment: domains x variants x runs."""
     if hasattr(module, "plan"):
@@ -33,7 +47,7 @@ def plan(module: ModuleType, settings: Settings) -> list[RunSpec]:
     return [
         RunSpec(module.NAME, domain, label, run, n_queries, tuple(sorted(options.items())))
         for domain in domains
-        for label, options in module.variants().items()
+        for label, options in variants_of(module, settings).items()
         for run in range(runs_of(module, settings))
     ]
 

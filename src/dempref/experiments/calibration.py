@@ -47,7 +47,7 @@ def sweep_label(beta: float, variant: str) -> str:
     return f"beta={beta:g}: {variant}"
 
 
-def variants() -> dict[str, dict[str, Any]]:
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     out = {}
     for beta in BETAS:
         out[paper_label(beta)] = {

@@ -13,20 +13,27 @@ from pathlib import Path
 from typing import Any
 
 from dempref.experiments import EXPERIMENTS
+from dempref.experiments.spec import PROTOCOLS
 
 PAPER = {
     "H1": "one demonstration: the 0-demo learner needs 30 (Driver), 35 (Lander), 20 (Fetch) "
     "queries to match it at 10",
     "H2": "3 demos beat 1 on Driver and Lander (Driver early only); they hurt on Fetch",
+    "H2 (Fetch)": "on Fetch, 3 demonstrations hurt (lower-quality demonstrations)",
     "H2'": "3 demos beat none everywhere",
     "H3": "users rated DemPref's robot better at the task (p < 0.05, Wilcoxon)",
-    "H4": "users preferred to train with DemPref (p < 0.05); here: test-variant reward",
+    "H3 (ours: alignment)": "not a claim of the paper: our measure beside H3",
+    "H4": "users preferred to train with DemPref (p < 0.05, Wilcoxon)",
     "H5": "information gain learns faster than volume removal in every domain",
+    "H5 (figure)": "weak queries lead to a large improvement under volume removal",
     "H5/H6": "weak queries learn faster than strict",
     "H6": "information gain gets fewer wrong answers",
+    "H6 (figure)": "information gain gives fewer wrong and About Equal answers, especially early",
+    "H6 (text)": "weak queries consistently decrease the number of wrong answers",
     "H8": "demonstrations first are consistently, if slightly, better",
     "H8'": "a demonstration (in either order) beats none",
-    "H9": "optimal stopping ends near the best cumulative reward",
+    "H9": "optimal stopping ends near each user's best cumulative reward",
+    "H9 (fixed count)": "not a claim of the paper: the rule against the best fixed count",
     "AE": "using About Equal answers helps",
     "δ": "weak queries help with delta unknown; knowing delta helps",
 }
@@ -34,12 +41,17 @@ PAPER = {
 
 
 def read_summaries(results_dir: Path) -> list[tuple[str, dict[str, Any]]]:
-    """``(folder name, summary)`` of every experiment folder under ``results_dir``."""
+    """``(folder, summary)`` of every experiment folder under ``results_dir``: a folder per
+    experiment, holding either one sweep or one sweep per protocol (``NAME/PROTOCOL``)."""
     out = []
     for name in EXPERIMENTS:
         path = results_dir / name / "summary.json"
         if path.is_file():
             out.append((name, json.loads(path.read_text())))
+        for protocol in PROTOCOLS:
+            path = results_dir / name / protocol / "summary.json"
+            if path.is_file():
+                out.append((f"{name}/{protocol}", json.loads(path.read_text())))
     return out
 
 
@@ -50,20 +62,32 @@ def _ours(record: dict[str, Any]) -> str:
         f"{record['mean_a']:.3f} vs {record['mean_b']:.3f} "
         f"(difference {record['difference']:+.3f} "
         f"[{record['ci_low']:+.3f}, {record['ci_high']:+.3f}], n = {record['n']}, "
-        f"Holm p = {record['p_holm']:.2g})"
+        f"{_p_words(record)})"
     )
 
 
+def _p_words(record: dict[str, Any]) -> str:
+    """The p the verdict rests on: the opposite direction's for a contradicted claim."""
+    if record.get("verdict") == "contradicted":
+        p = record.get("p_holm_opposite")
+        if p is None:  # a summary written before the opposite p was recorded
+            return "Holm p of the opposite direction not recorded"
+        return f"Holm p of the opposite = {p:.2g}"
+    return f"Holm p = {record['p_holm']:.2g}"
+
+
 def claims_table(results_dir: Path) -> str:
-    """Markdown: one row per (experiment, claim, domain)."""
+    """Markdown: one row per (experiment, protocol, claim, domain)."""
     lines = [
-        "| experiment | hypothesis | claim | paper | domain | ours | verdict |",
-        "|---|---|---|---|---|---|---|",
+        "| experiment | protocol | hypothesis | claim | paper | domain | ours | verdict |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for name, summary in read_summaries(results_dir):
+    for folder, summary in read_summaries(results_dir):
+        name, _, protocol = folder.partition("/")
         for record in summary.get("findings", []):
             lines.append(
-                f"| [{name}]({name}/report.md) | {record['hypothesis']} | {record['claim']} | "
+                f"| [{name}]({folder}/report.md) | {protocol or 'custom'} | "
+                f"{record['hypothesis']} | {record['claim']} | "
                 f"{PAPER.get(record['hypothesis'], '')} | {record['domain']} | "
                 f"{_ours(record)} | **{record['verdict']}** |"
             )
@@ -71,9 +95,33 @@ def claims_table(results_dir: Path) -> str:
 
 
 def verdict_counts(results_dir: Path) -> dict[str, int]:
-    """How many (claim, domain) verdicts of each kind."""
+    """How many (claim, domain) verdicts of each kind (claims not tested included)."""
     counts: dict[str, int] = {}
     for _, summary in read_summaries(results_dir):
         for record in summary.get("findings", []):
             counts[record["verdict"]] = counts.get(record["verdict"], 0) + 1
     return counts
+
+
+def protocols_index(results_dir: Path) -> str:
+    """Markdown: for each experiment, its protocols, each run or why not."""
+    lines = ["| experiment | protocol | what it is | runs |", "|---|---|---|---|"]
+    for folder, summary in read_summaries(results_dir):
+        name, _, protocol = folder.partition("/")
+        if not protocol:
+            continue
+        settings = summary.get("settings", {})
+        if summary.get("unavailable"):
+            runs = f"not run: {summary['unavailable']}"
+        elif summary.get("same_as"):
+            runs = f"the runs of `{summary['same_as']}`"
+        else:
+            runs = (
+                f"{settings.get('runs')} users, {settings.get('query_set_size'):,}-query sets"
+                if settings.get("query_set_size")
+                else f"{settings.get('runs')} users"
+            )
+        lines.append(
+            f"| [{name}]({folder}/report.md) | {protocol} | {summary.get('title', '')} | {runs} |"
+        )
+    return "\n".join(lines)

@@ -45,18 +45,26 @@ COLUMNS = (
 
 
 @functools.lru_cache(maxsize=8)
-def _query_set(domain: str, n: int, seed: int, cache_dir: str | None) -> QuerySet:
+def _query_set(domain: str, n: int, seed: int, cache_dir: str | None, features: str) -> QuerySet:
     from dempref.generation import cached_query_set
 
+    chosen = {} if features == "default" else {"features": features}
     return cached_query_set(
-        domain, n, seed=seed, jobs=1, cache_dir=Path(cache_dir) if cache_dir else None
+        domain, n, seed=seed, jobs=1, cache_dir=Path(cache_dir) if cache_dir else None, **chosen
     )
 
 
 def query_set_for(domain: str, settings: Settings) -> QuerySet:
-    """The domain's discrete query set of the sweep (cached per process)."""
+    """The domain's discrete query set of the sweep (cached per process), with the sweep's
+    feature map and size for that domain."""
     cache = str(settings.cache_dir) if settings.cache_dir else None
-    return _query_set(domain, settings.query_set_size, settings.seed, cache)
+    return _query_set(
+        domain,
+        settings.query_set_size_for(domain),
+        settings.seed,
+        cache,
+        settings.features_for(domain),
+    )
 
 
 LEARNER_OPTIONS = {
@@ -70,9 +78,20 @@ LEARNER_OPTIONS = {
     "delta_max": "delta_max",
     "cost": "cost",
     "cost_kind": "cost_kind",
+    "exclude_asked": "exclude_asked",
+    "burn_in": "burn_in",
+    "thin": "thin",
+    "proposal_scale": "proposal_scale",
+    "n_chains": "n_chains",
+    "adapt": "adapt",
 }
 """A variant's options that describe the learner, by the field of
 :class:`~dempref.learner_spec.LearnerSpec` they set."""
+
+WEIGHTS = ("sphere", "orthant", "fixed")
+"""How a run's true weights are drawn: uniform on the unit sphere; uniform on ``[0, 1)^d``
+and normalized (the easy-questions authors' users, all in the positive orthant); or the
+domain's hand-tuned ``reference_weights`` (the demonstrations experiment's)."""
 
 
 def learner_spec(settings: Settings, **options: Any) -> LearnerSpec:
@@ -143,24 +162,40 @@ def make_user(
     learner: LearnerSpec,
     *,
     fixed_weights: bool = False,
+    weights: str = "sphere",
     random_delta: tuple[float, float] | None = None,
     n_demos: int = 0,
     demo_source: str = "optimize",
 ) -> User:
-    """The user of run ``spec.run``, answering by ``learner``'s choice model, beta and delta:
-    the same for every variant of a domain."""
+    """The user of run ``spec.run``, answering by ``learner``'s choice model and delta and
+    the sweep's ``user_beta`` (default the learner's beta): the same for every variant of a
+    domain."""
     seeds = run_seeds(spec, settings)
-    weights = None
     if fixed_weights:
+        weights = "fixed"
+    if weights not in WEIGHTS:
+        raise InputError(f"`weights` must be one of {', '.join(WEIGHTS)}; got {weights!r}.")
+    true_weights = None
+    if weights == "fixed":
         reference = domain_class(spec.domain).reference_weights
         if reference is None:
             raise InputError(
                 f"domain {spec.domain!r} has no reference weights for `fixed_weights`; "
                 "use random users (fixed_weights=False)."
             )
-        weights = np.asarray(reference, dtype=float)
-        weights = weights / np.linalg.norm(weights)
-    person = simulated_user(learner, query_set.d, seeds, weights=weights, random_delta=random_delta)
+        true_weights = np.asarray(reference, dtype=float)
+        true_weights = true_weights / np.linalg.norm(true_weights)
+    elif weights == "orthant":
+        orthant = np.random.default_rng(seeds.user.spawn(1)[0]).uniform(0, 1, query_set.d)
+        true_weights = orthant / np.linalg.norm(orthant)
+    person = simulated_user(
+        learner,
+        query_set.d,
+        seeds,
+        weights=true_weights,
+        random_delta=random_delta,
+        beta=settings.user_beta,
+    )
     demos = demonstrations(
         person,
         n_demos,
@@ -214,11 +249,13 @@ def teach(
     n_demos: int = 0,
     demo_source: str = "optimize",
     fixed_weights: bool = False,
+    weights: str = "sphere",
     random_delta: tuple[float, float] | None = None,
     cost_scale: float | str | None = None,
     demo_after: bool = False,
     drop_about_equal: bool = False,
     continuous: bool = False,
+    query_source: str = "set",
     known_delta: bool = False,
     **learner_options: Any,
 ) -> Taught:
@@ -232,7 +269,9 @@ def teach(
         spec: the run.
         settings: the sweep's settings.
         n_demos, demo_source: the user's demonstrations.
-        fixed_weights: use the domain's ``reference_weights`` (the paper's hand-tuned ones).
+        fixed_weights: use the domain's ``reference_weights`` (the paper's hand-tuned ones);
+            the same as ``weights="fixed"``.
+        weights: how the true weights are drawn (:data:`WEIGHTS`).
         random_delta: the user's true delta is uniform on this range.
         cost_scale: divides the feature gaps of the interpretability cost;
             ``"typical"``: the median largest gap of the domain's query set
@@ -244,7 +283,10 @@ def teach(
             orders agree exactly before any query.
         drop_about_equal: an About Equal answer is not used, and its query is
             removed from the set.
-        continuous: optimize each query instead of searching the discrete set.
+        continuous: optimize each query instead of searching the discrete set (the same
+            as ``query_source="continuous"``).
+        query_source: where queries come from (:data:`QUERY_SOURCES`): the domain's
+            discrete set, continuous optimization, or the authors' own query generation.
         known_delta: the learner assumes the user's own (random) delta.
         learner_options: the learner (:data:`LEARNER_OPTIONS`: ``acquisition``,
             ``query``, ``beta`` — also the user's —, ``delta``, ``beta_demo``,
@@ -252,14 +294,20 @@ def teach(
     """
     learner_seed = run_seeds(spec, settings).learner
     learning = learner_spec(settings, **learner_options)
-    source = _query_source(spec.domain, settings, continuous)
-    discrete = query_set_for(spec.domain, settings)
+    if continuous:
+        query_source = "continuous"
+    source = _query_source(spec.domain, settings, query_source)
+    # The discrete set also gives best-in-set demonstrations and the typical feature gap;
+    # a run on another source that needs neither does not generate it.
+    needs_set = query_source == "set" or demo_source == "best-in-set" or cost_scale == "typical"
+    discrete = query_set_for(spec.domain, settings) if needs_set else source
     user = make_user(
         spec,
         settings,
         discrete,
         learning,
         fixed_weights=fixed_weights,
+        weights=weights,
         random_delta=random_delta,
         n_demos=n_demos,
         demo_source=demo_source,
@@ -346,8 +394,15 @@ def teach(
     return Taught(rows, eval_samples, user)
 
 
-def _query_source(domain: str, settings: Settings, continuous: bool) -> Any:
-    if not continuous:
+QUERY_SOURCES = ("set", "continuous")
+"""Where a run's queries come from: the domain's discrete query set (searched whole), or
+continuous optimization of each query's controls."""
+
+
+def _query_source(domain: str, settings: Settings, name: str) -> Any:
+    if name not in QUERY_SOURCES:
+        raise InputError(f"`query_source` must be one of {', '.join(QUERY_SOURCES)}; got {name!r}.")
+    if name == "set":
         return query_set_for(domain, settings)
     from dempref.continuous import DEFAULT_QUERY_EVALUATIONS, ContinuousQueries
     from dempref.domains import make

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from dempref.experiments.plots import alignment_figure, count_bars, ratio_figure
+from dempref.experiments.protocols import easy_authors, easy_paper, same_as_paper
 from dempref.experiments.results import Finding, Table, better_findings, findings_from_pairs
 
 NAME = "ig-vs-vr"
@@ -15,9 +16,23 @@ TITLE = "Information gain vs volume removal (H5, H6)"
 DOMAINS = ("lds", "driver", "tosser", "fetch")
 DEFAULT_QUERIES = 25
 DEFAULT_RUNS = 30
+EARLY = 5
+"""The "early stages" of the paper's wrong-answer figure: the first queries."""
+
+PROTOCOLS = {
+    "authors": easy_authors(
+        "information gain against volume removal as the authors' easy-questions code ran it."
+    ),
+    "paper": easy_paper("information gain against volume removal as the paper describes it."),
+    "ours": same_as_paper(
+        "our learners are the paper's here: the four variants are the "
+        "comparison, and where the paper is silent we use our own choices."
+    ),
+}
+"""The protocols of this experiment."""
 
 
-def variants() -> dict[str, dict[str, Any]]:
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     return {
         f"{label} {query}": {"acquisition": acquisition, "query": query}
         for acquisition, label in (("information", "IG"), ("volume", "VR"))
@@ -37,9 +52,30 @@ def figures(table: Table, out: Path) -> list[Path]:
     ]
 
 
-def _wrong(table: Table, domain: str, variant: str) -> np.ndarray:
+def _wrong(table: Table, domain: str, variant: str, last: int | None = None) -> np.ndarray:
+    """Each run's wrong answers over queries 1..``last`` (all by default)."""
     curves = table.curves(domain, variant, "wrong")
+    stop = None if last is None else last + 1
+    return np.nansum(curves[:, 1:stop], axis=1) if curves.size else np.zeros(0)
+
+
+def _about_equal(table: Table, domain: str, variant: str) -> np.ndarray:
+    curves = table.curves(domain, variant, "about_equal")
     return np.nansum(curves[:, 1:], axis=1) if curves.size else np.zeros(0)
+
+
+def _fewer(
+    table: Table, hypothesis: str, claim: str, fewer: str, more: str, count: Any, what: str
+) -> list[Finding]:
+    """Findings that variant ``fewer`` has a lower per-run ``count`` than ``more``."""
+    pairs = {}
+    for domain in table.domains:
+        a, b = count(table, domain, more), count(table, domain, fewer)
+        if a.size and a.size == b.size:
+            pairs[domain] = (a, b)
+    return findings_from_pairs(
+        hypothesis, claim, pairs, what=f"{what} per run, {more} vs {fewer}", digits=2
+    )
 
 
 def every_query_table(table: Table) -> str:
@@ -98,17 +134,49 @@ def findings(table: Table) -> list[Finding]:
     out += better_findings(
         table, "H5/H6", "weak queries learn faster than strict (IG)", "IG weak", "IG strict"
     )
+    out += better_findings(
+        table,
+        "H5 (figure)",
+        "weak queries help volume removal (VR weak learns faster than VR strict)",
+        "VR weak",
+        "VR strict",
+    )
     for query in ("strict", "weak"):
-        pairs = {}
-        for domain in table.domains:
-            ig, vr = _wrong(table, domain, f"IG {query}"), _wrong(table, domain, f"VR {query}")
-            if ig.size and ig.size == vr.size:
-                pairs[domain] = (vr, ig)
-        out += findings_from_pairs(
+        out += _fewer(
+            table,
             "H6",
             f"information gain gets fewer wrong answers than volume removal ({query})",
-            pairs,
-            what=f"wrong answers per run, VR {query} vs IG {query}",
-            digits=2,
+            f"IG {query}",
+            f"VR {query}",
+            _wrong,
+            "wrong answers",
+        )
+        out += _fewer(
+            table,
+            "H6 (figure)",
+            f"information gain gets fewer wrong answers in the first {EARLY} queries ({query})",
+            f"IG {query}",
+            f"VR {query}",
+            lambda t, d, v: _wrong(t, d, v, EARLY),
+            f"wrong answers in queries 1..{EARLY}",
+        )
+    out += _fewer(
+        table,
+        "H6 (figure)",
+        "information gain gets fewer About Equal answers than volume removal",
+        "IG weak",
+        "VR weak",
+        _about_equal,
+        "About Equal answers",
+    )
+    for acquisition in ("IG", "VR"):
+        out += _fewer(
+            table,
+            "H6 (text)",
+            f"weak queries get fewer wrong answers than strict ({acquisition})",
+            f"{acquisition} weak",
+            f"{acquisition} strict",
+            _wrong,
+            "wrong answers",
         )
     return out

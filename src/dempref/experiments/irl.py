@@ -8,9 +8,10 @@ by the same normalized likelihood over the same trajectories and ``beta_D``. Mea
 alignment, and the true reward, in the test variant, of the trajectory each learned
 reward makes the robot execute.
 
-The paper's H3 and H4 are about what users rated; in simulation they become "DemPref's
-reward is closer to the user's" (alignment) and "the robot trained by DemPref does better
-in the test variant" (true reward there).
+The paper's H3 is about the task success users rated: in simulation it becomes "the robot
+trained by DemPref does better in the test variant" (the true reward there); alignment is
+reported as a measure of our own. H4 (which system participants prefer to train with) is a
+preference of people that simulated users cannot have: it is listed, not tested.
 """
 
 from __future__ import annotations
@@ -30,8 +31,10 @@ from dempref.experiments.common import (
     sampler_for,
     teach,
 )
+from dempref.experiments.protocols import OURS, PAPER, Protocol, Source
 from dempref.experiments.results import Finding, Table, findings_from_pairs
 from dempref.experiments.spec import RunSpec, Settings
+from dempref.experiments.verdicts import NOT_TESTED
 from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED
 from dempref.metrics import alignment
 
@@ -55,7 +58,62 @@ Fetch's default, so that the four restarts of a run cost what two full optimizat
 (about 80 s of a core); the report's *optimizer missed* column says when that was short."""
 
 
-def variants() -> dict[str, dict[str, Any]]:
+PROTOCOLS = {
+    "authors": Protocol(
+        "authors",
+        "DemPref against Bayesian IRL as the authors ran it.",
+        unavailable="the paper's H3 and H4 come from a user study with people; the authors' "
+        "code has no simulated version of it (dempref's study mode runs it with people).",
+    ),
+    "paper": Protocol(
+        "paper",
+        "the study's arms with simulated users as the paper's text describes them.",
+        settings={"beta": 1.0, "demo_likelihood": "paper", "beta_demo": 0.02},
+        table=(
+            Source(
+                "simulated user",
+                "softmax, β = 1, the hand-tuned Fetch weights",
+                f"{PAPER} (the study had people)",
+            ),
+            Source(
+                "DemPref",
+                "1 demonstration + 15 strict queries by volume removal, the "
+                "paper's demonstration term with β_D = 0.02",
+                PAPER,
+            ),
+            Source(
+                "Bayesian IRL",
+                "5 demonstrations, the Boltzmann likelihood normalized over "
+                "1,000 trajectories, β_D = 5",
+                OURS + " (the paper does not give it)",
+            ),
+            Source(
+                "evaluation",
+                "the true reward, in the test variant, of the trajectory the "
+                "learned reward makes the robot execute (task success)",
+                PAPER,
+            ),
+        ),
+    ),
+    "ours": Protocol(
+        "ours",
+        "the same arms with the library's demonstration likelihood.",
+        settings={"beta": 1.0, "demo_likelihood": "normalized"},
+        table=(
+            Source("simulated user", "softmax, β = 1, the hand-tuned Fetch weights", PAPER),
+            Source(
+                "demonstration term",
+                "normalized over 1,000 trajectories, the library's default β_D, for every arm",
+                OURS,
+            ),
+            Source("evaluation", "test-variant reward, and (ours only) alignment", OURS),
+        ),
+    ),
+}
+"""The protocols of this experiment."""
+
+
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     return {DEMPREF: {"n_demos": 1}, IRL: {"n_demos": 5}, FULL: {"n_demos": 1}}
 
 
@@ -139,10 +197,13 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
             n_demos=5,
         )
         weights = user.person.weights
+        # Bayesian IRL's likelihood is the normalized one whatever the DemPref arms use; its
+        # beta_D is the sweep's only when that is a normalized likelihood's.
+        beta = settings.beta_demo if settings.demo_likelihood == "normalized" else None
         samples = bayesian_irl(
             user.demonstrations,
             query_set.reference_trajectories(DEFAULT_NORMALIZER_SIZE, rng=NORMALIZER_SEED),
-            beta=settings.beta_demo or DEFAULT_BETA_DEMO["normalized"],
+            beta=beta or DEFAULT_BETA_DEMO["normalized"],
             settings=sampler_for(settings),
             rng=rng,
         )
@@ -248,12 +309,16 @@ def tables(table: Table) -> str:
 
 
 def findings(table: Table) -> list[Finding]:
+    """H3 on the test-variant reward (the paper's task success); alignment is a separate,
+    labelled row of ours; H4 (which system people prefer to train with) is not tested."""
     out: list[Finding] = []
     for arm in (DEMPREF, FULL):
         for hypothesis, column, claim in (
-            ("H3", "alignment", "DemPref learns a reward closer to the user's than Bayesian IRL"),
-            ("H4", "test_reward", "DemPref's robot does better in the test variant than IRL's"),
-        ):
+            ("H3", "test_reward", "DemPref's robot is more successful in the test variant "
+             "than IRL's"),
+            ("H3 (ours: alignment)", "alignment", "DemPref learns a reward closer to the "
+             "user's than Bayesian IRL (not the paper's measure)"),
+        ):  # fmt: skip
             pairs = {
                 domain: (finals(table, domain, arm, column), finals(table, domain, IRL, column))
                 for domain in table.domains
@@ -261,4 +326,14 @@ def findings(table: Table) -> list[Finding]:
             out += findings_from_pairs(
                 hypothesis, f"{claim} ({arm})", pairs, what=f"{column}, {arm} vs {IRL}"
             )
+    out += [
+        Finding(
+            "H4",
+            "participants prefer to train the robot with DemPref rather than with IRL",
+            domain,
+            NOT_TESTED,
+            "a preference of people: simulated users have none (run it with the study mode)",
+        )
+        for domain in table.domains
+    ]
     return out

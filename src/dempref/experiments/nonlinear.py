@@ -104,7 +104,7 @@ def label(truth: str, learner: str) -> str:
     return f"{truth}: {learner}"
 
 
-def variants() -> dict[str, dict[str, Any]]:
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     """Every (truth, learner) of every domain; :func:`plan` keeps each domain's truths."""
     truths = dict.fromkeys(t for ts in DOMAIN_TRUTHS.values() for t in ts)
     return {

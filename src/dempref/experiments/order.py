@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref.experiments.protocols import OURS, PAPER, Protocol, Scale, Source
 from dempref.experiments.results import Finding, Table, better_findings, mean_over_queries
 from dempref.experiments.verdicts import compare
 
@@ -27,8 +28,51 @@ DEFAULT_QUERIES = 15
 DEFAULT_RUNS = 30
 FIRST, AFTER, NONE = "demo first", "demo after queries", "no demo"
 
+_USERS = Source("simulated user", "weak answers, β = 1, δ = 1", f"{PAPER}: its choice models")
+PROTOCOLS = {
+    "authors": Protocol(
+        "authors",
+        "the order experiment as the authors' code ran it.",
+        unavailable="neither of the authors' repositories contains this experiment.",
+    ),
+    "paper": Protocol(
+        "paper",
+        "the order experiment as the paper's text describes it.",
+        settings={"beta": 1.0, "demo_likelihood": "paper", "beta_demo": 0.2},
+        options={"weights": "sphere"},
+        scale=Scale(runs=30, queries=15, paper_runs=100, report_queries=(0, 1, 5, 10, 15)),
+        table=(
+            _USERS,
+            Source("true weights", "uniform on the unit sphere ('randomly sampled')", PAPER),
+            Source("demonstration", "the user's best trajectory of the query set", PAPER),
+            Source(
+                "demonstration term", "β_D w·Φ_D with β_D = 0.2 (noise-free demonstration)", PAPER
+            ),
+            Source("queries", "15 weak queries by information gain", PAPER),
+        ),
+    ),
+    "ours": Protocol(
+        "ours",
+        "the same orders with the library's demonstration likelihood.",
+        settings={"beta": 1.0, "demo_likelihood": "normalized"},
+        options={"weights": "sphere"},
+        scale=Scale(runs=30, queries=15, paper_runs=100, report_queries=(0, 1, 5, 10, 15)),
+        table=(
+            _USERS,
+            Source("true weights", "uniform on the unit sphere", PAPER),
+            Source("demonstration", "the user's best trajectory of the query set", PAPER),
+            Source(
+                "demonstration term",
+                "normalized over 1,000 trajectories of the query set, the library's default β_D",
+                OURS,
+            ),
+        ),
+    ),
+}
+"""The protocols of this experiment."""
 
-def variants() -> dict[str, dict[str, Any]]:
+
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     common = {"acquisition": "information", "query": "weak", "demo_source": "best-in-set"}
     return {
         FIRST: common | {"n_demos": 1},

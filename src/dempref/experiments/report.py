@@ -71,6 +71,9 @@ def finding_record(finding: Finding) -> dict[str, Any]:
         "domain": finding.domain,
         "verdict": finding.verdict,
         "p_holm": _finite(finding.p_holm),
+        "p_holm_opposite": _finite(finding.p_holm_opposite),
+        "p_shown": finding.p_shown[0],
+        "p_value": _finite(finding.p_shown[1]),
         "evidence": finding.statistic,
     }
     if finding.comparison is not None:
@@ -95,6 +98,7 @@ def write_outputs(
     summary = {
         "experiment": module.NAME,
         "title": module.TITLE,
+        "protocol": settings.protocol,
         "settings": settings.describe(),
         "findings": [finding_record(f) for f in findings],
         "alignment": table.summary(),
@@ -107,9 +111,15 @@ def write_outputs(
         else [alignment_figure(table, out / f"{module.NAME}-alignment.png", title=module.TITLE)]
     )
     extra = module.tables(table) if hasattr(module, "tables") else ""
+    protocol = []
+    if settings.protocol is not None:
+        from dempref.experiments.protocols import protocol_of
+
+        protocol = [protocol_of(module, settings.protocol).markdown(), ""]
     lines = [
-        f"# {module.TITLE}",
+        f"# {module.TITLE}" + (f": the `{settings.protocol}` protocol" if protocol else ""),
         "",
+        *protocol,
         f"Experiment `{module.NAME}` of dempref. Settings:",
         "",
         *(

@@ -14,7 +14,15 @@ from typing import Any
 import numpy as np
 
 from dempref.experiments.common import COLUMNS
-from dempref.experiments.verdicts import ALPHA, SUPPORTED, Comparison, describe, judge
+from dempref.experiments.verdicts import (
+    ALPHA,
+    CONTRADICTED,
+    SUPPORTED,
+    Comparison,
+    Verdict,
+    describe,
+    judge,
+)
 
 
 class Table:
@@ -114,7 +122,8 @@ class Finding:
         verdict: one of :data:`~dempref.experiments.verdicts.VERDICTS`.
         statistic: the evidence in words (means, difference with its interval, tests).
         comparison: the paired statistics, when the claim is a paired comparison.
-        p_holm: the Holm-corrected one-sided p-value the verdict rests on.
+        p_holm: the Holm-corrected one-sided p-value of the claimed direction.
+        p_holm_opposite: the same for the opposite direction.
     """
 
     hypothesis: str
@@ -124,11 +133,20 @@ class Finding:
     statistic: str
     comparison: Comparison | None = None
     p_holm: float = math.nan
+    p_holm_opposite: float = math.nan
 
     @property
     def supported(self) -> bool:
         """Whether the verdict is ``supported``."""
         return self.verdict == SUPPORTED
+
+    @property
+    def p_shown(self) -> tuple[str, float]:
+        """The p-value the verdict rests on, and its name: the opposite direction's for a
+        contradicted claim, the claimed direction's otherwise."""
+        if self.verdict == CONTRADICTED:
+            return "Holm p of the opposite", self.p_holm_opposite
+        return "Holm p", self.p_holm
 
 
 Measure = Callable[[Table, str, str], np.ndarray]
@@ -157,6 +175,14 @@ def at_query(query: int, column: str = "alignment") -> Measure:
     return measure
 
 
+def _holm_words(v: Verdict) -> str:
+    if v.verdict == CONTRADICTED:
+        return (
+            f"Holm p of the opposite direction = {v.p_holm_less:.2g} (of the claim: {v.p_holm:.2g})"
+        )
+    return f"Holm p = {v.p_holm:.2g}"
+
+
 def findings_from_pairs(
     hypothesis: str,
     claim: str,
@@ -174,9 +200,10 @@ def findings_from_pairs(
             claim,
             v.domain,
             v.verdict,
-            f"{what}: {describe(v.comparison, digits=digits)}; Holm p = {v.p_holm:.2g}",
+            f"{what}: {describe(v.comparison, digits=digits)}; " + _holm_words(v),
             v.comparison,
             v.p_holm,
+            v.p_holm_less,
         )
         for v in judge(pairs, alpha)
     ]

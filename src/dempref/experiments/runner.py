@@ -56,14 +56,26 @@ def _prepare_query_sets(module: Any, specs: list[RunSpec], settings: Settings) -
     from dempref.generation import cached_query_set
 
     own = getattr(module, "OWN_QUERY_SETS", ())
-    for domain in dict.fromkeys(spec.domain for spec in specs if spec.domain not in own):
+    for domain in dict.fromkeys(
+        spec.domain for spec in specs if spec.domain not in own and _needs_set(spec)
+    ):
+        features = settings.features_for(domain)
         cached_query_set(
             domain,
-            settings.query_set_size,
+            settings.query_set_size_for(domain),
             seed=settings.seed,
             jobs=settings.jobs,
             cache_dir=settings.cache_dir,
+            **({} if features == "default" else {"features": features}),
         )
+
+
+def _needs_set(spec: RunSpec) -> bool:
+    """Whether a run searches (or draws from) its domain's discrete query set."""
+    options = spec.option_dict
+    return options.get("query_source", "set") == "set" or (
+        options.get("demo_source") == "best-in-set" or options.get("cost_scale") == "typical"
+    )
 
 
 def check_plan(module: Any, specs: list[RunSpec], settings: Settings) -> None:
@@ -79,6 +91,28 @@ def check_plan(module: Any, specs: list[RunSpec], settings: Settings) -> None:
         if (spec.variant, spec.options) not in seen:
             seen.add((spec.variant, spec.options))
             check_variant(settings, spec.variant, spec.option_dict)
+
+
+def write_unavailable(module: Any, protocol: Any, out_dir: str | os.PathLike) -> Path:
+    """Write the report and summary of a protocol that is not run on its own (it cannot be,
+    or it is another protocol's runs): the report says why."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report = out / "report.md"
+    atomic_write_text(
+        report,
+        f"# {module.TITLE}: the `{protocol.name}` protocol\n\n{protocol.markdown()}",
+    )
+    summary = {
+        "experiment": module.NAME,
+        "title": module.TITLE,
+        "protocol": protocol.name,
+        "unavailable": protocol.unavailable,
+        "same_as": protocol.same_as,
+        "findings": [],
+    }
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
+    return report
 
 
 def run_experiment(

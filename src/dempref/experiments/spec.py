@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -13,10 +14,14 @@ from dempref._checks import check_choice, check_nonnegative, check_positive_int
 from dempref.belief import DEMO_LIKELIHOODS
 from dempref.learner_spec import REWARDS
 from dempref.parallel import BACKENDS
-from dempref.users import CALIBRATED_BETA
+from dempref.users import DEFAULT_BETA, check_user_beta
 
-DEFAULT_BETA = CALIBRATED_BETA
-"""Rationality of the simulated users' answers (and the learner's model of them)."""
+DOMAIN_FEATURES = ("default", "paper")
+"""The feature maps of a domain: ours, or the authors' code's."""
+
+PROTOCOLS = ("authors", "paper", "ours")
+"""The named protocols an experiment runs (:mod:`dempref.experiments.protocols`): what the
+authors' code did, what the paper's text says, and our own stronger learners."""
 
 PAPER_RUNS = 100
 PAPER_QUERY_SET_SIZE = 500_000
@@ -39,7 +44,17 @@ class Settings:
         backend: ``"local"`` (processes) or ``"ray"``.
         address: address of an existing Ray cluster.
         cache_dir: where query sets are cached (default: dempref's cache).
-        beta: rationality of the simulated users, also the learner's model.
+        beta: the learners' model of the answers' rationality (also the simulated users'
+            unless ``user_beta`` is given).
+        user_beta: the simulated users' rationality (``math.inf``: always the better
+            option); ``None``: ``beta``.
+        domain_features: the domains' feature maps: ``"default"`` or ``"paper"`` (the
+            authors' code's) for every domain, or ``(domain, name)`` pairs (domains not
+            named use the default).
+        query_set_caps: ``(domain, size)`` pairs: the most queries of a domain's set,
+            where the sweep's size does not fit in its time budget.
+        protocol: the named protocol these settings were made for (:data:`PROTOCOLS`), or
+            ``None`` for settings given one by one.
         demo_likelihood: demonstration likelihood of the learners
             (``"normalized"`` or ``"paper"``) unless a variant sets it.
         beta_demo: ``beta_D`` unless a variant sets it; ``None``: the
@@ -63,6 +78,10 @@ class Settings:
     demo_likelihood: str = "normalized"
     beta_demo: float | None = None
     reward: str = "linear"
+    user_beta: float | None = None
+    domain_features: str | tuple[tuple[str, str], ...] = "default"
+    protocol: str | None = None
+    query_set_caps: tuple[tuple[str, int], ...] = ()
 
     def __post_init__(self) -> None:
         if self.runs is not None:
@@ -80,14 +99,40 @@ class Settings:
         if self.beta_demo is not None:
             check_nonnegative("beta_demo", self.beta_demo)
         check_choice("reward", self.reward, REWARDS)
+        check_user_beta(self.user_beta)
+        features = self.domain_features
+        if isinstance(features, dict | list):
+            features = tuple(sorted(dict(features).items()))
+            object.__setattr__(self, "domain_features", features)
+        for value in [features] if isinstance(features, str) else [v for _, v in features]:
+            check_choice("domain_features", value, DOMAIN_FEATURES)
+        if self.protocol is not None:
+            check_choice("protocol", self.protocol, PROTOCOLS)
+
+    def features_for(self, domain: str) -> str:
+        """The feature map of ``domain`` in this sweep."""
+        if isinstance(self.domain_features, str):
+            return self.domain_features
+        return dict(self.domain_features).get(domain, "default")
+
+    def query_set_size_for(self, domain: str) -> int:
+        """The size of ``domain``'s query set: the sweep's, or its cap if smaller."""
+        cap = dict(self.query_set_caps).get(domain)
+        return min(self.query_set_size, cap) if cap else self.query_set_size
 
     def paper_scale(self, paper_runs: int = PAPER_RUNS) -> Settings:
         """The paper's numbers: ``paper_runs`` runs and 500,000-query sets."""
         return replace(self, runs=paper_runs, query_set_size=PAPER_QUERY_SET_SIZE)
 
     def describe(self) -> dict[str, Any]:
-        """A JSON-ready dict of the settings."""
-        return {k: (str(v) if isinstance(v, Path) else v) for k, v in self.__dict__.items()}
+        """A JSON-ready dict of the settings (an infinite ``user_beta`` as ``"inf"``)."""
+
+        def plain(value: Any) -> Any:
+            if isinstance(value, Path) or (isinstance(value, float) and math.isinf(value)):
+                return str(value)
+            return value
+
+        return {k: plain(v) for k, v in self.__dict__.items()}
 
 
 @dataclass(frozen=True)

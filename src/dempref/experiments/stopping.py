@@ -28,11 +28,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 from dempref.experiments.base import runs_of
 from dempref.experiments.plots import stopping_figure
+from dempref.experiments.protocols import (
+    OURS,
+    PAPER,
+    Protocol,
+    Scale,
+    Source,
+)
 from dempref.experiments.results import Finding, Table, findings_from_pairs
 from dempref.experiments.spec import RunSpec, Settings
+from dempref.experiments.verdicts import ALPHA, CONTRADICTED, holm, verdict
 
 NAME = "stopping"
 TITLE = "Optimal stopping, query-dependent cost (H9)"
@@ -43,16 +52,77 @@ BAND = 0.02
 TUNING, TEST = "tuning users", "test users"
 
 
-def variants() -> dict[str, dict[str, Any]]:
-    return {TUNING: _options(COST_KIND), TEST: _options(COST_KIND)}
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
+    return {TUNING: _options(COST_KIND, protocol), TEST: _options(COST_KIND, protocol)}
 
 
 DEFAULT_RUNS = 16
 
+_STOPPING_SCALE = Scale(runs=16, queries=30, paper_runs=100, report_queries=(0, 5, 10, 20, 30))
+_TUNING = Source(
+    "ε",
+    "the paper's rule on the tuning users: the objective at the first "
+    "query whose last three alignments lie in one band of 0.02, averaged; tested "
+    "on as many other users",
+    f"{PAPER} (no code in either repository)",
+)
+PROTOCOLS = {
+    "authors": Protocol(
+        "authors",
+        "optimal stopping with the interpretability cost as the authors' code ran it.",
+        unavailable="neither of the authors' repositories contains the interpretability cost "
+        "or the tuning of ε.",
+    ),
+    "paper": Protocol(
+        "paper",
+        "the interpretability cost exactly as the paper writes it, in feature units.",
+        settings={"beta": 1.0},
+        options={"weights": "sphere", "cost_scale": 1.0},
+        scale=_STOPPING_SCALE,
+        table=(
+            Source("simulated user", "weak answers, β = 1, δ = 1", f"{PAPER}: its choice models"),
+            Source("true weights", "uniform on the unit sphere", PAPER),
+            Source(
+                "cost", "c(Q) = ε − |Ψ_i*| + max_j≠i* |Ψ_j|, Ψ in feature units (scale 1)", PAPER
+            ),
+            _TUNING,
+            Source(
+                "queries",
+                "weak, by information gain minus the cost",
+                OURS + " (the "
+                "paper's section does not name the query type; its order experiment is weak)",
+            ),
+        ),
+        quirks=(
+            "With features of order one the feature-gap part of the cost is of the same size "
+            "as the information gain (bits, at most log2 3), so the cost decides the queries.",
+        ),
+    ),
+    "ours": Protocol(
+        "ours",
+        "the interpretability cost with its feature gaps scaled to the information gain's range.",
+        settings={"beta": 1.0},
+        options={"weights": "sphere", "cost_scale": "typical"},
+        scale=_STOPPING_SCALE,
+        table=(
+            Source("simulated user", "weak answers, β = 1, δ = 1", f"{PAPER}: its choice models"),
+            Source("true weights", "uniform on the unit sphere", PAPER),
+            Source(
+                "cost scale",
+                "the feature gaps divided by the median largest gap of the "
+                "domain's query set, so that one typical gap costs one bit",
+                OURS,
+            ),
+            _TUNING,
+        ),
+    ),
+}
+"""The protocols of this experiment."""
 
-def _options(cost_kind: str) -> dict[str, Any]:
+
+def _options(cost_kind: str, protocol: str | None = None) -> dict[str, Any]:
     options = {"acquisition": "information", "query": "weak", "cost": 0.0, "cost_kind": cost_kind}
-    if cost_kind == "interpretability":
+    if cost_kind == "interpretability" and protocol is None:
         options["cost_scale"] = "typical"
     return options
 
@@ -61,7 +131,10 @@ def plan_for(name: str, cost_kind: str, settings: Settings, module: Any) -> list
     """Tuning users are runs 0..R-1, test users R..2R-1: different people."""
     runs = runs_of(module, settings)
     n_queries = settings.queries or DEFAULT_QUERIES
-    options = tuple(sorted(_options(cost_kind).items()))
+    shared = {}
+    if settings.protocol is not None:
+        shared = dict(module.PROTOCOLS[settings.protocol].options)
+    options = tuple(sorted((shared | _options(cost_kind, settings.protocol)).items()))
     return [
         RunSpec(name, domain, label, offset + r, n_queries, options)
         for domain in settings.domains or DOMAINS
@@ -190,12 +263,84 @@ def tables(table: Table) -> str:
     return "\n".join(lines)
 
 
+NEAR_BEST = 0.95
+"""H9 as the paper states it: the rule ends near each user's best cumulative reward, i.e.
+the mean ratio of the rule's reward to the user's best is at least this."""
+
+
+def best_ratios(at_stop: np.ndarray, best: np.ndarray) -> np.ndarray:
+    """Each test user's cumulative reward at the rule's stop divided by the user's best
+    over every stopping point (0 queries included, so the best is >= 0 and >= the rule's).
+
+    A user whose best is 0 (no query was ever worth its cost) gets 1 if the rule asked
+    nothing and 0 otherwise: the rule cost them reward they could have kept.
+    """
+    at_stop, best = np.asarray(at_stop, float), np.asarray(best, float)
+    ratios = np.where(best > 0, at_stop / np.where(best > 0, best, 1.0), 0.0)
+    return np.where((best <= 0) & (at_stop >= 0), 1.0, ratios)
+
+
+def near_best_findings(results: dict[str, dict[str, Any]], alpha: float = ALPHA) -> list[Finding]:
+    """H9 per domain: the mean ratio of :func:`best_ratios` is at least :data:`NEAR_BEST`.
+
+    One-sided one-sample t-tests of ``mean > NEAR_BEST`` and ``mean < NEAR_BEST``, Holm
+    across the domains: *supported* when the first is significant (the one-sided 95 % lower
+    bound of the mean clears 0.95), *contradicted* when the second is, otherwise *not
+    significant* or *opposite, not significant* by the side of the mean.
+    """
+    ratios = {d: best_ratios(r["at_stop"], r["best"]) for d, r in results.items()}
+    ratios = {d: v[np.isfinite(v)] for d, v in ratios.items() if len(v)}
+    tests = {d: _one_sample(v, NEAR_BEST) for d, v in ratios.items()}
+    greater = holm([t[0] for t in tests.values()])
+    less = holm([t[1] for t in tests.values()])
+    out = []
+    for (domain, (_, _, lower, upper)), hg, hl in zip(tests.items(), greater, less, strict=True):
+        values = ratios[domain]
+        mean = float(values.mean())
+        verdict_ = verdict(hg, hl, mean - NEAR_BEST, alpha)
+        shown = f"Holm p = {hg:.2g}"
+        if verdict_ == CONTRADICTED:
+            shown = f"Holm p of the opposite direction = {hl:.2g} (of the claim: {hg:.2g})"
+        out.append(
+            Finding(
+                "H9",
+                f"the stopping rule ends within {1 - NEAR_BEST:.0%} of each user's best "
+                "cumulative reward (mean ratio >= 0.95)",
+                domain,
+                verdict_,
+                f"ratio of the rule's cumulative reward to the user's best: mean {mean:.3f}, "
+                f"one-sided 95 % bounds [{lower:.3f}, {upper:.3f}], n = {len(values)}; " + shown,
+                None,
+                float(hg),
+                float(hl),
+            )
+        )
+    return out
+
+
+def _one_sample(values: np.ndarray, target: float) -> tuple[float, float, float, float]:
+    """One-sided p of mean > target and of mean < target, and one-sided 95 % bounds."""
+    n = len(values)
+    mean = float(values.mean())
+    sd = float(values.std(ddof=1)) if n > 1 else 0.0
+    if n < 2 or sd == 0.0:
+        exact = n >= 2
+        p_greater = 0.0 if exact and mean > target else 1.0
+        p_less = 0.0 if exact and mean < target else 1.0
+        return p_greater, p_less, mean, mean
+    t = (mean - target) / (sd / np.sqrt(n))
+    half = float(stats.t.ppf(0.95, n - 1)) * sd / np.sqrt(n)
+    return float(stats.t.sf(t, n - 1)), float(stats.t.cdf(t, n - 1)), mean - half, mean + half
+
+
 def findings(table: Table) -> list[Finding]:
     results = analyse(table)
-    return findings_from_pairs(
-        "H9",
+    out = near_best_findings(results)
+    out += findings_from_pairs(
+        "H9 (fixed count)",
         "the stopping rule gets more cumulative reward than the best fixed number of queries "
         "(chosen on the tuning users)",
         {d: (r["at_stop"], r["at_fixed"]) for d, r in results.items() if len(r["at_stop"])},
         what="cumulative reward of the test users, stopping rule vs fixed count",
     )
+    return out

@@ -8,6 +8,7 @@ from typing import Any
 
 from dempref.experiments import stopping
 from dempref.experiments.plots import stopping_figure
+from dempref.experiments.protocols import easy_authors, easy_paper, same_as_paper
 from dempref.experiments.results import Finding, Table
 from dempref.experiments.spec import RunSpec, Settings
 
@@ -17,7 +18,23 @@ DOMAINS = stopping.DOMAINS
 DEFAULT_QUERIES = stopping.DEFAULT_QUERIES
 
 
-def variants() -> dict[str, dict[str, Any]]:
+PROTOCOLS = {
+    "authors": easy_authors(
+        "the query-independent cost as the authors' easy-questions code ran it (its loop asks "
+        "a query only while the best information gain exceeds ε); ε tuned by the paper's rule, "
+        "which is in neither repository.",
+        runs=16,
+        queries=30,
+    ),
+    "paper": easy_paper(
+        "the query-independent cost as the paper's appendix describes it.", runs=16, queries=30
+    ),
+    "ours": same_as_paper("the paper's protocol: the cost is the comparison itself."),
+}
+"""The protocols of this experiment."""
+
+
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     return {label: stopping._options("constant") for label in (stopping.TUNING, stopping.TEST)}
 
 

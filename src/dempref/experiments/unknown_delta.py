@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref.experiments.protocols import Protocol, easy_paper, same_as_paper
 from dempref.experiments.results import Finding, Table, better_findings, mean_over_queries
 from dempref.experiments.verdicts import compare
 
@@ -29,8 +30,21 @@ STRICT, KNOWN, LEARNED, ASSUMED = (
 
 _TRUE_DELTA = (0.0, 2.0)
 
+PROTOCOLS = {
+    "authors": Protocol(
+        "authors",
+        "unknown δ as the authors' code ran it.",
+        unavailable="the authors' code for this figure (in the easy-questions history) "
+        "predates their feature scaling and optimizes queries continuously rather than from a "
+        "set; its exact setup cannot be recovered.",
+    ),
+    "paper": easy_paper("unknown δ as the paper's appendix describes it (true δ ~ U[0, 2])."),
+    "ours": same_as_paper("the paper's protocol: the learners are the comparison."),
+}
+"""The protocols of this experiment."""
 
-def variants() -> dict[str, dict[str, Any]]:
+
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     common = {"acquisition": "information", "random_delta": _TRUE_DELTA}
     return {
         STRICT: common | {"query": "strict"},

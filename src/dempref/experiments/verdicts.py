@@ -35,6 +35,9 @@ NOT_SIGNIFICANT = "not significant"
 OPPOSITE = "opposite, not significant"
 CONTRADICTED = "contradicted"
 VERDICTS = (SUPPORTED, NOT_SIGNIFICANT, OPPOSITE, CONTRADICTED)
+NOT_TESTED = "not tested in simulation"
+"""A claim about people (what they prefer) that simulated users cannot test; listed so
+that the claims table has every claim, never counted as a verdict."""
 
 
 @dataclass(frozen=True)
