@@ -70,9 +70,9 @@ def test_the_belief_under_the_hinge_matches_a_grid_posterior():
     expected = (weights[:, None] * grid).sum(axis=0) / weights.sum()
     np.testing.assert_allclose(samples.weights.mean(axis=0), expected, atol=0.03)
     # Not the posterior of the normalized probabilities: that one differs here.
-    log_norm = np.take_along_axis(
-        model.log_probs(grid, queries), answers[None, :, None], axis=2
-    )[..., 0].sum(axis=1)
+    log_norm = np.take_along_axis(model.log_probs(grid, queries), answers[None, :, None], axis=2)[
+        ..., 0
+    ].sum(axis=1)
     other = np.exp(log_norm - log_norm.max())
     normalized_mean = (other[:, None] * grid).sum(axis=0) / other.sum()
     assert np.abs(normalized_mean - expected).max() > 0.01

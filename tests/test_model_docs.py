@@ -28,7 +28,7 @@ def test_the_model_page_states_the_defaults():
     from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED
     from dempref.queries import DEFAULT_MAX_PAIRS
     from dempref.tuples import DEFAULT_MAX_TUPLES
-    from dempref.users import CALIBRATED_BETA
+    from dempref.users import DEFAULT_BETA
 
     text = page("model.md")
     beta_demo = ", ".join(f'"{k}": {v!r}' for k, v in DEFAULT_BETA_DEMO.items())
@@ -43,7 +43,7 @@ def test_the_model_page_states_the_defaults():
         f"or {DEFAULT_MAX_PAIRS:,} distinct pairs",
         f"or {DEFAULT_MAX_TUPLES:,} drawn",
         f"$2 \\le K \\le {MAX_RANKED_OPTIONS}$",
-        f"$\\beta = {CALIBRATED_BETA:g}$ (`CALIBRATED_BETA`",
+        f"$\\beta = {DEFAULT_BETA:g}$ (`DEFAULT_BETA`",
     ]
     for field in dataclasses.fields(SamplerSettings):
         value = field.default

@@ -125,3 +125,46 @@ def protocols_index(results_dir: Path) -> str:
             f"| [{name}]({folder}/report.md) | {protocol} | {summary.get('title', '')} | {runs} |"
         )
     return "\n".join(lines)
+
+
+def like_for_like_table(results_dir: Path, experiment: str = "demos") -> str:
+    """Markdown: each protocol's mean alignment at the authors' query counts beside the
+    authors' saved runs, with the `authors` protocol's difference and whether it is within
+    2 standard errors of ours (the authors' own standard errors are not known)."""
+    cells: dict[str, dict[tuple[str, int, int], dict[str, Any]]] = {}
+    for protocol in PROTOCOLS:
+        path = results_dir / experiment / protocol / "summary.json"
+        if path.is_file():
+            found = json.loads(path.read_text()).get("like_for_like") or []
+            cells[protocol] = {(c["domain"], c["demos"], c["query"]): c for c in found}
+    if not cells:
+        return ""
+    keys = sorted(
+        {k for found in cells.values() for k in found},
+        key=lambda k: (("driver", "lunar_lander", "fetch").index(k[0]) if k[0] in
+                       ("driver", "lunar_lander", "fetch") else 9, k[1], k[2]),
+    )  # fmt: skip
+    header = ["domain", "demos", "query", "authors' saved runs"]
+    for protocol in PROTOCOLS:
+        if protocol in cells:
+            header.append(f"`{protocol}` (mean ± s.e.)")
+            if protocol == "authors":
+                header += ["difference", "within 2 s.e."]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for key in keys:
+        row = [key[0], str(key[1]), str(key[2])]
+        theirs = next(found[key]["authors"] for found in cells.values() if key in found)
+        row.append(f"{theirs:.3f}")
+        for protocol in PROTOCOLS:
+            if protocol not in cells:
+                continue
+            c = cells[protocol].get(key)
+            row.append(f"{c['mean']:.3f} ± {c['se']:.3f}" if c else "")
+            if protocol == "authors":
+                row += (
+                    [f"{c['difference']:+.3f}", "yes" if c["within_2se"] else "**no**"]
+                    if c
+                    else ["", ""]
+                )
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)

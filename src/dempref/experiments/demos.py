@@ -358,6 +358,13 @@ def like_for_like(table: Table, learner: str | None = None) -> list[dict[str, An
     return cells
 
 
+def summary_extra(table: Table) -> dict[str, Any]:
+    """What ``summary.json`` adds: the cells beside the authors' saved runs."""
+    return {
+        "like_for_like": like_for_like(table, _learners(table)[0] if _learners(table) else None)
+    }
+
+
 def like_for_like_table(table: Table, learner: str | None = None) -> list[str]:
     """Markdown lines of :func:`like_for_like`."""
     lines = [

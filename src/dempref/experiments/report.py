@@ -103,6 +103,8 @@ def write_outputs(
         "findings": [finding_record(f) for f in findings],
         "alignment": table.summary(),
     }
+    if hasattr(module, "summary_extra"):
+        summary |= module.summary_extra(table)
     paths["summary"] = out / "summary.json"
     paths["summary"].write_text(json.dumps(summary, indent=1, default=_json_default))
     figures = (
