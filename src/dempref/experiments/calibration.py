@@ -9,8 +9,10 @@ Two sweeps over ``beta`` (the simulated user's, and the learner's model of it):
   strict and weak queries) with random users, to show how every comparison
   moves with ``beta``.
 
-The experiments' default ``beta`` is the value with the smallest distance to the
-authors' 0-demonstration curves over the three domains.
+It is a reported sweep: no default rests on it. The authors' saved runs were made with
+a user who never errs and a hinge likelihood (the ``demos`` experiment's ``authors``
+protocol runs exactly that), so a softmax user's ``beta`` that comes close to their
+curves is a resemblance, not their setting.
 """
 
 from __future__ import annotations

@@ -213,6 +213,10 @@ def analyse(table: Table) -> dict[str, dict[str, Any]]:
             "at_fixed": at_count(rewards, fixed),
             "alignment_at_stop": test_m[users, stops] if test_m.size else np.zeros(0),
             "alignment_at_fixed": test_m[:, fixed] if test_m.size else np.zeros(0),
+            "alignment_at_limit": test_m[:, -1] if test_m.size else np.zeros(0),
+            "ratio": best_ratios(at_stop, np.maximum(rewards.max(axis=1), 0.0))
+            if rewards.size
+            else np.zeros(0),
             "value_range": _range(table, domain, "objective", "cost"),
             "cost_range": _range(table, domain, "cost"),
         }
@@ -248,18 +252,36 @@ def tables(table: Table) -> str:
         "",
         "| domain | value | cost (epsilon 0) | tuned epsilon (users) | mean stopping query "
         "(never stopped) | reward at stop | fixed count | reward at fixed count | each user's "
-        "best | alignment at stop | alignment at fixed count |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "best | rule / best (mean) | alignment at stop | alignment at fixed count | "
+        "alignment at the limit |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for domain, r in analyse(table).items():
+    results = analyse(table)
+    for domain, r in results.items():
         lines.append(
             f"| {domain} | {r['value_range'][0]:.2f} – {r['value_range'][1]:.2f} | "
             f"{r['cost_range'][0]:.2f} – {r['cost_range'][1]:.2f} | "
             f"{r['epsilon']:.4f} ({r['n_tuned']}) | "
             f"{r['stops'].mean():.1f} ({r['n_never_stopped']}) | {r['at_stop'].mean():.3f} | "
             f"{r['fixed_count']} | {r['at_fixed'].mean():.3f} | {r['best'].mean():.3f} | "
-            f"{np.mean(r['alignment_at_stop']):.3f} | {np.mean(r['alignment_at_fixed']):.3f} |"
+            f"{np.mean(r['ratio']):.3f} | "
+            f"{np.mean(r['alignment_at_stop']):.3f} | {np.mean(r['alignment_at_fixed']):.3f} | "
+            f"{np.mean(r['alignment_at_limit']):.3f} |"
         )
+    poor = [
+        f"{d} ({np.mean(r['alignment_at_stop']):.2f} at the stop against "
+        f"{np.mean(r['alignment_at_limit']):.2f} at the limit)"
+        for d, r in results.items()
+        if len(r["alignment_at_stop"])
+        and np.mean(r["alignment_at_limit"]) - np.mean(r["alignment_at_stop"]) > 0.1
+    ]
+    if poor:
+        lines += [
+            "",
+            "Where the rule stops while the reward is still far from learned — the cost "
+            "ends the questions, not the information — it is a poor deal for a user who "
+            "wants the reward learned: " + "; ".join(poor) + ".",
+        ]
     return "\n".join(lines)
 
 
