@@ -39,7 +39,7 @@ import numpy as np
 from dempref import files, parallel
 from dempref._checks import check_choice, check_positive_int
 from dempref.domains import make, names
-from dempref.domains.base import Domain
+from dempref.domains.base import Domain, feature_maps, split_key
 from dempref.errors import InputError
 from dempref.parallel import BACKENDS
 from dempref.queries import QuerySet
@@ -250,7 +250,8 @@ def _check_arguments(
     chunk_size: int,
     address: str | None,
 ) -> None:
-    if domain not in names():
+    name, features = split_key(domain)  # a key such as "driver@paper" names a feature map
+    if name not in names() or features not in feature_maps(name):
         raise InputError(f"unknown domain {domain!r}; expected one of {', '.join(names())}.")
     check_positive_int("n", n)
     check_positive_int("seed", seed, minimum=0)
@@ -287,7 +288,8 @@ def iter_generation(
     when this is called, before anything runs.
 
     Args:
-        domain: a registered domain name (:func:`dempref.domains.names`).
+        domain: a registered domain name (:func:`dempref.domains.names`), or a key
+            naming a feature map too, such as ``"driver@paper"`` (its own cache file).
         n: number of queries.
         seed: non-negative seed of the set.
         jobs: worker processes (local) or concurrent Ray tasks; default all CPUs
@@ -480,7 +482,7 @@ def is_valid_set(query_set: QuerySet, domain: Domain, n: int, *, seed: int) -> b
     Checks the metadata (format, domain, n, seed, default chunk size, dempref
     version), the shapes ``(n, 2, d)`` and ``(n, 2, n_params)`` and the names.
     """
-    expected = _Plan(domain.name, n, seed, DEFAULT_CHUNK_SIZE, dempref_version()).set_metadata()
+    expected = _Plan(domain.key, n, seed, DEFAULT_CHUNK_SIZE, dempref_version()).set_metadata()
     return (
         query_set.pairs is None
         and all(query_set.metadata.get(k) == v for k, v in expected.items())

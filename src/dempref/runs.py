@@ -25,9 +25,10 @@ from dempref.queries import QuerySet
 from dempref.seeding import unit_sphere
 from dempref.users import SimulatedUser
 
-DEMO_SOURCES = ("optimize", "best-in-set")
+DEMO_SOURCES = ("optimize", "best-in-set", "authors")
 """Where a simulated user's demonstrations come from: trajectory optimization under its
-true weights, or its best trajectories of the query set."""
+true weights, its best trajectories of the query set, or the authors' procedures
+(a domain with ``features="paper"``; :func:`dempref.trajopt.authors_demonstrations`)."""
 
 
 @dataclass(frozen=True)
@@ -96,13 +97,18 @@ def demonstrations(
     cache_dir: Path | None = None,
 ) -> np.ndarray:
     """``n`` demonstrations ``(n, d)`` of ``person``: optimized trajectories of ``domain``,
-    or the person's best trajectories of the query set.
+    the person's best trajectories of the query set, or the authors' demonstrations.
 
-    Optimized demonstrations are cached on disk (in ``cache_dir``), keyed by the
-    domain, the weights and the seed, because runs and experiments share users.
+    ``domain`` is a registry key (``"driver"``, or ``"driver@paper"`` for the authors'
+    feature map). The authors' demonstrations need a domain with ``features="paper"``;
+    they may hold fewer rows than ``n`` (Fetch's single recorded demonstration).
+    Optimized and authors' demonstrations are cached on disk (in ``cache_dir``), keyed
+    by the domain, the weights and the seed, because runs and experiments share users.
     """
     if source not in DEMO_SOURCES:
         raise InputError(f"`demo_source` must be one of {', '.join(DEMO_SOURCES)}; got {source!r}.")
+    if source == "authors":
+        return _authors_demos(domain, person.weights, n, seed, cache_dir)
     if not n:
         return np.zeros((0, query_set.d))
     if source == "best-in-set" or domain is None:
@@ -137,3 +143,46 @@ def _optimized_demo(
     path.parent.mkdir(parents=True, exist_ok=True)
     files.atomic_write(path, lambda tmp: np.save(tmp, features))
     return features
+
+
+def _authors_demos(
+    domain: str | None,
+    weights: np.ndarray,
+    n: int,
+    seed: np.random.SeedSequence,
+    cache_dir: Path | None,
+) -> np.ndarray:
+    from dempref.domains import domain_class, make
+    from dempref.trajopt import authors_demonstrations
+
+    if domain is None or domain_class(domain).authors_demos is None:
+        raise InputError(
+            f"the authors' demonstrations (demo source 'authors') exist for driver, "
+            f"lunar_lander and fetch with their feature map (--domain-features paper); "
+            f"got domain {domain!r}."
+        )
+    env = make(domain)
+    if not n:
+        return np.zeros((0, env.d))
+    folder = (cache_dir or files.cache_dir()) / "demonstrations"
+
+    def demonstrate(i: int, _: np.random.Generator) -> Any:
+        from dempref.domains import AuthorsDemo
+
+        child = np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, i))
+        identity: list[Any] = ["authors", domain, np.round(weights, 12).tolist()]
+        if env.authors_demos == "independent":  # the others do not use their seed
+            identity += [child.entropy, list(child.spawn_key)]
+        key = hashlib.sha256(json.dumps(identity).encode()).hexdigest()[:24]
+        path = folder / f"{domain}-authors-{key}.npy"
+        if path.is_file():
+            return AuthorsDemo(np.load(path))
+        demo = env.authors_demonstration(weights, rng=np.random.default_rng(child))
+        folder.mkdir(parents=True, exist_ok=True)
+        files.atomic_write(path, lambda tmp: np.save(tmp, demo.features))
+        return demo
+
+    try:
+        return authors_demonstrations(env, weights, n, demonstrate=demonstrate).features
+    finally:
+        env.close()

@@ -277,3 +277,161 @@ def best_in_set(features: Any, weights: Any, n: int = 1) -> np.ndarray:
     if n > len(array):
         raise InputError(f"`n` must be at most the {len(array)} trajectories of the set; got {n}.")
     return np.argsort(-(array @ w), kind="stable")[:n].astype(np.int64)
+
+
+# ----- the authors' demonstration procedures ---------------------------------------------------
+AUTHORS_RESTART_MAXFUN = 1_000
+"""Objective evaluations per restart of :func:`restarted_lbfgsb` (the authors')."""
+
+AUTHORS_RESTART_MAXITER = 100
+"""Iterations per restart of :func:`restarted_lbfgsb` (the authors')."""
+
+
+def restarted_lbfgsb(
+    domain: Domain,
+    weights: Any,
+    *,
+    n_restarts: int = 100,
+    maxfun: int = AUTHORS_RESTART_MAXFUN,
+    maxiter: int = AUTHORS_RESTART_MAXITER,
+    rng: RngLike = None,
+    on_restart: Callable[[int, int], None] | None = None,
+) -> OptimizedTrajectory:
+    r"""The authors' open-loop demonstration search: L-BFGS-B from random starts.
+
+    ``n_restarts`` times, a start is drawn uniformly in the parameter box and SciPy's
+    L-BFGS-B minimizes :math:`-\hat w \cdot \Phi(\theta)`, :math:`\hat w = w / \lVert w
+    \rVert`, with SciPy's own forward finite differences (step ``1e-8``), at most
+    ``maxfun`` evaluations and ``maxiter`` iterations; the restart ending lowest wins.
+    On simulated physics such a gradient is mostly zero or a jump, so most restarts
+    stop after one or two iterations: the search is close to the best of
+    ``n_restarts`` random trajectories, as the authors' was. Rollouts are one at a
+    time (``batch_features`` of one trajectory), so a restart costs about 21 to 1,000
+    of them.
+
+    Args:
+        domain: the domain whose parameters are searched.
+        weights: ``(d,)`` reward weights (any norm, not 0).
+        n_restarts: random starts.
+        maxfun, maxiter: SciPy's limits per restart.
+        rng: Generator or seed of the starts.
+        on_restart: called as ``on_restart(done, n_restarts)`` after each restart.
+
+    Returns:
+        An :class:`OptimizedTrajectory` (``method`` ``"lbfgsb"``).
+    """
+    from scipy.optimize import minimize
+
+    w = check_weights(weights, domain.d)
+    norm = float(np.linalg.norm(w))
+    if not np.isfinite(norm) or norm == 0:
+        raise InputError(f"`weights` must be finite and not all 0; got {w.tolist()}.")
+    w = w / norm
+    n_restarts = check_positive_int("n_restarts", n_restarts)
+    check_positive_int("maxfun", maxfun)
+    check_positive_int("maxiter", maxiter)
+    generator = as_generator(rng)
+    low, high = domain.bounds
+    bounds = list(zip(low, high, strict=True))
+    spent = 0
+
+    def negative_reward(x: np.ndarray) -> float:
+        nonlocal spent
+        spent += 1
+        return -float(domain.batch_features(np.clip(x, low, high)[None])[0] @ w)
+
+    best_x, best_value = None, np.inf
+    for done in range(1, n_restarts + 1):
+        start = domain.sample_params(1, rng=generator)[0]
+        result = minimize(
+            negative_reward,
+            start,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options={"maxfun": maxfun, "maxiter": maxiter},
+        )
+        if result.fun < best_value:
+            best_x, best_value = np.clip(result.x, low, high), float(result.fun)
+        if on_restart is not None:
+            on_restart(done, n_restarts)
+    features = domain.batch_features(best_x[None])[0]
+    return OptimizedTrajectory(
+        params=best_x,
+        features=features,
+        reward=float(features @ check_weights(weights, domain.d)),
+        n_evaluations=spent,
+        method="lbfgsb",
+    )
+
+
+@dataclass(frozen=True)
+class AuthorsDemonstrations:
+    """The demonstrations of :func:`authors_demonstrations`.
+
+    Attributes:
+        features: ``(L', d)`` their features, ``L' = L`` except where the authors
+            used one demonstration whatever ``L`` (Fetch: ``L' = 1``).
+        trajectories: their rollouts, one per row of ``features``, or empty when only
+            the features are known (Fetch).
+        note: what these demonstrations are, in one plain paragraph.
+    """
+
+    features: np.ndarray
+    trajectories: tuple[Any, ...]
+    note: str
+
+
+def authors_demonstrations(
+    domain: Domain,
+    true_weights: Any,
+    n: int,
+    *,
+    rng: RngLike = None,
+    demonstrate: Callable[[int, np.random.Generator], Any] | None = None,
+) -> AuthorsDemonstrations:
+    """``n`` demonstrations of a simulated person with ``true_weights``, made as the
+    authors' code made them (the ``features="paper"`` Driver, Lunar Lander and Fetch).
+
+    How ``n`` demonstrations are had is the domain's fact
+    (:attr:`~dempref.domains.base.Domain.authors_demos`): Driver's planner is
+    deterministic, so it runs once and its demonstration is copied ``n`` times; Lunar
+    Lander's search runs ``n`` times, demonstration ``i`` from child ``i`` of ``rng``
+    (so the first of 3 is the one of 1); Fetch's one recorded demonstration is given
+    once whatever ``n``.
+
+    Args:
+        domain: a domain with ``features="paper"`` (``make("driver", features="paper")``).
+        true_weights: ``(d,)`` the person's weights.
+        n: demonstrations asked for (0 gives none).
+        rng: Generator or seed of the random searches.
+        demonstrate: ``demonstrate(i, generator) -> AuthorsDemo`` instead of
+            ``domain.authors_demonstration`` (a cache, say).
+
+    Returns:
+        :class:`AuthorsDemonstrations` with ``features`` ``(L', d)``.
+
+    Raises:
+        InputError: for a domain without the authors' procedure, weights that are not
+            ``(d,)``, or ``n < 0``.
+    """
+    kind = domain.authors_demos
+    if kind is None:
+        domain.authors_demonstration(true_weights)  # raises, naming the domain
+    weights = check_weights(true_weights, domain.d)
+    n = check_positive_int("n", n, minimum=0)
+    if n == 0:
+        return AuthorsDemonstrations(np.zeros((0, domain.d)), (), domain.authors_demo_note)
+    generator = as_generator(rng)
+    if demonstrate is None:
+
+        def demonstrate(i: int, child: np.random.Generator) -> Any:
+            return domain.authors_demonstration(weights, rng=child)
+
+    if kind == "independent":
+        demos = [demonstrate(i, child) for i, child in enumerate(generator.spawn(n))]
+    else:
+        one = demonstrate(0, generator)
+        demos = [one] * (n if kind == "copies" else 1)
+    features = np.stack([np.asarray(d.features, dtype=np.float64) for d in demos])
+    trajectories = tuple(d.trajectory for d in demos if d.trajectory is not None)
+    return AuthorsDemonstrations(features, trajectories, domain.authors_demo_note)

@@ -106,6 +106,37 @@ def write_json(path: str | os.PathLike, payload: Any) -> Path:
     return atomic_write_text(out, json.dumps(payload, indent=2) + "\n")
 
 
+def add_domain_features_argument(parser: argparse.ArgumentParser) -> None:
+    """``--domain-features {default,paper}``: which feature map of ``--domain`` (or
+    ``--domains``) to use; read it back with :func:`domain_key`."""
+    from dempref.domains import FEATURE_MAPS
+
+    parser.add_argument(
+        "--domain-features",
+        choices=FEATURE_MAPS,
+        default="default",
+        help="the domain's feature map: ours (default) or the one of the authors' code "
+        "(paper; driver, lunar_lander, fetch and lds have one, see docs/domains.md)",
+    )
+
+
+def domain_key(name: str, features: str) -> str:
+    """The registry key of domain ``name`` with feature map ``features`` (``"driver"``,
+    ``"driver@paper"``), for :func:`dempref.domains.make` and the query-set cache.
+
+    Raises:
+        InputError: an unknown domain, or one without that feature map.
+    """
+    from dempref.domains import resolve_key
+
+    try:
+        return resolve_key(name, features)
+    except InputError as exc:
+        if features == "default":
+            raise
+        raise InputError(f"--domain-features {features}: {exc}") from None
+
+
 def _lengthscale(text: str) -> float | str:
     """A GP lengthscale: a number, or ``median`` (an argparse type)."""
     if text == "median":

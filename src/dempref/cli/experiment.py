@@ -9,7 +9,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
-from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
+from dempref.cli._common import (
+    add_domain_features_argument,
+    check_output_dir,
+    nonnegative_int,
+    positive_int,
+    progress,
+)
 from dempref.experiments import EXPERIMENTS, get
 from dempref.experiments.spec import DEFAULT_BETA, Settings
 from dempref.learner_spec import REWARDS
@@ -34,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="D1,D2",
         help="domains (default: the experiment's)",
     )
+    add_domain_features_argument(parser)
     parser.add_argument(
         "--runs",
         type=int,
@@ -114,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
         demo_likelihood=args.demo_likelihood,
         beta_demo=args.beta_demo,
         reward=args.reward,
+        domain_features=args.domain_features,
         seed=args.seed,
         domains=args.domains,
         jobs=args.jobs,

@@ -6,7 +6,12 @@ import argparse
 
 import numpy as np
 
-from dempref.cli._common import check_output_file, float_list
+from dempref.cli._common import (
+    add_domain_features_argument,
+    check_output_file,
+    domain_key,
+    float_list,
+)
 
 NAME = "render"
 HELP = "render a trajectory of a domain to FILE.png (last frame), FILE.gif or FILE.mp4"
@@ -14,6 +19,7 @@ HELP = "render a trajectory of a domain to FILE.png (last frame), FILE.gif or FI
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--domain", required=True, metavar="NAME")
+    add_domain_features_argument(parser)
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument(
         "--params",
@@ -38,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from dempref.media import write_frames
 
     check_output_file("--out", args.out)
-    domain = make(args.domain)
+    domain = make(domain_key(args.domain, args.domain_features))
     try:
         params = (
             np.asarray(args.params)

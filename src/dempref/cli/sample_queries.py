@@ -6,7 +6,13 @@ import argparse
 import time
 from pathlib import Path
 
-from dempref.cli._common import check_output_file, nonnegative_int, progress
+from dempref.cli._common import (
+    add_domain_features_argument,
+    check_output_file,
+    domain_key,
+    nonnegative_int,
+    progress,
+)
 from dempref.domains import names
 from dempref.generation import (
     DEFAULT_CHUNK_SIZE,
@@ -26,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--domain", required=True, metavar="NAME", help="one of " + ", ".join(names())
     )
+    add_domain_features_argument(parser)
     parser.add_argument(
         "-n", type=int, required=True, metavar="N", help="number of queries, e.g. 500000"
     )
@@ -82,14 +89,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     check_output_file("--out", args.out)
+    key = domain_key(args.domain, args.domain_features)
     out = Path(args.out)
     work_dir = Path(args.work_dir) if args.work_dir else out.with_name(out.name + ".parts")
     start = time.perf_counter()
     query_set: QuerySet | None = None
     n_done = n_resumed = 0
-    with progress(args.n, f"sampling {args.domain} queries", disable=args.quiet) as bar:
+    with progress(args.n, f"sampling {key} queries", disable=args.quiet) as bar:
         for item in iter_generation(
-            args.domain,
+            key,
             args.n,
             seed=args.seed,
             jobs=args.jobs,

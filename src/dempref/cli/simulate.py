@@ -8,8 +8,10 @@ from dempref.batch import BATCH_METHODS
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
+    add_domain_features_argument,
     add_reward_arguments,
     check_output_file,
+    domain_key,
     float_list,
     nonnegative_int,
     positive_int,
@@ -21,6 +23,7 @@ from dempref.datasets import write_dataset
 from dempref.errors import InputError
 from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
+from dempref.runs import DEMO_SOURCES
 from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
 from dempref.stopping import COSTS
 from dempref.strategies import STRATEGY_NAMES
@@ -41,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--domain", metavar="NAME", help="a domain whose generated query set is used (cached)"
     )
+    add_domain_features_argument(source)
     source.add_argument(
         "--query-set",
         metavar="FILE.npz",
@@ -65,10 +69,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--demo-source",
-        choices=("optimize", "best-in-set"),
+        choices=DEMO_SOURCES,
         default="optimize",
         help="with --domain: demonstrations by trajectory optimization under the true weights "
-        "(default) or the best trajectories of the set",
+        "(default), the best trajectories of the set, or the authors' procedures (with "
+        "--domain-features paper: Driver's planner, Lunar Lander's search, Fetch's "
+        "recorded demonstration by its features)",
     )
     source.add_argument(
         "--k",
@@ -194,6 +200,17 @@ def run(args: argparse.Namespace) -> int:
             "holds z-features; drop --data-out or use --reward linear."
         )
     query_set = load_query_set(args)
+    key = domain_key(args.domain, args.domain_features) if args.domain else None
+    if args.demo_source == "authors" and config.n_demos:
+        from dempref.domains import domain_class
+
+        if key is None or domain_class(key).authors_demos is None:
+            raise InputError(
+                "--demo-source authors needs --domain driver, lunar_lander or fetch with "
+                "--domain-features paper (the authors' demonstrations are defined in their "
+                "feature map)."
+            )
+        print("demonstrations: " + domain_class(key).authors_demo_note)
     bar = progress(config.n_queries, "querying", disable=args.quiet)
     result: SimulationResult | None = None
     with bar:
@@ -201,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
             query_set,
             config,
             seed=args.seed,
-            domain=args.domain,
+            domain=key,
             demo_source=args.demo_source,
         ):
             if isinstance(item, SimulationResult):
@@ -262,11 +279,14 @@ def _base_query_set(args: argparse.Namespace) -> QuerySet:
     if bool(args.features) == bool(args.domain):
         raise InputError("give a query set with --features FILE.npz, or a domain with --domain")
     if args.features:
+        if args.domain_features != "default":
+            raise InputError("--domain-features applies to --domain, not to --features FILE.npz.")
         return QuerySet.load(args.features, rng=args.seed)
     from dempref.domains import names
 
     if args.domain not in names():
         raise InputError(f"unknown domain {args.domain!r}; expected one of {', '.join(names())}.")
+    key = domain_key(args.domain, args.domain_features)
     if args.query_set:
         return QuerySet.load(args.query_set, rng=args.seed)
     from dempref.generation import cached_query_set
@@ -279,7 +299,7 @@ def _base_query_set(args: argparse.Namespace) -> QuerySet:
             bar.refresh()
 
         return cached_query_set(
-            args.domain,
+            key,
             args.query_set_size,
             seed=args.query_set_seed,
             jobs=args.jobs,

@@ -3,6 +3,11 @@
 Domains are imported lazily, so that ``import dempref`` needs neither MuJoCo
 nor Box2D; each factory imports its module on first use. Each domain's
 dynamics, features and constants are written out in ``docs/domains.md``.
+
+``make(name, features="paper")`` returns the variant with the feature map of the
+authors' published code, for the domains where it differs from ours (Driver,
+Lunar Lander and Fetch as in their demonstrations experiments, LDS as in their
+query-comparison experiments); the variants live in the ``paper_*`` modules.
 """
 
 from __future__ import annotations
@@ -11,7 +16,20 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-from dempref.domains.base import Domain, Trajectory, domain_class, make, names, register
+from dempref.domains.base import (
+    FEATURE_MAPS,
+    AuthorsDemo,
+    Domain,
+    Trajectory,
+    domain_class,
+    domain_key,
+    feature_maps,
+    make,
+    names,
+    register,
+    resolve_key,
+    split_key,
+)
 
 
 def _lazy(module: str, cls: str) -> Callable[..., Domain]:
@@ -32,4 +50,22 @@ register("tosser", _lazy("tosser", "Tosser"))
 register("fetch", _lazy("fetch", "Fetch"))
 register("fetch_test", _lazy("fetch", "FetchTest"))
 
-__all__ = ["Domain", "Trajectory", "domain_class", "make", "names", "register"]
+register("lds", _lazy("paper_lds", "PaperLDS"), features="paper")
+register("driver", _lazy("paper_driver", "PaperDriver"), features="paper")
+register("lunar_lander", _lazy("paper_lunar_lander", "PaperLunarLander"), features="paper")
+register("fetch", _lazy("paper_fetch", "PaperFetch"), features="paper")
+
+__all__ = [
+    "FEATURE_MAPS",
+    "AuthorsDemo",
+    "Domain",
+    "Trajectory",
+    "domain_class",
+    "domain_key",
+    "feature_maps",
+    "make",
+    "names",
+    "register",
+    "resolve_key",
+    "split_key",
+]

@@ -43,6 +43,20 @@ class Trajectory:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class AuthorsDemo:
+    """One demonstration as the authors' code made it (see
+    :meth:`Domain.authors_demonstration`).
+
+    Attributes:
+        features: ``(d,)`` its features in the domain's feature map.
+        trajectory: the rollout, or None when only the features are known.
+    """
+
+    features: np.ndarray
+    trajectory: Trajectory | None = None
+
+
 class Domain(ABC):
     """A simulation domain; subclasses set the class attributes below.
 
@@ -71,6 +85,17 @@ class Domain(ABC):
             phrase.
         reference_weights: hand-tuned true weights ``(d,)`` of the paper's
             demonstration runs (not normalized), or None when the domain has none.
+        feature_map: which of the domain's feature maps this is: ``"default"``
+            (ours) or ``"paper"`` (the authors' code's, see :func:`make`).
+        authors_demos: how the authors' code gave ``L`` demonstrations of this
+            domain: ``"copies"`` (a deterministic procedure, so ``L`` identical
+            copies), ``"independent"`` (each from its own random starts),
+            ``"single"`` (one demonstration whatever ``L``), or None (none).
+        authors_demo_note: one plain sentence saying what the authors'
+            demonstrations are here, for reports and the command line.
+        authors_queries: how the authors' code made this domain's queries:
+            ``"optimized"`` (continuous optimization), ``"random"`` (uniformly
+            random trajectories), or None (see :mod:`dempref.authors`).
     """
 
     name: ClassVar[str]
@@ -87,6 +112,16 @@ class Domain(ABC):
     speed: ClassVar[Literal["fast", "slow"]] = "slow"
     phrases: ClassVar[Mapping[str, tuple[str, str]]] = {}
     reference_weights: ClassVar[tuple[float, ...] | None] = None
+    feature_map: ClassVar[str] = "default"
+    authors_demos: ClassVar[Literal["copies", "independent", "single"] | None] = None
+    authors_demo_note: ClassVar[str] = ""
+    authors_queries: ClassVar[Literal["optimized", "random"] | None] = None
+
+    @property
+    def key(self) -> str:
+        """The domain's registry key: its name, or ``name@feature_map`` for a variant
+        (what :func:`make` takes back, and what query-set caches are keyed by)."""
+        return domain_key(self.name, self.feature_map)
 
     # ----- sizes -----------------------------------------------------------------
     @property
@@ -210,6 +245,16 @@ class Domain(ABC):
         array = self.check_params(params)
         return np.stack([self.trajectory_features(self.rollout(row)) for row in array])
 
+    def authors_demonstration(self, weights: Any, *, rng: RngLike = None) -> AuthorsDemo:
+        """One demonstration under reward ``weights`` as the authors' code made it (only
+        the ``features="paper"`` variants of Driver, Lunar Lander and Fetch have one;
+        :func:`dempref.trajopt.authors_demonstrations` gives ``L`` of them)."""
+        raise InputError(
+            f"domain {self.key!r} has no demonstration procedure of the authors' code; "
+            "driver, lunar_lander and fetch have one with features='paper' "
+            "(--domain-features paper)."
+        )
+
     def render(self, trajectory: Trajectory, **options: Any) -> list[np.ndarray]:
         """RGB frames ``(H, W, 3)`` uint8 showing the trajectory to a person."""
         raise NotImplementedError(f"domain {self.name!r} has no renderer")
@@ -220,28 +265,93 @@ class Domain(ABC):
 
 _REGISTRY: dict[str, Callable[..., Domain]] = {}
 
+FEATURE_MAPS = ("default", "paper")
+"""The feature maps a domain may have: ours (``"default"``) and the one of the authors'
+published code (``"paper"``; only some domains have it, see :func:`feature_maps`)."""
 
-def register(name: str, factory: Callable[..., Domain]) -> None:
-    """Register a domain factory under ``name`` for :func:`make`."""
-    _REGISTRY[name] = factory
+KEY_SEPARATOR = "@"
+"""Joins a domain's name and a feature map other than the default into one key,
+e.g. ``"driver@paper"``."""
+
+
+def domain_key(name: str, features: str = "default") -> str:
+    """The registry key of domain ``name`` with feature map ``features``: the name itself
+    for the default map, else ``"{name}@{features}"``."""
+    return name if features == "default" else f"{name}{KEY_SEPARATOR}{features}"
+
+
+def split_key(key: str) -> tuple[str, str]:
+    """``(name, feature map)`` of a registry key (the inverse of :func:`domain_key`)."""
+    name, _, features = str(key).partition(KEY_SEPARATOR)
+    return name, features or "default"
+
+
+def register(name: str, factory: Callable[..., Domain], *, features: str = "default") -> None:
+    """Register a domain factory under ``name`` for :func:`make`; ``features`` names the
+    feature map it implements when it is a variant of a domain already registered."""
+    if features not in FEATURE_MAPS:
+        raise InputError(f"`features` must be one of {', '.join(FEATURE_MAPS)}; got {features!r}.")
+    if KEY_SEPARATOR in name:
+        raise InputError(f"a domain name must not contain {KEY_SEPARATOR!r}; got {name!r}.")
+    _REGISTRY[domain_key(name, features)] = factory
 
 
 def names(*, registration_order: bool = False) -> list[str]:
-    """Names of the registered domains, sorted (or in the order they were registered)."""
-    return list(_REGISTRY) if registration_order else sorted(_REGISTRY)
+    """Names of the registered domains, sorted (or in the order they were registered).
+
+    Feature-map variants are not listed (see :func:`feature_maps`)."""
+    found = [key for key in _REGISTRY if KEY_SEPARATOR not in key]
+    return found if registration_order else sorted(found)
 
 
-def domain_class(name: str) -> type[Domain]:
+def feature_maps(name: str) -> list[str]:
+    """The feature maps domain ``name`` has, ``"default"`` first."""
+    _check_name(name)
+    return [f for f in FEATURE_MAPS if domain_key(name, f) in _REGISTRY]
+
+
+def resolve_key(name: str, features: str | None = None) -> str:
+    """The registry key of ``name`` (a name or a key) with ``features``, checked: e.g.
+    ``resolve_key("driver", "paper") == "driver@paper"``.
+
+    Raises:
+        InputError: an unknown domain, or a feature map the domain does not have.
+    """
+    base, in_key = split_key(name)
+    if features is not None and KEY_SEPARATOR in str(name) and features != in_key:
+        raise InputError(
+            f"domain {name!r} already names the feature map {in_key!r}; got "
+            f"features={features!r} as well. Give the plain name with `features`."
+        )
+    chosen = in_key if features is None else features
+    if chosen not in FEATURE_MAPS:
+        raise InputError(f"`features` must be one of {', '.join(FEATURE_MAPS)}; got {chosen!r}.")
+    _check_name(base)
+    key = domain_key(base, chosen)
+    if key not in _REGISTRY:
+        raise InputError(
+            f"domain {base!r} has no {chosen!r} feature map; it has "
+            f"{', '.join(feature_maps(base))}. See docs/domains.md for which domains have "
+            "the authors' feature map."
+        )
+    return key
+
+
+def _check_name(name: str) -> None:
+    if name not in _REGISTRY:
+        raise InputError(f"unknown domain {name!r}; expected one of {', '.join(names())}.")
+
+
+def domain_class(name: str, *, features: str | None = None) -> type[Domain]:
     """The class of domain ``name``, whose attributes are the domain's facts
     (:attr:`Domain.teleoperation`, :attr:`Domain.speed`, ...), without making one.
 
+    ``name`` may be a key such as ``"driver@paper"``, or a name with ``features``.
     A factory registered by :mod:`dempref.domains` imports the class's module; a
     class registered as its own factory is returned as is; any other factory is
     called once to see the class of what it makes.
     """
-    if name not in _REGISTRY:
-        raise InputError(f"unknown domain {name!r}; expected one of {', '.join(names())}.")
-    factory = _REGISTRY[name]
+    factory = _REGISTRY[resolve_key(name, features)]
     if isinstance(factory, type) and issubclass(factory, Domain):
         return factory
     load = getattr(factory, "domain_class", None)
@@ -254,16 +364,21 @@ def domain_class(name: str) -> type[Domain]:
         domain.close()
 
 
-def make(name: str, **kwargs: Any) -> Domain:
+def make(name: str, *, features: str | None = None, **kwargs: Any) -> Domain:
     """Return a new domain by name, e.g. ``make("driver")``.
 
+    ``features="paper"`` gives the domain with the feature map of the authors' published
+    code where it differs from ours (``make("driver", features="paper")``; the key
+    ``make("driver@paper")`` is the same); the default is ours. Which domains have it,
+    and what it is, is in ``docs/domains.md``.
+
     Raises:
-        InputError: for an unknown name, or an argument the domain does not take.
+        InputError: for an unknown name or feature map, or an argument the domain
+            does not take.
     """
-    if name not in _REGISTRY:
-        raise InputError(f"unknown domain {name!r}; expected one of {', '.join(names())}.")
+    key = resolve_key(name, features)
     if kwargs:
-        parameters = inspect.signature(domain_class(name)).parameters.values()
+        parameters = inspect.signature(domain_class(key)).parameters.values()
         if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
             accepted = [
                 p.name for p in parameters if p.kind is not inspect.Parameter.VAR_POSITIONAL
@@ -271,7 +386,7 @@ def make(name: str, **kwargs: Any) -> Domain:
             unknown = sorted(set(kwargs) - set(accepted))
             if unknown:
                 raise InputError(
-                    f"domain {name!r} takes no argument {', '.join(map(repr, unknown))}; "
+                    f"domain {key!r} takes no argument {', '.join(map(repr, unknown))}; "
                     + (f"it takes {', '.join(accepted)}." if accepted else "it takes none.")
                 )
-    return _REGISTRY[name](**kwargs)
+    return _REGISTRY[key](**kwargs)

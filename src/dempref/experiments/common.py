@@ -56,7 +56,7 @@ def _query_set(domain: str, n: int, seed: int, cache_dir: str | None) -> QuerySe
 def query_set_for(domain: str, settings: Settings) -> QuerySet:
     """The domain's discrete query set of the sweep (cached per process)."""
     cache = str(settings.cache_dir) if settings.cache_dir else None
-    return _query_set(domain, settings.query_set_size, settings.seed, cache)
+    return _query_set(settings.domain_key(domain), settings.query_set_size, settings.seed, cache)
 
 
 LEARNER_OPTIONS = {
@@ -167,7 +167,7 @@ def make_user(
         source=demo_source,
         query_set=query_set,
         seed=seeds.demonstrations,
-        domain=spec.domain,
+        domain=settings.domain_key(spec.domain),
         cache_dir=settings.cache_dir,
     )
     return User(person, demos)
@@ -353,6 +353,6 @@ def _query_source(domain: str, settings: Settings, continuous: bool) -> Any:
     from dempref.domains import make
     from dempref.trajopt import budget_for
 
-    env = make(domain)
+    env = make(settings.domain_key(domain))
     # A continuous query costs about as much as a trajectory optimization.
     return ContinuousQueries(env, max_evaluations=min(budget_for(env), DEFAULT_QUERY_EVALUATIONS))

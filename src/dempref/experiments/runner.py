@@ -58,7 +58,7 @@ def _prepare_query_sets(module: Any, specs: list[RunSpec], settings: Settings) -
     own = getattr(module, "OWN_QUERY_SETS", ())
     for domain in dict.fromkeys(spec.domain for spec in specs if spec.domain not in own):
         cached_query_set(
-            domain,
+            settings.domain_key(domain),
             settings.query_set_size,
             seed=settings.seed,
             jobs=settings.jobs,

@@ -11,6 +11,7 @@ import numpy as np
 
 from dempref._checks import check_choice, check_nonnegative, check_positive_int
 from dempref.belief import DEMO_LIKELIHOODS
+from dempref.domains.base import FEATURE_MAPS, resolve_key
 from dempref.learner_spec import REWARDS
 from dempref.parallel import BACKENDS
 from dempref.users import CALIBRATED_BETA
@@ -47,6 +48,9 @@ class Settings:
         reward: the learners' reward model, ``"linear"`` (default) or ``"gp"`` (with
             the GP's defaults); an experiment with a variant a GP reward cannot take
             is refused before it runs (:func:`dempref.experiments.common.check_variant`).
+        domain_features: the domains' feature map, ``"default"`` (ours) or
+            ``"paper"`` (the authors' code's; :meth:`domain_key` gives the key a
+            domain's query set, demonstrations and continuous queries are made from).
     """
 
     runs: int | None = None
@@ -63,6 +67,7 @@ class Settings:
     demo_likelihood: str = "normalized"
     beta_demo: float | None = None
     reward: str = "linear"
+    domain_features: str = "default"
 
     def __post_init__(self) -> None:
         if self.runs is not None:
@@ -80,6 +85,13 @@ class Settings:
         if self.beta_demo is not None:
             check_nonnegative("beta_demo", self.beta_demo)
         check_choice("reward", self.reward, REWARDS)
+        check_choice("domain_features", self.domain_features, FEATURE_MAPS)
+
+    def domain_key(self, domain: str) -> str:
+        """The registry key of ``domain`` with the sweep's feature map (``"driver"`` or
+        ``"driver@paper"``); raises :class:`~dempref.errors.InputError` for a domain
+        without that map."""
+        return resolve_key(domain, self.domain_features)
 
     def paper_scale(self, paper_runs: int = PAPER_RUNS) -> Settings:
         """The paper's numbers: ``paper_runs`` runs and 500,000-query sets."""
