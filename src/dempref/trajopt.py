@@ -296,6 +296,7 @@ def restarted_lbfgsb(
     maxiter: int = AUTHORS_RESTART_MAXITER,
     rng: RngLike = None,
     on_restart: Callable[[int, int], None] | None = None,
+    same_if_cast_to: Any = None,
 ) -> OptimizedTrajectory:
     r"""The authors' open-loop demonstration search: L-BFGS-B from random starts.
 
@@ -305,9 +306,15 @@ def restarted_lbfgsb(
     ``maxfun`` evaluations and ``maxiter`` iterations; the restart ending lowest wins.
     On simulated physics such a gradient is mostly zero or a jump, so most restarts
     stop after one or two iterations: the search is close to the best of
-    ``n_restarts`` random trajectories, as the authors' was. Rollouts are one at a
-    time (``batch_features`` of one trajectory), so a restart costs about 21 to 1,000
-    of them.
+    ``n_restarts`` random trajectories, as the authors' was.
+
+    Rollouts are one at a time. With ``same_if_cast_to``, parameters that are equal
+    once cast to that dtype are taken to give the same features, and a value is
+    remembered by the cast parameters instead of rolled out again. That holds for a
+    Gymnasium domain whose features read only the observations: it casts the actions
+    to its ``action_dtype`` (float32 for Box2D) before stepping. Most
+    finite-difference steps of ``1e-8`` vanish in that cast, so the search is several
+    times faster and its result identical.
 
     Args:
         domain: the domain whose parameters are searched.
@@ -316,9 +323,13 @@ def restarted_lbfgsb(
         maxfun, maxiter: SciPy's limits per restart.
         rng: Generator or seed of the starts.
         on_restart: called as ``on_restart(done, n_restarts)`` after each restart.
+        same_if_cast_to: a dtype (e.g. ``np.float32``) such that parameters equal once
+            cast to it give the same features (see above); None: every point is
+            rolled out.
 
     Returns:
-        An :class:`OptimizedTrajectory` (``method`` ``"lbfgsb"``).
+        An :class:`OptimizedTrajectory` (``method`` ``"lbfgsb"``; ``n_evaluations``
+        counts the rollouts made).
     """
     from scipy.optimize import minimize
 
@@ -333,12 +344,18 @@ def restarted_lbfgsb(
     generator = as_generator(rng)
     low, high = domain.bounds
     bounds = list(zip(low, high, strict=True))
+    cast = np.dtype(np.float64 if same_if_cast_to is None else same_if_cast_to)
+    known: dict[bytes, float] = {}
     spent = 0
 
     def negative_reward(x: np.ndarray) -> float:
         nonlocal spent
-        spent += 1
-        return -float(domain.batch_features(np.clip(x, low, high)[None])[0] @ w)
+        point = np.clip(x, low, high)
+        key = point.astype(cast).tobytes()
+        if key not in known:
+            spent += 1
+            known[key] = -float(domain.batch_features(point[None])[0] @ w)
+        return known[key]
 
     best_x, best_value = None, np.inf
     for done in range(1, n_restarts + 1):

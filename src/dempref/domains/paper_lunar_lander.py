@@ -95,5 +95,9 @@ class PaperLunarLander(LunarLander):
         with ``n_restarts`` random starts drawn from ``rng``)."""
         from dempref.trajopt import restarted_lbfgsb
 
-        found = restarted_lbfgsb(self, weights, n_restarts=n_restarts, rng=rng)
+        # The features read only the observations, which depend on the actions as cast
+        # to float32: the search may skip the rollouts of steps lost in that cast.
+        found = restarted_lbfgsb(
+            self, weights, n_restarts=n_restarts, rng=rng, same_if_cast_to=self.action_dtype
+        )
         return AuthorsDemo(found.features, self.rollout(found.params))
