@@ -57,6 +57,16 @@ def test_driver_gives_identical_copies_and_fetch_its_one_recorded_demonstration(
     fetch.close()
 
 
+def test_fetch_can_show_a_trajectory_made_as_the_authors_generator_made_theirs():
+    fetch = make("fetch", features="paper", n_threads=1)
+    demo = fetch.generated_demonstration(n_restarts=1, maxfun=30, rng=0)
+    np.testing.assert_allclose(fetch.trajectory_features(demo.trajectory), demo.features)
+    start = fetch.sample_params(1, rng=0)[0]  # the restart's start
+    w = np.array([-0.3, -0.3, 0.9]) / np.linalg.norm([-0.3, -0.3, 0.9])
+    assert demo.features @ w >= fetch.features(start) @ w
+    fetch.close()
+
+
 def test_domains_without_the_authors_procedure_say_so():
     with pytest.raises(InputError, match="no demonstration procedure of the authors' code"):
         authors_demonstrations(make("driver"), DRIVER_WEIGHTS, 1)
@@ -99,6 +109,17 @@ def test_restarted_search_keeps_its_best_restart_and_repeats_by_seed():
     assert first.n_evaluations > 3
     with pytest.raises(InputError, match="not all 0"):
         restarted_lbfgsb(env, np.zeros(6), n_restarts=1)
+
+
+def test_remembering_rollouts_by_their_float32_actions_changes_nothing():
+    env = make("lunar_lander", features="paper")
+    w = [-0.4, 0.4, -0.2, -0.7]
+    every = restarted_lbfgsb(env, w, n_restarts=1, rng=2)
+    remembered = restarted_lbfgsb(env, w, n_restarts=1, rng=2, same_if_cast_to=np.float32)
+    np.testing.assert_array_equal(remembered.params, every.params)
+    np.testing.assert_array_equal(remembered.features, every.features)
+    assert remembered.n_evaluations < every.n_evaluations
+    env.close()
 
 
 def test_demonstration_source_authors_caches_and_checks_its_domain(tmp_path, monkeypatch):

@@ -39,6 +39,9 @@ QUATERNION_BOUND = np.pi  # the authors' parameter bounds of the 4 quaternion en
 # The demonstration of the authors' runs, known only by its features (a recorded
 # trajectory file of their repository): goal, table, obstacle.
 AUTHORS_DEMO_FEATURES = (-4.944, -1.041, 32.370)
+# The weights and restarts under which the authors' generator made that demonstration.
+GENERATOR_WEIGHTS = (-0.3, -0.3, 0.9)
+GENERATOR_RESTARTS = 10
 
 
 class PaperFetchStepper(FetchStepper):
@@ -164,6 +167,23 @@ class PaperFetch(Fetch):
         """The authors' recorded demonstration, by its features only (the same whatever
         ``weights``: it was recorded once, under their own weights)."""
         return AuthorsDemo(np.array(AUTHORS_DEMO_FEATURES))
+
+    def generated_demonstration(
+        self,
+        weights: Any = GENERATOR_WEIGHTS,
+        *,
+        n_restarts: int = GENERATOR_RESTARTS,
+        maxfun: int = 1_000,
+        rng: Any = None,
+    ) -> AuthorsDemo:
+        """A trajectory to show in place of the recorded one: the search the authors'
+        generator ran to make it (:func:`dempref.trajopt.restarted_lbfgsb` under
+        ``(-0.3, -0.3, 0.9)``, 10 restarts; 5 to 20 minutes here). Its features are
+        not the recorded demonstration's, because the simulators differ."""
+        from dempref.trajopt import restarted_lbfgsb
+
+        found = restarted_lbfgsb(self, weights, n_restarts=n_restarts, maxfun=maxfun, rng=rng)
+        return AuthorsDemo(found.features, self.rollout(found.params))
 
     def features_from_gripper(self, grip: np.ndarray) -> np.ndarray:
         """Unscaled features ``(..., 3)`` of gripper positions ``(..., n_states, 3)``."""
