@@ -16,6 +16,7 @@ from dempref.cli._common import (
     progress,
     user_beta,
 )
+from dempref.domains.base import FEATURE_MAPS
 from dempref.errors import InputError
 from dempref.experiments import EXPERIMENTS, get
 from dempref.experiments.spec import PROTOCOLS, Settings
@@ -93,6 +94,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "paper's choice model); also the simulated users' unless --user-beta is given",
     )
     model.add_argument(
+        "--domain-features",
+        choices=FEATURE_MAPS,
+        default=None,
+        help="the domains' feature maps: ours (default) or the authors' code's (paper; "
+        "driver, lunar_lander, fetch and lds have one, see docs/domains.md)",
+    )
+    model.add_argument(
         "--user-beta",
         type=user_beta,
         default=None,
@@ -133,6 +141,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 MODEL_FLAGS = {
     "beta": "--beta",
+    "domain_features": "--domain-features",
     "user_beta": "--user-beta",
     "demo_likelihood": "--demo-likelihood",
     "beta_demo": "--beta-demo",

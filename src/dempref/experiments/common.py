@@ -45,12 +45,11 @@ COLUMNS = (
 
 
 @functools.lru_cache(maxsize=8)
-def _query_set(domain: str, n: int, seed: int, cache_dir: str | None, features: str) -> QuerySet:
+def _query_set(key: str, n: int, seed: int, cache_dir: str | None) -> QuerySet:
     from dempref.generation import cached_query_set
 
-    chosen = {} if features == "default" else {"features": features}
     return cached_query_set(
-        domain, n, seed=seed, jobs=1, cache_dir=Path(cache_dir) if cache_dir else None, **chosen
+        key, n, seed=seed, jobs=1, cache_dir=Path(cache_dir) if cache_dir else None
     )
 
 
@@ -59,11 +58,7 @@ def query_set_for(domain: str, settings: Settings) -> QuerySet:
     feature map and size for that domain."""
     cache = str(settings.cache_dir) if settings.cache_dir else None
     return _query_set(
-        domain,
-        settings.query_set_size_for(domain),
-        settings.seed,
-        cache,
-        settings.features_for(domain),
+        settings.domain_key(domain), settings.query_set_size_for(domain), settings.seed, cache
     )
 
 
@@ -202,7 +197,7 @@ def make_user(
         source=demo_source,
         query_set=query_set,
         seed=seeds.demonstrations,
-        domain=spec.domain,
+        domain=settings.domain_key(spec.domain),
         cache_dir=settings.cache_dir,
     )
     return User(person, demos)
@@ -394,9 +389,10 @@ def teach(
     return Taught(rows, eval_samples, user)
 
 
-QUERY_SOURCES = ("set", "continuous")
-"""Where a run's queries come from: the domain's discrete query set (searched whole), or
-continuous optimization of each query's controls."""
+QUERY_SOURCES = ("set", "continuous", "authors")
+"""Where a run's queries come from: the domain's discrete query set (searched whole),
+continuous optimization of each query's controls, or the authors' own query generation for
+the demonstrations experiment (:func:`dempref.authors.authors_queries`)."""
 
 
 def _query_source(domain: str, settings: Settings, name: str) -> Any:
@@ -408,6 +404,10 @@ def _query_source(domain: str, settings: Settings, name: str) -> Any:
     from dempref.domains import make
     from dempref.trajopt import budget_for
 
-    env = make(domain)
+    env = make(settings.domain_key(domain))
+    if name == "authors":
+        from dempref.authors import authors_queries
+
+        return authors_queries(env)
     # A continuous query costs about as much as a trajectory optimization.
     return ContinuousQueries(env, max_evaluations=min(budget_for(env), DEFAULT_QUERY_EVALUATIONS))

@@ -34,6 +34,7 @@ SCALE_FIELDS = ("runs", "queries", "query_set_size")
 """Settings a protocol scales but a command line may override."""
 
 MODEL_FIELDS = ("beta", "user_beta", "demo_likelihood", "beta_demo", "domain_features")
+"""(Also the flags of :data:`dempref.cli.experiment.MODEL_FLAGS`.)"""
 """Settings a protocol fixes; giving them as well leaves the protocol (a custom sweep)."""
 
 

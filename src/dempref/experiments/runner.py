@@ -59,14 +59,12 @@ def _prepare_query_sets(module: Any, specs: list[RunSpec], settings: Settings) -
     for domain in dict.fromkeys(
         spec.domain for spec in specs if spec.domain not in own and _needs_set(spec)
     ):
-        features = settings.features_for(domain)
         cached_query_set(
-            domain,
+            settings.domain_key(domain),
             settings.query_set_size_for(domain),
             seed=settings.seed,
             jobs=settings.jobs,
             cache_dir=settings.cache_dir,
-            **({} if features == "default" else {"features": features}),
         )
 
 

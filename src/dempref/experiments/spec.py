@@ -12,12 +12,10 @@ import numpy as np
 
 from dempref._checks import check_choice, check_nonnegative, check_positive_int
 from dempref.belief import DEMO_LIKELIHOODS
+from dempref.domains.base import FEATURE_MAPS, resolve_key
 from dempref.learner_spec import REWARDS
 from dempref.parallel import BACKENDS
 from dempref.users import DEFAULT_BETA, check_user_beta
-
-DOMAIN_FEATURES = ("default", "paper")
-"""The feature maps of a domain: ours, or the authors' code's."""
 
 PROTOCOLS = ("authors", "paper", "ours")
 """The named protocols an experiment runs (:mod:`dempref.experiments.protocols`): what the
@@ -105,7 +103,7 @@ class Settings:
             features = tuple(sorted(dict(features).items()))
             object.__setattr__(self, "domain_features", features)
         for value in [features] if isinstance(features, str) else [v for _, v in features]:
-            check_choice("domain_features", value, DOMAIN_FEATURES)
+            check_choice("domain_features", value, FEATURE_MAPS)
         if self.protocol is not None:
             check_choice("protocol", self.protocol, PROTOCOLS)
 
@@ -119,6 +117,12 @@ class Settings:
         """The size of ``domain``'s query set: the sweep's, or its cap if smaller."""
         cap = dict(self.query_set_caps).get(domain)
         return min(self.query_set_size, cap) if cap else self.query_set_size
+
+    def domain_key(self, domain: str) -> str:
+        """The registry key of ``domain`` with the sweep's feature map for it (``"driver"``
+        or ``"driver@paper"``); raises :class:`~dempref.errors.InputError` for a domain
+        without that map."""
+        return resolve_key(domain, self.features_for(domain))
 
     def paper_scale(self, paper_runs: int = PAPER_RUNS) -> Settings:
         """The paper's numbers: ``paper_runs`` runs and 500,000-query sets."""
