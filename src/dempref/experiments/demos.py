@@ -135,7 +135,7 @@ PROTOCOLS = {
             "fixed_weights": True,
             "demo_source": "optimize",
         },
-        scale=Scale(runs=8, queries=25, query_set_size=100_000, paper_runs=8),
+        scale=Scale.fitted(runs=8, queries=25, paper_runs=8),
         table=(
             Source("simulated user", "softmax, β = 1 (P ∝ exp(R))", f"{PAPER}, eq. (1)"),
             Source("true weights", "the hand-tuned weights of each domain", PAPER),
@@ -161,7 +161,7 @@ PROTOCOLS = {
             "acquisition": "information",
             "demo_source": "optimize",
         },
-        scale=Scale(runs=30, queries=25, query_set_size=100_000, paper_runs=30),
+        scale=Scale.fitted(runs=30, queries=25, paper_runs=30),
         table=(
             Source(
                 "simulated user",

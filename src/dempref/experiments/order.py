@@ -40,7 +40,7 @@ PROTOCOLS = {
         "the order experiment as the paper's text describes it.",
         settings={"beta": 1.0, "demo_likelihood": "paper", "beta_demo": 0.2},
         options={"weights": "sphere"},
-        scale=Scale(runs=30, queries=15, paper_runs=100, report_queries=(0, 1, 5, 10, 15)),
+        scale=Scale.fitted(runs=30, queries=15, paper_runs=100, report_queries=(0, 1, 5, 10, 15)),
         table=(
             _USERS,
             Source("true weights", "uniform on the unit sphere ('randomly sampled')", PAPER),
@@ -56,7 +56,7 @@ PROTOCOLS = {
         "the same orders with the library's demonstration likelihood.",
         settings={"beta": 1.0, "demo_likelihood": "normalized"},
         options={"weights": "sphere"},
-        scale=Scale(runs=30, queries=15, paper_runs=100, report_queries=(0, 1, 5, 10, 15)),
+        scale=Scale.fitted(runs=30, queries=15, paper_runs=100, report_queries=(0, 1, 5, 10, 15)),
         table=(
             _USERS,
             Source("true weights", "uniform on the unit sphere", PAPER),

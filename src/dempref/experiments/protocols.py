@@ -65,6 +65,13 @@ class Scale:
     paper_runs: int = 100
     paper_query_set_size: int = PAPER_QUERY_SET_SIZE
     paper_set_cap: Mapping[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def fitted(cls, **kw: Any) -> Scale:
+        """A scale whose paper-scale sets are :data:`FITTED_SET_SIZE` queries, capped at
+        :data:`FITTED_SET_CAPS` for the simulators."""
+        return cls(paper_query_set_size=FITTED_SET_SIZE, paper_set_cap=FITTED_SET_CAPS, **kw)
+
     report_queries: tuple[int, ...] = (0, 5, 10, 25)
 
 
@@ -216,6 +223,15 @@ EAL = "the authors' easy-questions code (github.com/Stanford-ILIAD/easy-active-l
 PAPER = "the paper's text"
 OURS = "our choice"
 
+FITTED_SET_SIZE = 100_000
+"""The query-set size of our paper-scale runs. The paper's 500,000-query sets do not fit in
+the time budget of a 2-core machine (an information-gain selection over 500,000 queries
+takes about 0.3 s idle and 0.9 s busy, against 0.06 and 0.15 s over 100,000)."""
+
+FITTED_SET_CAPS = {"tosser": 20_000, "fetch": 20_000, "lunar_lander": 20_000}
+"""The simulators whose sets are smaller still at paper scale: their trajectories are
+rolled out one by one (a 20,000-query Fetch set took 72 minutes of two busy cores)."""
+
 
 EAL_LDS = {"lds": "paper"}
 """The easy-questions code's feature maps: its own LDS (one scalar input per step); its
@@ -267,7 +283,7 @@ def easy_authors(summary: str, *, runs: int = 30, queries: int = 25, **extra: An
         summary,
         settings={"beta": 1.0, "domain_features": EAL_LDS},
         options={"weights": "orthant", "exclude_asked": False, **extra},
-        scale=Scale(runs=runs, queries=queries, paper_runs=100),
+        scale=Scale.fitted(runs=runs, queries=queries, paper_runs=100),
         table=table,
         quirks=(
             "Every true weight vector lies in the positive orthant.",
@@ -302,7 +318,7 @@ def easy_paper(summary: str, *, runs: int = 30, queries: int = 25, **extra: Any)
         summary,
         settings={"beta": 1.0},
         options={"weights": "sphere", **extra},
-        scale=Scale(runs=runs, queries=queries, paper_runs=100),
+        scale=Scale.fitted(runs=runs, queries=queries, paper_runs=100),
         table=table,
     )
 

@@ -58,7 +58,9 @@ def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
 
 DEFAULT_RUNS = 16
 
-_STOPPING_SCALE = Scale(runs=16, queries=30, paper_runs=100, report_queries=(0, 5, 10, 20, 30))
+_STOPPING_SCALE = Scale.fitted(
+    runs=16, queries=30, paper_runs=100, report_queries=(0, 5, 10, 20, 30)
+)
 _TUNING = Source(
     "ε",
     "the paper's rule on the tuning users: the objective at the first "
