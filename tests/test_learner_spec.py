@@ -43,9 +43,9 @@ def test_a_spec_survives_a_json_round_trip(spec):
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(1, 2000))
-def test_the_number_of_chains_is_the_largest_divisor_up_to_25(n):
+def test_the_number_of_chains_is_the_largest_divisor_up_to_100(n):
     chains = LearnerSpec(n_samples=n).sampler().n_chains
-    brute = [k for k in range(1, 26) if n % k == 0]
+    brute = [k for k in range(1, 101) if n % k == 0]
     assert chains == max(brute)
 
 
@@ -144,7 +144,7 @@ def test_make_learner_is_the_learner_the_spec_describes():
         Weak(2.0, 1.0),
         acquisition="volume",
         cost=ConstantCost(0.1),
-        sampler=SamplerSettings(n_samples=40, n_chains=20),
+        sampler=SamplerSettings(n_samples=40, n_chains=40),
         rng=7,
     )
     np.testing.assert_array_equal(built.samples.weights, by_hand.samples.weights)
@@ -154,7 +154,7 @@ def test_make_learner_is_the_learner_the_spec_describes():
 def test_the_reward_is_a_field_linear_by_default():
     linear = LearnerSpec(n_samples=40)
     assert linear.reward == "linear" and linear.reward_model() is None
-    assert linear.sampler() == SamplerSettings(n_samples=40, n_chains=20)  # burn-in 300, thin 10
+    assert linear.sampler() == SamplerSettings(n_samples=40, n_chains=40)  # burn-in 300, thin 10
     gp = LearnerSpec(reward="gp", gp_features=60, gp_lengthscale=0.5, gp_kernel="matern52")
     assert gp.reward_model() == GPReward(kernel="matern52", lengthscale=0.5, n_features=60)
     assert gp.sampler() == replace(GP_SAMPLER, n_samples=100, n_chains=100)

@@ -99,7 +99,7 @@ class SamplerSettings:
     n_samples: int = 100
     burn_in: int = 300
     thin: int = 10
-    n_chains: int = 25
+    n_chains: int = 100
     proposal_scale: float = 0.1
     adapt: bool = True
 
@@ -367,7 +367,7 @@ class Belief:
         """Draw samples of the belief by Metropolis–Hastings.
 
         Args:
-            settings: sampler settings (defaults: 100 samples, 25 chains,
+            settings: sampler settings (defaults: 100 samples, 100 chains,
                 burn-in 300, thinning 10).
             rng: Generator or seed.
             init: starting states, e.g. the previous belief's samples (a warm

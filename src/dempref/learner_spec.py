@@ -41,7 +41,7 @@ from dempref.seeding import RngLike
 from dempref.stopping import COSTS, CostFunction, make_cost
 from dempref.strategies import STRATEGY_NAMES
 
-MAX_CHAINS = 25
+MAX_CHAINS = 100
 """Most sampler chains of the linear reward: ``n_chains`` defaults to the largest divisor
 of ``n_samples`` up to this."""
 
@@ -353,7 +353,7 @@ RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
     (
         lambda s: s.n_chains is not None and s.n_samples % s.n_chains != 0,
         "`n_samples` must be a multiple of `n_chains`; drop `n_chains` to use the largest "
-        "divisor of `n_samples` up to 25.",
+        "divisor of `n_samples` up to 100.",
     ),
 )
 """Settings that are valid alone but not together, with the fix."""

@@ -108,7 +108,7 @@ PROTOCOLS = {
             ),
             Source(
                 "sampler",
-                "our Metropolis–Hastings (100 samples of 25 chains) on the same posterior",
+                "our Metropolis–Hastings (100 samples, one from each of 100 chains) on the same posterior",
                 f"{OURS}: theirs drew 50,000 adaptive-Metropolis samples",
             ),
         ),

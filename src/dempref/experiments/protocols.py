@@ -274,7 +274,7 @@ def easy_authors(summary: str, *, runs: int = 30, queries: int = 25, **extra: An
         Source("repeats", "a query may be asked again", f"{EAL}: `algos.py`"),
         Source(
             "sampler",
-            "our Metropolis–Hastings (100 samples of 25 chains) on the same posterior",
+            "our Metropolis–Hastings (100 samples, one from each of 100 chains) on the same posterior",
             f"{OURS}: theirs ran one chain from 0, σ = 0.1, thin 50",
         ),
     )
