@@ -15,10 +15,21 @@ the limits of :mod:`dempref.app.uploads`:
 - ``zip bomb``: (25,000,000, 2) zeros as features, refused from the header;
 - ``max features``: MAX_TRAJECTORIES x MAX_FEATURES features with small GIFs.
 
+and the bombs it refuses, always at full size (``tests/hostile.py`` builds them):
+
+- ``GIF disposal bomb``: 66 bytes whose second frame declares 13,000 x 13,000 with
+  disposal 2 (Pillow allocated 640 MiB on seeking to it);
+- ``GIF frame bomb``: 300,000 frames of 1 x 1 pixels (6.9 MB; Pillow took minutes);
+- ``zip directory bomb``: one real array listed 1,000,000 times in the zip directory
+  (55 MiB; ``zipfile`` parsed it for half a minute), refused by its size before it is
+  read; and the same listed 18,000 times (1 MiB, under the largest archive accepted),
+  refused from its end-of-central-directory record.
+
     python benchmarks/upload_memory.py                  # all cases at the limits
     python benchmarks/upload_memory.py --scale 0.05     # a quick run (CI)
 
-The script exits 1 if a case's increase is over ``--bound`` MiB.
+The script exits 1 if an accepted case's increase is over ``--bound`` MiB, or a refused
+case's over ``--refused-bound`` MiB or its answer slower than ``--refused-seconds``.
 """
 
 import argparse
@@ -33,6 +44,9 @@ from pathlib import Path
 
 import httpx2 as httpx
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from hostile import gif_disposal_bomb, gif_of_tiny_frames, zip_directory_bomb  # noqa: E402
 
 
 def free_port():
@@ -124,6 +138,34 @@ def cases(scale):
         False,
         ("(25,000,000, 2) zeros"),
     )
+    yield (
+        "GIF disposal bomb",
+        npz(features=features),
+        [gif_disposal_bomb(), small],
+        False,
+        "a 1x1 screen whose second frame declares 13000x13000, disposal 2",
+    )
+    yield (
+        "GIF frame bomb",
+        npz(features=features),
+        [gif_of_tiny_frames(300_000), small],
+        False,
+        "300,000 frames of 1x1",
+    )
+    yield (
+        "zip directory bomb",
+        zip_directory_bomb(1_000_000),
+        [small, small],
+        False,
+        "one array listed 1,000,000 times in the zip directory",
+    )
+    yield (
+        "small directory bomb",
+        zip_directory_bomb(18_000),
+        [small, small],
+        False,
+        "one array listed 18,000 times, within the archive size (read from its end record)",
+    )
     rng = np.random.default_rng(1)
     yield (
         "max features",
@@ -175,7 +217,13 @@ def measure(name, archive, animations, folder):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the limits")
-    parser.add_argument("--bound", type=float, default=400.0, help="MiB an upload may add")
+    parser.add_argument("--bound", type=float, default=400.0, help="MiB an accepted upload may add")
+    parser.add_argument(
+        "--refused-bound", type=float, default=50.0, help="MiB a refused upload may add"
+    )
+    parser.add_argument(
+        "--refused-seconds", type=float, default=2.0, help="seconds a refusal may take"
+    )
     args = parser.parse_args()
     print(f"load average: {os.getloadavg()[0]:.2f}")
     over = False
@@ -184,16 +232,21 @@ def main():
         for name, archive, animations, accepted, what in cases(args.scale):
             size = (len(archive) + sum(map(len, animations))) / 2**20
             response, before, after, seconds = measure(name, archive, animations, folder)
-            expected = 201 if accepted else 400
-            ok = response.status_code == expected
+            expected = (201,) if accepted else (400, 413)
+            ok = response.status_code in expected
             increase = after - before
-            over = over or increase > args.bound or not ok
+            bound = args.bound if accepted else args.refused_bound
+            slow = not accepted and seconds > args.refused_seconds
+            over = over or increase > bound or not ok or slow
             print(
                 f"{name:>12}: {what}; upload {size:.1f} MiB -> HTTP {response.status_code}"
                 f"{'' if ok else f' (expected {expected})'} in {seconds:.1f} s; "
                 f"peak RSS {before:.0f} -> {after:.0f} MiB (+{increase:.0f} MiB)"
             )
-    print(f"bound: +{args.bound:.0f} MiB per upload: {'exceeded' if over else 'held'}")
+    print(
+        f"bound: +{args.bound:.0f} MiB per upload, +{args.refused_bound:.0f} MiB and "
+        f"{args.refused_seconds:g} s per refused upload: {'exceeded' if over else 'held'}"
+    )
     return 1 if over else 0
 
 

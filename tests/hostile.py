@@ -140,3 +140,67 @@ def hostile_jsonl(draw):
     else:
         lines[i] = draw(st.binary(min_size=1, max_size=40)) + b"\xff\xfe"
     return b"\n".join(lines) + b"\n"
+
+
+# ----- memory and time bombs ------------------------------------------------------------------
+_GIF_PIXEL = b"\x02\x02\x44\x01\x00"
+"""LZW data of one pixel of colour 0: code size 2, one 2-byte sub-block (clear, 0, end), end."""
+
+
+def gif_of_frames(screen, frames):
+    """A GIF89a built block by block: a logical screen ``(width, height)`` with a two-colour
+    table, then one frame per ``(left, top, width, height, disposal)``, each holding the LZW
+    data of a single pixel (a decoder fills the rest of the frame)."""
+    out = bytearray(b"GIF89a" + struct.pack("<HHBBB", *screen, 0x80, 0, 0) + b"\0\0\0\xff\xff\xff")
+    for left, top, width, height, disposal in frames:
+        out += b"\x21\xf9\x04" + bytes([disposal << 2]) + b"\x04\x00\x00\x00"  # graphic control
+        out += b"\x2c" + struct.pack("<4HB", left, top, width, height, 0) + _GIF_PIXEL
+    return bytes(out + b"\x3b")
+
+
+def gif_disposal_bomb(side=13_000):
+    """A GIF of a 1 x 1 screen whose second frame declares ``side x side`` with disposal 2
+    (restore to background): Pillow allocates the frame's extent when it seeks to it."""
+    return gif_of_frames((1, 1), [(0, 0, 1, 1, 1), (0, 0, side, side, 2)])
+
+
+def gif_of_tiny_frames(n_frames=300_000):
+    """``n_frames`` frames of 1 x 1 pixels (6.9 MB for 300,000): within any pixel budget,
+    but each frame costs Pillow a seek and a conversion."""
+    return gif_of_frames((1, 1), [(0, 0, 1, 1, 1)] * n_frames)
+
+
+def zip_directory_bomb(n_entries=1_000_000):
+    """An ``.npz`` with one real array (``features``, (4, 3)) whose central directory lists it
+    ``n_entries`` times under distinct names (a ZIP64 end record holds the count): about
+    52 bytes per entry, all parsed by ``zipfile.ZipFile`` before anything can count them."""
+    buffer = io.BytesIO()
+    np.save(buffer, np.ones((4, 3)))
+    member = buffer.getvalue()
+    crc = zipfile.crc32(member)
+    name = b"features.npy"
+    local = struct.pack(
+        "<4s5H3L2H", b"PK\x03\x04", 20, 0, 0, 0, 0, crc, len(member), len(member), len(name), 0
+    )
+    out = bytearray(local + name + member)
+    directory_start = len(out)
+    for i in range(n_entries):
+        entry_name = name if i == 0 else b"f%07d.npy" % i
+        out += struct.pack(
+            "<4s6H3L5H2L", b"PK\x01\x02", 20, 20, 0, 0, 0, 0, crc, len(member), len(member),
+            len(entry_name), 0, 0, 0, 0, 0, 0,
+        )  # fmt: skip
+        out += entry_name
+    directory_size = len(out) - directory_start
+    record64 = len(out)
+    out += struct.pack(
+        "<4sQ2H2L4Q", b"PK\x06\x06", 44, 45, 45, 0, 0, n_entries, n_entries, directory_size,
+        directory_start,
+    )  # fmt: skip
+    out += struct.pack("<4sLQL", b"PK\x06\x07", 0, record64, 1)
+    count = min(n_entries, 0xFFFF)
+    out += struct.pack(
+        "<4s4H2LH", b"PK\x05\x06", 0, 0, count, count, min(directory_size, 0xFFFFFFFF),
+        min(directory_start, 0xFFFFFFFF), 0,
+    )  # fmt: skip
+    return bytes(out)

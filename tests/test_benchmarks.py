@@ -103,7 +103,15 @@ def test_upload_memory_benchmark_prints_every_case_and_the_bound():
     for case in ("tall frames", "many frames", "largest body", "zip bomb", "max features"):
         assert case in done.stdout
     assert "zip bomb: (25,000,000, 2) zeros" in done.stdout and "HTTP 400" in done.stdout
-    assert "bound: +400 MiB per upload: held" in done.stdout
+    for bomb, status in [
+        ("GIF disposal bomb", 400),
+        ("GIF frame bomb", 400),
+        ("zip directory bomb", 413),
+        ("small directory bomb", 400),
+    ]:
+        line = next(line for line in done.stdout.splitlines() if line.strip().startswith(bomb))
+        assert f"HTTP {status} in" in line, line
+    assert "+50 MiB and 2 s per refused upload: held" in done.stdout
 
 
 def test_reliability_benchmark_prints_both_tables_with_nothing_broken():

@@ -3,19 +3,26 @@
 ``numpy.load`` trusts an archive: it inflates a member in full before its
 shape can be checked, lets a 300-byte file claim a 30 GiB array, and reports
 a truncated or corrupt file as whichever of five exception types the layer
-that noticed raises. :func:`read_npz` reads the zip directory and each
-member's ``.npy`` header (shape, dtype, compressed and uncompressed sizes)
-first, refuses what is not a plain numeric or text array, what is larger
-than the caller allows and what does not add up (a header whose shape does
-not match the member's size), and only then inflates, at most the sizes the
-headers promised. Every refusal is an :class:`~dempref.errors.InputError`
-that names the file and says what was expected.
+that noticed raises; :class:`zipfile.ZipFile` parses every entry of the zip
+directory before the members can be counted (a directory of a million
+entries: half a minute and 500 MiB). :func:`read_npz` first reads the
+archive's end-of-central-directory record (and its ZIP64 record, if any)
+itself, where :mod:`zipfile` will find it, and refuses a directory of more
+than :data:`MAX_MEMBERS` entries or :data:`MAX_DIRECTORY_BYTES` bytes before
+``ZipFile`` parses it. It then reads the zip directory and each member's
+``.npy`` header (shape, dtype, compressed and uncompressed sizes), refuses
+what is not a plain numeric or text array, what is larger than the caller
+allows and what does not add up (a header whose shape does not match the
+member's size), and only then inflates, at most the sizes the headers
+promised. Every refusal is an :class:`~dempref.errors.InputError` that names
+the file and says what was expected.
 """
 
 from __future__ import annotations
 
 import io
 import os
+import struct
 import zipfile
 import zlib
 from collections.abc import Callable
@@ -29,6 +36,10 @@ from dempref.errors import InputError
 
 MAX_MEMBERS = 64
 """Most arrays an archive may hold."""
+
+MAX_DIRECTORY_BYTES = MAX_MEMBERS * 1024
+"""Largest zip central directory accepted (bytes): an entry of an ``.npz`` written by
+NumPy takes 46 bytes and its name (plus a ZIP64 extra field for large members)."""
 
 DEFAULT_MAX_BYTES = 4 << 30
 """Default bound on the decoded size of all arrays of one archive (bytes)."""
@@ -105,6 +116,7 @@ def read_npz(
         except OSError as exc:
             raise InputError(f"{where} cannot be read ({exc.strerror}).") from None
     _check_magic(data, where)
+    _check_directory(data, where)
     try:
         archive = zipfile.ZipFile(io.BytesIO(data))
     except _READ_ERRORS:
@@ -131,6 +143,58 @@ def _check_magic(data: bytes, where: str) -> None:
         raise InputError(
             f"{where} is not an .npz archive (it does not start like a zip file); "
             "write it with numpy.savez."
+        )
+
+
+_EOCD = struct.Struct("<4s4H2LH")  # end of central directory (22 bytes)
+_EOCD64_LOCATOR = struct.Struct("<4sLQL")  # ZIP64 end of central directory locator (20 bytes)
+_EOCD64 = struct.Struct("<4sQ2H2L4Q")  # ZIP64 end of central directory record (56 bytes)
+
+
+def directory_size(data: bytes) -> tuple[int, int] | None:
+    """The number of entries and the bytes of a zip archive's central directory, read from
+    its end records as :mod:`zipfile` finds them (without a comment, the last 22 bytes;
+    else the last signature in the final 64 KiB; the ZIP64 record just before its
+    locator); ``None`` if there is no end record.
+
+    Returns:
+        ``(entries, directory_bytes)``; the entry count is the larger of the record's
+        two counts (this disk's and the total).
+    """
+    end = len(data) - _EOCD.size
+    if end < 0:
+        return None
+    if not (data[end : end + 4] == b"PK\x05\x06" and data[-2:] == b"\0\0"):
+        start = max(len(data) - (1 << 16) - _EOCD.size, 0)
+        end = data.rfind(b"PK\x05\x06", start)
+        if end < 0 or end + _EOCD.size > len(data):
+            return None
+    _, _, _, this_disk, total, size, _, _ = _EOCD.unpack_from(data, end)
+    entries = max(this_disk, total)
+    locator = end - _EOCD64_LOCATOR.size
+    if locator >= 0 and data[locator : locator + 4] == b"PK\x06\x07":
+        record = locator - _EOCD64.size
+        if record >= 0 and data[record : record + 4] == b"PK\x06\x06":
+            fields = _EOCD64.unpack_from(data, record)
+            entries, size = max(fields[6], fields[7]), fields[8]
+    return entries, size
+
+
+def _check_directory(data: bytes, where: str) -> None:
+    """Refuse a zip directory too large to parse, from the end records alone."""
+    found = directory_size(data)
+    if found is None:
+        return  # ZipFile refuses it as not a zip file
+    entries, size = found
+    if entries > MAX_MEMBERS:
+        raise InputError(
+            f"{where} lists {entries:,} files in its zip directory; an .npz holds at most "
+            f"{MAX_MEMBERS} arrays."
+        )
+    if size > MAX_DIRECTORY_BYTES:
+        raise InputError(
+            f"{where} has a zip directory of {size:,} bytes; at most {MAX_DIRECTORY_BYTES:,} "
+            f"are accepted ({MAX_MEMBERS} arrays with short names). Write it with numpy.savez."
         )
 
 

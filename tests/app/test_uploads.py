@@ -188,3 +188,160 @@ def test_hypothesis_hostile_archives_never_reach_a_5xx(client, data):
     response = _post(client, archive, [("a.gif", _gif(2, 8))] * 2)
     assert response.status_code in (201, 400), response.text
     assert response.json()["detail" if response.status_code == 400 else "id"]
+
+
+# ----- bombs: refused from the file's own structure, before a decoder sees it ------------------
+def _never_opened(monkeypatch):
+    import PIL.Image
+
+    monkeypatch.setattr(PIL.Image, "open", lambda *a, **k: pytest.fail("Pillow opened the GIF"))
+
+
+def test_a_gif_disposal_bomb_is_refused_before_pillow_opens_it(client, monkeypatch):
+    """85 bytes whose second frame declares 13,000 x 13,000 with disposal 2: Pillow would
+    allocate the frame's extent (640 MiB) on seeking to it."""
+    from hostile import gif_disposal_bomb
+
+    _never_opened(monkeypatch)
+    response = _post(client, _npz(features=np.eye(2, 3)), [("a.gif", gif_disposal_bomb())] * 2)
+    assert response.status_code == 400, response.text
+    detail = response.json()["detail"]
+    assert "frame 1 of 13000x13000" in detail and "at most 4096" in detail
+
+
+def test_a_frame_placed_off_the_screen_is_counted_on_the_canvas_it_makes(client, monkeypatch):
+    """A small frame at (4000, 4000) makes Pillow grow the canvas to include it."""
+    from hostile import gif_of_frames
+
+    _never_opened(monkeypatch)
+    data = gif_of_frames((8, 8), [(0, 0, 8, 8, 1), (4000, 4000, 200, 200, 1)])
+    response = _post(client, _npz(features=np.eye(2, 3)), [("a.gif", data)] * 2)
+    assert response.status_code == 400
+    assert "canvas of 4200x4200" in response.json()["detail"]
+
+
+def test_a_huge_logical_screen_is_refused(client, monkeypatch):
+    from hostile import gif_of_frames
+
+    _never_opened(monkeypatch)
+    data = gif_of_frames((60_000, 2), [(0, 0, 1, 1, 1)])
+    response = _post(client, _npz(features=np.eye(2, 3)), [("a.gif", data)] * 2)
+    assert response.status_code == 400 and "logical screen of 60000x2" in response.json()["detail"]
+
+
+def test_a_gif_of_300000_tiny_frames_is_refused_by_its_frame_count(client, monkeypatch):
+    from dempref.app.uploads import MAX_ANIMATION_FRAMES
+    from hostile import gif_of_tiny_frames
+
+    _never_opened(monkeypatch)
+    data = gif_of_tiny_frames(300_000)
+    response = _post(client, _npz(features=np.eye(2, 3)), [("a.gif", data), ("b.gif", _gif())])
+    assert response.status_code == 400
+    assert f"more than {MAX_ANIMATION_FRAMES:,} frames" in response.json()["detail"]
+
+
+def test_as_many_frames_as_allowed_are_decoded(client, monkeypatch):
+    from dempref.app import uploads
+    from hostile import gif_of_frames
+
+    monkeypatch.setattr(uploads, "MAX_ANIMATION_FRAMES", 40)
+    frames = [(0, 0, 1, 1, 1)] * 40
+    ok = _post(client, _npz(features=np.eye(2, 3)), [("a.gif", gif_of_frames((1, 1), frames))] * 2)
+    assert ok.status_code == 201, ok.text
+    one_more = gif_of_frames((1, 1), frames + frames[:1])
+    refused = _post(client, _npz(features=np.eye(2, 3)), [("a.gif", one_more)] * 2)
+    assert refused.status_code == 400 and "more than 40 frames" in refused.json()["detail"]
+
+
+@pytest.mark.parametrize(
+    "damage, words",
+    [
+        (lambda d: d[:20], "ends inside"),
+        (lambda d: d[:19] + b"\x99" + d[19:], "byte 0x99 at offset 19"),
+        (lambda d: d[:10], "shorter than its header"),
+    ],
+    ids=["truncated-in-a-block", "stray-byte", "no-screen"],
+)
+def test_a_gif_whose_blocks_do_not_parse_is_refused_unopened(client, monkeypatch, damage, words):
+    from hostile import gif_of_frames
+
+    _never_opened(monkeypatch)
+    data = damage(gif_of_frames((4, 4), [(0, 0, 4, 4, 1)] * 3))
+    response = _post(client, _npz(features=np.eye(2, 3)), [("a.gif", data)] * 2)
+    assert response.status_code == 400 and words in response.json()["detail"]
+
+
+def test_the_layout_matches_what_pillow_decodes():
+    """The block reader counts the frames and the canvas Pillow itself ends up with."""
+    from PIL import Image
+
+    from dempref.app.uploads import gif_layout
+
+    for n_frames, size in [(1, 8), (7, 33), (40, 5)]:
+        data = _gif(n_frames, size)
+        layout = gif_layout(data)
+        with Image.open(io.BytesIO(data)) as image:
+            assert layout.n_frames == image.n_frames
+            image.seek(image.n_frames - 1)
+            assert (layout.width, layout.height) == image.size
+
+
+def test_decoding_is_bounded_in_time(client, monkeypatch):
+    from dempref.app import uploads
+
+    monkeypatch.setattr(uploads, "MAX_DECODE_SECONDS", 0.0)
+    response = _post(client, _npz(features=np.eye(2, 3)), [("a.gif", _gif(3, 8))] * 2)
+    assert response.status_code == 400
+    assert "took more than 0 s" in response.json()["detail"]
+
+
+def test_a_zip_directory_of_a_million_entries_is_refused_before_zipfile_parses_it(monkeypatch):
+    """The .npz of the issue: one real array, 1,000,000 directory entries (55 MiB)."""
+    import zipfile as zipfile_module
+
+    from dempref.archives import read_npz
+    from dempref.errors import InputError
+    from hostile import zip_directory_bomb
+
+    bomb = zip_directory_bomb(1_000_000)
+    monkeypatch.setattr(
+        zipfile_module, "ZipFile", lambda *a, **k: pytest.fail("ZipFile parsed the directory")
+    )
+    with pytest.raises(InputError, match="lists 1,000,000 files in its zip directory"):
+        read_npz(bomb)
+
+
+def test_a_large_directory_with_a_small_count_is_refused_by_its_size():
+    """The count fields can lie; zipfile parses as many bytes as the directory size says."""
+    from dempref.archives import MAX_DIRECTORY_BYTES, read_npz
+    from dempref.errors import InputError
+    from hostile import zip_directory_bomb
+
+    bomb = bytearray(zip_directory_bomb(5_000))
+    for signature, offsets in ((b"PK\x06\x06", (24, 32)), (b"PK\x05\x06", (8, 10))):
+        at = bomb.rindex(signature)
+        for offset in offsets:  # both counts say 1
+            size = 8 if signature == b"PK\x06\x06" else 2
+            bomb[at + offset : at + offset + size] = (1).to_bytes(size, "little")
+    with pytest.raises(InputError, match=f"at most {MAX_DIRECTORY_BYTES:,}"):
+        read_npz(bytes(bomb))
+
+
+def test_an_archive_with_a_small_directory_is_still_read():
+    from dempref.archives import read_npz
+    from hostile import zip_directory_bomb
+
+    arrays = read_npz(zip_directory_bomb(1))
+    np.testing.assert_array_equal(arrays["features"], np.ones((4, 3)))
+
+
+def test_the_directory_bomb_upload_is_refused_before_it_is_read(client):
+    from dempref.app.uploads import MAX_ARCHIVE_BYTES
+    from hostile import zip_directory_bomb
+
+    response = _post(client, zip_directory_bomb(1_000_000), [("a.gif", _gif())] * 2)
+    assert response.status_code == 413, response.text
+    assert f"at most {MAX_ARCHIVE_BYTES:,}" in response.json()["detail"]
+    small_bomb = _post(client, zip_directory_bomb(10_000), [("a.gif", _gif())] * 2)
+    assert small_bomb.status_code == 400
+    assert "lists 10,000 files" in small_bomb.json()["detail"]

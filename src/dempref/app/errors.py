@@ -10,9 +10,11 @@ class AppError(DemprefError):
 
     status = 400
 
-    def __init__(self, message: str) -> None:
+    def __init__(self, message: str, *, retry_after: float | None = None) -> None:
         super().__init__(message)
         self.message = message
+        self.retry_after = None if retry_after is None else max(1, int(retry_after + 0.999))
+        """Whole seconds for the ``Retry-After`` header (429, 503), or ``None``."""
 
 
 class BadRequest(AppError, ValueError):
@@ -35,6 +37,12 @@ class Conflict(AppError):
     """The request does not fit the session's state: stale query, already answered (409)."""
 
     status = 409
+
+
+class TooLarge(AppError):
+    """A request body or one of its parts is larger than accepted (413)."""
+
+    status = 413
 
 
 class Unavailable(AppError):

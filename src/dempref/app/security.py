@@ -151,8 +151,7 @@ class TooManyRequests(AppError):
     status = 429
 
     def __init__(self, message: str, retry_after: float) -> None:
-        super().__init__(message)
-        self.retry_after = max(1, int(retry_after + 0.999))
+        super().__init__(message, retry_after=retry_after)
 
 
 @dataclass(frozen=True)

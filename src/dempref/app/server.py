@@ -32,7 +32,7 @@ from fastapi.staticfiles import StaticFiles
 from dempref._checks import check_positive_int
 from dempref.app.errors import AppError, BadRequest
 from dempref.app.routes import domains, media, sessions, study, uploads
-from dempref.app.security import TooManyRequests, WebSecurity
+from dempref.app.security import WebSecurity
 from dempref.app.sessions import SessionManager
 from dempref.app.store import Store
 from dempref.app.teleop import TeleopManager
@@ -184,9 +184,7 @@ def create_app(
 
     @app.exception_handler(AppError)
     async def app_error(request: Request, exc: AppError) -> JSONResponse:
-        headers = (
-            {"Retry-After": str(exc.retry_after)} if isinstance(exc, TooManyRequests) else None
-        )
+        headers = None if exc.retry_after is None else {"Retry-After": str(exc.retry_after)}
         return JSONResponse({"detail": exc.message}, status_code=exc.status, headers=headers)
 
     @app.exception_handler(DemprefError)

@@ -1,25 +1,35 @@
 """Uploaded trajectory sets: an ``.npz`` of features with one GIF or video per trajectory.
 
-Everything is bounded before it is decoded. The archive's headers are read
-first (:func:`dempref.archives.read_npz`): a shape over the limits is refused
-before a byte is inflated. An animation's type is read from its bytes, not
-its name. Frames are decoded one at a time, each counted against a pixel
-budget *before* it is decoded, and only small copies of the frames the strip
-keeps are held, so the memory of an upload does not grow with its length.
+Everything is bounded before it is decoded. The archive is refused unread if
+it is larger than the largest set could be, and its headers are read first
+(:func:`dempref.archives.read_npz`: the zip directory's size from its end
+record, then each array's shape): a shape over the limits is refused before a
+byte is inflated. An animation's type is read from its bytes, not its name.
+A GIF's block structure is read first (:func:`gif_layout`: the logical
+screen, every frame's declared size and position, the number of frames), so
+that a frame that would make Pillow allocate more than the limits, or more
+frames than :data:`MAX_ANIMATION_FRAMES`, is refused before Pillow opens the
+file; a video's size and length come from its container's header. Frames are
+then decoded one at a time, each counted against a pixel budget, within
+:data:`MAX_DECODE_SECONDS` for the whole upload, and only small copies of the
+frames the strip keeps are held, so the memory of an upload does not grow
+with its length.
 """
 
 from __future__ import annotations
 
 import io
-import itertools
 import secrets
+import struct
+import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import PurePath
 
 import numpy as np
 
 from dempref import media
-from dempref.app.errors import BadRequest
+from dempref.app.errors import BadRequest, TooLarge
 from dempref.app.store import Store
 from dempref.archives import Member, read_npz
 from dempref.errors import DependencyNotInstalled, InputError
@@ -44,6 +54,20 @@ MAX_ANIMATION_PIXELS = 1 << 27
 MAX_UPLOAD_PIXELS = 1 << 30
 """Most pixels decoded over all animations of one upload."""
 
+MAX_ANIMATION_FRAMES = 3000
+"""Most frames of one animation (two minutes at 25 frames per second). A GIF of 300,000
+frames of 1 x 1 pixels is within the pixel budget but took Pillow three minutes."""
+
+MAX_DECODE_SECONDS = 60.0
+"""Longest the animations of one upload may take to decode (seconds)."""
+
+MAX_FEATURES_BYTES = MAX_TRAJECTORIES * MAX_FEATURES * 8 + (1 << 16)
+"""Most bytes the arrays of the features archive may decode to."""
+
+MAX_ARCHIVE_BYTES = MAX_FEATURES_BYTES + (1 << 18)
+"""Largest features archive accepted (bytes): the arrays, their headers and the zip
+records around them. A larger file is refused before it is read into memory."""
+
 MEDIA_TYPES = {".gif": "image/gif", ".mp4": "video/mp4", ".webm": "video/webm"}
 """Accepted file name extensions and the type their bytes must have."""
 
@@ -63,11 +87,20 @@ def sniff(data: bytes) -> str | None:
 
 
 class PixelBudget:
-    """Pixels still allowed: per animation and over the whole upload."""
+    """Pixels still allowed, per animation and over the whole upload, and the time left
+    to decode them.
 
-    def __init__(self, total: int) -> None:
+    Args:
+        total: pixels allowed over the whole upload.
+        seconds: time allowed to decode the whole upload (default
+            :data:`MAX_DECODE_SECONDS`).
+    """
+
+    def __init__(self, total: int, seconds: float | None = None) -> None:
         self.total = total
         self.animation = 0
+        self.seconds = MAX_DECODE_SECONDS if seconds is None else seconds
+        self.deadline = time.monotonic() + self.seconds
 
     def start(self) -> None:
         """A new animation begins."""
@@ -97,8 +130,17 @@ class PixelBudget:
             )
 
     def take(self, width: int, height: int, what: str) -> None:
-        """Count one frame of ``width x height``, before it is decoded (see :meth:`check`)."""
+        """Count one frame of ``width x height``, before it is decoded (see :meth:`check`).
+
+        Raises:
+            BadRequest: as :meth:`check`, or the upload's decoding time is up.
+        """
         self.check(width, height, what)
+        if time.monotonic() > self.deadline:
+            raise BadRequest(
+                f"decoding the animations of this upload took more than {self.seconds:.0f} s "
+                f"(stopped at {what}); upload shorter or smaller animations."
+            )
         self.animation -= width * height
         self.total -= width * height
 
@@ -117,11 +159,12 @@ def store_trajectory_set(
     Raises:
         BadRequest: on any malformed part.
     """
+    check_archive_size(len(features_npz))
     try:
         arrays = read_npz(
             features_npz,
             label="`features`",
-            max_bytes=MAX_TRAJECTORIES * MAX_FEATURES * 8 + (1 << 16),
+            max_bytes=MAX_FEATURES_BYTES,
             check=_check_members,
         )
         stored_names = arrays["names"].tolist() if "names" in arrays else None
@@ -151,6 +194,19 @@ def store_trajectory_set(
     np.save(buffer, query_set.features, allow_pickle=False)
     store.put_trajectory_set(set_id, buffer.getvalue(), stored_names, rows)
     return set_id
+
+
+def check_archive_size(n_bytes: int) -> None:
+    """Refuse a features archive of ``n_bytes`` larger than any acceptable set's.
+
+    Raises:
+        TooLarge: the archive is over :data:`MAX_ARCHIVE_BYTES` (413).
+    """
+    if n_bytes > MAX_ARCHIVE_BYTES:
+        raise TooLarge(
+            f"`features` is {n_bytes:,} bytes; an .npz of at most {MAX_TRAJECTORIES} x "
+            f"{MAX_FEATURES} features takes at most {MAX_ARCHIVE_BYTES:,}."
+        )
 
 
 def _check_members(members: dict[str, Member]) -> None:
@@ -208,13 +264,108 @@ def _frames(
         raise BadRequest(f"{what} cannot be decoded as {kind}; is the file complete?") from None
 
 
+@dataclass(frozen=True)
+class GifLayout:
+    """What a GIF's blocks declare, before any pixel is decoded.
+
+    Attributes:
+        width, height: the canvas Pillow composes the frames on: the logical screen,
+            grown to every frame's extent (its position plus its size).
+        n_frames: the number of image descriptors (frames).
+        largest_frame: the most pixels one frame declares.
+    """
+
+    width: int
+    height: int
+    n_frames: int
+    largest_frame: int
+
+
+def gif_layout(data: bytes, what: str = "the GIF") -> GifLayout:
+    """Read a GIF's block structure (GIF89a specification): the logical screen descriptor,
+    then extensions and image descriptors up to the trailer, skipping every data
+    sub-block. No pixel is decoded and nothing is allocated with the sizes read.
+
+    A frame over the size limits or one frame more than :data:`MAX_ANIMATION_FRAMES`
+    is refused as soon as it is read. The structure is read strictly: a byte that
+    starts no block, or a file that ends inside a block, is refused (Pillow would skip
+    or guess; what it would then decode has not been checked).
+
+    Raises:
+        BadRequest: the file is not a well-formed GIF, a frame or the canvas is over
+            :data:`MAX_SIDE` / :data:`MAX_FRAME_PIXELS`, or it has too many frames.
+    """
+    size = len(data)
+
+    def malformed(reason: str) -> BadRequest:
+        return BadRequest(f"{what} is not a well-formed GIF ({reason}); is the file complete?")
+
+    def skip_sub_blocks(pos: int) -> int:
+        while True:
+            if pos >= size:
+                raise malformed("it ends inside a block")
+            length = data[pos]
+            pos += 1 + length
+            if length == 0:
+                return pos
+
+    def check_side(width: int, height: int, kind: str) -> None:
+        if width > MAX_SIDE or height > MAX_SIDE or width * height > MAX_FRAME_PIXELS:
+            raise BadRequest(
+                f"{what} declares {kind} {width}x{height}; at most {MAX_SIDE} pixels a side "
+                f"and {MAX_FRAME_PIXELS:,} a frame are accepted. Scale it down."
+            )
+
+    if size < 13:
+        raise malformed("it is shorter than its header")
+    width, height, flags = struct.unpack_from("<HHB", data, 6)
+    check_side(width, height, "a logical screen of")
+    pos = 13 + (3 << ((flags & 7) + 1) if flags & 0x80 else 0)
+    n_frames = largest = 0
+    while pos < size:  # the end of the file ends the frames, as the trailer does
+        block = data[pos]
+        pos += 1
+        if block == 0x3B:  # trailer
+            break
+        if block == 0x21:  # extension: a label, then data sub-blocks
+            pos = skip_sub_blocks(pos + 1)
+        elif block == 0x2C:  # image descriptor
+            if pos + 9 > size:
+                raise malformed("it ends inside an image descriptor")
+            left, top, frame_width, frame_height, frame_flags = struct.unpack_from(
+                "<4HB", data, pos
+            )
+            check_side(frame_width, frame_height, f"frame {n_frames} of")
+            width, height = max(width, left + frame_width), max(height, top + frame_height)
+            check_side(width, height, f"frame {n_frames} at ({left}, {top}), on a canvas of")
+            pos += 9
+            if frame_flags & 0x80:  # local colour table
+                pos += 3 << ((frame_flags & 7) + 1)
+            pos = skip_sub_blocks(pos + 1)  # the LZW code size, then the image data
+            n_frames += 1
+            largest = max(largest, frame_width * frame_height)
+            if n_frames > MAX_ANIMATION_FRAMES:
+                raise BadRequest(
+                    f"{what} has more than {MAX_ANIMATION_FRAMES:,} frames; shorten it or "
+                    "lower its frame rate."
+                )
+        else:
+            raise malformed(f"byte 0x{block:02x} at offset {pos - 1} starts no GIF block")
+    return GifLayout(width, height, n_frames, largest)
+
+
 def _gif_frames(data: bytes, budget: PixelBudget, what: str) -> Iterator[tuple[np.ndarray, float]]:
+    layout = gif_layout(data, what)
+    if not layout.n_frames:
+        raise BadRequest(f"{what} has no frames.")
+    # Pillow composes every frame on the whole canvas: that is what each one costs.
+    budget.check(layout.width, layout.height, what, layout.n_frames)
     try:
         from PIL import Image
     except ImportError:
         raise DependencyNotInstalled("pillow", "app") from None
     with Image.open(io.BytesIO(data), formats=["GIF"]) as image:
-        for index in itertools.count():
+        for index in range(layout.n_frames):  # never a frame the layout did not check
             try:
                 image.seek(index)
             except EOFError:
@@ -237,10 +388,20 @@ def _video_frames(
     fps = float(meta.get("fps") or 10.0)
     # The container's header gives the size and length: refuse before ffmpeg decodes.
     n_expected = int(float(meta.get("duration") or 0.0) * fps)
+    _check_frame_count(n_expected, what)
     budget.check(width, height, what, max(1, n_expected))
-    for frame in iio.imiter(data, extension=extension):
+    for n_frames, frame in enumerate(iio.imiter(data, extension=extension), start=1):
+        _check_frame_count(n_frames, what)
         budget.take(width, height, what)
         yield np.asarray(frame), 1.0 / fps
+
+
+def _check_frame_count(n_frames: int, what: str) -> None:
+    if n_frames > MAX_ANIMATION_FRAMES:
+        raise BadRequest(
+            f"{what} has more than {MAX_ANIMATION_FRAMES:,} frames; shorten it or lower its "
+            "frame rate."
+        )
 
 
 def _strip_frames(

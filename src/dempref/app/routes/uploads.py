@@ -22,10 +22,14 @@ def router(manager: SessionManager, heavy: Heavy) -> APIRouter:
 
         A session then uses it with ``"domain": "upload:<id>"``.
         """
-        from dempref.app.uploads import store_trajectory_set
+        from dempref.app.uploads import MAX_ARCHIVE_BYTES, check_archive_size, store_trajectory_set
 
+        # The parts wait in temporary files; a features part larger than any set's is
+        # refused before it is read into memory (a zip directory bomb is 52 MiB).
+        check_archive_size(features.size or 0)
+        archive = await features.read(MAX_ARCHIVE_BYTES + 1)
+        check_archive_size(len(archive))
         blobs = [(m.filename or "", await m.read()) for m in media]
-        archive = await features.read()
         set_id = await heavy(store_trajectory_set, manager.store, archive, blobs, names)
         return {"id": set_id, "domain": f"upload:{set_id}"}
 
