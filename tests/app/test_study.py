@@ -36,7 +36,9 @@ def test_a_participant_runs_through_a_study(client):
         step = client.get(f"/api/participants/{pid}/query", headers=headers).json()
         assert step["stage"] == "question" and step["position"] == position and step["total"] == 4
         assert "progress" not in step["query"]  # nothing that names the algorithm
-        seen_sessions.append(step["query"]["options"][0]["player_url"].split("/")[5])
+        media_id = step["query"]["options"][0]["player_url"].split("/")[5]  # opaque
+        store = client.app.state.manager.store
+        seen_sessions.append(store.participant_media(pid, media_id)[0])
         # The survey items are required.
         missing = client.post(
             f"/api/participants/{pid}/answers",

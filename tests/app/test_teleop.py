@@ -155,3 +155,53 @@ def test_teleop_episode_belongs_to_its_session(client, start_session):
     assert client.delete(delete, headers=other_auth).status_code == 404
     step = f"/api/sessions/{session_id}/teleop/{tid}/step"
     assert client.post(step, json={"action": [0.0, 0.0]}, headers=auth).status_code == 200
+
+
+@pytest.mark.parametrize("stored", [False, True], ids=["one-process", "store"])
+def test_the_33rd_episode_is_a_503_and_no_client_holds_more_than_8(tmp_path, stored):
+    """32 live episodes at most (the 33rd: 503 with Retry-After), 8 per client (the 9th
+    from one client: 429), so four clients are needed to fill the server."""
+    from dempref.app.errors import AppError
+    from dempref.app.store import Store
+    from dempref.app.teleop import MAX_EPISODES, MAX_PER_CLIENT
+    from dempref.domains import make
+
+    domain = make("lunar_lander")
+    store = Store(tmp_path / "teleop.sqlite") if stored else None
+    manager = TeleopManager(store=store, domains=lambda name: domain)
+    assert (MAX_EPISODES, MAX_PER_CLIENT) == (32, 8)
+    try:
+        for k in range(MAX_PER_CLIENT):
+            manager.start(f"s{k}", "lunar_lander", domain, client="198.51.100.1")
+        with pytest.raises(AppError) as greedy:
+            manager.start("s-more", "lunar_lander", domain, client="198.51.100.1")
+        assert greedy.value.status == 429 and 100 <= greedy.value.retry_after <= 120
+        assert "8 live teleoperation episodes" in greedy.value.message
+        for k in range(MAX_EPISODES - MAX_PER_CLIENT):
+            manager.start(f"t{k}", "lunar_lander", domain, client=f"192.0.2.{k // 8}")
+        with pytest.raises(AppError) as full:
+            manager.start("u", "lunar_lander", domain, client="203.0.113.1")
+        assert full.value.status == 503 and 100 <= full.value.retry_after <= 120
+        assert "all 32 live teleoperation episodes are taken" in full.value.message
+    finally:
+        manager.close()
+        if store is not None:
+            store.close()
+
+
+def test_a_full_server_answers_503_with_retry_after(client, start_session):
+    client.app.state.teleop.max_episodes = 1
+    _start(client, start_session, "lunar_lander")
+    other, auth = start_session(client, domain="lunar_lander")
+    response = client.post(f"/api/sessions/{other}/teleop", headers=auth)
+    assert response.status_code == 503
+    assert 1 <= int(response.headers["Retry-After"]) <= 120
+    assert "try again in" in response.json()["detail"]
+
+
+def test_one_client_over_its_share_gets_429_with_retry_after(client, start_session):
+    client.app.state.teleop.max_per_client = 1
+    _start(client, start_session, "lunar_lander")
+    other, auth = start_session(client, domain="lunar_lander")
+    response = client.post(f"/api/sessions/{other}/teleop", headers=auth)
+    assert response.status_code == 429 and int(response.headers["Retry-After"]) >= 1

@@ -1,4 +1,5 @@
-"""Web security of the app: trusted hosts, same-origin writes, security headers, rate limits.
+"""Web security of the app: trusted hosts, same-origin writes, security headers, rate limits,
+and which client a request comes from.
 
 :class:`WebSecurity` is one ASGI middleware doing three checks on every request:
 
@@ -8,11 +9,13 @@
   cannot talk to the app;
 - a state-changing request (any method but GET, HEAD and OPTIONS) that says
   where it comes from (``Origin``, else ``Referer``, else ``Sec-Fetch-Site``)
-  must come from the app's own origin. Browsers send ``Origin`` on every
-  cross-origin POST, so a form or script on another site, or on another port
-  of the same machine (which ``SameSite`` cookies count as the same site), is
-  refused; scripts that send none of these headers are not browsers and
-  carry no ambient cookie authority;
+  must come from the app's own origin: the same scheme, host and port (as
+  Django compares them; a missing port is the scheme's default). Browsers send
+  ``Origin`` on every cross-origin POST, so a form or script on another site,
+  on another port of the same machine (which ``SameSite`` cookies count as
+  the same site) or over another scheme, is refused, as is an empty or
+  ``null`` ``Origin``; scripts that send none of these headers are not
+  browsers and carry no ambient cookie authority;
 - every response carries a Content-Security-Policy for the app's own origin,
   ``X-Content-Type-Options: nosniff`` and ``Referrer-Policy``.
 
@@ -20,22 +23,32 @@ A session (and a study's participant) is opened by an unguessable token
 (:func:`new_token`) of which the store keeps only the hash (:func:`token_hash`).
 
 :class:`RateLimits` counts attempts per client in the store, so every worker
-process on the database sees the same counts.
+process on the database sees the same counts. The client is the address the
+connection comes from (:func:`client_address`). ``X-Forwarded-For`` and
+``X-Forwarded-Proto`` are believed only from the reverse proxies named by
+``trusted_proxies`` (``dempref serve --trusted-proxy ADDR``; none by default):
+the app (:func:`~dempref.app.server.create_app`) is wrapped in uvicorn's
+proxy-headers middleware for exactly those addresses, and ``dempref serve``
+turns off uvicorn's own, which would believe them from 127.0.0.1. Anyone else who sends
+the headers (to rotate through made-up addresses past a rate limit) is
+counted under the address they connect from.
 """
 
 from __future__ import annotations
 
 import hashlib
 import hmac
+import ipaddress
 import secrets
 import time
-from collections.abc import Iterable
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, replace
 from typing import Any
 from urllib.parse import urlsplit
 
 from dempref.app.errors import AppError, Forbidden
 from dempref.app.store import Store
+from dempref.errors import InputError
 
 DEFAULT_HOSTS = ("localhost", "127.0.0.1", "::1")
 """Hosts always served, besides the bound one."""
@@ -64,12 +77,68 @@ SECURITY_HEADERS = [
 ]
 
 
+DEFAULT_PORTS = {"http": 80, "https": 443}
+
+
 def host_name(value: str) -> str:
     """The host of a ``Host`` header or a URL's netloc, lower case, without port or brackets."""
     value = value.strip().lower()
     if value.startswith("["):
         return value[1 : value.find("]")] if "]" in value else value
     return value.rsplit(":", 1)[0] if value.count(":") == 1 else value
+
+
+def host_port(value: str) -> int | None:
+    """The port of a ``Host`` header (``None`` if it names none, or an unreadable one)."""
+    value = value.strip()
+    tail = value[value.find("]") + 1 :] if value.startswith("[") else value
+    if tail.count(":") != 1:
+        return None
+    text = tail.rsplit(":", 1)[1]
+    return int(text) if text.isdigit() and int(text) <= 65535 else None
+
+
+def origin_of(url: str) -> tuple[str, str, int] | None:
+    """``(scheme, host, port)`` of a URL (the port the scheme's default if none is given),
+    or ``None`` if it has no scheme and host or an invalid port."""
+    try:
+        parts = urlsplit(url.strip())
+        port = parts.port
+    except ValueError:
+        return None
+    scheme, host = parts.scheme.lower(), (parts.hostname or "").lower()
+    if not scheme or not host:
+        return None
+    port = port if port is not None else DEFAULT_PORTS.get(scheme)
+    return None if port is None else (scheme, host, port)
+
+
+def client_address(request: Any) -> str:
+    """The address a request comes from: the connection's peer, or, behind a trusted
+    proxy, the client that proxy names in ``X-Forwarded-For``."""
+    client = getattr(request, "client", None)
+    return client.host if client and client.host else ""
+
+
+def check_trusted_proxies(proxies: Iterable[str]) -> tuple[str, ...]:
+    """The trusted proxy addresses, each checked to be an IP address or network.
+
+    Raises:
+        InputError: an entry is neither (a host name would be a guess; ``*`` trusts
+            anyone to name their own address).
+    """
+    checked = []
+    for proxy in proxies:
+        text = str(proxy).strip()
+        try:
+            ipaddress.ip_network(text, strict=False)
+        except ValueError:
+            raise InputError(
+                f"--trusted-proxy {text!r} is not an IP address or network; name the reverse "
+                "proxy by its address as this server sees it, e.g. 127.0.0.1 or 10.0.0.0/8."
+            ) from None
+        checked.append(text)
+    return tuple(checked)
 
 
 class WebSecurity:
@@ -118,13 +187,15 @@ class WebSecurity:
             )
         if scope["method"] in SAFE_METHODS:
             return None
-        source = headers.get("origin") or headers.get("referer")
+        source = headers["origin"] if "origin" in headers else headers.get("referer")
         if source is not None:
-            parts = urlsplit(source)
-            if source == "null" or parts.netloc.lower() != host.lower():
+            scheme = str(scope.get("scheme") or "http").lower()
+            port = host_port(host)
+            own = (scheme, host_name(host), port if port is not None else DEFAULT_PORTS[scheme])
+            if origin_of(source) != own:
                 return 403, (
                     f"cross-origin request refused: it comes from {source!r}, not from this "
-                    "app's own pages."
+                    f"app's own pages ({own[0]}://{host})."
                 )
         elif headers.get("sec-fetch-site", "same-origin") not in ("same-origin", "none"):
             return 403, "cross-site request refused: it does not come from this app's own pages."
@@ -166,16 +237,43 @@ class RateLimit:
 
 PASSWORD_LIMIT = RateLimit("password", 5, 60.0, "wrong experimenter passwords")
 STUDY_LIMIT = RateLimit("study", 10, 600.0, "new studies")
+SESSION_LIMIT = RateLimit("session", 60, 600.0, "new sessions")
+JOIN_LIMIT = RateLimit("join", 60, 600.0, "study joins")
+LIMITS = {limit.name: limit for limit in (PASSWORD_LIMIT, STUDY_LIMIT, SESSION_LIMIT, JOIN_LIMIT)}
+"""The rate limits by name (``create_app(rate_limits={"session": (limit, window)})``
+changes one)."""
 
 
 class RateLimits:
-    """Attempts per client, counted in the store (shared by every worker process)."""
+    """Attempts per client, counted in the store (shared by every worker process).
 
-    def __init__(self, store: Store) -> None:
+    Args:
+        store: the database the counts live in.
+        overrides: ``{name: (limit, window seconds)}`` replacing limits of :data:`LIMITS`.
+    """
+
+    def __init__(
+        self, store: Store, overrides: Mapping[str, tuple[int, float]] | None = None
+    ) -> None:
         self.store = store
+        self.overrides = dict(overrides or {})
+        unknown = sorted(set(self.overrides) - set(LIMITS))
+        if unknown:
+            raise InputError(
+                f"unknown rate limit(s) {', '.join(map(repr, unknown))}; expected some of "
+                f"{', '.join(LIMITS)}."
+            )
+
+    def resolve(self, limit: RateLimit) -> RateLimit:
+        """``limit`` with its override, if any."""
+        if limit.name not in self.overrides:
+            return limit
+        count, window = self.overrides[limit.name]
+        return replace(limit, limit=int(count), window=float(window))
 
     def check(self, limit: RateLimit, client: str) -> None:
         """Raise :class:`TooManyRequests` if ``client`` used up ``limit``."""
+        limit = self.resolve(limit)
         retry = self.store.rate_retry_after(limit.name, client, limit.limit, limit.window)
         if retry is not None:
             raise TooManyRequests(

@@ -32,7 +32,7 @@ from fastapi.staticfiles import StaticFiles
 from dempref._checks import check_positive_int
 from dempref.app.errors import AppError, BadRequest
 from dempref.app.routes import domains, media, sessions, study, uploads
-from dempref.app.security import WebSecurity
+from dempref.app.security import RateLimits, WebSecurity, check_trusted_proxies
 from dempref.app.sessions import SessionManager
 from dempref.app.store import Store
 from dempref.app.teleop import TeleopManager
@@ -122,6 +122,8 @@ def create_app(
     compute_threads: int | None = None,
     selection_threads: int | None = None,
     allowed_hosts: tuple[str, ...] = (),
+    trusted_proxies: tuple[str, ...] = (),
+    rate_limits: dict[str, tuple[int, float]] | None = None,
 ) -> FastAPI:
     """The web app over the SQLite file ``db``.
 
@@ -145,7 +147,14 @@ def create_app(
         allowed_hosts: ``Host`` names served besides ``localhost``, ``127.0.0.1``
             and ``::1`` (:mod:`dempref.app.security`): the bound host and any
             ``--allowed-host``.
+        trusted_proxies: addresses or networks of reverse proxies whose
+            ``X-Forwarded-For`` and ``X-Forwarded-Proto`` are believed (``--trusted-proxy``);
+            none by default: the client is the connection's peer.
+        rate_limits: ``{name: (limit, window seconds)}`` replacing limits of
+            :data:`dempref.app.security.LIMITS` (``session``, ``join``, ``study``,
+            ``password``).
     """
+    trusted = check_trusted_proxies(trusted_proxies)
     if manager is None:
         manager = SessionManager(
             Store(db),
@@ -162,6 +171,7 @@ def create_app(
         version="0.1.0",
     )
     app.state.manager = manager
+    limits = RateLimits(manager.store, rate_limits)
     teleops = TeleopManager(store=manager.store, domains=manager.domain)
     app.state.teleop = teleops
     limiter = anyio.CapacityLimiter(
@@ -180,7 +190,11 @@ def create_app(
         )
 
     app.add_middleware(_BodyLimit, max_body=MAX_BODY, max_upload=max_upload)
-    app.add_middleware(WebSecurity, allowed_hosts=allowed_hosts)  # outermost: runs first
+    app.add_middleware(WebSecurity, allowed_hosts=allowed_hosts)
+    if trusted:  # outermost: the client and scheme are the proxy's word before anything
+        from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
+
+        app.add_middleware(ProxyHeadersMiddleware, trusted_hosts=list(trusted))
 
     @app.exception_handler(AppError)
     async def app_error(request: Request, exc: AppError) -> JSONResponse:
@@ -204,10 +218,10 @@ def create_app(
     # Pages, domains, sessions, media, uploads, then the study mode: the schema's order.
     app.include_router(domains.router(manager, default_domain=default_domain))
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
-    app.include_router(sessions.router(manager, heavy, counted, teleops))
+    app.include_router(sessions.router(manager, heavy, counted, teleops, limits))
     app.include_router(media.router(manager, heavy))
     app.include_router(uploads.router(manager, heavy))
-    app.include_router(study.router(manager, heavy))
+    app.include_router(study.router(manager, heavy, limits))
     _document_validation_errors(app)
     return app
 

@@ -54,7 +54,8 @@ CREATE TABLE IF NOT EXISTS teleop (
     steps TEXT NOT NULL,
     t INTEGER NOT NULL,
     reason TEXT,
-    touched REAL NOT NULL
+    touched REAL NOT NULL,
+    client TEXT NOT NULL DEFAULT ''
 );
 CREATE TABLE IF NOT EXISTS pending (
     session_id TEXT PRIMARY KEY REFERENCES sessions(id),
@@ -103,6 +104,13 @@ CREATE TABLE IF NOT EXISTS rate_events (
     at REAL NOT NULL
 );
 CREATE INDEX IF NOT EXISTS rate_events_key ON rate_events(bucket, client, at);
+CREATE TABLE IF NOT EXISTS participant_media (
+    participant_id TEXT NOT NULL REFERENCES participants(id),
+    media_id TEXT NOT NULL,
+    session_id TEXT NOT NULL,
+    key TEXT NOT NULL,
+    PRIMARY KEY (participant_id, media_id)
+);
 CREATE TABLE IF NOT EXISTS survey (
     participant_id TEXT NOT NULL REFERENCES participants(id),
     item TEXT NOT NULL,
@@ -159,14 +167,16 @@ class Store:
 
     def _migrate(self) -> None:
         """Bring a database written by an older dempref up to the schema."""
-        columns = {row[1] for row in self._db.execute("PRAGMA table_info(sessions)")}
-        if "version" not in columns:
-            try:
-                self._db.execute(
-                    "ALTER TABLE sessions ADD COLUMN version INTEGER NOT NULL DEFAULT 0"
-                )
-            except sqlite3.OperationalError:  # another process added it meanwhile
-                pass
+        for table, column, definition in (
+            ("sessions", "version", "INTEGER NOT NULL DEFAULT 0"),
+            ("teleop", "client", "TEXT NOT NULL DEFAULT ''"),
+        ):
+            columns = {row[1] for row in self._db.execute(f"PRAGMA table_info({table})")}
+            if column not in columns:
+                try:
+                    self._db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {definition}")
+                except sqlite3.OperationalError:  # another process added it meanwhile
+                    pass
 
     def close(self) -> None:
         """Close the connection."""
@@ -190,13 +200,13 @@ class Store:
             return self._db.execute(sql, args).fetchall()
 
     # ----- live teleoperation episodes -----------------------------------------------------
-    def put_teleop(self, teleop_id: str, session_id: str, domain: str) -> None:
-        """Record a new live episode (no steps yet)."""
+    def put_teleop(self, teleop_id: str, session_id: str, domain: str, client: str = "") -> None:
+        """Record a new live episode (no steps yet) of ``client``."""
         with self.transaction() as db:
             db.execute(
-                "INSERT INTO teleop (id, session_id, domain, steps, t, reason, touched)"
-                " VALUES (?, ?, ?, '[]', 0, NULL, ?)",
-                (teleop_id, session_id, domain, time.time()),
+                "INSERT INTO teleop (id, session_id, domain, steps, t, reason, touched, client)"
+                " VALUES (?, ?, ?, '[]', 0, NULL, ?, ?)",
+                (teleop_id, session_id, domain, time.time(), client),
             )
 
     def teleop(self, teleop_id: str) -> dict[str, Any] | None:
@@ -241,6 +251,17 @@ class Store:
     def count_teleop(self) -> int:
         """Episodes stored, in every process."""
         return self._query("SELECT COUNT(*) FROM teleop")[0][0]
+
+    def teleop_load(self, client: str | None = None) -> tuple[int, float | None]:
+        """Episodes stored (of ``client``, or of everyone) and the oldest time one of them
+        was last touched (``None`` if there are none)."""
+        if client is None:
+            rows = self._query("SELECT COUNT(*), MIN(touched) FROM teleop")
+        else:
+            rows = self._query(
+                "SELECT COUNT(*), MIN(touched) FROM teleop WHERE client = ?", (client,)
+            )
+        return rows[0][0], rows[0][1]
 
     def delete_teleop(self, teleop_ids: list[str], *, idle_before: float | None = None) -> None:
         """Forget episodes by id, and every episode untouched since ``idle_before``."""
@@ -512,6 +533,25 @@ class Store:
             "INSERT INTO survey (participant_id, item, payload, created) VALUES (?, ?, ?, ?)",
             (participant_id, item, json.dumps(payload), time.time()),
         )
+
+    def put_participant_media(self, participant_id: str, rows: list[tuple[str, str, str]]) -> None:
+        """Record the participant's media ids: ``(media_id, session_id, key)`` rows (a row
+        stored before is kept)."""
+        with self.transaction() as db:
+            db.executemany(
+                "INSERT OR IGNORE INTO participant_media (participant_id, media_id, session_id,"
+                " key) VALUES (?, ?, ?, ?)",
+                [(participant_id, *row) for row in rows],
+            )
+
+    def participant_media(self, participant_id: str, media_id: str) -> tuple[str, str] | None:
+        """``(session_id, key)`` of one of the participant's media ids, or ``None``."""
+        rows = self._query(
+            "SELECT session_id, key FROM participant_media WHERE participant_id = ?"
+            " AND media_id = ?",
+            (participant_id, media_id),
+        )
+        return (rows[0][0], rows[0][1]) if rows else None
 
     # ----- rate limits ---------------------------------------------------------------------
     def rate_retry_after(

@@ -9,6 +9,11 @@ tell the difference between the options?" (yes/no), stored in the same
 transaction as the answer. At the end, for every pair of algorithms, the
 trajectories optimized under each one's learned weights are shown for a final
 7-point comparison. The dashboard lists participants and exports everything.
+
+Nothing a participant receives names a hidden session: a question's number is
+the participant's own count, its id and every media URL are opaque per
+participant (:func:`opaque_id`, an HMAC under a key kept with the participant),
+and the media routes resolve those ids through the store.
 """
 
 import hashlib
@@ -24,6 +29,7 @@ from pydantic import Field, StrictBool, StrictInt, StrictStr
 from dempref.app.config import Acquisition, QueryType, Strict
 from dempref.app.errors import Conflict, Forbidden, NotFound
 from dempref.app.security import (
+    JOIN_LIMIT,
     PASSWORD_LIMIT,
     STUDY_LIMIT,
     RateLimits,
@@ -94,10 +100,10 @@ def _check_password(password: str | None, stored: str) -> None:
 class Studies:
     """Study logic over the session manager."""
 
-    def __init__(self, manager: SessionManager) -> None:
+    def __init__(self, manager: SessionManager, limits: RateLimits | None = None) -> None:
         self.manager = manager
         self.store = manager.store
-        self.limits = RateLimits(manager.store)
+        self.limits = limits if limits is not None else RateLimits(manager.store)
 
     def create(self, body: StudyRequest, client: str = "") -> str:
         """Store a study; returns its id (at most :data:`STUDY_LIMIT` per client)."""
@@ -145,9 +151,11 @@ class Studies:
             raise
         return stored[1]
 
-    def join(self, study_id: str) -> tuple[str, str, list[str]]:
-        """A new participant: one session per algorithm, a random interleaving."""
+    def join(self, study_id: str, client: str = "") -> tuple[str, str, list[str]]:
+        """A new participant: one session per algorithm, a random interleaving (at most
+        :data:`~dempref.app.security.JOIN_LIMIT` joins per client)."""
         config = self.config(study_id)
+        self.limits.check(JOIN_LIMIT, client)
         participant_id = secrets.token_hex(8)
         token = new_token()
         seed = secrets.randbelow(2**31)
@@ -170,6 +178,7 @@ class Studies:
             sessions.append(session_id)
         rng = np.random.default_rng(seed)
         n = len(sessions)
+        media_key = secrets.token_hex(16)
         order = rng.permutation(np.repeat(np.arange(n), config["questions_per_algorithm"]))
         pairs = [list(p) for p in itertools.combinations(range(n), 2)]
         pairs = [pairs[i] for i in rng.permutation(len(pairs))]
@@ -178,8 +187,15 @@ class Studies:
             participant_id,
             study_id,
             token_hash(token),
-            {"sessions": sessions, "order": order.tolist(), "final_pairs": pairs, "seed": seed},
+            {
+                "sessions": sessions,
+                "order": order.tolist(),
+                "final_pairs": pairs,
+                "seed": seed,
+                "media_key": media_key,
+            },
         )
+        self.limits.count(JOIN_LIMIT, client)
         return participant_id, token, sessions
 
     def participant(self, participant_id: str, token: str | None) -> tuple[str, dict]:
@@ -189,12 +205,29 @@ class Studies:
         check_token(token, stored[1])
         return stored[0], stored[2]
 
-    def session_of(self, participant_id: str, token: str | None, session_id: str) -> str:
-        """``session_id``, if it is one of the participant's (for its media)."""
-        _, config = self.participant(participant_id, token)
-        if session_id not in config["sessions"]:
-            raise NotFound(f"participant {participant_id!r} has no session {session_id!r}.")
-        return session_id
+    def media_of(self, participant_id: str, token: str | None, media_id: str) -> tuple[str, str]:
+        """``(session_id, key)`` of one of the participant's opaque media ids."""
+        self.participant(participant_id, token)
+        found = self.store.participant_media(participant_id, media_id)
+        if found is None:
+            raise NotFound(f"participant {participant_id!r} has no media {media_id!r}.")
+        return found
+
+    def _hide(self, participant_id: str, config: dict, session_id: str, items: list) -> None:
+        """Point the items' media URLs at opaque ids of the participant's media routes."""
+        key = _participant_key(self.store, participant_id, config)
+        rows = []
+        for item in items:
+            for field in ("player_url", "media_url"):
+                if field not in item:
+                    continue
+                hidden = item[field].split("/media/", 1)[1]
+                media_key, _, name = hidden.partition("/")
+                media_id = opaque_id(key, f"media/{session_id}/{media_key}")
+                rows.append((media_id, session_id, media_key))
+                shown = f"/api/participants/{participant_id}/media/{media_id}"
+                item[field] = shown + (f"/{name}" if name else "")
+        self.store.put_participant_media(participant_id, sorted(set(rows)))
 
     def _position(self, config: dict) -> tuple[int, int] | None:
         """The next (position, algorithm) of the interleaving, or None when all are done."""
@@ -219,8 +252,10 @@ class Studies:
             query = self.manager.query(session_id)
             if not query["done"]:
                 query.pop("progress", None)  # nothing that hints at the algorithm
-                for option in query["options"]:
-                    _participant_urls(option, participant_id, session_id)
+                key = _participant_key(self.store, participant_id, config)
+                query["query_id"] = opaque_id(key, f"query/{session_id}/{query['query_id']}")
+                query["number"] = position + 1
+                self._hide(participant_id, config, session_id, query["options"])
                 return {
                     "stage": "question",
                     "position": position + 1,
@@ -234,7 +269,7 @@ class Studies:
                 for label, algorithm in zip(("Robot 1", "Robot 2"), pair, strict=True):
                     session_id = config["sessions"][algorithm]
                     choice = self.manager.result(session_id)["robot_choice"]
-                    _participant_urls(choice, participant_id, session_id)
+                    self._hide(participant_id, config, session_id, [choice])
                     options.append({"label": label, **choice})
                 return {"stage": "final", "pair": k, "question": ITEM_FINAL, "options": options}
         return {"stage": "done", "study_id": study_id}
@@ -247,6 +282,16 @@ class Studies:
             raise Conflict("every question of this study is answered.")
         position, algorithm = found
         session_id = config["sessions"][algorithm]
+        query = self.manager.query(session_id)
+        key = _participant_key(self.store, participant_id, config)
+        open_id = None if query["done"] else query["query_id"]
+        if open_id is None or not hmac.compare_digest(
+            opaque_id(key, f"query/{session_id}/{open_id}"), body.query_id
+        ):
+            raise Conflict(
+                f"query {body.query_id!r} is not the open question (it was answered, or "
+                "another one is open); GET the next step."
+            )
         item = {
             "position": position + 1,
             "algorithm": algorithm,
@@ -260,7 +305,7 @@ class Studies:
             item["seconds_to_answer"] = payload["seconds_to_answer"]
             return [self.store.survey_statement(participant_id, f"q{position + 1}", item)]
 
-        self.manager.answer(session_id, body.query_id, body.answer, extra=survey_rows)
+        self.manager.answer(session_id, open_id, body.answer, extra=survey_rows)
         return {"position": position + 1, "total": len(config["order"])}
 
     def final(self, participant_id: str, token: str | None, body: FinalRating) -> dict:
@@ -333,13 +378,19 @@ class Studies:
         }
 
 
-def _participant_urls(item: dict[str, Any], participant_id: str, session_id: str) -> None:
-    """Point an option's media URLs at the participant's own media routes."""
-    hidden = f"/api/sessions/{session_id}/media/"
-    shown = f"/api/participants/{participant_id}/media/{session_id}/"
-    for key in ("player_url", "media_url"):
-        if key in item:
-            item[key] = item[key].replace(hidden, shown, 1)
+def _participant_key(store: Any, participant_id: str, config: dict) -> bytes:
+    """The key of a participant's opaque ids: kept with the participant (participants of
+    older databases: the hash of their token, which the store alone holds)."""
+    if "media_key" in config:
+        return bytes.fromhex(config["media_key"])
+    stored = store.participant(participant_id)
+    return stored[1].encode() if stored else b""
+
+
+def opaque_id(key: bytes, what: str) -> str:
+    """A participant's id of ``what`` (a session's media or query): the same each time,
+    meaningless without the key (96 bits of HMAC-SHA256)."""
+    return hmac.new(key, what.encode(), hashlib.sha256).hexdigest()[:24]
 
 
 __all__ = ["Studies"]

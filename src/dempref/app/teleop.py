@@ -17,8 +17,11 @@ another process advanced meanwhile) rebuilds it by replaying the stored steps, w
 is exact because the simulators are deterministic.
 
 Resources are bounded: at most :data:`MAX_PER_SESSION` episodes per session
-(starting another one closes the oldest), :data:`MAX_EPISODES` in all, and an
-episode idle for :data:`IDLE_SECONDS` is closed.
+(starting another one closes the oldest), :data:`MAX_PER_CLIENT` per client
+(the next one is a 429), :data:`MAX_EPISODES` in all (the next one is a 503),
+and an episode idle for :data:`IDLE_SECONDS` is closed. Both refusals say in
+``Retry-After`` when the oldest episode that holds the place would have been
+idle long enough to close.
 """
 
 from __future__ import annotations
@@ -33,9 +36,12 @@ from typing import Any
 import numpy as np
 
 from dempref.app.errors import AppError, Conflict, NotFound
+from dempref.app.security import TooManyRequests
 from dempref.domains import Domain
 
 MAX_PER_SESSION = 2
+MAX_PER_CLIENT = 8
+"""Most live episodes of one client (its address), so that one cannot hold them all."""
 MAX_EPISODES = 32
 IDLE_SECONDS = 120.0
 MAX_REPEAT = 10
@@ -43,6 +49,8 @@ MAX_REPEAT = 10
 
 
 class Busy(AppError):
+    """Every live episode is taken (503, with ``Retry-After``)."""
+
     status = 503
 
 
@@ -55,6 +63,7 @@ class Episode:
     domain: Domain
     sim: Any
     name: str = ""
+    client: str = ""
     steps: list = field(default_factory=list)  # [action, count] pairs, as stored
     t: int = 0
     done: bool = False
@@ -149,6 +158,7 @@ class TeleopManager:
         self,
         *,
         max_per_session: int = MAX_PER_SESSION,
+        max_per_client: int = MAX_PER_CLIENT,
         max_episodes: int = MAX_EPISODES,
         idle_seconds: float = IDLE_SECONDS,
         store: Any = None,
@@ -157,6 +167,7 @@ class TeleopManager:
         if store is not None and domains is None:
             raise ValueError("a stored TeleopManager needs `domains` to rebuild episodes.")
         self.max_per_session = max_per_session
+        self.max_per_client = max_per_client
         self.max_episodes = max_episodes
         self.idle_seconds = idle_seconds
         self.store = store
@@ -179,8 +190,28 @@ class TeleopManager:
         if self.store is not None:
             self.store.delete_teleop([], idle_before=time.time() - self.idle_seconds)
 
-    def start(self, session_id: str, domain_name: str, domain: Domain) -> dict[str, Any]:
-        """Start an episode; returns its id, the scene to draw and the first pose."""
+    def _load(self, client: str | None) -> tuple[int, float | None]:
+        """Live episodes (of ``client``, or all) and when the oldest would close if idle
+        (seconds from now)."""
+        if self.store is not None:
+            count, touched = self.store.teleop_load(client)
+            return count, None if touched is None else touched + self.idle_seconds - time.time()
+        episodes = [e for e in self._episodes.values() if client is None or e.client == client]
+        if not episodes:
+            return 0, None
+        oldest = min(e.touched for e in episodes)
+        return len(episodes), oldest + self.idle_seconds - time.monotonic()
+
+    def start(
+        self, session_id: str, domain_name: str, domain: Domain, *, client: str = ""
+    ) -> dict[str, Any]:
+        """Start an episode of ``client`` (its address); returns its id, the scene to draw
+        and the first pose.
+
+        Raises:
+            TooManyRequests: ``client`` holds :data:`MAX_PER_CLIENT` episodes (429).
+            Busy: :data:`MAX_EPISODES` episodes are live (503).
+        """
         if domain.teleoperation != "server":
             raise Conflict(f"domain {domain_name!r} has no live teleoperation on the server.")
         sim = _make_sim(domain_name, domain)
@@ -192,7 +223,6 @@ class TeleopManager:
                     for e in sorted(self._episodes.values(), key=lambda e: e.touched)
                     if e.session_id == session_id
                 ]
-                total = len(self._episodes)
             else:
                 own = self.store.teleop_ids(session_id)
             oldest = own[: max(0, len(own) - self.max_per_session + 1)]
@@ -201,15 +231,28 @@ class TeleopManager:
                     self._close(self._episodes[teleop_id])
             if self.store is not None:
                 self.store.delete_teleop(oldest)
-                total = self.store.count_teleop()
-            else:
-                total -= len(oldest)
+            held, retry = self._load(client)
+            if held >= self.max_per_client:
+                sim.close()
+                raise TooManyRequests(
+                    f"this client has {held} live teleoperation episodes open, the most one "
+                    f"may hold ({self.max_per_client}); close one (DELETE its episode) or "
+                    "wait for an idle one to close.",
+                    retry or 1.0,
+                )
+            total, retry = self._load(None)
             if total >= self.max_episodes:
                 sim.close()
-                raise Busy("too many live teleoperation episodes; try again in a minute.")
-            episode = Episode(secrets.token_hex(8), session_id, domain, sim, domain_name)
+                raise Busy(
+                    f"all {self.max_episodes} live teleoperation episodes are taken; try again "
+                    f"in {max(1, round(retry or 1))} s.",
+                    retry_after=retry or 1.0,
+                )
+            episode = Episode(
+                secrets.token_hex(8), session_id, domain, sim, domain_name, client=client
+            )
             if self.store is not None:
-                self.store.put_teleop(episode.id, session_id, domain_name)
+                self.store.put_teleop(episode.id, session_id, domain_name, client)
             self._episodes[episode.id] = episode
         return {
             "teleop_id": episode.id,

@@ -86,6 +86,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a host name the app answers to besides the bound host and localhost "
         "(repeatable); requests naming any other Host are refused",
     )
+    parser.add_argument(
+        "--trusted-proxy",
+        action="append",
+        default=[],
+        metavar="ADDR",
+        help="address or network of a reverse proxy in front of the server (repeatable): "
+        "only its X-Forwarded-For and X-Forwarded-Proto are believed (default: none; the "
+        "client is who connects)",
+    )
     parser.add_argument("--log-level", default="warning", help="uvicorn log level")
 
 
@@ -119,6 +128,7 @@ def worker_app() -> Any:
     _one_blas_thread()
     settings = json.loads(os.environ[_ENVIRONMENT])
     settings["allowed_hosts"] = tuple(settings["allowed_hosts"])
+    settings["trusted_proxies"] = tuple(settings["trusted_proxies"])
     return create_app(**settings)
 
 
@@ -127,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
         import uvicorn
     except ImportError:
         raise DependencyNotInstalled("uvicorn", "app") from None
+    from dempref.app.security import check_trusted_proxies
     from dempref.app.server import create_app
 
     _one_blas_thread()
@@ -144,8 +155,15 @@ def run(args: argparse.Namespace) -> int:
         "compute_threads": args.compute_threads,
         "selection_threads": args.selection_threads,
         "allowed_hosts": [*([] if wildcard else [args.host]), *args.allowed_host],
+        "trusted_proxies": list(check_trusted_proxies(args.trusted_proxy)),
     }
-    app = create_app(**{**settings, "allowed_hosts": tuple(settings["allowed_hosts"])})
+    app = create_app(
+        **{
+            **settings,
+            "allowed_hosts": tuple(settings["allowed_hosts"]),
+            "trusted_proxies": tuple(settings["trusted_proxies"]),
+        }
+    )
     manager = app.state.manager
     prepare = [args.domain] + [
         name.strip() for name in (args.prepare or "").split(",") if name.strip()
@@ -170,6 +188,7 @@ def run(args: argparse.Namespace) -> int:
             port=args.port,
             log_level=args.log_level,
             timeout_keep_alive=KEEP_ALIVE_SECONDS,
+            proxy_headers=False,  # the app trusts --trusted-proxy only (uvicorn: 127.0.0.1)
         )
         return 0
     manager.close()  # the workers build their own; the query set is cached on disk now
@@ -183,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
         port=args.port,
         log_level=args.log_level,
         timeout_keep_alive=KEEP_ALIVE_SECONDS,
+        proxy_headers=False,
     )
     return 0
 

@@ -15,6 +15,7 @@ from dempref.app.config import SessionRequest, Strict
 from dempref.app.errors import Conflict
 from dempref.app.facts import domain_facts
 from dempref.app.routes import Heavy, authenticated_session, session_token
+from dempref.app.security import SESSION_LIMIT, RateLimits, client_address
 from dempref.app.sessions import SessionManager
 from dempref.app.teleop import MAX_REPEAT, TeleopManager
 
@@ -53,16 +54,22 @@ def router(
     heavy: Heavy,
     counted: Callable[..., Any],
     teleops: TeleopManager,
+    limits: RateLimits,
 ) -> APIRouter:
     """The routes of sessions (``counted`` runs a function as a person's work, in this
-    thread)."""
+    thread; ``limits`` counts new sessions per client)."""
     routes = APIRouter()
     Session = authenticated_session(manager)
 
     @routes.post("/api/sessions", status_code=201, response_model=SessionCreated, tags=["sessions"])
-    def create_session(body: SessionRequest, response: Response) -> dict:
-        """Start a session; the token authorizes every other call on it."""
+    def create_session(body: SessionRequest, request: Request, response: Response) -> dict:
+        """Start a session; the token authorizes every other call on it (at most
+        :data:`~dempref.app.security.SESSION_LIMIT` per client)."""
+        who = client_address(request)
+        limits.check(SESSION_LIMIT, who)
         session_id, token = manager.create(body.model_dump())
+        limits.count(SESSION_LIMIT, who)
+        response.headers["Cache-Control"] = "no-store"
         response.set_cookie(
             f"dempref_{session_id}", token, httponly=True, samesite="strict", path="/"
         )
@@ -74,15 +81,17 @@ def router(
         return manager.state(session_id)
 
     @routes.get("/api/sessions/{session_id}/resume-link", tags=["sessions"])
-    def resume_link(session_id: Session, request: Request) -> dict:
+    def resume_link(session_id: Session, request: Request, response: Response) -> dict:
         """A link that opens this session in another browser (it carries the token: share
-        it only with yourself)."""
+        it only with yourself; never cached)."""
+        response.headers["Cache-Control"] = "no-store"
         return {"url": f"/#/resume/{session_id}/{session_token(request, session_id)}"}
 
     @routes.post("/api/sessions/{session_id}/resume", tags=["sessions"])
     def resume(session_id: Session, request: Request, response: Response) -> dict:
         """Open the session in this browser: the token (``Authorization: Bearer``) becomes
         its cookie. Returns the session's state."""
+        response.headers["Cache-Control"] = "no-store"
         response.set_cookie(
             f"dempref_{session_id}",
             session_token(request, session_id) or "",
@@ -104,13 +113,16 @@ def router(
         )
 
     @routes.post("/api/sessions/{session_id}/teleop", status_code=201, tags=["teleoperation"])
-    async def start_teleop(session_id: Session) -> dict:
+    async def start_teleop(session_id: Session, request: Request) -> dict:
         """Start a live teleoperated episode (Lunar Lander, Fetch): the scene and first pose.
 
         Keep a demonstration by posting the per-step actions applied as ``controls``
         to ``/demonstrations``. The episode's steps are kept only while it is live (so
-        that every server process can step it); it is forgotten when closed or idle.
+        that every server process can step it); it is forgotten when closed or idle. A
+        client holds at most 8 live episodes (429), the server 32 (503); both say when
+        to try again in ``Retry-After``.
         """
+        who = client_address(request)
 
         def start() -> dict:
             config = manager.store.session(session_id).config
@@ -122,7 +134,7 @@ def router(
                 raise Conflict(
                     "demonstrations come before the questions; this session is past them."
                 )
-            return teleops.start(session_id, name, manager.domain(name))
+            return teleops.start(session_id, name, manager.domain(name), client=who)
 
         return await heavy(start)
 

@@ -7,20 +7,21 @@ from fastapi import APIRouter, Depends, Request, Response
 
 from dempref.app.routes import Heavy
 from dempref.app.routes.media import check_key, media_response, player_links
+from dempref.app.security import RateLimits, client_address
 from dempref.app.sessions import SessionManager
 from dempref.app.study import FinalRating, Studies, StudyAnswer, StudyRequest
 
 
-def router(manager: SessionManager, heavy: Heavy) -> APIRouter:
-    """The routes of the user-study mode."""
+def router(manager: SessionManager, heavy: Heavy, limits: RateLimits) -> APIRouter:
+    """The routes of the user-study mode (``limits``: the rate limits per client)."""
     routes = APIRouter()
-    studies = Studies(manager)
+    studies = Studies(manager, limits)
 
     def password(request: Request) -> str | None:
         return request.headers.get("x-study-password")
 
     def client(request: Request) -> str:
-        return request.client.host if request.client else ""
+        return client_address(request)
 
     def participant_token(participant_id: str, request: Request) -> str | None:
         header = request.headers.get("authorization", "")
@@ -49,9 +50,10 @@ def router(manager: SessionManager, heavy: Heavy) -> APIRouter:
         return studies.export(study_id, secret, who)
 
     @routes.post("/api/studies/{study_id}/participants", status_code=201, tags=["studies"])
-    def join(study_id: str, response: Response) -> dict:
+    def join(study_id: str, who: Client, response: Response) -> dict:
         """Join a study (the link participants get); returns the participant's token."""
-        participant_id, token, _ = studies.join(study_id)
+        participant_id, token, _ = studies.join(study_id, who)
+        response.headers["Cache-Control"] = "no-store"
         response.set_cookie(
             f"dempref_p_{participant_id}", token, httponly=True, samesite="strict", path="/"
         )
@@ -74,24 +76,20 @@ def router(manager: SessionManager, heavy: Heavy) -> APIRouter:
         """The final 7-point comparison of the current pair of algorithms."""
         return studies.final(participant_id, token, body)
 
-    @routes.get("/api/participants/{participant_id}/media/{session_id}/{key}", tags=["studies"])
-    async def participant_media(
-        participant_id: str, session_id: str, key: str, token: Token
-    ) -> dict:
-        """Player metadata of an option shown to the participant."""
-        studies.session_of(participant_id, token, session_id)
+    @routes.get("/api/participants/{participant_id}/media/{media_id}", tags=["studies"])
+    async def participant_media(participant_id: str, media_id: str, token: Token) -> dict:
+        """Player metadata of an option shown to the participant (by its opaque id)."""
+        session_id, key = studies.media_of(participant_id, token, media_id)
         check_key(key)
         meta = await heavy(manager.player, session_id, key)
-        return player_links(meta, f"/api/participants/{participant_id}/media/{session_id}/{key}")
+        return player_links(meta, f"/api/participants/{participant_id}/media/{media_id}")
 
-    @routes.get(
-        "/api/participants/{participant_id}/media/{session_id}/{key}/{name}", tags=["studies"]
-    )
+    @routes.get("/api/participants/{participant_id}/media/{media_id}/{name}", tags=["studies"])
     async def participant_media_file(
-        participant_id: str, session_id: str, key: str, name: str, token: Token
+        participant_id: str, media_id: str, name: str, token: Token
     ) -> Response:
-        """A media file of an option shown to the participant."""
-        studies.session_of(participant_id, token, session_id)
+        """A media file of an option shown to the participant (by its opaque id)."""
+        session_id, key = studies.media_of(participant_id, token, media_id)
         return await media_response(heavy, manager, session_id, key, name)
 
     return routes
