@@ -35,3 +35,44 @@ def pytest_unconfigure(config):
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(_EXIT_STATUS["status"])
+
+
+def _mount_small_tmpfs(folder, size_kib):
+    import subprocess
+
+    folder.mkdir(parents=True, exist_ok=True)
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs", str(folder)],
+        capture_output=True,
+        check=False,
+    )
+    return done.returncode == 0
+
+
+import pytest  # noqa: E402
+
+
+def fill_disk(folder):
+    """Fill the file system of ``folder`` to its last byte (a file ``filler``)."""
+    with open(folder / "filler", "ab", buffering=0) as filler:
+        for size in (1 << 16, 1 << 12, 1 << 8, 1):
+            try:
+                while True:
+                    filler.write(b"\0" * size)
+            except OSError:
+                pass
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A folder on its own 64 KiB file system (``fill_disk`` fills it: a real ENOSPC);
+    needs the right to mount (root), else the test is skipped."""
+    import subprocess
+
+    folder = tmp_path / "small-disk"
+    if not _mount_small_tmpfs(folder, 64):
+        pytest.skip("mounting a small tmpfs needs root")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], check=False)

@@ -7,11 +7,20 @@ traceback, NaN or silently wrong answer reaches the user.
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
 
-from dempref.errors import InputError
+from dempref.errors import InputError, InputTypeError
+
+MAX_RATIONALITY = 1e6
+"""Largest rationality ``beta`` (of answers or of demonstrations) and minimum perceivable
+difference ``delta`` accepted. Nothing is lost by the bound: at ``beta = 1e6`` a reward
+difference of 1e-3 already makes an answer certain to within ``e^-1000``. Above it lie
+numbers the arithmetic cannot carry: ``beta`` times a reward gap in the float32 query
+scan becomes infinite near 3.4e38 (1e39 and 1e300 gave NaN values and a failed search)."""
 
 
 def as_float_array(
@@ -44,7 +53,7 @@ def as_float_array(
         )
     try:
         array = np.asarray(value, dtype=dtype)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InputError(
             f"`{name}` must be a numeric array of shape {shape_hint}; "
             f"could not convert it to numbers ({exc})."
@@ -59,7 +68,9 @@ def as_float_array(
         raise InputError(f"`{name}` is empty; expected shape {shape_hint} with at least one row.")
     # A sum is NaN or infinite if an entry is (or if finite entries overflow): checking it
     # first spares a boolean temporary the size of the array (38 MiB for 5,000,000 queries).
-    if not np.isfinite(array.sum()) and not np.all(np.isfinite(array)):
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = array.sum()
+    if not np.isfinite(total) and not np.all(np.isfinite(array)):
         bad = np.argwhere(~np.isfinite(array))[0]
         raise InputError(
             f"`{name}` holds NaN or infinite values (first at index {tuple(int(i) for i in bad)}); "
@@ -90,6 +101,67 @@ def check_nonnegative(name: str, value: Any) -> float | np.ndarray:
     if not np.all(np.isfinite(array)) or np.any(array < 0):
         raise InputError(f"`{name}` must be a finite number >= 0; got {value!r}.")
     return float(array) if array.ndim == 0 else array
+
+
+def is_real(value: Any) -> bool:
+    """Whether ``value`` is a real number (Python or NumPy; not a bool, not a string)."""
+    return isinstance(value, numbers.Real | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_
+    )
+
+
+def check_number(
+    name: str, value: Any, *, low: float = -math.inf, high: float = math.inf, why: str = ""
+) -> float:
+    """Return ``value`` as a float after checking it is a finite real number in
+    ``[low, high]`` (``why`` says what the upper bound is for).
+
+    Raises:
+        InputTypeError: it is not a number (a string, a bool, ``None``).
+        InputError: it is NaN, infinite or out of the range.
+    """
+    if not is_real(value):
+        raise InputTypeError(
+            f"`{name}` must be a number in [{low:g}, {high:g}]; got {type(value).__name__} "
+            f"{value!r}."
+        )
+    number = float(value)
+    if not math.isfinite(number) or not low <= number <= high:
+        raise InputError(
+            f"`{name}` must be a finite number in [{low:g}, {high:g}]; got {value!r}." + why
+        )
+    return number
+
+
+def check_rationality(name: str, value: Any) -> float | np.ndarray:
+    """Return ``beta``, ``beta_D`` or ``delta`` (a number, or one per sample) after checking
+    it is real, finite and in ``[0, MAX_RATIONALITY]``."""
+    why = f" Above {MAX_RATIONALITY:.0e} answers are already certain and the arithmetic overflows."
+    if isinstance(value, np.ndarray) and value.ndim:
+        if value.dtype.kind not in "iuf":
+            raise InputTypeError(f"`{name}` must hold numbers; got an array of {value.dtype}.")
+        if not np.all(np.isfinite(value)) or np.any((value < 0) | (value > MAX_RATIONALITY)):
+            raise InputError(
+                f"`{name}` must hold finite numbers in [0, {MAX_RATIONALITY:g}]." + why
+            )
+        return value
+    return check_number(name, value, low=0.0, high=MAX_RATIONALITY, why=why)
+
+
+def check_index(name: str, value: Any, size: int | None = None) -> int:
+    """Return ``value`` as an int after checking it is an integer index (not a bool, not a
+    float: 1.5 or 2.0 would be truncated or taken silently) in ``0 .. size - 1``.
+
+    Raises:
+        InputTypeError: it is not an integer.
+        InputError: it is negative or not below ``size``.
+    """
+    span = "an integer index >= 0" if size is None else f"an integer index in 0 .. {size - 1}"
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise InputTypeError(f"`{name}` must be {span}; got {type(value).__name__} {value!r}.")
+    if value < 0 or (size is not None and value >= size):
+        raise InputError(f"`{name}` must be {span}; got {value}.")
+    return int(value)
 
 
 def check_positive_int(name: str, value: Any, *, minimum: int = 1) -> int:

@@ -40,7 +40,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-from dempref._checks import check_choice, check_nonnegative
+from dempref._checks import check_choice, check_rationality
 from dempref.errors import InputError
 
 ABOUT_EQUAL = 2
@@ -151,7 +151,8 @@ class Strict:
     .. math:: P(q = k \mid Q, w) = \exp(\beta R_k) / \sum_j \exp(\beta R_j)
 
     Args:
-        beta: rationality (inverse temperature), ``>= 0``; 0 answers at random.
+        beta: rationality (inverse temperature), in ``[0, MAX_RATIONALITY]``
+            (:data:`dempref._checks.MAX_RATIONALITY`); 0 answers at random.
     """
 
     name: ClassVar[str] = "strict"
@@ -160,7 +161,7 @@ class Strict:
     beta: float = 1.0
 
     def __post_init__(self) -> None:
-        check_nonnegative("beta", self.beta)
+        check_rationality("beta", self.beta)
 
     def answer_values(self, n_options: int) -> list[Any]:
         """The chosen option's index."""
@@ -222,8 +223,8 @@ class Weak:
     (with an "About Equal" answer of probability zero).
 
     Args:
-        beta: rationality, ``>= 0``.
-        delta: minimum perceivable difference, ``>= 0``.
+        beta: rationality, in ``[0, MAX_RATIONALITY]``.
+        delta: minimum perceivable difference, in ``[0, MAX_RATIONALITY]``.
     """
 
     name: ClassVar[str] = "weak"
@@ -233,8 +234,8 @@ class Weak:
     delta: float = 1.0
 
     def __post_init__(self) -> None:
-        check_nonnegative("beta", self.beta)
-        check_nonnegative("delta", self.delta)
+        check_rationality("beta", self.beta)
+        check_rationality("delta", self.delta)
 
     def answer_values(self, n_options: int) -> list[Any]:
         """Option 0, option 1, or ``"about_equal"``."""
@@ -443,7 +444,7 @@ class Ranking:
     beta: float = 1.0
 
     def __post_init__(self) -> None:
-        check_nonnegative("beta", self.beta)
+        check_rationality("beta", self.beta)
 
     def answer_values(self, n_options: int) -> list[Any]:
         """Every ranking (option indices, best first)."""

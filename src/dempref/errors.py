@@ -16,6 +16,16 @@ class InputError(DemprefError, ValueError):
     """An argument, array or file does not have the shape or values expected."""
 
 
+class InputTypeError(InputError, TypeError):
+    """An argument is of the wrong kind (a string for a number, a dict for a spec); also a
+    :class:`TypeError`."""
+
+
+class OutputError(DemprefError, OSError):
+    """A result could not be written: the disk is full or read-only, or permission is
+    missing. The file it was to replace is left as it was."""
+
+
 class DependencyNotInstalled(DemprefError, ImportError):
     """An optional dependency is missing; the message names the extra to install."""
 

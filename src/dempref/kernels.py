@@ -233,7 +233,8 @@ def belief_params(samples: Any, choice: Any) -> BeliefParams:
     )
     weak = choice.name == "weak"
     delta = _per_sample(samples, choice, "delta") if weak else np.zeros(len(beta))
-    gap = np.expm1(2 * delta)
+    with np.errstate(over="ignore"):  # delta above MAX_DELTA: no kernel uses these
+        gap = np.expm1(2 * delta)
     with np.errstate(divide="ignore"):
         log_gap = np.where(gap > 0, np.log(gap), 0.0)
     params = (weights_t, delta, gap, log_gap)

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dempref._checks import check_choice, check_positive_int
+from dempref._checks import check_choice, check_index, check_positive_int
 from dempref.acquisition import Acquisition
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
@@ -30,7 +30,7 @@ from dempref.belief import (
     SamplerSettings,
 )
 from dempref.choice import ChoiceModel
-from dempref.errors import InputError
+from dempref.errors import InputError, InputTypeError
 from dempref.metrics import alignment, linear_fits
 from dempref.objective import Selection
 from dempref.queries import QuerySource
@@ -108,6 +108,53 @@ class History:
         return [float(v) for v in values if v is not None]
 
 
+def _check_learner_arguments(query_set: Any, choice: Any, sampler: Any, reward: Any) -> None:
+    """Refuse, with what to pass instead, arguments of the wrong kind (they would fail
+    deep inside with an AttributeError)."""
+    from dempref.gp.reward import GPReward
+
+    needed = ("n_options", "d", "query", "options", "reference_trajectories")
+    if not all(hasattr(query_set, name) for name in needed):
+        raise InputTypeError(
+            "`query_set` must be a QuerySet or another QuerySource; got "
+            f"{type(query_set).__name__}. Build one from trajectory features with "
+            "dempref.queries.QuerySet.from_features(features)."
+        )
+    if isinstance(choice, str) or not all(
+        hasattr(choice, name) for name in ("log_probs", "check_options", "n_answers", "name")
+    ):
+        raise InputTypeError(
+            "`choice` must be a choice model such as dempref.choice.Weak() or Strict(); got "
+            f"{type(choice).__name__} {choice!r}. Make one by name with "
+            "dempref.choice.make_choice_model('weak')."
+        )
+    if sampler is not None and not isinstance(sampler, SamplerSettings):
+        raise InputTypeError(
+            "`sampler` must be None (the reward's default) or a "
+            f"dempref.belief.SamplerSettings; got {type(sampler).__name__} {sampler!r}."
+        )
+    if reward is not None and not isinstance(reward, GPReward):
+        raise InputTypeError(
+            "`reward` must be None (the linear reward) or a dempref.gp.GPReward; got "
+            f"{type(reward).__name__} {reward!r}."
+        )
+
+
+def _user_answer(user: Answerer, query: np.ndarray) -> int:
+    """The user's answer to ``query``, checked to be an integer (an integral float is
+    taken; ``None``, a string, a bool or 1.5 are refused, never truncated)."""
+    answer = user(query)
+    if isinstance(answer, float | np.floating) and float(answer).is_integer():
+        return int(answer)
+    if isinstance(answer, bool | np.bool_) or not isinstance(answer, int | np.integer):
+        raise InputTypeError(
+            "the `user` callable must return the answer as an integer (the chosen option's "
+            f"index, or the choice model's code for About Equal); it returned "
+            f"{type(answer).__name__} {answer!r}."
+        )
+    return int(answer)
+
+
 class Learner:
     """DemPref: a belief, a query set and an acquisition function.
 
@@ -171,6 +218,7 @@ class Learner:
         n_threads: int | None = None,
         rng: RngLike = None,
     ) -> None:
+        _check_learner_arguments(query_set, choice, sampler, reward)
         choice.check_options(query_set.n_options)
         self.query_set = query_set
         self.choice = choice
@@ -336,7 +384,13 @@ class Learner:
 
         With ``use=False`` the answer is dropped and the query is removed
         from the candidates (the "drop About Equal" variant).
+
+        Raises:
+            InputTypeError: ``index`` is not an integer (1.5, ``True``, NaN, ``"3"``).
+            InputError: ``index`` is out of the query set, or ``answer`` is not one of the
+                choice model's answers.
         """
+        index = self._check_index(index)
         self.n_asked += 1
         if self.exclude_asked or not use:
             self.excluded.append(int(index))
@@ -357,6 +411,7 @@ class Learner:
                 "one entry per query of the batch."
             )
         flags = list(use) if use is not None else [True] * len(indices)
+        indices = [self._check_index(index, "indices") for index in indices]
         belief = self.belief
         for index, answer, keep in zip(indices, answers, flags, strict=True):
             self.n_asked += 1
@@ -369,6 +424,10 @@ class Learner:
         if any(flags):
             self.belief = belief
             self.samples = self.belief.sample(self.sampler, rng=self.rng, init=self.samples)
+
+    def _check_index(self, index: Any, name: str = "index") -> int:
+        """``index`` checked to be an integer naming a query of the source."""
+        return check_index(name, index, getattr(self.query_set, "n_queries", None))
 
     def add_demonstrations(self, features: Any) -> None:
         """Condition on more demonstrations and resample."""
@@ -455,7 +514,7 @@ class Learner:
             if stopping and self.should_stop(selection):
                 history.stopped_early = True
                 return
-            answer = int(user(self.query_set.query(selection.index)))
+            answer = _user_answer(user, self.query_set.query(selection.index))
             use = use_answer(answer) if use_answer is not None else True
             start = time.perf_counter()
             self.update(selection.index, answer, use=use)
@@ -511,7 +570,7 @@ class Learner:
             if stopping and self.should_stop(selections[0]):
                 history.stopped_early = True
                 return
-            answers = [int(user(self.query_set.query(s.index))) for s in selections]
+            answers = [_user_answer(user, self.query_set.query(s.index)) for s in selections]
             uses = [use_answer(a) if use_answer is not None else True for a in answers]
             start = time.perf_counter()
             self.update_batch([s.index for s in selections], answers, use=uses)

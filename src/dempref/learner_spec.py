@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref._checks import MAX_RATIONALITY
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
     BETA_MAX,
@@ -31,7 +32,7 @@ from dempref.belief import (
     largest_divisor,
 )
 from dempref.choice import CHOICE_MODELS, ChoiceModel, make_choice_model, model_parameters
-from dempref.errors import InputError
+from dempref.errors import InputError, InputTypeError
 from dempref.gp import GP_SAMPLER, GPReward
 from dempref.gp.features import MEDIAN
 from dempref.gp.kernels import KERNELS
@@ -280,8 +281,8 @@ CONSTRAINTS: dict[str, Constraint] = {
     "gp_seed": _integer(0),
     "gp_linear": _number(0.0),
     "choice": _one_of(CHOICE_MODELS),
-    "beta": _number(0.0),
-    "delta": _number(0.0),
+    "beta": _number(0.0, MAX_RATIONALITY),
+    "delta": _number(0.0, MAX_RATIONALITY),
     "acquisition": _one_of(STRATEGY_NAMES),
     "cost": _number(0.0, optional=True),
     "cost_kind": _one_of(COSTS),
@@ -289,7 +290,7 @@ CONSTRAINTS: dict[str, Constraint] = {
         lambda v: v is None or (_number(0.0).check(v) and v > 0), "a finite number > 0 or null"
     ),
     "demo_likelihood": _one_of(DEMO_LIKELIHOODS),
-    "beta_demo": _number(0.0, optional=True),
+    "beta_demo": _number(0.0, MAX_RATIONALITY, optional=True),
     "demo_normalizer_size": _integer(1),
     "learn": _subset(LEARNABLE),
     "delta_max": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
@@ -395,7 +396,20 @@ def make_learner(
             measured on the query set).
         n_threads: threads one selection may use (a property of the machine, not
             of the learner).
+
+    Raises:
+        InputTypeError: ``spec`` is not a :class:`LearnerSpec` (a dict is read with
+            :meth:`LearnerSpec.from_json`).
     """
+    if not isinstance(spec, LearnerSpec):
+        raise InputTypeError(
+            f"`spec` must be a LearnerSpec; got {type(spec).__name__}"
+            + (
+                ". Read a dict of settings with LearnerSpec.from_json(settings)."
+                if isinstance(spec, Mapping)
+                else f" {spec!r}."
+            )
+        )
     return Learner(
         source,
         spec.choice_model(),

@@ -78,9 +78,28 @@ class SimulatedUser(_Answering):
 
     def __post_init__(self) -> None:
         self.weights = as_float_array("true_weights", self.weights, ndim=1, shape_hint="(d,)")
-        if not np.linalg.norm(self.weights) > 0:
+        with np.errstate(over="ignore"):
+            norm = np.linalg.norm(self.weights)
+        if not norm > 0:
             raise InputError("`true_weights` must not be the zero vector.")
+        if not np.isfinite(norm):
+            raise InputError(
+                f"`true_weights` are too large to normalize (as large as "
+                f"{np.max(np.abs(self.weights)):.3g}); only their direction matters: scale them "
+                "down (e.g. divide by the largest)."
+            )
         self._generator = as_generator(self.rng)
+
+    def _check_query(self, query: np.ndarray) -> np.ndarray:
+        """``query`` ``(K, d)`` (or trajectories ``(N, d)``) with the user's ``d``."""
+        array = np.asarray(query, dtype=np.float64)
+        if array.ndim != 2 or array.shape[1] != len(self.weights):
+            raise InputError(
+                f"this user has d = {len(self.weights)} true weights, but the features it is "
+                f"asked about have shape {array.shape} (expected (K, {len(self.weights)})); "
+                "give the user one weight per feature of the query set."
+            )
+        return array
 
     @classmethod
     def random(cls, d: int, choice: ChoiceModel, *, rng: RngLike = None) -> SimulatedUser:
@@ -90,19 +109,21 @@ class SimulatedUser(_Answering):
 
     def answer_probabilities(self, query: np.ndarray) -> np.ndarray:
         """Probabilities of every answer to ``query`` ``(K, d)``."""
+        query = self._check_query(query)
         log_p = self.choice.log_probs(self.weights[None], query[None])[0, 0]
         p = np.exp(log_p)
         return p / p.sum()
 
     def true_rewards(self, query: np.ndarray) -> np.ndarray:
         """True rewards ``w* . Phi`` ``(K,)`` of a query's options ``(K, d)``."""
-        return query @ self.weights
+        return self._check_query(query) @ self.weights
 
     def best_trajectories(self, features: np.ndarray, n: int) -> np.ndarray:
         """Indices of the ``n`` trajectories of ``features`` ``(N, d)`` with the highest true
         reward, best first: the user's demonstrations from a trajectory set."""
         from dempref.trajopt import best_in_set  # one ranking of a set, shared with trajopt
 
+        features = self._check_query(features)
         if n > len(features):
             raise InputError(f"cannot demonstrate {n} trajectories from a set of {len(features)}.")
         return best_in_set(features, self.weights, n)

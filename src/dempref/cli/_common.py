@@ -12,7 +12,7 @@ from typing import Any
 from tqdm import tqdm
 
 from dempref.errors import InputError
-from dempref.files import atomic_write_text
+from dempref.files import atomic_write_text, output_target
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -47,14 +47,20 @@ def check_output_file(option: str, path: str | os.PathLike | None) -> None:
     """Make sure ``path`` can be written, before a long run whose result would be lost.
 
     Raises:
-        InputError: ``path`` is a directory, lies under a file, or cannot be created.
+        InputError: ``path`` is a directory, a device, a FIFO or a socket (a symbolic
+            link is followed: :func:`dempref.files.output_target`), lies under a file,
+            or cannot be created.
     """
     if path is None:
         return
     out = Path(path)
     if out.is_dir():
         raise InputError(f"{option} {str(out)!r} is a directory; give a file name.")
-    _check_writable_dir(option, out.parent, str(out))
+    try:
+        target = output_target(out)
+    except InputError as exc:
+        raise InputError(f"{option} {exc}") from None
+    _check_writable_dir(option, target.parent, str(out))
 
 
 def check_output_dir(option: str, path: str | os.PathLike) -> None:
