@@ -98,10 +98,10 @@ def test_simulate_with_fixed_weights_cost_and_stopping(tmp_path):
     "args, message",
     [
         (["--features", "missing.npz"], "does not exist"),
-        (["--features", EXAMPLE, "--beta", "-1"], "`beta` must be a finite number >= 0"),
-        (["--features", EXAMPLE, "--delta", "-2"], "`delta` must be a finite number >= 0"),
+        (["--features", EXAMPLE, "--beta", "-1"], "--beta: must be a number in [0, 1e+06]"),
+        (["--features", EXAMPLE, "--delta", "-2"], "--delta: must be a number in [0, 1e+06]"),
         (["--features", EXAMPLE, "--true-weights", "1,2"], "has 2 values"),
-        (["--features", EXAMPLE, "--samples", "0"], "--samples: must be an integer >= 1"),
+        (["--features", EXAMPLE, "--samples", "0"], "--samples: must be an integer in [1, 100000]"),
         (["--features", EXAMPLE, "--gp-features", "50"], "set reward='gp'"),
         (["--features", EXAMPLE, "--reward", "gp", "--gp-features", "51"], "an even integer"),
         (["--features", EXAMPLE, "--reward", "gp", "--gp-lengthscale", "x"], "or 'median'"),

@@ -190,3 +190,251 @@ def test_simulate_refuses_features_whose_products_overflow(tmp_path):
     code, _, err = run(["simulate", "--features", str(path), "--queries", "1", "--quiet"])
     assert_one_line_error(code, err)
     assert "Rescale" in err
+
+
+# ----- every case of the second hostile round: exit 2, one line naming the flag ---------------
+def _dataset_with(tmp_path, text):
+    path = tmp_path / "data.jsonl"
+    header = {"format": "dempref-dataset", "version": 1, "d": 2, "choice": {"name": "strict"}}
+    path.write_text(json.dumps(header) + "\n" + text + "\n")
+    return path
+
+
+def _not_sqlite(tmp_path):
+    path = tmp_path / "notes.sqlite"
+    path.write_text("these are notes, not a database\n")
+    return path
+
+
+def _a_file(tmp_path):
+    path = tmp_path / "a-file"
+    path.write_text("x")
+    return path
+
+
+HOSTILE_FLAGS = {
+    "simulate --beta 1e308": (["simulate", "--features", EXAMPLE, "--beta", "1e308"], "--beta"),
+    "simulate --true-weights 1e308": (
+        ["simulate", "--features", EXAMPLE, "--true-weights", "1e308,1,1"],
+        "--true-weights",
+    ),
+    "learn 10**400": (
+        lambda t: [
+            "learn",
+            "--data",
+            str(
+                _dataset_with(
+                    t,
+                    '{"kind": "query", "options": [[1' + "0" * 400 + ", 0.2], [0.3, -0.1]], "
+                    '"answer": 0}',
+                )
+            ),
+        ],
+        "`options`",
+    ),
+    "learn --normalized --demo-likelihood paper": (
+        lambda t: ["learn", "--data", "DATA", "--normalized", "--demo-likelihood", "paper"],
+        "--normalized",
+    ),
+    "sample-queries --work-dir FILE": (
+        lambda t: [
+            "sample-queries",
+            "--domain",
+            "lds",
+            "-n",
+            "10",
+            "--out",
+            str(t / "q.npz"),
+            "--work-dir",
+            str(_a_file(t)),
+        ],
+        "--work-dir",
+    ),  # fmt: skip
+    "sample-queries --address 127.0.0.1:1": (
+        lambda t: [
+            "sample-queries",
+            "--domain",
+            "lds",
+            "-n",
+            "10",
+            "--out",
+            str(t / "q.npz"),
+            "--backend",
+            "ray",
+            "--address",
+            "127.0.0.1:1",
+        ],
+        "--address",
+    ),  # fmt: skip
+    "render --fps -1": (
+        ["render", "--domain", "lds", "--random", "0", "--out", "x.png", "--fps", "-1"],
+        "--fps",
+    ),  # fmt: skip
+    "render --fps nan": (
+        ["render", "--domain", "lds", "--random", "0", "--out", "x.png", "--fps", "nan"],
+        "--fps",
+    ),  # fmt: skip
+    "render --fps 0": (
+        ["render", "--domain", "lds", "--random", "0", "--out", "x.png", "--fps", "0"],
+        "--fps",
+    ),  # fmt: skip
+    "bench --queries -1": (["bench", "--queries", "-1"], "--queries"),
+    "bench --queries 0": (["bench", "--queries", "0"], "--queries"),
+    "ask --db DIR": (lambda t: ["ask", "--db", str(t), "--no-open"], "--db"),
+    "ask --db not-sqlite": (lambda t: ["ask", "--db", str(_not_sqlite(t)), "--no-open"], "--db"),
+    "serve --port -1": (["serve", "--port", "-1"], "--port"),
+    "serve --port 70000": (["serve", "--port", "70000"], "--port"),
+    "serve --db /proc/nonexistent/x": (["serve", "--db", "/proc/nonexistent/x"], "--db"),
+    "serve --db DIR": (lambda t: ["serve", "--db", str(t)], "--db"),
+    "serve --db not-sqlite": (lambda t: ["serve", "--db", str(_not_sqlite(t))], "--db"),
+    "serve --cache-dir FILE": (
+        lambda t: ["serve", "--db", str(t / "db.sqlite"), "--cache-dir", str(_a_file(t))],
+        "--cache-dir",
+    ),
+    "simulate --data-out /dev/full": (
+        ["simulate", "--features", EXAMPLE, "--queries", "1", "--data-out", "/dev/full"],
+        "--data-out",
+    ),
+    "simulate --json /proc/self/fd/1 (a pipe)": (
+        lambda t: [
+            "simulate",
+            "--features",
+            EXAMPLE,
+            "--queries",
+            "1",
+            "--json",
+            f"/proc/self/fd/{_pipe_fd()}",
+        ],
+        "--json",
+    ),  # fmt: skip
+}
+
+_PIPES = []
+
+
+def _pipe_fd():
+    read, write = os.pipe()
+    _PIPES.extend((read, write))
+    return write
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE_FLAGS))
+def test_each_hostile_flag_of_the_second_round_is_one_line_naming_the_flag(
+    tmp_path, monkeypatch, dataset_file, case
+):
+    import dempref.cli.simulate as simulate
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(simulate, "simulate_iter", lambda *a, **k: pytest.fail("it ran"))
+    argv, flag = HOSTILE_FLAGS[case]
+    argv = argv(tmp_path) if callable(argv) else list(argv)
+    argv = [str(dataset_file) if a == "DATA" else a for a in argv]
+    if argv[0] == "simulate":
+        argv.append("--quiet")
+    example = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", EXAMPLE)
+    argv = [example if a == EXAMPLE else a for a in argv]  # the test runs in tmp_path
+    try:
+        code, out, err = run(argv)
+    finally:
+        while _PIPES:
+            os.close(_PIPES.pop())
+    assert_one_line_error(code, err)
+    assert flag in err, err
+    assert out == ""
+
+
+def test_a_ray_cluster_that_refuses_the_connection_is_one_line(tmp_path, monkeypatch):
+    """Something answers at the address, but Ray refuses (a wrong token: AuthenticationError)."""
+    import socket
+
+    ray = pytest.importorskip("ray")
+    import dempref.cli.sample_queries as sample_queries
+
+    def refuse(*args, **kwargs):
+        raise ray.exceptions.AuthenticationError("Authentication failed: the token is wrong")
+        yield  # a generator, as iter_generation is
+
+    monkeypatch.setattr(sample_queries, "iter_generation", refuse)
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+        code, _, err = run(["sample-queries", "--domain", "lds", "-n", "10", "--out",
+                            str(tmp_path / "q.npz"), "--backend", "ray", "--address", address,
+                            "--quiet"])  # fmt: skip
+    assert_one_line_error(code, err)
+    assert "--address" in err and "AuthenticationError" in err
+
+
+def test_a_full_disk_under_json_is_one_line_and_the_old_file_stays(small_disk):
+    from conftest import fill_disk
+
+    out = small_disk / "result.json"
+    out.write_text("old result")
+    fill_disk(small_disk)
+    code, _, err = run(["simulate", "--features", EXAMPLE, "--queries", "2", "--samples", "8",
+                        "--json", str(out), "--quiet"])  # fmt: skip
+    assert_one_line_error(code, err)
+    assert "No space left on device" in err and out.read_text() == "old result"
+
+
+def test_a_symlink_given_to_json_is_written_through(tmp_path):
+    target = tmp_path / "results" / "run.json"
+    target.parent.mkdir()
+    target.write_text("{}")
+    link = tmp_path / "latest.json"
+    link.symlink_to(target)
+    code, _, err = run(["simulate", "--features", EXAMPLE, "--queries", "1", "--samples", "8",
+                        "--json", str(link), "--quiet"])  # fmt: skip
+    assert code == 0, err
+    assert link.is_symlink() and json.loads(target.read_text())["queries_asked"] == 1
+
+
+def test_every_numeric_flag_takes_a_declared_range():
+    """No flag of any subcommand parses a bare int or float: each names a row of RANGES (a
+    flag added later with type=int fails here)."""
+    import argparse
+
+    from dempref.cli import build_parser
+    from dempref.cli._common import float_list, nonnegative_int, positive_int
+    from dempref.cli._ranges import RANGES
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    seen = 0
+    for command, sub in commands.choices.items():
+        for action in sub._actions:
+            if action.type is None:
+                continue
+            assert action.type not in (int, float, positive_int, nonnegative_int, float_list), (
+                command,
+                action.option_strings,
+            )
+            name = getattr(action.type, "range_name", None)
+            if name is not None:
+                assert name in RANGES
+                seen += 1
+    assert seen >= 50
+
+
+@pytest.mark.parametrize(
+    "name, inside, outside",
+    [
+        ("beta", ["0", "5", "1e6"], ["-0.1", "1e6.1", "1e308", "nan", "inf", "x"]),
+        ("fps", ["0.5", "240"], ["0", "-1", "241", "nan"]),
+        ("port", ["1", "65535"], ["0", "-1", "65536", "80.5"]),
+        ("seed", ["0", str(2**63 - 1)], ["-1", str(2**63), "1.5"]),
+        ("queries", ["0", "10000"], ["-1", "10001", "1000000000"]),
+    ],
+)
+def test_a_range_takes_its_bounds_and_refuses_beyond_them(name, inside, outside):
+    import argparse
+
+    from dempref.cli._ranges import ranged
+
+    parse = ranged(name)
+    for text in inside:
+        parse(text)
+    for text in outside:
+        with pytest.raises(argparse.ArgumentTypeError, match="must be"):
+            parse(text)

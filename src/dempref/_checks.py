@@ -110,6 +110,12 @@ def is_real(value: Any) -> bool:
     )
 
 
+def shown(value: Any, limit: int = 40) -> str:
+    """``repr(value)``, cut short if it is long (an integer of 400 digits)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit // 2]}... ({len(text)} characters)"
+
+
 def check_number(
     name: str, value: Any, *, low: float = -math.inf, high: float = math.inf, why: str = ""
 ) -> float:
@@ -123,12 +129,15 @@ def check_number(
     if not is_real(value):
         raise InputTypeError(
             f"`{name}` must be a number in [{low:g}, {high:g}]; got {type(value).__name__} "
-            f"{value!r}."
+            f"{shown(value)}."
         )
-    number = float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond float64, e.g. 10**400
+        number = math.inf
     if not math.isfinite(number) or not low <= number <= high:
         raise InputError(
-            f"`{name}` must be a finite number in [{low:g}, {high:g}]; got {value!r}." + why
+            f"`{name}` must be a finite number in [{low:g}, {high:g}]; got {shown(value)}." + why
         )
     return number
 

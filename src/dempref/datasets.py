@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dempref._checks import MAX_FEATURE
+from dempref._checks import MAX_FEATURE, check_rationality
 from dempref.belief import DEMO_LIKELIHOODS, Belief
 from dempref.choice import (
     ABOUT_EQUAL,
@@ -354,10 +354,11 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
     ):
         raise InputError(f"{where}: `feature_names` must be null or {d} strings; got {names!r}.")
     beta_demo = header.get("beta_demo")
-    if beta_demo is not None and (
-        isinstance(beta_demo, bool) or not isinstance(beta_demo, int | float) or beta_demo < 0
-    ):
-        raise InputError(f"{where}: `beta_demo` must be null or a number >= 0; got {beta_demo!r}.")
+    if beta_demo is not None:
+        try:
+            check_rationality("beta_demo", beta_demo)
+        except InputError as exc:
+            raise InputError(f"{where}: {exc} It may also be null.") from None
     likelihood = header.get("demo_likelihood")
     if likelihood is not None and likelihood not in DEMO_LIKELIHOODS:
         raise InputError(
@@ -431,7 +432,7 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
 def _vector(value: Any, d: int, where: str) -> np.ndarray:
     try:
         array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an integer like 10**400
         array = None
     if array is None or array.shape != (d,) or not np.all(np.isfinite(array)):
         raise InputError(f"{where} must be a list of d = {d} finite numbers; got {value!r}.")
@@ -446,7 +447,7 @@ def _vector(value: Any, d: int, where: str) -> np.ndarray:
 def _options(value: Any, d: int, where: str) -> np.ndarray:
     try:
         array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an integer like 10**400
         array = None
     if array is None or array.ndim != 2 or array.shape[1] != d or len(array) < 2:
         raise InputError(

@@ -275,11 +275,11 @@ def test_the_layout_matches_what_pillow_decodes():
     """The block reader counts the frames and the canvas Pillow itself ends up with."""
     from PIL import Image
 
-    from dempref.app.uploads import gif_layout
+    from dempref.app.gif import gif_layout
 
     for n_frames, size in [(1, 8), (7, 33), (40, 5)]:
         data = _gif(n_frames, size)
-        layout = gif_layout(data)
+        layout = gif_layout(data, max_side=4096, max_frame_pixels=1 << 23, max_frames=100)
         with Image.open(io.BytesIO(data)) as image:
             assert layout.n_frames == image.n_frames
             image.seek(image.n_frames - 1)

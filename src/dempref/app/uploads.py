@@ -5,7 +5,7 @@ it is larger than the largest set could be, and its headers are read first
 (:func:`dempref.archives.read_npz`: the zip directory's size from its end
 record, then each array's shape): a shape over the limits is refused before a
 byte is inflated. An animation's type is read from its bytes, not its name.
-A GIF's block structure is read first (:func:`gif_layout`: the logical
+A GIF's block structure is read first (:func:`~dempref.app.gif.gif_layout`: the logical
 screen, every frame's declared size and position, the number of frames), so
 that a frame that would make Pillow allocate more than the limits, or more
 frames than :data:`MAX_ANIMATION_FRAMES`, is refused before Pillow opens the
@@ -20,16 +20,15 @@ from __future__ import annotations
 
 import io
 import secrets
-import struct
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import PurePath
 
 import numpy as np
 
 from dempref import media
 from dempref.app.errors import BadRequest, TooLarge
+from dempref.app.gif import gif_layout
 from dempref.app.store import Store
 from dempref.archives import Member, read_npz
 from dempref.errors import DependencyNotInstalled, InputError
@@ -264,98 +263,14 @@ def _frames(
         raise BadRequest(f"{what} cannot be decoded as {kind}; is the file complete?") from None
 
 
-@dataclass(frozen=True)
-class GifLayout:
-    """What a GIF's blocks declare, before any pixel is decoded.
-
-    Attributes:
-        width, height: the canvas Pillow composes the frames on: the logical screen,
-            grown to every frame's extent (its position plus its size).
-        n_frames: the number of image descriptors (frames).
-        largest_frame: the most pixels one frame declares.
-    """
-
-    width: int
-    height: int
-    n_frames: int
-    largest_frame: int
-
-
-def gif_layout(data: bytes, what: str = "the GIF") -> GifLayout:
-    """Read a GIF's block structure (GIF89a specification): the logical screen descriptor,
-    then extensions and image descriptors up to the trailer, skipping every data
-    sub-block. No pixel is decoded and nothing is allocated with the sizes read.
-
-    A frame over the size limits or one frame more than :data:`MAX_ANIMATION_FRAMES`
-    is refused as soon as it is read. The structure is read strictly: a byte that
-    starts no block, or a file that ends inside a block, is refused (Pillow would skip
-    or guess; what it would then decode has not been checked).
-
-    Raises:
-        BadRequest: the file is not a well-formed GIF, a frame or the canvas is over
-            :data:`MAX_SIDE` / :data:`MAX_FRAME_PIXELS`, or it has too many frames.
-    """
-    size = len(data)
-
-    def malformed(reason: str) -> BadRequest:
-        return BadRequest(f"{what} is not a well-formed GIF ({reason}); is the file complete?")
-
-    def skip_sub_blocks(pos: int) -> int:
-        while True:
-            if pos >= size:
-                raise malformed("it ends inside a block")
-            length = data[pos]
-            pos += 1 + length
-            if length == 0:
-                return pos
-
-    def check_side(width: int, height: int, kind: str) -> None:
-        if width > MAX_SIDE or height > MAX_SIDE or width * height > MAX_FRAME_PIXELS:
-            raise BadRequest(
-                f"{what} declares {kind} {width}x{height}; at most {MAX_SIDE} pixels a side "
-                f"and {MAX_FRAME_PIXELS:,} a frame are accepted. Scale it down."
-            )
-
-    if size < 13:
-        raise malformed("it is shorter than its header")
-    width, height, flags = struct.unpack_from("<HHB", data, 6)
-    check_side(width, height, "a logical screen of")
-    pos = 13 + (3 << ((flags & 7) + 1) if flags & 0x80 else 0)
-    n_frames = largest = 0
-    while pos < size:  # the end of the file ends the frames, as the trailer does
-        block = data[pos]
-        pos += 1
-        if block == 0x3B:  # trailer
-            break
-        if block == 0x21:  # extension: a label, then data sub-blocks
-            pos = skip_sub_blocks(pos + 1)
-        elif block == 0x2C:  # image descriptor
-            if pos + 9 > size:
-                raise malformed("it ends inside an image descriptor")
-            left, top, frame_width, frame_height, frame_flags = struct.unpack_from(
-                "<4HB", data, pos
-            )
-            check_side(frame_width, frame_height, f"frame {n_frames} of")
-            width, height = max(width, left + frame_width), max(height, top + frame_height)
-            check_side(width, height, f"frame {n_frames} at ({left}, {top}), on a canvas of")
-            pos += 9
-            if frame_flags & 0x80:  # local colour table
-                pos += 3 << ((frame_flags & 7) + 1)
-            pos = skip_sub_blocks(pos + 1)  # the LZW code size, then the image data
-            n_frames += 1
-            largest = max(largest, frame_width * frame_height)
-            if n_frames > MAX_ANIMATION_FRAMES:
-                raise BadRequest(
-                    f"{what} has more than {MAX_ANIMATION_FRAMES:,} frames; shorten it or "
-                    "lower its frame rate."
-                )
-        else:
-            raise malformed(f"byte 0x{block:02x} at offset {pos - 1} starts no GIF block")
-    return GifLayout(width, height, n_frames, largest)
-
-
 def _gif_frames(data: bytes, budget: PixelBudget, what: str) -> Iterator[tuple[np.ndarray, float]]:
-    layout = gif_layout(data, what)
+    layout = gif_layout(
+        data,
+        what,
+        max_side=MAX_SIDE,
+        max_frame_pixels=MAX_FRAME_PIXELS,
+        max_frames=MAX_ANIMATION_FRAMES,
+    )
     if not layout.n_frames:
         raise BadRequest(f"{what} has no frames.")
     # Pillow composes every frame on the whole canvas: that is what each one costs.

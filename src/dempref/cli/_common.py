@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import socket
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
+from dempref.cli._ranges import RANGES, ranged
 from dempref.errors import InputError
 from dempref.files import atomic_write_text, output_target
 
@@ -82,6 +86,103 @@ def _check_writable_dir(option: str, folder: Path, shown: str) -> None:
         raise InputError(f"{option} {shown!r} cannot be written ({reason}).") from None
 
 
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def check_database(option: str, path: str | os.PathLike) -> None:
+    """Make sure ``path`` is a SQLite database or a new file that can be created.
+
+    Raises:
+        InputError: ``path`` is a directory, a device or another file that is not a
+            SQLite database, or its folder cannot be created or written.
+    """
+    db = Path(path)
+    if db.is_dir():
+        raise InputError(f"{option} {str(db)!r} is a directory; give the database's file name.")
+    try:
+        target = output_target(db)
+    except InputError as exc:
+        raise InputError(f"{option} {exc}") from None
+    if target.exists():
+        try:
+            with open(target, "rb") as handle:
+                header = handle.read(len(SQLITE_HEADER))
+        except OSError as exc:
+            raise InputError(f"{option} {str(db)!r} cannot be read ({exc.strerror}).") from None
+        if header and header != SQLITE_HEADER:
+            raise InputError(
+                f"{option} {str(db)!r} is not a SQLite database (it does not start like one); "
+                "give a new file name, or a database dempref made."
+            )
+    _check_writable_dir(option, target.parent, str(db))
+
+
+@contextlib.contextmanager
+def database_errors(option: str, path: str | os.PathLike) -> Iterator[None]:
+    """Turn SQLite's refusal of a damaged database into one line naming ``option``."""
+    import sqlite3
+
+    try:
+        yield
+    except sqlite3.DatabaseError as exc:
+        raise InputError(
+            f"{option} {str(path)!r} cannot be used as a database ({exc}); give a new file "
+            "name, or a database dempref made."
+        ) from None
+
+
+RAY_PROBE_SECONDS = 5.0
+"""How long ``--address`` may take to answer a TCP connection before it is refused."""
+
+
+def check_ray_address(option: str, address: str | None) -> None:
+    """Make sure something answers at a Ray cluster's ``host:port`` (or
+    ``ray://host:port``) before a run waits minutes for it; ``None``, ``auto`` and
+    ``local`` are Ray's to resolve.
+
+    Raises:
+        InputError: the address is not ``host:port``, or nothing answers there.
+    """
+    if address is None or address in ("auto", "local"):
+        return
+    text = address.removeprefix("ray://")
+    host, _, port_text = text.rpartition(":")
+    host = host.strip("[]")
+    if not host or not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise InputError(
+            f"{option} {address!r} is not a Ray cluster address; expected HOST:PORT "
+            "(e.g. 10.0.0.5:6379), ray://HOST:PORT, or auto."
+        )
+    try:
+        with socket.create_connection((host, int(port_text)), timeout=RAY_PROBE_SECONDS):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise InputError(
+            f"{option} {address!r}: no Ray cluster answers there ({reason}); start one with "
+            "`ray start --head` or drop --address for a local Ray."
+        ) from None
+
+
+@contextlib.contextmanager
+def ray_errors(option: str, address: str | None) -> Iterator[None]:
+    """Turn Ray's refusal to connect (authentication, a version mismatch, a timeout)
+    into one line naming ``option``."""
+    try:
+        yield
+    except Exception as exc:
+        module = type(exc).__module__ or ""
+        if not (module == "ray" or module.startswith("ray.")) and not isinstance(
+            exc, ConnectionError
+        ):
+            raise
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        where = f"the Ray cluster at {address!r}" if address else "a local Ray"
+        raise InputError(
+            f"{option}: {where} could not be used ({type(exc).__name__}: {first[:200]})."
+        ) from None
+
+
 def float_list(text: str) -> tuple[float, ...]:
     """Parse ``"0.5,-0.2,0.1"`` into floats (an argparse type)."""
     try:
@@ -113,13 +214,17 @@ def write_json(path: str | os.PathLike, payload: Any) -> Path:
 
 
 def _lengthscale(text: str) -> float | str:
-    """A GP lengthscale: a number, or ``median`` (an argparse type)."""
+    """A GP lengthscale: a number of ``RANGES["gp_scale"]``, or ``median`` (an argparse
+    type)."""
     if text == "median":
         return text
     try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'median'; got {text!r}") from None
+        return RANGES["gp_scale"].parse(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc}, or 'median'") from None
+
+
+_lengthscale.range_name = "gp_scale"  # type: ignore[attr-defined]
 
 
 def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
@@ -142,7 +247,7 @@ def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--gp-features",
-        type=positive_int,
+        type=ranged("gp_features"),
         default=None,
         metavar="D",
         help=f"random Fourier features, even (default {defaults.gp_features})",
@@ -157,21 +262,21 @@ def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--gp-signal",
-        type=float,
+        type=ranged("gp_scale"),
         default=None,
         metavar="S",
         help=f"prior standard deviation of a trajectory's reward (default {defaults.gp_signal:g})",
     )
     group.add_argument(
         "--gp-seed",
-        type=nonnegative_int,
+        type=ranged("seed"),
         default=None,
         metavar="S",
         help=f"seed of the random frequencies (default {defaults.gp_seed})",
     )
     group.add_argument(
         "--gp-linear",
-        type=float,
+        type=ranged("gp_linear"),
         default=None,
         metavar="S",
         help=f"prior scale of a linear part added to the GP (default {defaults.gp_linear:g}: none)",

@@ -15,6 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dempref.cli._common import check_database, check_output_dir, database_errors
+from dempref.cli._ranges import ranged
 from dempref.strategies import STRATEGY_NAMES
 
 NAME = "ask"
@@ -30,9 +32,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="dempref-media", metavar="DIR", help="animation files")
     parser.add_argument("--query", choices=["weak", "strict"], default="weak")
     parser.add_argument("--acquisition", choices=STRATEGY_NAMES, default="information")
-    parser.add_argument("--max-queries", type=int, default=20, metavar="N")
-    parser.add_argument("--cost", type=float, default=0.0, help="query cost epsilon (bits)")
-    parser.add_argument("--queries", type=int, default=100_000, metavar="N", help="query-set size")
+    parser.add_argument("--max-queries", type=ranged("max_queries"), default=20, metavar="N")
+    parser.add_argument(
+        "--cost", type=ranged("cost"), default=0.0, help="query cost epsilon (bits)"
+    )
+    parser.add_argument(
+        "--queries",
+        type=ranged("app_queries"),
+        default=100_000,
+        metavar="N",
+        help="query-set size",
+    )
     parser.add_argument("--cache-dir", default=None, help="cache of generated query sets")
     parser.add_argument("--no-open", action="store_true", help="never open a viewer")
 
@@ -49,8 +59,14 @@ def run(args: argparse.Namespace) -> int:
     from dempref.app.sessions import AppError, SessionManager
     from dempref.app.store import Store
 
+    check_database("--db", args.db)
+    check_output_dir("--out", args.out)
+    if args.cache_dir is not None:
+        check_output_dir("--cache-dir", args.cache_dir)
+    with database_errors("--db", args.db):
+        store = Store(args.db)
     manager = SessionManager(
-        Store(args.db), n_queries=args.queries, cache_dir=args.cache_dir, prerender=False
+        store, n_queries=args.queries, cache_dir=args.cache_dir, prerender=False
     )
     try:
         if args.session:

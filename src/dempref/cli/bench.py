@@ -6,6 +6,7 @@ import argparse
 
 from dempref import bench
 from dempref.cli._common import check_output_file, write_json
+from dempref.cli._ranges import ranged
 from dempref.learner_spec import REWARDS
 
 NAME = "bench"
@@ -15,7 +16,7 @@ HELP = "time query selection and belief updates against naive references"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--queries",
-        type=int,
+        type=ranged("bench_queries"),
         default=None,
         metavar="N",
         help="candidate queries for the selection benchmark (default 500,000; 100,000 "
@@ -44,9 +45,10 @@ def run(args: argparse.Namespace) -> int:
     if args.reward == "gp":
         from dempref.gp.bench import bench_gp
 
-        rows = bench_gp(args.queries or 100_000, reference=reference)
+        rows = bench_gp(100_000 if args.queries is None else args.queries, reference=reference)
     else:
-        rows = bench.bench_selection(args.queries or 500_000, reference=reference)
+        n = 500_000 if args.queries is None else args.queries
+        rows = bench.bench_selection(n, reference=reference)
         rows.append(bench.bench_update(reference=reference))
     if args.memory:
         load = bench.load_average()

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
-from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
+from dempref.cli._common import check_output_dir, check_ray_address, progress, ray_errors
+from dempref.cli._ranges import ranged
 from dempref.experiments import EXPERIMENTS, get
 from dempref.experiments.spec import DEFAULT_BETA, Settings
 from dempref.learner_spec import REWARDS
@@ -36,26 +38,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--runs",
-        type=int,
+        type=ranged("runs"),
         default=None,
         metavar="R",
         help="simulated users per variant (default: the experiment's, 16 or 30)",
     )
     parser.add_argument(
         "--queries",
-        type=int,
+        type=ranged("queries"),
         default=None,
         metavar="N",
         help="queries per run (default: the experiment's)",
     )
     parser.add_argument(
         "--query-set-size",
-        type=int,
+        type=ranged("query_set_size"),
         default=20_000,
         metavar="Q",
         help="queries in each domain's set (default 20,000)",
     )
-    parser.add_argument("--samples", type=positive_int, default=100, metavar="M")
+    parser.add_argument("--samples", type=ranged("samples"), default=100, metavar="M")
     parser.add_argument(
         "--reward",
         choices=REWARDS,
@@ -66,7 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--beta",
-        type=float,
+        type=ranged("beta"),
         default=DEFAULT_BETA,
         metavar="B",
         help=f"rationality of the simulated users, also the learners' model (default "
@@ -81,16 +83,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--beta-demo",
-        type=float,
+        type=ranged("beta_demo"),
         default=None,
         metavar="BD",
         help="beta_D of learners whose variant does not set one (default: the likelihood's: "
         + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
         + ")",
     )
-    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
+    parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
     parser.add_argument(
-        "--jobs", type=int, default=None, metavar="J", help="worker processes (default: all cores)"
+        "--jobs",
+        type=ranged("jobs"),
+        default=None,
+        metavar="J",
+        help="worker processes (default: all cores)",
     )
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--address", default=None, help="address of an existing Ray cluster")
@@ -122,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
     )
     names = list(EXPERIMENTS) if args.name == "all" else [args.name]
     check_output_dir("--out", args.out)
+    if args.backend == "ray":
+        check_ray_address("--address", args.address)
     out = Path(args.out)
     for name in names:
         module = get(name)
@@ -139,6 +147,11 @@ def run(args: argparse.Namespace) -> int:
                 bar.n = done
                 bar.refresh()
 
-            paths = run_experiment(name, chosen, target, on_progress)
+            with ray_errors("--address", args.address) if args.backend == "ray" else _nothing():
+                paths = run_experiment(name, chosen, target, on_progress)
         print(f"{name}: {paths['report']} ({time.perf_counter() - start:.0f} s)", file=sys.stdout)
     return 0
+
+
+def _nothing() -> contextlib.AbstractContextManager[None]:
+    return contextlib.nullcontext()

@@ -11,12 +11,10 @@ from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     add_reward_arguments,
     check_output_file,
-    float_list,
-    nonnegative_int,
-    positive_int,
     reward_settings,
     write_json,
 )
+from dempref.cli._ranges import ranged, ranged_list
 from dempref.datasets import read_dataset
 from dempref.errors import InputError
 from dempref.learned import summarize
@@ -37,12 +35,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="choice model of the answers (default: the file's)",
     )
-    parser.add_argument("--beta", type=float, default=None, help="rationality of the answers")
-    parser.add_argument("--delta", type=float, default=None, help="weak queries' delta")
     parser.add_argument(
-        "--beta-demo", type=float, default=None, metavar="BD", help="default: the file's"
+        "--beta", type=ranged("beta"), default=None, help="rationality of the answers"
     )
+    parser.add_argument("--delta", type=ranged("delta"), default=None, help="weak queries' delta")
     parser.add_argument(
+        "--beta-demo",
+        type=ranged("beta_demo"),
+        default=None,
+        metavar="BD",
+        help="default: the file's",
+    )
+    likelihood = parser.add_mutually_exclusive_group()
+    likelihood.add_argument(
         "--demo-likelihood",
         choices=DEMO_LIKELIHOODS,
         default=None,
@@ -50,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "the paper's unnormalized term (default: the file's; normalized when it has "
         "trajectory records)",
     )
-    parser.add_argument(
+    likelihood.add_argument(
         "--normalized",
         action="store_const",
         const="normalized",
@@ -59,15 +64,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--samples",
-        type=positive_int,
+        type=ranged("samples"),
         default=100,
         metavar="M",
         help="belief samples (default 100)",
     )
-    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
+    parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
     parser.add_argument(
         "--true-weights",
-        type=float_list,
+        type=ranged_list("weight"),
         default=None,
         metavar="w1,w2,...",
         help="for the alignment (default: the file's true_weights, if any)",

@@ -6,7 +6,8 @@ import argparse
 
 import numpy as np
 
-from dempref.cli._common import check_output_file, float_list
+from dempref.cli._common import check_output_file
+from dempref.cli._ranges import ranged, ranged_list
 
 NAME = "render"
 HELP = "render a trajectory of a domain to FILE.png (last frame), FILE.gif or FILE.mp4"
@@ -17,17 +18,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument(
         "--params",
-        type=float_list,
+        type=ranged_list("param"),
         metavar="p1,p2,...",
         help="the trajectory's parameters (initial-state values, then controls)",
     )
     what.add_argument(
-        "--random", type=int, metavar="SEED", help="a random trajectory drawn with this seed"
+        "--random",
+        type=ranged("seed"),
+        metavar="SEED",
+        help="a random trajectory drawn with this seed",
     )
     parser.add_argument("--out", required=True, metavar="FILE")
     parser.add_argument(
         "--fps",
-        type=float,
+        type=ranged("fps"),
         default=None,
         help="frames per second (default: the domain's real time)",
     )
@@ -47,7 +51,11 @@ def run(args: argparse.Namespace) -> int:
         )
         trajectory = domain.rollout(params)
         frames = domain.render(trajectory)
-        fps = args.fps or _real_time_fps(domain, len(frames), len(trajectory.controls))
+        fps = (
+            args.fps
+            if args.fps is not None
+            else _real_time_fps(domain, len(frames), len(trajectory.controls))
+        )
         path = write_frames(frames, args.out, fps=fps)
         features = domain.trajectory_features(trajectory)
     finally:

@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import argparse
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
-from dempref.cli._common import check_output_file, nonnegative_int, progress
+from dempref.cli._common import (
+    check_output_dir,
+    check_output_file,
+    check_ray_address,
+    progress,
+    ray_errors,
+)
+from dempref.cli._ranges import ranged
 from dempref.domains import names
 from dempref.generation import (
     DEFAULT_CHUNK_SIZE,
@@ -27,10 +35,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--domain", required=True, metavar="NAME", help="one of " + ", ".join(names())
     )
     parser.add_argument(
-        "-n", type=int, required=True, metavar="N", help="number of queries, e.g. 500000"
+        "-n",
+        type=ranged("query_set_size"),
+        required=True,
+        metavar="N",
+        help="number of queries, e.g. 500000",
     )
     parser.add_argument(
-        "--seed", type=nonnegative_int, default=0, metavar="S", help="seed (default 0)"
+        "--seed", type=ranged("seed"), default=0, metavar="S", help="seed (default 0)"
     )
     parser.add_argument(
         "--out",
@@ -40,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--jobs",
-        type=int,
+        type=ranged("jobs"),
         default=None,
         metavar="J",
         help="worker processes or concurrent Ray tasks (default: all CPUs); "
@@ -60,7 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--chunk-size",
-        type=int,
+        type=ranged("chunk_size"),
         default=DEFAULT_CHUNK_SIZE,
         metavar="C",
         help=f"queries per chunk (default {DEFAULT_CHUNK_SIZE:,}); another size gives another set",
@@ -84,10 +96,14 @@ def run(args: argparse.Namespace) -> int:
     check_output_file("--out", args.out)
     out = Path(args.out)
     work_dir = Path(args.work_dir) if args.work_dir else out.with_name(out.name + ".parts")
+    check_output_dir("--work-dir" if args.work_dir else "--out", work_dir)
+    if args.backend == "ray":
+        check_ray_address("--address", args.address)
     start = time.perf_counter()
     query_set: QuerySet | None = None
     n_done = n_resumed = 0
-    with progress(args.n, f"sampling {args.domain} queries", disable=args.quiet) as bar:
+    connecting = ray_errors("--address", args.address) if args.backend == "ray" else nullcontext()
+    with connecting, progress(args.n, f"sampling {args.domain} queries", disable=args.quiet) as bar:
         for item in iter_generation(
             args.domain,
             args.n,

@@ -9,6 +9,8 @@ import sys
 import time
 from typing import TYPE_CHECKING, Any
 
+from dempref.cli._common import check_database, check_output_dir, database_errors
+from dempref.cli._ranges import ranged
 from dempref.errors import DependencyNotInstalled, InputError
 
 if TYPE_CHECKING:
@@ -20,7 +22,7 @@ HELP = "run the web app: demonstrations and preference questions in the browser"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    parser.add_argument("--port", type=ranged("port"), default=8000, help="port (default 8000)")
     parser.add_argument(
         "--db",
         default="dempref.sqlite",
@@ -37,19 +39,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--queries",
-        type=int,
+        type=ranged("app_queries"),
         default=100_000,
         metavar="N",
         help="candidate queries generated per domain for new sessions (default 100000)",
     )
     parser.add_argument(
         "--sim-queries",
-        type=int,
+        type=ranged("app_queries"),
         default=2000,
         metavar="N",
         help="at most this many for simulator domains (tosser, fetch, lunar_lander; default 2000)",
     )
-    parser.add_argument("--query-seed", type=int, default=0, metavar="S", help="seed of the sets")
+    parser.add_argument(
+        "--query-seed", type=ranged("seed"), default=0, metavar="S", help="seed of the sets"
+    )
     parser.add_argument("--cache-dir", default=None, help="cache of generated query sets")
     parser.add_argument(
         "--no-prerender",
@@ -58,7 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--compute-threads",
-        type=int,
+        type=ranged("threads"),
         default=None,
         metavar="N",
         help="heavy requests (belief updates, query search, rendering) run at once "
@@ -66,14 +70,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--selection-threads",
-        type=int,
+        type=ranged("threads"),
         default=None,
         metavar="N",
         help="threads one query selection may use (default: the number of CPUs, at most 4)",
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=ranged("workers"),
         default=1,
         metavar="N",
         help="server processes on the one database (default 1); they behave as one server",
@@ -143,6 +147,9 @@ def run(args: argparse.Namespace) -> int:
     _one_blas_thread()
     if args.workers < 1:
         raise InputError(f"--workers must be at least 1; got {args.workers}.")
+    check_database("--db", args.db)
+    if args.cache_dir is not None:
+        check_output_dir("--cache-dir", args.cache_dir)
     wildcard = args.host in ("0.0.0.0", "::", "")
     settings = {
         "db": str(args.db),
@@ -157,13 +164,14 @@ def run(args: argparse.Namespace) -> int:
         "allowed_hosts": [*([] if wildcard else [args.host]), *args.allowed_host],
         "trusted_proxies": list(check_trusted_proxies(args.trusted_proxy)),
     }
-    app = create_app(
-        **{
-            **settings,
-            "allowed_hosts": tuple(settings["allowed_hosts"]),
-            "trusted_proxies": tuple(settings["trusted_proxies"]),
-        }
-    )
+    with database_errors("--db", args.db):
+        app = create_app(
+            **{
+                **settings,
+                "allowed_hosts": tuple(settings["allowed_hosts"]),
+                "trusted_proxies": tuple(settings["trusted_proxies"]),
+            }
+        )
     manager = app.state.manager
     prepare = [args.domain] + [
         name.strip() for name in (args.prepare or "").split(",") if name.strip()

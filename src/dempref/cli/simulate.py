@@ -10,13 +10,11 @@ from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     add_reward_arguments,
     check_output_file,
-    float_list,
-    nonnegative_int,
-    positive_int,
     progress,
     reward_settings,
     write_json,
 )
+from dempref.cli._ranges import ranged, ranged_list
 from dempref.datasets import write_dataset
 from dempref.errors import InputError
 from dempref.learner_spec import LearnerSpec
@@ -48,20 +46,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--query-set-size",
-        type=int,
+        type=ranged("query_set_size"),
         default=100_000,
         metavar="Q",
         help="with --domain: queries of the generated set (default 100,000)",
     )
     source.add_argument(
         "--query-set-seed",
-        type=nonnegative_int,
+        type=ranged("seed"),
         default=0,
         metavar="S",
         help="seed of the generated set",
     )
     source.add_argument(
-        "--jobs", type=int, default=None, metavar="J", help="processes generating the set"
+        "--jobs",
+        type=ranged("jobs"),
+        default=None,
+        metavar="J",
+        help="processes generating the set",
     )
     source.add_argument(
         "--demo-source",
@@ -72,7 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--k",
-        type=int,
+        type=ranged("options"),
         default=None,
         metavar="K",
         help="options per query; with K > 2, K-tuples of distinct trajectories of the set "
@@ -80,7 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--tuples",
-        type=int,
+        type=ranged("tuples"),
         default=DEFAULT_MAX_TUPLES,
         metavar="N",
         help=f"with --k > 2: number of K-tuples drawn (default {DEFAULT_MAX_TUPLES})",
@@ -88,7 +90,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     batch = parser.add_argument_group("batch queries")
     batch.add_argument(
         "--batch-size",
-        type=int,
+        type=ranged("batch_size"),
         default=1,
         metavar="B",
         help="queries asked per belief update (default 1)",
@@ -109,39 +111,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--queries",
-        type=int,
+        type=ranged("queries"),
         default=20,
         metavar="N",
         help="maximum number of queries (default 20)",
     )
     parser.add_argument(
         "--demos",
-        type=int,
+        type=ranged("demos"),
         default=0,
         metavar="L",
         help="demonstrations: the user's L best trajectories of the set",
     )
     parser.add_argument(
         "--samples",
-        type=positive_int,
+        type=ranged("samples"),
         default=100,
         metavar="M",
         help="belief samples (default 100)",
     )
-    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
+    parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
     parser.add_argument(
         "--beta",
-        type=float,
+        type=ranged("beta"),
         default=CALIBRATED_BETA,
         help=f"rationality of the simulated user's answers, also the learner's model "
         f"(default {CALIBRATED_BETA:g})",
     )
     parser.add_argument(
-        "--delta", type=float, default=1.0, help="minimum perceivable difference of weak queries"
+        "--delta",
+        type=ranged("delta"),
+        default=1.0,
+        help="minimum perceivable difference of weak queries",
     )
     parser.add_argument(
         "--beta-demo",
-        type=float,
+        type=ranged("beta_demo"),
         default=None,
         metavar="BD",
         help="rationality of demonstrations (default: "
@@ -157,7 +162,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--cost",
-        type=float,
+        type=ranged("cost"),
         default=None,
         metavar="EPS",
         help="query cost epsilon; with information gain, stop when no query is worth its cost",
@@ -170,7 +175,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--true-weights",
-        type=float_list,
+        type=ranged_list("weight"),
         default=None,
         metavar="w1,w2,...",
         help="the simulated user's weights (default: random on the sphere)",
