@@ -91,8 +91,10 @@ def test_create_session_rejects_bad_fields(client, body):
 
 
 def test_create_session_rejects_unknown_domain(client):
+    """The schema lists the domains (a pattern), so an unknown one is a 422 naming them."""
     response = client.post("/api/sessions", json={"domain": "spaceship"})
-    assert response.status_code == 400 and "spaceship" in response.json()["detail"]
+    assert response.status_code == 422
+    assert "domain" in response.json()["detail"] and "lunar_lander" in response.json()["detail"]
 
 
 @pytest.mark.parametrize(
@@ -204,7 +206,7 @@ def test_answering_twice_or_stale_changes_nothing(client, start_session):
 
 @pytest.mark.parametrize(
     "value, status",
-    [(2, 400), (-1, 400), ("yes", 400), (True, 422), (0.0, 422), (None, 422), ([0], 422)],
+    [(2, 422), (-1, 422), ("yes", 422), (True, 422), (0.5, 422), (None, 422), ([0], 422)],
 )
 def test_bad_answers_are_rejected(client, start_session, value, status):
     sid, headers = start_session(client)
@@ -212,6 +214,21 @@ def test_bad_answers_are_rejected(client, start_session, value, status):
     response = answer(client, sid, headers, query["query_id"], value)
     assert response.status_code == status and response.json()["detail"]
     assert client.get(f"/api/sessions/{sid}", headers=headers).json()["n_answers"] == 0
+
+
+def test_a_whole_number_written_as_a_float_is_the_integer_json_schema_says_it_is(
+    client, start_session
+):
+    """JSON Schema counts 1.0 as an integer; the schema says "integer", so it is taken."""
+    sid, headers = start_session(client)
+    query = open_query(client, sid, headers)
+    response = answer(client, sid, headers, query["query_id"], 1.0)
+    assert response.status_code == 200, response.text
+    assert client.app.state.manager.store.events(sid)[-1].payload["answer"] == 1
+    created = client.post("/api/sessions", json={"max_queries": 7.0})
+    assert created.status_code == 201
+    for bad in (7.5, True, "7"):
+        assert client.post("/api/sessions", json={"max_queries": bad}).status_code == 422
 
 
 @pytest.mark.parametrize("body", [{"answer": 0}, {"query_id": 5, "answer": 0}, {}, {"x": 1}])
@@ -513,7 +530,9 @@ def test_bad_uploads_are_rejected(client):
     )
     assert response.status_code == 400
     assert client.post("/api/trajectory-sets").status_code == 422
-    assert client.post("/api/sessions", json={"domain": "upload:nothing"}).status_code == 400
+    assert client.post("/api/sessions", json={"domain": "upload:nothing"}).status_code == 422
+    missing = client.post("/api/sessions", json={"domain": "upload:0123456789abcdef"})
+    assert missing.status_code == 404 and "no such uploaded" in missing.json()["detail"]
 
 
 def test_oversized_upload_is_rejected(make_client):

@@ -1,81 +1,82 @@
-"""Property-based fuzzing of the real app from its own OpenAPI schema (Schemathesis): every
-operation, with generated parameters and bodies, on real sessions and participants, never
-gets a 5xx, and every documented response matches its schema. Bounded per operation."""
+"""Schemathesis over the live server, as `schemathesis run --checks all` runs it: every
+operation of the app's own OpenAPI schema, with generated parameters and bodies (the
+coverage, fuzzing and stateful phases), on real sessions, a study and a participant
+(``tests/app/schemathesis.toml``), a bounded number of examples per operation. Every
+check must pass: no 5xx, no undocumented status code or content type, every response
+matching its schema, schema-valid data accepted and invalid data refused."""
 
+import os
+import re
 import shutil
-import tempfile
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-schemathesis = pytest.importorskip("schemathesis")
-from hypothesis import HealthCheck, settings  # noqa: E402
-from schemathesis.checks import not_a_server_error, response_schema_conformance  # noqa: E402
+pytest.importorskip("schemathesis")
+httpx = pytest.importorskip("httpx2")
 
-EXAMPLES_PER_OPERATION = 12
-
-
-def _app():
-    from dempref.app.server import create_app
-
-    folder = Path(tempfile.mkdtemp(prefix="dempref-fuzz-"))
-    return folder, create_app(
-        folder / "fuzz.sqlite",
-        n_queries=200,
-        cache_dir=folder / "query-sets",
-        prerender=False,
-        allowed_hosts=("testserver",),  # the host Schemathesis's ASGI transport names
-    )
+CONFIG = Path(__file__).with_name("schemathesis.toml")
+EXAMPLES_PER_OPERATION = 8
+SEED = 0
 
 
-# Loaded at import: Schemathesis's lazy fixture loader does not run under this pytest.
-FOLDER, APP = _app()
-schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
+def _resources(url):
+    """Real resources for the operations that need them, named as the config reads them."""
+    with httpx.Client(base_url=url, timeout=300) as http:
 
+        def session(**config):
+            created = http.post("/api/sessions", json={"max_queries": 50, **config})
+            assert created.status_code == 201, created.text
+            return created.json()["id"], created.json()["token"]
 
-@pytest.fixture(scope="module")
-def app():
-    yield APP
-    APP.state.manager.close()
-    APP.state.manager.store.close()
-    shutil.rmtree(FOLDER, ignore_errors=True)
-
-
-@pytest.fixture(scope="module")
-def identities(app):
-    """A study with one participant, to point generated participant and study ids at."""
-    from fastapi.testclient import TestClient
-
-    with TestClient(app, base_url="http://127.0.0.1") as client:
-        study = client.post(
-            "/api/studies",
-            json={"algorithms": [{"acquisition": "random"}], "password": "pass-word"},
+        env = {}
+        env["DEMPREF_SESSION"], env["DEMPREF_SESSION_TOKEN"] = session()
+        env["DEMPREF_STOPPED_SESSION"], env["DEMPREF_STOPPED_SESSION_TOKEN"] = session()
+        lander, token = session(domain="lunar_lander")
+        env["DEMPREF_LANDER_SESSION"], env["DEMPREF_LANDER_SESSION_TOKEN"] = lander, token
+        password = "pass-word"
+        study = http.post(
+            "/api/studies", json={"algorithms": [{"acquisition": "random"}], "password": password}
         ).json()
-        participant = client.post(f"/api/studies/{study['id']}/participants").json()
-    return {"study_id": study["id"], "participant": participant}
+        participant = http.post(f"/api/studies/{study['id']}/participants").json()
+        step = http.get(
+            f"/api/participants/{participant['id']}/query",
+            headers={"Authorization": f"Bearer {participant['token']}"},
+        ).json()
+        env["DEMPREF_MEDIA"] = step["query"]["options"][0]["player_url"].rsplit("/", 1)[1]
+        env.update(
+            DEMPREF_STUDY=study["id"],
+            DEMPREF_STUDY_PASSWORD=password,
+            DEMPREF_PARTICIPANT=participant["id"],
+            DEMPREF_PARTICIPANT_TOKEN=participant["token"],
+        )
+    return env
 
 
-@schema.parametrize()
-@settings(
-    max_examples=EXAMPLES_PER_OPERATION,
-    deadline=None,
-    suppress_health_check=list(HealthCheck),
-)
-def test_no_operation_reaches_a_5xx_or_breaks_its_schema(case, app, identities):
-    from fastapi.testclient import TestClient
-
-    parameters = case.path_parameters or {}
-    headers = dict(case.headers or {})
-    with TestClient(app, base_url="http://127.0.0.1") as client:
-        if "session_id" in parameters:  # a fresh real session: its token opens it
-            created = client.post("/api/sessions", json={"max_queries": 3}).json()
-            parameters["session_id"] = created["id"]
-            headers["Authorization"] = f"Bearer {created['token']}"
-        if "participant_id" in parameters:
-            parameters["participant_id"] = identities["participant"]["id"]
-            headers["Authorization"] = f"Bearer {identities['participant']['token']}"
-        if "study_id" in parameters:
-            parameters["study_id"] = identities["study_id"]
-    case.headers = headers
-    response = case.call_and_validate(checks=[not_a_server_error, response_schema_conformance])
-    assert response.status_code < 500
+def test_schemathesis_with_every_check_passes_on_the_live_server(server_factory):
+    executable = shutil.which("schemathesis") or shutil.which("st")
+    if executable is None:
+        pytest.skip("the schemathesis command is not installed")
+    server = server_factory(extra=["--no-prerender", "--sim-queries", "60"]).start()
+    env = dict(os.environ, **_resources(server.url), NO_COLOR="1")
+    done = subprocess.run(
+        [executable, "--config-file", str(CONFIG), "run", f"{server.url}/openapi.json",
+         "--checks", "all", "--max-examples", str(EXAMPLES_PER_OPERATION), "--seed", str(SEED),
+         "--workers", "1", "--no-shrink"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+        check=False,
+    )  # fmt: skip
+    summary = done.stdout[done.stdout.rfind("SUMMARY") :]
+    assert done.returncode == 0, done.stdout[-6000:] + done.stderr[-2000:]
+    assert "Selected: 30/30" in summary and "Tested: 30" in summary, summary
+    generated = re.search(r"(\d+) generated", summary)
+    assert generated and int(generated.group(1)) > 500, summary
+    assert "failure" not in summary.split("Test cases:")[1].splitlines()[1], summary
+    print(summary, file=sys.stderr)  # the counts, for the record (-s shows them)
+    server_log = Path(server.log).read_text()
+    assert "Traceback" not in server_log, server_log[-3000:]

@@ -104,9 +104,10 @@ def test_nothing_the_participant_receives_names_a_hidden_session_or_its_question
         for text in texts:
             assert not any(sid in text for sid in hidden)
             assert not any(f'"{qid}"' in text for qid in real)
-        # The real query id is not an answer: only the opaque one the participant saw.
+        # The real query id is not an answer: only the opaque one the participant saw (any
+        # other text, non-ASCII too, is a 409, not a failed comparison).
         body = {"answer": 0, "easy": 4, "distinguishable": True}
-        for qid in real:
+        for qid in [*real, "\u00d49", ""]:
             refused = client.post(
                 f"/api/participants/{pid}/answers", headers=headers, json={**body, "query_id": qid}
             )

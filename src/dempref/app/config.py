@@ -10,14 +10,15 @@ defaults (:func:`default_config`), the HTTP body that asks for one
 
 from __future__ import annotations
 
+import math
 import secrets
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
-from dempref.app.errors import BadRequest
+from dempref.app.errors import BadRequest, NotFound
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
 from dempref.app.store import Store
 from dempref.belief import DEMO_LIKELIHOODS
@@ -84,19 +85,65 @@ def default_cost(domain: str, reward: str = "linear") -> float:
     return DEFAULT_COSTS[reward].get(domain, 0.0)
 
 
+def offered_domains() -> tuple[str, ...]:
+    """The registered domains a server offers by default (not the test variants)."""
+    return tuple(n for n in names() if not n.endswith("_test"))
+
+
 class Strict(BaseModel):
     """Request bodies: no unknown fields, no type coercion, no NaN or infinity."""
 
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
 
+def integral(value: Any) -> Any:
+    """A whole float (``53.0``, which JSON Schema counts as an integer) as an int; a bool
+    is refused (``true`` is no answer and no count)."""
+    if isinstance(value, bool):
+        raise ValueError("expected an integer, not true or false")
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        return int(value)
+    return value
+
+
+Integer = Annotated[int, BeforeValidator(integral)]
+"""An integer of a request body: an int, or a float with no fraction (JSON's ``53.0``);
+never a string or a bool."""
+
+
+def domain_pattern() -> str:
+    """The names a request's ``domain`` may take: an offered domain or ``upload:<set id>``."""
+    return "^(?:" + "|".join(offered_domains()) + ")$|^" + UPLOAD_PREFIX + "[0-9a-f]{16}$"
+
+
+DOMAIN_DESCRIPTION = "an offered domain, or 'upload:<set id>' of an uploaded trajectory set"
+
+GP_RULES = {
+    "if": {"properties": {"reward": {"const": "gp"}}, "required": ["reward"]},
+    "then": {
+        "properties": {
+            "cost_kind": {"const": "constant"},
+            "demo_likelihood": {"const": "normalized"},
+        }
+    },
+}
+"""What a GP reward needs of a session request, in the schema (JSON Schema ``if``/``then``):
+a constant query cost and the normalized demonstration likelihood."""
+
+
 class SessionRequest(Strict):
     """A new session."""
 
-    domain: str = Field("driver", max_length=80, description="domain name or 'upload:<set id>'")
+    model_config = ConfigDict(
+        extra="forbid", strict=True, allow_inf_nan=False, json_schema_extra=GP_RULES
+    )
+
+    domain: str = Field(
+        "driver", max_length=80, pattern=domain_pattern(), description=DOMAIN_DESCRIPTION
+    )
     query_type: QueryType = "weak"
     acquisition: Acquisition = "information"
-    max_queries: int = Field(20, ge=1, le=500)
+    max_queries: Integer = Field(20, ge=1, le=500)
     cost: float | None = Field(
         None,
         ge=0.0,
@@ -135,11 +182,6 @@ def default_config() -> dict[str, Any]:
     }
 
 
-def offered_domains() -> tuple[str, ...]:
-    """The registered domains a server offers by default (not the test variants)."""
-    return tuple(n for n in names() if not n.endswith("_test"))
-
-
 @dataclass(frozen=True)
 class Offer:
     """What new sessions of a server may use, and the query sets they get.
@@ -174,7 +216,7 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
     domain = config["domain"]
     if domain.startswith(UPLOAD_PREFIX):
         if store.trajectory_set(domain[len(UPLOAD_PREFIX) :]) is None:
-            raise BadRequest(f"`domain` {domain!r}: no such uploaded trajectory set.")
+            raise NotFound(f"`domain` {domain!r}: no such uploaded trajectory set.")
     elif domain not in offer.domains:
         raise BadRequest(
             f"`domain` must be one of {', '.join(offer.domains)} or 'upload:<set id>'; "

@@ -305,3 +305,18 @@ def check_token(token: str | None, stored_hash: str) -> None:
             "this session belongs to the browser that started it: open its resume link "
             "(offered on the session's pages) to continue it here."
         )
+
+
+def participant_key(store: Any, participant_id: str, config: dict) -> bytes:
+    """The key of a participant's opaque ids: kept with the participant (participants of
+    older databases: the hash of their token, which the store alone holds)."""
+    if "media_key" in config:
+        return bytes.fromhex(config["media_key"])
+    stored = store.participant(participant_id)
+    return stored[1].encode() if stored else b""
+
+
+def opaque_id(key: bytes, what: str) -> str:
+    """A participant's id of ``what`` (a session's media or query): the same each time,
+    meaningless without the key (96 bits of HMAC-SHA256)."""
+    return hmac.new(key, what.encode(), hashlib.sha256).hexdigest()[:24]

@@ -222,14 +222,23 @@ def create_app(
     app.include_router(media.router(manager, heavy))
     app.include_router(uploads.router(manager, heavy))
     app.include_router(study.router(manager, heavy, limits))
-    _document_validation_errors(app)
+    _document_responses(app)
     return app
 
 
-def _document_validation_errors(app: FastAPI) -> None:
-    """Make the schema's 422 body the one :func:`create_app`'s handler sends:
+COMMON_ERRORS = (400, 413)
+"""Statuses every operation can answer: a Host the server does not answer to (400, from
+:class:`~dempref.app.security.WebSecurity`) and a body over the limit (413)."""
+
+
+def _document_responses(app: FastAPI) -> None:
+    """Complete the schema with what every operation can answer besides its own
+    (:data:`COMMON_ERRORS`, 422, and 403 for a write from another origin), and make the
+    422 body the one :func:`create_app`'s handler sends:
     ``{"detail": "<text>", "errors": [{"loc": [...], "msg": "..."}]}``."""
     from fastapi.openapi.utils import get_openapi
+
+    from dempref.app.routes import ERROR_TEXTS
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
@@ -256,6 +265,31 @@ def _document_validation_errors(app: FastAPI) -> None:
                         },
                     },
                 }
+            schemas.setdefault(
+                "ErrorBody",
+                {
+                    "title": "ErrorBody",
+                    "type": "object",
+                    "required": ["detail"],
+                    "properties": {"detail": {"type": "string", "title": "Detail"}},
+                },
+            )
+            error = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
+            invalid = {
+                "application/json": {"schema": {"$ref": "#/components/schemas/HTTPValidationError"}}
+            }
+            for operations in schema.get("paths", {}).values():
+                for method, operation in operations.items():
+                    responses = operation.setdefault("responses", {})
+                    codes = [*COMMON_ERRORS, *([] if method in ("get", "head") else [403])]
+                    for code in codes:
+                        responses.setdefault(
+                            str(code), {"description": ERROR_TEXTS[code], "content": error}
+                        )
+                    responses.setdefault(
+                        "422", {"description": "Validation Error", "content": invalid}
+                    )
+            schemas.setdefault("HTTPValidationError", {"type": "object"})
             app.openapi_schema = schema
         return app.openapi_schema
 

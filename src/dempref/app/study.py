@@ -12,7 +12,8 @@ trajectories optimized under each one's learned weights are shown for a final
 
 Nothing a participant receives names a hidden session: a question's number is
 the participant's own count, its id and every media URL are opaque per
-participant (:func:`opaque_id`, an HMAC under a key kept with the participant),
+participant (:func:`~dempref.app.security.opaque_id`, an HMAC under a key kept with
+the participant),
 and the media routes resolve those ids through the store.
 """
 
@@ -21,12 +22,20 @@ import hmac
 import itertools
 import secrets
 import sqlite3
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, StrictBool, StrictInt, StrictStr
+from pydantic import BeforeValidator, Field, StrictBool
 
-from dempref.app.config import Acquisition, QueryType, Strict
+from dempref.app.config import (
+    DOMAIN_DESCRIPTION,
+    Acquisition,
+    Integer,
+    QueryType,
+    Strict,
+    domain_pattern,
+    integral,
+)
 from dempref.app.errors import Conflict, Forbidden, NotFound
 from dempref.app.security import (
     JOIN_LIMIT,
@@ -35,6 +44,8 @@ from dempref.app.security import (
     RateLimits,
     check_token,
     new_token,
+    opaque_id,
+    participant_key,
     token_hash,
 )
 from dempref.app.sessions import SessionManager
@@ -57,9 +68,11 @@ class Algorithm(Strict):
 class StudyRequest(Strict):
     """A new study."""
 
-    domain: str = Field("driver", max_length=80)
+    domain: str = Field(
+        "driver", max_length=80, pattern=domain_pattern(), description=DOMAIN_DESCRIPTION
+    )
     algorithms: list[Algorithm] = Field(min_length=1, max_length=6)
-    questions_per_algorithm: int = Field(10, ge=1, le=100)
+    questions_per_algorithm: Integer = Field(10, ge=1, le=100)
     password: str = Field(min_length=4, max_length=200)
     cost: float = Field(0.0, ge=0.0, le=100.0)
     demo_likelihood: Literal["normalized", "paper"] = "normalized"
@@ -70,15 +83,17 @@ class StudyAnswer(Strict):
     """An answer to the participant's open question, with the two survey items."""
 
     query_id: str = Field(max_length=100)
-    answer: StrictInt | StrictStr
-    easy: int = Field(ge=1, le=7, description=ITEM_EASY + " (1-7)")
+    answer: Annotated[Literal[0, 1, "about_equal"], BeforeValidator(integral)] = Field(
+        description='0 (A), 1 (B) or "about_equal"'
+    )
+    easy: Integer = Field(ge=1, le=7, description=ITEM_EASY + " (1-7)")
     distinguishable: StrictBool = Field(description=ITEM_DIFFERENCE)
 
 
 class FinalRating(Strict):
     """The final 7-point comparison of the current pair of algorithms."""
 
-    rating: int = Field(ge=1, le=7)
+    rating: Integer = Field(ge=1, le=7)
 
 
 def _password_hash(password: str, salt: bytes | None = None) -> str:
@@ -215,7 +230,7 @@ class Studies:
 
     def _hide(self, participant_id: str, config: dict, session_id: str, items: list) -> None:
         """Point the items' media URLs at opaque ids of the participant's media routes."""
-        key = _participant_key(self.store, participant_id, config)
+        key = participant_key(self.store, participant_id, config)
         rows = []
         for item in items:
             for field in ("player_url", "media_url"):
@@ -252,7 +267,7 @@ class Studies:
             query = self.manager.query(session_id)
             if not query["done"]:
                 query.pop("progress", None)  # nothing that hints at the algorithm
-                key = _participant_key(self.store, participant_id, config)
+                key = participant_key(self.store, participant_id, config)
                 query["query_id"] = opaque_id(key, f"query/{session_id}/{query['query_id']}")
                 query["number"] = position + 1
                 self._hide(participant_id, config, session_id, query["options"])
@@ -283,10 +298,10 @@ class Studies:
         position, algorithm = found
         session_id = config["sessions"][algorithm]
         query = self.manager.query(session_id)
-        key = _participant_key(self.store, participant_id, config)
+        key = participant_key(self.store, participant_id, config)
         open_id = None if query["done"] else query["query_id"]
         if open_id is None or not hmac.compare_digest(
-            opaque_id(key, f"query/{session_id}/{open_id}"), body.query_id
+            opaque_id(key, f"query/{session_id}/{open_id}").encode(), body.query_id.encode()
         ):
             raise Conflict(
                 f"query {body.query_id!r} is not the open question (it was answered, or "
@@ -376,21 +391,6 @@ class Studies:
             "items": {"easy": ITEM_EASY, "distinguishable": ITEM_DIFFERENCE, "final": ITEM_FINAL},
             "participants": participants,
         }
-
-
-def _participant_key(store: Any, participant_id: str, config: dict) -> bytes:
-    """The key of a participant's opaque ids: kept with the participant (participants of
-    older databases: the hash of their token, which the store alone holds)."""
-    if "media_key" in config:
-        return bytes.fromhex(config["media_key"])
-    stored = store.participant(participant_id)
-    return stored[1].encode() if stored else b""
-
-
-def opaque_id(key: bytes, what: str) -> str:
-    """A participant's id of ``what`` (a session's media or query): the same each time,
-    meaningless without the key (96 bits of HMAC-SHA256)."""
-    return hmac.new(key, what.encode(), hashlib.sha256).hexdigest()[:24]
 
 
 __all__ = ["Studies"]

@@ -9,13 +9,16 @@ from pydantic import Field
 from dempref.app.config import (
     ACQUISITION_NAMES,
     DEFAULT_COSTS,
+    DOMAIN_DESCRIPTION,
     QUERY_TYPES,
     REWARDS,
     Strict,
     default_cost,
+    domain_pattern,
     offered_domains,
 )
 from dempref.app.facts import domain_facts
+from dempref.app.routes import errors
 from dempref.app.sessions import SessionManager
 from dempref.domains import names
 
@@ -25,7 +28,9 @@ STATIC = Path(__file__).resolve().parents[1] / "static"
 class PreparationRequest(Strict):
     """The query set a session would use, to build before the session starts."""
 
-    domain: str = Field("driver", max_length=80, description="domain name or 'upload:<set id>'")
+    domain: str = Field(
+        "driver", max_length=80, pattern=domain_pattern(), description=DOMAIN_DESCRIPTION
+    )
 
 
 def teleoperated_domains() -> list[str]:
@@ -77,7 +82,7 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
             "rewards": list(REWARDS),
         }
 
-    @routes.post("/api/preparations", status_code=202, tags=["domains"])
+    @routes.post("/api/preparations", status_code=202, tags=["domains"], responses=errors(404, 503))
     def prepare(body: PreparationRequest) -> dict:
         """Start building the query set of a domain (if it is not built or being built);
         its progress: ``ready``, ``fraction``, ``eta_seconds``. Poll with the same call."""

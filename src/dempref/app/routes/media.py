@@ -7,7 +7,7 @@ from fastapi import APIRouter
 from fastapi.responses import Response
 
 from dempref.app.errors import NotFound
-from dempref.app.routes import Heavy, authenticated_session
+from dempref.app.routes import SESSION_ERRORS, Heavy, authenticated_session, binary
 from dempref.app.sessions import SessionManager
 
 MEDIA_KEY = re.compile(r"^[tdr][0-9]{1,9}$")
@@ -16,6 +16,15 @@ MEDIA_FILES = {
     "animation.gif": ("gif", "image/gif"),
     "animation.mp4": ("mp4", "video/mp4"),
 }
+MEDIA_REPLY = binary(
+    "image/jpeg",
+    "image/gif",
+    "video/mp4",
+    "video/webm",
+    description="The file: a strip of frames (JPEG), the animation as GIF or MP4 (an "
+    "uploaded set's own file, GIF, MP4 or WebM, under either animation name).",
+)
+"""The 200 reply of a media file route."""
 
 
 def check_key(key: str) -> None:
@@ -55,14 +64,19 @@ def router(manager: SessionManager, heavy: Heavy) -> APIRouter:
     routes = APIRouter()
     Session = authenticated_session(manager)
 
-    @routes.get("/api/sessions/{session_id}/media/{key}", tags=["media"])
+    @routes.get("/api/sessions/{session_id}/media/{key}", tags=["media"], responses=SESSION_ERRORS)
     async def media_meta(session_id: Session, key: str) -> dict:
         """Player metadata of an animation (rendered on first use), with its file URLs."""
         check_key(key)
         meta = await heavy(manager.player, session_id, key)
         return player_links(meta, f"/api/sessions/{session_id}/media/{key}")
 
-    @routes.get("/api/sessions/{session_id}/media/{key}/{name}", tags=["media"])
+    @routes.get(
+        "/api/sessions/{session_id}/media/{key}/{name}",
+        tags=["media"],
+        response_class=Response,
+        responses={**MEDIA_REPLY, **SESSION_ERRORS},
+    )
     async def media_file(session_id: Session, key: str, name: str) -> Response:
         """An animation from the store: ``strip.jpg``, ``animation.gif`` or ``animation.mp4``."""
         return await media_response(heavy, manager, session_id, key, name)

@@ -9,12 +9,19 @@ from typing import Annotated, Any, Literal
 import anyio
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse, Response
-from pydantic import BaseModel, Field, StrictInt, StrictStr
+from pydantic import BaseModel, BeforeValidator, Field
 
-from dempref.app.config import SessionRequest, Strict
+from dempref.app.config import Integer, SessionRequest, Strict, integral
 from dempref.app.errors import Conflict
 from dempref.app.facts import domain_facts
-from dempref.app.routes import Heavy, authenticated_session, session_token
+from dempref.app.routes import (
+    SESSION_ERRORS,
+    Heavy,
+    authenticated_session,
+    binary,
+    errors,
+    session_token,
+)
 from dempref.app.security import SESSION_LIMIT, RateLimits, client_address
 from dempref.app.sessions import SessionManager
 from dempref.app.teleop import MAX_REPEAT, TeleopManager
@@ -32,21 +39,23 @@ class DemonstrationRequest(Strict):
     controls: list[Annotated[list[float], Field(max_length=100)]] | None = Field(
         None, max_length=100_000
     )
-    trajectory: int | None = Field(None, ge=0)
+    trajectory: Annotated[int, Field(ge=0), BeforeValidator(integral)] | None = None
 
 
 class TeleopStepRequest(Strict):
     """One teleoperation request: an action held for ``repeat`` control steps."""
 
     action: list[float] = Field(min_length=1, max_length=100)
-    repeat: int = Field(1, ge=1, le=MAX_REPEAT)
+    repeat: Integer = Field(1, ge=1, le=MAX_REPEAT)
 
 
 class AnswerRequest(Strict):
     """An answer to the open query: 0 (A), 1 (B) or "about_equal"."""
 
     query_id: str = Field(max_length=100)
-    answer: StrictInt | StrictStr = Field(description='0 (A), 1 (B) or "about_equal"')
+    answer: Annotated[Literal[0, 1, "about_equal"], BeforeValidator(integral)] = Field(
+        description='0 (A), 1 (B) or "about_equal"'
+    )
 
 
 def router(
@@ -61,7 +70,13 @@ def router(
     routes = APIRouter()
     Session = authenticated_session(manager)
 
-    @routes.post("/api/sessions", status_code=201, response_model=SessionCreated, tags=["sessions"])
+    @routes.post(
+        "/api/sessions",
+        status_code=201,
+        response_model=SessionCreated,
+        tags=["sessions"],
+        responses=errors(404, 429),
+    )
     def create_session(body: SessionRequest, request: Request, response: Response) -> dict:
         """Start a session; the token authorizes every other call on it (at most
         :data:`~dempref.app.security.SESSION_LIMIT` per client)."""
@@ -75,19 +90,21 @@ def router(
         )
         return {"id": session_id, "token": token}
 
-    @routes.get("/api/sessions/{session_id}", tags=["sessions"])
+    @routes.get("/api/sessions/{session_id}", tags=["sessions"], responses=SESSION_ERRORS)
     def get_session(session_id: Session) -> dict:
         """State: numbers of demonstrations and answers, current estimate, ``done``."""
         return manager.state(session_id)
 
-    @routes.get("/api/sessions/{session_id}/resume-link", tags=["sessions"])
+    @routes.get(
+        "/api/sessions/{session_id}/resume-link", tags=["sessions"], responses=SESSION_ERRORS
+    )
     def resume_link(session_id: Session, request: Request, response: Response) -> dict:
         """A link that opens this session in another browser (it carries the token: share
         it only with yourself; never cached)."""
         response.headers["Cache-Control"] = "no-store"
         return {"url": f"/#/resume/{session_id}/{session_token(request, session_id)}"}
 
-    @routes.post("/api/sessions/{session_id}/resume", tags=["sessions"])
+    @routes.post("/api/sessions/{session_id}/resume", tags=["sessions"], responses=SESSION_ERRORS)
     def resume(session_id: Session, request: Request, response: Response) -> dict:
         """Open the session in this browser: the token (``Authorization: Bearer``) becomes
         its cookie. Returns the session's state."""
@@ -101,7 +118,12 @@ def router(
         )
         return manager.state(session_id)
 
-    @routes.post("/api/sessions/{session_id}/demonstrations", status_code=201, tags=["sessions"])
+    @routes.post(
+        "/api/sessions/{session_id}/demonstrations",
+        status_code=201,
+        tags=["sessions"],
+        responses=SESSION_ERRORS,
+    )
     async def post_demonstration(session_id: Session, body: DemonstrationRequest) -> dict:
         """Add a demonstration (before the first answer); committed before the response."""
         return await heavy(
@@ -112,7 +134,12 @@ def router(
             trajectory=body.trajectory,
         )
 
-    @routes.post("/api/sessions/{session_id}/teleop", status_code=201, tags=["teleoperation"])
+    @routes.post(
+        "/api/sessions/{session_id}/teleop",
+        status_code=201,
+        tags=["teleoperation"],
+        responses={**SESSION_ERRORS, **errors(429)},
+    )
     async def start_teleop(session_id: Session, request: Request) -> dict:
         """Start a live teleoperated episode (Lunar Lander, Fetch): the scene and first pose.
 
@@ -138,58 +165,90 @@ def router(
 
         return await heavy(start)
 
-    @routes.post("/api/sessions/{session_id}/teleop/{teleop_id}/step", tags=["teleoperation"])
+    @routes.post(
+        "/api/sessions/{session_id}/teleop/{teleop_id}/step",
+        tags=["teleoperation"],
+        responses=SESSION_ERRORS,
+    )
     def step_teleop(session_id: Session, teleop_id: str, body: TeleopStepRequest) -> dict:
         """Hold ``action`` for ``repeat`` control steps; the poses reached and ``done``."""
         return counted(teleops.step, session_id, teleop_id, body.action, body.repeat)
 
     @routes.delete(
-        "/api/sessions/{session_id}/teleop/{teleop_id}", status_code=204, tags=["teleoperation"]
+        "/api/sessions/{session_id}/teleop/{teleop_id}",
+        status_code=204,
+        response_class=Response,
+        tags=["teleoperation"],
+        responses=SESSION_ERRORS,
     )
     def stop_teleop(session_id: Session, teleop_id: str) -> Response:
         """Close a live episode (it also closes itself after two idle minutes)."""
         teleops.stop(session_id, teleop_id)
         return Response(status_code=204)
 
-    @routes.get("/api/sessions/{session_id}/gallery", tags=["sessions"])
+    @routes.get("/api/sessions/{session_id}/gallery", tags=["sessions"], responses=SESSION_ERRORS)
     def gallery(session_id: Session, n: Annotated[int, Query(ge=1, le=24)] = 6) -> dict:
         """Random trajectories to pick a demonstration from (domains without teleoperation)."""
         return manager.gallery(session_id, n)
 
-    @routes.get("/api/sessions/{session_id}/query", tags=["sessions"])
+    @routes.get("/api/sessions/{session_id}/query", tags=["sessions"], responses=SESSION_ERRORS)
     async def get_query(session_id: Session) -> dict:
         """The open question, or ``{"done": true, "reason"}``; the same until it is answered."""
         if manager.query_ready(session_id):  # chosen already: a quick read
             return await anyio.to_thread.run_sync(manager.query, session_id)
         return await heavy(manager.query, session_id)
 
-    @routes.post("/api/sessions/{session_id}/answers", tags=["sessions"])
+    @routes.post("/api/sessions/{session_id}/answers", tags=["sessions"], responses=SESSION_ERRORS)
     async def post_answer(session_id: Session, body: AnswerRequest) -> dict:
         """Answer the open question; committed before the response, next question chosen."""
         return await heavy(manager.answer, session_id, body.query_id, body.answer)
 
-    @routes.post("/api/sessions/{session_id}/stop", tags=["sessions"])
+    @routes.post("/api/sessions/{session_id}/stop", tags=["sessions"], responses=SESSION_ERRORS)
     def stop(session_id: Session) -> dict:
         """The person stops; the session is finished."""
         return manager.stop(session_id)
 
-    @routes.get("/api/sessions/{session_id}/result", tags=["sessions"])
+    @routes.get("/api/sessions/{session_id}/result", tags=["sessions"], responses=SESSION_ERRORS)
     async def result(session_id: Session) -> dict:
         """Learned weights with uncertainty and the trajectory the robot would now choose."""
         return await heavy(manager.result, session_id)
 
-    @routes.get("/api/sessions/{session_id}/result/weights.png", tags=["sessions"])
+    @routes.get(
+        "/api/sessions/{session_id}/result/weights.png",
+        tags=["sessions"],
+        response_class=Response,
+        responses={**binary("image/png", description="The plot (PNG)."), **SESSION_ERRORS},
+    )
     async def weights_plot(session_id: Session) -> Response:
         """A plot of the belief: the weight samples of each feature."""
         return Response(await heavy(manager.weights_plot, session_id), media_type="image/png")
 
-    @routes.get("/api/sessions/{session_id}/result/reward.png", tags=["sessions"])
+    @routes.get(
+        "/api/sessions/{session_id}/result/reward.png",
+        tags=["sessions"],
+        response_class=Response,
+        responses={**binary("image/png", description="The plot (PNG)."), **SESSION_ERRORS},
+    )
     async def reward_plot(session_id: Session) -> Response:
         """A plot of the learned reward along each feature (the others at their medians,
         with a band over the belief) and over the two that matter most."""
         return Response(await heavy(manager.reward_plot, session_id), media_type="image/png")
 
-    @routes.get("/api/sessions/{session_id}/export", tags=["sessions"])
+    @routes.get(
+        "/api/sessions/{session_id}/export",
+        tags=["sessions"],
+        response_class=Response,
+        responses={
+            200: {
+                "description": "The session as JSON (`format=json`), or one table as CSV.",
+                "content": {
+                    "application/json": {"schema": {"type": "object"}},
+                    "text/csv": {"schema": {"type": "string"}},
+                },
+            },
+            **SESSION_ERRORS,
+        },
+    )
     def export(
         session_id: Session,
         format: Literal["json", "csv"] = "json",  # noqa: A002 - the query parameter's name

@@ -5,11 +5,15 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Request, Response
 
-from dempref.app.routes import Heavy
-from dempref.app.routes.media import check_key, media_response, player_links
+from dempref.app.routes import Heavy, errors
+from dempref.app.routes.media import MEDIA_REPLY, check_key, media_response, player_links
 from dempref.app.security import RateLimits, client_address
 from dempref.app.sessions import SessionManager
 from dempref.app.study import FinalRating, Studies, StudyAnswer, StudyRequest
+
+PARTICIPANT_ERRORS = errors(403, 404, 409, 503)
+"""What a participant's routes can answer: the token, the participant, the state of the
+study, an animation not made."""
 
 
 def router(manager: SessionManager, heavy: Heavy, limits: RateLimits) -> APIRouter:
@@ -33,23 +37,28 @@ def router(manager: SessionManager, heavy: Heavy, limits: RateLimits) -> APIRout
     Client = Annotated[str, Depends(client)]
     Token = Annotated[str | None, Depends(participant_token)]
 
-    @routes.post("/api/studies", status_code=201, tags=["studies"])
+    @routes.post("/api/studies", status_code=201, tags=["studies"], responses=errors(429))
     def create_study(body: StudyRequest, who: Client) -> dict:
         """Define a study; the password protects its dashboard and export."""
         study_id = studies.create(body, who)
         return {"id": study_id, "join_url": f"/#/study/{study_id}/join"}
 
-    @routes.get("/api/studies/{study_id}", tags=["studies"])
+    @routes.get("/api/studies/{study_id}", tags=["studies"], responses=errors(403, 404, 429))
     def dashboard(study_id: str, secret: Password, who: Client) -> dict:
         """Participants and their progress (header ``X-Study-Password``)."""
         return studies.dashboard(study_id, secret, who)
 
-    @routes.get("/api/studies/{study_id}/export", tags=["studies"])
+    @routes.get("/api/studies/{study_id}/export", tags=["studies"], responses=errors(403, 404, 429))
     def export(study_id: str, secret: Password, who: Client) -> dict:
         """All responses: answers, timings, survey items, final comparisons."""
         return studies.export(study_id, secret, who)
 
-    @routes.post("/api/studies/{study_id}/participants", status_code=201, tags=["studies"])
+    @routes.post(
+        "/api/studies/{study_id}/participants",
+        status_code=201,
+        tags=["studies"],
+        responses=errors(404, 429),
+    )
     def join(study_id: str, who: Client, response: Response) -> dict:
         """Join a study (the link participants get); returns the participant's token."""
         participant_id, token, _ = studies.join(study_id, who)
@@ -59,24 +68,36 @@ def router(manager: SessionManager, heavy: Heavy, limits: RateLimits) -> APIRout
         )
         return {"id": participant_id, "token": token}
 
-    @routes.get("/api/participants/{participant_id}/query", tags=["studies"])
+    @routes.get(
+        "/api/participants/{participant_id}/query", tags=["studies"], responses=PARTICIPANT_ERRORS
+    )
     def next_step(participant_id: str, token: Token) -> dict:
         """The next question (``stage: question``), final comparison, or ``stage: done``."""
         with manager.priority.foreground():
             return studies.next(participant_id, token)
 
-    @routes.post("/api/participants/{participant_id}/answers", tags=["studies"])
+    @routes.post(
+        "/api/participants/{participant_id}/answers",
+        tags=["studies"],
+        responses=PARTICIPANT_ERRORS,
+    )
     def answer(participant_id: str, token: Token, body: StudyAnswer) -> dict:
         """Answer the open question with the two survey items."""
         with manager.priority.foreground():
             return studies.answer(participant_id, token, body)
 
-    @routes.post("/api/participants/{participant_id}/final", tags=["studies"])
+    @routes.post(
+        "/api/participants/{participant_id}/final", tags=["studies"], responses=PARTICIPANT_ERRORS
+    )
     def final(participant_id: str, token: Token, body: FinalRating) -> dict:
         """The final 7-point comparison of the current pair of algorithms."""
         return studies.final(participant_id, token, body)
 
-    @routes.get("/api/participants/{participant_id}/media/{media_id}", tags=["studies"])
+    @routes.get(
+        "/api/participants/{participant_id}/media/{media_id}",
+        tags=["studies"],
+        responses=PARTICIPANT_ERRORS,
+    )
     async def participant_media(participant_id: str, media_id: str, token: Token) -> dict:
         """Player metadata of an option shown to the participant (by its opaque id)."""
         session_id, key = studies.media_of(participant_id, token, media_id)
@@ -84,7 +105,12 @@ def router(manager: SessionManager, heavy: Heavy, limits: RateLimits) -> APIRout
         meta = await heavy(manager.player, session_id, key)
         return player_links(meta, f"/api/participants/{participant_id}/media/{media_id}")
 
-    @routes.get("/api/participants/{participant_id}/media/{media_id}/{name}", tags=["studies"])
+    @routes.get(
+        "/api/participants/{participant_id}/media/{media_id}/{name}",
+        tags=["studies"],
+        response_class=Response,
+        responses={**MEDIA_REPLY, **PARTICIPANT_ERRORS},
+    )
     async def participant_media_file(
         participant_id: str, media_id: str, name: str, token: Token
     ) -> Response:

@@ -4,7 +4,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Form, UploadFile
 
-from dempref.app.routes import Heavy
+from dempref.app.routes import Heavy, errors
 from dempref.app.sessions import SessionManager
 
 
@@ -12,10 +12,14 @@ def router(manager: SessionManager, heavy: Heavy) -> APIRouter:
     """The route of uploaded trajectory sets."""
     routes = APIRouter()
 
-    @routes.post("/api/trajectory-sets", status_code=201, tags=["trajectory sets"])
+    @routes.post(
+        "/api/trajectory-sets", status_code=201, tags=["trajectory sets"], responses=errors(413)
+    )
     async def upload(
         features: Annotated[UploadFile, File(description=".npz with 'features' (N, d)")],
-        media: Annotated[list[UploadFile], File(description="one GIF or video per trajectory")],
+        media: Annotated[
+            list[UploadFile], File(min_length=1, description="one GIF or video per trajectory")
+        ],
         names: Annotated[str | None, Form(max_length=2000)] = None,
     ) -> dict:
         """Upload a trajectory set: features and one animation per trajectory, in order.
