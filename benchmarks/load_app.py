@@ -14,6 +14,11 @@ the whole run stops after ``--timeout`` seconds.
 A 409 that is not "already answered" (an answer refused for no fault of the
 client) is counted as ``spurious_409``; a run passes with none.
 
+Each simulated person is its own client, as people behind a reverse proxy are:
+the server trusts 127.0.0.1 as its proxy (``--trusted-proxy``) and each session
+sends its own ``X-Forwarded-For``, so the per-client limit on new sessions
+(60 in 10 minutes) counts each person, not the benchmark.
+
 Latencies: ``query`` is GET /query (the next question, already chosen),
 ``answer`` is POST /answers (stores the answer, updates the belief, chooses the
 next question), ``next`` is their sum: from sending an answer to holding the
@@ -90,7 +95,9 @@ def one_session(url, n_answers, think, deadline, rng_seed):
     seeds = SeedTree.of_run(rng_seed)
     person = None  # a simulated user of the library's, made when the features' size is known
     times = {"query": [], "answer": [], "next": [], "resent": 0, "spurious_409": 0}
-    with httpx.Client(base_url=url, timeout=120) as http:
+    person_address = f"10.{rng_seed >> 16 & 255}.{rng_seed >> 8 & 255}.{rng_seed & 255}"
+    forwarded = {"X-Forwarded-For": person_address}  # this person, behind the proxy
+    with httpx.Client(base_url=url, timeout=120, headers=forwarded) as http:
         created = http.post("/api/sessions", json={"max_queries": n_answers, "cost": 0.0})
         created.raise_for_status()
         body = created.json()
@@ -147,7 +154,7 @@ def run_load(args, n_sessions):
         url = f"http://127.0.0.1:{port}"
         command = [sys.executable, "-m", "dempref", "serve", "--host", "127.0.0.1",
                    "--port", str(port), "--db", str(db),
-                   "--queries", str(args.queries)]  # fmt: skip
+                   "--queries", str(args.queries), "--trusted-proxy", "127.0.0.1"]  # fmt: skip
         if args.cache_dir:
             command += ["--cache-dir", args.cache_dir]
         if args.selection_threads:

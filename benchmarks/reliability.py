@@ -12,7 +12,15 @@ databases) and prints one table, the one in the README's reliability section:
   killed mid-burst and restarted, ``--kills`` times; counted: answers
   acknowledged (HTTP 200 received) and answers stored;
 - two workers: ``dempref serve --workers 2``, sessions answering over new
-  connections (so over both processes); counted: acknowledged, stored, 409s.
+  connections (so over both processes); counted: acknowledged, stored, 409s;
+- attacks of the second hostile round, each counted as tried / held / got through:
+  wrong experimenter passwords with a new ``X-Forwarded-For`` each, against a
+  server that names no trusted proxy; new sessions and study joins from one
+  client; live teleoperation episodes from four clients behind a trusted proxy
+  (the 33rd: 503 with ``Retry-After``) and from one (the 9th: 429); results
+  written to a device, a FIFO, a pipe, through a symbolic link and onto a full
+  disk (a small tmpfs, as root); the command-line flags and the library calls
+  the round listed.
 
     python benchmarks/reliability.py                 # the README's figures
     python benchmarks/reliability.py --quick         # a small run
@@ -220,6 +228,233 @@ def two_workers(folder, sessions, n_answers):
 
 
 GIF = b""
+STUDY = {"algorithms": [{"acquisition": "random"}], "password": "pass-word"}
+
+
+def rotating_guesses(folder, n):
+    """Wrong passwords, each with a new X-Forwarded-For; held: every one after the fifth
+    answered 429 (the header changed nothing)."""
+    server = Served(folder / "guess.sqlite", folder / "cache")
+    try:
+        study = httpx.post(server.url + "/api/studies", json=STUDY).json()["id"]
+        codes = [
+            httpx.get(
+                f"{server.url}/api/studies/{study}",
+                headers={"X-Study-Password": f"guess-{k}", "X-Forwarded-For": f"203.0.113.{k}"},
+            ).status_code
+            for k in range(n)
+        ]
+    finally:
+        server.stop()
+    past = codes[5:]  # the first five are the limit: each a 403 for its wrong password
+    return (
+        f"wrong passwords, a new X-Forwarded-For each ({n}; limit 5 a minute)",
+        len(past),
+        sum(c == 429 for c in past),
+        sum(c == 403 for c in past),
+    )
+
+
+def per_client_limits(folder, n_sessions, n_joins):
+    """New sessions and study joins from one client: each past the 60th is a 429."""
+    server = Served(folder / "limits.sqlite", folder / "cache")
+    try:
+        with httpx.Client(base_url=server.url, timeout=120) as http:
+            sessions = [http.post("/api/sessions", json={"max_queries": 3}).status_code
+                        for _ in range(n_sessions)]  # fmt: skip
+            study = http.post("/api/studies", json=STUDY).json()["id"]
+            joins = [http.post(f"/api/studies/{study}/participants").status_code
+                     for _ in range(n_joins)]  # fmt: skip
+    finally:
+        server.stop()
+    rows = []
+    for name, codes in (("new sessions from one client", sessions),
+                        ("study joins from one client", joins)):  # fmt: skip
+        over = codes[60:]
+        rows.append((f"{name} ({len(codes)}; limit 60 in 10 min)", len(over),
+                     sum(c == 429 for c in over), sum(c < 300 for c in over)))  # fmt: skip
+    return rows
+
+
+def teleop_capacity(folder):
+    """40 live episodes asked by five clients behind a trusted proxy (the server holds 32,
+    8 a client), then a ninth from a client that holds eight."""
+    server = Served(
+        folder / "teleop.sqlite", folder / "cache",
+        extra=["--trusted-proxy", "127.0.0.1", "--sim-queries", "60"],
+    )  # fmt: skip
+    codes, retry = [], []
+    try:
+        with httpx.Client(base_url=server.url, timeout=300) as http:
+            for k in range(40):
+                client = {"X-Forwarded-For": f"198.51.100.{k // 8}"}
+                created = http.post("/api/sessions", json={"domain": "lunar_lander"},
+                                    headers=client).json()  # fmt: skip
+                auth = {**client, "Authorization": f"Bearer {created['token']}"}
+                http.cookies.clear()
+                response = http.post(f"/api/sessions/{created['id']}/teleop", headers=auth)
+                codes.append(response.status_code)
+                retry.append(response.headers.get("retry-after"))
+            greedy = {"X-Forwarded-For": "198.51.100.0"}  # holds 8 already
+            created = http.post("/api/sessions", json={"domain": "lunar_lander"},
+                                headers=greedy).json()  # fmt: skip
+            http.cookies.clear()
+            auth = {**greedy, "Authorization": f"Bearer {created['token']}"}
+            ninth = http.post(f"/api/sessions/{created['id']}/teleop", headers=auth)
+    finally:
+        server.stop()
+    over = codes[32:]
+    with_retry = sum(c == 503 and r is not None for c, r in zip(over, retry[32:], strict=True))
+    return [
+        ("live teleoperation episodes past 32 (40 asked, 5 clients)", len(over), with_retry,
+         sum(c < 300 for c in over)),
+        ("a 9th episode of one client", 1, int(ninth.status_code == 429
+         and "retry-after" in ninth.headers), int(ninth.status_code < 300)),
+    ]  # fmt: skip
+
+
+def output_targets(folder):
+    """--json onto what must not be replaced; held: exit 2, one line, the target intact."""
+    import stat
+
+    fifo = folder / "fifo"
+    os.mkfifo(fifo)
+    target = folder / "real.json"
+    target.write_text("{}")
+    link = folder / "link.json"
+    link.symlink_to(target)
+    read, write = os.pipe()
+    cases = [("/dev/full", stat.S_ISCHR), (str(fifo), stat.S_ISFIFO),
+             (f"/proc/self/fd/{write}", stat.S_ISFIFO)]  # fmt: skip
+    held = 0
+    for path, kind in cases:
+        code, lines = run_cli(["simulate", "--features", SYNTHETIC, "--queries", "1",
+                               "--samples", "8", "--json", path, "--quiet"])  # fmt: skip
+        held += code == 2 and len(lines) == 1 and kind(os.stat(path).st_mode)
+    os.close(read)
+    os.close(write)
+    code, _ = run_cli(["simulate", "--features", SYNTHETIC, "--queries", "1", "--samples", "8",
+                       "--json", str(link), "--quiet"])  # fmt: skip
+    through = (
+        code == 0 and link.is_symlink() and json.loads(target.read_text()).get("queries_asked")
+    )
+    rows = [("--json onto a device, a FIFO, a pipe", len(cases), held, len(cases) - held),
+            ("--json through a symbolic link (written to its target)", 1, int(bool(through)),
+             0)]  # fmt: skip
+    disk = folder / "small-disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)],
+                             capture_output=True, check=False).returncode == 0  # fmt: skip
+    if mounted:
+        try:
+            (disk / "result.json").write_text("old")
+            with open(disk / "filler", "ab", buffering=0) as filler:
+                for size in (1 << 16, 1 << 12, 1 << 8, 1):
+                    with contextlib.suppress(OSError):
+                        while True:
+                            filler.write(b"\0" * size)
+            code, lines = run_cli(["simulate", "--features", SYNTHETIC, "--queries", "1",
+                                   "--samples", "8", "--json", str(disk / "result.json"),
+                                   "--quiet"])  # fmt: skip
+            full = code == 2 and len(lines) == 1 and "No space left" in lines[0]
+            full = full and (disk / "result.json").read_text() == "old"
+            rows.append(("--json onto a full disk", 1, int(full), int(code == 0)))
+        finally:
+            subprocess.run(["umount", "-l", str(disk)], check=False)
+    return rows
+
+
+SYNTHETIC = str(Path(__file__).resolve().parent.parent / "examples" / "synthetic.npz")
+
+
+def run_cli(argv):
+    """``(exit code, stderr lines)`` of ``dempref argv`` in this process."""
+    from dempref.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(argv)
+    except BaseException:  # noqa: BLE001 - a traceback is what is being counted
+        return "traceback", []
+    return code, err.getvalue().strip().splitlines()
+
+
+def hostile_flags(folder):
+    """The round's flags: each must end with exit 2 and one line naming the flag."""
+    (folder / "dir").mkdir()
+    (folder / "notes.sqlite").write_text("notes, not a database")
+    (folder / "a-file").write_text("x")
+    big = folder / "big.jsonl"
+    header = {"format": "dempref-dataset", "version": 1, "d": 2, "choice": {"name": "strict"}}
+    big.write_text(json.dumps(header) + "\n" + '{"kind": "query", "options": [[1' + "0" * 400
+                   + ', 0.2], [0.3, -0.1]], "answer": 0}\n')  # fmt: skip
+    simulate = ["simulate", "--features", SYNTHETIC, "--quiet"]
+    render = ["render", "--domain", "lds", "--random", "0", "--out", str(folder / "x.png")]
+    queries = ["sample-queries", "--domain", "lds", "-n", "10", "--out", str(folder / "q.npz")]
+    cases = [
+        ([*simulate, "--beta", "1e308"], "--beta"),
+        ([*simulate, "--true-weights", "1e308,1,1"], "--true-weights"),
+        ([*simulate, "--data-out", "/dev/full"], "--data-out"),
+        (["learn", "--data", str(big)], "options"),
+        (["learn", "--data", str(big), "--normalized", "--demo-likelihood", "paper"],
+         "--normalized"),
+        ([*queries, "--work-dir", str(folder / "a-file")], "--work-dir"),
+        ([*queries, "--backend", "ray", "--address", "127.0.0.1:1"], "--address"),
+        ([*render, "--fps", "-1"], "--fps"),
+        ([*render, "--fps", "nan"], "--fps"),
+        ([*render, "--fps", "0"], "--fps"),
+        (["bench", "--queries", "-1"], "--queries"),
+        (["bench", "--queries", "0"], "--queries"),
+        (["ask", "--db", str(folder / "dir"), "--no-open"], "--db"),
+        (["ask", "--db", str(folder / "notes.sqlite"), "--no-open"], "--db"),
+        (["serve", "--port", "-1"], "--port"),
+        (["serve", "--port", "70000"], "--port"),
+        (["serve", "--db", "/proc/nonexistent/x"], "--db"),
+        (["serve", "--db", str(folder / "dir")], "--db"),
+        (["serve", "--db", str(folder / "notes.sqlite")], "--db"),
+        (["serve", "--db", str(folder / "s.sqlite"), "--cache-dir", str(folder / "a-file")],
+         "--cache-dir"),
+    ]  # fmt: skip
+    held = 0
+    for argv, flag in cases:
+        code, lines = run_cli(argv)
+        held += code == 2 and len(lines) == 1 and flag in lines[0]
+    return [("command-line flags of the round", len(cases), held, len(cases) - held)]
+
+
+def hostile_calls():
+    """The round's library calls: each must raise the InputError family naming the argument."""
+    from dempref.choice import Weak
+    from dempref.errors import InputError
+    from dempref.learner import Learner
+    from dempref.queries import QuerySet
+    from test_api_hostile import CONSTRUCTION, SAMPLER
+
+    query_set = QuerySet.from_features(np.random.default_rng(0).normal(size=(12, 4)))
+    held = tried = 0
+    for call, _, words in CONSTRUCTION.values():
+        tried += 1
+        try:
+            call(query_set)
+        except InputError as exc:
+            held += all(word in str(exc) for word in words)
+    for index in (1.5, True, 2.9, float("nan"), "3"):
+        tried += 1
+        learner = Learner(query_set, Weak(), sampler=SAMPLER, rng=0)
+        try:
+            learner.update(index, 0)
+        except InputError as exc:
+            held += "`index`" in str(exc) and learner.belief.n_answers == 0
+    tried += 1
+    try:
+        Learner(query_set, Weak(), sampler=SAMPLER, rng=0).run(lambda q: None, max_queries=1)
+    except InputError as exc:
+        held += "`user`" in str(exc)
+    return [("library calls of the round", tried, held, tried - held)]
+
+
+import numpy as np  # noqa: E402 - the calls above need it once the round runs
 
 
 def main():
@@ -263,6 +498,13 @@ def main():
                      outcomes.count("ran"), outcomes.count("traceback")))  # fmt: skip
         killed = sigkill_bursts(folder, kills, sessions)
         workers = two_workers(folder, sessions // 2 or 1, 6)
+        attacks = [rotating_guesses(folder, 12 if args.quick else 30)]
+        attacks += per_client_limits(folder, 65 if args.quick else 100, 62 if args.quick else 70)
+        if not args.quick:
+            attacks += teleop_capacity(folder)
+        attacks += output_targets(folder)
+        attacks += hostile_flags(folder)
+        attacks += hostile_calls()
     print(f"load average at the start: {load:.2f}")
     print(
         "| surface | inputs tried | refused with a message | accepted (valid) | 5xx or traceback |"
@@ -277,7 +519,13 @@ def main():
           f"| {killed[2]} | - |")  # fmt: skip
     print(f"| 2 workers, {sessions // 2 or 1} sessions over new connections | {workers[0]} "
           f"| {workers[1]} | {workers[2]} | {workers[3]} |")  # fmt: skip
+    print()
+    print("| attack | tried | held | got through |")
+    print("|---|---|---|---|")
+    for name, tried, held, through in attacks:
+        print(f"| {name} | {tried} | {held} | {through} |")
     broken = sum(r[4] for r in rows) + killed[2] + workers[2] + workers[3]
+    broken += sum(tried - held for _, tried, held, _ in attacks)
     return 1 if broken else 0
 
 
