@@ -306,9 +306,9 @@ def teleop_capacity(folder):
     over = codes[32:]
     with_retry = sum(c == 503 and r is not None for c, r in zip(over, retry[32:], strict=True))
     return [
-        ("live teleoperation episodes past 32 (40 asked, 5 clients)", len(over), with_retry,
-         sum(c < 300 for c in over)),
-        ("a 9th episode of one client", 1, int(ninth.status_code == 429
+        ("live teleoperation episodes past 32 (40 asked, 5 clients; 503 with Retry-After)",
+         len(over), with_retry, sum(c < 300 for c in over)),
+        ("a 9th episode of one client (429 with Retry-After)", 1, int(ninth.status_code == 429
          and "retry-after" in ninth.headers), int(ninth.status_code < 300)),
     ]  # fmt: skip
 
@@ -358,7 +358,14 @@ def output_targets(folder):
                                    "--quiet"])  # fmt: skip
             full = code == 2 and len(lines) == 1 and "No space left" in lines[0]
             full = full and (disk / "result.json").read_text() == "old"
-            rows.append(("--json onto a full disk", 1, int(full), int(code == 0)))
+            rows.append(
+                (
+                    "--json onto a full disk (a 64 KiB tmpfs; the old file kept)",
+                    1,
+                    int(full),
+                    int(code == 0),
+                )
+            )
         finally:
             subprocess.run(["umount", "-l", str(disk)], check=False)
     return rows
@@ -420,7 +427,14 @@ def hostile_flags(folder):
     for argv, flag in cases:
         code, lines = run_cli(argv)
         held += code == 2 and len(lines) == 1 and flag in lines[0]
-    return [("command-line flags of the round", len(cases), held, len(cases) - held)]
+    return [
+        (
+            "command-line flags of the round (exit 2, one line naming the flag)",
+            len(cases),
+            held,
+            len(cases) - held,
+        )
+    ]
 
 
 def hostile_calls():
@@ -451,7 +465,14 @@ def hostile_calls():
         Learner(query_set, Weak(), sampler=SAMPLER, rng=0).run(lambda q: None, max_queries=1)
     except InputError as exc:
         held += "`user`" in str(exc)
-    return [("library calls of the round", tried, held, tried - held)]
+    return [
+        (
+            "library calls of the round (the InputError family naming the argument)",
+            tried,
+            held,
+            tried - held,
+        )
+    ]
 
 
 import numpy as np  # noqa: E402 - the calls above need it once the round runs

@@ -128,7 +128,10 @@ def test_reliability_benchmark_prints_both_tables_with_nothing_broken():
     assert "| wrong passwords, a new X-Forwarded-For each (12; limit 5 a minute) | 7 | 7 | 0 |" in (
         done.stdout
     )
-    assert "| command-line flags of the round | 20 | 20 | 0 |" in done.stdout
+    assert (
+        "| command-line flags of the round (exit 2, one line naming the flag) | 20 | 20 | 0 |"
+        in (done.stdout)
+    )
 
 
 def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):

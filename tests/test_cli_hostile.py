@@ -438,3 +438,13 @@ def test_a_range_takes_its_bounds_and_refuses_beyond_them(name, inside, outside)
     for text in outside:
         with pytest.raises(argparse.ArgumentTypeError, match="must be"):
             parse(text)
+
+
+def test_the_readme_lists_every_range_as_declared():
+    """The README's table of ranges is the table RANGES makes (flags included)."""
+    from pathlib import Path
+
+    from dempref.cli._ranges import ranges_table
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert ranges_table() in readme
