@@ -52,7 +52,10 @@ def as_float_array(
             f"`{name}` holds complex numbers; it must be a real array of shape {shape_hint}."
         )
     try:
-        array = np.asarray(value, dtype=dtype)
+        # A cast that makes NaN or infinity (text "nan", numbers beyond the dtype) is
+        # reported by the finiteness check below, not as a NumPy warning.
+        with np.errstate(invalid="ignore", over="ignore"):
+            array = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError, OverflowError) as exc:
         raise InputError(
             f"`{name}` must be a numeric array of shape {shape_hint}; "

@@ -7,7 +7,6 @@ matching its schema, schema-valid data accepted and invalid data refused."""
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -56,14 +55,12 @@ def _resources(url):
 
 
 def test_schemathesis_with_every_check_passes_on_the_live_server(server_factory):
-    executable = shutil.which("schemathesis") or shutil.which("st")
-    if executable is None:
-        pytest.skip("the schemathesis command is not installed")
     server = server_factory(extra=["--no-prerender", "--sim-queries", "60"]).start()
     env = dict(os.environ, **_resources(server.url), NO_COLOR="1")
     done = subprocess.run(
-        [executable, "--config-file", str(CONFIG), "run", f"{server.url}/openapi.json",
-         "--checks", "all", "--max-examples", str(EXAMPLES_PER_OPERATION), "--seed", str(SEED),
+        [sys.executable, "-m", "schemathesis.cli", "--config-file", str(CONFIG), "run",
+         f"{server.url}/openapi.json", "--checks", "all",
+         "--max-examples", str(EXAMPLES_PER_OPERATION), "--seed", str(SEED),
          "--workers", "1", "--no-shrink"],
         capture_output=True,
         text=True,
