@@ -52,20 +52,9 @@ def _mount_small_tmpfs(folder, size_kib):
 import pytest  # noqa: E402
 
 
-def fill_disk(folder):
-    """Fill the file system of ``folder`` to its last byte (a file ``filler``)."""
-    with open(folder / "filler", "ab", buffering=0) as filler:
-        for size in (1 << 16, 1 << 12, 1 << 8, 1):
-            try:
-                while True:
-                    filler.write(b"\0" * size)
-            except OSError:
-                pass
-
-
 @pytest.fixture
 def small_disk(tmp_path):
-    """A folder on its own 64 KiB file system (``fill_disk`` fills it: a real ENOSPC);
+    """A folder on its own 64 KiB file system (``hostile.fill_disk`` fills it: a real ENOSPC);
     needs the right to mount (root), else the test is skipped."""
     import subprocess
 

@@ -204,3 +204,14 @@ def zip_directory_bomb(n_entries=1_000_000):
         min(directory_start, 0xFFFFFFFF), 0,
     )  # fmt: skip
     return bytes(out)
+
+
+def fill_disk(folder):
+    """Fill the file system of ``folder`` to its last byte (a file ``filler``)."""
+    with open(folder / "filler", "ab", buffering=0) as filler:
+        for size in (1 << 16, 1 << 12, 1 << 8, 1):
+            try:
+                while True:
+                    filler.write(b"\0" * size)
+            except OSError:
+                pass

@@ -367,7 +367,7 @@ def test_a_ray_cluster_that_refuses_the_connection_is_one_line(tmp_path, monkeyp
 
 
 def test_a_full_disk_under_json_is_one_line_and_the_old_file_stays(small_disk):
-    from conftest import fill_disk
+    from hostile import fill_disk
 
     out = small_disk / "result.json"
     out.write_text("old result")

@@ -198,8 +198,8 @@ def test_a_symlink_to_a_device_is_refused(tmp_path):
 
 
 def test_a_full_disk_is_an_error_and_the_old_file_stays(small_disk):
-    from conftest import fill_disk
     from dempref.errors import OutputError
+    from hostile import fill_disk
 
     full_disk = small_disk
     path = full_disk / "result.json"

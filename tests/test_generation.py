@@ -330,9 +330,9 @@ def test_cli_resumes_from_the_default_work_dir(tmp_path, capsys, reference):
     "args, message",
     [
         (["--domain", "walker", "-n", "10"], "unknown domain 'walker'"),
-        (["--domain", "lds", "-n", "0"], "`n` must be an integer >= 1; got 0"),
-        (["--domain", "lds", "-n", "10", "--jobs", "0"], "`jobs` must be an integer >= 1"),
-        (["--domain", "lds", "-n", "10", "--seed", "-3"], "--seed: must be an integer >= 0"),
+        (["--domain", "lds", "-n", "0"], "-n: must be an integer in [1, 10000000]"),
+        (["--domain", "lds", "-n", "10", "--jobs", "0"], "--jobs: must be an integer in [1, 1024]"),
+        (["--domain", "lds", "-n", "10", "--seed", "-3"], "--seed: must be an integer in [0, "),
         (["--domain", "lds", "-n", "10", "--address", "h:1"], "needs backend='ray'"),
     ],
 )

@@ -8,7 +8,6 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from dempref.cli._common import (
-    check_output_dir,
     check_output_file,
     check_ray_address,
     progress,
@@ -16,6 +15,7 @@ from dempref.cli._common import (
 )
 from dempref.cli._ranges import ranged
 from dempref.domains import names
+from dempref.errors import InputError
 from dempref.generation import (
     DEFAULT_CHUNK_SIZE,
     ChunkDone,
@@ -96,7 +96,9 @@ def run(args: argparse.Namespace) -> int:
     check_output_file("--out", args.out)
     out = Path(args.out)
     work_dir = Path(args.work_dir) if args.work_dir else out.with_name(out.name + ".parts")
-    check_output_dir("--work-dir" if args.work_dir else "--out", work_dir)
+    if work_dir.exists() and not work_dir.is_dir():
+        option = "--work-dir" if args.work_dir else "--out (its OUT.parts folder)"
+        raise InputError(f"{option} {str(work_dir)!r} is a file; give a folder.")
     if args.backend == "ray":
         check_ray_address("--address", args.address)
     start = time.perf_counter()
