@@ -1,5 +1,6 @@
-"""Hypothesis strategies of hostile files: ``.npz`` archives and JSON-lines datasets that are
-valid, almost valid, lying, truncated, corrupted or plain noise."""
+"""Hostile input and surroundings: Hypothesis strategies of ``.npz`` archives and JSON-lines
+datasets that are valid, almost valid, lying, truncated, corrupted or plain noise; memory
+and time bombs (GIFs, zip directories); a full disk."""
 
 import io
 import json
