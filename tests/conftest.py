@@ -35,3 +35,33 @@ def pytest_unconfigure(config):
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(_EXIT_STATUS["status"])
+
+
+def _mount_small_tmpfs(folder, size_kib):
+    import subprocess
+
+    folder.mkdir(parents=True, exist_ok=True)
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs", str(folder)],
+        capture_output=True,
+        check=False,
+    )
+    return done.returncode == 0
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A folder on its own 64 KiB file system (``hostile.fill_disk`` fills it: a real ENOSPC);
+    needs the right to mount (root), else the test is skipped."""
+    import subprocess
+
+    folder = tmp_path / "small-disk"
+    if not _mount_small_tmpfs(folder, 64):
+        pytest.skip("mounting a small tmpfs needs root")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], check=False)

@@ -103,7 +103,15 @@ def test_upload_memory_benchmark_prints_every_case_and_the_bound():
     for case in ("tall frames", "many frames", "largest body", "zip bomb", "max features"):
         assert case in done.stdout
     assert "zip bomb: (25,000,000, 2) zeros" in done.stdout and "HTTP 400" in done.stdout
-    assert "bound: +400 MiB per upload: held" in done.stdout
+    for bomb, status in [
+        ("GIF disposal bomb", 400),
+        ("GIF frame bomb", 400),
+        ("zip directory bomb", 413),
+        ("small directory bomb", 400),
+    ]:
+        line = next(line for line in done.stdout.splitlines() if line.strip().startswith(bomb))
+        assert f"HTTP {status} in" in line, line
+    assert "+50 MiB and 2 s per refused upload: held" in done.stdout
 
 
 def test_reliability_benchmark_prints_both_tables_with_nothing_broken():
@@ -117,6 +125,13 @@ def test_reliability_benchmark_prints_both_tables_with_nothing_broken():
     assert done.returncode == 0, done.stdout + done.stderr
     assert "| HTTP upload (.npz) | 20 |" in done.stdout and "| learn --data | 20 |" in done.stdout
     assert "| SIGKILL during a burst" in done.stdout and "| 2 workers" in done.stdout
+    assert "| wrong passwords, a new X-Forwarded-For each (12; limit 5 a minute) | 7 | 7 | 0 |" in (
+        done.stdout
+    )
+    assert (
+        "| command-line flags of the round (exit 2, one line naming the flag) | 20 | 20 | 0 |"
+        in (done.stdout)
+    )
 
 
 def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):

@@ -32,7 +32,7 @@ from fastapi.staticfiles import StaticFiles
 from dempref._checks import check_positive_int
 from dempref.app.errors import AppError, BadRequest
 from dempref.app.routes import domains, media, sessions, study, uploads
-from dempref.app.security import TooManyRequests, WebSecurity
+from dempref.app.security import RateLimits, WebSecurity, check_trusted_proxies
 from dempref.app.sessions import SessionManager
 from dempref.app.store import Store
 from dempref.app.teleop import TeleopManager
@@ -122,6 +122,8 @@ def create_app(
     compute_threads: int | None = None,
     selection_threads: int | None = None,
     allowed_hosts: tuple[str, ...] = (),
+    trusted_proxies: tuple[str, ...] = (),
+    rate_limits: dict[str, tuple[int, float]] | None = None,
 ) -> FastAPI:
     """The web app over the SQLite file ``db``.
 
@@ -145,7 +147,14 @@ def create_app(
         allowed_hosts: ``Host`` names served besides ``localhost``, ``127.0.0.1``
             and ``::1`` (:mod:`dempref.app.security`): the bound host and any
             ``--allowed-host``.
+        trusted_proxies: addresses or networks of reverse proxies whose
+            ``X-Forwarded-For`` and ``X-Forwarded-Proto`` are believed (``--trusted-proxy``);
+            none by default: the client is the connection's peer.
+        rate_limits: ``{name: (limit, window seconds)}`` replacing limits of
+            :data:`dempref.app.security.LIMITS` (``session``, ``join``, ``study``,
+            ``password``).
     """
+    trusted = check_trusted_proxies(trusted_proxies)
     if manager is None:
         manager = SessionManager(
             Store(db),
@@ -162,6 +171,7 @@ def create_app(
         version="0.1.0",
     )
     app.state.manager = manager
+    limits = RateLimits(manager.store, rate_limits)
     teleops = TeleopManager(store=manager.store, domains=manager.domain)
     app.state.teleop = teleops
     limiter = anyio.CapacityLimiter(
@@ -180,13 +190,15 @@ def create_app(
         )
 
     app.add_middleware(_BodyLimit, max_body=MAX_BODY, max_upload=max_upload)
-    app.add_middleware(WebSecurity, allowed_hosts=allowed_hosts)  # outermost: runs first
+    app.add_middleware(WebSecurity, allowed_hosts=allowed_hosts)
+    if trusted:  # outermost: the client and scheme are the proxy's word before anything
+        from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
+
+        app.add_middleware(ProxyHeadersMiddleware, trusted_hosts=list(trusted))
 
     @app.exception_handler(AppError)
     async def app_error(request: Request, exc: AppError) -> JSONResponse:
-        headers = (
-            {"Retry-After": str(exc.retry_after)} if isinstance(exc, TooManyRequests) else None
-        )
+        headers = None if exc.retry_after is None else {"Retry-After": str(exc.retry_after)}
         return JSONResponse({"detail": exc.message}, status_code=exc.status, headers=headers)
 
     @app.exception_handler(DemprefError)
@@ -206,18 +218,27 @@ def create_app(
     # Pages, domains, sessions, media, uploads, then the study mode: the schema's order.
     app.include_router(domains.router(manager, default_domain=default_domain))
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
-    app.include_router(sessions.router(manager, heavy, counted, teleops))
+    app.include_router(sessions.router(manager, heavy, counted, teleops, limits))
     app.include_router(media.router(manager, heavy))
     app.include_router(uploads.router(manager, heavy))
-    app.include_router(study.router(manager, heavy))
-    _document_validation_errors(app)
+    app.include_router(study.router(manager, heavy, limits))
+    _document_responses(app)
     return app
 
 
-def _document_validation_errors(app: FastAPI) -> None:
-    """Make the schema's 422 body the one :func:`create_app`'s handler sends:
+COMMON_ERRORS = (400, 413)
+"""Statuses every operation can answer: a Host the server does not answer to (400, from
+:class:`~dempref.app.security.WebSecurity`) and a body over the limit (413)."""
+
+
+def _document_responses(app: FastAPI) -> None:
+    """Complete the schema with what every operation can answer besides its own
+    (:data:`COMMON_ERRORS`, 422, and 403 for a write from another origin), and make the
+    422 body the one :func:`create_app`'s handler sends:
     ``{"detail": "<text>", "errors": [{"loc": [...], "msg": "..."}]}``."""
     from fastapi.openapi.utils import get_openapi
+
+    from dempref.app.routes import ERROR_TEXTS
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
@@ -244,6 +265,31 @@ def _document_validation_errors(app: FastAPI) -> None:
                         },
                     },
                 }
+            schemas.setdefault(
+                "ErrorBody",
+                {
+                    "title": "ErrorBody",
+                    "type": "object",
+                    "required": ["detail"],
+                    "properties": {"detail": {"type": "string", "title": "Detail"}},
+                },
+            )
+            error = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
+            invalid = {
+                "application/json": {"schema": {"$ref": "#/components/schemas/HTTPValidationError"}}
+            }
+            for operations in schema.get("paths", {}).values():
+                for method, operation in operations.items():
+                    responses = operation.setdefault("responses", {})
+                    codes = [*COMMON_ERRORS, *([] if method in ("get", "head") else [403])]
+                    for code in codes:
+                        responses.setdefault(
+                            str(code), {"description": ERROR_TEXTS[code], "content": error}
+                        )
+                    responses.setdefault(
+                        "422", {"description": "Validation Error", "content": invalid}
+                    )
+            schemas.setdefault("HTTPValidationError", {"type": "object"})
             app.openapi_schema = schema
         return app.openapi_schema
 

@@ -11,11 +11,11 @@ from pathlib import Path
 from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.cli._common import (
     check_output_dir,
-    nonnegative_int,
-    positive_int,
+    check_ray_address,
     progress,
     user_beta,
 )
+from dempref.cli._ranges import ranged
 from dempref.domains.base import FEATURE_MAPS
 from dempref.errors import InputError
 from dempref.experiments import EXPERIMENTS, get
@@ -54,26 +54,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--runs",
-        type=positive_int,
+        type=ranged("runs"),
         default=None,
         metavar="R",
         help="simulated users per variant (default: the protocol's or the experiment's)",
     )
     parser.add_argument(
         "--queries",
-        type=positive_int,
+        type=ranged("queries"),
         default=None,
         metavar="N",
         help="queries per run (default: the protocol's or the experiment's)",
     )
     parser.add_argument(
         "--query-set-size",
-        type=positive_int,
+        type=ranged("query_set_size"),
         default=None,
         metavar="Q",
         help="queries in each domain's set (default: the protocol's; 20,000 for a custom sweep)",
     )
-    parser.add_argument("--samples", type=positive_int, default=100, metavar="M")
+    parser.add_argument("--samples", type=ranged("samples"), default=100, metavar="M")
     parser.add_argument(
         "--reward",
         choices=REWARDS,
@@ -87,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     model.add_argument(
         "--beta",
-        type=float,
+        type=ranged("beta"),
         default=None,
         metavar="B",
         help=f"the learners' model of the answers' rationality (default {DEFAULT_BETA:g}, the "
@@ -117,16 +117,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     model.add_argument(
         "--beta-demo",
-        type=float,
+        type=ranged("beta_demo"),
         default=None,
         metavar="BD",
         help="beta_D of learners whose variant does not set one (default: the likelihood's: "
         + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
         + ")",
     )
-    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
+    parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
     parser.add_argument(
-        "--jobs", type=int, default=None, metavar="J", help="worker processes (default: all cores)"
+        "--jobs",
+        type=ranged("jobs"),
+        default=None,
+        metavar="J",
+        help="worker processes (default: all cores)",
     )
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--address", default=None, help="address of an existing Ray cluster")
@@ -175,6 +179,8 @@ def run(args: argparse.Namespace) -> int:
     )
     names = list(EXPERIMENTS) if args.name == "all" else [args.name]
     check_output_dir("--out", args.out)
+    if args.backend == "ray":
+        check_ray_address("--address", args.address)
     out = Path(args.out)
     for name in names:
         module = get(name)

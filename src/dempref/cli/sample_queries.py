@@ -4,16 +4,20 @@ from __future__ import annotations
 
 import argparse
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 from dempref.cli._common import (
     add_domain_features_argument,
     check_output_file,
+    check_ray_address,
     domain_key,
-    nonnegative_int,
     progress,
+    ray_errors,
 )
+from dempref.cli._ranges import ranged
 from dempref.domains import names
+from dempref.errors import InputError
 from dempref.generation import (
     DEFAULT_CHUNK_SIZE,
     ChunkDone,
@@ -34,10 +38,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_domain_features_argument(parser)
     parser.add_argument(
-        "-n", type=int, required=True, metavar="N", help="number of queries, e.g. 500000"
+        "-n",
+        type=ranged("query_set_size"),
+        required=True,
+        metavar="N",
+        help="number of queries, e.g. 500000",
     )
     parser.add_argument(
-        "--seed", type=nonnegative_int, default=0, metavar="S", help="seed (default 0)"
+        "--seed", type=ranged("seed"), default=0, metavar="S", help="seed (default 0)"
     )
     parser.add_argument(
         "--out",
@@ -47,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--jobs",
-        type=int,
+        type=ranged("jobs"),
         default=None,
         metavar="J",
         help="worker processes or concurrent Ray tasks (default: all CPUs); "
@@ -67,7 +75,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--chunk-size",
-        type=int,
+        type=ranged("chunk_size"),
         default=DEFAULT_CHUNK_SIZE,
         metavar="C",
         help=f"queries per chunk (default {DEFAULT_CHUNK_SIZE:,}); another size gives another set",
@@ -92,10 +100,16 @@ def run(args: argparse.Namespace) -> int:
     key = domain_key(args.domain, args.domain_features)
     out = Path(args.out)
     work_dir = Path(args.work_dir) if args.work_dir else out.with_name(out.name + ".parts")
+    if work_dir.exists() and not work_dir.is_dir():
+        option = "--work-dir" if args.work_dir else "--out (its OUT.parts folder)"
+        raise InputError(f"{option} {str(work_dir)!r} is a file; give a folder.")
+    if args.backend == "ray":
+        check_ray_address("--address", args.address)
     start = time.perf_counter()
     query_set: QuerySet | None = None
     n_done = n_resumed = 0
-    with progress(args.n, f"sampling {key} queries", disable=args.quiet) as bar:
+    connecting = ray_errors("--address", args.address) if args.backend == "ray" else nullcontext()
+    with connecting, progress(args.n, f"sampling {key} queries", disable=args.quiet) as bar:
         for item in iter_generation(
             key,
             args.n,

@@ -9,6 +9,8 @@ import sys
 import time
 from typing import TYPE_CHECKING, Any
 
+from dempref.cli._common import check_database, check_output_dir, database_errors
+from dempref.cli._ranges import ranged
 from dempref.errors import DependencyNotInstalled, InputError
 
 if TYPE_CHECKING:
@@ -20,7 +22,7 @@ HELP = "run the web app: demonstrations and preference questions in the browser"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    parser.add_argument("--port", type=ranged("port"), default=8000, help="port (default 8000)")
     parser.add_argument(
         "--db",
         default="dempref.sqlite",
@@ -37,19 +39,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--queries",
-        type=int,
+        type=ranged("app_queries"),
         default=100_000,
         metavar="N",
         help="candidate queries generated per domain for new sessions (default 100000)",
     )
     parser.add_argument(
         "--sim-queries",
-        type=int,
+        type=ranged("app_queries"),
         default=2000,
         metavar="N",
         help="at most this many for simulator domains (tosser, fetch, lunar_lander; default 2000)",
     )
-    parser.add_argument("--query-seed", type=int, default=0, metavar="S", help="seed of the sets")
+    parser.add_argument(
+        "--query-seed", type=ranged("seed"), default=0, metavar="S", help="seed of the sets"
+    )
     parser.add_argument("--cache-dir", default=None, help="cache of generated query sets")
     parser.add_argument(
         "--no-prerender",
@@ -58,7 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--compute-threads",
-        type=int,
+        type=ranged("threads"),
         default=None,
         metavar="N",
         help="heavy requests (belief updates, query search, rendering) run at once "
@@ -66,14 +70,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--selection-threads",
-        type=int,
+        type=ranged("threads"),
         default=None,
         metavar="N",
         help="threads one query selection may use (default: the number of CPUs, at most 4)",
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=ranged("workers"),
         default=1,
         metavar="N",
         help="server processes on the one database (default 1); they behave as one server",
@@ -85,6 +89,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="a host name the app answers to besides the bound host and localhost "
         "(repeatable); requests naming any other Host are refused",
+    )
+    parser.add_argument(
+        "--trusted-proxy",
+        action="append",
+        default=[],
+        metavar="ADDR",
+        help="address or network of a reverse proxy in front of the server (repeatable): "
+        "only its X-Forwarded-For and X-Forwarded-Proto are believed (default: none; the "
+        "client is who connects)",
     )
     parser.add_argument("--log-level", default="warning", help="uvicorn log level")
 
@@ -119,6 +132,7 @@ def worker_app() -> Any:
     _one_blas_thread()
     settings = json.loads(os.environ[_ENVIRONMENT])
     settings["allowed_hosts"] = tuple(settings["allowed_hosts"])
+    settings["trusted_proxies"] = tuple(settings["trusted_proxies"])
     return create_app(**settings)
 
 
@@ -127,11 +141,15 @@ def run(args: argparse.Namespace) -> int:
         import uvicorn
     except ImportError:
         raise DependencyNotInstalled("uvicorn", "app") from None
+    from dempref.app.security import check_trusted_proxies
     from dempref.app.server import create_app
 
     _one_blas_thread()
     if args.workers < 1:
         raise InputError(f"--workers must be at least 1; got {args.workers}.")
+    check_database("--db", args.db)
+    if args.cache_dir is not None:
+        check_output_dir("--cache-dir", args.cache_dir)
     wildcard = args.host in ("0.0.0.0", "::", "")
     settings = {
         "db": str(args.db),
@@ -144,8 +162,16 @@ def run(args: argparse.Namespace) -> int:
         "compute_threads": args.compute_threads,
         "selection_threads": args.selection_threads,
         "allowed_hosts": [*([] if wildcard else [args.host]), *args.allowed_host],
+        "trusted_proxies": list(check_trusted_proxies(args.trusted_proxy)),
     }
-    app = create_app(**{**settings, "allowed_hosts": tuple(settings["allowed_hosts"])})
+    with database_errors("--db", args.db):
+        app = create_app(
+            **{
+                **settings,
+                "allowed_hosts": tuple(settings["allowed_hosts"]),
+                "trusted_proxies": tuple(settings["trusted_proxies"]),
+            }
+        )
     manager = app.state.manager
     prepare = [args.domain] + [
         name.strip() for name in (args.prepare or "").split(",") if name.strip()
@@ -170,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
             port=args.port,
             log_level=args.log_level,
             timeout_keep_alive=KEEP_ALIVE_SECONDS,
+            proxy_headers=False,  # the app trusts --trusted-proxy only (uvicorn: 127.0.0.1)
         )
         return 0
     manager.close()  # the workers build their own; the query set is cached on disk now
@@ -183,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
         port=args.port,
         log_level=args.log_level,
         timeout_keep_alive=KEEP_ALIVE_SECONDS,
+        proxy_headers=False,
     )
     return 0
 

@@ -12,14 +12,12 @@ from dempref.cli._common import (
     add_reward_arguments,
     check_output_file,
     domain_key,
-    float_list,
-    nonnegative_int,
-    positive_int,
     progress,
     reward_settings,
     user_beta,
     write_json,
 )
+from dempref.cli._ranges import ranged, ranged_list
 from dempref.datasets import write_dataset
 from dempref.errors import InputError
 from dempref.learner_spec import LearnerSpec
@@ -53,20 +51,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--query-set-size",
-        type=int,
+        type=ranged("query_set_size"),
         default=100_000,
         metavar="Q",
         help="with --domain: queries of the generated set (default 100,000)",
     )
     source.add_argument(
         "--query-set-seed",
-        type=nonnegative_int,
+        type=ranged("seed"),
         default=0,
         metavar="S",
         help="seed of the generated set",
     )
     source.add_argument(
-        "--jobs", type=int, default=None, metavar="J", help="processes generating the set"
+        "--jobs",
+        type=ranged("jobs"),
+        default=None,
+        metavar="J",
+        help="processes generating the set",
     )
     source.add_argument(
         "--demo-source",
@@ -79,7 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--k",
-        type=int,
+        type=ranged("options"),
         default=None,
         metavar="K",
         help="options per query; with K > 2, K-tuples of distinct trajectories of the set "
@@ -87,7 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--tuples",
-        type=int,
+        type=ranged("tuples"),
         default=DEFAULT_MAX_TUPLES,
         metavar="N",
         help=f"with --k > 2: number of K-tuples drawn (default {DEFAULT_MAX_TUPLES})",
@@ -95,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     batch = parser.add_argument_group("batch queries")
     batch.add_argument(
         "--batch-size",
-        type=int,
+        type=ranged("batch_size"),
         default=1,
         metavar="B",
         help="queries asked per belief update (default 1)",
@@ -116,29 +118,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--queries",
-        type=int,
+        type=ranged("queries"),
         default=20,
         metavar="N",
         help="maximum number of queries (default 20)",
     )
     parser.add_argument(
         "--demos",
-        type=int,
+        type=ranged("demos"),
         default=0,
         metavar="L",
         help="demonstrations: the user's L best trajectories of the set",
     )
     parser.add_argument(
         "--samples",
-        type=positive_int,
+        type=ranged("samples"),
         default=100,
         metavar="M",
         help="belief samples (default 100)",
     )
-    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
+    parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
     parser.add_argument(
         "--beta",
-        type=float,
+        type=ranged("beta"),
         default=DEFAULT_BETA,
         help=f"rationality in the learner's model of the answers (default {DEFAULT_BETA:g}, "
         "the paper's choice model); also the simulated user's unless --user-beta is given",
@@ -152,11 +154,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "who always picks the better option (default: --beta)",
     )
     parser.add_argument(
-        "--delta", type=float, default=1.0, help="minimum perceivable difference of weak queries"
+        "--delta",
+        type=ranged("delta"),
+        default=1.0,
+        help="minimum perceivable difference of weak queries",
     )
     parser.add_argument(
         "--beta-demo",
-        type=float,
+        type=ranged("beta_demo"),
         default=None,
         metavar="BD",
         help="rationality of demonstrations (default: "
@@ -172,7 +177,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--cost",
-        type=float,
+        type=ranged("cost"),
         default=None,
         metavar="EPS",
         help="query cost epsilon; with information gain, stop when no query is worth its cost",
@@ -185,7 +190,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--true-weights",
-        type=float_list,
+        type=ranged_list("weight"),
         default=None,
         metavar="w1,w2,...",
         help="the simulated user's weights (default: random on the sphere)",
