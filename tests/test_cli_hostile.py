@@ -94,9 +94,9 @@ def test_bad_numbers_are_one_line(tmp_path, argv, dataset_file):
 @pytest.mark.parametrize("target", ["directory", "unwritable", "under-a-file"])
 @pytest.mark.parametrize("option", ["--json", "--data-out"])
 def test_simulate_checks_its_outputs_before_it_runs(tmp_path, monkeypatch, target, option):
-    import dempref.cli.simulate as simulate
+    import dempref.simulation as simulation  # the command imports it when it runs
 
-    monkeypatch.setattr(simulate, "simulate_iter", lambda *a, **k: pytest.fail("ran"))
+    monkeypatch.setattr(simulation, "simulate_iter", lambda *a, **k: pytest.fail("ran"))
     if target == "directory":
         path = tmp_path
     elif target == "under-a-file":

@@ -33,7 +33,6 @@ import contextlib
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import minimize
 
 try:
     from threadpoolctl import threadpool_limits
@@ -171,6 +170,8 @@ def run_lbfgsb(
         if not np.isfinite(value):
             return np.inf, np.zeros_like(x)
         return -value, -gradient
+
+    from scipy.optimize import minimize  # here, not at import: the CLI starts without SciPy
 
     try:
         minimize(

@@ -7,12 +7,14 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from tqdm import tqdm
-
+from dempref.cli import _names
 from dempref.errors import InputError
 from dempref.files import atomic_write_text
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -88,6 +90,8 @@ def float_list(text: str) -> tuple[float, ...]:
 
 def progress(total: int, description: str, *, disable: bool = False, unit: str = "query") -> tqdm:
     """A progress bar on stderr (hidden when stderr is not a terminal and CI is set)."""
+    from tqdm import tqdm  # here: the parsers (and --help) do without it
+
     quiet = disable or (os.environ.get("CI") and not sys.stderr.isatty())
     return tqdm(
         total=total,
@@ -119,27 +123,24 @@ def _lengthscale(text: str) -> float | str:
 def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
     """``--reward linear|gp`` and the GP's settings; unset options keep the
     :class:`~dempref.learner_spec.LearnerSpec` defaults."""
-    from dempref.gp.kernels import KERNELS
-    from dempref.learner_spec import REWARDS, LearnerSpec
-
-    defaults = LearnerSpec(reward="gp")
+    defaults = _names.GP_DEFAULTS
     group = parser.add_argument_group("reward model")
     group.add_argument(
         "--reward",
-        choices=REWARDS,
+        choices=_names.REWARDS,
         default="linear",
         help="linear (default): w . Phi on the unit ball; gp: a Gaussian-process reward "
         "over standardized features (random Fourier features)",
     )
     group.add_argument(
-        "--gp-kernel", choices=KERNELS, default=None, help=f"default {defaults.gp_kernel}"
+        "--gp-kernel", choices=_names.KERNELS, default=None, help=f"default {defaults['gp_kernel']}"
     )
     group.add_argument(
         "--gp-features",
         type=positive_int,
         default=None,
         metavar="D",
-        help=f"random Fourier features, even (default {defaults.gp_features})",
+        help=f"random Fourier features, even (default {defaults['gp_features']})",
     )
     group.add_argument(
         "--gp-lengthscale",
@@ -154,21 +155,23 @@ def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="S",
-        help=f"prior standard deviation of a trajectory's reward (default {defaults.gp_signal:g})",
+        help="prior standard deviation of a trajectory's reward "
+        f"(default {defaults['gp_signal']:g})",
     )
     group.add_argument(
         "--gp-seed",
         type=nonnegative_int,
         default=None,
         metavar="S",
-        help=f"seed of the random frequencies (default {defaults.gp_seed})",
+        help=f"seed of the random frequencies (default {defaults['gp_seed']})",
     )
     group.add_argument(
         "--gp-linear",
         type=float,
         default=None,
         metavar="S",
-        help=f"prior scale of a linear part added to the GP (default {defaults.gp_linear:g}: none)",
+        help="prior scale of a linear part added to the GP "
+        f"(default {defaults['gp_linear']:g}: none)",
     )
 
 

@@ -15,7 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from dempref.strategies import STRATEGY_NAMES
+from dempref.cli._names import STRATEGY_NAMES
 
 NAME = "ask"
 HELP = "answer preference questions at the terminal (animations written to files)"

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from dempref import bench
 from dempref.cli._common import check_output_file, write_json
-from dempref.learner_spec import REWARDS
+from dempref.cli._names import REWARDS
 
 NAME = "bench"
 HELP = "time query selection and belief updates against naive references"
@@ -39,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dempref import bench
+
     reference = not args.no_reference
     check_output_file("--json", args.json)
     if args.reward == "gp":

@@ -8,12 +8,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
 from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
+from dempref.cli._names import BACKENDS, DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS, REWARDS
+from dempref.cli._names import CALIBRATED_BETA as DEFAULT_BETA
 from dempref.experiments import EXPERIMENTS, get
-from dempref.experiments.spec import DEFAULT_BETA, Settings
-from dempref.learner_spec import REWARDS
-from dempref.parallel import BACKENDS
 
 NAME = "experiment"
 HELP = "reproduce an experiment of the paper (results.csv, summary.json, figures, report.md)"
@@ -104,6 +102,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dempref.experiments.runner import run_experiment
+    from dempref.experiments.spec import Settings
 
     settings = Settings(
         runs=args.runs,

@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from dempref.belief import DEMO_LIKELIHOODS
-from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     add_reward_arguments,
     check_output_file,
@@ -17,11 +14,11 @@ from dempref.cli._common import (
     reward_settings,
     write_json,
 )
-from dempref.datasets import read_dataset
+from dempref.cli._names import CHOICE_MODELS, DEMO_LIKELIHOODS
 from dempref.errors import InputError
-from dempref.learned import summarize
-from dempref.learner_spec import LearnerSpec
-from dempref.metrics import alignment, linear_fits
+
+if TYPE_CHECKING:
+    from dempref.diagnostics import Diagnostic
 
 NAME = "learn"
 HELP = "learn a reward offline from recorded demonstrations and answers (a dataset file)"
@@ -64,6 +61,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="M",
         help="belief samples (default 100)",
     )
+    parser.add_argument(
+        "--burn-in",
+        type=nonnegative_int,
+        default=None,
+        metavar="N",
+        help="sampler steps of every chain before the first kept sample (default: the "
+        "reward's, 300 for a linear reward)",
+    )
+    parser.add_argument(
+        "--thin",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="sampler steps between kept samples of a chain (default: the reward's, 10 for "
+        "a linear reward); raise it when the effective sample size is low",
+    )
     parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")
     parser.add_argument(
         "--true-weights",
@@ -77,8 +90,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from dempref.datasets import read_dataset
+    from dempref.learned import summarize
+    from dempref.learner_spec import LearnerSpec
+    from dempref.metrics import alignment, linear_fits
+
     check_output_file("--json", args.json)
-    spec = LearnerSpec(n_samples=args.samples, **reward_settings(args))
+    spec = LearnerSpec(
+        n_samples=args.samples, burn_in=args.burn_in, thin=args.thin, **reward_settings(args)
+    )
     dataset = read_dataset(args.data)
     choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
     reward_model = spec.reward_model()
@@ -134,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if value is not None:
         lines.append(f"alignment: {value:.3f}")
-    lines += [f"warning: {d.message}" for d in samples.diagnostics]
+    lines += [diagnostic_line(d) for d in samples.diagnostics]
     print("\n".join(lines))
     if args.json:
         write_json(
@@ -165,3 +187,20 @@ def run(args: argparse.Namespace) -> int:
 
 def _params(choice: object) -> dict[str, float]:
     return {k: float(getattr(choice, k)) for k in ("beta", "delta") if hasattr(choice, k)}
+
+
+def diagnostic_line(diagnostic: Diagnostic) -> str:
+    """One of the sampler's diagnostics as a line for a person: a warning names the
+    options that fix it, a note says what its number means."""
+    if diagnostic.level != "warning":
+        if diagnostic.kind == "evaluations":
+            return (
+                f"note: {diagnostic.message} (each step of the GP's elliptical slice sampler "
+                "tries points on an ellipse through the current sample, shrinking the range "
+                "after each miss, until one lies in the slice: 1 means the first point was "
+                "always taken, more means the answers constrain the reward more sharply "
+                "than the sampler's Gaussian reference; it is what a step costs, not an error)"
+            )
+        return f"note: {diagnostic.message}"
+    message = diagnostic.message.replace("`thin`", "--thin").replace("`burn_in`", "--burn-in")
+    return f"warning: {message}"

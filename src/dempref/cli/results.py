@@ -6,8 +6,6 @@ import argparse
 from pathlib import Path
 
 from dempref.errors import InputError
-from dempref.experiments.claims import claims_table, read_summaries, verdict_counts
-from dempref.experiments.report import VERDICT_RULE
 
 NAME = "results"
 HELP = "gather the verdicts of the experiments in a folder into one table (DIR/README.md)"
@@ -33,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dempref.experiments.claims import claims_table, read_summaries, verdict_counts
+    from dempref.experiments.report import VERDICT_RULE
+
     folder = Path(args.dir)
     if not folder.is_dir():
         raise InputError(f"{folder} is not a folder of experiment results.")

@@ -5,18 +5,13 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from dempref.cli._common import check_output_file, nonnegative_int, progress
-from dempref.domains import names
-from dempref.generation import (
-    DEFAULT_CHUNK_SIZE,
-    ChunkDone,
-    iter_generation,
-    remove_work_dir,
-    save_query_set,
-)
-from dempref.parallel import BACKENDS
-from dempref.queries import QuerySet
+from dempref.cli._names import BACKENDS, DEFAULT_CHUNK_SIZE, DOMAINS
+
+if TYPE_CHECKING:
+    from dempref.queries import QuerySet
 
 NAME = "sample-queries"
 HELP = "generate random two-option queries of a domain (features precomputed) into an .npz file"
@@ -24,7 +19,7 @@ HELP = "generate random two-option queries of a domain (features precomputed) in
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--domain", required=True, metavar="NAME", help="one of " + ", ".join(names())
+        "--domain", required=True, metavar="NAME", help="one of " + ", ".join(DOMAINS)
     )
     parser.add_argument(
         "-n", type=int, required=True, metavar="N", help="number of queries, e.g. 500000"
@@ -81,6 +76,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dempref.generation import ChunkDone, iter_generation, remove_work_dir, save_query_set
+
     check_output_file("--out", args.out)
     out = Path(args.out)
     work_dir = Path(args.work_dir) if args.work_dir else out.with_name(out.name + ".parts")

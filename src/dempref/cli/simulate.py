@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-from dempref.batch import BATCH_METHODS
-from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
-from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     add_reward_arguments,
     check_output_file,
@@ -17,15 +15,21 @@ from dempref.cli._common import (
     reward_settings,
     write_json,
 )
-from dempref.datasets import write_dataset
+from dempref.cli._names import (
+    BATCH_METHODS,
+    CALIBRATED_BETA,
+    CHOICE_MODELS,
+    COSTS,
+    DEFAULT_BETA_DEMO,
+    DEFAULT_MAX_TUPLES,
+    DEMO_LIKELIHOODS,
+    STRATEGY_NAMES,
+)
 from dempref.errors import InputError
-from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
-from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
-from dempref.stopping import COSTS
-from dempref.strategies import STRATEGY_NAMES
-from dempref.tuples import DEFAULT_MAX_TUPLES, tuple_query_set
-from dempref.users import CALIBRATED_BETA
+
+if TYPE_CHECKING:
+    from dempref.queries import QuerySet
+    from dempref.simulation import SimulationConfig, SimulationResult
 
 NAME = "simulate"
 HELP = "simulate a user answering queries and report how well the reward is learned"
@@ -185,6 +189,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dempref.datasets import write_dataset
+    from dempref.simulation import SimulationResult, simulate_iter
+
     check_output_file("--json", args.json)
     check_output_file("--data-out", args.data_out)
     config = config_from_args(args)
@@ -221,6 +228,9 @@ def run(args: argparse.Namespace) -> int:
 
 def config_from_args(args: argparse.Namespace) -> SimulationConfig:
     """The :class:`SimulationConfig` the options describe."""
+    from dempref.learner_spec import LearnerSpec
+    from dempref.simulation import SimulationConfig
+
     return SimulationConfig(
         learner=LearnerSpec(
             **reward_settings(args),
@@ -251,6 +261,8 @@ def load_query_set(args: argparse.Namespace) -> QuerySet:
         return query_set
     if k < 2:
         raise InputError(f"--k must be at least 2 options per query; got {k}.")
+    from dempref.tuples import tuple_query_set
+
     trajectories = query_set.trajectory_features
     built, _ = tuple_query_set(
         trajectories, k, n_tuples=args.tuples, names=query_set.names, rng=args.seed
@@ -259,6 +271,8 @@ def load_query_set(args: argparse.Namespace) -> QuerySet:
 
 
 def _base_query_set(args: argparse.Namespace) -> QuerySet:
+    from dempref.queries import QuerySet
+
     if bool(args.features) == bool(args.domain):
         raise InputError("give a query set with --features FILE.npz, or a domain with --domain")
     if args.features:

@@ -25,7 +25,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 ALPHA = 0.05
 """Significance level of every verdict (after Holm correction)."""
@@ -86,6 +85,8 @@ def compare(a: np.ndarray, b: np.ndarray) -> Comparison:
         return Comparison(
             n, float(a.mean()), float(b.mean()), mean, mean, mean, p_greater, p_less, p_greater
         )
+    from scipy import stats  # here: importing dempref needs no SciPy
+
     half = float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
     p_greater = float(stats.ttest_rel(a, b, alternative="greater").pvalue)
     p_less = float(stats.ttest_rel(a, b, alternative="less").pvalue)

@@ -37,7 +37,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
 LogLikelihood = Callable[[np.ndarray], np.ndarray]
 """States ``(C, D)`` -> log likelihoods (or log density ratios) ``(C,)``."""
@@ -74,6 +73,8 @@ class Gaussian:
         noise = rng.standard_normal((n, len(self.mean)))
         if self.precision_cholesky is None:
             return noise
+        from scipy.linalg import solve_triangular  # here: importing dempref needs no SciPy
+
         # x = L^{-T} e has covariance (L L^T)^{-1}.
         return solve_triangular(self.precision_cholesky, noise.T, lower=True, trans="T").T
 

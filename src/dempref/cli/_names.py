@@ -1,0 +1,70 @@
+"""What the options of the subcommands offer, written out so that ``--help`` needs no library.
+
+The parsers show the names of the library's registries (acquisitions, choice
+models, costs, ...) and a few of its defaults. The modules that hold them import
+NumPy and the rest of the engine, which took ``dempref --help`` several seconds
+on a busy machine; so the parsers read them from here, the commands import the
+library only when they run, and ``tests/test_cli_startup.py`` holds every value
+below to the library's own (a new acquisition, say, fails that test until it is
+listed here too).
+"""
+
+from __future__ import annotations
+
+STRATEGY_NAMES = (
+    "information",
+    "volume",
+    "maxmin",
+    "disagreement",
+    "regret",
+    "max-regret",
+    "thompson",
+    "random",
+)
+"""``dempref.strategies.STRATEGY_NAMES``: the ways a query is chosen."""
+
+CHOICE_MODELS = ("rank", "strict", "weak")
+"""``dempref.choice.CHOICE_MODELS``, sorted: the human choice models."""
+
+DEMO_LIKELIHOODS = ("normalized", "paper")
+"""``dempref.belief.DEMO_LIKELIHOODS``."""
+
+DEFAULT_BETA_DEMO = {"normalized": 5.0, "paper": 1.0}
+"""``dempref.belief.DEFAULT_BETA_DEMO``: β_D by demonstration likelihood."""
+
+COSTS = ("constant", "interpretability")
+"""``dempref.stopping.COSTS``, sorted."""
+
+BATCH_METHODS = ("boundary-medoids", "dpp", "greedy", "medoids", "successive-elimination")
+"""``dempref.batch.BATCH_METHODS``, sorted."""
+
+DEFAULT_MAX_TUPLES = 20_000
+"""``dempref.tuples.DEFAULT_MAX_TUPLES``."""
+
+CALIBRATED_BETA = 5.0
+"""``dempref.users.CALIBRATED_BETA`` (also the experiments' default β)."""
+
+REWARDS = ("linear", "gp")
+"""``dempref.learner_spec.REWARDS``."""
+
+KERNELS = ("rbf", "matern32", "matern52")
+"""``dempref.gp.kernels.KERNELS``."""
+
+GP_DEFAULTS = {
+    "gp_kernel": "rbf",
+    "gp_features": 200,
+    "gp_lengthscale": "median",
+    "gp_signal": 1.0,
+    "gp_seed": 0,
+    "gp_linear": 0.0,
+}
+"""The GP fields of ``LearnerSpec(reward="gp")`` and their defaults (``GP_FIELDS``)."""
+
+BACKENDS = ("local", "ray")
+"""``dempref.parallel.BACKENDS``."""
+
+DEFAULT_CHUNK_SIZE = 10_000
+"""``dempref.generation.DEFAULT_CHUNK_SIZE``."""
+
+DOMAINS = ("driver", "fetch", "fetch_test", "lds", "lunar_lander", "tosser")
+"""``dempref.domains.names()``: the registered domains."""
