@@ -29,9 +29,12 @@ def test_the_learning_from_python_examples_run():
     section = text.split("## Learning from Python", 1)[1].split("\n### ", 1)[0]
     blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
     assert len(blocks) >= 2
-    namespace: dict = {}
-    for block in blocks:
+    namespaces = []
+    for block in blocks:  # each on its own: a reader may copy any one of them
+        namespace: dict = {}
         exec(compile(block, "README.md", "exec"), namespace)  # noqa: S102 - our own README
-    assert namespace["same"] == namespace["spec"]
-    assert namespace["faster"].n_samples == 50
-    assert namespace["history"].alignments[-1] > 0.5  # 20 answers teach the direction
+        namespaces.append(namespace)
+    first, second = namespaces[:2]
+    assert first["history"].alignments[-1] > 0.5  # 20 answers teach the direction
+    assert second["same"] == second["spec"]
+    assert second["faster"].n_samples == 50

@@ -159,7 +159,8 @@ class Dataset:
                 "a GP reward weighs demonstrations by the normalized likelihood over "
                 "the file's trajectory records; use demo_likelihood 'normalized'."
             )
-        needs_normalizer = reward is None or len(self.demonstrations)
+        # Without demonstrations the demonstration term is empty: nothing to normalize.
+        needs_normalizer = len(self.demonstrations) > 0
         if likelihood == "normalized" and self.trajectories is None and needs_normalizer:
             raise InputError(
                 "the normalized demonstration likelihood needs a trajectory sample, and the "

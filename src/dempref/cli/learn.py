@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except InputError as exc:
         if choice.name == dataset.choice["name"]:
-            raise
+            raise InputError(_as_flags(str(exc))) from None
         raise InputError(
             f"{exc} The file's answers were given to {dataset.choice['name']!r} queries; "
             f"--query {choice.name} cannot read them all."
@@ -202,5 +202,19 @@ def diagnostic_line(diagnostic: Diagnostic) -> str:
                 "than the sampler's Gaussian reference; it is what a step costs, not an error)"
             )
         return f"note: {diagnostic.message}"
-    message = diagnostic.message.replace("`thin`", "--thin").replace("`burn_in`", "--burn-in")
-    return f"warning: {message}"
+    return f"warning: {_as_flags(diagnostic.message)}"
+
+
+_FLAGS = {
+    "`thin`": "--thin",
+    "`burn_in`": "--burn-in",
+    "demo_likelihood 'paper'": "--demo-likelihood paper",
+    "demo_likelihood 'normalized'": "--demo-likelihood normalized",
+}
+
+
+def _as_flags(message: str) -> str:
+    """The library's message with its parameters named as this command's options."""
+    for name, flag in _FLAGS.items():
+        message = message.replace(name, flag)
+    return message
