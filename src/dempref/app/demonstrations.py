@@ -95,7 +95,11 @@ class Demonstrations:
             "n_demonstrations": live.n_demonstrations,
             "features": payload["features"],
             "key": f"d{live.n_demonstrations}",
-            "description": self.resources.describe(live.config, payload["features"]),
+            "description": self.resources.describe(
+                live.config,
+                payload["features"],
+                self.players.notable(session_id, f"d{live.n_demonstrations}"),
+            ),
         }
 
     def _payload(
@@ -146,7 +150,9 @@ class Demonstrations:
                     "player_url": f"/api/sessions/{session_id}/media/t{int(i)}",
                     "media_url": f"/api/sessions/{session_id}/media/t{int(i)}/animation.gif",
                     "features": dict(zip(names, features[i].tolist(), strict=True)),
-                    "description": self.resources.describe(live.config, features[i]),
+                    "description": self.resources.describe(
+                        live.config, features[i], self.players.notable(session_id, f"t{int(i)}")
+                    ),
                 }
                 for i in picks
             ]

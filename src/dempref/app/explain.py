@@ -1,13 +1,16 @@
-"""Plain-words explanations of how the options of a query differ, feature by feature.
+"""Plain-words explanations of how the options of a query differ, and of one trajectory.
 
-Each feature of a domain has a phrase for the option with the *larger* value
-("keeps closer to the lane centre"). Differences are compared on the scale of
-the feature's spread over the query set, so the explanation names the
-features that really differ and calls the rest similar. One trajectory (a
-demonstration, the robot's choice) is described against the query set's
-trajectories the same way: the features where it ranks among the highest or
-lowest, with a phrase for each direction. The phrases are the domain's own
-(``Domain.phrases``: per feature, what a larger and a smaller value does).
+What a person notices first comes first: an event one option has and the other
+has not (a crash into the other car, leaving the road, a flip, the gripper in the
+box: :meth:`Domain.notable <dempref.domains.Domain.notable>`). Then the features,
+each with a phrase for the option with the *larger* value ("keeps closer to the
+lane centre"). Differences are compared on the scale of the feature's spread over
+the query set, so the explanation names the features that really differ and calls
+the rest similar, by their names in words ("similar in heading along the road").
+One trajectory (a demonstration, the robot's choice) is described against the
+query set's trajectories the same way: its events, then the features where it
+ranks among the highest or lowest. The words are the domain's own
+(:meth:`Domain.feature_words <dempref.domains.Domain.feature_words>`).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from dempref.app.facts import domain_facts
+from dempref.domains.base import FeatureWords, Notable
 
 SIMILAR = 0.15
 """Differences below this fraction of a feature's spread count as similar."""
@@ -25,10 +29,37 @@ TYPICAL = (0.25, 0.75)
 """A feature ranking between these fractions of the reference set is typical."""
 
 
+def feature_words(domain: str, names: Sequence[str]) -> list[FeatureWords]:
+    """How each feature of ``names`` reads in domain ``domain``."""
+    facts = domain_facts(domain)
+    return [facts.feature_words(name) for name in names]
+
+
 def feature_phrase(domain: str, name: str) -> str:
     """The phrase for the option with the larger value of feature ``name``."""
-    found = domain_facts(domain).phrases.get(name)
-    return found[0] if found else f"scores higher on {name.replace('_', ' ')}"
+    return domain_facts(domain).feature_words(name).larger
+
+
+def lower_phrase(domain: str, name: str) -> str:
+    """The phrase for a trajectory with a smaller value of feature ``name``."""
+    return domain_facts(domain).feature_words(name).smaller
+
+
+def events_text(
+    notable: Sequence[Sequence[Notable]], labels: Sequence[str] = ("A", "B")
+) -> list[str]:
+    """The events of two options in words, those only one option has first (in the order
+    they happen), then those both have: ``["B crashes into the yellow car", ...]``."""
+    kinds = [{event.kind for event in events} for events in notable]
+    only, both, seen = [], [], set()
+    for label, events, other in zip(labels, notable, reversed(kinds), strict=True):
+        for event in events:
+            if event.kind not in other:
+                only.append((event.time, f"{label} {event.phrase}"))
+            elif event.kind not in seen:
+                seen.add(event.kind)
+                both.append((event.time, f"{labels[0]} {event.phrase}, and so does {labels[1]}"))
+    return [text for _, text in sorted(only)] + [text for _, text in sorted(both)]
 
 
 def explain(
@@ -39,22 +70,26 @@ def explain(
     *,
     labels: Sequence[str] = ("A", "B"),
     max_items: int = 3,
+    notable: Sequence[Sequence[Notable]] | None = None,
 ) -> dict:
-    """How two options differ, in plain words.
+    """How two options differ, in plain words: their events first, then their features.
 
     Args:
-        domain: domain name (for the phrases).
+        domain: domain name (for the words).
         feature_names: ``d`` names.
         features: ``(2, d)`` features of options A and B.
         scale: ``(d,)`` spread of each feature over the query set (default 1).
         labels: names of the two options.
-        max_items: at most this many differences in the sentence.
+        max_items: at most this many feature differences in the sentence.
+        notable: the events of each option (:meth:`Domain.notable`), if known.
 
     Returns:
-        ``{"text": sentence, "items": [{"feature", "larger", "phrase", "difference",
-        "relative"}, ...]}`` sorted by relative difference, largest first.
+        ``{"text": sentence, "events": [...], "items": [{"feature", "label", "larger",
+        "phrase", "difference", "relative"}, ...]}``, items sorted by relative
+        difference, largest first.
     """
     features = np.asarray(features, dtype=np.float64)
+    words = feature_words(domain, feature_names)
     difference = features[0] - features[1]
     spread = np.ones(len(difference)) if scale is None else np.asarray(scale, dtype=np.float64)
     relative = np.abs(difference) / np.where(spread > 0, spread, 1.0)
@@ -64,27 +99,26 @@ def explain(
         items.append(
             {
                 "feature": feature_names[i],
+                "label": words[i].label,
                 "larger": larger if relative[i] >= SIMILAR else None,
-                "phrase": feature_phrase(domain, feature_names[i]),
+                "phrase": words[i].larger,
                 "difference": float(difference[i]),
                 "relative": float(relative[i]),
             }
         )
+    events = events_text(notable, labels) if notable is not None else []
     clear = [item for item in items if item["larger"] is not None][:max_items]
-    if not clear:
+    parts = events + [f"{item['larger']} {item['phrase']}" for item in clear]
+    if not parts:
         text = f"{labels[0]} and {labels[1]} are very similar in every respect."
     else:
-        text = "; ".join(f"{item['larger']} {item['phrase']}" for item in clear) + "."
-        similar = [item["feature"] for item in items if item["larger"] is None]
-        if similar:
-            text += f" They are similar in {', '.join(similar)}."
-    return {"text": text, "items": items}
-
-
-def lower_phrase(domain: str, name: str) -> str:
-    """The phrase for a trajectory with a smaller value of feature ``name``."""
-    found = domain_facts(domain).phrases.get(name)
-    return found[1] if found else f"scores lower on {name.replace('_', ' ')}"
+        text = "; ".join(parts) + "."
+        similar = [item["label"] for item in items if item["larger"] is None]
+        if similar and clear:
+            text += f" They are similar in {_join(similar)}."
+        elif similar:
+            text += f" Otherwise they are similar in {_join(similar)}."
+    return {"text": text, "events": events, "items": items}
 
 
 def describe(
@@ -94,24 +128,33 @@ def describe(
     reference: np.ndarray | None = None,
     *,
     max_items: int = 3,
+    notable: Sequence[Notable] | None = None,
 ) -> str:
-    """One trajectory in plain words, compared with the trajectories of ``reference``.
+    """One trajectory in plain words: its events, then how it compares with the
+    trajectories of ``reference``.
 
     Args:
-        domain: domain name (for the phrases).
+        domain: domain name (for the words).
         feature_names: ``d`` names.
         features: ``(d,)`` features of the trajectory.
         reference: ``(N, d)`` features of typical trajectories (the query set's);
-            without it, the features are listed as numbers.
+            without it, each feature is given as its quantity (or its value).
         max_items: at most this many features named.
+        notable: the trajectory's events (:meth:`Domain.notable`), if known.
 
     Returns:
-        e.g. "Compared with the robot's random tries, it keeps closer to the lane
-        centre and keeps further from the other car. Typical in speed and heading."
+        e.g. "It crashes into the yellow car. Compared with the robot's random tries,
+        it keeps closer to the lane centre and drives slower. Typical in heading along
+        the road."
     """
     features = np.asarray(features, dtype=np.float64)
+    words = feature_words(domain, feature_names)
+    lead = f"It {_join([event.phrase for event in notable])}. " if notable else ""
     if reference is None or len(reference) == 0:
-        return ", ".join(f"{n} {v:+.2f}" for n, v in zip(feature_names, features, strict=True))
+        return lead + "; ".join(
+            f"{w.label}: {w.reading.format(v) if w.reading else f'{v:+.2f}'}"
+            for w, v in zip(words, features, strict=True)
+        )
     reference = np.asarray(reference, dtype=np.float64)
     # Mid-rank of the value among the reference trajectories (ties count half).
     rank = ((reference < features).sum(axis=0) + 0.5 * (reference == features).sum(axis=0)) / len(
@@ -121,20 +164,19 @@ def describe(
     items = []
     for i in np.argsort(-np.abs(rank - 0.5), kind="stable"):
         if rank[i] >= high:
-            items.append(feature_phrase(domain, feature_names[i]))
+            items.append(words[i].larger)
         elif rank[i] <= low:
-            items.append(lower_phrase(domain, feature_names[i]))
+            items.append(words[i].smaller)
     named = items[:max_items]
-    typical = [
-        n.replace("_", " ") for n, r in zip(feature_names, rank, strict=True) if low < r < high
-    ]
+    typical = [w.label for w, r in zip(words, rank, strict=True) if low < r < high]
     if not named:
-        return "A typical try: like most of the robot's random tries in every respect."
-    text = "Compared with the robot's random tries, it " + _join(named) + "."
+        return lead + "A typical try: like most of the robot's random tries in every respect."
+    text = lead + "Compared with the robot's random tries, it " + _join(named) + "."
     if typical:
         text += f" Typical in {_join(typical)}."
     return text
 
 
 def _join(parts: Sequence[str]) -> str:
+    parts = list(parts)
     return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]

@@ -37,6 +37,7 @@ from dempref import media
 from dempref.app.errors import NotFound as MediaMissing
 from dempref.app.errors import Unavailable as MediaUnavailable
 from dempref.app.resources import UPLOAD_PREFIX, Resources
+from dempref.domains.base import Notable
 from dempref.domains.rendering import (
     BACKGROUND,
     FOREGROUND,
@@ -90,6 +91,7 @@ class Players:
         self._renders: dict[tuple[str, str], _Render] = {}
         self._failures: dict[tuple[str, str], str] = {}
         self._drawn: OrderedDict[tuple[str, str], dict[str, Any]] = OrderedDict()
+        self._notable: OrderedDict[tuple[str, str], list[Notable]] = OrderedDict()
         self._pool = ThreadPoolExecutor(threads, thread_name_prefix="dempref-render")
 
     def close(self) -> None:
@@ -139,6 +141,29 @@ class Players:
         if not 1 <= number <= len(demos):
             raise MediaMissing(f"media {key!r} does not exist.")
         return demos[number - 1].payload
+
+    # ----- what a person notices ---------------------------------------------------------------
+    def notable(self, session_id: str, key: str) -> list[Notable]:
+        """What a person notices in ``key``'s trajectory (:meth:`Domain.notable`): none for
+        an uploaded set or a trajectory that cannot be rolled out."""
+        cache_key = (session_id, key)
+        with self._lock:
+            if cache_key in self._notable:
+                self._notable.move_to_end(cache_key)
+                return self._notable[cache_key]
+        config = self._config(session_id)
+        if config["domain"].startswith(UPLOAD_PREFIX):
+            return []
+        try:
+            trajectory = self.trajectory(session_id, config, key)
+        except (MediaMissing, DemprefError):
+            return []
+        found = list(self.resources.domain(config["domain"]).notable(trajectory))
+        with self._lock:
+            self._notable[cache_key] = found
+            while len(self._notable) > MAX_DRAWN_CACHED:
+                self._notable.popitem(last=False)
+        return found
 
     # ----- players -----------------------------------------------------------------------------
     @staticmethod

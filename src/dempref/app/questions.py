@@ -102,7 +102,7 @@ class Questions:
         if ahead is not None:
             _, selection, reason = ahead
         else:
-            selection, reason = next_query(live.learner, live.config, live.n_answers, live.n_events)
+            selection, reason = next_query(live.learner, live.rules, live.n_answers, live.n_events)
         return self._settle(live, selection, reason)
 
     def _settle(
@@ -159,10 +159,16 @@ class Questions:
                 for label, option, f in zip("AB", pending["options"], features, strict=True)
             ],
             "answers": live.learner.choice.answer_values(len(features)),
-            "explanation": explain(config["domain"], names, features, scale),
+            "explanation": explain(
+                config["domain"],
+                names,
+                features,
+                scale,
+                notable=[self.players.notable(live.id, f"t{o}") for o in pending["options"]],
+            ),
             "progress": {
                 "number": pending["number"],
-                "max_queries": int(config["max_queries"]),
+                "max_queries": int(live.rules["max_queries"]),
                 "acquisition": config["acquisition"],
                 "value": pending["value"],
                 "cost": pending["cost"],
@@ -171,7 +177,9 @@ class Questions:
                 if live.first_value is not None
                 else pending["value"],
                 "stops_by_itself": bool(
-                    live.learner.strategy.supports_stopping and config["cost"] > 0
+                    live.learner.strategy.supports_stopping
+                    and config["cost"] > 0
+                    and live.rules.get("stopping", True)
                 ),
             },
         }
@@ -182,7 +190,7 @@ class Questions:
         (``None``: the first question). Call with ``live.lock`` held."""
         if not self.speculator.enabled or live.done_reason is not None:
             return
-        config, base = live.config, fork(live.learner)
+        config, base = live.rules, fork(live.learner)  # the rules: the config and its changes
         n_answers, n_events = live.n_answers, live.n_events
 
         def keys(selection: Selection | None, reason: str | None) -> list[str]:
@@ -298,10 +306,33 @@ class Questions:
             else:
                 self.log.apply(live, seq, "answer", payload)
                 selection, reason = next_query(
-                    live.learner, live.config, live.n_answers, live.n_events
+                    live.learner, live.rules, live.n_answers, live.n_events
                 )
             self._settle(live, selection, reason)
         return {"n_answers": live.n_answers, "done": live.done_reason is not None}
+
+    def more(self, session_id: str, n_questions: int) -> None:
+        """The person asks for ``n_questions`` more after the session ended: the request
+        and why the session had ended are committed to the log, and the session asks
+        again (without the stopping rule, up to that many more answers)."""
+        live = self.log.live(session_id)
+        with live.lock:
+            self.log.refresh(live)
+            if live.done_reason is None:
+                raise Conflict("the session is still asking questions; answer the open one.")
+            if live.done_reason == "exhausted":
+                raise Conflict("every candidate question was asked; there is none left to ask.")
+            seq = live.n_events + 1
+            payload = {"more": int(n_questions), "n_answers": live.n_answers}
+            try:
+                self.store.ask_more(session_id, payload, expect_seq=seq)
+            except sqlite3.IntegrityError:  # another request (or process) changed it first
+                self.log.refresh(live)
+                raise Conflict(
+                    "the session changed meanwhile (another window or server); reload it."
+                ) from None
+            self.speculator.drop(session_id)
+            self.log.refresh(live)  # replays the event: the new rules, done_reason cleared
 
     def stop(self, session_id: str) -> None:
         """The person stops: the session is finished."""

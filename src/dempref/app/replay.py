@@ -14,6 +14,12 @@ decides from the committed log, exactly as one server would.
 The two steps of Algorithm 1 are functions of a learner here (:func:`update`,
 :func:`next_query`), shared by the answers and by their outcomes computed ahead
 of time (:mod:`dempref.app.speculation`), which must compute exactly the same.
+
+A finished session can ask more: a ``more`` event in the log records why it had
+ended and how many more questions the person asked for. From then on the session's
+*rules* (:attr:`Live.rules`: its configuration as the log has changed it) ask that
+many more, without the stopping rule; a replay reaches the same rules, so a
+restarted server asks the same questions.
 """
 
 from __future__ import annotations
@@ -36,7 +42,11 @@ from dempref.search import Selection
 
 @dataclass
 class Live:
-    """A session in memory: its learner and a lock serializing its operations."""
+    """A session in memory: its learner and a lock serializing its operations.
+
+    ``rules`` is what :func:`next_query` follows: the configuration, with the limit and
+    the stopping rule as the person's requests for more questions changed them.
+    """
 
     id: str
     config: dict[str, Any]
@@ -48,6 +58,11 @@ class Live:
     first_value: float | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
     version: int = -1  # never a stored version: the first refresh replays the whole log
+    rules: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.rules:
+            self.rules = dict(self.config)
 
 
 def seed_step(learner: Learner, config: dict[str, Any], step: int, purpose: int = 0) -> None:
@@ -62,20 +77,33 @@ def update(learner: Learner, config: dict[str, Any], seq: int, index: int, answe
 
 
 def next_query(
-    learner: Learner, config: dict[str, Any], n_answers: int, n_events: int
+    learner: Learner, rules: dict[str, Any], n_answers: int, n_events: int
 ) -> tuple[Selection | None, str | None]:
     """The next selection, or why the session ends (``budget``, ``exhausted``,
-    ``stopping_rule``)."""
-    if n_answers >= int(config["max_queries"]):
-        return None, "budget"
-    seed_step(learner, config, n_events, 1)
+    ``stopping_rule``, or ``more``: the extra questions asked for are answered).
+
+    ``rules``: the session's :attr:`Live.rules` (a configuration will do)."""
+    if n_answers >= int(rules["max_queries"]):
+        return None, rules.get("limit_reason", "budget")
+    seed_step(learner, rules, n_events, 1)
     try:
         selection = learner.select()
     except InputError:
         return None, "exhausted"
-    if learner.should_stop(selection):
+    if rules.get("stopping", True) and learner.should_stop(selection):
         return selection, "stopping_rule"
     return selection, None
+
+
+def more_rules(rules: dict[str, Any], n_answers: int, payload: dict[str, Any]) -> dict[str, Any]:
+    """The rules after a ``more`` event: ``payload["more"]`` questions beyond the
+    ``n_answers`` given, without the stopping rule (which had its say)."""
+    return {
+        **rules,
+        "max_queries": n_answers + int(payload["more"]),
+        "stopping": False,
+        "limit_reason": "more",
+    }
 
 
 def fork(learner: Learner, n_threads: int | None = 1) -> Learner:
@@ -92,6 +120,8 @@ def count(live: Live, seq: int, kind: str, payload: dict[str, Any]) -> None:
     """Count event ``seq`` in ``live`` (its learner already holds it)."""
     if kind == "demonstration":
         live.n_demonstrations += 1
+    elif kind == "more":
+        live.rules = more_rules(live.rules, live.n_answers, payload)
     else:
         live.n_answers += 1
         if live.first_value is None:
@@ -171,6 +201,8 @@ class SessionLog:
         if kind == "demonstration":
             seed_step(live.learner, live.config, seq)
             live.learner.add_demonstrations(np.asarray(payload["features"])[None, :])
+        elif kind == "more":
+            pass  # the belief is unchanged; count() changes the rules
         else:
             update(live.learner, live.config, seq, payload["index"], payload["answer"])
         count(live, seq, kind, payload)

@@ -29,6 +29,7 @@ from dempref.app.errors import NotFound
 from dempref.app.explain import describe
 from dempref.app.facts import UPLOAD_PREFIX
 from dempref.domains import Domain, make
+from dempref.domains.base import Notable
 from dempref.errors import DemprefError
 from dempref.queries import QuerySet
 
@@ -211,7 +212,12 @@ class Resources:
             return [f"feature {i + 1}" for i in range(query_set.d)]
         return list(self.domain(config["domain"]).feature_names)
 
-    def describe(self, config: dict[str, Any], features: Any) -> str:
-        """One trajectory ``(d,)`` in words, against the query set's trajectories."""
+    def describe(
+        self, config: dict[str, Any], features: Any, notable: list[Notable] | None = None
+    ) -> str:
+        """One trajectory ``(d,)`` in words, its events (``notable``) first, against the
+        query set's trajectories."""
         reference = self.query_set(config).trajectory_features[:20_000]
-        return describe(config["domain"], self.feature_names(config), features, reference)
+        return describe(
+            config["domain"], self.feature_names(config), features, reference, notable=notable
+        )

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from dempref.app.errors import AppError, BadRequest
+from dempref.app.explain import feature_words
 from dempref.app.facts import UPLOAD_PREFIX
 from dempref.app.players import Players
 from dempref.app.priority import Priority
@@ -30,7 +31,14 @@ from dempref.app.resources import Resources
 from dempref.app.store import Store
 from dempref.choice import ABOUT_EQUAL
 from dempref.errors import InputError
-from dempref.learned import dependence, summarize, top_two
+from dempref.learned import (
+    agreement,
+    dependence,
+    summarize,
+    sureness,
+    top_two,
+    weights_in_words,
+)
 from dempref.learner import Learner
 
 OPTIMIZE_EVALUATIONS = {True: 4000, False: 600}
@@ -98,6 +106,9 @@ class Results:
         names = self.resources.feature_names(live.config)
         choice = self.robot_choice(live)
         gp = learner.reward is not None
+        reading = _reading_set(learner)
+        words = feature_words(live.config["domain"], names)
+        beta = float(getattr(learner.choice, "beta", 1.0))
         return {
             "reward": "gp" if gp else "linear",
             "feature_names": names,
@@ -110,15 +121,23 @@ class Results:
                 for q in ("0.05", "0.25", "0.5", "0.75", "0.95")
             },
             "samples": weights.tolist(),
-            "features": summarize(learner.reward_samples, _reading_set(learner), names)
+            "features": summarize(learner.reward_samples, reading, names, words=words, beta=beta)
             if gp
             else None,
+            "weights_in_words": None
+            if gp
+            else weights_in_words(weights, reading, names, words=words, beta=beta),
+            "sureness": sureness(
+                agreement(learner.reward_samples(reading), learner.mean_reward(reading))
+            ),
             "robot_choice": {
                 "source": choice["source"],
                 "features": dict(zip(names, choice["features"], strict=True)),
                 "player_url": f"/api/sessions/{session_id}/media/{choice['key']}",
                 "media_url": f"/api/sessions/{session_id}/media/{choice['key']}/animation.gif",
-                "description": self.resources.describe(live.config, choice["features"]),
+                "description": self.resources.describe(
+                    live.config, choice["features"], self.players.notable(live.id, choice["key"])
+                ),
             },
             "plot_url": f"/api/sessions/{session_id}/result/"
             + ("reward.png" if gp else "weights.png"),
@@ -197,7 +216,9 @@ class Results:
         if stored is not None:
             return stored[0]
         names = self.resources.feature_names(live.config)
-        data = weights_png(live.learner.samples.weights, names)
+        data = weights_png(
+            live.learner.samples.weights, names, feature_words(live.config["domain"], names)
+        )
         self.store.put_media(session_id, key, "png", data, {})
         return data
 
@@ -213,7 +234,13 @@ class Results:
             return stored[0]
         names = self.resources.feature_names(live.config)
         rewards, trajectories = live.learner.reward_samples, _reading_set(live.learner)
-        summary = summarize(rewards, trajectories, names)
+        summary = summarize(
+            rewards,
+            trajectories,
+            names,
+            words=feature_words(live.config["domain"], names),
+            beta=float(getattr(live.learner.choice, "beta", 1.0)),
+        )
         pair = top_two(summary)
         data = reward_png(
             summary,
@@ -231,10 +258,12 @@ class Results:
         row = self.store.session(session_id)
         names = self.resources.feature_names(live.config)
         query_set = live.learner.query_set
-        demonstrations, queries = [], []
+        demonstrations, queries, more = [], [], []
         for event in self.store.events(session_id):
             if event.kind == "demonstration":
                 demonstrations.append({"seq": event.seq, "created": event.created, **event.payload})
+            elif event.kind == "more":
+                more.append({"seq": event.seq, "created": event.created, **event.payload})
             else:
                 payload = dict(event.payload)
                 code = payload["answer"]
@@ -252,6 +281,7 @@ class Results:
             "feature_names": names,
             "demonstrations": demonstrations,
             "queries": queries,
+            "asked_more": more,
             "estimate": live.learner.estimate().tolist(),
             "belief_samples": live.learner.samples.weights.tolist(),
             "belief_names": names

@@ -276,6 +276,12 @@ class SessionManager:
         self.questions.stop(session_id)
         return self.state(session_id)
 
+    def more(self, session_id: str, n_questions: int) -> dict[str, Any]:
+        """The person asks for more questions after the session ended
+        (:meth:`Questions.more`). Returns its state."""
+        self.questions.more(session_id, n_questions)
+        return self.state(session_id)
+
     def result(self, session_id: str) -> dict[str, Any]:
         """The learned weights with their spread, and the trajectory the robot now chooses."""
         return self.results.result(session_id)

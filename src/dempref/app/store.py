@@ -39,7 +39,7 @@ CREATE TABLE IF NOT EXISTS sessions (
 CREATE TABLE IF NOT EXISTS events (
     session_id TEXT NOT NULL REFERENCES sessions(id),
     seq INTEGER NOT NULL,
-    kind TEXT NOT NULL CHECK (kind IN ('demonstration', 'answer')),
+    kind TEXT NOT NULL CHECK (kind IN ('demonstration', 'answer', 'more')),
     query_id TEXT,
     payload TEXT NOT NULL,
     created REAL NOT NULL,
@@ -128,7 +128,8 @@ class SessionRow:
 
 @dataclass(frozen=True)
 class Event:
-    """One demonstration or answer of a session, in order (``seq`` from 1)."""
+    """One demonstration, answer or request for more questions (``more``) of a session, in
+    order (``seq`` from 1)."""
 
     seq: int
     kind: str
@@ -167,6 +168,29 @@ class Store:
                 )
             except sqlite3.OperationalError:  # another process added it meanwhile
                 pass
+        self._migrate_event_kinds()
+
+    def _migrate_event_kinds(self) -> None:
+        """Let the events table of an older database hold ``more`` events (a CHECK
+        constraint is changed by copying the table, in one transaction)."""
+        with self.transaction() as db:
+            (sql,) = db.execute(
+                "SELECT sql FROM sqlite_master WHERE type = 'table' AND name = 'events'"
+            ).fetchone()
+            if "'more'" in sql:  # up to date, or migrated by another process meanwhile
+                return
+            db.execute("ALTER TABLE events RENAME TO events_old")
+            db.execute("DROP INDEX IF EXISTS events_query")
+            start = SCHEMA.index("CREATE TABLE IF NOT EXISTS events")
+            end = SCHEMA.index("CREATE TABLE IF NOT EXISTS teleop")
+            for statement in SCHEMA[start:end].split(";"):
+                if statement.strip():
+                    db.execute(statement)
+            db.execute(
+                "INSERT INTO events (session_id, seq, kind, query_id, payload, created)"
+                " SELECT session_id, seq, kind, query_id, payload, created FROM events_old"
+            )
+            db.execute("DROP TABLE events_old")
 
     def close(self) -> None:
         """Close the connection."""
@@ -355,6 +379,39 @@ class Store:
             for sql, args in extra or []:
                 db.execute(sql, args)
         return seq
+
+    def ask_more(self, session_id: str, payload: dict[str, Any], *, expect_seq: int) -> int:
+        """Record that the person asks for more questions after the session ended, and
+        reopen it, in one transaction; returns the event's ``seq``. The event's payload
+        gains ``after``: why the session had ended (the stopping rule's decision, the
+        budget, the person's stop), so the log holds both.
+
+        Raises:
+            sqlite3.IntegrityError: the session is not finished, or another writer
+                appended first (``expect_seq``).
+        """
+        with self.transaction() as db:
+            (last,) = db.execute(
+                "SELECT COALESCE(MAX(seq), 0) FROM events WHERE session_id = ?", (session_id,)
+            ).fetchone()
+            if last + 1 != expect_seq:
+                raise sqlite3.IntegrityError(f"expected event {expect_seq}, the log is at {last}")
+            (done,) = db.execute(
+                "SELECT done_reason FROM sessions WHERE id = ?", (session_id,)
+            ).fetchone()
+            if done is None:
+                raise sqlite3.IntegrityError("the session is not finished")
+            db.execute(
+                "INSERT INTO events (session_id, seq, kind, query_id, payload, created)"
+                " VALUES (?, ?, 'more', NULL, ?, ?)",
+                (session_id, expect_seq, json.dumps({**payload, "after": done}), time.time()),
+            )
+            db.execute(
+                "UPDATE sessions SET done_reason = NULL, version = version + 1 WHERE id = ?",
+                (session_id,),
+            )
+            db.execute("DELETE FROM pending WHERE session_id = ?", (session_id,))
+        return expect_seq
 
     def count_events(self, kind: str | None = None) -> int:
         """Number of stored events (of one kind) over all sessions."""

@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
             return reward.rewards(samples, features)
 
         weights = linear_fits(rewards(trajectories), trajectories)
-        summary = summarize(rewards, trajectories, names)
+        summary = summarize(rewards, trajectories, names, beta=float(getattr(choice, "beta", 1.0)))
     mean = weights.mean(axis=0)
     estimate = mean / (np.linalg.norm(mean) or 1.0)
     value = None if true_weights is None else alignment(true_weights, weights)
@@ -151,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
     ]
     for feature in summary or ():
         lines.append(
-            f"  {feature['feature']}: {feature['phrase']} (effect {feature['effect']:.2f}, "
+            f"  {feature['feature']}: {feature['phrase']} (matters {feature['matters_text']}; "
             f"{feature['certainty']:.0%} of the samples agree)"
         )
     if value is not None:

@@ -43,6 +43,61 @@ class Trajectory:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class Reading:
+    """A feature's value read as a quantity a person knows: Driver's ``lane`` as a distance
+    from a lane centre in lane widths, Fetch's ``goal`` as a distance in metres.
+
+    Features average over a trajectory, so the quantity is the *equivalent* steady value:
+    the one that, held for the whole trajectory, gives that feature (the typical value).
+
+    Attributes:
+        quantity: what is measured, a noun phrase ("distance from a lane centre").
+        unit: the unit written after a number ("lane widths", "m", "°"); may be empty.
+        of: feature values (any shape) -> the quantity, elementwise and monotone.
+        digits: significant digits shown.
+    """
+
+    quantity: str
+    unit: str
+    of: Callable[[np.ndarray], np.ndarray]
+    digits: int = 2
+
+    def format(self, value: float) -> str:
+        """One feature value as its quantity: ``"0.31 lane widths"``, ``"12°"``."""
+        number = float(np.asarray(self.of(np.asarray([value], dtype=np.float64)))[0])
+        shown = f"{number:.{self.digits}g}"
+        return shown + self.unit if self.unit in ("°", "%") else f"{shown} {self.unit}".rstrip()
+
+
+@dataclass(frozen=True)
+class Notable:
+    """Something a person watching a trajectory notices (a crash, leaving the road).
+
+    Attributes:
+        kind: a short key, e.g. ``"crash"``; the same kind in two options is no difference.
+        phrase: what the trajectory does, a verb phrase ("crashes into the other car").
+        time: seconds into the trajectory when it first happens.
+    """
+
+    kind: str
+    phrase: str
+    time: float
+
+
+@dataclass(frozen=True)
+class FeatureWords:
+    """How one feature reads to a person: its name in words, what more and less of it does,
+    and its value as a quantity (:class:`Reading`, or None: then as a rank among the
+    robot's random tries)."""
+
+    feature: str
+    label: str
+    larger: str
+    smaller: str
+    reading: Reading | None = None
+
+
 class Domain(ABC):
     """A simulation domain; subclasses set the class attributes below.
 
@@ -69,6 +124,12 @@ class Domain(ABC):
             smaller value of it does, in plain words (``(larger, smaller)``); the
             app explains queries with them. Features without one get a generic
             phrase.
+        display_names: per feature name, the feature in words, a noun phrase
+            ("closeness to the other car"), where the short name would not do.
+        readings: per feature name, its value as a quantity in the domain's units
+            (:class:`Reading`); the app says "best at about 0.3 lane widths from a
+            lane centre" with it. Features without one are read by their rank
+            among the robot's random tries.
         reference_weights: hand-tuned true weights ``(d,)`` of the paper's
             demonstration runs (not normalized), or None when the domain has none.
     """
@@ -86,7 +147,25 @@ class Domain(ABC):
     teleoperation: ClassVar[Literal["browser", "server"] | None] = None
     speed: ClassVar[Literal["fast", "slow"]] = "slow"
     phrases: ClassVar[Mapping[str, tuple[str, str]]] = {}
+    display_names: ClassVar[Mapping[str, str]] = {}
+    readings: ClassVar[Mapping[str, Reading]] = {}
     reference_weights: ClassVar[tuple[float, ...] | None] = None
+
+    # ----- words --------------------------------------------------------------------
+    @classmethod
+    def feature_words(cls, name: str) -> FeatureWords:
+        """How feature ``name`` reads to a person (generic words for a feature the class
+        does not describe)."""
+        label = cls.display_names.get(name, name.replace("_", " "))
+        larger, smaller = cls.phrases.get(
+            name, (f"scores higher on {label}", f"scores lower on {label}")
+        )
+        return FeatureWords(name, label, larger, smaller, cls.readings.get(name))
+
+    def notable(self, trajectory: Trajectory) -> list[Notable]:
+        """What a person watching ``trajectory`` notices (a crash, leaving the road), in the
+        order it happens; none by default."""
+        return []
 
     # ----- sizes -----------------------------------------------------------------
     @property

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.domains.base import Domain, Trajectory
+from dempref.domains.base import Domain, Notable, Reading, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
 
 # Car model (x, y, θ, v): unicycle with friction, explicit Euler.
@@ -35,9 +35,34 @@ COLLISION_WEIGHTS = (7.0, 3.0)  # 1/units², across (x) and along (y) the road
 # Drawing only (no effect on the dynamics or the features).
 CAR_LENGTH = 0.12  # road units
 CAR_WIDTH = 0.07  # road units
+CAMERA_MARGIN = 0.1  # road units kept in view beyond the fences and around the robot
 
 # Trajectories per block in `batch_features`, so that memory stays bounded.
 _BLOCK = 65_536
+
+
+# ----- the features read as quantities (Domain.readings) ------------------------------------
+# Each feature is a mean over the 50 states; its reading is the steady value that gives it.
+def _lane_distance(feature: np.ndarray) -> np.ndarray:
+    """``lane`` -> distance from the nearest lane centre, in lane widths."""
+    bump = np.clip(np.asarray(feature) * LANE_SCALE, 1e-12, 1.0)
+    return np.sqrt(-np.log(bump) / LANE_SHARPNESS) / LANE_WIDTH
+
+
+def _speed_share(feature: np.ndarray) -> np.ndarray:
+    """``speed`` -> speed in % of the target speed (the car never exceeds it: acc <= 1)."""
+    return 100.0 * (1.0 - np.sqrt(np.maximum(np.asarray(feature) * SPEED_SCALE, 0.0)))
+
+
+def _heading_angle(feature: np.ndarray) -> np.ndarray:
+    """``heading`` -> angle between the car and the road's direction, in degrees."""
+    return np.degrees(np.arccos(np.clip(np.asarray(feature) * HEADING_SCALE, -1.0, 1.0)))
+
+
+def _gap(feature: np.ndarray) -> np.ndarray:
+    """``collision`` -> distance to the other car along the road, in car lengths."""
+    closeness = np.clip(np.asarray(feature) * COLLISION_SCALE, 1e-12, 1.0)
+    return np.sqrt(-np.log(closeness) / COLLISION_WEIGHTS[1]) / CAR_LENGTH
 
 
 def euler_step(states: np.ndarray, controls: np.ndarray) -> np.ndarray:
@@ -61,6 +86,27 @@ def euler_step(states: np.ndarray, controls: np.ndarray) -> np.ndarray:
         ],
         axis=-1,
     )
+
+
+def camera(x: float, half_view: float) -> tuple[float, float]:
+    """Where the top view looks sideways, and how far it zooms out, for the robot at ``x``.
+
+    The road stays centred while the robot is within half the view's half-width
+    (``half_view``, road units) of the centre; beyond, the view follows it. The road
+    (fences included) and the robot always stay in view: when both do not fit, the view
+    zooms out to hold them. ``driver.js`` draws with the same camera.
+
+    Returns:
+        ``(x_centre, zoom)``: the view's centre in road units and the factor (at most 1)
+        of the zoom.
+    """
+    free = 0.5 * half_view
+    follow = min(max(0.0, x - free), x + free)
+    low = min(-FENCE_X - CAMERA_MARGIN, x - CAMERA_MARGIN)
+    high = max(FENCE_X + CAMERA_MARGIN, x + CAMERA_MARGIN)
+    if high - low <= 2 * half_view:
+        return min(max(follow, high - half_view), low + half_view), 1.0
+    return (low + high) / 2, 2 * half_view / (high - low)
 
 
 def other_car_plan(horizon: int = 50) -> np.ndarray:
@@ -142,6 +188,18 @@ class Driver(Domain):
         ),
         "collision": ("comes closer to the other car", "keeps further from the other car"),
     }
+    display_names = {
+        "lane": "keeping to a lane centre",
+        "speed": "speed",
+        "heading": "heading along the road",
+        "collision": "closeness to the other car",
+    }
+    readings = {
+        "lane": Reading("distance from a lane centre", "lane widths", _lane_distance),
+        "speed": Reading("speed", "% of the target speed", _speed_share),
+        "heading": Reading("angle to the road", "°", _heading_angle),
+        "collision": Reading("distance to the other car", "car lengths", _gap),
+    }
     reference_weights = (0.5, -0.2, 0.2, -0.7)  # the paper's demonstration runs
 
     def __init__(self) -> None:
@@ -208,6 +266,27 @@ class Driver(Domain):
             out[start : start + n] = sums / self.horizon / FEATURE_SCALE
         return out
 
+    def notable(self, trajectory: Trajectory) -> list[Notable]:
+        """A crash into the other car (the bodies overlap), leaving the road (the car's
+        centre beyond the road's edge) and turning round (facing backwards), each at its
+        first time, in the order they happen."""
+        states = np.asarray(trajectory.states, dtype=np.float64)
+        other = np.asarray(trajectory.extra.get("other_states", self._other_states))
+        n = min(len(states), len(other))
+        dx = np.abs(states[:n, 0] - other[:n, 0])
+        dy = np.abs(states[:n, 1] - other[:n, 1])
+        events = {
+            ("crash", "crashes into the yellow car"): (dx < CAR_WIDTH) & (dy < CAR_LENGTH),
+            ("off_road", "leaves the road"): np.abs(states[:, 0]) > 1.5 * LANE_WIDTH,
+            ("turns_round", "turns round to face backwards"): np.sin(states[:, 2]) < 0,
+        }
+        found = [
+            Notable(kind, phrase, float(np.argmax(when)) * self.dt)
+            for (kind, phrase), when in events.items()
+            if when.any()
+        ]
+        return sorted(found, key=lambda event: event.time)
+
     # ----- picture ------------------------------------------------------------------------
     def render(
         self,
@@ -240,17 +319,20 @@ class Driver(Domain):
 
         robot = np.asarray(trajectory.states, dtype=np.float64)
         other = np.asarray(trajectory.extra.get("other_states", self._other_states))
-        scale = float(pixels_per_unit)
         half_road = 1.5 * LANE_WIDTH
         frames = []
-        free = 0.5 * width / 2 / scale  # road units the robot may stray before the view follows
         for t in range(len(robot)):
+            x_centre, zoom = camera(float(robot[t, 0]), width / 2 / float(pixels_per_unit))
+            scale = float(pixels_per_unit) * zoom
             # The robot sits 30 % below the image centre: more road ahead.
             y_centre = robot[t, 1] + 0.3 * height / 2 / scale
-            x_centre = float(np.clip(0.0, robot[t, 0] - free, robot[t, 0] + free))
 
             def px(
-                x: float, y: float, y_centre: float = y_centre, x_centre: float = x_centre
+                x: float,
+                y: float,
+                y_centre: float = y_centre,
+                x_centre: float = x_centre,
+                scale: float = scale,
             ) -> tuple[float, float]:
                 return width / 2 + (x - x_centre) * scale, height / 2 - (y - y_centre) * scale
 

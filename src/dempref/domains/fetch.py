@@ -12,7 +12,7 @@ import numpy as np
 
 from dempref._checks import as_float_array, check_positive_int
 from dempref.domains._mujoco import OffscreenRenderer, frame_stride, mujoco
-from dempref.domains.base import Domain, Trajectory
+from dempref.domains.base import Domain, Notable, Reading, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
 
 # ----- Gymnasium-Robotics' FetchReach, reproduced step for step -----------------------------
@@ -51,6 +51,31 @@ def _assets_dir() -> Path:
     if not (folder / "reach.xml").is_file():
         raise DependencyNotInstalled("gymnasium-robotics (with its Fetch assets)", "domains")
     return folder
+
+
+GOAL_REACHED = 0.05  # m: the gripper this close to the goal has reached it
+TABLE_TOUCH = 0.02  # m: the gripper this close above the table top touches it
+
+
+def _raw(index: int, feature: np.ndarray) -> np.ndarray:
+    return np.asarray(feature) * FEATURE_STD[index] + FEATURE_MEAN[index]
+
+
+def _goal_distance(feature: np.ndarray) -> np.ndarray:
+    """``goal`` -> the gripper's distance from the goal, in m."""
+    return -np.log(np.clip(-_raw(0, feature) / 25.0, 1e-12, 1.0))
+
+
+def _height(feature: np.ndarray) -> np.ndarray:
+    """``table`` -> the gripper's height above the table top, in m (the feature measures
+    from the table's centre, half its height below the top)."""
+    half_height = FetchScene.table_half_size[2]
+    return -np.log(np.clip(-_raw(1, feature) / 5.0, 1e-12, 1.0)) - half_height
+
+
+def _box_distance(feature: np.ndarray) -> np.ndarray:
+    """``obstacle`` -> the gripper's distance from the box's centre, in m."""
+    return -np.log(np.clip(1.0 - _raw(2, feature) / 40.0, 1e-12, 1.0))
 
 
 @dataclass(frozen=True)
@@ -299,6 +324,16 @@ class Fetch(Domain):
         ),
         "obstacle": ("keeps further from the box", "comes closer to the box"),
     }
+    display_names = {
+        "goal": "distance from the goal",
+        "table": "height above the table",
+        "obstacle": "distance from the box",
+    }
+    readings = {
+        "goal": Reading("distance from the goal", "m", _goal_distance),
+        "table": Reading("height above the table", "m", _height),
+        "obstacle": Reading("distance from the box's centre", "m", _box_distance),
+    }
     reference_weights = (-0.9, -0.3, 0.6)  # the paper's demonstration runs
 
     def __init__(self, *, n_threads: int = 2) -> None:
@@ -385,6 +420,28 @@ class Fetch(Domain):
                 f"with the gripper position first; got {states.shape}."
             )
         return self.features_from_gripper(states[:, :3])
+
+    def notable(self, trajectory: Trajectory) -> list[Notable]:
+        """The gripper going into the box (the box does not stop it), reaching the goal and
+        touching the table top, each at its first time, in the order they happen."""
+        grip = np.asarray(trajectory.states)[:, :3]
+        scene = self.scene
+        box = np.abs(grip - np.asarray(scene.obstacle_pos)) < np.asarray(scene.obstacle_half_size)
+        table = np.abs(grip[:, :2] - np.asarray(scene.table_pos[:2])) < scene.table_half_size[:2]
+        top = scene.table_pos[2] + scene.table_half_size[2]
+        events = {
+            ("box", "goes into the box"): box.all(axis=1),
+            ("goal", "reaches the goal"): (
+                np.linalg.norm(grip - np.asarray(scene.goal), axis=1) < GOAL_REACHED
+            ),
+            ("table", "touches the table"): table.all(axis=1) & (grip[:, 2] < top + TABLE_TOUCH),
+        }
+        found = [
+            Notable(kind, phrase, float(np.argmax(when)) * self.dt)
+            for (kind, phrase), when in events.items()
+            if when.any()
+        ]
+        return sorted(found, key=lambda event: event.time)
 
     def gripper_paths(self, params: Any) -> np.ndarray:
         """Gripper positions ``(n, 151, 3)`` (m) of parameter vectors ``(n, 15)``."""

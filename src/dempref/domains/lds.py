@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.domains.base import Domain, Trajectory
+from dempref.domains.base import Domain, Reading, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
 
 # Dimensionless system: one "step" is the unit of time.
@@ -18,6 +18,11 @@ DIST_SCALE = np.array([4.072655, 0.94199475, 7.10111927])  # c'_k, the authors' 
 
 # Trajectories per block in `batch_features`, so that memory stays bounded.
 _BLOCK = 65_536
+
+
+def _reading(scale: float) -> object:
+    """A feature ``3 mean|q| / c`` -> ``mean|q|``."""
+    return lambda feature: np.asarray(feature) * scale / 3.0
 
 
 def _lds_features(mean_abs_speed: np.ndarray, mean_abs_dist: np.ndarray) -> np.ndarray:
@@ -70,6 +75,23 @@ class LDS(Domain):
         "dist2": ("keeps system 2 further from its target", "keeps system 2 closer to its target"),
         "speed3": ("moves system 3 faster", "moves system 3 slower"),
         "dist3": ("keeps system 3 further from its target", "keeps system 3 closer to its target"),
+    }
+
+    display_names = {
+        **{f"speed{k}": f"speed of system {k}" for k in (1, 2, 3)},
+        **{f"dist{k}": f"distance of system {k} from its target" for k in (1, 2, 3)},
+    }
+    readings = {
+        **{
+            f"speed{k}": Reading(f"mean speed of system {k}", "per step", _reading(c))
+            for k, c in zip((1, 2, 3), SPEED_SCALE, strict=True)
+        },
+        **{  # each system starts at 0, one unit from its target at 1
+            f"dist{k}": Reading(
+                f"mean distance of system {k} from its target", "times its start's", _reading(c)
+            )
+            for k, c in zip((1, 2, 3), DIST_SCALE, strict=True)
+        },
     }
 
     # ----- dynamics -------------------------------------------------------------------

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dempref.domains.base import Notable, Reading, Trajectory
 from dempref.domains.gym_adapter import GymDomain
 
 ENV_ID = "LunarLander-v3"
@@ -22,6 +23,28 @@ VELOCITY_QUIET_FRACTION = 0.2  # velocity is not scored over the first 20 % of t
 # (Gymnasium 1.4.0, Box2D 2.3.10; 98 % of these episodes end early, after 74 steps on average.)
 FEATURE_MEAN = np.array([-6.34069194, 10.261845, -2.5482048, -18.67583223])
 FEATURE_STD = np.array([0.85104137, 2.05415277, 0.6494505, 4.93540003])
+
+
+PAD_HALF_WIDTH = 0.2  # observation units: the pad spans x = -0.2 .. 0.2 (of the half-screen)
+
+
+def _raw(index: int, feature: np.ndarray) -> np.ndarray:
+    return np.asarray(feature) * FEATURE_STD[index] + FEATURE_MEAN[index]
+
+
+def _pad_distance(feature: np.ndarray) -> np.ndarray:
+    """``pad_distance`` -> distance from the pad, in half-screens (the observation's unit)."""
+    return -np.log(np.clip(-_raw(0, feature) / 15.0, 1e-12, 1.0))
+
+
+def _tilt(feature: np.ndarray) -> np.ndarray:
+    """``angle`` -> tilt from upright, in degrees."""
+    return np.degrees(-np.log(np.clip(_raw(1, feature) / 15.0, 1e-12, 1.0)))
+
+
+def _final_distance(feature: np.ndarray) -> np.ndarray:
+    """``final_distance`` -> distance from the pad at the end, in half-screens."""
+    return -np.log(np.clip(-_raw(3, feature) / 30.0, 1e-12, 1.0))
 
 
 def raw_features(observations: np.ndarray) -> np.ndarray:
@@ -104,7 +127,37 @@ class LunarLander(GymDomain):
         "velocity": ("moves faster", "moves slower"),
         "final_distance": ("ends further from the landing pad", "ends closer to the landing pad"),
     }
+    display_names = {
+        "pad_distance": "distance from the landing pad",
+        "angle": "staying upright",
+        "velocity": "speed",
+        "final_distance": "final distance from the landing pad",
+    }
+    # Velocity's observation units mix the screen's axes and the frame rate: it is read
+    # by its rank among the robot's random tries instead.
+    readings = {
+        "pad_distance": Reading("distance from the pad", "half-screens", _pad_distance),
+        "angle": Reading("tilt", "°", _tilt),
+        "final_distance": Reading("final distance from the pad", "half-screens", _final_distance),
+    }
     reference_weights = (-0.4, 0.4, -0.2, -0.7)  # the paper's demonstration runs
+
+    def notable(self, trajectory: Trajectory) -> list[Notable]:
+        """How the flight ends, when it ends early: it crashes, flies off the screen,
+        or comes to rest on the pad or off it (Gymnasium's final reward of -100 or +100)."""
+        rewards = np.asarray(trajectory.extra.get("rewards", ()))
+        if not trajectory.extra.get("terminated") or not len(rewards):
+            return []
+        final = np.asarray(trajectory.states)[-1]
+        time = len(rewards) * self.dt
+        if rewards[-1] <= -100:
+            if abs(final[0]) >= 1.0:
+                return [Notable("off_screen", "flies off the screen", time)]
+            return [Notable("crash", "crashes", time)]
+        on_pad = abs(final[0]) < PAD_HALF_WIDTH
+        if on_pad:
+            return [Notable("landed", "lands on the pad", time)]
+        return [Notable("landed_off", "lands away from the pad", time)]
 
     def __init__(self, *, seed: int = 0) -> None:
         super().__init__(

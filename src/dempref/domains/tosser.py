@@ -9,7 +9,7 @@ import numpy as np
 
 from dempref._checks import as_float_array, check_positive_int
 from dempref.domains._mujoco import OffscreenRenderer, frame_stride, mujoco, qpos_slice
-from dempref.domains.base import Domain, Trajectory
+from dempref.domains.base import Domain, Notable, Reading, Trajectory
 from dempref.errors import InputError
 
 XML_PATH = Path(__file__).with_name("tosser.xml")
@@ -29,6 +29,16 @@ BASKET_SCALE = 0.17801466  # of exp(-3 m^-1 * distance)
 BASKET_Y = (-0.9, -1.4)  # m, capsule_y of the near and far baskets' centres
 BASKET_Z = -0.85  # m, capsule_z of a capsule lying in a basket
 BASKET_SHARPNESS = 3.0  # 1/m
+
+
+BASKET_HALF_WIDTH = 0.1  # m, half the span of a basket's V along y
+FLIP_TURNS = 0.5  # a half turn or more of the capsule is a flip a person sees
+
+
+def _basket_distance(feature: np.ndarray) -> np.ndarray:
+    """``basket`` -> distance of the landing from the nearest basket, in m."""
+    closeness = np.clip(np.asarray(feature) * BASKET_SCALE, 1e-12, 1.0)
+    return -np.log(closeness) / BASKET_SHARPNESS
 
 
 def tosser_features(qpos: np.ndarray) -> np.ndarray:
@@ -132,6 +142,28 @@ class Tosser(Domain):
             "lands the capsule closer to a basket",
             "lands the capsule further from the baskets",
         ),
+    }
+
+    display_names = {
+        "range": "how far it throws",
+        "altitude": "how high it throws",
+        "flips": "flips of the capsule",
+        "basket": "landing near a basket",
+    }
+    readings = {
+        "range": Reading(
+            "distance it travels towards the baskets", "m", lambda f: np.asarray(f) * RANGE_SCALE
+        ),
+        # The capsule's body starts 1 m above the floor; altitude is its joint's height.
+        "altitude": Reading(
+            "height of its highest point after the toss",
+            "m",
+            lambda f: 1.0 + np.asarray(f) * ALTITUDE_SCALE,
+        ),
+        "flips": Reading(
+            "number of turns of the capsule", "turns", lambda f: np.asarray(f) * FLIPS_SCALE
+        ),
+        "basket": Reading("distance of the landing from a basket", "m", _basket_distance),
     }
 
     def __init__(self, *, n_threads: int = 2, batch_size: int = 256) -> None:
@@ -254,6 +286,22 @@ class Tosser(Domain):
             )
         # Row k + 1 is the state after step k.
         return tosser_features(states[RECORD_START + 1 :, :N_QPOS])
+
+    def notable(self, trajectory: Trajectory) -> list[Notable]:
+        """A flip (the capsule turns half a turn or more after the toss) and a landing in a
+        basket (it ends within a basket's span), in the order they happen."""
+        qpos = np.asarray(trajectory.states)[RECORD_START + 1 :, :N_QPOS]
+        found = []
+        turns = np.cumsum(np.abs(np.diff(qpos[:, CAPSULE_ROLL]))) / (2 * np.pi)
+        if len(turns) and turns[-1] >= FLIP_TURNS:
+            step = RECORD_START + 1 + int(np.argmax(turns >= FLIP_TURNS))
+            found.append(Notable("flip", "flips the capsule over", step * self.dt))
+        final_y = qpos[-1, CAPSULE_Y]
+        for basket, name in zip(BASKET_Y, ("near", "far"), strict=True):
+            if abs(final_y - basket) < BASKET_HALF_WIDTH:
+                phrase = f"lands the capsule in the {name} basket"
+                found.append(Notable("basket", phrase, self.horizon * self.dt))
+        return found
 
     def batch_features(self, params: Any) -> np.ndarray:
         """Features ``(n, 4)`` of parameter vectors ``(n, 9)``, by batched native rollouts."""

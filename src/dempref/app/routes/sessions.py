@@ -41,6 +41,12 @@ class TeleopStepRequest(Strict):
     repeat: int = Field(1, ge=1, le=MAX_REPEAT)
 
 
+class MoreRequest(Strict):
+    """How many more questions the person asks for, after the session ended."""
+
+    questions: int = Field(5, ge=1, le=50)
+
+
 class AnswerRequest(Strict):
     """An answer to the open query: 0 (A), 1 (B) or "about_equal"."""
 
@@ -160,6 +166,13 @@ def router(
     def stop(session_id: Session) -> dict:
         """The person stops; the session is finished."""
         return manager.stop(session_id)
+
+    @routes.post("/api/sessions/{session_id}/more", tags=["sessions"])
+    def ask_more(session_id: Session, body: MoreRequest) -> dict:
+        """After the session ended (the stopping rule, the limit, or the person's stop):
+        ask ``questions`` more, without the stopping rule. The request and why the
+        session had ended are stored in its log. Returns the session's state."""
+        return manager.more(session_id, body.questions)
 
     @routes.get("/api/sessions/{session_id}/result", tags=["sessions"])
     async def result(session_id: Session) -> dict:

@@ -51,19 +51,28 @@ const Driver = (() => {
     return states;
   }
 
-  // The camera's x: the road's centre while the robot is within half the view's half-width
-  // of it, else following the robot so it stays in sight (as Driver.render).
-  function cameraX(x, halfView) {
+  const CAMERA_MARGIN = 0.1; // road units kept in view beyond the fences and around the robot
+
+  // Where the view looks sideways and how far it zooms out (as driver.camera in Python):
+  // the road's centre while the robot is within half the view's half-width of it, then
+  // following the robot; the road (fences included) and the robot always stay in view,
+  // zooming out when both do not fit. Returns [xCentre, zoom <= 1].
+  function camera(x, halfView) {
     const free = 0.5 * halfView;
-    return x > free ? x - free : x < -free ? x + free : 0;
+    const follow = Math.min(Math.max(0, x - free), x + free);
+    const low = Math.min(-FENCE_X - CAMERA_MARGIN, x - CAMERA_MARGIN);
+    const high = Math.max(FENCE_X + CAMERA_MARGIN, x + CAMERA_MARGIN);
+    if (high - low <= 2 * halfView) return [Math.min(Math.max(follow, high - halfView), low + halfView), 1];
+    return [(low + high) / 2, (2 * halfView) / (high - low)];
   }
 
   // Top view, camera following the robot (as Driver.render: 400 px per road unit).
   function draw(ctx, robot, other, t) {
     const W = ctx.canvas.width, H = ctx.canvas.height;
-    const scale = 400 * (W / 400);
+    const base = 400 * (W / 400);
+    const [xc, zoom] = camera(robot[0], W / 2 / base);
+    const scale = base * zoom;
     const yc = robot[1] + (0.3 * H) / 2 / scale;
-    const xc = cameraX(robot[0], W / 2 / scale);
     const px = (x, y) => [W / 2 + (x - xc) * scale, H / 2 - (y - yc) * scale];
     ctx.fillStyle = "rgb(86,140,70)";
     ctx.fillRect(0, 0, W, H);
@@ -123,5 +132,5 @@ const Driver = (() => {
     }
   }
 
-  return { DT, HORIZON, eulerStep, otherCarPlan, otherStates, rollout, draw, cameraX };
+  return { DT, HORIZON, eulerStep, otherCarPlan, otherStates, rollout, draw, camera };
 })();
