@@ -609,13 +609,15 @@ def test_describe_names_the_extreme_features_against_a_brute_force_rank():
     assert ranks[0] > 0.99 and ranks[1] < 0.01 and 0.25 < ranks[2] < 0.75
     text = describe("driver", names, trajectory, reference)
     assert feature_phrase("driver", "lane") in text and lower_phrase("driver", "speed") in text
-    assert text.endswith("Typical in heading and collision.") == (ranks[3] < 0.75)
+    typical = "Typical in heading along the road and closeness to the other car."
+    assert text.endswith(typical) == (ranks[3] < 0.75)  # the features named in words
     assert describe("driver", names, np.median(reference, axis=0), reference).startswith(
         "A typical try"
     )
-    assert describe("driver", names, trajectory) == (
-        "lane +3.00, speed -3.00, heading +0.01, collision +0.60"
-    )  # without a reference set: the numbers
+    # Without a reference set: each feature as its quantity, in the domain's units. By hand:
+    # sqrt(-ln(6 * 0.15343634) / 30) / 0.17 = 0.309 lane widths; acos(16 * 0.06112367) = 12.0°.
+    alone = describe("driver", ["lane", "heading"], np.array([6.0, 16.0]))
+    assert alone == "keeping to a lane centre: 0.31 lane widths; heading along the road: 12°"
 
 
 def test_a_failed_render_is_a_503_with_words_and_its_pick_is_refused(

@@ -1,4 +1,4 @@
-""""Ask me more": a finished session asks again, its log records why it had ended and what
+""" "Ask me more": a finished session asks again, its log records why it had ended and what
 the person asked for, and a restarted server replays it to the same session."""
 
 import sqlite3

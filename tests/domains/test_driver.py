@@ -184,3 +184,28 @@ def test_render_camera_follows_robot(domain):
         return rows.mean(), cols.mean()
 
     np.testing.assert_allclose(red_centroid(frames[0]), red_centroid(frames[-1]), atol=2)
+
+
+@settings(max_examples=100, deadline=None)
+@given(x=st.floats(-5.0, 5.0), half_view=st.floats(0.2, 1.5))
+def test_the_camera_keeps_the_road_and_the_robot_in_view(x, half_view):
+    from dempref.domains.driver import CAMERA_MARGIN, FENCE_X, camera
+
+    centre, zoom = camera(x, half_view)
+    assert 0 < zoom <= 1
+    half = half_view / zoom  # road units from the centre to an edge of the zoomed view
+    for seen in (-FENCE_X - CAMERA_MARGIN, FENCE_X + CAMERA_MARGIN, x - CAMERA_MARGIN):
+        assert centre - half - 1e-9 <= seen <= centre + half + 1e-9
+    assert centre - half - 1e-9 <= x + CAMERA_MARGIN <= centre + half + 1e-9
+    if abs(x) <= 0.5 * half_view and 2 * half_view >= 2 * (FENCE_X + CAMERA_MARGIN):
+        assert (centre, zoom) == (0.0, 1.0)  # near the middle the road stays centred
+
+
+def test_a_car_that_leaves_the_road_keeps_the_road_in_view(domain):
+    # Hard left at full throttle: the car leaves the road about a unit sideways.
+    trajectory = domain.rollout(np.tile([1.0, 1.0], 5))
+    assert np.abs(trajectory.states[:, 0]).max() > 1.0
+    for frame in domain.render(trajectory, width=280, height=350, pixels_per_unit=280):
+        road = np.all(frame == (90, 90, 95), axis=-1).mean()
+        red = (frame[..., 0] > 180) & (frame[..., 1] < 80) & (frame[..., 2] < 80)
+        assert road > 0.02 and red.sum() > 5  # never an all-green frame; the car in sight

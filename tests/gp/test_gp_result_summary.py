@@ -41,10 +41,27 @@ def test_the_shape_of_a_curve(curve, kind, where):
 
 
 def test_phrases_say_perhaps_when_the_samples_disagree():
-    assert phrase("speed", "increasing", None, 0.9) == "higher speed is better"
-    assert phrase("speed", "increasing", None, SURE - 0.01) == "perhaps higher speed is better"
+    assert phrase("speed", "increasing", None, 0.9) == "better when it scores higher on speed"
+    perhaps = "perhaps better when it scores higher on speed"
+    assert phrase("speed", "increasing", None, SURE - 0.01) == perhaps
     assert phrase("dist_2", "peak", 0.4123, 1.0) == "best near dist 2 = 0.412"
+    assert phrase("dist_2", "dip", 0.4, rank=0.3) == (
+        "worst at a dist 2 above 30 % of the robot's random tries"
+    )
     assert phrase("lane", "flat", None) == "lane matters little"
+
+
+def test_phrases_speak_the_domains_words_and_units():
+    from dempref.domains.driver import LANE_SCALE, LANE_WIDTH, Driver
+
+    lane = Driver.feature_words("lane")
+    assert phrase(lane, "increasing", None) == "better when it keeps closer to the lane centre"
+    assert phrase(lane, "decreasing", None) == "better when it strays further from the lane centre"
+    # A lane feature of exp(-30 d^2) / LANE_SCALE for a car held d = 0.3 lane widths off.
+    at = np.exp(-30 * (0.3 * LANE_WIDTH) ** 2) / LANE_SCALE
+    assert phrase(lane, "peak", at) == (
+        "best when the distance from a lane centre is about 0.3 lane widths"
+    )
 
 
 def bowl_learner(n_queries=40):

@@ -47,7 +47,9 @@ def weights_png(
     figure = _figure(7.2, 1.3 * d + 1.4)
     ax = figure.subplots()
     rows = np.arange(d)[::-1]  # the first feature at the top
-    parts = ax.violinplot(weights, positions=rows, vert=False, showextrema=False, widths=0.45)
+    parts = ax.violinplot(
+        weights, positions=rows, orientation="horizontal", showextrema=False, widths=0.45
+    )
     for body in parts["bodies"]:
         body.set_facecolor("#4c78a8")
         body.set_alpha(0.35)
