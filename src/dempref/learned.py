@@ -252,6 +252,8 @@ def weights_in_words(
                 "weight": float(mean[i]),
                 "direction": direction,
                 "phrase": words[i].larger if direction > 0 else words[i].smaller,
+                "larger": words[i].larger,
+                "smaller": words[i].smaller,
                 "agree": float(np.mean(np.sign(weights[:, i]) == direction)),
                 "matters": matters,
                 "matters_interval": [

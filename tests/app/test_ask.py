@@ -70,9 +70,12 @@ def test_ask_in_a_pseudo_terminal(tmp_path, cache_dir, n_queries):
         terminal.type("0\n")
         terminal.expect(r"Question 3:")
         terminal.type("2\n")
-        terminal.expect(r"Done \(budget\) after 3 answers")
-        terminal.expect(r"collision")
+        terminal.expect(r"You answered the most questions this session asks \(3 answers\)\.")
+        terminal.expect(r"The robot is [a-z ]+ of what you want")
+        terminal.expect(r"closeness to the other car: keeps (further from|closer to) the other car")
+        terminal.expect(r"To teach it more: dempref ask --session [0-9a-f]+ --more 5")
         assert terminal.process.wait(30) == 0
+        assert "Done (" not in terminal.output
     finally:
         terminal.close()
     with sqlite3.connect(db) as connection:
@@ -84,10 +87,20 @@ def test_ask_in_a_pseudo_terminal(tmp_path, cache_dir, n_queries):
     # Resuming a finished session prints the result at once.
     resumed = Terminal(argv + ["--session", session_id], env)
     try:
-        resumed.expect(r"Done \(budget\) after 3 answers")
+        resumed.expect(r"You answered the most questions this session asks \(3 answers\)")
         assert resumed.process.wait(30) == 0
     finally:
         resumed.close()
+
+    # Asking more of it: one more question, then the result again.
+    more = Terminal(argv + ["--session", session_id, "--more", "1"], env)
+    try:
+        more.expect(r"Question 4:")
+        more.type("1\n")
+        more.expect(r"You answered the extra questions you asked for \(4 answers in all\)\.")
+        assert more.process.wait(30) == 0
+    finally:
+        more.close()
 
 
 def eval_answer(payload):

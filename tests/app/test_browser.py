@@ -4,11 +4,13 @@ by keyboard, reload mid-session, finish and see the result. Screenshots go to
 ``test-artifacts/``."""
 
 import os
+import re
 import time
 
 import numpy as np
 import pytest
 
+from dempref.domains import domain_class
 from dempref.strategies import STRATEGY_NAMES
 
 CHROMIUM = "/usr/bin/chromium"
@@ -438,6 +440,13 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     for number, key in ((1, "1"), (2, "2"), (3, "0")):
         wait_playable(page, number)
         assert_drawn_and_moving(page, ".option-canvas", 2)
+        explanation = page.inner_text("[data-testid=explanation]")
+        if "similar in " in explanation:  # the features alike are named in words
+            listed = explanation.split("similar in ", 1)[1].rstrip(".")
+            cls = domain_class(robot)
+            assert set(re.split(r", | and ", listed)) <= {
+                cls.feature_words(n).label for n in cls.feature_names
+            }, explanation
         assert page.locator("[data-testid=threshold]").count() == 1
         if number == 1 and reward == "linear":
             shoot_both_widths(page, shot, f"robot-{robot}-question")
@@ -455,14 +464,23 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     export = session_export(page, robots_server)
     names = export["feature_names"]
     plot = page.get_attribute("[data-testid=plot]", "alt")
-    if reward == "gp":  # one row in words per feature, beside the plot of the reward
+    # One row in words per feature, named as the domain names it, beside the plot.
+    labels = [domain_class(robot).feature_words(n).label for n in names]
+    rows = page.locator("[data-testid=learned-feature]")
+    assert rows.count() == len(names)
+    shown = [rows.nth(i).locator(".learned-name").inner_text() for i in range(len(names))]
+    assert [label.lower() for label in shown] == labels
+    assert page.locator("[data-testid=sureness]").inner_text().startswith("The robot is ")
+    assert page.locator("[data-testid=ask-more]").is_visible()  # it stopped at the limit
+    text = page.inner_text("#app")
+    raw = [n for n in names if "_" in n or any(c.isdigit() for c in n)]
+    assert not [n for n in raw if n in text], raw  # no short name a person would not know
+    if reward == "gp":
         assert plot == "the learned reward along each feature"
-        rows = page.locator("[data-testid=learned-feature]")
-        assert rows.count() == len(names)
-        assert [rows.nth(i).locator("td").first.inner_text() for i in range(len(names))] == names
+        assert page.locator("[data-testid=learned-feature] svg.curve").count() == len(names)
     else:
         assert plot == "belief over the reward weights"
-        assert page.locator("[data-testid=learned-feature]").count() == 0
+        assert page.locator(".belief-dot").count() == len(names)
     assert export["session"]["config"]["reward"] == reward
     assert [q["answer_label"] for q in export["queries"]] == ["A", "B", "about_equal"]
     assert not errors and not failures, (errors, failures)
@@ -524,3 +542,143 @@ def test_a_session_opened_in_another_browser_explains_how_to_resume(browser, ser
     assert "token" not in other.url.lower() and session_id in other.url
     state = other.request.get(f"{server.url}/api/sessions/{session_id}")
     assert state.status == 200  # the cookie is set in the other browser now
+
+
+# ----- words, touch, phones ---------------------------------------------------------------------
+PHONE = {"viewport": {"width": 390, "height": 844}, "has_touch": True, "is_mobile": True}
+
+
+def hold(page, selector, seconds):
+    """Press an on-screen button for ``seconds`` as a finger would (pointer events)."""
+    page.dispatch_event(selector, "pointerdown", {"pointerId": 1, "isPrimary": True})
+    time.sleep(seconds)
+    page.dispatch_event(selector, "pointerup", {"pointerId": 1, "isPrimary": True})
+
+
+@pytest.mark.parametrize(
+    ("robot", "button", "column", "value"),
+    [
+        ("driver", "ArrowUp", 1, 1.0),  # ▲ faster: acceleration 1
+        ("lunar_lander", "ArrowUp", 0, 1.0),  # ▲ main engine on
+        ("fetch", "ArrowRight", 0, 1.0),  # x ▶
+    ],
+)
+def test_touch_controls_drive_each_live_robot(robot, button, column, value, browser, robots_server):
+    """On a phone, the on-screen buttons drive the same key state as the keyboard: holding
+    one starts the run and its control shows in the kept demonstration."""
+    page = browser.new_page(**PHONE)
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(robots_server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", robot)
+    page.click("[data-testid=start]")
+    page.wait_for_selector("[data-testid=touchpad]", timeout=120_000)
+    if robot != "driver":
+        page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=60_000)
+    key = f"[data-testid=touchpad] [data-key={button}]"
+    assert page.locator(key).is_visible()
+    hold(page, key, 0.8)
+    keep = "[data-testid=drive-keep]" if robot == "driver" else "[data-testid=teleop-keep]"
+    page.wait_for_selector(f"{keep}:not([disabled])", timeout=15_000)
+    page.click(keep)
+    wait_kept(page, 1)
+    controls = np.asarray(session_export(page, robots_server)["demonstrations"][0]["controls"])
+    held = controls[:, column] == value
+    assert 5 <= held.sum() < len(controls)  # held for a while, then released
+    overflow = page.evaluate("document.documentElement.scrollWidth - innerWidth")
+    assert overflow <= 0 and not errors
+
+
+def test_ask_me_more_after_the_robot_stopped(browser, robots_server, shot):
+    """The result says how sure the robot is and, after the limit, "Ask me more" reopens the
+    session for more questions; the log keeps the request."""
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    page.goto(robots_server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", "lds")
+    page.fill("input[name=max_queries]", "2")
+    page.fill("input[name=cost]", "0")
+    page.click("[data-testid=start]")
+    page.click("[data-testid=to-questions]")
+    for number in (1, 2):
+        wait_playable(page, number)
+        page.keyboard.press("1")
+    page.wait_for_selector("[data-testid=ask-more]")
+    assert "2 answers" in page.inner_text("[data-testid=result]")
+    sure = page.inner_text("[data-testid=sureness]")
+    assert re.match(r"The robot is (very |fairly |somewhat )?(sure|unsure) of what you want", sure)
+    shot(page, "ask-more-result")
+    page.click("[data-testid=ask-more]")
+    for number in (3, 4, 5, 6, 7):
+        wait_playable(page, number)
+        page.keyboard.press("2")
+    page.wait_for_selector("[data-testid=result]")
+    assert "7 answers" in page.inner_text("[data-testid=result]")
+    assert "you answered the extra questions you asked for" in page.inner_text("#app")
+    export = session_export(page, robots_server)
+    assert [m["after"] for m in export["asked_more"]] == ["budget"]
+    assert len(export["queries"]) == 7
+
+
+def test_the_start_page_and_the_study_fit_a_phone(browser, robots_server, shot):
+    """390 px: every field fits (no sideways scroll), the preparation bar is in view after
+    tapping Start, the 1-7 scale stays on one line, and the password says what it needs."""
+    page = browser.new_page(**PHONE)
+    page.goto(robots_server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    widths = page.eval_on_selector_all("select, input", "els => els.map(e => e.offsetWidth)")
+    assert max(widths) <= 390
+    assert page.evaluate("document.documentElement.scrollWidth - innerWidth") <= 0
+    options = page.eval_on_selector_all("select[name=domain] option", "os => os.map(o => o.text)")
+    assert "Lunar Lander" in options and not [o for o in options if "_" in o]
+
+    page.goto(robots_server.url + "/#/study/new")
+    page.wait_for_selector("[data-testid=study-password]")
+    assert "At least 4 characters" in page.inner_text("[data-testid=password-hint]")
+    page.fill("[data-testid=study-password]", "abc")
+    page.click("[data-testid=study-create]")
+    page.wait_for_selector("#error:not([hidden])")
+    assert "at least 4 characters" in page.inner_text("#error")
+    assert page.get_attribute("[data-testid=study-password]", "aria-invalid") == "true"
+    page.fill("[data-testid=study-password]", "abcd")
+    page.click("[data-testid=study-create]")
+    page.goto(page.get_attribute("[data-testid=join-link]", "href"))
+    page.click("[data-testid=join]")
+    page.wait_for_selector(".likert-points")
+    tops = page.eval_on_selector_all(".likert-points label", "ls => ls.map(l => l.offsetTop)")
+    assert len(tops) == 7 and len(set(tops)) == 1  # one line
+    shot(page, "study-question-390")
+
+
+def test_the_preparation_bar_is_in_view_on_a_phone(browser, server_factory):
+    server = server_factory(extra=["--sim-queries", "3000"]).start()  # a build of some seconds
+    page = browser.new_page(**PHONE)
+    page.goto(server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", "tosser")
+    page.click("[data-testid=start]")
+    page.wait_for_selector("[data-testid=preparing]:not([hidden])", timeout=30_000)
+    box = page.locator("[data-testid=preparing]").bounding_box()
+    assert box["y"] >= 0 and box["y"] + box["height"] <= 844 + 1
+
+
+def test_the_result_plot_has_a_placeholder_until_it_arrives(browser, robots_server):
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+
+    def slow(route):
+        time.sleep(2.0)
+        route.continue_()
+
+    page.route("**/result/*.png", slow)
+    page.goto(robots_server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.fill("input[name=max_queries]", "1")
+    page.click("[data-testid=start]")
+    page.click("[data-testid=to-questions]")
+    wait_playable(page, 1)
+    page.keyboard.press("1")
+    page.wait_for_selector("[data-testid=plot-wait]")
+    assert page.inner_text("[data-testid=plot-wait]") == "Drawing the plot…"
+    page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
+    assert page.locator("[data-testid=plot-wait]").count() == 0

@@ -15,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dempref.cli._common import positive_int
 from dempref.cli._names import STRATEGY_NAMES
 
 NAME = "ask"
@@ -35,6 +36,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--queries", type=int, default=100_000, metavar="N", help="query-set size")
     parser.add_argument("--cache-dir", default=None, help="cache of generated query sets")
     parser.add_argument("--no-open", action="store_true", help="never open a viewer")
+    parser.add_argument(
+        "--more",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="with --session of a finished session: ask N more questions",
+    )
+
+
+ENDINGS = {
+    "budget": "You answered the most questions this session asks ({n}).",
+    "stopping_rule": "The robot stopped asking after {n}: more questions were not worth your time.",
+    "user": "You stopped after {n}.",
+    "exhausted": "Every candidate question was asked ({n}).",
+    "more": "You answered the extra questions you asked for ({n} in all).",
+}
+"""Why a session ended, in words (``{n}``: its answers)."""
+
+
+def result_lines(result: dict, session_id: str) -> list[str]:
+    """What the robot learned, for the terminal: why the session ended, how sure the robot
+    is, and what the person seems to want, feature by feature, in the domain's words."""
+    answers = f"{result['n_answers']} answer{'s' if result['n_answers'] != 1 else ''}"
+    ending = ENDINGS.get(result["reason"], "The session is finished ({n}).").format(n=answers)
+    lines = [ending]
+    if result.get("sureness"):
+        lines.append(result["sureness"]["text"])
+    rows = result.get("weights_in_words") or result.get("features") or []
+    if rows:
+        lines.append("What you seem to want:")
+    for row in rows:
+        lines.append(f"  {row['label']}: {row['phrase']} (matters {row['matters_text']})")
+    if result["reason"] != "exhausted":
+        lines.append(f"To teach it more: dempref ask --session {session_id} --more 5")
+    return lines
 
 
 def _viewer() -> str | None:
@@ -55,7 +91,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.session:
             session_id = args.session
-            manager.live(session_id)
+            state = manager.state(session_id)
+            if args.more and state["done"]:
+                manager.more(session_id, args.more)
         else:
             session_id, _ = manager.create(
                 {
@@ -102,12 +140,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"please type {choices} or s")
             if typed == "s":
                 continue
-        result = manager.result(session_id)
-        print(f"\nDone ({result['reason']}) after {result['n_answers']} answers. Learned weights:")
-        for name, mean, std in zip(
-            result["feature_names"], result["mean"], result["std"], strict=True
-        ):
-            print(f"  {name:>14s} {mean:+.2f} ± {std:.2f}")
+        print("\n" + "\n".join(result_lines(manager.result(session_id), session_id)))
         return 0
     except AppError as exc:
         print(f"dempref ask: error: {exc.message}", file=sys.stderr)

@@ -124,6 +124,8 @@ class Domain(ABC):
             smaller value of it does, in plain words (``(larger, smaller)``); the
             app explains queries with them. Features without one get a generic
             phrase.
+        title: the domain's name for a person ("Driver: a car on a highway");
+            default its registry name.
         display_names: per feature name, the feature in words, a noun phrase
             ("closeness to the other car"), where the short name would not do.
         readings: per feature name, its value as a quantity in the domain's units
@@ -147,6 +149,7 @@ class Domain(ABC):
     teleoperation: ClassVar[Literal["browser", "server"] | None] = None
     speed: ClassVar[Literal["fast", "slow"]] = "slow"
     phrases: ClassVar[Mapping[str, tuple[str, str]]] = {}
+    title: ClassVar[str] = ""
     display_names: ClassVar[Mapping[str, str]] = {}
     readings: ClassVar[Mapping[str, Reading]] = {}
     reference_weights: ClassVar[tuple[float, ...] | None] = None

@@ -168,6 +168,7 @@ class Driver(Domain):
     """
 
     name = "driver"
+    title = "Driver: a car on a highway"
     feature_names = ("lane", "speed", "heading", "collision")
     horizon = 50
     dt = DT

@@ -307,6 +307,7 @@ class Fetch(Domain):
     """
 
     name = "fetch"
+    title = "Fetch: an arm reaching past a box"
     smooth = False  # contact physics / early episode ends: optimize gradient-free
     feature_names = ("goal", "table", "obstacle")
     horizon = HORIZON
@@ -536,4 +537,5 @@ class FetchTest(Fetch):
     as :class:`Fetch` (measured on the training scene)."""
 
     name = "fetch_test"
+    title = "Fetch in another scene"
     scene = TEST_SCENE

@@ -61,6 +61,7 @@ class LDS(Domain):
     """
 
     name = "lds"
+    title = "LDS: three linear systems"
     feature_names = ("speed1", "dist1", "speed2", "dist2", "speed3", "dist3")
     horizon = 25
     dt = 0.2  # s per step, only the pace of display: the system itself is dimensionless

@@ -111,6 +111,7 @@ class LunarLander(GymDomain):
     """
 
     name = "lunar_lander"
+    title = "Lunar Lander"
     feature_names = FEATURE_NAMES
     horizon = 150
     dt = 0.02  # s per step (Gymnasium's 50 FPS)

@@ -124,6 +124,7 @@ class Tosser(Domain):
     """
 
     name = "tosser"
+    title = "Tosser: a hand tosses a capsule"
     smooth = False  # contact physics / early episode ends: optimize gradient-free
     feature_names = ("range", "altitude", "flips", "basket")
     horizon = N_STEPS

@@ -66,6 +66,7 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
             "default": default_domain,
             "domains": listed,
             "teleoperation": teleoperated_domains(),
+            "titles": {name: domain_facts(name).title or name for name in listed},
             "default_costs": {name: default_cost(name) for name in listed},
             "default_costs_by_reward": {
                 reward: {name: default_cost(name, reward) for name in listed}

@@ -303,7 +303,8 @@ async function startPage() {
   const offered = await api("/api/domains");
   const { domains, default: fallback, default_costs_by_reward: costsByReward } = offered;
   const field = (label, input, help) => h("label", {}, h("span", {}, label), input, help ? h("small", {}, help) : "");
-  const domain = h("select", { name: "domain" }, domains.map((d) => h("option", { value: d, selected: d === fallback }, d)));
+  const titles = offered.titles || {};
+  const domain = h("select", { name: "domain" }, domains.map((d) => h("option", { value: d, selected: d === fallback }, titles[d] ?? d)));
   // The server lists what the library offers; a few names get words, the rest show as named.
   const queryWords = { weak: "weak — A, B or About Equal", strict: "strict — A or B" };
   const acquisitionWords = { information: "information gain", volume: "volume removal", "max-regret": "maximum regret", thompson: "Thompson sampling" };
@@ -321,7 +322,7 @@ async function startPage() {
   const costKind = h("select", { name: "cost_kind" },
     h("option", { value: "constant", selected: true }, "the same for every question"),
     h("option", { value: "interpretability" }, "cheaper when one feature stands out"));
-  const rewardWords = { linear: "a weight per feature (linear)", gp: "any smooth function of the features (Gaussian process)" };
+  const rewardWords = { linear: "a weight per feature (linear)", gp: "any smooth function (Gaussian process)" };
   const reward = h("select", { name: "reward", "data-testid": "reward" },
     offered.rewards.map((r) => h("option", { value: r, selected: r === "linear" }, rewardWords[r] ?? r)));
   // A GP reward's questions all cost the same: the interpretability cost is defined on weights.
@@ -477,6 +478,35 @@ function trackKeys(keys, accepts, onPress) {
   });
 }
 
+// On-screen controls for touch screens (and mice): each button holds its key in `keys`
+// while it is pressed, exactly as trackKeys does for the keyboard, and calls onPress(key).
+function touchPad(keys, buttons, onPress) {
+  const pad = h("div", { class: "touchpad", role: "group", "aria-label": "on-screen controls", "data-testid": "touchpad" });
+  for (const [key, label] of buttons) {
+    const button = h("button", { type: "button", class: "secondary pad-key", "data-key": key }, label);
+    const release = () => {
+      keys.delete(key);
+      button.classList.remove("held");
+    };
+    button.addEventListener("pointerdown", (e) => {
+      e.preventDefault();
+      try {
+        button.setPointerCapture(e.pointerId); // keep the key while the finger slides off
+      } catch (_) { /* a synthetic event without a live pointer */ }
+      keys.add(key);
+      button.classList.add("held");
+      onPress(key);
+    });
+    for (const type of ["pointerup", "pointercancel", "lostpointercapture"]) button.addEventListener(type, release);
+    button.addEventListener("contextmenu", (e) => e.preventDefault()); // a long press is not a menu
+    pad.append(button);
+  }
+  cleanup.push(() => keys.clear());
+  return pad;
+}
+
+const DRIVER_TOUCH = [["ArrowLeft", "◀ left"], ["ArrowUp", "▲ faster"], ["ArrowDown", "▼ brake"], ["ArrowRight", "right ▶"]];
+
 // The card of a live demonstration: title, instructions, the stage and its buttons.
 function demoCard(title, help, canvas, side) {
   return h("div", { class: "card demo" },
@@ -574,13 +604,15 @@ function teleop(id, kept) {
     status.textContent = "Press ↑ or “Start driving”.";
   }
 
-  trackKeys(keys, (key) => key.startsWith("Arrow"), (key) => {
+  const onPress = (key) => {
     if (mode === "idle" && key === "ArrowUp") start();
-  });
+  };
+  trackKeys(keys, (key) => key.startsWith("Arrow"), onPress);
+  const pad = touchPad(keys, DRIVER_TOUCH, onPress);
   cleanup.push(() => clearInterval(timer));
   return demoCard("Drive the way you like it",
-    "You are the red car; the yellow car will cut into your lane. Steer with ← →, accelerate with ↑, brake with ↓. The drive lasts 5 seconds.",
-    canvas, [status, startBtn, replayBtn, keepBtn, discardBtn]);
+    "You are the red car; the yellow car will cut into your lane. Steer with ← →, accelerate with ↑, brake with ↓ (on a touch screen, hold the buttons). The drive lasts 5 seconds.",
+    canvas, [status, pad, startBtn, replayBtn, keepBtn, discardBtn]);
 }
 
 // Lunar Lander and Fetch: the server steps the simulator, the browser reads the keys at the
@@ -693,9 +725,11 @@ function serverTeleop(id, kept, robot) {
     }
   }
 
-  trackKeys(keys, (key) => robot.startKeys.includes(key), () => {
+  const onPress = () => {
     if (mode === "idle") start();
-  });
+  };
+  trackKeys(keys, (key) => robot.startKeys.includes(key), onPress);
+  const pad = touchPad(keys, robot.touch, onPress);
   cleanup.push(() => {
     clearInterval(timer);
     if (mode !== "done" && episode) api(`${base}/${episode.teleop_id}`, { method: "DELETE" }).catch(() => {});
@@ -704,7 +738,7 @@ function serverTeleop(id, kept, robot) {
   });
   startBtn.disabled = true;
   open().catch((error) => showError(error.message));
-  return demoCard(robot.title, robot.help, canvas, [status, startBtn, replayBtn, keepBtn, discardBtn]);
+  return demoCard(robot.title, robot.help, canvas, [status, pad, startBtn, replayBtn, keepBtn, discardBtn]);
 }
 
 
@@ -847,6 +881,7 @@ const REASONS = {
   stopping_rule: "further questions were not worth their cost (optimal stopping)",
   user: "you stopped",
   exhausted: "every candidate question was asked",
+  more: "you answered the extra questions you asked for",
 };
 
 async function resultPage(id) {
@@ -862,6 +897,7 @@ async function resultPage(id) {
     h("div", { class: "card", "data-testid": "result" },
       h("h1", {}, "What the robot learned"),
       h("p", {}, `${plural(r.n_answers, "answer")} and ${plural(r.n_demonstrations, "demonstration")}; stopped because ${REASONS[r.reason] || "you asked to see the result"}.`),
+      surenessBlock(r, id),
       ...learned),
     h("div", { class: "card" },
       h("h2", {}, "What the robot would do now"),
@@ -880,57 +916,152 @@ async function resultPage(id) {
   group.play();
 }
 
-// A linear reward: the belief over each feature's weight.
+// How sure the robot is, in words, and "Ask me more" once it has stopped.
+function surenessBlock(r, id) {
+  const box = h("div", { class: "sureness" });
+  if (r.sureness) box.append(h("p", { "data-testid": "sureness" }, r.sureness.text));
+  if (!r.done || r.reason === "exhausted") return box;
+  const n = 5;
+  const why = r.reason === "stopping_rule"
+    ? "It stopped because more questions did not seem worth your time. If you want to teach it more, it asks on."
+    : "If you want to teach it more, it asks on.";
+  const more = h("button", { class: "secondary", "data-testid": "ask-more", onclick: async () => {
+    more.disabled = true;
+    try {
+      await api(`/api/sessions/${id}/more`, { json: { questions: n } });
+      location.hash = `#/s/${id}/query`;
+    } catch (error) {
+      showError(error.message);
+      more.disabled = false;
+    }
+  } }, `Ask me ${n} more questions`);
+  box.append(h("p", { class: "hint" }, why), more);
+  return box;
+}
+
+// The plot, with a placeholder of its own until it has arrived.
+function plotBox(url, alt) {
+  const wait = h("p", { class: "plot-wait", "data-testid": "plot-wait" }, "Drawing the plot…");
+  const img = h("img", { alt, class: "plot", "data-testid": "plot" });
+  const box = h("div", { class: "plot-box loading" }, wait,
+    h("a", { href: url, target: "_blank", title: "open the plot at full size" }, img));
+  img.onload = () => {
+    box.classList.remove("loading");
+    wait.remove();
+  };
+  img.onerror = () => (wait.textContent = "The plot could not be drawn. Reload the page to try again.");
+  img.src = url;
+  return box;
+}
+
+const capital = (text) => text.charAt(0).toUpperCase() + text.slice(1);
+const percent = (x) => `${Math.round(100 * x)} %`;
+const MATTERS_HELP = "“8 in 10”: if two of the robot's trajectories differed only in this, from one end of its usual values to the other, the robot expects you to choose the better one 8 times in 10.";
+
+// A linear reward: what each feature's weight says, in words, with the belief drawn as a
+// bar from "less of it is better" to "more of it is better".
 function learnedWeights(r) {
-  const rows = r.feature_names.map((n, i) =>
-    h("tr", {}, h("td", {}, n), h("td", {}, fmt(r.mean[i])), h("td", {}, `± ${fmt(r.std[i])}`),
-      h("td", {}, `${fmt(r.quantiles["0.05"][i])} … ${fmt(r.quantiles["0.95"][i])}`)));
+  const x = (w) => `${(50 + 50 * Math.max(-1, Math.min(1, w))).toFixed(1)}%`;
+  const rows = r.weights_in_words.map((f, i) => {
+    const low = r.quantiles["0.05"][i], high = r.quantiles["0.95"][i];
+    const bar = h("div", { class: "belief", "aria-hidden": "true" },
+      h("div", { class: "belief-ends" }, h("span", {}, `◀ ${f.smaller}`), h("span", {}, `${f.larger} ▶`)),
+      h("div", { class: "belief-track" },
+        h("div", { class: "belief-zero" }),
+        h("div", { class: "belief-band", style: `left:${x(low)};width:calc(${x(high)} - ${x(low)})` }),
+        h("div", { class: "belief-dot", style: `left:${x(f.weight)}` })));
+    return h("div", { class: "learned-row", "data-testid": "learned-feature" },
+      h("div", { class: "learned-name" }, f.label),
+      h("div", { class: "learned-what" }, `${capital(f.phrase)}.`),
+      h("div", { class: "learned-meta" }, `Matters ${f.matters_text} · ${percent(f.agree)} of the robot's belief agrees on the direction`),
+      bar);
+  });
   return [
-    h("a", { href: r.plot_url, target: "_blank", title: "open the plot at full size" },
-      h("img", { src: r.plot_url, alt: "belief over the reward weights", class: "plot", "data-testid": "plot" })),
-    h("div", { class: "table-scroll" },
-      h("table", { class: "weights" }, h("tr", {}, h("th", {}, "feature"), h("th", {}, "weight (mean)"), h("th", {}, "uncertainty"), h("th", {}, "90 % interval")), rows)),
+    h("p", { class: "hint" }, "What you seem to want, feature by feature. Each bar runs from “less of it is better” (left) to “more of it is better” (right); the dot is the robot's best guess, the band holds 90 % of what it still thinks possible. " + MATTERS_HELP),
+    h("div", { class: "learned" }, rows),
+    plotBox(r.plot_url, "belief over the reward weights"),
   ];
 }
 
-// A GP reward: no weight per feature; the reward along each feature, in words and a plot.
+// A GP reward: no weight per feature; the reward along each feature, in words and drawn.
 function learnedFunction(r) {
-  const percent = (x) => `${Math.round(100 * x)} %`;
+  const low = Math.min(...r.features.map((f) => Math.min(...f.lower)));
+  const high = Math.max(...r.features.map((f) => Math.max(...f.upper)));
   const rows = r.features.map((f) =>
-    h("tr", { "data-testid": "learned-feature" }, h("td", {}, f.feature), h("td", {}, f.phrase),
-      h("td", {}, `${fmt(f.effect)} (${fmt(f.effect_interval[0])} … ${fmt(f.effect_interval[1])})`),
-      h("td", {}, percent(f.certainty))));
+    h("div", { class: "learned-row", "data-testid": "learned-feature" },
+      h("div", { class: "learned-name" }, f.label),
+      h("div", { class: "learned-what" }, `${capital(f.phrase)}.`),
+      h("div", { class: "learned-meta" }, `Matters ${f.matters_text} · ${percent(f.certainty)} of the robot's belief agrees on this shape`),
+      curve(f, low, high)));
   return [
-    h("p", {}, "The robot learned a reward that may be any smooth function of the features. Each panel shows how the reward changes along one feature, the others held at typical values; the band is where 90 % of the robot's belief lies. The last panel shows the two features that matter most together."),
-    h("a", { href: r.plot_url, target: "_blank", title: "open the plot at full size" },
-      h("img", { src: r.plot_url, alt: "the learned reward along each feature", class: "plot", "data-testid": "plot" })),
-    h("div", { class: "table-scroll" },
-      h("table", { class: "weights" },
-        h("tr", {}, h("th", {}, "feature"), h("th", {}, "what you seem to want"), h("th", {}, "how much it matters (90 % interval)"), h("th", {}, "how sure")),
-        rows)),
+    h("p", { class: "hint" }, "The robot learned a reward that may be any smooth function of the features. Each drawing shows how much you seem to like a trajectory along one feature, the others held at typical values; higher is better, and the band holds 90 % of what the robot still thinks possible. " + MATTERS_HELP),
+    h("div", { class: "learned" }, rows),
+    plotBox(r.plot_url, "the learned reward along each feature"),
   ];
+}
+
+// One feature's learned reward as a small SVG chart along the feature's quantity (in the
+// domain's units) or, without one, from less to more of it; all on one vertical scale.
+function curve(f, low, high) {
+  const NS = "http://www.w3.org/2000/svg";
+  const el = (tag, attrs, text) => {
+    const node = document.createElementNS(NS, tag);
+    for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
+    if (text !== undefined) node.textContent = text;
+    return node;
+  };
+  const W = 320, H = 118, top = 6, bottom = 30;
+  const xs = f.reading ? f.reading.grid : f.grid;
+  const x0 = Math.min(...xs), x1 = Math.max(...xs);
+  const X = (x) => 6 + ((W - 12) * (x - x0)) / (x1 - x0 || 1);
+  const Y = (y) => top + ((H - bottom - top) * (high - y)) / (high - low || 1);
+  const path = (ys) => xs.map((x, i) => `${i ? "L" : "M"}${X(x).toFixed(1)},${Y(ys[i]).toFixed(1)}`).join("");
+  const band = path(f.upper) + xs.slice().reverse().map((x, k) => `L${X(x).toFixed(1)},${Y(f.lower[xs.length - 1 - k]).toFixed(1)}`).join("") + "Z";
+  const unit = f.reading ? f.reading.unit : "";
+  const show = (x) => {
+    const n = Number(Number(x).toPrecision(2));
+    return unit === "°" || unit === "%" ? `${n}${unit}` : `${n}${unit ? " " + unit : ""}`;
+  };
+  const svg = el("svg", { viewBox: `0 0 ${W} ${H}`, class: "curve", role: "img", "aria-label": `${f.label}: ${f.phrase}` });
+  svg.append(
+    el("path", { d: band, fill: "rgba(76,120,168,0.25)" }),
+    el("line", { x1: 6, x2: W - 6, y1: Y(0), y2: Y(0), stroke: "#aab", "stroke-width": 1 }),
+    el("path", { d: path(f.mean), fill: "none", stroke: "#4c78a8", "stroke-width": 2.5 }),
+    el("text", { x: 6, y: H - 16, "font-size": 11, fill: "#5b6474" }, f.reading ? show(x0) : "less"),
+    el("text", { x: W - 6, y: H - 16, "font-size": 11, fill: "#5b6474", "text-anchor": "end" }, f.reading ? show(x1) : "more"),
+    el("text", { x: W / 2, y: H - 3, "font-size": 11, fill: "#5b6474", "text-anchor": "middle" }, f.reading ? f.reading.quantity : f.label));
+  return svg;
 }
 
 // ----- user study -----------------------------------------------------------------------------
 async function studyNewPage() {
   const root = page("new study", "Study · set up");
-  const { domains, default: fallback } = await api("/api/domains");
+  const { domains, default: fallback, titles = {} } = await api("/api/domains");
   const domain = h("select", { name: "study-domain", "data-testid": "study-domain" },
-    domains.map((d) => h("option", { value: d, selected: d === fallback }, d)));
+    domains.map((d) => h("option", { value: d, selected: d === fallback }, titles[d] ?? d)));
   const algorithms = h("input", { value: "information:weak, volume:weak", "data-testid": "study-algorithms" });
   const perAlgorithm = h("input", { type: "number", value: "10", min: "1", max: "100", "data-testid": "study-questions" });
-  const password = h("input", { type: "password", value: "", "data-testid": "study-password" });
+  const password = h("input", { type: "password", value: "", minlength: "4", required: true, autocomplete: "new-password", "aria-describedby": "password-hint", "data-testid": "study-password" });
+  const passwordHint = h("small", { id: "password-hint", "data-testid": "password-hint" }, "At least 4 characters. You need it to open the dashboard; participants never see it.");
   const out = h("div");
   const create = h("button", { type: "submit", "data-testid": "study-create" }, "Create the study");
-  const form = h("form", { class: "card form" },
+  const form = h("form", { class: "card form", novalidate: true },
     h("h1", {}, "Set up a user study"),
     h("label", {}, h("span", {}, "Robot"), domain),
     h("label", {}, h("span", {}, "Algorithms (acquisition:query type, comma-separated)"), algorithms),
     h("label", {}, h("span", {}, "Questions per algorithm"), perAlgorithm),
-    h("label", {}, h("span", {}, "Experimenter password"), password),
+    h("label", {}, h("span", {}, "Experimenter password"), password, passwordHint),
     create, out);
+  password.oninput = () => password.removeAttribute("aria-invalid");
   form.onsubmit = async (event) => {
     event.preventDefault();
+    if (password.value.length < 4) {
+      password.setAttribute("aria-invalid", "true");
+      passwordHint.classList.add("invalid");
+      password.focus();
+      return showError("The experimenter password needs at least 4 characters.");
+    }
+    passwordHint.classList.remove("invalid");
     try {
       const algos = algorithms.value.split(",").map((s) => s.trim()).filter(Boolean).map((s) => {
         const [acquisition, query_type] = s.split(":");
@@ -962,10 +1093,13 @@ async function studyJoinPage(studyId) {
     h("p", {}, "You will see pairs of robot behaviours and say which you prefer. After each, two short questions."), join));
 }
 
+// A 1-7 scale: its two ends named above the seven points, which stay on one line.
 function likert(name, left, right) {
   const inputs = [1, 2, 3, 4, 5, 6, 7].map((v) => h("input", { type: "radio", name, value: String(v) }));
   return {
-    element: h("div", { class: "likert" }, h("span", {}, left), inputs.map((i) => h("label", {}, i, i.value)), h("span", {}, right)),
+    element: h("div", { class: "likert" },
+      h("div", { class: "likert-ends" }, h("span", {}, `1 = ${left}`), h("span", {}, `7 = ${right}`)),
+      h("div", { class: "likert-points" }, inputs.map((i) => h("label", {}, i, i.value)))),
     value: () => {
       const checked = inputs.find((i) => i.checked);
       return checked ? Number(checked.value) : null;

@@ -6,8 +6,9 @@ const Live = (() => {
   // ----- Lunar Lander: ↑ main engine, ← / → side engines --------------------------------
   const lander = {
     title: "Land the lander the way you like it",
-    help: "Fire the main engine with ↑ and the side engines with ← and →. The flight lasts at most 3 seconds; it ends early when the lander crashes, comes to rest or flies off the left or right edge. Above the top of the view, an arrow shows where it is.",
+    help: "Fire the main engine with ↑ and the side engines with ← and → (on a touch screen, hold the buttons). The flight lasts at most 3 seconds; it ends early when the lander crashes, comes to rest or flies off the left or right edge. Above the top of the view, an arrow shows where it is.",
     startKeys: ["ArrowUp", "ArrowLeft", "ArrowRight"],
+    touch: [["ArrowLeft", "◀ side"], ["ArrowUp", "▲ main engine"], ["ArrowRight", "side ▶"]],
     idle: [-1, 0],
     action(keys) {
       const main = keys.has("ArrowUp") ? 1 : -1; // the main engine is off below 0
@@ -100,8 +101,9 @@ const Live = (() => {
   // ----- Fetch: arrows move the gripper in x / y, W / S (or PageUp / PageDown) in z ---------
   const fetchArm = {
     title: "Move the gripper the way you like it",
-    help: "Move Fetch's gripper: → / ← along x (away from / towards the robot), ↑ / ↓ along y, W / S (or PageUp / PageDown) up and down. Top view on the left, side view on the right; the red dot is the goal, the blue box the obstacle. The move lasts 1.5 seconds.",
+    help: "Move Fetch's gripper: → / ← along x (away from / towards the robot), ↑ / ↓ along y, W / S (or PageUp / PageDown) up and down; on a touch screen, hold the buttons. Top view on the left, side view on the right; the red dot is the goal, the blue box the obstacle. The move lasts 1.5 seconds.",
     startKeys: ["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight", "w", "s", "PageUp", "PageDown"],
+    touch: [["ArrowLeft", "◀ x"], ["ArrowRight", "x ▶"], ["ArrowUp", "▲ y"], ["ArrowDown", "▼ y"], ["w", "up (W)"], ["s", "down (S)"]],
     idle: [0, 0, 0],
     action(keys) {
       const x = (keys.has("ArrowRight") ? 1 : 0) - (keys.has("ArrowLeft") ? 1 : 0);
