@@ -152,3 +152,20 @@ def test_peak_memory_of_a_selection_counts_from_just_before_it():
     row = peak_memory(1_000_000)  # a 61 MiB query array
     assert row["peak_reset"], "VmHWM could not be reset; the peak would include building the set"
     assert row["before_mib"] <= row["peak_mib"] < row["before_mib"] + row["queries_mib"] / 2
+
+
+def test_tradeoff_benchmark_prints_each_pair(tmp_path):
+    out = tmp_path / "tradeoffs.json"
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "tradeoffs.py"), "--domains", "lds",
+         "--sessions", "1", "--questions", "2", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        env={**__import__("os").environ, "DEMPREF_CACHE": str(tmp_path / "cache")},
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "| speed of system 1 / distance of system 1 from its target |" in done.stdout
+    rows = json.loads(out.read_text())["lds"]
+    assert len(rows) == 15 and all(0 <= r["set"] <= 1 for r in rows)

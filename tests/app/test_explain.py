@@ -49,3 +49,17 @@ def test_an_uploaded_sets_features_keep_their_own_names():
     features = np.array([[1.0, 0.0], [0.0, 0.0]])
     text = explain("upload:abc", ["max_height", "width"], features, np.ones(2))["text"]
     assert text == "A scores higher on max height. They are similar in width."
+
+
+def test_with_an_estimate_each_difference_is_told_of_the_option_it_favours():
+    names = ["goal", "table", "obstacle"]
+    # A is further from the goal (larger goal) and further from the box (larger obstacle).
+    features = np.array([[1.0, 0.0, 1.0], [-1.0, 0.0, -1.0]])
+    plain = explain("fetch", names, features, np.ones(3))["text"]
+    assert plain.startswith("A stays further from the goal on average; A keeps further from")
+    # The robot thinks closer to the goal and further from the box are better: a trade-off.
+    told = explain("fetch", names, features, np.ones(3), weights=np.array([-0.8, 0.1, 0.6]))
+    assert told["text"].startswith(
+        "B stays closer to the goal on average; A keeps further from the box."
+    )
+    assert [item["option"] for item in told["items"][:2]] == ["B", "A"]

@@ -71,8 +71,14 @@ def explain(
     labels: Sequence[str] = ("A", "B"),
     max_items: int = 3,
     notable: Sequence[Sequence[Notable]] | None = None,
+    weights: np.ndarray | None = None,
 ) -> dict:
     """How two options differ, in plain words: their events first, then their features.
+
+    With the robot's current estimate (``weights``), each feature's difference is told
+    of the option that does better by it ("B stays closer to the goal" rather than "A
+    stays further from the goal"): the same fact, but a question that trades one
+    feature against another then reads as one (A better here, B better there).
 
     Args:
         domain: domain name (for the words).
@@ -82,11 +88,12 @@ def explain(
         labels: names of the two options.
         max_items: at most this many feature differences in the sentence.
         notable: the events of each option (:meth:`Domain.notable`), if known.
+        weights: ``(d,)`` the robot's estimate of the weights, if it has one.
 
     Returns:
         ``{"text": sentence, "events": [...], "items": [{"feature", "label", "larger",
-        "phrase", "difference", "relative"}, ...]}``, items sorted by relative
-        difference, largest first.
+        "phrase", "option", "said", "difference", "relative"}, ...]}``, items sorted by
+        relative difference, largest first; ``said`` is the item's words, of ``option``.
     """
     features = np.asarray(features, dtype=np.float64)
     words = feature_words(domain, feature_names)
@@ -94,21 +101,28 @@ def explain(
     spread = np.ones(len(difference)) if scale is None else np.asarray(scale, dtype=np.float64)
     relative = np.abs(difference) / np.where(spread > 0, spread, 1.0)
     items = []
+    estimate = None if weights is None else np.asarray(weights, dtype=np.float64)
     for i in np.argsort(-relative, kind="stable"):
-        larger = labels[0] if difference[i] > 0 else labels[1]
+        larger, smaller = (labels[0], labels[1]) if difference[i] > 0 else (labels[1], labels[0])
+        # The option better by the estimate; without one, the option with more of it.
+        told, phrase = larger, words[i].larger
+        if estimate is not None and estimate[i] < 0:
+            told, phrase = smaller, words[i].smaller
         items.append(
             {
                 "feature": feature_names[i],
                 "label": words[i].label,
                 "larger": larger if relative[i] >= SIMILAR else None,
                 "phrase": words[i].larger,
+                "option": told,
+                "said": f"{told} {phrase}",
                 "difference": float(difference[i]),
                 "relative": float(relative[i]),
             }
         )
     events = events_text(notable, labels) if notable is not None else []
     clear = [item for item in items if item["larger"] is not None][:max_items]
-    parts = events + [f"{item['larger']} {item['phrase']}" for item in clear]
+    parts = events + [item["said"] for item in clear]
     if not parts:
         text = f"{labels[0]} and {labels[1]} are very similar in every respect."
     else:

@@ -165,6 +165,9 @@ class Questions:
                 features,
                 scale,
                 notable=[self.players.notable(live.id, f"t{o}") for o in pending["options"]],
+                weights=live.learner.samples.mean_direction()
+                if live.learner.reward is None
+                else None,
             ),
             "progress": {
                 "number": pending["number"],
