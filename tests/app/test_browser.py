@@ -565,7 +565,9 @@ def hold(page, selector, seconds):
         ("fetch", "ArrowRight", 0, 1.0),  # x ▶
     ],
 )
-def test_touch_controls_drive_each_live_robot(robot, button, column, value, browser, robots_server):
+def test_touch_controls_drive_each_live_robot(
+    robot, button, column, value, browser, robots_server, shot
+):
     """On a phone, the on-screen buttons drive the same key state as the keyboard: holding
     one starts the run and its control shows in the kept demonstration."""
     page = browser.new_page(**PHONE)
@@ -580,6 +582,7 @@ def test_touch_controls_drive_each_live_robot(robot, button, column, value, brow
         page.wait_for_selector("[data-testid=teleop-start]:not([disabled])", timeout=60_000)
     key = f"[data-testid=touchpad] [data-key={button}]"
     assert page.locator(key).is_visible()
+    shot(page, f"touch-{robot}-390")
     hold(page, key, 0.8)
     keep = "[data-testid=drive-keep]" if robot == "driver" else "[data-testid=teleop-keep]"
     page.wait_for_selector(f"{keep}:not([disabled])", timeout=15_000)
@@ -634,6 +637,7 @@ def test_the_start_page_and_the_study_fit_a_phone(browser, robots_server, shot):
     assert page.evaluate("document.documentElement.scrollWidth - innerWidth") <= 0
     options = page.eval_on_selector_all("select[name=domain] option", "os => os.map(o => o.text)")
     assert "Lunar Lander" in options and not [o for o in options if "_" in o]
+    shot(page, "start-390")
 
     page.goto(robots_server.url + "/#/study/new")
     page.wait_for_selector("[data-testid=study-password]")
