@@ -331,6 +331,7 @@ class Players:
                 self._drawn_player(session_id, config, key)
             else:
                 self._strip(session_id, config, key, priority)
+            self.notable(session_id, key)  # for the question's explanation, ahead too
         except (DemprefError, sqlite3.Error):
             pass  # remembered as a failure (shown when the page asks), or cancelled
 
