@@ -19,7 +19,8 @@ def test_an_event_of_one_option_comes_before_the_feature_differences():
     assert explained["events"] == ["B crashes into the yellow car"]
     # The rest are similar, named in words, never by their short names.
     assert explained["text"].endswith(
-        "They are similar in speed, heading along the road and closeness to the other car."
+        "They are similar in distance from the target speed, heading along the road and "
+        "closeness to the other car."
     )
 
 
@@ -63,3 +64,12 @@ def test_with_an_estimate_each_difference_is_told_of_the_option_it_favours():
         "B stays closer to the goal on average; A keeps further from the box."
     )
     assert [item["option"] for item in told["items"][:2]] == ["B", "A"]
+
+
+def test_a_difference_an_event_tells_is_not_told_again():
+    names = ["range", "altitude", "flips", "basket"]
+    flip = Notable("flip", "flips the capsule over", 1.0, "flips")
+    features = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 2.0, 0.0]])
+    text = explain("tosser", names, features, np.ones(4), notable=[[], [flip]])["text"]
+    assert text.startswith("B flips the capsule over; A throws the capsule further.")
+    assert "often" not in text  # not "B flips the capsule more often" too

@@ -62,6 +62,17 @@ def events_text(
     return [text for _, text in sorted(only)] + [text for _, text in sorted(both)]
 
 
+def _distinct(notable: Sequence[Sequence[Notable]]) -> list[Notable]:
+    """The events one option has and the other has not."""
+    kinds = [{event.kind for event in events} for events in notable]
+    return [
+        event
+        for events, other in zip(notable, reversed(kinds), strict=True)
+        for event in events
+        if event.kind not in other
+    ]
+
+
 def explain(
     domain: str,
     feature_names: Sequence[str],
@@ -121,7 +132,13 @@ def explain(
             }
         )
     events = events_text(notable, labels) if notable is not None else []
-    clear = [item for item in items if item["larger"] is not None][:max_items]
+    # A difference an event of one option already tells is not told again.
+    told_by_events = {e.feature for e in _distinct(notable) if e.feature} if notable else set()
+    clear = [
+        item
+        for item in items
+        if item["larger"] is not None and item["feature"] not in told_by_events
+    ][:max_items]
     parts = events + [item["said"] for item in clear]
     if not parts:
         text = f"{labels[0]} and {labels[1]} are very similar in every respect."

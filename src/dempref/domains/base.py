@@ -78,11 +78,14 @@ class Notable:
         kind: a short key, e.g. ``"crash"``; the same kind in two options is no difference.
         phrase: what the trajectory does, a verb phrase ("crashes into the other car").
         time: seconds into the trajectory when it first happens.
+        feature: the feature that says the same, if one does (an explanation that
+            names the event need not name that difference again).
     """
 
     kind: str
     phrase: str
     time: float
+    feature: str | None = None
 
 
 @dataclass(frozen=True)

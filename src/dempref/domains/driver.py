@@ -191,7 +191,7 @@ class Driver(Domain):
     }
     display_names = {
         "lane": "keeping to a lane centre",
-        "speed": "speed",
+        "speed": "distance from the target speed",  # larger: slower (acc <= 1)
         "heading": "heading along the road",
         "collision": "closeness to the other car",
     }

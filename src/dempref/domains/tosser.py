@@ -296,7 +296,7 @@ class Tosser(Domain):
         turns = np.cumsum(np.abs(np.diff(qpos[:, CAPSULE_ROLL]))) / (2 * np.pi)
         if len(turns) and turns[-1] >= FLIP_TURNS:
             step = RECORD_START + 1 + int(np.argmax(turns >= FLIP_TURNS))
-            found.append(Notable("flip", "flips the capsule over", step * self.dt))
+            found.append(Notable("flip", "flips the capsule over", step * self.dt, "flips"))
         final_y = qpos[-1, CAPSULE_Y]
         for basket, name in zip(BASKET_Y, ("near", "far"), strict=True):
             if abs(final_y - basket) < BASKET_HALF_WIDTH:
