@@ -72,7 +72,9 @@ def test_ask_in_a_pseudo_terminal(tmp_path, cache_dir, n_queries):
         terminal.type("2\n")
         terminal.expect(r"You answered the most questions this session asks \(3 answers\)\.")
         terminal.expect(r"The robot is [a-z ]+ of what you want")
-        terminal.expect(r"closeness to the other car: keeps (further from|closer to) the other car")
+        terminal.expect(
+            r"closeness to the other car: (keeps further from|comes closer to) the other"
+        )
         terminal.expect(r"To teach it more: dempref ask --session [0-9a-f]+ --more 5")
         assert terminal.process.wait(30) == 0
         assert "Done (" not in terminal.output
