@@ -11,6 +11,9 @@ listed here too).
 
 from __future__ import annotations
 
+# A light module (no NumPy): its one definition is imported, not written out.
+from dempref.parallel import BACKENDS  # noqa: F401 - offered to the parsers
+
 STRATEGY_NAMES = (
     "information",
     "volume",
@@ -60,8 +63,6 @@ GP_DEFAULTS = {
 }
 """The GP fields of ``LearnerSpec(reward="gp")`` and their defaults (``GP_FIELDS``)."""
 
-BACKENDS = ("local", "ray")
-"""``dempref.parallel.BACKENDS``."""
 
 DEFAULT_CHUNK_SIZE = 10_000
 """``dempref.generation.DEFAULT_CHUNK_SIZE``."""
