@@ -94,9 +94,9 @@ def test_bad_numbers_are_one_line(tmp_path, argv, dataset_file):
 @pytest.mark.parametrize("target", ["directory", "unwritable", "under-a-file"])
 @pytest.mark.parametrize("option", ["--json", "--data-out"])
 def test_simulate_checks_its_outputs_before_it_runs(tmp_path, monkeypatch, target, option):
-    import dempref.cli.simulate as simulate
+    import dempref.simulation as simulation  # the command imports it when it runs
 
-    monkeypatch.setattr(simulate, "simulate_iter", lambda *a, **k: pytest.fail("ran"))
+    monkeypatch.setattr(simulation, "simulate_iter", lambda *a, **k: pytest.fail("ran"))
     if target == "directory":
         path = tmp_path
     elif target == "under-a-file":
@@ -322,10 +322,11 @@ def _pipe_fd():
 def test_each_hostile_flag_of_the_second_round_is_one_line_naming_the_flag(
     tmp_path, monkeypatch, dataset_file, case
 ):
-    import dempref.cli.simulate as simulate
+    import dempref.simulation as simulation
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(simulate, "simulate_iter", lambda *a, **k: pytest.fail("it ran"))
+    # The command imports the simulation when it runs: patch it where it lives.
+    monkeypatch.setattr(simulation, "simulate_iter", lambda *a, **k: pytest.fail("it ran"))
     argv, flag = HOSTILE_FLAGS[case]
     argv = argv(tmp_path) if callable(argv) else list(argv)
     argv = [str(dataset_file) if a == "DATA" else a for a in argv]
@@ -348,13 +349,13 @@ def test_a_ray_cluster_that_refuses_the_connection_is_one_line(tmp_path, monkeyp
     import socket
 
     ray = pytest.importorskip("ray")
-    import dempref.cli.sample_queries as sample_queries
+    import dempref.generation as generation
 
     def refuse(*args, **kwargs):
         raise ray.exceptions.AuthenticationError("Authentication failed: the token is wrong")
         yield  # a generator, as iter_generation is
 
-    monkeypatch.setattr(sample_queries, "iter_generation", refuse)
+    monkeypatch.setattr(generation, "iter_generation", refuse)
     with socket.socket() as listener:
         listener.bind(("127.0.0.1", 0))
         listener.listen()

@@ -163,7 +163,7 @@ def test_learn_relearns_a_file_with_a_gp_reward(tmp_path, capsys):
     # (0.73 to 0.94 over seeds 3-8; a fit that learned nothing would be near 0).
     assert result["alignment"] > 0.6
     assert main([*learn, "--reward", "gp", "--demo-likelihood", "paper"]) == 2
-    assert "demo_likelihood 'normalized'" in capsys.readouterr().err
+    assert "--demo-likelihood normalized" in capsys.readouterr().err  # the command's option
 
 
 def test_a_gp_reward_is_standardized_on_the_options_of_a_file_without_trajectories(tmp_path):

@@ -10,13 +10,15 @@ import socket
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from tqdm import tqdm
-
+from dempref.cli import _names
 from dempref.cli._ranges import RANGES, ranged
 from dempref.errors import InputError
 from dempref.files import atomic_write_text, output_target
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -208,6 +210,8 @@ def float_list(text: str) -> tuple[float, ...]:
 
 def progress(total: int, description: str, *, disable: bool = False, unit: str = "query") -> tqdm:
     """A progress bar on stderr (hidden when stderr is not a terminal and CI is set)."""
+    from tqdm import tqdm  # here: the parsers (and --help) do without it
+
     quiet = disable or (os.environ.get("CI") and not sys.stderr.isatty())
     return tqdm(
         total=total,
@@ -229,11 +233,9 @@ def write_json(path: str | os.PathLike, payload: Any) -> Path:
 def add_domain_features_argument(parser: argparse.ArgumentParser) -> None:
     """``--domain-features {default,paper}``: which feature map of ``--domain`` (or
     ``--domains``) to use; read it back with :func:`domain_key`."""
-    from dempref.domains import FEATURE_MAPS
-
     parser.add_argument(
         "--domain-features",
-        choices=FEATURE_MAPS,
+        choices=_names.FEATURE_MAPS,
         default="default",
         help="the domain's feature map: ours (default) or the one of the authors' code "
         "(paper; driver, lunar_lander, fetch and lds have one, see docs/domains.md)",
@@ -274,27 +276,24 @@ _lengthscale.range_name = "gp_scale"  # type: ignore[attr-defined]
 def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
     """``--reward linear|gp`` and the GP's settings; unset options keep the
     :class:`~dempref.learner_spec.LearnerSpec` defaults."""
-    from dempref.gp.kernels import KERNELS
-    from dempref.learner_spec import REWARDS, LearnerSpec
-
-    defaults = LearnerSpec(reward="gp")
+    defaults = _names.GP_DEFAULTS
     group = parser.add_argument_group("reward model")
     group.add_argument(
         "--reward",
-        choices=REWARDS,
+        choices=_names.REWARDS,
         default="linear",
         help="linear (default): w . Phi on the unit ball; gp: a Gaussian-process reward "
         "over standardized features (random Fourier features)",
     )
     group.add_argument(
-        "--gp-kernel", choices=KERNELS, default=None, help=f"default {defaults.gp_kernel}"
+        "--gp-kernel", choices=_names.KERNELS, default=None, help=f"default {defaults['gp_kernel']}"
     )
     group.add_argument(
         "--gp-features",
         type=ranged("gp_features"),
         default=None,
         metavar="D",
-        help=f"random Fourier features, even (default {defaults.gp_features})",
+        help=f"random Fourier features, even (default {defaults['gp_features']})",
     )
     group.add_argument(
         "--gp-lengthscale",
@@ -309,21 +308,23 @@ def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
         type=ranged("gp_scale"),
         default=None,
         metavar="S",
-        help=f"prior standard deviation of a trajectory's reward (default {defaults.gp_signal:g})",
+        help="prior standard deviation of a trajectory's reward "
+        f"(default {defaults['gp_signal']:g})",
     )
     group.add_argument(
         "--gp-seed",
         type=ranged("seed"),
         default=None,
         metavar="S",
-        help=f"seed of the random frequencies (default {defaults.gp_seed})",
+        help=f"seed of the random frequencies (default {defaults['gp_seed']})",
     )
     group.add_argument(
         "--gp-linear",
         type=ranged("gp_linear"),
         default=None,
         metavar="S",
-        help=f"prior scale of a linear part added to the GP (default {defaults.gp_linear:g}: none)",
+        help="prior scale of a linear part added to the GP "
+        f"(default {defaults['gp_linear']:g}: none)",
     )
 
 

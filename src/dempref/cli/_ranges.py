@@ -10,8 +10,9 @@ range:
     (rationality; above it answers are certain and the arithmetic overflows); got 1e+308
 
 Where the library bounds a value, the range is the library's own constant
-(:data:`dempref._checks.MAX_RATIONALITY`, :data:`dempref.simulation.MAX_QUERIES`),
-so the command line and the library refuse the same values. A new flag adds
+(:data:`dempref._checks.MAX_RATIONALITY`, :data:`dempref.simulation.MAX_QUERIES`,
+written out here and held equal by a test), so the command line and the library refuse
+the same values. A new flag adds
 its row here; ``tests/test_cli_hostile.py`` checks every numeric flag of every
 subcommand uses a row, and the README's table of ranges lists them all.
 """
@@ -23,8 +24,12 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from dempref._checks import MAX_RATIONALITY
-from dempref.simulation import MAX_QUERIES
+MAX_RATIONALITY = 1e6
+"""``dempref._checks.MAX_RATIONALITY``, written out so that the parsers (and ``--help``)
+import no NumPy; ``tests/test_cli_startup.py`` holds it to the library's."""
+
+MAX_QUERIES = 10_000
+"""``dempref.simulation.MAX_QUERIES``, written out for the same reason."""
 
 MAX_SEED = 2**63 - 1
 """Largest seed: what SQLite and NumPy's ``SeedSequence`` both store exactly."""
@@ -91,6 +96,8 @@ RANGES: dict[str, Range] = {
     "queries": Range(0, MAX_QUERIES, "queries asked, each a belief update", integer=True),
     "demos": Range(0, 1000, "demonstrations", integer=True),
     "samples": Range(1, 100_000, "belief samples", integer=True),
+    "burn_in": Range(0, 1_000_000, "sampler steps before the first kept sample", integer=True),
+    "thin": Range(1, 100_000, "sampler steps between kept samples", integer=True),
     "query_set_size": Range(1, 10_000_000, "queries of a generated set", integer=True),
     "bench_queries": Range(1, 50_000_000, "candidate queries of the benchmark", integer=True),
     "options": Range(2, 20, "options per query", integer=True),

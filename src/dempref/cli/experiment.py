@@ -3,26 +3,26 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
-from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
-from dempref.cli._common import (
-    check_output_dir,
-    check_ray_address,
-    progress,
-    user_beta,
+from dempref.cli._common import check_output_dir, check_ray_address, progress, user_beta
+from dempref.cli._names import (
+    BACKENDS,
+    DEFAULT_BETA,
+    DEFAULT_BETA_DEMO,
+    DEMO_LIKELIHOODS,
+    FEATURE_MAPS,
+    PROTOCOLS,
+    REWARDS,
 )
 from dempref.cli._ranges import ranged
-from dempref.domains.base import FEATURE_MAPS
 from dempref.errors import InputError
 from dempref.experiments import EXPERIMENTS, get
-from dempref.experiments.spec import PROTOCOLS, Settings
-from dempref.learner_spec import REWARDS
-from dempref.parallel import BACKENDS
-from dempref.users import DEFAULT_BETA
 
 NAME = "experiment"
 HELP = "reproduce an experiment of the paper (results.csv, summary.json, figures, report.md)"
@@ -156,6 +156,7 @@ SCALE_FLAGS = ("runs", "queries", "query_set_size")
 
 def run(args: argparse.Namespace) -> int:
     from dempref.experiments.protocols import protocols_of
+    from dempref.experiments.spec import Settings
 
     given_model = [k for k in MODEL_FLAGS if getattr(args, k) is not None]
     given_scale = frozenset(k for k in SCALE_FLAGS if getattr(args, k) is not None)
@@ -214,7 +215,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run(name: str, settings: Settings, target: Path, quiet: bool, label: str = "") -> None:
+def _run(name: str, settings: Any, target: Path, quiet: bool, label: str = "") -> None:
+    """Run one sweep (``settings``: its :class:`~dempref.experiments.spec.Settings`)."""
+    from dempref.cli._common import ray_errors
     from dempref.experiments.runner import run_experiment
 
     label = label or name
@@ -226,5 +229,7 @@ def _run(name: str, settings: Settings, target: Path, quiet: bool, label: str = 
             bar.n = done
             bar.refresh()
 
-        paths = run_experiment(name, settings, target, on_progress)
+        connecting = ray_errors("--address", settings.address)
+        with connecting if settings.backend == "ray" else contextlib.nullcontext():
+            paths = run_experiment(name, settings, target, on_progress)
     print(f"{label}: {paths['report']} ({time.perf_counter() - start:.0f} s)", file=sys.stdout)

@@ -3,23 +3,20 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from dempref.belief import DEMO_LIKELIHOODS
-from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     add_reward_arguments,
     check_output_file,
     reward_settings,
     write_json,
 )
+from dempref.cli._names import CHOICE_MODELS, DEMO_LIKELIHOODS
 from dempref.cli._ranges import ranged, ranged_list
-from dempref.datasets import read_dataset
 from dempref.errors import InputError
-from dempref.learned import summarize
-from dempref.learner_spec import LearnerSpec
-from dempref.metrics import alignment, linear_fits
+
+if TYPE_CHECKING:
+    from dempref.diagnostics import Diagnostic
 
 NAME = "learn"
 HELP = "learn a reward offline from recorded demonstrations and answers (a dataset file)"
@@ -69,6 +66,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="M",
         help="belief samples (default 100)",
     )
+    parser.add_argument(
+        "--burn-in",
+        type=ranged("burn_in"),
+        default=None,
+        metavar="N",
+        help="sampler steps of every chain before the first kept sample (default: the "
+        "reward's, 300 for a linear reward)",
+    )
+    parser.add_argument(
+        "--thin",
+        type=ranged("thin"),
+        default=None,
+        metavar="N",
+        help="sampler steps between kept samples of a chain (default: the reward's, 10 for "
+        "a linear reward); raise it when the effective sample size is low",
+    )
     parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
     parser.add_argument(
         "--true-weights",
@@ -82,8 +95,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from dempref.datasets import read_dataset
+    from dempref.learned import summarize
+    from dempref.learner_spec import LearnerSpec
+    from dempref.metrics import alignment, linear_fits
+
     check_output_file("--json", args.json)
-    spec = LearnerSpec(n_samples=args.samples, **reward_settings(args))
+    spec = LearnerSpec(
+        n_samples=args.samples, burn_in=args.burn_in, thin=args.thin, **reward_settings(args)
+    )
     dataset = read_dataset(args.data)
     choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
     reward_model = spec.reward_model()
@@ -98,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except InputError as exc:
         if choice.name == dataset.choice["name"]:
-            raise
+            raise InputError(_as_flags(str(exc))) from None
         raise InputError(
             f"{exc} The file's answers were given to {dataset.choice['name']!r} queries; "
             f"--query {choice.name} cannot read them all."
@@ -120,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
             return reward.rewards(samples, features)
 
         weights = linear_fits(rewards(trajectories), trajectories)
-        summary = summarize(rewards, trajectories, names)
+        summary = summarize(rewards, trajectories, names, beta=float(getattr(choice, "beta", 1.0)))
     mean = weights.mean(axis=0)
     estimate = mean / (np.linalg.norm(mean) or 1.0)
     value = None if true_weights is None else alignment(true_weights, weights)
@@ -134,12 +156,12 @@ def run(args: argparse.Namespace) -> int:
     ]
     for feature in summary or ():
         lines.append(
-            f"  {feature['feature']}: {feature['phrase']} (effect {feature['effect']:.2f}, "
+            f"  {feature['feature']}: {feature['phrase']} (matters {feature['matters_text']}; "
             f"{feature['certainty']:.0%} of the samples agree)"
         )
     if value is not None:
         lines.append(f"alignment: {value:.3f}")
-    lines += [f"warning: {d.message}" for d in samples.diagnostics]
+    lines += [diagnostic_line(d) for d in samples.diagnostics]
     print("\n".join(lines))
     if args.json:
         write_json(
@@ -170,3 +192,34 @@ def run(args: argparse.Namespace) -> int:
 
 def _params(choice: object) -> dict[str, float]:
     return {k: float(getattr(choice, k)) for k in ("beta", "delta") if hasattr(choice, k)}
+
+
+def diagnostic_line(diagnostic: Diagnostic) -> str:
+    """One of the sampler's diagnostics as a line for a person: a warning names the
+    options that fix it, a note says what its number means."""
+    if diagnostic.level != "warning":
+        if diagnostic.kind == "evaluations":
+            return (
+                f"note: {diagnostic.message} (each step of the GP's elliptical slice sampler "
+                "tries points on an ellipse through the current sample, shrinking the range "
+                "after each miss, until one lies in the slice: 1 means the first point was "
+                "always taken, more means the answers constrain the reward more sharply "
+                "than the sampler's Gaussian reference; it is what a step costs, not an error)"
+            )
+        return f"note: {diagnostic.message}"
+    return f"warning: {_as_flags(diagnostic.message)}"
+
+
+_FLAGS = {
+    "`thin`": "--thin",
+    "`burn_in`": "--burn-in",
+    "demo_likelihood 'paper'": "--demo-likelihood paper",
+    "demo_likelihood 'normalized'": "--demo-likelihood normalized",
+}
+
+
+def _as_flags(message: str) -> str:
+    """The library's message with its parameters named as this command's options."""
+    for name, flag in _FLAGS.items():
+        message = message.replace(name, flag)
+    return message

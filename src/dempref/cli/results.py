@@ -6,14 +6,6 @@ import argparse
 from pathlib import Path
 
 from dempref.errors import InputError
-from dempref.experiments.claims import (
-    claims_table,
-    like_for_like_table,
-    protocols_index,
-    read_summaries,
-    verdict_counts,
-)
-from dempref.experiments.report import VERDICT_RULE
 
 NAME = "results"
 HELP = "gather the verdicts of the experiments in a folder into one table (DIR/README.md)"
@@ -40,6 +32,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dempref.experiments.claims import (
+        claims_table,
+        like_for_like_table,
+        protocols_index,
+        read_summaries,
+        verdict_counts,
+    )
+    from dempref.experiments.report import VERDICT_RULE
+
     folder = Path(args.dir)
     if not folder.is_dir():
         raise InputError(f"{folder} is not a folder of experiment results.")

@@ -6,6 +6,7 @@ import argparse
 import time
 from contextlib import nullcontext
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from dempref.cli._common import (
     add_domain_features_argument,
@@ -15,18 +16,12 @@ from dempref.cli._common import (
     progress,
     ray_errors,
 )
+from dempref.cli._names import BACKENDS, DEFAULT_CHUNK_SIZE, DOMAINS
 from dempref.cli._ranges import ranged
-from dempref.domains import names
 from dempref.errors import InputError
-from dempref.generation import (
-    DEFAULT_CHUNK_SIZE,
-    ChunkDone,
-    iter_generation,
-    remove_work_dir,
-    save_query_set,
-)
-from dempref.parallel import BACKENDS
-from dempref.queries import QuerySet
+
+if TYPE_CHECKING:
+    from dempref.queries import QuerySet
 
 NAME = "sample-queries"
 HELP = "generate random two-option queries of a domain (features precomputed) into an .npz file"
@@ -34,7 +29,7 @@ HELP = "generate random two-option queries of a domain (features precomputed) in
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--domain", required=True, metavar="NAME", help="one of " + ", ".join(names())
+        "--domain", required=True, metavar="NAME", help="one of " + ", ".join(DOMAINS)
     )
     add_domain_features_argument(parser)
     parser.add_argument(
@@ -96,6 +91,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dempref.generation import ChunkDone, iter_generation, remove_work_dir, save_query_set
+
     check_output_file("--out", args.out)
     key = domain_key(args.domain, args.domain_features)
     out = Path(args.out)

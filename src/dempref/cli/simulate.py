@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-from dempref.batch import BATCH_METHODS
-from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
-from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     add_domain_features_argument,
     add_reward_arguments,
@@ -17,17 +15,23 @@ from dempref.cli._common import (
     user_beta,
     write_json,
 )
+from dempref.cli._names import (
+    BATCH_METHODS,
+    CHOICE_MODELS,
+    COSTS,
+    DEFAULT_BETA,
+    DEFAULT_BETA_DEMO,
+    DEFAULT_MAX_TUPLES,
+    DEMO_LIKELIHOODS,
+    DEMO_SOURCES,
+    STRATEGY_NAMES,
+)
 from dempref.cli._ranges import ranged, ranged_list
-from dempref.datasets import write_dataset
 from dempref.errors import InputError
-from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
-from dempref.runs import DEMO_SOURCES
-from dempref.simulation import SimulationConfig, SimulationResult, simulate_iter
-from dempref.stopping import COSTS
-from dempref.strategies import STRATEGY_NAMES
-from dempref.tuples import DEFAULT_MAX_TUPLES, tuple_query_set
-from dempref.users import DEFAULT_BETA
+
+if TYPE_CHECKING:
+    from dempref.queries import QuerySet
+    from dempref.simulation import SimulationConfig, SimulationResult
 
 NAME = "simulate"
 HELP = "simulate a user answering queries and report how well the reward is learned"
@@ -205,6 +209,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dempref.datasets import write_dataset
+    from dempref.simulation import SimulationResult, simulate_iter
+
     check_output_file("--json", args.json)
     check_output_file("--data-out", args.data_out)
     config = config_from_args(args)
@@ -252,6 +259,9 @@ def run(args: argparse.Namespace) -> int:
 
 def config_from_args(args: argparse.Namespace) -> SimulationConfig:
     """The :class:`SimulationConfig` the options describe."""
+    from dempref.learner_spec import LearnerSpec
+    from dempref.simulation import SimulationConfig
+
     return SimulationConfig(
         learner=LearnerSpec(
             **reward_settings(args),
@@ -277,6 +287,8 @@ def config_from_args(args: argparse.Namespace) -> SimulationConfig:
 
 def load_query_set(args: argparse.Namespace) -> QuerySet:
     """The query set the options name, with ``--k`` options per query."""
+    from dempref.tuples import tuple_query_set
+
     query_set = _base_query_set(args)
     k = args.k
     if k is None or k == query_set.n_options:
@@ -291,6 +303,8 @@ def load_query_set(args: argparse.Namespace) -> QuerySet:
 
 
 def _base_query_set(args: argparse.Namespace) -> QuerySet:
+    from dempref.queries import QuerySet
+
     if bool(args.features) == bool(args.domain):
         raise InputError("give a query set with --features FILE.npz, or a domain with --domain")
     if args.features:

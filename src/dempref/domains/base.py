@@ -57,6 +57,64 @@ class AuthorsDemo:
     trajectory: Trajectory | None = None
 
 
+@dataclass(frozen=True)
+class Reading:
+    """A feature's value read as a quantity a person knows: Driver's ``lane`` as a distance
+    from a lane centre in lane widths, Fetch's ``goal`` as a distance in metres.
+
+    Features average over a trajectory, so the quantity is the *equivalent* steady value:
+    the one that, held for the whole trajectory, gives that feature (the typical value).
+
+    Attributes:
+        quantity: what is measured, a noun phrase ("distance from a lane centre").
+        unit: the unit written after a number ("lane widths", "m", "°"); may be empty.
+        of: feature values (any shape) -> the quantity, elementwise and monotone.
+        digits: significant digits shown.
+    """
+
+    quantity: str
+    unit: str
+    of: Callable[[np.ndarray], np.ndarray]
+    digits: int = 2
+
+    def format(self, value: float) -> str:
+        """One feature value as its quantity: ``"0.31 lane widths"``, ``"12°"``."""
+        number = float(np.asarray(self.of(np.asarray([value], dtype=np.float64)))[0])
+        shown = f"{number:.{self.digits}g}"
+        return shown + self.unit if self.unit in ("°", "%") else f"{shown} {self.unit}".rstrip()
+
+
+@dataclass(frozen=True)
+class Notable:
+    """Something a person watching a trajectory notices (a crash, leaving the road).
+
+    Attributes:
+        kind: a short key, e.g. ``"crash"``; the same kind in two options is no difference.
+        phrase: what the trajectory does, a verb phrase ("crashes into the other car").
+        time: seconds into the trajectory when it first happens.
+        feature: the feature that says the same, if one does (an explanation that
+            names the event need not name that difference again).
+    """
+
+    kind: str
+    phrase: str
+    time: float
+    feature: str | None = None
+
+
+@dataclass(frozen=True)
+class FeatureWords:
+    """How one feature reads to a person: its name in words, what more and less of it does,
+    and its value as a quantity (:class:`Reading`, or None: then as a rank among the
+    robot's random tries)."""
+
+    feature: str
+    label: str
+    larger: str
+    smaller: str
+    reading: Reading | None = None
+
+
 class Domain(ABC):
     """A simulation domain; subclasses set the class attributes below.
 
@@ -83,6 +141,14 @@ class Domain(ABC):
             smaller value of it does, in plain words (``(larger, smaller)``); the
             app explains queries with them. Features without one get a generic
             phrase.
+        title: the domain's name for a person ("Driver: a car on a highway");
+            default its registry name.
+        display_names: per feature name, the feature in words, a noun phrase
+            ("closeness to the other car"), where the short name would not do.
+        readings: per feature name, its value as a quantity in the domain's units
+            (:class:`Reading`); the app says "best at about 0.3 lane widths from a
+            lane centre" with it. Features without one are read by their rank
+            among the robot's random tries.
         reference_weights: hand-tuned true weights ``(d,)`` of the paper's
             demonstration runs (not normalized), or None when the domain has none.
         feature_map: which of the domain's feature maps this is: ``"default"``
@@ -111,6 +177,9 @@ class Domain(ABC):
     teleoperation: ClassVar[Literal["browser", "server"] | None] = None
     speed: ClassVar[Literal["fast", "slow"]] = "slow"
     phrases: ClassVar[Mapping[str, tuple[str, str]]] = {}
+    title: ClassVar[str] = ""
+    display_names: ClassVar[Mapping[str, str]] = {}
+    readings: ClassVar[Mapping[str, Reading]] = {}
     reference_weights: ClassVar[tuple[float, ...] | None] = None
     feature_map: ClassVar[str] = "default"
     authors_demos: ClassVar[Literal["copies", "independent", "single"] | None] = None
@@ -122,6 +191,22 @@ class Domain(ABC):
         """The domain's registry key: its name, or ``name@feature_map`` for a variant
         (what :func:`make` takes back, and what query-set caches are keyed by)."""
         return domain_key(self.name, self.feature_map)
+
+    # ----- words --------------------------------------------------------------------
+    @classmethod
+    def feature_words(cls, name: str) -> FeatureWords:
+        """How feature ``name`` reads to a person (generic words for a feature the class
+        does not describe)."""
+        label = cls.display_names.get(name, name.replace("_", " "))
+        larger, smaller = cls.phrases.get(
+            name, (f"scores higher on {label}", f"scores lower on {label}")
+        )
+        return FeatureWords(name, label, larger, smaller, cls.readings.get(name))
+
+    def notable(self, trajectory: Trajectory) -> list[Notable]:
+        """What a person watching ``trajectory`` notices (a crash, leaving the road), in the
+        order it happens; none by default."""
+        return []
 
     # ----- sizes -----------------------------------------------------------------
     @property
