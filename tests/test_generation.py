@@ -1,10 +1,13 @@
 """Query-set generation: determinism across jobs and backends, resuming, the cache, the CLI."""
 
+import json
 import multiprocessing
 import os
 import re
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -50,11 +53,11 @@ class CountingChunks:
         self.fail_after = fail_after
         real = REAL_GENERATE_CHUNK
 
-        def counted(domain, seed, index, count):
+        def counted(domain, seed, index, count, **kwargs):
             if self.fail_after is not None and len(self.calls) >= self.fail_after:
                 raise KeyboardInterrupt  # as if the user pressed Ctrl-C
             self.calls.append(index)
-            return real(domain, seed, index, count)
+            return real(domain, seed, index, count, **kwargs)
 
         monkeypatch.setattr(generation, "generate_chunk", counted)
 
@@ -143,6 +146,7 @@ def test_progress_within_a_chunk_leaves_the_set_unchanged(domain, monkeypatch):
     if domain in ("lunar_lander", "tosser", "fetch"):
         pytest.importorskip("mujoco" if domain != "lunar_lander" else "Box2D")
     monkeypatch.setattr(generation, "PROGRESS_BATCH", 10)  # small batches, few rollouts
+    monkeypatch.setattr(generation, "FAST_PROGRESS_BATCH", 10)
     n = generation.PROGRESS_BATCH + 5
     calls = []
     with_progress = generate_query_set(
@@ -257,6 +261,147 @@ def test_stale_cache_is_regenerated(monkeypatch, tmp_path, tamper):
     assert counter.calls == [0]
     assert_same_set(again, good)
     assert_same_set(QuerySet.load(path), good)  # the file was rewritten
+
+
+def count_rollouts(monkeypatch, domain_class):
+    """Trajectories simulated through ``domain_class.batch_features`` (a list of counts)."""
+    counts = []
+    real = domain_class.batch_features
+
+    def counted(self, params):
+        counts.append(len(params))
+        return real(self, params)
+
+    monkeypatch.setattr(domain_class, "batch_features", counted)
+    return counts
+
+
+def test_a_larger_set_simulates_only_what_a_smaller_cached_one_lacks(monkeypatch, tmp_path):
+    from dempref.domains.lds import LDS
+
+    small = cached_query_set("lds", 150, seed=2, jobs=1, cache_dir=tmp_path / "a")
+    counts = count_rollouts(monkeypatch, LDS)
+    large = cached_query_set("lds", 400, seed=2, jobs=1, cache_dir=tmp_path / "a")
+    assert sum(counts) == 2 * (400 - 150)  # two trajectories per query beyond the 150
+    counts.clear()
+    scratch = cached_query_set("lds", 400, seed=2, jobs=1, cache_dir=tmp_path / "b")
+    assert sum(counts) == 2 * 400
+    assert_same_set(large, scratch)
+    np.testing.assert_array_equal(small.features, large.features[:150], strict=True)
+
+
+def test_whole_chunks_of_a_smaller_cached_set_are_taken_as_they_are(monkeypatch, tmp_path):
+    size = generation.DEFAULT_CHUNK_SIZE
+    cached_query_set("lds", size, seed=2, jobs=1, cache_dir=tmp_path / "a")
+    counter = CountingChunks(monkeypatch)
+    large = cached_query_set("lds", 2 * size + 10, seed=2, jobs=1, cache_dir=tmp_path / "a")
+    assert counter.calls == [1, 2]  # chunk 0 came from the cached set
+    scratch = cached_query_set("lds", 2 * size + 10, seed=2, jobs=1, cache_dir=tmp_path / "b")
+    assert_same_set(large, scratch)
+
+
+def test_a_smaller_set_is_cut_from_a_larger_cached_one_without_simulating(monkeypatch, tmp_path):
+    cached_query_set("driver", 500, seed=5, jobs=1, cache_dir=tmp_path / "a")
+    counter = CountingChunks(monkeypatch, fail_after=0)  # any simulation fails the test
+    cut = cached_query_set("driver", 120, seed=5, jobs=1, cache_dir=tmp_path / "a")
+    assert (
+        cut.metadata["n"] == "120"
+        and cache_path("driver", 120, seed=5, cache_dir=tmp_path / "a").is_file()
+    )
+    monkeypatch.undo()
+    scratch = generate_query_set("driver", 120, seed=5, jobs=1)
+    assert_same_set(cut, scratch)
+    assert counter.calls == []
+
+
+# Run in two processes at once by the tests below: build one uncached set, counting the
+# trajectories this process simulated; `slow` seconds of sleep per batch of rollouts.
+_BUILDER = """
+import json, sys, time
+from pathlib import Path
+import numpy as np
+from dempref import generation
+from dempref.domains import domain_class
+domain, n, cache, barrier = sys.argv[1], int(sys.argv[2]), sys.argv[3], Path(sys.argv[4])
+slow = float(sys.argv[5])
+cls = domain_class(domain)
+real, simulated, seen = cls.batch_features, [0], []
+def counted(self, params):
+    simulated[0] += len(params)
+    time.sleep(slow)
+    return real(self, params)
+cls.batch_features = counted
+Path(str(barrier) + f".{sys.argv[6]}").touch()
+while not barrier.exists():
+    time.sleep(0.01)
+query_set = generation.cached_query_set(domain, n, seed=0, jobs=1, cache_dir=cache,
+                                        on_progress=lambda done, total: seen.append(done))
+print(json.dumps({"simulated": simulated[0], "sum": float(query_set.features.sum()),
+                  "progress": seen}))
+"""
+
+
+def _start_builders(tmp_path, domain, n, slows, cache=None):
+    """Start one builder per entry of ``slows``; they ask for the set at the same moment."""
+    tmp_path.mkdir(exist_ok=True)
+    barrier = tmp_path / "go"
+    cache = cache or tmp_path / "cache"
+    processes = []
+    for k, slow in enumerate(slows):
+        argv = [_BUILDER, domain, str(n), str(cache), str(barrier), str(slow), str(k)]
+        processes.append(
+            subprocess.Popen(
+                [sys.executable, "-c", *argv],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        )
+    deadline = time.monotonic() + 120
+    while not all(Path(f"{barrier}.{k}").exists() for k in range(len(slows))):
+        assert time.monotonic() < deadline, [p.stderr.read() for p in processes if p.poll()]
+        time.sleep(0.05)
+    barrier.touch()
+    return processes
+
+
+def test_two_processes_asking_for_one_uncached_set_build_it_once(tmp_path):
+    n = 2 * generation.FAST_PROGRESS_BATCH  # two batches of rollouts (LDS is vectorized)
+    processes = _start_builders(tmp_path, "lds", n, [0.5, 0.5])
+    results = []
+    for process in processes:
+        out, err = process.communicate(timeout=300)
+        assert process.returncode == 0, err
+        results.append(json.loads(out))
+    assert sorted(r["simulated"] for r in results) == [0, 2 * n]  # one built, one waited
+    assert results[0]["sum"] == results[1]["sum"]
+    waiter = next(r for r in results if r["simulated"] == 0)
+    assert waiter["progress"][0] == generation.FAST_PROGRESS_BATCH  # the builder's progress
+    assert sorted(p.name for p in (tmp_path / "cache" / "query-sets").iterdir()) == [
+        f"lds-n{n}-seed0.npz"
+    ]  # no lock, progress or parts left
+
+
+def test_a_waiting_process_builds_the_set_itself_when_the_builder_dies(tmp_path):
+    n = 2 * generation.FAST_PROGRESS_BATCH
+    (builder,) = _start_builders(tmp_path / "a", "lds", n, [5.0], cache=tmp_path / "cache")
+    progress = tmp_path / "cache" / "query-sets" / f"lds-n{n}-seed0.npz.progress"
+    deadline = time.monotonic() + 120
+    while not progress.exists():  # it holds the lock and has simulated one batch
+        assert time.monotonic() < deadline and builder.poll() is None, builder.stderr.read()
+        time.sleep(0.05)
+    (waiter,) = _start_builders(tmp_path / "b", "lds", n, [0.0], cache=tmp_path / "cache")
+    time.sleep(1.0)  # it waits for the lock
+    assert waiter.poll() is None
+    builder.kill()
+    builder.wait(30)
+    out, err = waiter.communicate(timeout=300)
+    assert waiter.returncode == 0, err
+    result = json.loads(out)
+    assert result["progress"][0] == generation.FAST_PROGRESS_BATCH  # the builder's, waiting
+    assert result["simulated"] == 2 * n  # then it built the set itself
+    scratch = generate_query_set("lds", n, seed=0, jobs=1)
+    assert result["sum"] == float(scratch.features.sum())
 
 
 def test_cache_directory_from_env_var_then_home(monkeypatch, tmp_path):

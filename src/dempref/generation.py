@@ -20,13 +20,24 @@ the domain by name, so no simulator object crosses a process boundary. With a
 interrupted run resumes where it stopped.
 
 :func:`cached_query_set` keeps generated sets in a cache directory, one file
-per ``(domain, n, seed)``, so that experiments reuse them.
+per ``(domain, n, seed)``, so that experiments reuse them. A set is cut from a
+larger cached set of the same seed, and a larger one starts from a smaller one
+(only the queries beyond it are simulated). Processes sharing a cache never
+build the same set twice at once: the first takes a lock (``{file}.lock``, an
+OS file lock, released when its process ends however it ends; the file is
+removed when the set is written) and writes its progress next to it
+(``{file}.progress``); the others wait for the file,
+reporting that progress as their own, and build it themselves only if the
+first process died.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import os
+import re
+import time
 import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import closing
@@ -51,7 +62,15 @@ DEFAULT_CHUNK_SIZE = 10_000
 """Queries per chunk. Part of a set's identity: another chunk size gives another set."""
 
 PROGRESS_BATCH = 100
-"""Queries simulated between two progress reports inside a chunk (``on_progress``)."""
+"""Queries simulated between two progress reports inside a chunk (``on_progress``), on a
+domain whose rollouts step a simulator (``Domain.speed == "slow"``)."""
+
+FAST_PROGRESS_BATCH = 2500
+"""The same for a vectorized domain (``Domain.speed == "fast"``): its features are computed
+for a whole batch at once, and batches of 100 queries made Driver 3 times slower."""
+
+WAIT_POLL = 0.25
+"""Seconds between two looks at a set another process is building."""
 
 N_OPTIONS = 2
 """Trajectories per generated query."""
@@ -130,6 +149,12 @@ def chunk_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
 
 
+def progress_batch(domain: Domain) -> int:
+    """Queries simulated between two progress reports on ``domain``
+    (:data:`PROGRESS_BATCH`, or :data:`FAST_PROGRESS_BATCH` for a vectorized domain)."""
+    return FAST_PROGRESS_BATCH if getattr(domain, "speed", "slow") == "fast" else PROGRESS_BATCH
+
+
 def generate_chunk(
     domain: Domain,
     seed: int,
@@ -137,6 +162,7 @@ def generate_chunk(
     count: int,
     *,
     on_progress: Callable[[int], None] | None = None,
+    known: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Queries of chunk ``index``: ``count`` pairs of trajectories uniform in the box.
 
@@ -146,24 +172,36 @@ def generate_chunk(
         index: the chunk's index, which selects its child seed.
         count: queries in the chunk.
         on_progress: called as ``on_progress(n_done)`` with the queries of this chunk
-            simulated so far, every :data:`PROGRESS_BATCH` queries (the trajectories
+            simulated so far, every :func:`progress_batch` queries (the trajectories
             are then simulated in batches of that size; each one's features are the
             same either way).
+        known: the chunk's first queries, ``(queries (k, 2, d), params (k, 2,
+            n_params))``, from a smaller set of the same seed: they are not simulated
+            again (used only if their parameters are this chunk's first ones).
 
     Returns:
         ``queries`` ``(count, 2, d)`` features and ``params`` ``(count, 2, n_params)``.
     """
     p = domain.n_params
     params = domain.sample_params(N_OPTIONS * count, rng=chunk_rng(seed, index))
+    first = 0
+    parts = []
+    if known is not None:
+        known_queries, known_params = known
+        k = min(len(known_params), count)
+        if np.array_equal(known_params[:k].reshape(-1, p), params[: N_OPTIONS * k]):
+            parts.append(np.asarray(known_queries[:k]).reshape(-1, domain.d))
+            first = N_OPTIONS * k
     if on_progress is None:
-        features = domain.batch_features(params)
+        parts.append(domain.batch_features(params[first:]))
     else:
-        step = N_OPTIONS * PROGRESS_BATCH
-        parts = []
-        for start in range(0, len(params), step):
+        step = N_OPTIONS * progress_batch(domain)
+        if first:
+            on_progress(first // N_OPTIONS)
+        for start in range(first, len(params), step):
             parts.append(domain.batch_features(params[start : start + step]))
             on_progress(min(start + step, len(params)) // N_OPTIONS)
-        features = np.concatenate(parts)
+    features = np.concatenate([part for part in parts if len(part)] or [np.empty((0, domain.d))])
     return features.reshape(count, N_OPTIONS, domain.d), params.reshape(count, N_OPTIONS, p)
 
 
@@ -171,12 +209,18 @@ def generate_chunk(
 _WORKER_DOMAINS: dict[str, Domain] = {}
 
 
-def _chunk_task(domain_name: str, seed: int, index: int, count: int) -> tuple[Any, ...]:
+def _chunk_task(
+    domain_name: str,
+    seed: int,
+    index: int,
+    count: int,
+    known: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[Any, ...]:
     """Worker entry point: build the domain once per process, by name, then one chunk."""
     domain = _WORKER_DOMAINS.get(domain_name)
     if domain is None:
         domain = _WORKER_DOMAINS[domain_name] = make(domain_name)
-    return (index, *generate_chunk(domain, seed, index, count))
+    return (index, *generate_chunk(domain, seed, index, count, known=known))
 
 
 # ----- chunk files -----------------------------------------------------------------------------
@@ -276,6 +320,7 @@ def iter_generation(
     work_dir: str | os.PathLike | None = None,
     address: str | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    prefix: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Iterator[ChunkDone | QuerySet]:
     """Generate a query set: an iterator of a :class:`ChunkDone` per chunk, then the set.
 
@@ -302,6 +347,10 @@ def iter_generation(
         on_progress: called as ``on_progress(n_done, n)`` while chunks computed in
             this process advance (every :data:`PROGRESS_BATCH` queries; with worker
             processes or Ray, once per chunk), for a progress bar within a chunk.
+        prefix: ``(queries (k, 2, d), params (k, 2, n_params))``, the first ``k``
+            queries of this set (a smaller set of the same domain, seed and chunk
+            size): they are taken instead of simulated (chunks they cover whole are
+            yielded with ``resumed=True``).
 
     Returns:
         an iterator of :class:`ChunkDone`, one per chunk, then the
@@ -320,7 +369,9 @@ def iter_generation(
     _check_arguments(domain, n, seed, jobs, backend, chunk_size, address)
     if backend == "ray":
         parallel.import_ray()
-    return _generate(domain, n, seed, jobs, backend, chunk_size, work_dir, address, on_progress)
+    return _generate(
+        domain, n, seed, jobs, backend, chunk_size, work_dir, address, on_progress, prefix
+    )
 
 
 def _generate(
@@ -333,6 +384,7 @@ def _generate(
     work_dir: str | os.PathLike | None,
     address: str | None,
     on_progress: Callable[[int, int], None] | None = None,
+    prefix: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Iterator[ChunkDone | QuerySet]:
     model = make(domain)
     try:
@@ -352,14 +404,23 @@ def _generate(
             params[start : start + len(chunk_params)] = chunk_params
             stored[index] = True
 
+        n_known = 0 if prefix is None else min(len(prefix[0]), n)
+        known: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         n_done, todo = 0, []
         for index in range(plan.n_chunks):
             found = None if folder is None else _read_chunk(plan, folder, index, shape)
+            start, count = index * chunk_size, plan.count(index)
+            if found is None and prefix is not None and start < n_known:
+                part = (prefix[0][start : start + count], prefix[1][start : start + count])
+                if len(part[0]) == count and _is_chunk_start(model, plan, index, part[1]):
+                    found = part
+                else:
+                    known[index] = part  # its first queries; the rest is simulated
             if found is None:
                 todo.append(index)
                 continue
             store(index, *found)
-            n_done += plan.count(index)
+            n_done += count
             yield ChunkDone(index, n_done, n, resumed=True)
 
         reported, done_before = n_done, n_done
@@ -374,7 +435,7 @@ def _generate(
             report(done_before + k)
 
         results = _chunks(
-            plan, todo, backend, jobs, address, model, within if on_progress else None
+            plan, todo, backend, jobs, address, model, within if on_progress else None, known
         )
         # closing() stops the workers at once if we stop early (an error, or
         # the caller closing this generator), instead of whenever it is collected.
@@ -406,20 +467,31 @@ def _chunks(
     address: str | None,
     model: Domain,
     within: Callable[[int], None] | None = None,
+    known: dict[int, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """Chunks ``(index, queries, params)`` as they finish, by :func:`dempref.parallel.run_tasks`;
     in this process when one local worker would do, reporting ``within(n_done_in_chunk)``
-    as each chunk advances."""
+    as each chunk advances. ``known``: the first queries of some chunks, not simulated."""
+    known = known or {}
     if backend == "local" and parallel.n_local_workers(jobs, len(todo)) <= 1:
         for index in todo:
-            extra = {} if within is None else {"on_progress": within}
+            extra: dict[str, Any] = {"known": known.get(index)}
+            if within is not None:
+                extra["on_progress"] = within
             yield (index, *generate_chunk(model, plan.seed, index, plan.count(index), **extra))
         return
-    tasks = [(plan.domain, plan.seed, index, plan.count(index)) for index in todo]
+    tasks = [(plan.domain, plan.seed, index, plan.count(index), known.get(index)) for index in todo]
     results = parallel.run_tasks(_chunk_task, tasks, backend=backend, jobs=jobs, address=address)
     with closing(results):
         for _, chunk in results:
             yield chunk
+
+
+def _is_chunk_start(model: Domain, plan: _Plan, index: int, params: np.ndarray) -> bool:
+    """Whether ``params`` ``(k, 2, n_params)`` are the first ``k`` queries' parameters of
+    chunk ``index`` of ``plan`` (drawing them costs nothing next to simulating them)."""
+    drawn = model.sample_params(N_OPTIONS * len(params), rng=chunk_rng(plan.seed, index))
+    return np.array_equal(drawn, np.asarray(params).reshape(-1, model.n_params))
 
 
 def generate_query_set(
@@ -434,11 +506,12 @@ def generate_query_set(
     on_chunk: Callable[[int, int], None] | None = None,
     address: str | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    prefix: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> QuerySet:
     """Generate ``n`` random two-option queries of ``domain``; :func:`iter_generation` drained.
 
     Args:
-        domain, n, seed, jobs, backend, chunk_size, work_dir, address, on_progress:
+        domain, n, seed, jobs, backend, chunk_size, work_dir, address, on_progress, prefix:
             as for :func:`iter_generation`.
         on_chunk: called as ``on_chunk(n_done, n)`` after every chunk
             (queries done so far, resumed ones included, and the total).
@@ -457,6 +530,7 @@ def generate_query_set(
         work_dir=work_dir,
         address=address,
         on_progress=on_progress,
+        prefix=prefix,
     ):
         if isinstance(item, QuerySet):
             return item
@@ -505,9 +579,16 @@ def cached_query_set(
 
     The file is :func:`cache_path`; a cached file is used only if
     :func:`is_valid_set` accepts it (it was written by this dempref version
-    for these arguments), and is regenerated otherwise. Generation resumes
-    from ``{file}.parts/`` if an earlier one was interrupted; the parts are
-    removed once the file is written.
+    for these arguments), and is regenerated otherwise. A valid cached set of
+    the same domain and seed with more queries gives this one by its first
+    ``n`` queries (nothing is simulated); one with fewer gives its first
+    queries (only the rest is simulated). Generation resumes from
+    ``{file}.parts/`` if an earlier one was interrupted; the parts are removed
+    once the file is written.
+
+    Another process building the same file meanwhile is waited for (see the
+    module docstring): its progress is reported to ``on_progress``, and the
+    file it writes is returned.
 
     Args:
         domain, n, seed, jobs: as for :func:`generate_query_set` (local backend).
@@ -520,26 +601,168 @@ def cached_query_set(
         the set, ``features`` ``(n, 2, d)`` and ``params`` ``(n, 2, n_params)``.
     """
     _check_arguments(domain, n, seed, jobs, "local", DEFAULT_CHUNK_SIZE, None)
+    path = cache_path(domain, n, seed=seed, cache_dir=cache_dir)
     model = make(domain)
     try:
-        path = cache_path(domain, n, seed=seed, cache_dir=cache_dir)
-        if path.is_file():
+        found = _load_valid(path, model, n, seed)
+        if found is not None:
+            return found
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with _SetLock(path, on_progress):
+            found = _load_valid(path, model, n, seed)  # written while we waited
+            if found is not None:
+                return found
+            larger, smaller = _cached_neighbours(path, model, n, seed)
+            if larger is not None:  # the first n queries of a larger set are this set
+                query_set = QuerySet.from_queries(
+                    larger.features[:n],
+                    params=larger.params[:n],
+                    names=larger.names,
+                    metadata=_Plan(
+                        domain, n, seed, DEFAULT_CHUNK_SIZE, dempref_version()
+                    ).set_metadata(),
+                )
+                save_query_set(query_set, path)
+                return query_set
+            prefix = None if smaller is None else (smaller.features, smaller.params)
+            del smaller
+            parts = path.with_name(path.name + ".parts")
+            progress_file = _progress_path(path)
+
+            def report(done: int, total: int) -> None:
+                _write_progress(progress_file, done, total)
+                if on_progress is not None:
+                    on_progress(done, total)
+
             try:
-                cached = QuerySet.load(path)
-            except InputError:
-                cached = None  # unreadable: generate it again
-            if cached is not None and is_valid_set(cached, model, n, seed=seed):
-                return cached
+                query_set = generate_query_set(
+                    domain,
+                    n,
+                    seed=seed,
+                    jobs=jobs,
+                    work_dir=parts,
+                    on_chunk=on_chunk,
+                    on_progress=report,
+                    prefix=prefix,
+                )
+                save_query_set(query_set, path)
+            finally:
+                progress_file.unlink(missing_ok=True)
+            remove_work_dir(parts)
+            return query_set
     finally:
         model.close()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    parts = path.with_name(path.name + ".parts")
-    query_set = generate_query_set(
-        domain, n, seed=seed, jobs=jobs, work_dir=parts, on_chunk=on_chunk, on_progress=on_progress
-    )
-    save_query_set(query_set, path)
-    remove_work_dir(parts)
-    return query_set
+
+
+def _load_valid(path: Path, model: Domain, n: int, seed: int) -> QuerySet | None:
+    """The set in ``path`` if it is the generated set of ``(model, n, seed)``, else None."""
+    if not path.is_file():
+        return None
+    try:
+        cached = QuerySet.load(path)
+    except InputError:
+        return None  # unreadable: generate it again
+    return cached if is_valid_set(cached, model, n, seed=seed) else None
+
+
+def _cached_neighbours(
+    path: Path, model: Domain, n: int, seed: int
+) -> tuple[QuerySet | None, QuerySet | None]:
+    """The smallest valid cached set of the same domain and seed with more than ``n``
+    queries, else the largest with fewer (``(larger, None)``, ``(None, smaller)``, or
+    ``(None, None)``)."""
+    pattern = re.compile(rf"^{re.escape(model.name)}-n(\d+)-seed{seed}\.npz$")
+    sizes = []
+    for file in path.parent.glob(f"{model.name}-n*-seed{seed}.npz"):
+        match = pattern.match(file.name)
+        if match is not None and int(match.group(1)) != n:
+            sizes.append(int(match.group(1)))
+    larger = sorted(size for size in sizes if size > n)
+    smaller = sorted((size for size in sizes if size < n), reverse=True)
+    for size in larger:
+        other = cache_path(model.name, size, seed=seed, cache_dir=path.parents[1])
+        found = _load_valid(other, model, size, seed)
+        if found is not None:
+            return found, None
+    for size in smaller:
+        other = cache_path(model.name, size, seed=seed, cache_dir=path.parents[1])
+        found = _load_valid(other, model, size, seed)
+        if found is not None:
+            return None, found
+    return None, None
+
+
+def _progress_path(path: Path) -> Path:
+    return path.with_name(path.name + ".progress")
+
+
+def _write_progress(progress_file: Path, done: int, total: int) -> None:
+    text = json.dumps({"n_done": int(done), "n_total": int(total), "pid": os.getpid()})
+    try:
+        files.atomic_write_text(progress_file, text)
+    except OSError:
+        pass  # progress is a courtesy to waiting processes; the build goes on
+
+
+def _read_progress(progress_file: Path) -> tuple[int, int] | None:
+    try:
+        data = json.loads(progress_file.read_text())
+        return int(data["n_done"]), int(data["n_total"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+class _SetLock:
+    """An exclusive OS lock on ``{file}.lock`` for building one cached set.
+
+    Entering waits for the lock, reporting the holder's progress file to
+    ``on_progress`` meanwhile; the lock is released on exit, or by the OS when
+    the process ends. Without ``fcntl`` (not POSIX) nothing is locked.
+    """
+
+    def __init__(self, path: Path, on_progress: Callable[[int, int], None] | None) -> None:
+        self.path = path.with_name(path.name + ".lock")
+        self.progress_file = _progress_path(path)
+        self.on_progress = on_progress
+        self._file: Any = None
+
+    def __enter__(self) -> _SetLock:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        last = None
+        while True:
+            handle = open(self.path, "a+b")  # noqa: SIM115 - held until __exit__
+            try:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                seen = _read_progress(self.progress_file)
+                if seen is not None and seen != last and self.on_progress is not None:
+                    last = seen
+                    self.on_progress(*seen)
+                time.sleep(WAIT_POLL)
+                continue
+            except BaseException:
+                handle.close()
+                raise
+            # The holder removes the file before it lets go: a lock taken on a removed
+            # file is no lock, so look again.
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(handle.fileno()).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._file = handle
+                return self
+            handle.close()
+
+    def __exit__(self, *exc: object) -> None:
+        if self._file is not None:
+            self.path.unlink(missing_ok=True)  # while locked: see __enter__
+            self._file.close()  # releases the lock
+            self._file = None
 
 
 def save_query_set(query_set: QuerySet, path: str | os.PathLike, *, compress: bool = False) -> Path:

@@ -238,3 +238,68 @@ def test_close_is_idempotent():
     domain.render(domain.rollout([0.0]))
     domain.close()
     domain.close()
+
+
+def wrapped_rollout(domain, params):
+    """States, terminated, truncated of ``params`` by stepping a fresh ``make_env()``,
+    every wrapper of its chain included (the reference for the rollouts' shortcut)."""
+    _, controls = domain.split_params(domain.check_params(params))
+    env = domain.make_env()
+    try:
+        observation, _ = env.reset(seed=domain.seed)
+        states, terminated, truncated = [domain._observation(observation)], False, False
+        for action in controls[0].astype(domain.action_dtype):
+            observation, _, terminated, truncated, _ = env.step(action)
+            states.append(domain._observation(observation))
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    return np.stack(states), terminated, truncated
+
+
+class Doubled(gym.ActionWrapper):
+    """A wrapper that changes the trajectory: it must stay in the rollouts."""
+
+    def action(self, action):
+        return np.clip(2 * action, -1, 1)
+
+
+def make_wrapped_case(name):
+    if name == "pendulum-time-limit":  # TimeLimit ends it before the horizon
+        return GymDomain(
+            "Pendulum-v1", pendulum_features, ("a", "b"), horizon=20, n_chunks=4, seed=5,
+            env_kwargs={"max_episode_steps": 13},
+        )  # fmt: skip
+    if name == "own-wrapper":
+        return GymDomain(
+            lambda render_mode=None: Doubled(Walk(render_mode)), walk_features, ("end", "n"),
+            horizon=30, n_chunks=3, seed=1,
+        )  # fmt: skip
+    pytest.importorskip("Box2D")
+    from dempref.domains import make
+
+    return make("lunar_lander")
+
+
+@pytest.mark.parametrize("name", ["pendulum-time-limit", "own-wrapper", "lunar_lander"])
+def test_rollouts_past_the_passive_wrappers_are_those_of_the_wrapped_env(name):
+    """Rollouts step the env under TimeLimit, OrderEnforcing and PassiveEnvChecker (with the
+    time limit applied by the rollout): the same states, ends and features, on fixed seeds."""
+    domain = make_wrapped_case(name)
+    try:
+        params = domain.sample_params(12, rng=np.random.default_rng(11))
+        ends = set()
+        for row in params:
+            states, terminated, truncated = wrapped_rollout(domain, row)
+            trajectory = domain.rollout(row)
+            np.testing.assert_array_equal(trajectory.states, states)
+            end = (trajectory.extra["terminated"], trajectory.extra["truncated"])
+            assert end == (terminated, truncated)
+            ends.add(end)
+        if name == "pendulum-time-limit":
+            assert ends == {(False, True)}
+        reference = [domain.trajectory_features(domain.rollout(row)) for row in params]
+        np.testing.assert_array_equal(domain.batch_features(params), np.stack(reference))
+    finally:
+        domain.close()

@@ -127,6 +127,7 @@ class GymDomain(Domain):
 
         self._env = self.make_env(render_mode=None)
         self._render_env: gymnasium.Env | None = None
+        self._core, self._max_steps = _passive_core(self._env)
         try:
             self._check_spaces()
             self.dt = float(dt) if dt is not None else _env_dt(self._env)
@@ -206,22 +207,33 @@ class GymDomain(Domain):
         return self._rollout(self.check_controls(controls, allow_short=True))
 
     def _rollout(self, controls: np.ndarray) -> Trajectory:
-        """Roll out validated ``controls`` ``(n_steps, act_dim)`` in the rollout env."""
-        env = self._env
+        """Roll out validated ``controls`` ``(n_steps, act_dim)`` in the rollout env.
+
+        Steps the environment under Gymnasium's passive wrappers (see
+        :func:`_passive_core`), with the time limit of ``TimeLimit`` applied here:
+        the same trajectory as stepping the wrapped environment, without a wrapper
+        call per step.
+        """
+        env, max_steps = self._core, self._max_steps
         observation, _ = env.reset(seed=self.seed)
-        observations = [self._observation(observation)]
+        observations = [observation]
         rewards = []
         terminated = truncated = False
         actions = controls.astype(self.action_dtype)
-        for action in actions:
+        for count, action in enumerate(actions, start=1):
             observation, reward, terminated, truncated, _ = env.step(action)
-            observations.append(self._observation(observation))
+            truncated = truncated or (max_steps is not None and count >= max_steps)
+            observations.append(observation)
             rewards.append(float(reward))
             if terminated or truncated:
                 break
         n_steps = len(rewards)
+        if isinstance(self._observation_space, spaces.Box):
+            states = np.asarray(observations, dtype=np.float64).reshape(len(observations), -1)
+        else:
+            states = np.stack([self._observation(o) for o in observations])
         return Trajectory(
-            states=np.stack(observations),
+            states=states,
             controls=controls[:n_steps].copy(),
             extra={
                 "rewards": np.asarray(rewards),
@@ -293,12 +305,13 @@ class GymDomain(Domain):
     # Simulators do not pickle; a copy sent to a worker process makes its own.
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        state["_env"] = state["_render_env"] = None
+        state["_env"] = state["_render_env"] = state["_core"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._env = self.make_env(render_mode=None)
+        self._core, self._max_steps = _passive_core(self._env)
 
     def close(self) -> None:
         """Close the rollout and render environments."""
@@ -307,6 +320,7 @@ class GymDomain(Domain):
             if env is not None:
                 env.close()
                 setattr(self, attribute, None)
+        self._core = None
 
 
 def _check_feature_names(feature_names: Any) -> tuple[str, ...]:
@@ -324,6 +338,33 @@ def _check_feature_names(feature_names: Any) -> tuple[str, ...]:
         duplicates = sorted({n for n in names if names.count(n) > 1})
         raise InputError(f"`feature_names` must be unique; {duplicates} appear more than once.")
     return names
+
+
+_PASSIVE_WRAPPERS = (
+    gymnasium.wrappers.TimeLimit,
+    gymnasium.wrappers.OrderEnforcing,
+    gymnasium.wrappers.PassiveEnvChecker,
+)
+"""Wrappers of ``gymnasium.make`` that never change a trajectory: the time limit (applied
+by the rollout itself), the reset-before-step check and the API checker."""
+
+
+def _passive_core(env: gymnasium.Env) -> tuple[gymnasium.Env, int | None]:
+    """The environment under the outer :data:`_PASSIVE_WRAPPERS` of ``env``, and the
+    smallest ``max_episode_steps`` of the time limits among them (None: no limit).
+
+    A rollout steps it directly: on Lunar Lander these wrappers cost a few percent of
+    each step, and the checker's first-step checks run at every reset of a new
+    wrapper chain. Any other wrapper (an observation or action wrapper of a factory)
+    stays, with everything inside it.
+    """
+    limit = None
+    while isinstance(env, _PASSIVE_WRAPPERS):
+        if isinstance(env, gymnasium.wrappers.TimeLimit):
+            steps = env._max_episode_steps
+            limit = steps if limit is None else min(limit, steps)
+        env = env.env
+    return env, limit
 
 
 def _env_dt(env: gymnasium.Env) -> float:
