@@ -765,6 +765,119 @@ class _SetLock:
             self._file = None
 
 
+# ----- trajectory sets built in stages ----------------------------------------------------------
+def colex_pairs(k: Any) -> np.ndarray:
+    """Pairs ``(i, j)``, ``i < j``, at positions ``k`` of the colexicographic order
+    ``(0, 1), (0, 2), (1, 2), (0, 3), ...`` (``k = j (j - 1) / 2 + i``): the pairs of the
+    first ``m`` trajectories are its first ``m (m - 1) / 2``, whatever ``m``.
+
+    Args:
+        k: non-negative integer positions, any shape.
+
+    Returns:
+        ``k.shape + (2,)`` int64.
+    """
+    k = np.asarray(k, dtype=np.int64)
+    j = np.floor((1 + np.sqrt(1 + 8 * k.astype(np.float64))) / 2).astype(np.int64)
+    j = np.where(j * (j - 1) // 2 > k, j - 1, j)  # float rounding, either way
+    j = np.where((j + 1) * j // 2 <= k, j + 1, j)
+    return np.stack([k - j * (j - 1) // 2, j], axis=-1)
+
+
+def nested_pairs(n_first: int, n_trajectories: int, n_pairs: int, *, seed: int) -> np.ndarray:
+    """The candidate pairs of a trajectory set that grows from ``n_first`` trajectories.
+
+    All ``n_first (n_first - 1) / 2`` pairs of the first ``n_first`` trajectories
+    first (colexicographic order, :func:`colex_pairs`), then ``n_pairs`` minus those
+    distinct pairs drawn uniformly among the pairs that involve a later trajectory,
+    in colexicographic order. So the set of the first ``n_first`` trajectories is a
+    prefix of the grown one: a query or trajectory index means the same in both.
+
+    Args:
+        n_first: trajectories of the first set (all its pairs are kept).
+        n_trajectories: trajectories of the grown set, at least ``n_first``.
+        n_pairs: pairs of the grown set, from ``C(n_first, 2)`` to ``C(n_trajectories, 2)``.
+        seed: seed of the draw (with the sizes: the same arguments, the same pairs).
+
+    Returns:
+        ``(n_pairs, 2)`` int64 trajectory indices, ``i < j``.
+    """
+    first = n_first * (n_first - 1) // 2
+    total = n_trajectories * (n_trajectories - 1) // 2
+    if not (2 <= n_first <= n_trajectories and first <= n_pairs <= total):
+        raise InputError(
+            f"`n_pairs` must lie between C(n_first, 2) = {first} and C(n_trajectories, 2) = "
+            f"{total} with 2 <= n_first <= n_trajectories; got n_first={n_first}, "
+            f"n_trajectories={n_trajectories}, n_pairs={n_pairs}."
+        )
+    extra = n_pairs - first
+    rng = np.random.default_rng([seed, n_first, n_trajectories, n_pairs])
+    if extra == total - first:
+        chosen = np.arange(first, total, dtype=np.int64)
+    else:
+        chosen = np.unique(rng.integers(first, total, size=extra))
+        while len(chosen) < extra:
+            more = rng.integers(first, total, size=extra - len(chosen))
+            chosen = np.unique(np.concatenate([chosen, more]))
+    return colex_pairs(np.concatenate([np.arange(first, dtype=np.int64), chosen]))
+
+
+def cached_trajectory_set(
+    domain: str,
+    n_trajectories: int,
+    n_pairs: int,
+    *,
+    n_first: int,
+    seed: int = 0,
+    cache_dir: str | os.PathLike | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
+) -> QuerySet:
+    """A trajectory set of ``domain`` whose candidates are pairs (:func:`nested_pairs`).
+
+    Its trajectories are the first ``n_trajectories`` of the generated set of
+    ``ceil(n_trajectories / 2)`` queries of ``seed`` (:func:`cached_query_set`, so
+    cached and shared between processes as that set is): a set with more
+    trajectories simulates only the ones beyond, and its first ``n_first``
+    trajectories with all their pairs are the set of ``n_first`` trajectories.
+
+    Args:
+        domain: a registered domain.
+        n_trajectories, n_pairs, n_first: sizes, as for :func:`nested_pairs`.
+        seed: seed of the trajectories and of the pairs.
+        cache_dir: the cache directory; default :func:`dempref.files.cache_dir`.
+        on_progress: ``on_progress(n_done, n_trajectories)`` in trajectories simulated
+            (not called when the trajectories are cached).
+
+    Returns:
+        a :class:`~dempref.queries.QuerySet` of ``features`` ``(n_trajectories, d)``,
+        ``params`` ``(n_trajectories, n_params)`` and ``pairs`` ``(n_pairs, 2)``.
+    """
+    check_positive_int("n_trajectories", n_trajectories, minimum=2)
+    pairs = nested_pairs(n_first, n_trajectories, n_pairs, seed=seed)
+    n_queries = -(-n_trajectories // N_OPTIONS)
+
+    def progress(done: int, total: int) -> None:
+        if on_progress is not None:
+            on_progress(min(N_OPTIONS * done, n_trajectories), n_trajectories)
+
+    queries = cached_query_set(
+        domain, n_queries, seed=seed, jobs=1, cache_dir=cache_dir, on_progress=progress
+    )
+    d, p = queries.d, queries.params.shape[-1]
+    return QuerySet.from_features(
+        queries.features.reshape(-1, d)[:n_trajectories],
+        params=queries.params.reshape(-1, p)[:n_trajectories],
+        names=queries.names,
+        pairs=pairs,
+        metadata={
+            **queries.metadata,
+            "n": str(n_pairs),
+            "trajectories": str(n_trajectories),
+            "first": str(n_first),
+        },
+    )
+
+
 def save_query_set(query_set: QuerySet, path: str | os.PathLike, *, compress: bool = False) -> Path:
     """Write ``query_set`` to ``path`` atomically, creating its folder; safe against a
     concurrent writer of the same file (each writes its own temporary file).

@@ -34,26 +34,66 @@ def wait_ready(client, domain, timeout=120):
     raise AssertionError("the preparation did not finish")
 
 
-def test_a_physics_set_is_prepared_with_the_generators_progress(make_client, tmp_path, monkeypatch):
+def test_a_physics_set_is_prepared_in_stages_with_the_generators_progress(
+    make_client, tmp_path, monkeypatch
+):
     pytest.importorskip("Box2D")
+    from dempref.app import preparation
+    from dempref.app.preparation import Stage
+
+    monkeypatch.setattr(preparation, "FIRST_TRAJECTORIES", 20)  # 190 pairs, then 300
     seen = []
-    original = Preparation.progress
+    original = Stage.progress
 
     def record(self, n_done, n_total):
-        seen.append((n_done, n_total))
+        seen.append((self.n_trajectories, n_done, n_total))
         original(self, n_done, n_total)
 
-    monkeypatch.setattr(Preparation, "progress", record)
+    monkeypatch.setattr(Stage, "progress", record)
     client = make_client(cache_dir=tmp_path / "fresh", sim_queries=150)
     assert client.get("/api/domains").json()["ready"]["lunar_lander"] is False
     status = wait_ready(client, "lunar_lander")
-    assert status["ready"] and (status["n_done"], status["n_total"]) == (150, 150)
-    assert seen == [(100, 150), (150, 150)]  # every 100 queries, from inside the chunk
+    assert status["ready"] and status["unit"] == "trajectories"
+    assert (status["n_done"], status["n_total"], status["n_queries"]) == (20, 20, 190)
     assert client.get("/api/domains").json()["ready"]["lunar_lander"] is True
-    again = client.post("/api/preparations", json={"domain": "lunar_lander"}).json()
-    assert again["ready"] and again["elapsed"] == status["elapsed"]  # built once
     created = client.post("/api/sessions", json={"domain": "lunar_lander"})
-    assert created.status_code == 201
+    assert created.status_code == 201  # on the first stage, the full one still building
+    deadline = time.monotonic() + 120
+    full = status
+    while not full["full_ready"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+        full = client.post("/api/preparations", json={"domain": "lunar_lander"}).json()
+    assert [(s["trajectories"], s["queries"], s["ready"]) for s in full["stages"]] == [
+        (20, 190, True),
+        (300, 300, True),
+    ]
+    assert full["elapsed"] == status["elapsed"]  # the first stage's build, done once
+    # The first stage's progress, then the full one's: it starts from the first 20 tries
+    # (not simulated again), then every 100 queries simulated (200 trajectories).
+    assert seen == [(20, 20, 20), (300, 20, 300), (300, 220, 300), (300, 300, 300)]
+
+
+def test_a_robot_whose_extra_is_missing_says_so_at_once_and_each_time(make_client, monkeypatch):
+    from dempref.app import resources
+    from dempref.errors import DependencyNotInstalled
+
+    real = resources.domain_class
+
+    def without_mujoco(name):
+        if name in ("tosser", "fetch"):
+            raise DependencyNotInstalled("mujoco", "domains")
+        return real(name)
+
+    monkeypatch.setattr(resources, "domain_class", without_mujoco)
+    client = make_client()
+    for _ in range(3):  # the first answer says it, and so does every poll after it
+        status = client.post("/api/preparations", json={"domain": "fetch"}).json()
+        assert status["failed"] and not status["ready"]
+        assert 'pip install "dempref[domains]"' in status["error"]
+    created = client.post("/api/sessions", json={"domain": "tosser"})
+    assert created.status_code == 400
+    assert 'pip install "dempref[domains]"' in created.json()["detail"]
 
 
 def test_a_failed_build_says_why_and_is_tried_again(make_client, monkeypatch, tmp_path):

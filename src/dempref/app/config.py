@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from dempref.app.errors import BadRequest
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
+from dempref.app.preparation import query_stages
 from dempref.app.store import Store
 from dempref.belief import DEMO_LIKELIHOODS
 from dempref.choice import CHOICE_MODELS, make_choice_model
@@ -146,9 +147,11 @@ class Offer:
 
     Attributes:
         domains: the domains new sessions may use.
-        n_queries: size of a domain's generated query set.
-        sim_queries: at most this many candidates for slow domains
-            (``Domain.speed == "slow"``), whose rollouts step a simulator.
+        n_queries: size of a domain's generated query set (slow domains: at most this
+            many pairs of their trajectories).
+        sim_queries: slow domains (``Domain.speed == "slow"``, whose rollouts step a
+            simulator) simulate ``2 * sim_queries`` trajectories, in stages
+            (:func:`~dempref.app.preparation.query_stages`).
         query_seed: seed of the generated query sets.
     """
 
@@ -198,9 +201,14 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
     except InputError as exc:
         raise BadRequest(str(exc)) from None
     fast = domain.startswith(UPLOAD_PREFIX) or domain_facts(domain).speed == "fast"
-    config.setdefault(
-        "n_queries", offer.n_queries if fast else min(offer.n_queries, offer.sim_queries)
-    )
+    if fast:
+        config.setdefault("n_queries", offer.n_queries)
+    elif "n_queries" not in config:
+        # A simulator's candidates grow in stages: a session starts on the first
+        # (dempref.app.resources). Sessions stored before stages have one set of
+        # n_queries independent queries, and keep it.
+        config["stages"] = query_stages(offer.n_queries, offer.sim_queries)
+        config["n_queries"] = config["stages"][-1]["queries"]
     config.setdefault("query_seed", offer.query_seed)
     config.setdefault("seed", secrets.randbelow(2**31))
     return config

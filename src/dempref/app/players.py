@@ -108,17 +108,13 @@ class Players:
         name = config["domain"]
         domain = self.resources.domain(name)
         kind, number = key[0], int(key[1:])
+        if kind == "t":  # (its set may still be loading: not under the simulator's lock)
+            params = self.resources.trajectory_params(config, number)
+            if params is None:
+                raise MediaMissing(f"media {key!r} does not exist.")
+            with self.resources.domain_lock(name):
+                return domain.rollout(params)
         with self.resources.domain_lock(name):
-            if kind == "t":
-                params = self.resources.query_set(config).params
-                if params is None:
-                    raise MediaMissing(
-                        f"media {key!r}: this query set has no trajectory parameters."
-                    )
-                flat = params.reshape(-1, params.shape[-1])
-                if not 0 <= number < len(flat):
-                    raise MediaMissing(f"media {key!r} does not exist.")
-                return domain.rollout(flat[number])
             if kind == "d":
                 payload = self._demonstration(session_id, key)
                 if payload["source"] == "params":

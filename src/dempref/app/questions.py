@@ -9,6 +9,12 @@ question for each possible answer is computed and rendered ahead of time
 exactly what computing it then would give. A session ends when its budget is
 spent, its query set is exhausted, the stopping rule says so, or the person
 stops.
+
+A session whose query set grows in stages (:mod:`dempref.app.resources`) moves
+to the last stage built whenever a new question is chosen (on demand or ahead
+of time), by replaying its log over that stage
+(:meth:`~dempref.app.replay.SessionLog.learner_at`); the question and its
+answer record the stage they came from.
 """
 
 from __future__ import annotations
@@ -100,8 +106,12 @@ class Questions:
         or finish the session."""
         ahead = self.speculator.claim(live.id, live.n_events, None, None)
         if ahead is not None:
-            _, selection, reason = ahead
+            learner, selection, reason, stage = ahead
+            if learner is not None:  # it moved to a later stage
+                learner.n_threads = self.selection_threads
+                live.learner, live.stage = learner, stage
         else:
+            self.log.upgrade(live)
             selection, reason = next_query(live.learner, live.config, live.n_answers, live.n_events)
         return self._settle(live, selection, reason)
 
@@ -125,6 +135,8 @@ class Questions:
             "objective": selection.objective,
             "shown_at": None,
         }
+        if live.config.get("stages"):
+            pending["stage"] = live.stage  # the set it came from, for the replay
         query_id = f"q{live.n_events + 1}-{selection.index}"
         self.store.set_pending(live.id, query_id, pending)
         # Serve what is stored: the first query chosen for this position, by any process.
@@ -173,8 +185,20 @@ class Questions:
                 "stops_by_itself": bool(
                     live.learner.strategy.supports_stopping and config["cost"] > 0
                 ),
+                "candidates": self._candidates(live),
             },
         }
+
+    def _candidates(self, live: Live) -> dict[str, Any]:
+        """How many candidates the question was chosen from, and the progress of a later
+        stage of the query set while it is being simulated (``growing``)."""
+        found = {"n_queries": len(live.learner.query_set), "growing": False}
+        preparation = self.resources.preparation(live.config)
+        if preparation is not None and live.stage + 1 < len(preparation.stages):
+            later = preparation.stages[live.stage + 1].status()
+            if not later["ready"] and not later["failed"]:
+                found.update(growing=True, fraction=later["fraction"], queries=later["queries"])
+        return found
 
     # ----- ahead of time -------------------------------------------------------------------
     def speculate(self, live: Live, pending: dict[str, Any] | None) -> None:
@@ -182,37 +206,50 @@ class Questions:
         (``None``: the first question). Call with ``live.lock`` held."""
         if not self.speculator.enabled or live.done_reason is not None:
             return
-        config, base = live.config, fork(live.learner)
+        config, base, stage = live.config, fork(live.learner), live.stage
         n_answers, n_events = live.n_answers, live.n_events
+        session_id, store, log, resources = live.id, self.store, self.log, self.resources
 
-        def keys(selection: Selection | None, reason: str | None) -> list[str]:
+        def keys(learner: Learner, selection: Selection | None, reason: str | None) -> list[str]:
             if selection is None or reason is not None:
                 return []
-            return [f"t{o}" for o in base.query_set.options(selection.index)]
+            return [f"t{o}" for o in learner.query_set.options(selection.index)]
+
+        def moved(extra: list[tuple[int, str, dict[str, Any]]], threads: int | None) -> Any:
+            """The learner over the last stage built, if that is a later one (the log and
+            ``extra`` replayed there), else None."""
+            ready = resources.ready_stage(config)
+            if ready <= stage:
+                return None, stage
+            events = [(e.seq, e.kind, e.payload) for e in store.events(session_id)]
+            events = [e for e in events if e[0] <= n_events] + extra
+            return log.learner_at(config, ready, events, n_threads=threads), ready
 
         if pending is None:
 
-            def first(
-                outcome: Outcome, on_request: bool
-            ) -> tuple[None, Selection | None, str | None]:
-                learner = fork(base, self.selection_threads if on_request else 1)
-                selection, reason = next_query(learner, config, n_answers, n_events)
-                outcome.keys = keys(selection, reason)
-                return None, selection, reason
+            def first(outcome: Outcome, on_request: bool) -> tuple[Any, ...]:
+                threads = self.selection_threads if on_request else 1
+                learner, now = moved([], threads)
+                chosen = learner if learner is not None else fork(base, threads)
+                selection, reason = next_query(chosen, config, n_answers, n_events)
+                outcome.keys = keys(chosen, selection, reason)
+                return learner, selection, reason, now
 
             self.speculator.submit(Round(live.id, n_events, None, [Outcome(None)], first))
             return
 
         index = int(pending["index"])
 
-        def after(
-            outcome: Outcome, on_request: bool
-        ) -> tuple[Learner, Selection | None, str | None]:
-            learner = fork(base, self.selection_threads if on_request else 1)
-            update(learner, config, n_events + 1, index, outcome.answer)
+        def after(outcome: Outcome, on_request: bool) -> tuple[Any, ...]:
+            threads = self.selection_threads if on_request else 1
+            answered = (n_events + 1, "answer", {"index": index, "answer": outcome.answer})
+            learner, now = moved([answered], threads)
+            if learner is None:
+                learner = fork(base, threads)
+                update(learner, config, n_events + 1, index, outcome.answer)
             selection, reason = next_query(learner, config, n_answers + 1, n_events + 1)
-            outcome.keys = keys(selection, reason)
-            return learner, selection, reason
+            outcome.keys = keys(learner, selection, reason)
+            return learner, selection, reason, now
 
         # Likeliest answer first: its mean probability under the belief samples.
         probabilities = base.answer_probabilities(index)
@@ -269,6 +306,8 @@ class Questions:
                 "answered_at": now,
                 "seconds_to_answer": now - shown,
             }
+            if "stage" in pending:
+                payload["stage"] = pending["stage"]
             seq = live.n_events + 1
             statements = extra(payload) if extra is not None else None
             try:
@@ -291,12 +330,13 @@ class Questions:
                 ) from None
             ahead = self.speculator.claim(live.id, live.n_events, int(pending["index"]), code)
             if ahead is not None:
-                learner, selection, reason = ahead
+                learner, selection, reason, live.stage = ahead
                 learner.n_threads = self.selection_threads
                 live.learner = learner
                 count(live, seq, "answer", payload)
             else:
                 self.log.apply(live, seq, "answer", payload)
+                self.log.upgrade(live)
                 selection, reason = next_query(
                     live.learner, live.config, live.n_answers, live.n_events
                 )

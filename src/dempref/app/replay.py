@@ -11,6 +11,15 @@ anything, it compares the session's stored version with the one in memory and
 replays the events it missed (:meth:`SessionLog.refresh`), so every process
 decides from the committed log, exactly as one server would.
 
+A simulator domain's query set grows in stages (:mod:`dempref.app.resources`).
+The learner of a session over stage ``s`` is the new learner over that stage's
+set with every event of the log replayed (:meth:`SessionLog.learner_at`): a
+session moves to a later stage by that replay (:meth:`SessionLog.upgrade`).
+Every question records the stage it was chosen from (``stage`` in the pending
+query and in its answer), and a session is rebuilt over the last stage its log
+records, so a restarted server, or another process, has the same belief and
+asks the same questions.
+
 The two steps of Algorithm 1 are functions of a learner here (:func:`update`,
 :func:`next_query`), shared by the answers and by their outcomes computed ahead
 of time (:mod:`dempref.app.speculation`), which must compute exactly the same.
@@ -46,6 +55,7 @@ class Live:
     n_events: int = 0
     done_reason: str | None = None
     first_value: float | None = None
+    stage: int = 0
     lock: threading.Lock = field(default_factory=threading.Lock)
     version: int = -1  # never a stored version: the first refresh replays the whole log
 
@@ -76,6 +86,26 @@ def next_query(
     if learner.should_stop(selection):
         return selection, "stopping_rule"
     return selection, None
+
+
+def apply_event(
+    learner: Learner, config: dict[str, Any], seq: int, kind: str, payload: Any
+) -> None:
+    """Condition ``learner`` on event ``seq`` of the log (a demonstration or an answer)."""
+    if kind == "demonstration":
+        seed_step(learner, config, seq)
+        learner.add_demonstrations(np.asarray(payload["features"])[None, :])
+    else:
+        update(learner, config, seq, payload["index"], payload["answer"])
+
+
+def recorded_stage(pending: dict[str, Any] | None, events: list[Any]) -> int:
+    """The last stage a session's log records: of its pending question, else of its last
+    answer (0 for a log without stages)."""
+    stages = [int(e.payload.get("stage", 0)) for e in events if e.kind == "answer"]
+    if pending is not None:
+        stages.append(int(pending.get("stage", 0)))
+    return max(stages, default=0)
 
 
 def fork(learner: Learner, n_threads: int | None = 1) -> Learner:
@@ -141,12 +171,13 @@ class SessionLog:
             row = self.store.session(session_id)
             if row is None:
                 raise NotFound(f"session {session_id!r} does not exist.")
+            stage = recorded_stage(self.store.pending(session_id), self.store.events(session_id))
             learner = new_learner(
                 row.config,
-                self.resources.query_set(row.config),
+                self.resources.query_set(row.config, stage),
                 n_threads=self.selection_threads,
             )
-            live = Live(session_id, row.config, learner)
+            live = Live(session_id, row.config, learner, stage=stage)
             self.refresh(live)
             with self._lock:
                 self._live[session_id] = live
@@ -161,19 +192,54 @@ class SessionLog:
         version, done_reason = self.store.version(live.id)
         if version == live.version:
             return
-        for event in self.store.events(live.id, after=live.n_events):
-            self.apply(live, event.seq, event.kind, event.payload)
+        events = self.store.events(live.id, after=live.n_events)
+        stage = recorded_stage(self.store.pending(live.id), events)
+        if stage > live.stage:  # another process moved the session to a later stage
+            for event in events:
+                count(live, event.seq, event.kind, event.payload)
+            self.move(live, stage)
+        else:
+            for event in events:
+                self.apply(live, event.seq, event.kind, event.payload)
         live.done_reason = done_reason
         live.version = version
 
     def apply(self, live: Live, seq: int, kind: str, payload: dict[str, Any]) -> None:
         """Condition the learner on event ``seq`` and count it."""
-        if kind == "demonstration":
-            seed_step(live.learner, live.config, seq)
-            live.learner.add_demonstrations(np.asarray(payload["features"])[None, :])
-        else:
-            update(live.learner, live.config, seq, payload["index"], payload["answer"])
+        apply_event(live.learner, live.config, seq, kind, payload)
         count(live, seq, kind, payload)
+
+    def learner_at(
+        self,
+        config: dict[str, Any],
+        stage: int,
+        events: list[tuple[int, str, dict[str, Any]]],
+        *,
+        n_threads: int | None,
+    ) -> Learner:
+        """The learner of a session over stage ``stage`` of its query set, conditioned on
+        ``events`` ``(seq, kind, payload)`` in order (waits for the stage's set)."""
+        learner = new_learner(config, self.resources.query_set(config, stage), n_threads=n_threads)
+        for seq, kind, payload in events:
+            apply_event(learner, config, seq, kind, payload)
+        return learner
+
+    def move(self, live: Live, stage: int) -> None:
+        """Put ``live`` over stage ``stage``: its log replayed there (hold ``live.lock``)."""
+        events = [
+            (e.seq, e.kind, e.payload) for e in self.store.events(live.id) if e.seq <= live.n_events
+        ]
+        live.learner = self.learner_at(live.config, stage, events, n_threads=live.learner.n_threads)
+        live.stage = stage
+
+    def upgrade(self, live: Live) -> bool:
+        """Move ``live`` to the last stage built, if that is a later one; whether it moved
+        (hold ``live.lock``; call only where a new question is to be chosen)."""
+        ready = self.resources.ready_stage(live.config)
+        if ready <= live.stage:
+            return False
+        self.move(live, ready)
+        return True
 
     def forget(self, session_id: str) -> None:
         """Drop the in-memory session (it is rebuilt from the store on next use)."""

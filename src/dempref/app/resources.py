@@ -4,13 +4,28 @@ Besides the domain objects, the cache answers what a session needs to know of it
 query set: its feature names and spread, and one trajectory described in words
 against its trajectories.
 
-Building a simulator domain's query set takes a while on first use (Fetch: about
-a minute for 2,000 queries here). :meth:`Resources.prepare` starts the build in
-a background thread and returns a :class:`Preparation` whose progress is the
-generator's own (:func:`dempref.generation.cached_query_set` reports every 100
-queries), so the page can show a bar with an estimate;
-:meth:`Resources.query_set` waits for the same build. A set found in the cache
-is ready at once.
+**Query sets in stages.** A simulator domain's candidates (``Domain.speed ==
+"slow"``: each rollout steps a simulator) are pairs of a trajectory set that
+grows (:func:`query_stages`): first :data:`FIRST_TRAJECTORIES` random
+trajectories with all their pairs (200 give 19,900 candidates, simulated in
+seconds), then the full set, simulated in the background, whose first
+trajectories and first pairs are those of the first stage
+(:func:`dempref.generation.nested_pairs`): a query or trajectory index means the
+same in every stage. A session starts as soon as the first stage is ready and
+its learner moves to a later stage at the next question chosen once it is
+ready (:mod:`dempref.app.questions`). A configuration records its stages
+(``config["stages"]``), so a session replays over the same sets whatever the
+server's settings later. Vectorized domains build their one set in seconds.
+
+:meth:`Resources.prepare` starts the build in a background thread and returns
+a :class:`Preparation` whose progress is the generator's own
+(:func:`dempref.generation.cached_query_set` reports every 100 queries), so the
+page can show a bar with an estimate; :meth:`Resources.query_set` waits for
+the same build. A set found in the cache is ready at once; a set another
+process is building is waited for, with that process's progress. Later stages
+build at a lower priority, in their own thread, so that another robot's first
+stage does not queue behind them. A build that failed says why once (the page
+shows it), and is tried again on the next request after that.
 """
 
 from __future__ import annotations
@@ -18,8 +33,7 @@ from __future__ import annotations
 import io
 import threading
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -28,55 +42,11 @@ import numpy as np
 from dempref.app.errors import NotFound
 from dempref.app.explain import describe
 from dempref.app.facts import UPLOAD_PREFIX
-from dempref.domains import Domain, make
+from dempref.app.preparation import FIRST_TRAJECTORIES, Preparation, Stage, query_stages
+from dempref.app.priority import lower_this_thread
+from dempref.domains import Domain, domain_class, make, names
 from dempref.errors import DemprefError
 from dempref.queries import QuerySet
-
-
-@dataclass
-class Preparation:
-    """The build of one query set, as the page shows it.
-
-    Attributes:
-        domain: the domain (or ``upload:<id>``).
-        n_total: queries to simulate (0 until the generator reports).
-        n_done: queries simulated so far.
-        started, finished: ``time.monotonic()`` of the start and the end.
-        error: why the build failed, in words.
-    """
-
-    domain: str
-    n_queries: int
-    started: float = field(default_factory=lambda: time.monotonic())
-    n_done: int = 0
-    n_total: int = 0
-    finished: float | None = None
-    error: str | None = None
-    future: Future = field(default_factory=Future, repr=False)
-
-    def progress(self, n_done: int, n_total: int) -> None:
-        self.n_done, self.n_total = n_done, n_total
-
-    def status(self) -> dict[str, Any]:
-        """``ready``, ``fraction`` (0-1), ``elapsed`` and ``eta_seconds`` (None until known)."""
-        now = self.finished or time.monotonic()
-        elapsed = now - self.started
-        fraction = self.n_done / self.n_total if self.n_total else 0.0
-        eta = None
-        if self.finished is None and 0 < fraction < 1:
-            eta = elapsed * (1 - fraction) / fraction
-        return {
-            "domain": self.domain,
-            "n_queries": self.n_queries,
-            "ready": self.finished is not None and self.error is None,
-            "failed": self.error is not None,
-            "error": self.error,
-            "n_done": self.n_done,
-            "n_total": self.n_total,
-            "fraction": 1.0 if self.finished is not None else fraction,
-            "elapsed": round(elapsed, 2),
-            "eta_seconds": None if eta is None else round(eta, 1),
-        }
 
 
 class Resources:
@@ -85,7 +55,8 @@ class Resources:
     Args:
         store: the app's store (uploaded trajectory sets).
         cache_dir: where generated query sets are cached (default dempref's cache).
-        build_threads: query sets built at once.
+        build_threads: first stages built at once (later stages build one at a time,
+            in a thread of their own, at a lower priority).
     """
 
     def __init__(
@@ -99,10 +70,14 @@ class Resources:
         self._builds: dict[tuple, Preparation] = {}
         self._scales: dict[tuple, np.ndarray] = {}
         self._pool = ThreadPoolExecutor(build_threads, thread_name_prefix="dempref-build")
+        self._later = ThreadPoolExecutor(
+            1, thread_name_prefix="dempref-build-later", initializer=lower_this_thread
+        )
 
     def close(self) -> None:
         """Stop building and release the domains."""
         self._pool.shutdown(wait=False, cancel_futures=True)
+        self._later.shutdown(wait=False, cancel_futures=True)
         for domain in self._domains.values():
             domain.close()
 
@@ -128,29 +103,94 @@ class Resources:
     # ----- query sets --------------------------------------------------------------------------
     @staticmethod
     def key(config: dict[str, Any]) -> tuple:
-        return (config["domain"], int(config["n_queries"]), int(config["query_seed"]))
+        stages = config.get("stages")
+        staged = () if stages is None else tuple((s["trajectories"], s["queries"]) for s in stages)
+        return (config["domain"], int(config["n_queries"]), int(config["query_seed"]), staged)
 
     def prepare(self, config: dict[str, Any]) -> Preparation:
-        """The build of the session's query set, started now unless it runs or is done
-        (a failed build is started again)."""
+        """The build of the session's query set, started now unless it runs or is done.
+
+        A failed build is returned as it is until a caller has been given it (its
+        status says why), then started again by the next call. A domain whose
+        optional dependencies are missing fails at once, in this thread.
+        """
         key = self.key(config)
         with self._lock:
             found = self._builds.get(key)
-            if found is not None and found.error is None:
+            if found is not None and (found.error is None or not found.reported):
                 return found
-            preparation = Preparation(config["domain"], key[1])
+            preparation = Preparation(
+                config["domain"],
+                int(config["stages"][0]["queries"]) if config.get("stages") else key[1],
+                [Stage(s["trajectories"], s["queries"]) for s in config.get("stages") or ()],
+            )
             self._builds[key] = preparation
         try:
+            self._check_dependencies(config["domain"])
             self._pool.submit(self._build, config, preparation)
-        except RuntimeError as exc:  # shutting down
-            preparation.error = str(exc)
-            preparation.finished = time.monotonic()
-            preparation.future.set_exception(exc)
+        except BaseException as exc:  # noqa: BLE001 - shutting down, or a missing extra
+            preparation.fail(exc)
         return preparation
 
-    def query_set(self, config: dict[str, Any]) -> QuerySet:
-        """The session's query set (built once per process; waits for the build)."""
-        return self.prepare(config).future.result()
+    @staticmethod
+    def _check_dependencies(name: str) -> None:
+        """Raise :class:`DependencyNotInstalled` now if the domain's extra is missing."""
+        if not name.startswith(UPLOAD_PREFIX) and name in names():
+            domain_class(name)
+
+    def query_set(self, config: dict[str, Any], stage: int | None = None) -> QuerySet:
+        """The session's query set (built once per process; waits for the build).
+
+        Args:
+            config: the session's configuration.
+            stage: the stage to return (waits for it); default the last stage built,
+                or the first once it is built.
+        """
+        preparation = self.prepare(config)
+        if stage is None:
+            stage = max(preparation.ready_stage(), 0)
+        try:
+            return preparation.stages[stage].future.result()
+        except BaseException:
+            if stage == 0:
+                preparation.reported = True  # the caller was told: the next call tries again
+            raise
+
+    def ready_stage(self, config: dict[str, Any]) -> int:
+        """The last stage of the session's set built in this process (-1: none yet)."""
+        preparation = self.preparation(config)
+        return -1 if preparation is None else preparation.ready_stage()
+
+    def n_stages(self, config: dict[str, Any]) -> int:
+        """Stages of the session's set (1 for a set built at once)."""
+        return len(config.get("stages") or ()) or 1
+
+    def stage_of(self, config: dict[str, Any], query_set: Any) -> int:
+        """The stage whose set ``query_set`` is (0 if it is none of them)."""
+        preparation = self.preparation(config)
+        if preparation is not None:
+            for k, stage in enumerate(preparation.stages):
+                future = stage.future
+                if future.done() and future.exception() is None and future.result() is query_set:
+                    return k
+        return 0
+
+    def trajectory_params(self, config: dict[str, Any], index: int) -> np.ndarray | None:
+        """Parameters ``(n_params,)`` of trajectory ``index`` of the session's set, from
+        the first stage that holds it (None if no stage does).
+
+        Raises:
+            NotFound: the set has no trajectory parameters (an uploaded set).
+        """
+        stages = config.get("stages") or [{"trajectories": None}]
+        for k, stage in enumerate(stages):
+            if stage["trajectories"] is None or index < stage["trajectories"]:
+                params = self.query_set(config, k if config.get("stages") else None).params
+                if params is None:
+                    raise NotFound(f"trajectory {index}: this query set has no parameters.")
+                flat = params.reshape(-1, params.shape[-1])
+                return flat[index] if 0 <= index < len(flat) else None
+        return None
 
     def preparation(self, config: dict[str, Any]) -> Preparation | None:
         """The build of this set, if one was started."""
@@ -158,19 +198,39 @@ class Resources:
             return self._builds.get(self.key(config))
 
     def _build(self, config: dict[str, Any], preparation: Preparation) -> None:
+        stage = preparation.stages[0]
         try:
-            query_set = self._make(config, preparation)
+            query_set = self._make(config, 0, stage.progress)
         except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for the set
-            preparation.error = (
+            preparation.fail(exc)
+            return
+        preparation.finished = stage.finished = time.monotonic()
+        stage.future.set_result(query_set)
+        preparation.future.set_result(query_set)
+        if len(preparation.stages) > 1:
+            try:
+                self._later.submit(self._build_later, config, preparation, 1)
+            except RuntimeError:
+                pass  # shutting down
+
+    def _build_later(self, config: dict[str, Any], preparation: Preparation, index: int) -> None:
+        stage = preparation.stages[index]
+        stage.started = time.monotonic()
+        try:
+            query_set = self._make(config, index, stage.progress)
+        except BaseException as exc:  # noqa: BLE001 - sessions stay on the stage before
+            stage.error = (
                 str(exc) if isinstance(exc, DemprefError) else f"{type(exc).__name__}: {exc}"
             )
-            preparation.finished = time.monotonic()
-            preparation.future.set_exception(exc)
+            stage.finished = time.monotonic()
+            stage.future.set_exception(exc)
             return
-        preparation.finished = time.monotonic()
-        preparation.future.set_result(query_set)
+        stage.finished = time.monotonic()
+        stage.future.set_result(query_set)
+        if index + 1 < len(preparation.stages):
+            self._build_later(config, preparation, index + 1)
 
-    def _make(self, config: dict[str, Any], preparation: Preparation) -> QuerySet:
+    def _make(self, config: dict[str, Any], index: int, progress: Any) -> QuerySet:
         name = config["domain"]
         if name.startswith(UPLOAD_PREFIX):
             stored = self.store.trajectory_set(name[len(UPLOAD_PREFIX) :])
@@ -180,31 +240,43 @@ class Resources:
             return QuerySet.from_features(
                 features, names=stored[1], max_pairs=config["n_queries"], rng=config["query_seed"]
             )
-        from dempref.generation import cached_query_set
+        from dempref import generation
 
-        return cached_query_set(
+        stages = config.get("stages")
+        if stages:
+            return generation.cached_trajectory_set(
+                name,
+                int(stages[index]["trajectories"]),
+                int(stages[index]["queries"]),
+                n_first=int(stages[0]["trajectories"]),
+                seed=int(config["query_seed"]),
+                cache_dir=self.cache_dir,
+                on_progress=progress,
+            )
+        return generation.cached_query_set(
             name,
             int(config["n_queries"]),
             seed=int(config["query_seed"]),
             jobs=1,
             cache_dir=self.cache_dir,
-            on_progress=preparation.progress,
+            on_progress=progress,
         )
 
     def feature_scale(self, config: dict[str, Any]) -> np.ndarray:
-        """Spread ``(d,)`` of each feature over the query set's trajectories."""
+        """Spread ``(d,)`` of each feature over the first stage's trajectories (the same
+        at every question of a session)."""
         key = self.key(config)
         with self._lock:
             found = self._scales.get(key)
         if found is None:
-            found = self.query_set(config).trajectory_features[:50_000].std(axis=0)
+            found = self.query_set(config, 0).trajectory_features[:50_000].std(axis=0)
             with self._lock:
                 self._scales[key] = found
         return found
 
     def feature_names(self, config: dict[str, Any]) -> list[str]:
         """Names of the session's features."""
-        query_set = self.query_set(config)
+        query_set = self.query_set(config, 0)
         if query_set.names is not None:
             return list(query_set.names)
         if config["domain"].startswith(UPLOAD_PREFIX):
@@ -215,3 +287,13 @@ class Resources:
         """One trajectory ``(d,)`` in words, against the query set's trajectories."""
         reference = self.query_set(config).trajectory_features[:20_000]
         return describe(config["domain"], self.feature_names(config), features, reference)
+
+
+__all__ = [
+    "FIRST_TRAJECTORIES",
+    "UPLOAD_PREFIX",
+    "Preparation",
+    "Resources",
+    "Stage",
+    "query_stages",
+]

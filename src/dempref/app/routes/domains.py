@@ -80,7 +80,10 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
     @routes.post("/api/preparations", status_code=202, tags=["domains"])
     def prepare(body: PreparationRequest) -> dict:
         """Start building the query set of a domain (if it is not built or being built);
-        its progress: ``ready``, ``fraction``, ``eta_seconds``. Poll with the same call."""
-        return manager.prepare(body.model_dump()).status()
+        its progress: ``ready``, ``fraction``, ``eta_seconds``, and each stage's (``stages``,
+        ``full_ready``). Poll with the same call. A build that failed says why (``failed``,
+        ``error``: a missing optional dependency names the command that installs it) to
+        the next call, and is started again by the one after."""
+        return manager.prepare(body.model_dump()).status(report=True)
 
     return routes

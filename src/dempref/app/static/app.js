@@ -406,12 +406,17 @@ async function startPage() {
 // with the simulator's own progress and an estimate of the time left.
 async function prepare(domain, box) {
   let status = await api("/api/preparations", { json: { domain } });
+  // A build that failed says why at once, e.g. the command that installs a missing simulator.
+  if (status.failed) throw new Error(`The robot's questions could not be prepared: ${status.error}`);
   if (status.ready) return;
   const fill = h("div", { class: "fill", style: "width:0%" });
   const text = h("p", { class: "progress-text", "data-testid": "preparing-text" }, "Starting the simulator…");
+  const tries = status.unit === "trajectories";
   box.replaceChildren(
     h("h2", {}, `Preparing ${domain} for its first session`),
-    h("p", {}, "The robot simulates thousands of random tries to choose its questions from. This happens once; later sessions start at once."),
+    h("p", {}, tries
+      ? "The robot simulates a few hundred random tries to choose its first questions from; more are simulated while you answer. This happens once; later sessions start at once."
+      : "The robot simulates thousands of random tries to choose its questions from. This happens once; later sessions start at once."),
     h("div", { class: "bar", role: "progressbar", "aria-label": "preparation" }, fill), text);
   box.hidden = false;
   while (!status.ready) {
@@ -420,11 +425,11 @@ async function prepare(domain, box) {
     fill.style.width = `${percent}%`;
     if (status.n_total) {
       const left = status.eta_seconds === null ? "estimating the time left" : `about ${Math.max(1, Math.round(status.eta_seconds))} s left`;
-      text.textContent = `${status.n_done.toLocaleString()} of ${status.n_total.toLocaleString()} questions simulated (${percent} %) · ${left}`;
+      text.textContent = `${status.n_done.toLocaleString()} of ${status.n_total.toLocaleString()} ${tries ? "random tries" : "questions"} simulated (${percent} %) · ${left}`;
     } else {
       text.textContent = `Starting the simulator… (${Math.round(status.elapsed)} s)`;
     }
-    await sleep(500);
+    await sleep(250);
     status = await api("/api/preparations", { json: { domain } });
   }
   fill.style.width = "100%";
@@ -750,7 +755,12 @@ async function gallery(id, state, kept) {
 function meter(p) {
   const information = p.acquisition === "information";
   const text = h("div", { class: "progress-text" }, `Question ${p.number} of at most ${p.max_queries}`);
-  if (!information) return h("div", { class: "progress", "data-testid": "progress" }, text);
+  // A simulator's candidates grow while the first questions are asked: say so.
+  const grows = p.candidates && p.candidates.growing
+    ? h("small", { class: "candidates", "data-testid": "candidates" },
+      `Chosen among ${p.candidates.n_queries.toLocaleString()} candidate questions; ${p.candidates.queries.toLocaleString()} more are being simulated (${Math.round(100 * p.candidates.fraction)} %), for the questions after this one.`)
+    : "";
+  if (!information) return h("div", { class: "progress", "data-testid": "progress" }, text, grows);
   const top = Math.max(p.first_value || 0, p.value, 2 * p.cost, 1e-9);
   const width = (x) => `${(100 * Math.max(0, Math.min(1, x / top))).toFixed(1)}%`;
   text.append(` · this question can teach ${fmt(p.value)} bits, it costs ${fmt(p.cost)} bits`);
@@ -760,7 +770,7 @@ function meter(p) {
   return h("div", { class: "progress", "data-testid": "progress" }, text, bar,
     h("small", {}, p.stops_by_itself
       ? "The bar is what this question can teach; the line is its cost. The robot stops by itself when the bar falls below the line."
-      : "Without a cost the robot asks until the limit or until you stop."));
+      : "Without a cost the robot asks until the limit or until you stop."), grows);
 }
 
 async function renderQuestion(root, query, { onAnswer, onStop, survey, footer }) {
