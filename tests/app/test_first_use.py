@@ -134,3 +134,18 @@ def test_serve_prepare_prints_progress_then_ready(tmp_path, cache_dir, capsys):
         manager.store.close()
     assert "dempref serve: lds ready (" in capsys.readouterr().err
     assert manager.resources.preparation(manager.check_config({"domain": "lds"})) is not None
+
+
+def test_serve_answers_while_the_default_robots_set_is_still_building(server_factory, tmp_path):
+    """`dempref serve` listens at once: its first answer comes while the set of the robot
+    the start page proposes is being built, which then finishes in the background."""
+    httpx = pytest.importorskip("httpx2")
+    server = server_factory(extra=["--queries", "400000", "--cache-dir", str(tmp_path / "fresh")])
+    server.start()
+    first = httpx.get(server.url + "/api/domains", timeout=30).json()
+    assert first["ready"]["driver"] is False  # answered before the set was built
+    deadline = time.monotonic() + 300
+    while not httpx.get(server.url + "/api/domains", timeout=30).json()["ready"]["driver"]:
+        assert time.monotonic() < deadline, server.log.read_text()
+        time.sleep(0.2)
+    assert "dempref serve: driver ready (" in server.log.read_text()

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import socket
 import sys
+import threading
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -32,8 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--prepare",
         default=None,
         metavar="D1,D2",
-        help="build these domains' query sets before serving (e.g. driver,fetch), so that "
-        "their first visitor does not wait; the --domain's set is always built",
+        help="start building these domains' query sets at once, in the background (e.g. "
+        "driver,fetch), so that their first visitor does not wait; the --domain's set is "
+        "always built",
     )
     parser.add_argument(
         "--queries",
@@ -122,16 +125,40 @@ def worker_app() -> Any:
     return create_app(**settings)
 
 
+def _listen(host: str, port: int) -> socket.socket:
+    """A socket bound to ``host:port`` and listening, before the app is even imported:
+    a browser that connects meanwhile waits for the first answer instead of being refused."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise InputError(f"cannot listen on {host}:{port} ({exc.strerror or exc}).") from None
+    sock.listen(2048)
+    sock.set_inheritable(True)
+    return sock
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         import uvicorn
     except ImportError:
         raise DependencyNotInstalled("uvicorn", "app") from None
+    if args.workers < 1:
+        raise InputError(f"--workers must be at least 1; got {args.workers}.")
+    sock = _listen(args.host, args.port)
+    try:
+        return _serve(args, sock, uvicorn)
+    finally:
+        sock.close()
+
+
+def _serve(args: argparse.Namespace, sock: socket.socket, uvicorn: Any) -> int:
     from dempref.app.server import create_app
 
     _one_blas_thread()
-    if args.workers < 1:
-        raise InputError(f"--workers must be at least 1; got {args.workers}.")
     wildcard = args.host in ("0.0.0.0", "::", "")
     settings = {
         "db": str(args.db),
@@ -158,33 +185,36 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    # Build the query sets now (cached on disk for the workers too), so the first person
-    # does not wait for them.
-    for name in dict.fromkeys(prepare):
-        _prepare(manager, name)
+    # Build the query sets in the background, with their progress on stderr: the server
+    # answers meanwhile, and a first visitor's page shows the same build's progress.
+    # (They are cached on disk, and processes sharing the cache build each set once.)
+    threading.Thread(
+        target=_prepare_all, args=(manager, list(dict.fromkeys(prepare))), daemon=True
+    ).start()
     print(f"dempref serve: http://{args.host}:{args.port}/  (database {args.db})", flush=True)
+    options = {"log_level": args.log_level, "timeout_keep_alive": KEEP_ALIVE_SECONDS}
     if args.workers == 1:
-        uvicorn.run(
-            app,
-            host=args.host,
-            port=args.port,
-            log_level=args.log_level,
-            timeout_keep_alive=KEEP_ALIVE_SECONDS,
-        )
+        server = uvicorn.Server(uvicorn.Config(app, **options))
+        server.run(sockets=[sock])
         return 0
-    manager.close()  # the workers build their own; the query set is cached on disk now
-    manager.store.close()
+    from uvicorn.supervisors import Multiprocess
+
     os.environ[_ENVIRONMENT] = json.dumps(settings)
-    uvicorn.run(
-        f"{__name__}:worker_app",
-        factory=True,
-        workers=args.workers,
-        host=args.host,
-        port=args.port,
-        log_level=args.log_level,
-        timeout_keep_alive=KEEP_ALIVE_SECONDS,
-    )
+    config = uvicorn.Config(f"{__name__}:worker_app", factory=True, workers=args.workers, **options)
+    Multiprocess(config, sockets=[sock]).run()
+    manager.close()
+    manager.store.close()
     return 0
+
+
+def _prepare_all(manager: SessionManager, names: list[str]) -> None:
+    """Build these domains' query sets one after another (a failure is printed, not raised:
+    the server goes on, and the page says why when the domain is chosen)."""
+    for name in names:
+        try:
+            _prepare(manager, name)
+        except Exception as exc:  # noqa: BLE001 - reported; the server keeps serving
+            print(f"dempref serve: {name} could not be prepared: {exc}", file=sys.stderr)
 
 
 def _prepare(manager: SessionManager, name: str) -> None:
