@@ -145,6 +145,32 @@ def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):
         assert len(latencies) == 2 and all(0 < x < 60 for x in latencies)
 
 
+def test_first_use_benchmark_prints_seconds_to_the_first_question_per_robot(tmp_path):
+    import os
+
+    import pytest
+
+    if not os.path.exists("/usr/bin/chromium"):
+        pytest.skip("/usr/bin/chromium is missing (apt-get install chromium)")
+    pytest.importorskip("playwright")
+    out = tmp_path / "figures.json"
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "first_use.py"), "--robots", "lds", "--serve",
+         "--queries 2000", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "seconds to the first playable question on a fresh cache" in done.stdout
+    assert "dempref serve: connects after" in done.stdout
+    (row,) = json.loads(out.read_text())["as is"]
+    assert row["robot"] == "lds"
+    assert 0 < row["connect"] <= row["first_answer"] and 0 < row["demo_page"] < row["playable"]
+    assert {"session created", "question chosen"} <= set(row["marks"])
+
+
 def test_peak_memory_of_a_selection_counts_from_just_before_it():
     """The selection scans the set in chunks: its peak stays far below a copy of the set."""
     from dempref.bench import peak_memory

@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -125,13 +126,20 @@ def test_npz_missing_keys_is_reported(tmp_path, capsys):
 
 def test_console_script_and_bench_run(tmp_path):
     out = tmp_path / "bench.json"
+    env = {k: v for k, v in os.environ.items() if k != "CI"}  # CI hides bars off a terminal
     done = subprocess.run(
         [sys.executable, "-m", "dempref", "bench", "--queries", "3000", "--json", str(out)],
         capture_output=True,
         text=True,
         check=True,
+        env=env,
     )
     assert "| select information strict, 3,000 queries |" in done.stdout
+    # Progress on stderr, step by step; stdout holds the table alone.
+    for case in SELECTION_CASES:
+        assert f"dempref bench: select {case.label}" in done.stderr
+    assert "dempref bench: belief update" in done.stderr
+    assert done.stdout.startswith("| operation |") and "dempref bench:" not in done.stdout
     rows = json.loads(out.read_text())
     selections = [r for r in rows if r["operation"].startswith("select")]
     assert [r["operation"] for r in selections] == [

@@ -124,8 +124,11 @@ def bench_selection(
     seed: int = 0,
     reference: bool = True,
     cases: tuple[SelectionCase, ...] = SELECTION_CASES,
+    on_step: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Time one selection of every case: dempref, its NumPy path, and the naive reference.
+
+    ``on_step(operation)`` is called as each case starts (a progress bar's hook).
 
     Returns:
         One row per case: ``operation``, ``n_queries``, ``seconds`` (dempref),
@@ -144,6 +147,8 @@ def bench_selection(
         if case.n_options not in sets:
             sets[case.n_options] = rng.standard_normal((n_queries, case.n_options, d))
         n = min(n_queries, case.max_queries or n_queries)
+        if on_step is not None:
+            on_step(f"select {case.label}")
         query_set = QuerySet.from_queries(sets[case.n_options][:n])
         acquisition = get_acquisition(case.acquisition)
         has_kernel = (
@@ -190,9 +195,18 @@ def bench_selection(
 
 
 def bench_update(
-    n_answers: int = 25, d: int = 4, *, repeat: int = 5, seed: int = 0, reference: bool = True
+    n_answers: int = 25,
+    d: int = 4,
+    *,
+    repeat: int = 5,
+    seed: int = 0,
+    reference: bool = True,
+    on_step: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Time one belief update after ``n_answers`` weak answers."""
+    """Time one belief update after ``n_answers`` weak answers (``on_step(operation)`` is
+    called as it starts)."""
+    if on_step is not None:
+        on_step("belief update")
     rng = np.random.default_rng(seed)
     belief = Belief(d, Weak())
     w_true = rng.standard_normal(d)

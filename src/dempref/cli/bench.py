@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from dempref import bench
-from dempref.cli._common import check_output_file, write_json
+from dempref.cli._common import check_output_file, progress, write_json
 from dempref.learner_spec import REWARDS
 
 NAME = "bench"
@@ -41,22 +41,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     reference = not args.no_reference
     check_output_file("--json", args.json)
-    if args.reward == "gp":
-        from dempref.gp.bench import bench_gp
+    steps = (2 if args.reward == "gp" else len(bench.SELECTION_CASES) + 1) + int(args.memory)
+    bar = progress(steps, "dempref bench", unit="step")
+    started = [False]
 
-        rows = bench_gp(args.queries or 100_000, reference=reference)
-    else:
-        rows = bench.bench_selection(args.queries or 500_000, reference=reference)
-        rows.append(bench.bench_update(reference=reference))
-    if args.memory:
-        load = bench.load_average()
-        rows.append(
-            {
-                "operation": "peak memory, selection over 5,000,000 candidates",
-                **bench.peak_memory(),
-                "load": load,
-            }
-        )
+    def on_step(operation: str) -> None:
+        if started[0]:
+            bar.update(1)
+        started[0] = True
+        bar.set_description(f"dempref bench: {operation}")
+
+    try:
+        if args.reward == "gp":
+            from dempref.gp.bench import bench_gp
+
+            rows = bench_gp(args.queries or 100_000, reference=reference, on_step=on_step)
+        else:
+            rows = bench.bench_selection(
+                args.queries or 500_000, reference=reference, on_step=on_step
+            )
+            rows.append(bench.bench_update(reference=reference, on_step=on_step))
+        if args.memory:
+            on_step("peak memory")
+            load = bench.load_average()
+            rows.append(
+                {
+                    "operation": "peak memory, selection over 5,000,000 candidates",
+                    **bench.peak_memory(),
+                    "load": load,
+                }
+            )
+        bar.update(1)
+    finally:
+        bar.close()
     print(format_table(rows))
     if args.json:
         write_json(args.json, rows)

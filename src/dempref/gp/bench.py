@@ -19,6 +19,7 @@ computation in the same run:
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -130,9 +131,18 @@ def bench_gp_update(
 
 
 def bench_gp(
-    n_queries: int = 100_000, n_features: int = 200, *, reference: bool = True
+    n_queries: int = 100_000,
+    n_features: int = 200,
+    *,
+    reference: bool = True,
+    on_step: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every GP figure: the two selections and the update."""
+    """Every GP figure: the two selections and the update (``on_step(operation)`` is called
+    as each part starts)."""
+    if on_step is not None:
+        on_step("GP selections")
     rows = bench_gp_selection(n_queries, n_features, reference=reference)
+    if on_step is not None:
+        on_step("GP belief update")
     rows.append(bench_gp_update(n_features=n_features, reference=reference))
     return rows
