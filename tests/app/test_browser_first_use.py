@@ -60,20 +60,29 @@ def test_without_the_domains_extra_each_physics_robot_says_how_to_install_it(
     path = os.pathsep.join(p for p in (str(site), os.environ.get("PYTHONPATH", "")) if p)
     server = server_factory(env={"PYTHONPATH": path}).start()
     page = browser.new_page(bypass_csp=True, viewport={"width": 1100, "height": 900})
-    errors = []
+    errors, preparations = [], []
     page.on("pageerror", lambda error: errors.append(str(error)))
+    page.on(
+        "response",
+        lambda r: preparations.append(r.json()) if r.url.endswith("/api/preparations") else None,
+    )
     page.goto(server.url + "/")
     page.wait_for_selector("[data-testid=start]")
     for robot in ("lunar_lander", "tosser", "fetch"):
         page.evaluate("document.getElementById('error').hidden = true")
         page.select_option("select[name=domain]", robot)
+        preparations.clear()
         started = time.monotonic()
         page.click("[data-testid=start]")
         page.wait_for_selector("#error:not([hidden])", timeout=10_000)
         seconds = time.monotonic() - started
         message = page.inner_text("#error")
         assert 'pip install "dempref[domains]"' in message, message
-        assert seconds <= 1.0, f"{robot}: the message took {seconds:.2f} s"
+        # The first answer of the server already says it: the page shows it without polling.
+        assert len(preparations) == 1 and preparations[0]["failed"], preparations
+        print(f"{robot}: the install message after {seconds:.2f} s")
+        if os.getloadavg()[0] < (os.cpu_count() or 1):  # not on an overloaded machine
+            assert seconds <= 1.0, f"{robot}: the message took {seconds:.2f} s"
         assert page.is_enabled("[data-testid=start]")  # the person may choose another robot
         page.screenshot(path=str(artifacts / f"first-use-no-extra-{robot}.png"), full_page=True)
     # Driver needs no simulator: it still starts.

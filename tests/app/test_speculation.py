@@ -164,3 +164,24 @@ def test_rounds_are_bounded_and_a_new_question_replaces_the_old(speculator):
     assert speculator.claim("b", 1, 7, 0) is None  # replaced by its question at seq 3
     assert speculator.claim("b", 3, 7, 0) == "value 0"
     assert speculator.claim("c", 1, 7, 1) == "value 1"
+
+
+def test_idle_work_runs_step_by_step_only_when_no_round_waits(speculator):
+    done = []
+    steps = iter([lambda k=k: done.append(k) for k in range(3)])
+    speculator.add_idle("set", steps)
+    speculator.add_idle("set", iter([lambda: done.append("again")]))  # same name: ignored
+    assert speculator.wait_idle(30, idle_work=True)
+    assert done == [0, 1, 2] and speculator.n_idle == 0
+    # A round waiting goes before idle work added with it.
+    recorder = speculator.recorder
+    speculator.priority_hold = speculator.priority.foreground()
+    speculator.priority_hold.__enter__()  # a person's request in flight: nothing starts
+    seen = []  # what the round had done when the idle step ran
+    speculator.add_idle(
+        "more", iter([lambda: seen.append((len(recorder.computed), len(recorder.rendered)))])
+    )
+    speculator.submit(make_round(recorder))
+    speculator.priority_hold.__exit__(None, None, None)
+    assert speculator.wait_idle(30, idle_work=True)
+    assert seen == [(3, 3)]  # every outcome and render of the round came first

@@ -199,3 +199,37 @@ def test_a_session_moved_by_work_ahead_replays_to_the_same_belief(tmp_path, held
     finally:
         replayed.close()
         replayed.store.close()
+
+
+def test_a_trajectory_shown_in_one_session_plays_at_once_in_another(make_client, monkeypatch):
+    """A generated set's trajectory is rendered once for every session that shows it; a
+    demonstration stays the session's own."""
+    pytest.importorskip("mujoco")
+    from dempref.domains.tosser import Tosser
+
+    renders = []
+    real = Tosser.render
+    monkeypatch.setattr(
+        Tosser, "render", lambda self, *a, **k: renders.append(1) or real(self, *a, **k)
+    )
+    client = make_client()
+    sessions = []
+    for seed_cost in (0.0, 0.1):  # two people, two configurations, one set of trajectories
+        created = client.post("/api/sessions", json={"domain": "tosser", "cost": seed_cost})
+        client.cookies.clear()
+        body = created.json()
+        sessions.append((body["id"], {"Authorization": f"Bearer {body['token']}"}))
+    (a, auth_a), (b, auth_b) = sessions
+    first = client.get(f"/api/sessions/{a}/media/t3", headers=auth_a)
+    assert first.status_code == 200 and first.json()["kind"] == "strip" and len(renders) == 1
+    again = client.get(f"/api/sessions/{b}/media/t3", headers=auth_b)
+    assert again.json()["n_frames"] == first.json()["n_frames"] and len(renders) == 1
+    strip_a = client.get(f"/api/sessions/{a}/media/t3/strip.jpg", headers=auth_a).content
+    strip_b = client.get(f"/api/sessions/{b}/media/t3/strip.jpg", headers=auth_b).content
+    assert strip_a == strip_b and len(renders) == 1
+    demo = {"trajectory": 3}
+    kept = client.post(f"/api/sessions/{a}/demonstrations", headers=auth_a, json=demo)
+    assert kept.status_code == 201
+    assert client.get(f"/api/sessions/{a}/media/d1", headers=auth_a).status_code == 200
+    assert len(renders) == 2  # the session's own key, rendered for it
+    assert client.get(f"/api/sessions/{b}/media/d1", headers=auth_b).status_code == 404

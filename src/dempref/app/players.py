@@ -14,7 +14,11 @@ Two kinds of player (:meth:`Players.player`):
 
 Renders are deduplicated: a key (``t<i>`` a trajectory of the query set,
 ``d<k>`` a demonstration, ``r<n>`` the robot's choice) rendered or being
-rendered is never rendered twice. :meth:`Players.prerender` starts one ahead of
+rendered is never rendered twice. A trajectory of a generated query set is the
+same trajectory in every session of its domain and seed (every stage and size
+of the set starts with the same trajectories), so its media are stored once
+for all of them (:func:`media_owner`): a trajectory another session has shown
+plays at once. :meth:`Players.prerender` starts one ahead of
 time, in the foreground (the open question) or in the background (a
 speculative next question); a request for it then waits for that render and
 promotes it to the foreground. A render that fails is remembered, so that the
@@ -27,6 +31,7 @@ from __future__ import annotations
 import sqlite3
 import threading
 from collections import OrderedDict
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -60,6 +65,18 @@ DRAWN_SIZE = {"driver": (280, 350), "lds": (440, 400), "lunar_lander": (440, 330
 
 MAX_DRAWN_CACHED = 512
 """Drawn players kept in memory (they are cheap to recompute)."""
+
+
+def media_owner(session_id: str, config: dict[str, Any], key: str) -> str:
+    """Under which name ``key``'s media are stored: a trajectory ``t<i>`` of a generated
+    query set, under its domain, seed and dempref version (shared by every session that
+    shows it); anything else, under the session."""
+    from dempref.generation import dempref_version
+
+    domain = config["domain"]
+    if key.startswith("t") and not domain.startswith(UPLOAD_PREFIX):
+        return f"set:{domain}:seed{int(config['query_seed'])}:{dempref_version()}"
+    return session_id
 
 
 @dataclass
@@ -151,7 +168,7 @@ class Players:
         return {"kind": "strip", **meta}
 
     def _drawn_player(self, session_id: str, config: dict[str, Any], key: str) -> dict[str, Any]:
-        cache_key = (session_id, key)
+        cache_key = (media_owner(session_id, config, key), key)
         with self._lock:
             if cache_key in self._drawn:
                 self._drawn.move_to_end(cache_key)
@@ -197,7 +214,8 @@ class Players:
             if stored is None:
                 raise MediaMissing(f"media {key!r} does not exist.")
             return stored
-        stored = self.store.media(session_id, key, kind)
+        owner = media_owner(session_id, config, key)
+        stored = self.store.media(owner, key, kind)
         if stored is not None:
             return stored
         if kind == "strip":
@@ -211,7 +229,7 @@ class Players:
                 {"fps": fps},
             )
         )
-        self.store.put_media(session_id, key, kind, data, meta)
+        self.store.put_media(owner, key, kind, data, meta)
         return data, meta
 
     def _frames(self, session_id: str, config: dict[str, Any], key: str) -> tuple[list, float]:
@@ -229,9 +247,10 @@ class Players:
         self, session_id: str, config: dict[str, Any], key: str, priority: int
     ) -> tuple[bytes, dict[str, Any]]:
         """The strip of ``key``: stored, or joined while it renders, or rendered now."""
-        name = (session_id, key)
+        owner = media_owner(session_id, config, key)
+        name = (owner, key)
         while True:
-            stored = self.store.media(session_id, key, "strip")
+            stored = self.store.media(owner, key, "strip")
             if stored is not None:
                 return stored
             with self._lock:
@@ -252,16 +271,17 @@ class Players:
                 # dropped before we promoted it: render it ourselves
 
     def _run(self, session_id: str, config: dict[str, Any], key: str, render: _Render) -> None:
-        name = (session_id, key)
+        owner = media_owner(session_id, config, key)
+        name = (owner, key)
         try:
-            stored = self.store.media(session_id, key, "strip")
+            stored = self.store.media(owner, key, "strip")
             if stored is not None:  # finished between our look and our claim
                 render.future.set_result(stored)
                 return
             with render_ticket(render.ticket):
                 frames, fps = self._frames(session_id, config, key)
             data, meta = media.strip(frames, fps)
-            self.store.put_media(session_id, key, "strip", data, meta)
+            self.store.put_media(owner, key, "strip", data, meta)
         except RenderCancelled as exc:
             render.future.set_exception(exc)
         except MediaMissing as exc:
@@ -296,6 +316,24 @@ class Players:
             return
         self._ahead(session_id, row.config, key, BACKGROUND)
 
+    def first_stage_renders(
+        self, config: dict[str, Any]
+    ) -> tuple[str, Iterator[Callable[[], None]]] | None:
+        """The renders of every trajectory of a generated set's first stage, one step each,
+        at background priority, with the name they are stored under; None when the domain's
+        players are drawn by the page (nothing to render) or the set has no stages."""
+        stages = config.get("stages")
+        if not self.enabled or self.drawn(config) or not stages:
+            return None
+        n_first = int(stages[0]["trajectories"])
+        owner = media_owner("", config, "t0")
+
+        def steps() -> Iterator[Callable[[], None]]:
+            for index in range(n_first):
+                yield lambda key=f"t{index}": self._ahead("", config, key, BACKGROUND)
+
+        return owner, steps()
+
     def _ahead(self, session_id: str, config: dict[str, Any], key: str, priority: int) -> None:
         try:
             if self.drawn(config):
@@ -307,16 +345,21 @@ class Players:
 
     def cancel_background(self, session_id: str, keys: set[str]) -> None:
         """Drop the background renders of these keys that nobody waits for."""
+        row = self.store.session(session_id)
+        if row is None:
+            return
         with self._lock:
             for key in keys:
-                render = self._renders.get((session_id, key))
+                render = self._renders.get((media_owner(session_id, row.config, key), key))
                 if render is not None and render.ticket.priority == BACKGROUND:
                     render.ticket.cancel()
 
     def failure(self, session_id: str, key: str) -> str | None:
         """Why ``key``'s animation could not be made, if it failed."""
+        row = self.store.session(session_id)
+        owner = session_id if row is None else media_owner(session_id, row.config, key)
         with self._lock:
-            return self._failures.get((session_id, key))
+            return self._failures.get((owner, key))
 
 
 def _lander_replay(domain: Any, trajectory: Any) -> dict[str, Any]:

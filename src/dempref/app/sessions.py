@@ -187,6 +187,9 @@ class SessionManager:
         live = self.live(session_id)
         with live.lock:
             self.questions.speculate(live, None)  # the first question, while they demonstrate
+        renders = self.players.first_stage_renders(config)
+        if renders is not None:  # then, when nothing else waits, the first stage's animations
+            self.speculator.add_idle(*renders)
         return session_id, token
 
     def authenticate(self, session_id: str, token: str | None) -> None:

@@ -39,6 +39,14 @@ How it behaves (a crowd load test builds on this):
   for; not started — the request computes it itself. The rest of the round is
   cancelled, and renders of the chosen question still running are promoted to
   the foreground by whoever asks for them.
+* **Idle work last.** With no round waiting, the thread takes steps of *idle
+  work* (:meth:`Speculator.add_idle`), one at a time and under the same calm
+  rule: the app renders the first stage's trajectories of a simulator whose
+  animations are rendered on the server, so that later questions on them play
+  at once. A round always goes first.
+* **Exact, for a set that grows.** An outcome is computed over the last stage
+  of the session's query set built when it runs (:mod:`dempref.app.replay`);
+  the question records that stage, so the log replays to it.
 """
 
 from __future__ import annotations
@@ -162,6 +170,7 @@ class Speculator:
         self._closed = False
         self._working = False
         self._thread: threading.Thread | None = None
+        self._idle: OrderedDict[str, Iterator[Callable[[], None]]] = OrderedDict()
         self.adopted = 0
         """Claims that found their outcome computed or being computed in the background."""
 
@@ -247,6 +256,35 @@ class Speculator:
         if keys:
             self.cancel_renders(round_.session_id, keys)
 
+    def add_idle(self, name: str, steps: Iterator[Callable[[], None]]) -> None:
+        """Take the steps of ``steps`` when no round waits, one per calm moment (``name``:
+        added once; a name added again while its work runs is ignored)."""
+        if not self.enabled or self._closed:
+            return
+        with self._cond:
+            if name in self._idle:
+                return
+            self._idle[name] = steps
+            self._ensure_thread()
+            self._cond.notify_all()
+
+    @property
+    def n_idle(self) -> int:
+        """Idle works not finished."""
+        with self._cond:
+            return len(self._idle)
+
+    def _idle_step(self) -> Callable[[], None] | None:
+        """The next step of the oldest idle work (None when there is none); call holding
+        ``_cond``."""
+        while self._idle:
+            name, steps = next(iter(self._idle.items()))
+            step = next(steps, None)
+            if step is not None:
+                return step
+            del self._idle[name]  # done; the name may be added again
+        return None
+
     # ----- the background thread ---------------------------------------------------------------
     def _ensure_thread(self) -> None:
         if self._thread is None or not self._thread.is_alive():
@@ -259,16 +297,31 @@ class Speculator:
         _lower_priority()
         while True:
             with self._cond:
-                while not self._rounds and not self._closed:
+                while not self._rounds and not self._idle and not self._closed:
                     self._cond.wait()
                 if self._closed:
                     return
             self._wait_calm()  # before choosing: the oldest round still waiting then
             with self._cond:
                 if not self._rounds:
-                    continue
-                _, round_ = self._rounds.popitem(last=False)
-                self._working = True
+                    idle = self._idle_step()
+                    if idle is None:
+                        continue
+                    self._working = True
+                else:
+                    idle = None
+                    _, round_ = self._rounds.popitem(last=False)
+                    self._working = True
+            if idle is not None:
+                try:
+                    idle()
+                except Exception:  # noqa: BLE001, S110 - idle work is a courtesy; go on
+                    pass
+                finally:
+                    with self._cond:
+                        self._working = False
+                        self._cond.notify_all()
+                continue
             try:
                 for step in _steps(round_, self.render):
                     self._wait_calm()
@@ -289,10 +342,14 @@ class Speculator:
             if self.priority.active == 0 and self.priority.entered == seen:
                 return
 
-    def wait_idle(self, timeout: float | None = None) -> bool:
-        """Wait until no round waits or is being worked on (tests, benchmarks)."""
+    def wait_idle(self, timeout: float | None = None, *, idle_work: bool = False) -> bool:
+        """Wait until no round waits or is being worked on (tests, benchmarks); with
+        ``idle_work``, until the idle work is done too."""
         with self._cond:
-            return self._cond.wait_for(lambda: not self._rounds and not self._working, timeout)
+            return self._cond.wait_for(
+                lambda: not self._rounds and not self._working and not (idle_work and self._idle),
+                timeout,
+            )
 
     @property
     def n_waiting(self) -> int:

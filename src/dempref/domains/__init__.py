@@ -8,15 +8,21 @@ dynamics, features and constants are written out in ``docs/domains.md``.
 from __future__ import annotations
 
 import importlib
+import threading
 from collections.abc import Callable
 from typing import Any
 
 from dempref.domains.base import Domain, Trajectory, domain_class, make, names, register
 
+_IMPORTING = threading.RLock()
+"""One domain module imported at a time: a thread that meets a module another thread is
+importing (and may fail to, e.g. without its simulator) would see it half made."""
+
 
 def _lazy(module: str, cls: str) -> Callable[..., Domain]:
     def domain_class() -> type[Domain]:
-        return getattr(importlib.import_module(f"dempref.domains.{module}"), cls)
+        with _IMPORTING:
+            return getattr(importlib.import_module(f"dempref.domains.{module}"), cls)
 
     def factory(**kwargs: Any) -> Domain:
         return domain_class()(**kwargs)
