@@ -9,20 +9,25 @@ The robot's choice is the trajectory best under the current estimate (a GP
 reward: its posterior mean): optimized
 over the domain's controls when :mod:`dempref.trajopt` applies, else the best
 of the query set. It is computed once per number of events and stored, and
-computed ahead of time when a session finishes (:meth:`Results.warm`), so the
-result page opens at once.
+computed ahead of time when a session finishes (:meth:`Results.warm`). The
+result page does not wait for it: until it is stored, the result shows the best
+trajectory of the query set, with ``optimizing`` (the share of the rollout
+budget spent so far), and ``GET .../result/choice`` says when the optimized one
+is there to replace it.
 """
 
 from __future__ import annotations
 
 import sqlite3
-from concurrent.futures import ThreadPoolExecutor
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from dempref.app.errors import AppError, BadRequest
-from dempref.app.facts import UPLOAD_PREFIX
+from dempref.app.facts import UPLOAD_PREFIX, domain_facts
 from dempref.app.players import Players
 from dempref.app.priority import Priority
 from dempref.app.replay import Live, SessionLog
@@ -41,9 +46,40 @@ READING_SIZE = 2_000
 """Trajectories of the query set (a fixed draw) over which the learned reward is read
 along each feature: the grids and the other features' medians."""
 
+MAX_JOBS_KEPT = 1024
+"""Robot choices (optimizations and best trajectories of the set) remembered in memory."""
+
 OPTIMIZER = "#optimizer"
 """Suffix of the domain objects that optimize the robot's choice (see
 :meth:`Results.robot_choice`)."""
+
+
+@dataclass
+class _Optimizing:
+    """The optimization of one robot's choice: its rollouts so far against its budget."""
+
+    budget: int
+    rollouts: int = 0
+    future: Future = field(default_factory=Future)
+
+    @property
+    def fraction(self) -> float:
+        return min(1.0, self.rollouts / self.budget) if self.budget else 0.0
+
+
+class _Counted:
+    """A domain whose ``batch_features`` counts its rollouts (the optimizer's progress)."""
+
+    def __init__(self, domain: Any, job: _Optimizing) -> None:
+        self._domain, self._job = domain, job
+
+    def batch_features(self, params: Any) -> Any:
+        features = self._domain.batch_features(params)
+        self._job.rollouts += len(features)
+        return features
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._domain, name)
 
 
 class Results:
@@ -71,6 +107,8 @@ class Results:
         self.players = players
         self.priority = priority
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="dempref-result")
+        self._lock = threading.Lock()
+        self._jobs: dict[tuple[str, str], _Optimizing] = {}
 
     def close(self) -> None:
         """Drop the results not computed yet."""
@@ -78,25 +116,86 @@ class Results:
 
     def warm(self, session_id: str) -> None:
         """Compute the result page's robot choice now, in the background (the session is
-        finished)."""
+        finished), after rendering the best trajectory of the set that the page shows first."""
         self._pool.submit(self._warm, session_id)
 
     def _warm(self, session_id: str) -> None:
         try:
-            with self.priority.foreground():
-                live = self.log.live(session_id)
-                self.players.prerender(live.id, live.config, self.robot_choice(live)["key"])
-        except (AppError, InputError, sqlite3.Error):
+            live = self.log.live(session_id)
+            self.players.prerender(live.id, live.config, self._best_of_set(live)["key"])
+            self._start(live)
+        except (AppError, InputError, sqlite3.Error, RuntimeError):
             pass  # computed again, with the error shown, when the page asks
 
-    def result(self, session_id: str) -> dict[str, Any]:
+    def _start(self, live: Live) -> _Optimizing:
+        """The optimization of the session's choice at its number of events, started now
+        (in the background) unless it runs or ran."""
+        name = (live.id, f"r{live.n_events}")
+        with self._lock:
+            job = self._jobs.get(name)
+            if job is not None:
+                return job
+            domain = live.config["domain"]
+            smooth = not domain.startswith(UPLOAD_PREFIX) and bool(domain_facts(domain).smooth)
+            job = self._jobs[name] = _Optimizing(OPTIMIZE_EVALUATIONS[smooth])
+            while len(self._jobs) > MAX_JOBS_KEPT:  # the oldest (stored, or recomputed)
+                oldest = next(iter(self._jobs))
+                if not self._jobs[oldest].future.done():
+                    break
+                del self._jobs[oldest]
+        self._pool.submit(self._optimize, live, job)
+        return job
+
+    def _optimize(self, live: Live, job: _Optimizing) -> None:
+        try:
+            with self.priority.foreground():  # someone is about to look at it
+                choice = self.robot_choice(live, job)
+                self.players.prerender(live.id, live.config, choice["key"])
+        except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for it
+            job.future.set_exception(exc)
+        else:
+            job.future.set_result(choice)
+
+    def choice(self, session_id: str, *, wait: bool = False) -> dict[str, Any]:
+        """The trajectory the robot now chooses, as the result page shows it: the optimized
+        one once stored (or, with ``wait``, once computed), else the best of the query set
+        with ``optimizing``: ``{"fraction"}`` of the optimizer's rollout budget spent."""
+        live = self.log.live(session_id)
+        return self._public(live, self._choice(live, wait=wait))
+
+    def _choice(self, live: Live, *, wait: bool) -> dict[str, Any]:
+        stored = self.store.media(live.id, f"r{live.n_events}", "choice")
+        if stored is not None:
+            return stored[1]
+        job = self._start(live)
+        if wait or job.future.done():
+            try:
+                return job.future.result()
+            except (AppError, InputError, sqlite3.Error):
+                return self._best_of_set(live)  # the optimizer failed: the set's best stays
+        return {**self._best_of_set(live), "optimizing": {"fraction": round(job.fraction, 3)}}
+
+    def _public(self, live: Live, choice: dict[str, Any]) -> dict[str, Any]:
+        names = self.resources.feature_names(live.config)
+        base = f"/api/sessions/{live.id}/media/{choice['key']}"
+        return {
+            "source": choice["source"],
+            "features": dict(zip(names, choice["features"], strict=True)),
+            "player_url": base,
+            "media_url": f"{base}/animation.gif",
+            "description": self.resources.describe(live.config, choice["features"]),
+            "optimizing": choice.get("optimizing"),
+        }
+
+    def result(self, session_id: str, *, wait: bool = False) -> dict[str, Any]:
         """The learned weights with their spread (a GP reward: its linear fits, and the
-        reward along each feature), and the trajectory the robot now chooses."""
+        reward along each feature), and the trajectory the robot now chooses (see
+        :meth:`choice`; ``wait``: the optimized one)."""
         live = self.log.live(session_id)
         learner = live.learner
         weights = learner.linear_weights()
         names = self.resources.feature_names(live.config)
-        choice = self.robot_choice(live)
+        choice = self._public(live, self._choice(live, wait=wait))
         gp = learner.reward is not None
         return {
             "reward": "gp" if gp else "linear",
@@ -113,13 +212,7 @@ class Results:
             "features": summarize(learner.reward_samples, _reading_set(learner), names)
             if gp
             else None,
-            "robot_choice": {
-                "source": choice["source"],
-                "features": dict(zip(names, choice["features"], strict=True)),
-                "player_url": f"/api/sessions/{session_id}/media/{choice['key']}",
-                "media_url": f"/api/sessions/{session_id}/media/{choice['key']}/animation.gif",
-                "description": self.resources.describe(live.config, choice["features"]),
-            },
+            "robot_choice": choice,
             "plot_url": f"/api/sessions/{session_id}/result/"
             + ("reward.png" if gp else "weights.png"),
             "n_answers": live.n_answers,
@@ -128,29 +221,45 @@ class Results:
             "reason": live.done_reason,
         }
 
-    def robot_choice(self, live: Live) -> dict[str, Any]:
+    def robot_choice(self, live: Live, job: _Optimizing | None = None) -> dict[str, Any]:
         """The trajectory best under the current estimate: optimized over the domain's
         controls when :mod:`dempref.trajopt` applies, else the best of the query set
-        (cached in the store per number of events)."""
+        (cached in the store per number of events; ``job`` counts the rollouts)."""
         key = f"r{live.n_events}"
         with self.resources.lock(f"choice/{live.id}/{key}"):  # once, if asked twice at once
             cached = self.store.media(live.id, key, "choice")
             if cached is not None:
                 return cached[1]
-            choice = self._robot_choice(live, key)
+            choice = self._robot_choice(live, key, job or _Optimizing(0))
             self.store.put_media(live.id, key, "choice", b"", choice)
         return choice
 
-    def _robot_choice(self, live: Live, key: str) -> dict[str, Any]:
+    def _best_of_set(self, live: Live) -> dict[str, Any]:
+        """The trajectory of the query set best under the posterior-mean reward (computed
+        per number of events, kept in memory)."""
+        name = (live.id, f"b{live.n_events}")
+        with self._lock:
+            found = self._jobs.get(name)
+        if found is not None:
+            return found.future.result()
         learner = live.learner
-        query_set = learner.query_set
-        rewards_of = learner.mean_reward  # the posterior-mean reward, of either model
-        best = int(np.argmax(rewards_of(query_set.trajectory_features)))
+        trajectories = learner.query_set.trajectory_features
+        best = int(np.argmax(learner.mean_reward(trajectories)))
         choice = {
             "source": "best of the query set",
             "key": f"t{best}",
-            "features": query_set.trajectory_features[best].tolist(),
+            "features": trajectories[best].tolist(),
         }
+        done = _Optimizing(0)
+        done.future.set_result(choice)
+        with self._lock:
+            self._jobs[name] = done
+        return choice
+
+    def _robot_choice(self, live: Live, key: str, job: _Optimizing) -> dict[str, Any]:
+        learner = live.learner
+        rewards_of = learner.mean_reward  # the posterior-mean reward, of either model
+        choice = dict(self._best_of_set(live))
         if not live.config["domain"].startswith(UPLOAD_PREFIX):
             from dempref.trajopt import optimize_trajectory
 
@@ -166,7 +275,7 @@ class Results:
             )
             with self.resources.domain_lock(name + OPTIMIZER):
                 optimized = optimize_trajectory(
-                    domain,
+                    _Counted(domain, job),  # type: ignore[arg-type]  # a Domain, counted
                     **target,
                     n_restarts=2,
                     max_evaluations=OPTIMIZE_EVALUATIONS[bool(domain.smooth)],

@@ -279,9 +279,14 @@ class SessionManager:
         self.questions.stop(session_id)
         return self.state(session_id)
 
-    def result(self, session_id: str) -> dict[str, Any]:
-        """The learned weights with their spread, and the trajectory the robot now chooses."""
-        return self.results.result(session_id)
+    def result(self, session_id: str, *, wait: bool = False) -> dict[str, Any]:
+        """The learned weights with their spread, and the trajectory the robot now chooses
+        (the best of the query set while the optimized one is computed, unless ``wait``)."""
+        return self.results.result(session_id, wait=wait)
+
+    def robot_choice(self, session_id: str) -> dict[str, Any]:
+        """The trajectory the robot now chooses, with ``optimizing`` while it is computed."""
+        return self.results.choice(session_id)
 
     def weights_plot(self, session_id: str) -> bytes:
         """PNG of the belief over the weights (stored per number of events)."""

@@ -233,7 +233,7 @@ class Studies:
                 options = []
                 for label, algorithm in zip(("Robot 1", "Robot 2"), pair, strict=True):
                     session_id = config["sessions"][algorithm]
-                    choice = self.manager.result(session_id)["robot_choice"]
+                    choice = self.manager.result(session_id, wait=True)["robot_choice"]
                     _participant_urls(choice, participant_id, session_id)
                     options.append({"label": label, **choice})
                 return {"stage": "final", "pair": k, "question": ITEM_FINAL, "options": options}

@@ -162,9 +162,20 @@ def router(
         return manager.stop(session_id)
 
     @routes.get("/api/sessions/{session_id}/result", tags=["sessions"])
-    async def result(session_id: Session) -> dict:
-        """Learned weights with uncertainty and the trajectory the robot would now choose."""
-        return await heavy(manager.result, session_id)
+    async def result(session_id: Session, wait: bool = False) -> dict:
+        """Learned weights with uncertainty and the trajectory the robot would now choose:
+        the best of the query set at once, with ``robot_choice.optimizing``
+        (``{"fraction"}`` of the optimizer's budget spent) while the trajectory optimized
+        over the controls is computed (``?wait=true``: wait for it); poll
+        ``/result/choice`` for it."""
+        return await heavy(manager.result, session_id, wait=wait)
+
+    @routes.get("/api/sessions/{session_id}/result/choice", tags=["sessions"])
+    async def result_choice(session_id: Session) -> dict:
+        """The trajectory the robot would now choose, as in ``/result`` (cheap: poll it while
+        ``optimizing`` is set; it then becomes null and the trajectory the optimized one)."""
+        # Not a person's heavy work: a poll must not hold up the work done ahead of time.
+        return await anyio.to_thread.run_sync(manager.robot_choice, session_id)
 
     @routes.get("/api/sessions/{session_id}/result/weights.png", tags=["sessions"])
     async def weights_plot(session_id: Session) -> Response:

@@ -866,6 +866,11 @@ async function resultPage(id) {
   root.replaceChildren();
   const group = new PlayerGroup();
   const canvas = h("canvas", { class: "option-canvas", "data-testid": "result-canvas" });
+  const figure = h("div", { class: "options" }, h("figure", { class: "option" }, canvas));
+  const describeChoice = (c) => `${c.source[0].toUpperCase()}${c.source.slice(1)}. ${c.description}`;
+  const choiceText = h("p", { "data-testid": "robot-choice" }, describeChoice(r.robot_choice));
+  // The best try of the set shows at once; the one optimized over the controls replaces it.
+  const optimizing = h("div", { class: "preparing", "data-testid": "optimizing", hidden: !r.robot_choice.optimizing });
   const base = `/api/sessions/${id}/export`;
   const learned = r.reward === "gp" ? learnedFunction(r) : learnedWeights(r);
   root.append(
@@ -875,8 +880,8 @@ async function resultPage(id) {
       ...learned),
     h("div", { class: "card" },
       h("h2", {}, "What the robot would do now"),
-      h("p", { "data-testid": "robot-choice" }, `${r.robot_choice.source[0].toUpperCase()}${r.robot_choice.source.slice(1)}. ${r.robot_choice.description}`),
-      h("div", { class: "options" }, h("figure", { class: "option" }, canvas)), group.controls()),
+      choiceText,
+      figure, group.controls(), optimizing),
     h("div", { class: "card downloads" },
       h("h2", {}, "Downloads"),
       h("a", { href: `${base}?format=json`, download: "" }, "everything (JSON)"),
@@ -887,6 +892,37 @@ async function resultPage(id) {
     resumeOffer(id));
   await group.add(canvas, r.robot_choice.player_url);
   markPlayable({ kind: "result" });
+  group.play();
+  if (r.robot_choice.optimizing) await optimizedChoice(id, r.robot_choice, { group, figure, choiceText, optimizing, describeChoice });
+}
+
+// Poll the optimization of the robot's choice, with its progress, and swap the animation in.
+async function optimizedChoice(id, first, { group, figure, choiceText, optimizing, describeChoice }) {
+  const fill = h("div", { class: "fill", style: "width:0%" });
+  const text = h("p", { class: "progress-text" }, "");
+  optimizing.replaceChildren(h("div", { class: "bar", role: "progressbar", "aria-label": "optimization" }, fill), text);
+  let choice = first;
+  while (choice.optimizing && document.body.contains(optimizing)) {
+    const percent = Math.round(100 * choice.optimizing.fraction);
+    fill.style.width = `${percent}%`;
+    text.textContent = `Shown: the best of the robot's random tries. Now searching its controls for a better one (${percent} % of the search)…`;
+    await sleep(500);
+    choice = await api(`/api/sessions/${id}/result/choice`);
+  }
+  if (!document.body.contains(optimizing)) return;
+  optimizing.hidden = true;
+  if (choice.player_url === first.player_url) return;
+  const canvas = h("canvas", { class: "option-canvas", "data-testid": "result-canvas" });
+  const next = h("figure", { class: "option" }, canvas);
+  const hidden = h("div", { hidden: true }, next); // loads off screen, then takes the place
+  figure.append(hidden);
+  group.pause();
+  group.players = [];
+  group.t = 0;
+  await group.add(canvas, choice.player_url);
+  figure.replaceChildren(next);
+  choiceText.textContent = describeChoice(choice);
+  markPlayable({ kind: "result", optimized: true });
   group.play();
 }
 
