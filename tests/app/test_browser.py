@@ -448,8 +448,9 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     )
     assert_drawn_and_moving(page, "[data-testid=result-canvas]", 1)
     page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
-    page.keyboard.press(" ")  # the hint's keys work here too: pause
-    assert page.inner_text("[data-testid=play]") == "Play"
+    before = page.inner_text("[data-testid=play]")  # "Pause" while it plays, else "Play"
+    page.keyboard.press(" ")  # the hint's keys work here too: pause (or play again)
+    assert page.inner_text("[data-testid=play]") == {"Pause": "Play", "Play": "Pause"}[before]
     shoot_both_widths(page, shot, f"robot-{robot}-{reward}-result")
     assert "3 answers and 1 demonstration;" in page.inner_text("[data-testid=result]")
     export = session_export(page, robots_server)

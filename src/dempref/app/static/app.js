@@ -213,6 +213,7 @@ class PlayerGroup {
   }
 
   toggle() {
+    this.held = this.playing; // paused by the person: nothing restarts it by itself
     this.playing ? this.pause() : this.play();
   }
 
@@ -757,8 +758,8 @@ function meter(p) {
   const text = h("div", { class: "progress-text" }, `Question ${p.number} of at most ${p.max_queries}`);
   // A simulator's candidates grow while the first questions are asked: say so.
   const grows = p.candidates && p.candidates.growing
-    ? h("small", { class: "candidates", "data-testid": "candidates" },
-      `Chosen among ${p.candidates.n_queries.toLocaleString()} candidate questions; ${p.candidates.queries.toLocaleString()} more are being simulated (${Math.round(100 * p.candidates.fraction)} %), for the questions after this one.`)
+    ? h("div", { class: "progress-text", "data-testid": "candidates" },
+      `Chosen among ${p.candidates.n_queries.toLocaleString()} candidate questions. More random tries are being simulated for the next questions (${Math.round(100 * p.candidates.fraction)} %).`)
     : "";
   if (!information) return h("div", { class: "progress", "data-testid": "progress" }, text, grows);
   const top = Math.max(p.first_value || 0, p.value, 2 * p.cost, 1e-9);
@@ -923,7 +924,7 @@ async function optimizedChoice(id, first, { group, figure, choiceText, optimizin
   figure.replaceChildren(next);
   choiceText.textContent = describeChoice(choice);
   markPlayable({ kind: "result", optimized: true });
-  group.play();
+  if (!group.held) group.play();
 }
 
 // A linear reward: the belief over each feature's weight.
