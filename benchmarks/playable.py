@@ -14,12 +14,23 @@ The same run is repeated with ``--no-prerender`` (no rendering ahead, no
 speculative next questions: every answer is computed and rendered when it
 comes), the reference; the ratio of the medians is printed.
 
-    python benchmarks/playable.py                      # every robot, 15 questions, both servers
+Each session is run with each reward of ``--rewards`` (linear and the GP
+reward by default). After its timed answers the person answers one more
+question, the last: the time from that key press to the result page's robot
+choice playable is its *first paint* (the best trajectory of the set), and to
+the optimized trajectory replacing it.
+
+``--busy`` runs everything again while a CPU burner spins on each core
+(processes this script starts and stops).
+
+    python benchmarks/playable.py                      # every robot and reward, both servers
     python benchmarks/playable.py --robots fetch --questions 30 --no-reference
+    python benchmarks/playable.py --rewards gp --robots driver --busy
     python benchmarks/playable.py --first-use          # also: each robot's first-use wait
 
 ``--first-use`` times building each robot's query set in a fresh cache (the
-first visitor's wait, at the server's default sizes).
+first visitor's wait, at the server's default sizes); ``benchmarks/first_use.py``
+times the first question playable.
 """
 
 import argparse
@@ -102,11 +113,13 @@ def person(query, weights):
     return 0 if gap > 0 else 1
 
 
-def session(page, url, robot, n_questions, think, seed):
-    """Answer ``n_questions`` questions of a new session; the latencies in seconds."""
+def session(page, url, robot, reward, n_questions, think, seed):
+    """Answer ``n_questions`` questions of a new session, then the last one; the latencies
+    in seconds, and the result page's first paint and optimized choice (None if none)."""
     page.goto(url + "/")
     page.wait_for_selector("[data-testid=start]")
     page.select_option("select[name=domain]", robot)
+    page.select_option("select[name=reward]", reward)
     page.fill("input[name=max_queries]", str(n_questions + 1))
     page.fill("input[name=cost]", "0")  # no stopping: every question is measured
     page.click("[data-testid=start]")
@@ -139,7 +152,23 @@ def session(page, url, robot, n_questions, think, seed):
             timeout=600_000,
         )
         latencies.append((page.evaluate("window.demprefPlayable.at") - start) / 1000)
-    return latencies
+    # The last question: its answer ends the session, and the result page opens.
+    query = page.request.get(f"{url}/api/sessions/{session_id}/query").json()
+    start = page.evaluate("performance.now()")
+    page.keyboard.press(KEYS[person(query, weights)])
+    page.wait_for_function(
+        "window.demprefPlayable && window.demprefPlayable.kind === 'result'", timeout=600_000
+    )
+    first_paint = (page.evaluate("window.demprefPlayable.at") - start) / 1000
+    optimized = None
+    if page.locator("[data-testid=optimizing]:not([hidden])").count():
+        page.wait_for_function(
+            "window.demprefPlayable.optimized ||"
+            " document.querySelector('[data-testid=optimizing]').hidden",
+            timeout=600_000,
+        )
+        optimized = (page.evaluate("performance.now()") - start) / 1000
+    return latencies, first_paint, optimized
 
 
 def run(args, cache_dir, extra, label):
@@ -156,28 +185,47 @@ def run(args, cache_dir, extra, label):
         try:
             with sync_playwright() as playwright:
                 browser = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-                for k, robot in enumerate(args.robots):
+                for k, (robot, reward) in enumerate(cases(args)):
                     # The benchmark's own waits evaluate strings, which the app's policy forbids.
                     page = browser.new_page(
                         bypass_csp=True, viewport={"width": 1280, "height": 900}
                     )
                     before = load()
-                    latencies = session(page, server.url, robot, args.questions, args.think, k)
-                    rows[robot] = {"latencies": latencies, "load": (before, load())}
+                    latencies, first_paint, optimized = session(
+                        page, server.url, robot, reward, args.questions, args.think, k
+                    )
+                    name = f"{robot}/{reward}"
+                    rows[name] = {
+                        "latencies": latencies,
+                        "result_first_paint": first_paint,
+                        "result_optimized": optimized,
+                        "load": (before, load()),
+                    }
                     page.close()
-                    print_row(label, robot, rows[robot], flush=True)
+                    print_row(label, name, rows[name], flush=True)
                 browser.close()
         finally:
             server.stop()
     return rows
 
 
-def print_row(label, robot, row, flush=False):
+def cases(args):
+    return [(robot, reward) for robot in args.robots for reward in args.rewards]
+
+
+def print_row(label, name, row, flush=False):
     seconds = np.asarray(row["latencies"])
     p50, p95 = np.percentile(seconds, [50, 95])
+    optimized = row.get("result_optimized")
+    result = (
+        f"   result {row['result_first_paint']:5.2f} s"
+        + (f" (optimized {optimized:5.2f} s)" if optimized is not None else "")
+        if "result_first_paint" in row
+        else ""
+    )
     print(
-        f"{label:<12} {robot:<13} {len(seconds):>3}   p50 {p50:6.3f} s   p95 {p95:6.3f} s   "
-        f"max {seconds.max():6.3f} s   load {row['load'][0]} -> {row['load'][1]}",
+        f"{label:<12} {name:<20} {len(seconds):>3}   p50 {p50:6.3f} s   p95 {p95:6.3f} s   "
+        f"max {seconds.max():6.3f} s{result}   load {row['load'][0]} -> {row['load'][1]}",
         flush=flush,
     )
 
@@ -210,6 +258,8 @@ def first_use(args):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated robots")
+    parser.add_argument("--rewards", default="linear,gp", help="comma-separated rewards")
+    parser.add_argument("--busy", action="store_true", help="again with a CPU burner per core")
     parser.add_argument("--questions", type=int, default=15, help="answers timed per robot")
     parser.add_argument("--think", type=float, default=1.0, help="seconds after watching")
     parser.add_argument("--cache-dir", default=None, help="query sets (default dempref's cache)")
@@ -221,6 +271,7 @@ def main():
     parser.add_argument("--json", default=None, help="write the figures here")
     args = parser.parse_args()
     args.robots = [r.strip() for r in args.robots.split(",") if r.strip()]
+    args.rewards = [r.strip() for r in args.rewards.split(",") if r.strip()]
     if not os.path.exists(CHROMIUM):
         raise SystemExit(f"{CHROMIUM} is missing (apt-get install chromium)")
     cache_dir = args.cache_dir or str(default_cache_dir())
@@ -235,16 +286,29 @@ def main():
     figures["playable"] = run(args, cache_dir, sizes, "ahead")
     if not args.no_reference:
         figures["reference"] = run(args, cache_dir, [*sizes, "--no-prerender"], "on demand")
+    if args.busy:
+        burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                   for _ in range(os.cpu_count() or 2)]  # fmt: skip
+        try:
+            time.sleep(2)
+            figures["busy"] = run(args, cache_dir, sizes, "ahead, busy")
+        finally:
+            for burner in burners:
+                burner.kill()
+                burner.wait()
     print(f"\nanswer -> next question playable ({args.questions} answers per robot, "
           f"think {args.think} s after watching)")  # fmt: skip
-    for robot in args.robots:
-        print_row("ahead", robot, figures["playable"][robot])
+    for robot, reward in cases(args):
+        name = f"{robot}/{reward}"
+        print_row("ahead", name, figures["playable"][name])
         if "reference" in figures:
-            print_row("on demand", robot, figures["reference"][robot])
-            ratio = np.median(figures["reference"][robot]["latencies"]) / np.median(
-                figures["playable"][robot]["latencies"]
+            print_row("on demand", name, figures["reference"][name])
+            ratio = np.median(figures["reference"][name]["latencies"]) / np.median(
+                figures["playable"][name]["latencies"]
             )
-            print(f"{'':<12} {robot:<13} median on demand / ahead: {ratio:.1f}x")
+            print(f"{'':<12} {name:<20} median on demand / ahead: {ratio:.1f}x")
+        if "busy" in figures:
+            print_row("ahead, busy", name, figures["busy"][name])
     print(f"load average {load()} at the end")
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=1))

@@ -129,9 +129,9 @@ def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):
     pytest.importorskip("playwright")
     out = tmp_path / "figures.json"
     done = subprocess.run(
-        [sys.executable, str(BENCHMARKS / "playable.py"), "--robots", "driver", "--questions",
-         "2", "--think", "0", "--queries", "300", "--cache-dir", str(tmp_path), "--json",
-         str(out)],
+        [sys.executable, str(BENCHMARKS / "playable.py"), "--robots", "driver", "--rewards",
+         "linear", "--questions", "2", "--think", "0", "--queries", "300", "--cache-dir",
+         str(tmp_path), "--json", str(out)],
         capture_output=True,
         text=True,
         timeout=600,
@@ -141,8 +141,9 @@ def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):
     assert "median on demand / ahead" in done.stdout
     figures = json.loads(out.read_text())
     for mode in ("playable", "reference"):
-        latencies = figures[mode]["driver"]["latencies"]
-        assert len(latencies) == 2 and all(0 < x < 60 for x in latencies)
+        row = figures[mode]["driver/linear"]
+        assert len(row["latencies"]) == 2 and all(0 < x < 60 for x in row["latencies"])
+        assert 0 < row["result_first_paint"] < 60
 
 
 def test_first_use_benchmark_prints_seconds_to_the_first_question_per_robot(tmp_path):
