@@ -90,6 +90,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(repeatable); requests naming any other Host are refused",
     )
     parser.add_argument("--log-level", default="warning", help="uvicorn log level")
+    capacity = parser.add_argument_group(
+        "capacity", "measure how many people this host serves at once, instead of serving"
+    )
+    capacity.add_argument(
+        "--capacity",
+        action="store_true",
+        help="run simulated people against fresh servers on this host (Driver, --queries "
+        "candidates) and print how many at once keep the next question within --capacity-target s "
+        "for 95 %% of answers, with this host's bench figures; a few minutes",
+    )
+    capacity.add_argument(
+        "--capacity-think",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="seconds a person watches (5)",
+    )
+    capacity.add_argument(
+        "--capacity-answers",
+        type=int,
+        default=8,
+        metavar="N",
+        help="answers per person and run (8)",
+    )
+    capacity.add_argument(
+        "--capacity-runs", type=int, default=5, metavar="N", help="most load runs of the sweep (5)"
+    )
+    capacity.add_argument(
+        "--capacity-target",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="p95 of the next question (1 s)",
+    )
+    capacity.add_argument(
+        "--capacity-start", type=int, default=20, metavar="N", help="people of the first run (20)"
+    )
 
 
 KEEP_ALIVE_SECONDS = 75
@@ -148,6 +185,8 @@ def run(args: argparse.Namespace) -> int:
         raise DependencyNotInstalled("uvicorn", "app") from None
     if args.workers < 1:
         raise InputError(f"--workers must be at least 1; got {args.workers}.")
+    if args.capacity:
+        return _capacity(args)
     sock = _listen(args.host, args.port)
     try:
         return _serve(args, sock, uvicorn)
@@ -241,3 +280,83 @@ def _prepare(manager: SessionManager, name: str) -> None:
         file=sys.stderr,
         flush=True,
     )
+
+
+def _capacity(args: argparse.Namespace) -> int:
+    """``--capacity``: this host's bench figures, then a bounded sweep of load runs."""
+    from dempref import bench
+    from dempref.app.capacity import run_load, sweep
+    from dempref.cli._common import progress
+
+    counts = {
+        "--capacity-answers": args.capacity_answers,
+        "--capacity-runs": args.capacity_runs,
+        "--capacity-start": args.capacity_start,
+    }
+    for name, value in counts.items():
+        if value < 1:
+            raise InputError(f"{name} must be at least 1; got {value}.")
+    if not (args.capacity_think >= 0 and args.capacity_target > 0):
+        raise InputError("--capacity-think must be >= 0 and --target > 0 seconds.")
+    print(
+        f"dempref serve --capacity: people at once on this host ({os.cpu_count()} CPUs), "
+        f"Driver with {args.queries:,} candidate questions, each person watching a question "
+        f"{args.capacity_think:g} s on average; at most {args.capacity_runs} runs of "
+        f"{args.capacity_answers} answers each on fresh servers.",
+        file=sys.stderr,
+        flush=True,
+    )
+    bar = progress(args.capacity_runs + 1, "capacity", unit="run")
+    try:
+        bar.set_description("capacity: this host's bench figures")
+        weak = next(c for c in bench.SELECTION_CASES if c.label == "information weak")
+        selection = bench.bench_selection(100_000, reference=False, cases=(weak,))[0]
+        update = bench.bench_update(reference=False)
+        bar.update(1)
+
+        def measure(n: int) -> dict[str, Any]:
+            bar.set_description(f"capacity: {n} people")
+            summary = run_load(
+                n,
+                answers=args.capacity_answers,
+                think=args.capacity_think,
+                queries=args.queries,
+                cache_dir=args.cache_dir,
+                serve_args=("--no-prerender",) if args.no_prerender else (),
+            )
+            bar.update(1)
+            return summary
+
+        def report(summary: dict[str, Any]) -> None:
+            ok = summary["next_p95_s"] is not None and summary["next_p95_s"] <= args.capacity_target
+            lost = summary["lost"] + summary["duplicated"] + summary["unexpected"]
+            bar.write(
+                f"  {summary['sessions']:>4} people: next question p50 {summary['next_p50_s']} s,"
+                f" p95 {summary['next_p95_s']} s, {summary['answers_per_second']} answers/s, "
+                f"{lost} lost or duplicated, load {summary['load_before']} -> "
+                f"{summary['load_after']}  {'within' if ok and not lost else 'over'} the target",
+                file=sys.stderr,
+            )
+
+        good, bad, tried = sweep(
+            measure,
+            args.capacity_start,
+            target=args.capacity_target,
+            max_runs=args.capacity_runs,
+            on_run=report,
+        )
+    finally:
+        bar.close()
+    bound = f"{bad} did not" if bad is not None else "more were not tried"
+    print(
+        f"This host holds about {good} people at once: the next question within "
+        f"{args.capacity_target:g} s for 95 % of answers, nothing lost ({bound}; "
+        f"{len(tried)} runs)."
+    )
+    print(
+        f"Host speed: query selection by weak information gain over 100,000 candidates "
+        f"{selection['seconds'] * 1000:.0f} ms, a belief update "
+        f"{update['seconds'] * 1000:.0f} ms (`dempref bench`), load average "
+        f"{selection['load']:.1f} when measured."
+    )
+    return 0
