@@ -33,6 +33,7 @@ first process died.
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import json
 import os
@@ -135,8 +136,11 @@ class _Plan:
         }
 
 
+@functools.cache
 def dempref_version() -> str:
-    """The installed dempref version (``"unknown"`` when run from an uninstalled tree)."""
+    """The installed dempref version (``"unknown"`` when run from an uninstalled tree); read
+    once per process (reading package metadata takes milliseconds, and the app's media
+    lookups ask for it)."""
     try:
         return importlib.metadata.version("dempref")
     except importlib.metadata.PackageNotFoundError:
