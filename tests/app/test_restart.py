@@ -83,3 +83,25 @@ def test_concurrent_answers_to_one_question_count_once(server_factory):
     with httpx.Client(base_url=server.url, timeout=30) as http:
         export = http.get(f"/api/sessions/{sid}/export", headers=headers).json()
     assert len(export["queries"]) == 1
+
+
+def test_commits_of_what_can_be_recomputed_skip_the_disk_wait_and_answers_do_not(tmp_path):
+    """The pending question and media commit without fsync (synchronous=NORMAL); every other
+    commit, an answer's included, waits for the disk (FULL), before and after them."""
+    from dempref.app.store import Store
+
+    store = Store(tmp_path / "s.sqlite")
+    seen = []
+    store._db.set_trace_callback(seen.append)
+    try:
+        store.create_session("a" * 16, "hash", {"domain": "driver"})
+        store.set_pending("a" * 16, "q1-3", {"seq": 0, "index": 3})
+        assert store.pending("a" * 16)["index"] == 3
+        store.append_event("a" * 16, "answer", {"index": 3, "answer": 0}, query_id="q1-3",
+                           expect_seq=1)  # fmt: skip
+        sync = [s for s in seen if "synchronous" in s]
+        assert sync == ["PRAGMA synchronous=NORMAL", "PRAGMA synchronous=FULL"]
+        assert store._db.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL again
+        assert len(store.events("a" * 16)) == 1
+    finally:
+        store.close()

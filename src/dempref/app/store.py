@@ -174,16 +174,29 @@ class Store:
             self._db.close()
 
     @contextmanager
-    def transaction(self) -> Iterator[sqlite3.Connection]:
-        """One committed transaction (``BEGIN IMMEDIATE`` ... ``COMMIT``), rolled back on error."""
+    def transaction(self, *, durable: bool = True) -> Iterator[sqlite3.Connection]:
+        """One committed transaction (``BEGIN IMMEDIATE`` ... ``COMMIT``), rolled back on error.
+
+        ``durable=False`` commits without waiting for the disk (``synchronous=NORMAL``):
+        for what can be computed again (the pending question, media). Such a commit
+        survives a crash of the process, and the next durable commit makes it durable
+        too (the write-ahead log is one file, written in order); only an operating
+        system crash or a power cut may drop it. What a person gave is always durable.
+        """
         with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
+            if not durable:
+                self._db.execute("PRAGMA synchronous=NORMAL")
             try:
-                yield self._db
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-            self._db.execute("COMMIT")
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    yield self._db
+                except BaseException:
+                    self._db.execute("ROLLBACK")
+                    raise
+                self._db.execute("COMMIT")
+            finally:
+                if not durable:
+                    self._db.execute("PRAGMA synchronous=FULL")
 
     def _query(self, sql: str, args: tuple = ()) -> list[tuple]:
         with self._lock:
@@ -378,7 +391,7 @@ class Store:
     def set_pending(self, session_id: str, query_id: str, payload: dict[str, Any]) -> None:
         """Store the session's pending query, unless one is stored for the same position
         (``payload["seq"]``): the first one chosen, and shown, stays."""
-        with self.transaction() as db:
+        with self.transaction(durable=False) as db:
             rows = db.execute(
                 "SELECT payload FROM pending WHERE session_id = ?", (session_id,)
             ).fetchall()
@@ -392,7 +405,7 @@ class Store:
 
     def update_pending(self, session_id: str, query_id: str, payload: dict[str, Any]) -> None:
         """Rewrite the payload of the pending query ``query_id`` (e.g. when first shown)."""
-        with self.transaction() as db:
+        with self.transaction(durable=False) as db:
             db.execute(
                 "UPDATE pending SET payload = ? WHERE session_id = ? AND query_id = ?",
                 (json.dumps(payload), session_id, query_id),
@@ -411,7 +424,7 @@ class Store:
         self, session_id: str, key: str, kind: str, data: bytes, meta: dict[str, Any]
     ) -> None:
         """Store media bytes (idempotent)."""
-        with self.transaction() as db:
+        with self.transaction(durable=False) as db:
             db.execute(
                 "INSERT OR REPLACE INTO media (session_id, key, kind, data, meta)"
                 " VALUES (?, ?, ?, ?, ?)",

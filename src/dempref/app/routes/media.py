@@ -1,8 +1,10 @@
 """Routes of the animations of a session's trajectories: player metadata and files."""
 
+import functools
 import re
 from typing import Any
 
+import anyio
 from fastapi import APIRouter
 from fastapi.responses import Response
 
@@ -50,10 +52,35 @@ async def media_response(
     )
 
 
+MEDIA_THREADS = 16
+"""Media requests served at once. They are a person's work (work ahead of time waits for
+them) but mostly wait for the GL thread's frames, so they do not take the compute threads
+that answers and questions need: a gallery of six animations rendering no longer holds
+up the first question behind it."""
+
+
+def media_runner(manager: SessionManager) -> Heavy:
+    """``await run(function, *args)``: ``function`` in a media thread, as a person's work."""
+    limiter = anyio.CapacityLimiter(MEDIA_THREADS)
+
+    def counted(function: Any, *args: Any) -> Any:
+        with manager.priority.foreground():
+            return function(*args)
+
+    async def run(function: Any, *args: Any) -> Any:
+        return await anyio.to_thread.run_sync(
+            functools.partial(counted, function, *args), limiter=limiter
+        )
+
+    return run
+
+
 def router(manager: SessionManager, heavy: Heavy) -> APIRouter:
-    """The media routes of sessions."""
+    """The media routes of sessions (``heavy`` is not used for them: see
+    :func:`media_runner`)."""
     routes = APIRouter()
     Session = authenticated_session(manager)
+    heavy = media_runner(manager)
 
     @routes.get("/api/sessions/{session_id}/media/{key}", tags=["media"])
     async def media_meta(session_id: Session, key: str) -> dict:
