@@ -512,3 +512,16 @@ def test_ray_backend_gives_the_same_set_and_shuts_down_its_ray(tmp_path):
     assert events == list(range(250, N + 1, 250))
     assert len(list(work.glob("chunk-*.npz"))) == 10
     assert ray.is_initialized() == was_running  # shut down only if generation started it
+
+
+def test_a_set_built_in_a_child_process_is_the_same_and_reports_its_progress_here(tmp_path):
+    n = 3 * generation.FAST_PROGRESS_BATCH
+    seen = []
+    generation.cache_in_subprocess(
+        "lds", n, seed=6, cache_dir=tmp_path, on_progress=lambda done, total: seen.append(done)
+    )
+    assert seen[-1] == n and seen == sorted(seen)
+    cached = QuerySet.load(cache_path("lds", n, seed=6, cache_dir=tmp_path))
+    assert_same_set(cached, generate_query_set("lds", n, seed=6, jobs=1))
+    with pytest.raises(InputError, match="unknown domain"):
+        generation.cache_in_subprocess("walker", 10, cache_dir=tmp_path)

@@ -769,6 +769,67 @@ class _SetLock:
             self._file = None
 
 
+def cache_in_subprocess(
+    domain: str,
+    n: int,
+    *,
+    seed: int = 0,
+    cache_dir: str | os.PathLike | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
+    nice: int = 0,
+) -> None:
+    """Build the cached set of ``(domain, n, seed)`` in a child process (spawned), at
+    ``nice`` more than this process where the system allows, reporting its progress.
+
+    The child runs :func:`cached_query_set`: it takes the set's lock and writes its
+    progress file, which this process reads every :data:`WAIT_POLL` seconds for
+    ``on_progress``. A long build thus holds neither this process's interpreter lock
+    nor its cores' share (the app builds a robot's full set this way while people
+    answer). Returns when the file is written.
+
+    Raises:
+        RuntimeError: the child failed (its exit code says how).
+    """
+    from multiprocessing import get_context
+
+    _check_arguments(domain, n, seed, 1, "local", DEFAULT_CHUNK_SIZE, None)
+    path = cache_path(domain, n, seed=seed, cache_dir=cache_dir)
+    child = get_context("spawn").Process(
+        target=_cache_child,
+        args=(domain, n, seed, None if cache_dir is None else str(cache_dir), nice),
+        daemon=True,
+    )
+    child.start()
+    progress_file, last = _progress_path(path), None
+    try:
+        while child.is_alive():
+            seen = _read_progress(progress_file)
+            if seen is not None and seen != last and on_progress is not None:
+                last = seen
+                on_progress(*seen)
+            child.join(WAIT_POLL)
+    finally:
+        if child.is_alive():  # this process is stopping: do not leave the child behind
+            child.terminate()
+            child.join(5)
+    if child.exitcode != 0:
+        raise RuntimeError(
+            f"building the {domain} set of {n} queries in a child process failed "
+            f"(exit code {child.exitcode})."
+        )
+    if on_progress is not None and last != (n, n):
+        on_progress(n, n)
+
+
+def _cache_child(domain: str, n: int, seed: int, cache_dir: str | None, nice: int) -> None:
+    if nice and hasattr(os, "nice"):
+        try:
+            os.nice(nice)
+        except OSError:
+            pass  # not permitted: build at the parent's priority
+    cached_query_set(domain, n, seed=seed, jobs=1, cache_dir=cache_dir)
+
+
 # ----- trajectory sets built in stages ----------------------------------------------------------
 def colex_pairs(k: Any) -> np.ndarray:
     """Pairs ``(i, j)``, ``i < j``, at positions ``k`` of the colexicographic order
@@ -835,6 +896,8 @@ def cached_trajectory_set(
     seed: int = 0,
     cache_dir: str | os.PathLike | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    in_subprocess: bool = False,
+    nice: int = 0,
 ) -> QuerySet:
     """A trajectory set of ``domain`` whose candidates are pairs (:func:`nested_pairs`).
 
@@ -851,6 +914,8 @@ def cached_trajectory_set(
         cache_dir: the cache directory; default :func:`dempref.files.cache_dir`.
         on_progress: ``on_progress(n_done, n_trajectories)`` in trajectories simulated
             (not called when the trajectories are cached).
+        in_subprocess: simulate missing trajectories in a child process
+            (:func:`cache_in_subprocess`, ``nice`` more than this one).
 
     Returns:
         a :class:`~dempref.queries.QuerySet` of ``features`` ``(n_trajectories, d)``,
@@ -864,6 +929,17 @@ def cached_trajectory_set(
         if on_progress is not None:
             on_progress(min(N_OPTIONS * done, n_trajectories), n_trajectories)
 
+    if in_subprocess:
+        model = make(domain)
+        try:
+            target = cache_path(domain, n_queries, seed=seed, cache_dir=cache_dir)
+            cached = _load_valid(target, model, n_queries, seed)
+        finally:
+            model.close()
+        if cached is None:
+            cache_in_subprocess(
+                domain, n_queries, seed=seed, cache_dir=cache_dir, on_progress=progress, nice=nice
+            )
     queries = cached_query_set(
         domain, n_queries, seed=seed, jobs=1, cache_dir=cache_dir, on_progress=progress
     )

@@ -69,9 +69,12 @@ def test_a_physics_set_is_prepared_in_stages_with_the_generators_progress(
         (300, 300, True),
     ]
     assert full["elapsed"] == status["elapsed"]  # the first stage's build, done once
-    # The first stage's progress, then the full one's: it starts from the first 20 tries
-    # (not simulated again), then every 100 queries simulated (200 trajectories).
-    assert seen == [(20, 20, 20), (300, 20, 300), (300, 220, 300), (300, 300, 300)]
+    # The first stage's progress, then the full one's, simulated in a child process whose
+    # progress file is read: from the first 20 tries (not simulated again) to all 300.
+    assert seen[0] == (20, 20, 20)
+    later = [done for size, done, total in seen[1:] if (size, total) == (300, 300)]
+    assert len(later) == len(seen) - 1 and later == sorted(later) and later[-1] == 300
+    assert set(later) <= {20, 220, 300}  # every 100 queries simulated (200 trajectories)
 
 
 def test_a_robot_whose_extra_is_missing_says_so_at_once_and_each_time(make_client, monkeypatch):

@@ -48,6 +48,9 @@ from dempref.domains import Domain, domain_class, make, names
 from dempref.errors import DemprefError
 from dempref.queries import QuerySet
 
+LATER_STAGE_NICE = 19
+"""Niceness of the child process that simulates a later stage (the lowest priority)."""
+
 
 class Resources:
     """Domain objects and query sets shared by every session of the process.
@@ -244,6 +247,9 @@ class Resources:
 
         stages = config.get("stages")
         if stages:
+            # A later stage is simulated in a child process at the lowest priority: a long
+            # Python simulation (Lunar Lander's) in this process would hold its interpreter
+            # lock against the answers.
             return generation.cached_trajectory_set(
                 name,
                 int(stages[index]["trajectories"]),
@@ -252,6 +258,8 @@ class Resources:
                 seed=int(config["query_seed"]),
                 cache_dir=self.cache_dir,
                 on_progress=progress,
+                in_subprocess=index > 0,
+                nice=LATER_STAGE_NICE,
             )
         return generation.cached_query_set(
             name,
