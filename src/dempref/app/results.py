@@ -20,14 +20,14 @@ from __future__ import annotations
 
 import sqlite3
 import threading
-from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
 from dempref.app.errors import AppError, BadRequest
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
+from dempref.app.jobs import Counted, Job
 from dempref.app.players import Players
 from dempref.app.priority import Priority
 from dempref.app.replay import Live, SessionLog
@@ -52,34 +52,6 @@ MAX_JOBS_KEPT = 1024
 OPTIMIZER = "#optimizer"
 """Suffix of the domain objects that optimize the robot's choice (see
 :meth:`Results.robot_choice`)."""
-
-
-@dataclass
-class _Optimizing:
-    """The optimization of one robot's choice: its rollouts so far against its budget."""
-
-    budget: int
-    rollouts: int = 0
-    future: Future = field(default_factory=Future)
-
-    @property
-    def fraction(self) -> float:
-        return min(1.0, self.rollouts / self.budget) if self.budget else 0.0
-
-
-class _Counted:
-    """A domain whose ``batch_features`` counts its rollouts (the optimizer's progress)."""
-
-    def __init__(self, domain: Any, job: _Optimizing) -> None:
-        self._domain, self._job = domain, job
-
-    def batch_features(self, params: Any) -> Any:
-        features = self._domain.batch_features(params)
-        self._job.rollouts += len(features)
-        return features
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._domain, name)
 
 
 class Results:
@@ -108,7 +80,7 @@ class Results:
         self.priority = priority
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="dempref-result")
         self._lock = threading.Lock()
-        self._jobs: dict[tuple[str, str], _Optimizing] = {}
+        self._jobs: dict[tuple[str, str], Job] = {}
 
     def close(self) -> None:
         """Drop the results not computed yet."""
@@ -123,11 +95,49 @@ class Results:
         try:
             live = self.log.live(session_id)
             self.players.prerender(live.id, live.config, self._best_of_set(live)["key"])
+            self._learned(live)  # the page's figures, ready when it asks
             self._start(live)
         except (AppError, InputError, sqlite3.Error, RuntimeError):
             pass  # computed again, with the error shown, when the page asks
 
-    def _start(self, live: Live) -> _Optimizing:
+    def _memo(self, live: Live, kind: str, compute: Any) -> Any:
+        """``compute()`` once per session, number of events and ``kind``: a caller that
+        comes while another computes it waits for that one (kept in memory)."""
+        name = (live.id, f"{kind}{live.n_events}")
+        with self._lock:
+            found = self._jobs.get(name)
+            owner = found is None
+            if owner:
+                found = self._jobs[name] = Job(0)
+        if owner:
+            try:
+                found.future.set_result(compute())
+            except BaseException as exc:  # noqa: BLE001 - the next caller computes again
+                with self._lock:
+                    self._jobs.pop(name, None)
+                found.future.set_exception(exc)
+        return found.future.result()
+
+    def _learned(self, live: Live) -> dict[str, Any]:
+        """The figures of what the session learned: its weights (a GP reward: their linear
+        fits) and point estimate, and a GP reward's reading along each feature."""
+
+        def compute() -> dict[str, Any]:
+            learner = live.learner
+            weights = learner.linear_weights()
+            names = self.resources.feature_names(live.config)
+            gp = learner.reward is not None
+            return {
+                "weights": weights,
+                "estimate": learner.estimate(),
+                "features": summarize(learner.reward_samples, _reading_set(learner), names)
+                if gp
+                else None,
+            }
+
+        return self._memo(live, "l", compute)
+
+    def _start(self, live: Live) -> Job:
         """The optimization of the session's choice at its number of events, started now
         (in the background) unless it runs or ran."""
         name = (live.id, f"r{live.n_events}")
@@ -137,7 +147,7 @@ class Results:
                 return job
             domain = live.config["domain"]
             smooth = not domain.startswith(UPLOAD_PREFIX) and bool(domain_facts(domain).smooth)
-            job = self._jobs[name] = _Optimizing(OPTIMIZE_EVALUATIONS[smooth])
+            job = self._jobs[name] = Job(OPTIMIZE_EVALUATIONS[smooth])
             while len(self._jobs) > MAX_JOBS_KEPT:  # the oldest (stored, or recomputed)
                 oldest = next(iter(self._jobs))
                 if not self._jobs[oldest].future.done():
@@ -146,7 +156,7 @@ class Results:
         self._pool.submit(self._optimize, live, job)
         return job
 
-    def _optimize(self, live: Live, job: _Optimizing) -> None:
+    def _optimize(self, live: Live, job: Job) -> None:
         try:
             with self.priority.foreground():  # someone is about to look at it
                 choice = self.robot_choice(live, job)
@@ -193,14 +203,15 @@ class Results:
         :meth:`choice`; ``wait``: the optimized one)."""
         live = self.log.live(session_id)
         learner = live.learner
-        weights = learner.linear_weights()
+        learned = self._learned(live)
+        weights = learned["weights"]
         names = self.resources.feature_names(live.config)
         choice = self._public(live, self._choice(live, wait=wait))
         gp = learner.reward is not None
         return {
             "reward": "gp" if gp else "linear",
             "feature_names": names,
-            "estimate": learner.estimate().tolist(),
+            "estimate": learned["estimate"].tolist(),
             "weights_are": "linear fits of the learned reward" if gp else "belief samples",
             "mean": weights.mean(axis=0).tolist(),
             "std": weights.std(axis=0).tolist(),
@@ -209,9 +220,7 @@ class Results:
                 for q in ("0.05", "0.25", "0.5", "0.75", "0.95")
             },
             "samples": weights.tolist(),
-            "features": summarize(learner.reward_samples, _reading_set(learner), names)
-            if gp
-            else None,
+            "features": learned["features"],
             "robot_choice": choice,
             "plot_url": f"/api/sessions/{session_id}/result/"
             + ("reward.png" if gp else "weights.png"),
@@ -221,7 +230,7 @@ class Results:
             "reason": live.done_reason,
         }
 
-    def robot_choice(self, live: Live, job: _Optimizing | None = None) -> dict[str, Any]:
+    def robot_choice(self, live: Live, job: Job | None = None) -> dict[str, Any]:
         """The trajectory best under the current estimate: optimized over the domain's
         controls when :mod:`dempref.trajopt` applies, else the best of the query set
         (cached in the store per number of events; ``job`` counts the rollouts)."""
@@ -230,33 +239,27 @@ class Results:
             cached = self.store.media(live.id, key, "choice")
             if cached is not None:
                 return cached[1]
-            choice = self._robot_choice(live, key, job or _Optimizing(0))
+            choice = self._robot_choice(live, key, job or Job(0))
             self.store.put_media(live.id, key, "choice", b"", choice)
         return choice
 
     def _best_of_set(self, live: Live) -> dict[str, Any]:
         """The trajectory of the query set best under the posterior-mean reward (computed
-        per number of events, kept in memory)."""
-        name = (live.id, f"b{live.n_events}")
-        with self._lock:
-            found = self._jobs.get(name)
-        if found is not None:
-            return found.future.result()
-        learner = live.learner
-        trajectories = learner.query_set.trajectory_features
-        best = int(np.argmax(learner.mean_reward(trajectories)))
-        choice = {
-            "source": "best of the query set",
-            "key": f"t{best}",
-            "features": trajectories[best].tolist(),
-        }
-        done = _Optimizing(0)
-        done.future.set_result(choice)
-        with self._lock:
-            self._jobs[name] = done
-        return choice
+        once per number of events)."""
 
-    def _robot_choice(self, live: Live, key: str, job: _Optimizing) -> dict[str, Any]:
+        def compute() -> dict[str, Any]:
+            learner = live.learner
+            trajectories = learner.query_set.trajectory_features
+            best = int(np.argmax(learner.mean_reward(trajectories)))
+            return {
+                "source": "best of the query set",
+                "key": f"t{best}",
+                "features": trajectories[best].tolist(),
+            }
+
+        return self._memo(live, "b", compute)
+
+    def _robot_choice(self, live: Live, key: str, job: Job) -> dict[str, Any]:
         learner = live.learner
         rewards_of = learner.mean_reward  # the posterior-mean reward, of either model
         choice = dict(self._best_of_set(live))
@@ -275,7 +278,7 @@ class Results:
             )
             with self.resources.domain_lock(name + OPTIMIZER):
                 optimized = optimize_trajectory(
-                    _Counted(domain, job),  # type: ignore[arg-type]  # a Domain, counted
+                    Counted(domain, job),  # type: ignore[arg-type]  # a Domain, counted
                     **target,
                     n_restarts=2,
                     max_evaluations=OPTIMIZE_EVALUATIONS[bool(domain.smooth)],
