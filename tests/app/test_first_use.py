@@ -151,4 +151,6 @@ def test_serve_answers_while_the_default_robots_set_is_still_building(server_fac
     while not httpx.get(server.url + "/api/domains", timeout=30).json()["ready"]["driver"]:
         assert time.monotonic() < deadline, server.log.read_text()
         time.sleep(0.2)
-    assert "dempref serve: driver ready (" in server.log.read_text()
+    while "dempref serve: driver ready (" not in server.log.read_text():  # said on stderr
+        assert time.monotonic() < deadline, server.log.read_text()
+        time.sleep(0.2)
