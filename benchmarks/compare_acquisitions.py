@@ -26,7 +26,7 @@ from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.simulation import SimulationConfig, simulate
 from dempref.strategies import STRATEGY_NAMES
-from dempref.users import CALIBRATED_BETA
+from dempref.users import DEFAULT_BETA
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -43,7 +43,7 @@ def query_sets(include_driver: bool) -> dict[str, QuerySet]:
 def run(name: str, query_set: QuerySet, acquisition: str, seeds: int, n_queries: int) -> dict:
     curves, selects = [], []
     for seed in range(seeds):
-        learner = LearnerSpec(choice="strict", acquisition=acquisition, beta=CALIBRATED_BETA)
+        learner = LearnerSpec(choice="strict", acquisition=acquisition, beta=DEFAULT_BETA)
         config = SimulationConfig(learner=learner, n_queries=n_queries)
         result = simulate(query_set, config, seed=seed)
         curves.append(result.alignment)

@@ -144,9 +144,9 @@ def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):
     pytest.importorskip("playwright")
     out = tmp_path / "figures.json"
     done = subprocess.run(
-        [sys.executable, str(BENCHMARKS / "playable.py"), "--robots", "driver", "--questions",
-         "2", "--think", "0", "--queries", "300", "--cache-dir", str(tmp_path), "--json",
-         str(out)],
+        [sys.executable, str(BENCHMARKS / "playable.py"), "--robots", "driver", "--rewards",
+         "linear", "--questions", "2", "--think", "0", "--queries", "300", "--cache-dir",
+         str(tmp_path), "--json", str(out)],
         capture_output=True,
         text=True,
         timeout=600,
@@ -156,8 +156,35 @@ def test_playable_benchmark_prints_percentiles_per_robot(tmp_path):
     assert "median on demand / ahead" in done.stdout
     figures = json.loads(out.read_text())
     for mode in ("playable", "reference"):
-        latencies = figures[mode]["driver"]["latencies"]
-        assert len(latencies) == 2 and all(0 < x < 60 for x in latencies)
+        row = figures[mode]["driver/linear"]
+        assert len(row["latencies"]) == 2 and all(0 < x < 60 for x in row["latencies"])
+        assert 0 < row["result_first_paint"] < 60
+
+
+def test_first_use_benchmark_prints_seconds_to_the_first_question_per_robot(tmp_path):
+    import os
+
+    import pytest
+
+    if not os.path.exists("/usr/bin/chromium"):
+        pytest.skip("/usr/bin/chromium is missing (apt-get install chromium)")
+    pytest.importorskip("playwright")
+    out = tmp_path / "figures.json"
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "first_use.py"), "--robots", "lds", "--serve",
+         "--queries 2000", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "seconds to the first playable question on a fresh cache" in done.stdout
+    assert "dempref serve: connects after" in done.stdout
+    (row,) = json.loads(out.read_text())["as is"]
+    assert row["robot"] == "lds"
+    assert 0 < row["connect"] <= row["first_answer"] and 0 < row["demo_page"] < row["playable"]
+    assert {"session created", "question chosen"} <= set(row["marks"])
 
 
 def test_peak_memory_of_a_selection_counts_from_just_before_it():

@@ -458,7 +458,7 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     assert_drawn_and_moving(page, "[data-testid=result-canvas]", 1)
     page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
     # The hint's keys work here too: space pauses (or plays again once the clip has ended).
-    before = page.inner_text("[data-testid=play]")
+    before = page.inner_text("[data-testid=play]")  # "Pause" while it plays, else "Play"
     page.keyboard.press(" ")
     assert page.inner_text("[data-testid=play]") == {"Pause": "Play", "Play": "Pause"}[before]
     shoot_both_widths(page, shot, f"robot-{robot}-{reward}-result")

@@ -187,6 +187,9 @@ class SessionManager:
         live = self.live(session_id)
         with live.lock:
             self.questions.speculate(live, None)  # the first question, while they demonstrate
+        renders = self.players.first_stage_renders(config)
+        if renders is not None:  # then, when nothing else waits, the first stage's animations
+            self.speculator.add_idle(*renders)
         return session_id, token
 
     def authenticate(self, session_id: str, token: str | None) -> None:
@@ -282,9 +285,14 @@ class SessionManager:
         self.questions.more(session_id, n_questions)
         return self.state(session_id)
 
-    def result(self, session_id: str) -> dict[str, Any]:
-        """The learned weights with their spread, and the trajectory the robot now chooses."""
-        return self.results.result(session_id)
+    def result(self, session_id: str, *, wait: bool = False) -> dict[str, Any]:
+        """The learned weights with their spread, and the trajectory the robot now chooses
+        (the best of the query set while the optimized one is computed, unless ``wait``)."""
+        return self.results.result(session_id, wait=wait)
+
+    def robot_choice(self, session_id: str) -> dict[str, Any]:
+        """The trajectory the robot now chooses, with ``optimizing`` while it is computed."""
+        return self.results.choice(session_id)
 
     def weights_plot(self, session_id: str) -> bytes:
         """PNG of the belief over the weights (stored per number of events)."""

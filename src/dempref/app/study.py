@@ -283,7 +283,7 @@ class Studies:
                 options = []
                 for label, algorithm in zip(("Robot 1", "Robot 2"), pair, strict=True):
                     session_id = config["sessions"][algorithm]
-                    choice = self.manager.result(session_id)["robot_choice"]
+                    choice = self.manager.result(session_id, wait=True)["robot_choice"]
                     self._hide(participant_id, config, session_id, [choice])
                     options.append({"label": label, **choice})
                 return {"stage": "final", "pair": k, "question": ITEM_FINAL, "options": options}

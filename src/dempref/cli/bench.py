@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from dempref.cli._common import check_output_file, write_json
+from dempref.cli._common import check_output_file, progress, write_json
 from dempref.cli._names import REWARDS
 from dempref.cli._ranges import ranged
 
@@ -43,23 +43,45 @@ def run(args: argparse.Namespace) -> int:
 
     reference = not args.no_reference
     check_output_file("--json", args.json)
-    if args.reward == "gp":
-        from dempref.gp.bench import bench_gp
+    steps = (2 if args.reward == "gp" else len(bench.SELECTION_CASES) + 1) + int(args.memory)
+    bar = progress(steps, "dempref bench", unit="step")
+    started = [False]
 
-        rows = bench_gp(100_000 if args.queries is None else args.queries, reference=reference)
-    else:
-        n = 500_000 if args.queries is None else args.queries
-        rows = bench.bench_selection(n, reference=reference)
-        rows.append(bench.bench_update(reference=reference))
-    if args.memory:
-        load = bench.load_average()
-        rows.append(
-            {
-                "operation": "peak memory, selection over 5,000,000 candidates",
-                **bench.peak_memory(),
-                "load": load,
-            }
-        )
+    def on_step(operation: str) -> None:
+        if started[0]:
+            bar.update(1)
+        started[0] = True
+        bar.set_description(f"dempref bench: {operation}")
+
+    try:
+        if args.reward == "gp":
+            from dempref.gp.bench import bench_gp
+
+            rows = bench_gp(
+                100_000 if args.queries is None else args.queries,
+                reference=reference,
+                on_step=on_step,
+            )
+        else:
+            rows = bench.bench_selection(
+                500_000 if args.queries is None else args.queries,
+                reference=reference,
+                on_step=on_step,
+            )
+            rows.append(bench.bench_update(reference=reference, on_step=on_step))
+        if args.memory:
+            on_step("peak memory")
+            load = bench.load_average()
+            rows.append(
+                {
+                    "operation": "peak memory, selection over 5,000,000 candidates",
+                    **bench.peak_memory(),
+                    "load": load,
+                }
+            )
+        bar.update(1)
+    finally:
+        bar.close()
     print(format_table(rows))
     if args.json:
         write_json(args.json, rows)

@@ -13,6 +13,7 @@ query-comparison experiments); the variants live in the ``paper_*`` modules.
 from __future__ import annotations
 
 import importlib
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -31,10 +32,15 @@ from dempref.domains.base import (
     split_key,
 )
 
+_IMPORTING = threading.RLock()
+"""One domain module imported at a time: a thread that meets a module another thread is
+importing (and may fail to, e.g. without its simulator) would see it half made."""
+
 
 def _lazy(module: str, cls: str) -> Callable[..., Domain]:
     def domain_class() -> type[Domain]:
-        return getattr(importlib.import_module(f"dempref.domains.{module}"), cls)
+        with _IMPORTING:
+            return getattr(importlib.import_module(f"dempref.domains.{module}"), cls)
 
     def factory(**kwargs: Any) -> Domain:
         return domain_class()(**kwargs)

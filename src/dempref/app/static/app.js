@@ -213,6 +213,7 @@ class PlayerGroup {
   }
 
   toggle() {
+    this.held = this.playing; // paused by the person: nothing restarts it by itself
     this.playing ? this.pause() : this.play();
   }
 
@@ -407,12 +408,17 @@ async function startPage() {
 // with the simulator's own progress and an estimate of the time left.
 async function prepare(domain, box) {
   let status = await api("/api/preparations", { json: { domain } });
+  // A build that failed says why at once, e.g. the command that installs a missing simulator.
+  if (status.failed) throw new Error(`The robot's questions could not be prepared: ${status.error}`);
   if (status.ready) return;
   const fill = h("div", { class: "fill", style: "width:0%" });
   const text = h("p", { class: "progress-text", "data-testid": "preparing-text" }, "Starting the simulator…");
+  const tries = status.unit === "trajectories";
   box.replaceChildren(
     h("h2", {}, `Preparing ${domain} for its first session`),
-    h("p", {}, "The robot simulates thousands of random tries to choose its questions from. This happens once; later sessions start at once."),
+    h("p", {}, tries
+      ? "The robot simulates a few hundred random tries to choose its first questions from; more are simulated while you answer. This happens once; later sessions start at once."
+      : "The robot simulates thousands of random tries to choose its questions from. This happens once; later sessions start at once."),
     h("div", { class: "bar", role: "progressbar", "aria-label": "preparation" }, fill), text);
   box.hidden = false;
   while (!status.ready) {
@@ -421,11 +427,11 @@ async function prepare(domain, box) {
     fill.style.width = `${percent}%`;
     if (status.n_total) {
       const left = status.eta_seconds === null ? "estimating the time left" : `about ${Math.max(1, Math.round(status.eta_seconds))} s left`;
-      text.textContent = `${status.n_done.toLocaleString()} of ${status.n_total.toLocaleString()} questions simulated (${percent} %) · ${left}`;
+      text.textContent = `${status.n_done.toLocaleString()} of ${status.n_total.toLocaleString()} ${tries ? "random tries" : "questions"} simulated (${percent} %) · ${left}`;
     } else {
       text.textContent = `Starting the simulator… (${Math.round(status.elapsed)} s)`;
     }
-    await sleep(500);
+    await sleep(250);
     status = await api("/api/preparations", { json: { domain } });
   }
   fill.style.width = "100%";
@@ -784,7 +790,12 @@ async function gallery(id, state, kept) {
 function meter(p) {
   const information = p.acquisition === "information";
   const text = h("div", { class: "progress-text" }, `Question ${p.number} of at most ${p.max_queries}`);
-  if (!information) return h("div", { class: "progress", "data-testid": "progress" }, text);
+  // A simulator's candidates grow while the first questions are asked: say so.
+  const grows = p.candidates && p.candidates.growing
+    ? h("div", { class: "progress-text", "data-testid": "candidates" },
+      `Chosen among ${p.candidates.n_queries.toLocaleString()} candidate questions. More random tries are being simulated for the next questions (${Math.round(100 * p.candidates.fraction)} %).`)
+    : "";
+  if (!information) return h("div", { class: "progress", "data-testid": "progress" }, text, grows);
   const top = Math.max(p.first_value || 0, p.value, 2 * p.cost, 1e-9);
   const width = (x) => `${(100 * Math.max(0, Math.min(1, x / top))).toFixed(1)}%`;
   text.append(` · this question can teach ${fmt(p.value)} bits, it costs ${fmt(p.cost)} bits`);
@@ -794,7 +805,7 @@ function meter(p) {
   return h("div", { class: "progress", "data-testid": "progress" }, text, bar,
     h("small", {}, p.stops_by_itself
       ? "The bar is what this question can teach; the line is its cost. The robot stops by itself when the bar falls below the line."
-      : "Without a cost the robot asks until the limit or until you stop."));
+      : "Without a cost the robot asks until the limit or until you stop."), grows);
 }
 
 async function renderQuestion(root, query, { onAnswer, onStop, survey, footer }) {
@@ -891,6 +902,11 @@ async function resultPage(id) {
   root.replaceChildren();
   const group = new PlayerGroup();
   const canvas = h("canvas", { class: "option-canvas", "data-testid": "result-canvas" });
+  const figure = h("div", { class: "options" }, h("figure", { class: "option" }, canvas));
+  const describeChoice = (c) => `${c.source[0].toUpperCase()}${c.source.slice(1)}. ${c.description}`;
+  const choiceText = h("p", { "data-testid": "robot-choice" }, describeChoice(r.robot_choice));
+  // The best try of the set shows at once; the one optimized over the controls replaces it.
+  const optimizing = h("div", { class: "preparing", "data-testid": "optimizing", hidden: !r.robot_choice.optimizing });
   const base = `/api/sessions/${id}/export`;
   const learned = r.reward === "gp" ? learnedFunction(r) : learnedWeights(r);
   root.append(
@@ -901,8 +917,8 @@ async function resultPage(id) {
       ...learned),
     h("div", { class: "card" },
       h("h2", {}, "What the robot would do now"),
-      h("p", { "data-testid": "robot-choice" }, `${r.robot_choice.source[0].toUpperCase()}${r.robot_choice.source.slice(1)}. ${r.robot_choice.description}`),
-      h("div", { class: "options" }, h("figure", { class: "option" }, canvas)), group.controls()),
+      choiceText,
+      figure, group.controls(), optimizing),
     h("div", { class: "card downloads" },
       h("h2", {}, "Downloads"),
       h("a", { href: `${base}?format=json`, download: "" }, "everything (JSON)"),
@@ -914,6 +930,37 @@ async function resultPage(id) {
   await group.add(canvas, r.robot_choice.player_url);
   markPlayable({ kind: "result" });
   group.play();
+  if (r.robot_choice.optimizing) await optimizedChoice(id, r.robot_choice, { group, figure, choiceText, optimizing, describeChoice });
+}
+
+// Poll the optimization of the robot's choice, with its progress, and swap the animation in.
+async function optimizedChoice(id, first, { group, figure, choiceText, optimizing, describeChoice }) {
+  const fill = h("div", { class: "fill", style: "width:0%" });
+  const text = h("p", { class: "progress-text" }, "");
+  optimizing.replaceChildren(h("div", { class: "bar", role: "progressbar", "aria-label": "optimization" }, fill), text);
+  let choice = first;
+  while (choice.optimizing && document.body.contains(optimizing)) {
+    const percent = Math.round(100 * choice.optimizing.fraction);
+    fill.style.width = `${percent}%`;
+    text.textContent = `Shown: the best of the robot's random tries. Now searching its controls for a better one (${percent} % of the search)…`;
+    await sleep(500);
+    choice = await api(`/api/sessions/${id}/result/choice`);
+  }
+  if (!document.body.contains(optimizing)) return;
+  optimizing.hidden = true;
+  if (choice.player_url === first.player_url) return;
+  const canvas = h("canvas", { class: "option-canvas", "data-testid": "result-canvas" });
+  const next = h("figure", { class: "option" }, canvas);
+  const hidden = h("div", { hidden: true }, next); // loads off screen, then takes the place
+  figure.append(hidden);
+  group.pause();
+  group.players = [];
+  group.t = 0;
+  await group.add(canvas, choice.player_url);
+  figure.replaceChildren(next);
+  choiceText.textContent = describeChoice(choice);
+  markPlayable({ kind: "result", optimized: true });
+  if (!group.held) group.play();
 }
 
 // How sure the robot is, in words, and "Ask me more" once it has stopped.
