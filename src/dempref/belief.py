@@ -5,21 +5,27 @@ The belief is the posterior over reward weights given demonstrations and answers
 .. math::
     b(w) \propto P(w) \; \prod_{\xi_D \in D} P(\xi_D \mid w) \prod_j P(q_j \mid Q_j, w)
 
-with ``P(w)`` uniform on the unit ball ``||w|| <= 1``. Two demonstration
+with ``P(w)`` uniform on the unit ball ``||w|| <= 1``. Three demonstration
 likelihoods (``demo_likelihood``):
 
-- ``"normalized"``, the Boltzmann-rational demonstrator over a known set of
-  trajectories ``S``: ``P(xi_D | w) = exp(beta_D R(xi_D)) / sum_{xi in S}
-  exp(beta_D R(xi))``. A demonstration then says "this beats the
-  alternatives", and ``beta_D`` is the demonstrator's rationality on the same
-  reward scale as the answers' ``beta``.
+- ``"inclusive"`` (the default), the Boltzmann-rational demonstrator who chose
+  the demonstration among a known set of trajectories ``S`` and the
+  demonstration itself: ``P(xi_D | w) = exp(beta_D R(xi_D)) / (exp(beta_D
+  R(xi_D)) + sum_{xi in S} exp(beta_D R(xi)))``. A demonstration says "this
+  beats the alternatives"; the term is at most 1, so a demonstration that beats
+  every alternative under ``w`` is as likely as it can be, however far it beats
+  them (it says which way is better, not how much).
+- ``"normalized"``, the same over ``S`` alone: ``exp(beta_D R(xi_D)) / sum_{xi
+  in S} exp(beta_D R(xi))``. A demonstration far outside the range of ``S`` then
+  makes the term grow without bound along the direction in which it beats ``S``
+  by most, which pulls the belief there whatever the person wants.
 - ``"paper"``, the unnormalized term of eq. (DP6) of the DemPref paper,
   ``exp(beta_D w . sum_D Phi(xi_D))``. It peaks at ``w`` parallel to the summed
   demonstration features whatever ``beta_D`` is, so ``beta_D`` only sets how
   sharply; its useful values depend on the feature scale.
 
-The choice model's ``delta`` and/or ``beta`` can be sampled jointly with ``w``
-(paper appendix).
+The choice model's ``delta`` and/or ``beta``, and the demonstrations' ``beta_D``,
+can be sampled jointly with ``w`` (paper appendix; ``learn``).
 
 Belief samples always have the axis order ``(n_samples, d)``.
 
@@ -30,10 +36,11 @@ adapts towards an acceptance rate of 0.3 (and is frozen afterwards, so the
 kept draws come from a valid, non-adaptive chain).
 
 Prior of the learned human-model parameters: ``delta`` uniform on
-``[0, delta_max]`` and ``beta`` uniform on ``[0, beta_max]`` — nothing is
-assumed beyond non-negativity and a generous bound that keeps the posterior
-proper (with only "About Equal" answers the likelihood grows without bound
-in ``delta``).
+``[0, delta_max]``, ``beta`` uniform on ``[0, beta_max]`` and ``beta_D`` uniform
+on ``[0, beta_demo_max]`` — nothing is assumed beyond non-negativity and a
+generous bound that keeps the posterior proper (with only "About Equal" answers
+the likelihood grows without bound in ``delta``). A learned ``beta_D`` is part
+of the sampled state only while the belief has demonstrations.
 
 Every formula of the belief and of the sampler's steps is written out in
 ``docs/model.md``.
@@ -59,8 +66,9 @@ from dempref.diagnostics import Diagnostic, effective_sample_size
 from dempref.errors import InputError
 from dempref.seeding import RngLike, as_generator, unit_ball
 
-LEARNABLE = ("delta", "beta")
-"""Human-model parameters that can be sampled jointly with ``w``."""
+LEARNABLE = ("delta", "beta", "beta_demo")
+"""Human-model parameters that can be sampled jointly with ``w``: the choice model's
+``delta`` and ``beta`` (of the answers) and the demonstrations' ``beta_D``."""
 
 DELTA_MAX = DELTA_PRIOR_MAX
 """Default upper end of the uniform prior of a learned ``delta`` (declared by the weak model)."""
@@ -68,17 +76,24 @@ DELTA_MAX = DELTA_PRIOR_MAX
 BETA_MAX = BETA_PRIOR_MAX
 """Default upper end of the uniform prior of a learned ``beta`` (declared by the models)."""
 
-DEMO_LIKELIHOODS = ("normalized", "paper")
-"""The demonstration likelihoods, by name."""
+BETA_DEMO_MAX = BETA_MAX
+"""Default upper end of the uniform prior of a learned ``beta_D``: the bound of a learned
+``beta``, so that a demonstration is never assumed more rational than an answer could be."""
 
-DEFAULT_BETA_DEMO = {"normalized": 5.0, "paper": 1.0}
-"""``beta_D`` when none is given, per demonstration likelihood.
+DEMO_LIKELIHOODS = ("inclusive", "normalized", "paper")
+"""The demonstration likelihoods, by name; the first is the default."""
 
-Normalized: 5, the rationality of the calibrated simulated users' answers
-(features of order one), so a demonstration and an answer are weighed alike.
-Paper form: 1; with features of order one, the paper's 0.02 (which belongs to
-the authors' feature units) makes a demonstration almost uninformative, and
-above about 1 the form's peak no longer moves (see the ``demos`` experiment).
+NORMALIZED_LIKELIHOODS = ("inclusive", "normalized")
+"""The likelihoods that compare a demonstration with a trajectory set."""
+
+DEFAULT_BETA_DEMO = {"inclusive": 5.0, "normalized": 5.0, "paper": 1.0}
+"""``beta_D`` when none is given (and it is not learned), per demonstration likelihood.
+
+Inclusive and normalized: 5, a demonstrator clearly better than chance, on the reward
+scale of the answers. Paper form: 1; with features of order one, the paper's 0.02
+(which belongs to the authors' feature units) makes a demonstration almost
+uninformative, and above about 1 the form's peak no longer moves (see the ``demos``
+experiment).
 """
 
 
@@ -130,6 +145,8 @@ class BeliefSamples:
         weights: ``(n_samples, d)`` reward weights.
         delta: ``(n_samples,)`` when delta is learned, else ``None``.
         beta: ``(n_samples,)`` when beta is learned, else ``None``.
+        beta_demo: ``(n_samples,)`` when ``beta_D`` is learned (and there are
+            demonstrations), else ``None``.
         acceptance_rate: fraction of accepted proposals after burn-in.
         ess: effective-sample-size estimate of the kept samples: the ESS of
             the post-burn-in trace they are thinned from (minimum over
@@ -140,6 +157,7 @@ class BeliefSamples:
     weights: np.ndarray
     delta: np.ndarray | None = None
     beta: np.ndarray | None = None
+    beta_demo: np.ndarray | None = None
     acceptance_rate: float = float("nan")
     ess: float = float("nan")
     diagnostics: tuple[Diagnostic, ...] = ()
@@ -150,7 +168,8 @@ class BeliefSamples:
         return len(self.weights)
 
     def choice_params(self) -> dict[str, np.ndarray]:
-        """Per-sample overrides for :meth:`ChoiceModel.log_probs` (learned parameters only)."""
+        """Per-sample overrides for :meth:`ChoiceModel.log_probs` (learned parameters of the
+        answers only; a learned ``beta_D`` is not the answers')."""
         params = {}
         if self.delta is not None:
             params["delta"] = self.delta
@@ -174,17 +193,17 @@ class Belief:
         d: feature dimension.
         choice: the human choice model of the answers.
         beta_demo: rationality of the demonstrations ``beta_D``; ``None``:
-            :data:`DEFAULT_BETA_DEMO` of the likelihood.
+            :data:`DEFAULT_BETA_DEMO` of the likelihood (unused when it is learned).
         demonstrations: ``(L, d)`` features of the demonstrations.
-        demo_normalizer: ``(N, d)`` trajectory set over which the
-            demonstration likelihood is normalized (needed by ``"normalized"``).
-        demo_likelihood: ``"normalized"`` or ``"paper"``; ``None``:
-            normalized when ``demo_normalizer`` is given, else the paper's form.
+        demo_normalizer: ``(N, d)`` trajectory set a demonstration is compared with
+            (needed by ``"inclusive"`` and ``"normalized"``).
+        demo_likelihood: ``"inclusive"``, ``"normalized"`` or ``"paper"``; ``None``:
+            inclusive when ``demo_normalizer`` is given, else the paper's form.
         queries: ``(n_answers, K, d)`` features of the answered queries.
         answers: ``(n_answers,)`` the answers.
         learn: names of human-model parameters sampled with ``w``, a subset of
-            ``("delta", "beta")``.
-        delta_max, beta_max: upper ends of their uniform priors.
+            :data:`LEARNABLE` (``"delta"``, ``"beta"``, ``"beta_demo"``).
+        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors.
     """
 
     d: int
@@ -198,12 +217,13 @@ class Belief:
     learn: tuple[str, ...] = ()
     delta_max: float = DELTA_MAX
     beta_max: float = BETA_MAX
+    beta_demo_max: float = BETA_DEMO_MAX
 
     def __post_init__(self) -> None:
         check_positive_int("d", self.d)
         likelihood = self.demo_likelihood
         if likelihood is None:
-            likelihood = "normalized" if self.demo_normalizer is not None else "paper"
+            likelihood = DEMO_LIKELIHOODS[0] if self.demo_normalizer is not None else "paper"
         check_choice("demo_likelihood", likelihood, DEMO_LIKELIHOODS)
         if likelihood == "paper" and self.demo_normalizer is not None:
             raise InputError(
@@ -214,16 +234,28 @@ class Belief:
         if self.beta_demo is None:
             object.__setattr__(self, "beta_demo", DEFAULT_BETA_DEMO[likelihood])
         object.__setattr__(self, "beta_demo", float(check_nonnegative("beta_demo", self.beta_demo)))
+        object.__setattr__(self, "learn", tuple(self.learn))
         for name in self.learn:
             if name not in LEARNABLE:
                 raise InputError(f"`learn` may name {LEARNABLE}; got {name!r}.")
+            if name == "beta_demo":
+                if likelihood == "paper":
+                    raise InputError(
+                        "beta_demo cannot be learned with demo_likelihood='paper': its term "
+                        "exp(beta_D w . Phi_D) grows without bound in beta_D wherever "
+                        "w . Phi_D > 0, so a learned beta_D would sit at its prior's upper "
+                        "end; use demo_likelihood='inclusive' or fix beta_demo."
+                    )
+                continue
             if name not in getattr(self.choice, "learnable", LEARNABLE):
                 raise InputError(
                     f"{name} cannot be learned with {self.choice.name} queries: only "
                     f"{', '.join(self.choice.learnable)} can (delta needs weak queries, "
                     "with About Equal)."
                 )
-        for name in ("delta_max", "beta_max"):
+        if len(set(self.learn)) != len(self.learn):
+            raise InputError(f"`learn` names a parameter twice: {self.learn!r}.")
+        for name in ("delta_max", "beta_max", "beta_demo_max"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise InputError(f"`{name}` must be a finite number > 0; got {value!r}.")
@@ -232,7 +264,11 @@ class Belief:
         if self.queries is None:
             object.__setattr__(self, "queries", np.zeros((0, 2, self.d)))
             object.__setattr__(self, "answers", np.zeros(0, dtype=np.int64))
-        if likelihood == "normalized" and self.demo_normalizer is None and len(self.demonstrations):
+        if (
+            likelihood in NORMALIZED_LIKELIHOODS
+            and self.demo_normalizer is None
+            and len(self.demonstrations)
+        ):
             raise _missing_normalizer(self.d)
         if self.demo_normalizer is not None:
             normalizer = as_float_array(
@@ -253,7 +289,7 @@ class Belief:
             as_float_array("demonstrations", features, ndim=(1, 2), shape_hint=f"(L, {self.d})")
         )
         _check_d("demonstrations", array, self.d)
-        if self.demo_likelihood == "normalized" and self.demo_normalizer is None:
+        if self.demo_likelihood in NORMALIZED_LIKELIHOODS and self.demo_normalizer is None:
             raise _missing_normalizer(self.d)
         return replace(self, demonstrations=np.concatenate([self.demonstrations, array]))
 
@@ -275,13 +311,25 @@ class Belief:
 
     # ----- the log posterior -------------------------------------------------------------
     @property
+    def learned(self) -> tuple[str, ...]:
+        """The learned parameters in the sampled state, in order: those of ``learn``,
+        except ``beta_demo`` while there is no demonstration (nothing to learn it from)."""
+        if len(self.demonstrations):
+            return self.learn
+        return tuple(name for name in self.learn if name != "beta_demo")
+
+    @property
     def n_dim(self) -> int:
         """Dimension of the sampled state: ``d`` plus learned parameters."""
-        return self.d + len(self.learn)
+        return self.d + len(self.learned)
+
+    def prior_upper(self, name: str) -> float:
+        """The upper end of the uniform prior of learned parameter ``name``."""
+        return {"delta": self.delta_max, "beta": self.beta_max}.get(name, self.beta_demo_max)
 
     def _split(self, state: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         weights = state[:, : self.d]
-        params = {name: state[:, self.d + i] for i, name in enumerate(self.learn)}
+        params = {name: state[:, self.d + i] for i, name in enumerate(self.learned)}
         return weights, params
 
     def log_posterior(self, state: np.ndarray) -> np.ndarray:
@@ -293,8 +341,7 @@ class Belief:
         weights, params = self._split(state)
         inside = np.einsum("cd,cd->c", weights, weights) <= 1.0
         for name, values in params.items():
-            upper = self.delta_max if name == "delta" else self.beta_max
-            inside &= (values >= 0) & (values <= upper)
+            inside &= (values >= 0) & (values <= self.prior_upper(name))
         out = np.full(len(state), -np.inf)
         if not inside.any():
             return out
@@ -307,10 +354,13 @@ class Belief:
     ) -> np.ndarray:
         """Log likelihood of the demonstrations and answers, weights ``(C, d)`` -> ``(C,)``.
 
-        ``params``: per-chain values ``(C,)`` of the learned human-model parameters.
+        ``params``: per-chain values ``(C,)`` of the learned human-model parameters
+        (``beta_demo`` enters the demonstrations' term, the others the answers').
         No prior term: :meth:`log_posterior` adds the support of the prior.
         """
-        total = self._log_demo_likelihood(weights)
+        answer_params = dict(params or {})
+        beta_demo = answer_params.pop("beta_demo", None)
+        total = self.log_demo_likelihood(weights, beta_demo)
         if self.n_answers:
             total = total + answered_log_likelihood(
                 self.choice,
@@ -318,20 +368,33 @@ class Belief:
                 self.queries,
                 self.answers,
                 differences=self._differences,
-                **(params or {}),
+                **answer_params,
             )
         return total
 
-    def _log_demo_likelihood(self, weights: np.ndarray) -> np.ndarray:
-        if not len(self.demonstrations) or self.beta_demo == 0:
-            return np.zeros(len(weights))
-        demo_rewards = self.beta_demo * weights @ self.demonstrations.sum(axis=0)
-        if self.demo_normalizer is None:
-            return demo_rewards
-        return demo_rewards - len(self.demonstrations) * self._log_partition(weights)
+    def log_demo_likelihood(
+        self, weights: np.ndarray, beta_demo: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``log P(D | w)`` of the demonstrations for weights ``(C, d)`` -> ``(C,)``.
 
-    def _log_partition(self, weights: np.ndarray) -> np.ndarray:
-        """``log sum_{xi in S} exp(beta_D w . Phi(xi))`` for weights ``(C, d)`` -> ``(C,)``.
+        ``beta_demo``: per-chain ``beta_D`` ``(C,)`` (a learned one); default the belief's.
+        """
+        if not len(self.demonstrations) or (beta_demo is None and self.beta_demo == 0):
+            return np.zeros(len(weights))
+        beta = np.full(len(weights), self.beta_demo) if beta_demo is None else beta_demo
+        # (C, L) scaled rewards of each demonstration.
+        demo_rewards = beta[:, None] * (weights @ self.demonstrations.T)
+        if self.demo_normalizer is None:
+            return demo_rewards.sum(axis=1)
+        log_z = self._log_partition(weights, beta)
+        if self.demo_likelihood == "normalized":
+            return demo_rewards.sum(axis=1) - len(self.demonstrations) * log_z
+        # Inclusive: each demonstration is one choice among S and itself.
+        return (demo_rewards - np.logaddexp(log_z[:, None], demo_rewards)).sum(axis=1)
+
+    def _log_partition(self, weights: np.ndarray, beta: np.ndarray) -> np.ndarray:
+        """``log sum_{xi in S} exp(beta_D w . Phi(xi))`` for weights ``(C, d)`` and per-chain
+        ``beta_D`` ``(C,)`` -> ``(C,)``.
 
         The sampler evaluates this for every chain at every step, over thousands of
         trajectories, so it runs in float32 after subtracting each row's maximum: the
@@ -339,7 +402,7 @@ class Belief:
         what moves an acceptance decision), with no overflow for any ``beta_D R``.
         """
         normalizer = self._normalizer32
-        logits = (self.beta_demo * weights).astype(np.float32) @ normalizer.T
+        logits = (beta[:, None] * weights).astype(np.float32) @ normalizer.T
         top = logits.max(axis=1, keepdims=True)
         np.subtract(logits, top, out=logits)
         np.exp(logits, out=logits)
@@ -383,9 +446,8 @@ class Belief:
         state = self._initial_states(n_chains, init, generator)
         log_p = self.log_posterior(state)
         scale = np.full(self.n_dim, settings.proposal_scale)
-        for i, name in enumerate(self.learn):
-            width = self.delta_max if name == "delta" else self.beta_max
-            scale[self.d + i] *= width / 2
+        for i, name in enumerate(self.learned):
+            scale[self.d + i] *= self.prior_upper(name) / 2
         per_chain = settings.n_samples // n_chains
         n_steps = settings.burn_in + settings.thin * per_chain
         # Random numbers for all steps at once: one call instead of two per step.
@@ -421,6 +483,7 @@ class Belief:
             weights=weights.copy(),
             delta=params.get("delta"),
             beta=params.get("beta"),
+            beta_demo=params.get("beta_demo"),
             acceptance_rate=float(acceptance),
             ess=float(ess),
             diagnostics=diagnostics,
@@ -432,18 +495,15 @@ class Belief:
         if init is None:
             state = np.empty((n_chains, self.n_dim))
             state[:, : self.d] = unit_ball(n_chains, self.d, rng=rng)
-            for i, name in enumerate(self.learn):
-                upper = self.delta_max if name == "delta" else self.beta_max
-                state[:, self.d + i] = rng.uniform(0, upper, n_chains)
+            for i, name in enumerate(self.learned):
+                state[:, self.d + i] = rng.uniform(0, self.prior_upper(name), n_chains)
             return state
         if isinstance(init, BeliefSamples):
             columns = [init.weights] + [
                 getattr(init, name)[:, None]
                 if getattr(init, name) is not None
-                else rng.uniform(
-                    0, self.delta_max if name == "delta" else self.beta_max, (init.n_samples, 1)
-                )
-                for name in self.learn
+                else rng.uniform(0, self.prior_upper(name), (init.n_samples, 1))
+                for name in self.learned
             ]
             init = np.concatenate(columns, axis=1)
         array = as_float_array("init", init, ndim=2, shape_hint=f"(n, {self.n_dim})")
@@ -459,9 +519,9 @@ class Belief:
 
 def _missing_normalizer(d: int) -> InputError:
     return InputError(
-        "the normalized demonstration likelihood needs `demo_normalizer`, a trajectory set of "
-        f"shape (N, {d}) to compare a demonstration with (e.g. the query set's trajectories); "
-        "or choose demo_likelihood='paper'."
+        "the inclusive and normalized demonstration likelihoods need `demo_normalizer`, a "
+        f"trajectory set of shape (N, {d}) to compare a demonstration with (e.g. the query "
+        "set's trajectories); or choose demo_likelihood='paper'."
     )
 
 

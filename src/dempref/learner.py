@@ -22,9 +22,11 @@ from dempref._checks import check_choice, check_positive_int
 from dempref.acquisition import Acquisition
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
+    BETA_DEMO_MAX,
     BETA_MAX,
     DELTA_MAX,
     DEMO_LIKELIHOODS,
+    NORMALIZED_LIKELIHOODS,
     Belief,
     BeliefSamples,
     SamplerSettings,
@@ -131,8 +133,9 @@ class Learner:
         demo_normalizer: ``(N, d)`` trajectories to normalize over.
         demo_normalizer_size: trajectories drawn from the source when
             ``demo_normalizer`` is not given.
-        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
-        delta_max, beta_max: upper ends of their uniform priors.
+        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``,
+            ``"beta_demo"``).
+        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors.
         sampler: sampler settings; default the reward's (Metropolis–Hastings
             :class:`~dempref.belief.SamplerSettings` for the linear reward,
             :data:`dempref.gp.GP_SAMPLER` for a GP reward).
@@ -163,6 +166,7 @@ class Learner:
         learn: tuple[str, ...] = (),
         delta_max: float = DELTA_MAX,
         beta_max: float = BETA_MAX,
+        beta_demo_max: float = BETA_DEMO_MAX,
         sampler: SamplerSettings | None = None,
         reward: GPReward | None = None,
         exclude_asked: bool = True,
@@ -200,6 +204,7 @@ class Learner:
             "learn": learn,
             "delta_max": delta_max,
             "beta_max": beta_max,
+            "beta_demo_max": beta_demo_max,
         }
         self.belief: Belief = (
             Belief(query_set.d, choice, **belief_options)
@@ -379,7 +384,10 @@ class Learner:
         """The belief, with the trajectories a demonstration is compared with (drawn from the
         query source the first time a demonstration comes, for the normalized likelihood)."""
         belief = self.belief
-        if belief.demo_likelihood != "normalized" or belief.demo_normalizer is not None:
+        if (
+            belief.demo_likelihood not in NORMALIZED_LIKELIHOODS
+            or belief.demo_normalizer is not None
+        ):
             return belief
         reference = self._search.reference_trajectories(
             self.demo_normalizer_size, rng=NORMALIZER_SEED

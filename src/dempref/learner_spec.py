@@ -23,6 +23,7 @@ import numpy as np
 
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
+    BETA_DEMO_MAX,
     BETA_MAX,
     DELTA_MAX,
     DEMO_LIKELIHOODS,
@@ -131,11 +132,13 @@ class LearnerSpec:
         cost: epsilon of the query cost; ``None``: no cost, no stopping rule.
         cost_kind: ``"constant"`` or ``"interpretability"``.
         cost_scale: the interpretability cost's scale of the feature gaps.
-        demo_likelihood: ``"normalized"`` or ``"paper"``.
-        beta_demo: rationality of demonstrations; ``None``: the likelihood's default.
+        demo_likelihood: ``"inclusive"``, ``"normalized"`` or ``"paper"``.
+        beta_demo: rationality of demonstrations; ``None``: the likelihood's default
+            (unused when ``learn`` names ``"beta_demo"``).
         demo_normalizer_size: trajectories a demonstration is compared with.
-        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
-        delta_max, beta_max: upper ends of their uniform priors.
+        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``,
+            ``"beta_demo"``).
+        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors.
         n_samples: belief samples kept.
         n_chains: sampler chains; ``None``: the reward's default (linear: the largest
             divisor of ``n_samples`` up to :data:`MAX_CHAINS`; GP: one chain per sample).
@@ -169,6 +172,7 @@ class LearnerSpec:
     learn: tuple[str, ...] = ()
     delta_max: float = DELTA_MAX
     beta_max: float = BETA_MAX
+    beta_demo_max: float = BETA_DEMO_MAX
     n_samples: int = 100
     n_chains: int | None = None
     burn_in: int | None = None
@@ -294,6 +298,7 @@ CONSTRAINTS: dict[str, Constraint] = {
     "learn": _subset(LEARNABLE),
     "delta_max": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
     "beta_max": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
+    "beta_demo_max": Constraint(lambda v: _number(0.0).check(v) and v > 0, "a finite number > 0"),
     "n_samples": _integer(1),
     "n_chains": _integer(1, optional=True),
     "burn_in": _integer(0, optional=True),
@@ -321,6 +326,16 @@ RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
         "use choice='weak' or drop 'delta' from `learn`.",
     ),
     (
+        lambda s: "beta_demo" in s.learn and s.demo_likelihood == "paper",
+        "`learn` names 'beta_demo', which the paper's demonstration term cannot learn (it "
+        "grows without bound in beta_D); use demo_likelihood='inclusive' or drop "
+        "'beta_demo' from `learn`.",
+    ),
+    (
+        lambda s: len(set(s.learn)) != len(s.learn),
+        "`learn` names a parameter twice; name each at most once.",
+    ),
+    (
         lambda s: s.cost_scale is not None and s.cost_kind != "interpretability",
         "`cost_scale` scales the interpretability cost's feature gaps; "
         "set cost_kind='interpretability' or drop `cost_scale`.",
@@ -330,14 +345,14 @@ RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
         "the `gp_*` settings describe a GP reward; set reward='gp' or drop them.",
     ),
     (
-        lambda s: _gp(s) and bool(s.learn),
-        "a GP reward's belief does not learn human-model parameters; drop `learn` "
-        "(fix delta and beta) or use reward='linear'.",
+        lambda s: _gp(s) and bool(set(s.learn) - {"beta_demo"}),
+        "a GP reward's belief does not learn the answers' delta or beta; drop them from "
+        "`learn` (only 'beta_demo' can be learned) or use reward='linear'.",
     ),
     (
         lambda s: _gp(s) and s.demo_likelihood == "paper",
-        "a GP reward weighs demonstrations by the normalized likelihood over a trajectory "
-        "set; use demo_likelihood='normalized' or reward='linear'.",
+        "a GP reward weighs demonstrations by a likelihood over a trajectory set; use "
+        "demo_likelihood='inclusive' (or 'normalized') or reward='linear'.",
     ),
     (
         lambda s: _gp(s) and s.cost is not None and s.cost_kind != "constant",
@@ -409,6 +424,7 @@ def make_learner(
         learn=spec.learn,
         delta_max=spec.delta_max,
         beta_max=spec.beta_max,
+        beta_demo_max=spec.beta_demo_max,
         sampler=spec.sampler(),
         reward=spec.reward_model(),
         exclude_asked=spec.exclude_asked,

@@ -129,9 +129,9 @@ def test_same_seed_same_samples_and_the_warm_start_is_used():
 
 
 def test_bad_input_gives_clear_errors():
-    with pytest.raises(InputError, match="does not learn"):
+    with pytest.raises(InputError, match="does not learn the answers"):
         GaussianBelief(4, Weak(), learn=("delta",))
-    with pytest.raises(InputError, match="normalized likelihood"):
+    with pytest.raises(InputError, match="likelihood over a trajectory set"):
         GaussianBelief(4, Weak(), demo_likelihood="paper")
     with pytest.raises(InputError, match="demo_normalizer"):
         GaussianBelief(4, Weak()).with_demonstrations(np.zeros(4))
@@ -173,3 +173,41 @@ def test_random_walk_metropolis_does_not_mix_in_200_dimensions_where_the_slice_s
     slice_rate = effective_sample_size(slice_trace.draws @ z.T) / evaluations
     mh_rate = effective_sample_size(mh_trace.draws @ z.T) / evaluations
     assert slice_rate > 3 * mh_rate, (slice_rate, mh_rate)  # 5.7x when written
+
+
+def test_a_learned_beta_demo_matches_a_grid_of_v_and_beta_demo():
+    # D = 1: (v, beta_D) is 2-D. The sampler draws u with beta_D = 6 Phi(u); the grid is
+    # over beta_D itself with its uniform prior on [0, 6], so this also checks the change
+    # of variables.
+    rng = np.random.default_rng(2)
+    belief = GaussianBelief(
+        1,
+        Weak(beta=2.0, delta=0.5),
+        demo_normalizer=rng.normal(size=(30, 1)),
+        learn=("beta_demo",),
+        beta_demo_max=6.0,
+    )
+    assert belief.n_dim == 1  # no demonstration yet: nothing to learn beta_D from
+    belief = belief.with_demonstrations([[1.5]])
+    belief = belief.with_answer([[1.0], [0.0]], 0).with_answer([[0.0], [0.5]], 2)
+    assert belief.n_dim == 2
+    vs = np.linspace(-4, 4, 801)
+    bs = np.linspace(0, 6, 601)
+    gv, gb = np.meshgrid(vs, bs, indexing="ij")
+    log_density = belief.log_likelihood(gv.ravel()[:, None], {"beta_demo": gb.ravel()})
+    log_density -= 0.5 * gv.ravel() ** 2
+    wts = np.exp(log_density - log_density.max())
+    wts /= wts.sum()
+    state = np.stack([gv.ravel(), gb.ravel()], axis=1)
+    mean = wts @ state
+    sd = np.sqrt(wts @ (state - mean) ** 2)
+    samples = belief.sample(SamplerSettings(n_samples=4000, n_chains=200, thin=5), rng=7)
+    assert samples.beta_demo is not None and samples.beta_demo.shape == (4000,)
+    assert np.all((samples.beta_demo >= 0) & (samples.beta_demo <= 6.0))
+    got = np.array([samples.weights[:, 0].mean(), samples.beta_demo.mean()])
+    np.testing.assert_array_less(np.abs(got - mean), 4 * sd / np.sqrt(samples.ess) + 1e-2)
+    # A warm start carries each sample's beta_D over.
+    warm = belief.sample(
+        SamplerSettings(n_samples=100, n_chains=100, burn_in=0), rng=1, init=samples
+    )
+    assert warm.beta_demo is not None and 1.0 < warm.beta_demo.mean() < 5.0

@@ -72,7 +72,7 @@ def test_demonstrations_answers_and_rewards_are_given_in_phi():
 
 def test_what_a_gp_reward_refuses():
     x, query_set = one_d_set()
-    with pytest.raises(InputError, match="normalized likelihood"):
+    with pytest.raises(InputError, match="likelihood over a trajectory set"):
         Learner(query_set, Weak(), reward=GPReward(), demo_likelihood="paper")
     with pytest.raises(InputError, match="even"):
         GPReward(n_features=21)

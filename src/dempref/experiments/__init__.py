@@ -23,6 +23,7 @@ _MODULES = {
     "about-equal": "about_equal",
     "calibration": "calibration",
     "nonlinear": "nonlinear",
+    "demo-term": "demo_term",
 }
 
 EXPERIMENTS = tuple(_MODULES)

@@ -5,11 +5,16 @@ With random features ``z`` (:mod:`dempref.gp.features`) the reward is
 
 .. math::
     b(v) \propto N(v; 0, I_D) \prod_{\xi_D} \frac{\exp(\beta_D f(\xi_D))}
-        {\sum_{\xi \in S} \exp(\beta_D f(\xi))} \prod_j P(q_j \mid Q_j, v)
+        {\exp(\beta_D f(\xi_D)) + \sum_{\xi \in S} \exp(\beta_D f(\xi))}
+        \prod_j P(q_j \mid Q_j, v)
 
 over ``z``-features of the demonstrations, of the trajectory set ``S`` and of the
-answered queries: the likelihood is :class:`dempref.belief.Belief`'s (normalized
-demonstrations; strict, weak or ranking answers), only the prior differs. Samples are
+answered queries: the likelihood is :class:`dempref.belief.Belief`'s (inclusive or
+normalized demonstrations; strict, weak or ranking answers), only the prior differs.
+A learned ``beta_D`` (``learn=("beta_demo",)``, uniform on ``[0, beta_demo_max]``) is
+sampled as ``u ~ N(0, 1)`` with ``beta_D = beta_demo_max Phi(u)`` (``Phi`` the normal
+distribution function), which has exactly that uniform prior, so the state ``(v, u)``
+keeps a standard-normal prior and the same sampler draws it. Samples are
 drawn by elliptical slice sampling (:mod:`dempref.gp.sampler`) whose reference is a
 Gaussian with the posterior's curvature at the chains' mean (a Laplace-style fit that
 the sampler then corrects exactly), all chains at once, warm-started from the previous
@@ -24,10 +29,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtr, ndtri
 from threadpoolctl import threadpool_limits
 
 from dempref._checks import as_float_array
-from dempref.belief import Belief, BeliefSamples, SamplerSettings
+from dempref.belief import DEMO_LIKELIHOODS, Belief, BeliefSamples, SamplerSettings
 from dempref.choice import ChoiceModel
 from dempref.diagnostics import Diagnostic, effective_sample_size
 from dempref.errors import InputError
@@ -56,29 +62,41 @@ class GaussianBelief(Belief):
 
     The same interface as :class:`~dempref.belief.Belief` (``with_demonstrations``,
     ``with_answer``, ``sample``, ``log_posterior``) on ``z``-features of dimension
-    ``d = D``. Demonstrations use the normalized likelihood over ``demo_normalizer``
-    (the paper's unnormalized term has no maximum under a Gaussian prior's scale and is
-    refused), and human-model parameters are not learned (``learn`` must be empty).
+    ``d = D``. Demonstrations use the inclusive or the normalized likelihood over
+    ``demo_normalizer`` (the paper's unnormalized term has no maximum under a Gaussian
+    prior's scale and is refused). Of the human-model parameters only the
+    demonstrations' ``beta_D`` can be learned (``learn=("beta_demo",)``); the answers'
+    ``delta`` and ``beta`` are fixed. The sampled state is ``v``, then ``u`` of a learned
+    ``beta_D = beta_demo_max Phi(u)`` while there are demonstrations.
     """
 
     def __post_init__(self) -> None:
-        if self.learn:
+        if set(self.learn) - {"beta_demo"}:
             raise InputError(
-                "a GP reward's belief does not learn human-model parameters; got "
-                f"learn={self.learn!r}. Fix delta and beta, or use the linear reward."
+                "a GP reward's belief does not learn the answers' delta or beta; got "
+                f"learn={self.learn!r}. Fix delta and beta (only 'beta_demo' can be "
+                "learned), or use the linear reward."
             )
         if self.demo_likelihood is None:
-            object.__setattr__(self, "demo_likelihood", "normalized")
+            object.__setattr__(self, "demo_likelihood", DEMO_LIKELIHOODS[0])
         if self.demo_likelihood == "paper":
             raise InputError(
-                "a GP reward weighs demonstrations by the normalized likelihood over a "
-                "trajectory set; demo_likelihood='paper' is for linear rewards."
+                "a GP reward weighs demonstrations by a likelihood over a trajectory set "
+                "(inclusive or normalized); demo_likelihood='paper' is for linear rewards."
             )
         super().__post_init__()
 
+    def _split(self, state: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        weights = state[:, : self.d]
+        if not self.learned:
+            return weights, {}
+        return weights, {"beta_demo": self.beta_demo_max * ndtr(state[:, self.d])}
+
     def log_posterior(self, state: np.ndarray) -> np.ndarray:
-        """Unnormalized log posterior of states ``(C, D)`` -> ``(C,)`` (Gaussian prior)."""
-        return self.log_likelihood(state) - 0.5 * np.einsum("cd,cd->c", state, state)
+        """Unnormalized log posterior of states ``(C, D)`` (or ``(C, D + 1)`` with a learned
+        ``beta_D``'s ``u``) -> ``(C,)``, with the standard-normal prior of the state."""
+        weights, params = self._split(state)
+        return self.log_likelihood(weights, params) - 0.5 * np.einsum("cd,cd->c", state, state)
 
     def sample(
         self,
@@ -119,7 +137,7 @@ class GaussianBelief(Belief):
             trace = self._slice(
                 state, burn_in, settings.n_samples // settings.n_chains, settings.thin, generator
             )
-        ess = min(effective_sample_size(trace.draws), float(settings.n_samples))
+        ess = min(effective_sample_size(trace.draws[..., : self.d]), float(settings.n_samples))
         diagnostics = [
             Diagnostic(
                 "evaluations",
@@ -136,8 +154,10 @@ class GaussianBelief(Belief):
                     f"{settings.n_samples} samples; raise `thin` or `burn_in`",
                 )
             )
+        weights, params = self._split(trace.draws.reshape(-1, self.n_dim))
         return BeliefSamples(
-            weights=trace.draws.reshape(-1, self.d),
+            weights=weights.copy(),
+            beta_demo=params.get("beta_demo"),
             acceptance_rate=trace.acceptance_rate,
             ess=float(ess),
             diagnostics=tuple(diagnostics),
@@ -163,47 +183,81 @@ class GaussianBelief(Belief):
         )  # fmt: skip
 
     def gaussian_approximation(self, mean: np.ndarray) -> Gaussian:
-        r"""A Gaussian ``N(mean, P^{-1})`` with the posterior's curvature at ``mean`` ``(D,)``.
+        r"""A Gaussian ``N(mean, P^{-1})`` with the posterior's curvature at ``mean`` ``(D,)``
+        (``(D + 1,)`` with a learned ``beta_D``: its ``u`` gets precision 1, the prior's,
+        and the curvature in ``v`` is taken at ``beta_D`` of the mean's ``u``).
 
-        ``P = I + sum_j Z_j^T H_j Z_j + L beta_D^2 Cov_S[z]``: the prior's precision;
-        for each answer, its query's features ``Z_j`` ``(K, D)`` around ``H_j``, minus the
-        Hessian of the answer's log-probability in the ``K`` option rewards (by central
-        differences of the choice model, so every model works); and for the ``L``
-        demonstrations the covariance of ``z`` over the normalizing set under the
-        Boltzmann weights of ``beta_D f``. Every term is positive semidefinite for the
-        strict, weak and ranking models (their log-probabilities are concave in the
-        rewards), so ``P >= I``; eigenvalues below 1 (rounding) are raised to 1. The
-        sampler only uses it as its reference: a poor fit costs speed, not correctness.
+        ``P = I + sum_j Z_j^T H_j Z_j + beta_D^2 sum_l Cov_{S_l}[z]``: the prior's
+        precision; for each answer, its query's features ``Z_j`` ``(K, D)`` around
+        ``H_j``, minus the Hessian of the answer's log-probability in the ``K`` option
+        rewards (by central differences of the choice model, so every model works); and
+        for each demonstration ``l`` the covariance of ``z`` over its alternatives ``S_l``
+        under the Boltzmann weights of ``beta_D f`` (``S_l`` is the normalizing set, with
+        the demonstration itself for the inclusive likelihood). Every term is positive
+        semidefinite for the strict, weak and ranking models (their log-probabilities are
+        concave in the rewards), so ``P >= I``; eigenvalues below 1 (rounding) are raised
+        to 1. The sampler only uses it as its reference: a poor fit costs speed, not
+        correctness.
         """
-        centre = np.asarray(mean, dtype=np.float64)
+        full = np.asarray(mean, dtype=np.float64)
+        centre = full[: self.d]
+        beta_demo = self.beta_demo
+        if self.learned:
+            beta_demo = float(self.beta_demo_max * ndtr(full[self.d]))
         precision = np.eye(self.d)
         if self.n_answers:
             rewards = self.queries @ centre  # (n, K)
             curvature = -_answer_hessians(self.choice, rewards, self.answers)  # (n, K, K)
             precision += np.einsum("nkd,nkl,nle->de", self.queries, curvature, self.queries)
-        if len(self.demonstrations) and self.beta_demo > 0:
-            normalizer = self.demo_normalizer
-            logits = self.beta_demo * normalizer @ centre
-            weights = np.exp(logits - logits.max())
-            weights /= weights.sum()
-            average = weights @ normalizer
-            covariance = (normalizer * weights[:, None]).T @ normalizer - np.outer(average, average)
-            precision += len(self.demonstrations) * self.beta_demo**2 * covariance
+        if len(self.demonstrations) and beta_demo > 0:
+            # Each demonstration's set of alternatives: S, and for the inclusive
+            # likelihood the demonstration itself.
+            sets = (
+                [np.vstack([self.demo_normalizer, z[None]]) for z in self.demonstrations]
+                if self.demo_likelihood == "inclusive"
+                else [self.demo_normalizer] * len(self.demonstrations)
+            )
+            for alternatives in sets:
+                precision += beta_demo**2 * _boltzmann_covariance(
+                    alternatives, beta_demo * alternatives @ centre
+                )
         values, vectors = np.linalg.eigh(precision)
         precision = (vectors * np.maximum(values, 1.0)) @ vectors.T
-        return Gaussian.from_precision(centre, precision)
+        if self.learned:
+            block = np.eye(self.n_dim)
+            block[: self.d, : self.d] = precision
+            precision = block
+        return Gaussian.from_precision(full, precision)
 
     def _initial_states(
         self, n_chains: int, init: BeliefSamples | np.ndarray | None, rng: np.random.Generator
     ) -> np.ndarray:
         if init is None:
-            return rng.standard_normal((n_chains, self.d))
-        weights = init.weights if isinstance(init, BeliefSamples) else init
-        array = as_float_array("init", weights, ndim=2, shape_hint=f"(n, {self.d})")
-        if array.shape[1] != self.d:
-            raise InputError(f"`init` must have {self.d} columns; got {array.shape[1]}.")
+            return rng.standard_normal((n_chains, self.n_dim))
+        if isinstance(init, BeliefSamples):
+            columns = [init.weights]
+            if self.learned:
+                learned = init.beta_demo
+                u = (
+                    ndtri(np.clip(learned / self.beta_demo_max, 1e-12, 1 - 1e-12))
+                    if learned is not None
+                    else rng.standard_normal(init.n_samples)  # from its prior
+                )
+                columns.append(u[:, None])
+            init = np.concatenate(columns, axis=1)
+        array = as_float_array("init", init, ndim=2, shape_hint=f"(n, {self.n_dim})")
+        if array.shape[1] != self.n_dim:
+            raise InputError(f"`init` must have {self.n_dim} columns; got {array.shape[1]}.")
         pick = rng.choice(len(array), size=n_chains, replace=len(array) < n_chains)
         return array[pick].copy()
+
+
+def _boltzmann_covariance(features: np.ndarray, logits: np.ndarray) -> np.ndarray:
+    """Covariance ``(D, D)`` of ``features`` ``(N, D)`` under the weights ``softmax(logits)``."""
+    weights = np.exp(logits - logits.max())
+    weights /= weights.sum()
+    average = weights @ features
+    return (features * weights[:, None]).T @ features - np.outer(average, average)
 
 
 HESSIAN_STEP = 1e-4
