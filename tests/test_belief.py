@@ -236,15 +236,20 @@ def test_the_normalized_prior_points_closer_to_the_true_weights_than_the_papers(
     shift = rng.normal(size=2)
     shift *= offset / np.linalg.norm(shift)
     features = rng.normal(size=(150, 2)) * rng.uniform(0.5, 1.5, 2) + shift
-    normalized_m, paper_m = [], []
+    over_set = {"normalized": [], "inclusive": []}
+    paper_m = []
     for angle in rng.uniform(0, 2 * np.pi, 8):
         true_w = np.array([np.cos(angle), np.sin(angle)])
         demo = features[np.argmax(features @ true_w)]
         paper = Belief(2, Strict(), beta_demo=5.0, demo_likelihood="paper")
-        normalized = Belief(2, Strict(), beta_demo=5.0, demo_normalizer=features)
-        normalized_m.append(_grid_mean_direction(normalized.with_demonstrations(demo)) @ true_w)
         paper_m.append(_grid_mean_direction(paper.with_demonstrations(demo)) @ true_w)
-    assert np.mean(normalized_m) > np.mean(paper_m)
+        for likelihood, found in over_set.items():
+            belief = Belief(
+                2, Strict(), beta_demo=5.0, demo_normalizer=features, demo_likelihood=likelihood
+            )
+            found.append(_grid_mean_direction(belief.with_demonstrations(demo)) @ true_w)
+    for found in over_set.values():
+        assert np.mean(found) > np.mean(paper_m)
 
 
 @settings(max_examples=30, deadline=None)
@@ -282,7 +287,13 @@ def test_the_normalized_likelihood_needs_a_set_and_the_paper_form_refuses_one():
     assert Belief(2, Strict(), demo_normalizer=np.ones((3, 2))).demo_likelihood == "inclusive"
     assert Belief(2, Strict()).demo_likelihood == "paper"
     assert Belief(2, Strict()).beta_demo == 1.0
-    assert Belief(2, Strict(), demo_normalizer=np.ones((3, 2))).beta_demo == 5.0
+    # The inclusive likelihood learns beta_D unless given one; the others have a number.
+    inclusive = Belief(2, Strict(), demo_normalizer=np.ones((3, 2)))
+    assert inclusive.beta_demo is None and inclusive.learn == ("beta_demo",)
+    fixed = Belief(2, Strict(), demo_normalizer=np.ones((3, 2)), beta_demo=2.0)
+    assert fixed.beta_demo == 2.0 and fixed.learn == ()
+    normalized = Belief(2, Strict(), demo_normalizer=np.ones((3, 2)), demo_likelihood="normalized")
+    assert normalized.beta_demo == 5.0 and normalized.learn == ()
 
 
 def test_joint_sampling_of_beta_demo_matches_a_grid():
@@ -317,8 +328,9 @@ def test_joint_sampling_of_beta_demo_matches_a_grid():
 
 def test_a_learned_beta_demo_is_the_demonstrations_rationality_and_waits_for_one():
     normalizer = np.random.default_rng(0).normal(size=(30, 2))
-    learned = Belief(2, Weak(), demo_normalizer=normalizer, learn=("beta_demo",))
-    fixed = Belief(2, Weak(), demo_normalizer=normalizer)
+    learned = Belief(2, Weak(), demo_normalizer=normalizer)  # the inclusive default
+    assert learned.learn == ("beta_demo",)
+    fixed = Belief(2, Weak(), demo_normalizer=normalizer, beta_demo=5.0)
     # Without a demonstration there is nothing to learn it from: the same samples as a
     # belief that does not learn it.
     a, b = learned.sample(rng=3), fixed.sample(rng=3)
@@ -352,3 +364,9 @@ def test_a_learned_beta_demo_needs_a_likelihood_over_a_set():
         Belief(2, Weak(), learn=("delta", "delta"))
     with pytest.raises(InputError, match="beta_demo_max"):
         Belief(2, Weak(), beta_demo_max=0.0)
+    with pytest.raises(InputError, match="give one of them"):
+        Belief(2, Weak(), beta_demo=2.0, learn=("beta_demo",))
+    with pytest.raises(InputError, match="each chain's beta_demo"):
+        Belief(2, Weak(), demo_normalizer=np.ones((3, 2))).with_demonstrations(
+            [1.0, 0.0]
+        ).log_demo_likelihood(np.zeros((1, 2)))

@@ -1,6 +1,7 @@
 """The benchmark scripts run and print their figures (tiny sizes; speed is not checked here)."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -152,3 +153,52 @@ def test_peak_memory_of_a_selection_counts_from_just_before_it():
     row = peak_memory(1_000_000)  # a 61 MiB query array
     assert row["peak_reset"], "VmHWM could not be reset; the peak would include building the set"
     assert row["before_mib"] <= row["peak_mib"] < row["before_mib"] + row["queries_mib"] / 2
+
+
+def test_demo_term_causes_runs_its_candidates_and_summarizes_them(tmp_path):
+    out = tmp_path / "runs.jsonl"
+    env = dict(os.environ, DEMPREF_CACHE=str(tmp_path / "cache"))
+    base = [sys.executable, str(BENCHMARKS / "demo_term_causes.py")]
+    done = subprocess.run(
+        [
+            *base,
+            "--domain",
+            "driver",
+            "--users",
+            "0-1",
+            "--variants",
+            "paper1,inc5,lbdinc10,mix0.5-5,nodemo+lb2",
+            "--queries",
+            "2",
+            "--demo-source",
+            "gallery6",
+            "--query-set-size",
+            "300",
+            "--gold",
+            "2",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+        env=env,
+    )
+    assert done.returncode == 0, done.stderr
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(rows) == 10 and all(len(r["alignment"]) == 3 for r in rows)
+    learned = [r for r in rows if r["variant"] == "lbdinc10"]
+    assert all(0 <= b <= 10 for r in learned for b in r["bd_mean"])
+    assert all(r["gold"][0][0] == 2 for r in rows)
+    summary = subprocess.run(
+        [*base, "--summary", str(out), "--ref", "paper1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        env=env,
+    )
+    assert summary.returncode == 0, summary.stderr
+    assert "vs paper1" in summary.stdout and "beta_D" in summary.stdout
+    assert "long sampler q2" in summary.stdout

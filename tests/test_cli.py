@@ -105,7 +105,7 @@ def test_simulate_with_fixed_weights_cost_and_stopping(tmp_path):
         (["--features", EXAMPLE, "--gp-features", "50"], "set reward='gp'"),
         (["--features", EXAMPLE, "--reward", "gp", "--gp-features", "51"], "an even integer"),
         (["--features", EXAMPLE, "--reward", "gp", "--gp-lengthscale", "x"], "or 'median'"),
-        (["--features", EXAMPLE, "--reward", "gp", "--learn-delta"], "drop `learn`"),
+        (["--features", EXAMPLE, "--reward", "gp", "--learn-delta"], "only 'beta_demo'"),
         (["--features", EXAMPLE, "--reward", "gp", "--data-out", "d.jsonl"], "--reward linear"),
         ([], "--features"),
     ],

@@ -152,7 +152,7 @@ def test_learn_relearns_a_file_with_a_gp_reward(tmp_path, capsys):
     # The simulated person's reward is linear: the GP's linear fits point the same way.
     assert result["alignment"] > 0.8
     assert main([*learn, "--reward", "gp", "--demo-likelihood", "paper"]) == 2
-    assert "demo_likelihood 'normalized'" in capsys.readouterr().err
+    assert "demo_likelihood 'inclusive'" in capsys.readouterr().err
 
 
 def test_a_gp_reward_is_standardized_on_the_options_of_a_file_without_trajectories(tmp_path):

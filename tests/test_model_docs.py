@@ -22,7 +22,13 @@ def page(name: str) -> str:
 
 def test_the_model_page_states_the_defaults():
     from dempref.batch import DEFAULT_REDUCED_SIZE
-    from dempref.belief import BETA_MAX, DEFAULT_BETA_DEMO, DELTA_MAX, SamplerSettings
+    from dempref.belief import (
+        BETA_DEMO_MAX,
+        BETA_MAX,
+        DEFAULT_BETA_DEMO,
+        DELTA_MAX,
+        SamplerSettings,
+    )
     from dempref.choice import MAX_RANKED_OPTIONS
     from dempref.continuous import DEFAULT_QUERY_EVALUATIONS
     from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED
@@ -36,6 +42,7 @@ def test_the_model_page_states_the_defaults():
         f"`DEFAULT_BETA_DEMO = {{{beta_demo}}}`",
         f"`DELTA_MAX = {DELTA_MAX:g}`",
         f"`BETA_MAX = {BETA_MAX:g}`",
+        f"`BETA_DEMO_MAX = {BETA_DEMO_MAX:g}`",
         f"(default {DEFAULT_NORMALIZER_SIZE:,}) trajectories",
         f"a fixed draw with seed {NORMALIZER_SEED}",
         f"(`reduced_size`, default {DEFAULT_REDUCED_SIZE})",

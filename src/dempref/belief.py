@@ -86,15 +86,26 @@ DEMO_LIKELIHOODS = ("inclusive", "normalized", "paper")
 NORMALIZED_LIKELIHOODS = ("inclusive", "normalized")
 """The likelihoods that compare a demonstration with a trajectory set."""
 
-DEFAULT_BETA_DEMO = {"inclusive": 5.0, "normalized": 5.0, "paper": 1.0}
-"""``beta_D`` when none is given (and it is not learned), per demonstration likelihood.
+LEARNED = "learned"
+"""The ``beta_D`` of a likelihood whose default is to learn it jointly with ``w``."""
 
-Inclusive and normalized: 5, a demonstrator clearly better than chance, on the reward
-scale of the answers. Paper form: 1; with features of order one, the paper's 0.02
-(which belongs to the authors' feature units) makes a demonstration almost
-uninformative, and above about 1 the form's peak no longer moves (see the ``demos``
-experiment).
+DEFAULT_BETA_DEMO: dict[str, float | str] = {"inclusive": LEARNED, "normalized": 5.0, "paper": 1.0}
+"""``beta_D`` when none is given, per demonstration likelihood.
+
+Inclusive: learned jointly with ``w`` (how rational a demonstrator is, is not known in
+advance: a driven demonstration may be excellent or poor). Normalized: 5, the
+rationality of the calibrated simulated users. Paper form: 1; with features of order
+one, the paper's 0.02 (which belongs to the authors' feature units) makes a
+demonstration almost uninformative, and above about 1 the form's peak no longer moves
+(see the ``demos`` experiment).
 """
+
+
+def describe_beta_demo() -> str:
+    """The defaults of :data:`DEFAULT_BETA_DEMO` in words, for help texts."""
+    return ", ".join(
+        f"{'learned' if v == LEARNED else f'{v:g}'} {k}" for k, v in DEFAULT_BETA_DEMO.items()
+    )
 
 
 @dataclass(frozen=True)
@@ -193,7 +204,9 @@ class Belief:
         d: feature dimension.
         choice: the human choice model of the answers.
         beta_demo: rationality of the demonstrations ``beta_D``; ``None``:
-            :data:`DEFAULT_BETA_DEMO` of the likelihood (unused when it is learned).
+            :data:`DEFAULT_BETA_DEMO` of the likelihood: a number, or for the inclusive
+            likelihood learned (``"beta_demo"`` joins ``learn`` and this stays ``None``).
+            ``None`` whenever ``beta_D`` is learned.
         demonstrations: ``(L, d)`` features of the demonstrations.
         demo_normalizer: ``(N, d)`` trajectory set a demonstration is compared with
             (needed by ``"inclusive"`` and ``"normalized"``).
@@ -208,7 +221,7 @@ class Belief:
 
     d: int
     choice: ChoiceModel
-    beta_demo: float = None  # type: ignore[assignment]
+    beta_demo: float | None = None
     demonstrations: np.ndarray = field(default=None)  # type: ignore[assignment]
     demo_normalizer: np.ndarray | None = None
     demo_likelihood: str = None  # type: ignore[assignment]
@@ -231,10 +244,21 @@ class Belief:
                 "drop one of them."
             )
         object.__setattr__(self, "demo_likelihood", likelihood)
-        if self.beta_demo is None:
-            object.__setattr__(self, "beta_demo", DEFAULT_BETA_DEMO[likelihood])
-        object.__setattr__(self, "beta_demo", float(check_nonnegative("beta_demo", self.beta_demo)))
         object.__setattr__(self, "learn", tuple(self.learn))
+        if self.beta_demo is None and "beta_demo" not in self.learn:
+            default = DEFAULT_BETA_DEMO[likelihood]
+            if default == LEARNED:
+                object.__setattr__(self, "learn", (*self.learn, "beta_demo"))
+            else:
+                object.__setattr__(self, "beta_demo", default)
+        if self.beta_demo is not None:
+            if "beta_demo" in self.learn:
+                raise InputError(
+                    f"`beta_demo` is {self.beta_demo!r} but `learn` names 'beta_demo' (learned "
+                    "jointly with w); give one of them."
+                )
+            value = float(check_nonnegative("beta_demo", self.beta_demo))
+            object.__setattr__(self, "beta_demo", value)
         for name in self.learn:
             if name not in LEARNABLE:
                 raise InputError(f"`learn` may name {LEARNABLE}; got {name!r}.")
@@ -379,6 +403,8 @@ class Belief:
 
         ``beta_demo``: per-chain ``beta_D`` ``(C,)`` (a learned one); default the belief's.
         """
+        if beta_demo is None and "beta_demo" in self.learned:
+            raise InputError("this belief learns beta_demo: pass each chain's beta_demo.")
         if not len(self.demonstrations) or (beta_demo is None and self.beta_demo == 0):
             return np.zeros(len(weights))
         beta = np.full(len(weights), self.beta_demo) if beta_demo is None else beta_demo

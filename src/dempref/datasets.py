@@ -8,15 +8,16 @@ per line; ``docs/peer-parity.md`` describes it with an example.
     {"format": "dempref-dataset", "version": 1, "d": 4,
      "feature_names": ["lane", "speed", "heading", "distance"],
      "choice": {"name": "weak", "beta": 1.0, "delta": 1.0},
-     "demo_likelihood": "normalized", "beta_demo": 5.0, "true_weights": null,
+     "demo_likelihood": "inclusive", "beta_demo": "learned", "true_weights": null,
      "metadata": {"source": "app"}}
 
   ``d`` and ``choice.name`` (``strict``, ``weak`` or ``rank``) are required;
   the rest is optional (``feature_names`` ``null`` or ``d`` strings, the
-  choice model's parameters, ``demo_likelihood`` ``"normalized"`` (default when
-  the file has trajectory records) or ``"paper"`` (default otherwise),
-  ``beta_demo`` (default: the likelihood's), ``true_weights`` ``null`` or ``d``
-  numbers, ``metadata`` free-form strings).
+  choice model's parameters, ``demo_likelihood`` ``"inclusive"`` (default when
+  the file has trajectory records), ``"normalized"`` or ``"paper"`` (default
+  otherwise), ``beta_demo`` a number, ``"learned"`` (learned jointly with the
+  weights) or ``null`` (the likelihood's default: learned for ``"inclusive"``),
+  ``true_weights`` ``null`` or ``d`` numbers, ``metadata`` free-form strings).
 * Then one **record** per line, in the order the feedback came:
 
   - ``{"kind": "demonstration", "features": [d numbers]}``
@@ -30,7 +31,8 @@ per line; ``docs/peer-parity.md`` describes it with an example.
     ``"time"`` (ISO 8601).
   - ``{"kind": "trajectory", "features": [d numbers]}`` — optional: a sample
     of the domain's trajectories, the normalizer of the demonstration
-    likelihood (``"normalized"``; Bayesian IRL, or ``Belief(demo_normalizer=...)``).
+    likelihoods over a set (``"inclusive"``, ``"normalized"``; Bayesian IRL, or
+    ``Belief(demo_normalizer=...)``).
 
 Blank lines are ignored. Every query of a file has the same number of
 options ``K``. Readers reject a higher ``version`` than they know.
@@ -47,7 +49,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dempref._checks import MAX_FEATURE
-from dempref.belief import DEMO_LIKELIHOODS, Belief
+from dempref.belief import DEMO_LIKELIHOODS, LEARNED, NORMALIZED_LIKELIHOODS, Belief
 from dempref.choice import (
     ABOUT_EQUAL,
     CHOICE_MODELS,
@@ -86,8 +88,9 @@ class Dataset:
         used: ``(n,)`` whether each answer enters the belief.
         trajectories: ``(N, d)`` normalizer sample, or ``None``.
         feature_names: ``d`` names, or ``None``.
-        beta_demo: rationality of the demonstrations (``None``: the likelihood's default).
-        demo_likelihood: ``"normalized"`` or ``"paper"``; ``None``: normalized when
+        beta_demo: rationality of the demonstrations: a number, ``"learned"`` (jointly with
+            the weights) or ``None`` (the likelihood's default).
+        demo_likelihood: ``"inclusive"``, ``"normalized"`` or ``"paper"``; ``None``: inclusive when
             ``trajectories`` are given.
         true_weights: ``(d,)`` when known (simulations), else ``None``.
         metadata: free-form strings.
@@ -102,7 +105,7 @@ class Dataset:
     used: np.ndarray
     trajectories: np.ndarray | None = None
     feature_names: tuple[str, ...] | None = None
-    beta_demo: float | None = None
+    beta_demo: float | str | None = None
     demo_likelihood: str | None = None
     true_weights: np.ndarray | None = None
     metadata: dict[str, str] = field(default_factory=dict)
@@ -113,7 +116,7 @@ class Dataset:
         """The file's demonstration likelihood (its own, or the default for its contents)."""
         if self.demo_likelihood is not None:
             return self.demo_likelihood
-        return "normalized" if self.trajectories is not None else "paper"
+        return DEMO_LIKELIHOODS[0] if self.trajectories is not None else "paper"
 
     @property
     def n_queries(self) -> int:
@@ -133,7 +136,7 @@ class Dataset:
         self,
         choice: ChoiceModel | None = None,
         *,
-        beta_demo: float | None = None,
+        beta_demo: float | str | None = None,
         demo_likelihood: str | None = None,
         reward: BoundGPReward | None = None,
     ) -> Belief:
@@ -141,40 +144,47 @@ class Dataset:
 
         Args:
             choice: the model of the answers; default the file's.
-            beta_demo: default the file's.
-            demo_likelihood: ``"normalized"`` (over ``trajectories``) or ``"paper"``;
-                default the file's (with a GP reward, always ``"normalized"``).
+            beta_demo: a number or ``"learned"``; default the file's.
+            demo_likelihood: ``"inclusive"`` or ``"normalized"`` (over ``trajectories``)
+                or ``"paper"``; default the file's (with a GP reward, the file's unless it
+                is the paper's, which a GP reward cannot take: then inclusive).
             reward: a GP reward bound to the file's trajectories
                 (:meth:`reference_set`); the belief is then over its ``v``, and every
                 feature vector is seen through its map ``z``.
 
         Raises:
             InputError: if an answer is not valid for ``choice`` (e.g. About
-                Equal for a strict model), or ``"normalized"`` without trajectories.
+                Equal for a strict model), or a likelihood over a set without trajectories.
         """
         model = choice or self.choice_model()
-        likelihood = demo_likelihood or (self.likelihood if reward is None else "normalized")
+        likelihood = demo_likelihood
+        if likelihood is None:
+            likelihood = self.likelihood
+            if reward is not None and likelihood == "paper":
+                likelihood = DEMO_LIKELIHOODS[0]
         if reward is not None and likelihood == "paper":
             raise InputError(
-                "a GP reward weighs demonstrations by the normalized likelihood over "
-                "the file's trajectory records; use demo_likelihood 'normalized'."
+                "a GP reward weighs demonstrations by a likelihood over the file's "
+                "trajectory records; use demo_likelihood 'inclusive' (or 'normalized')."
             )
         needs_normalizer = reward is None or len(self.demonstrations)
-        if likelihood == "normalized" and self.trajectories is None and needs_normalizer:
+        if likelihood in NORMALIZED_LIKELIHOODS and self.trajectories is None and needs_normalizer:
             raise InputError(
-                "the normalized demonstration likelihood needs a trajectory sample, and the "
-                "file has no 'trajectory' records; use demo_likelihood 'paper'"
+                f"the {likelihood} demonstration likelihood needs a trajectory sample, and "
+                "the file has no 'trajectory' records; use demo_likelihood 'paper'"
                 + (" and the linear reward." if reward is not None else ".")
             )
+        beta = self.beta_demo if beta_demo is None else beta_demo
 
         def seen(features: np.ndarray) -> np.ndarray:
             return features if reward is None else reward.map(features)
 
         options = {
-            "beta_demo": self.beta_demo if beta_demo is None else beta_demo,
+            "beta_demo": None if beta == LEARNED else beta,
+            "learn": ("beta_demo",) if beta == LEARNED else (),
             "demo_likelihood": likelihood,
             "demo_normalizer": None
-            if likelihood != "normalized" or self.trajectories is None
+            if likelihood not in NORMALIZED_LIKELIHOODS or self.trajectories is None
             else seen(self.trajectories),
         }
         belief = (
@@ -226,7 +236,7 @@ class Dataset:
             used=np.ones(n, dtype=bool),
             trajectories=belief.demo_normalizer,
             feature_names=None if feature_names is None else tuple(map(str, feature_names)),
-            beta_demo=float(belief.beta_demo),
+            beta_demo=LEARNED if "beta_demo" in belief.learn else float(belief.beta_demo),
             demo_likelihood=belief.demo_likelihood,
             true_weights=None if true_weights is None else np.asarray(true_weights, float),
             metadata=dict(metadata or {}),
@@ -354,10 +364,12 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
     ):
         raise InputError(f"{where}: `feature_names` must be null or {d} strings; got {names!r}.")
     beta_demo = header.get("beta_demo")
-    if beta_demo is not None and (
+    if beta_demo not in (None, LEARNED) and (
         isinstance(beta_demo, bool) or not isinstance(beta_demo, int | float) or beta_demo < 0
     ):
-        raise InputError(f"{where}: `beta_demo` must be null or a number >= 0; got {beta_demo!r}.")
+        raise InputError(
+            f"{where}: `beta_demo` must be null, {LEARNED!r} or a number >= 0; got {beta_demo!r}."
+        )
     likelihood = header.get("demo_likelihood")
     if likelihood is not None and likelihood not in DEMO_LIKELIHOODS:
         raise InputError(

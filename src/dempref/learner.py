@@ -123,13 +123,15 @@ class Learner:
             the best ``value - cost`` is negative (Theorem 3). ``None``: no cost.
         demonstrations: ``(L, d)`` features of demonstrations.
         beta_demo: rationality of the demonstrations; ``None``: the default of
-            the likelihood (:data:`dempref.belief.DEFAULT_BETA_DEMO`).
-        demo_likelihood: ``"normalized"`` (default): a demonstration is compared
-            with ``demo_normalizer``, or with ``demo_normalizer_size``
+            the likelihood (:data:`dempref.belief.DEFAULT_BETA_DEMO`): learned jointly
+            with ``w`` for the inclusive likelihood.
+        demo_likelihood: ``"inclusive"`` (default) or ``"normalized"``: a demonstration
+            is compared with ``demo_normalizer``, or with ``demo_normalizer_size``
             trajectories of the query source
             (:meth:`~dempref.queries.QuerySource.reference_trajectories`, a
             fixed draw of seed ``NORMALIZER_SEED``, so that it does not depend
-            on the learner's randomness); ``"paper"``: the unnormalized term.
+            on the learner's randomness), with itself among them (inclusive) or
+            not; ``"paper"``: the unnormalized term.
         demo_normalizer: ``(N, d)`` trajectories to normalize over.
         demo_normalizer_size: trajectories drawn from the source when
             ``demo_normalizer`` is not given.
@@ -160,7 +162,7 @@ class Learner:
         cost: CostFunction | None = None,
         demonstrations: Any = None,
         beta_demo: float | None = None,
-        demo_likelihood: str = "normalized",
+        demo_likelihood: str = DEMO_LIKELIHOODS[0],
         demo_normalizer: Any = None,
         demo_normalizer_size: int = DEFAULT_NORMALIZER_SIZE,
         learn: tuple[str, ...] = (),

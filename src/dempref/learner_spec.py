@@ -134,7 +134,8 @@ class LearnerSpec:
         cost_scale: the interpretability cost's scale of the feature gaps.
         demo_likelihood: ``"inclusive"``, ``"normalized"`` or ``"paper"``.
         beta_demo: rationality of demonstrations; ``None``: the likelihood's default
-            (unused when ``learn`` names ``"beta_demo"``).
+            (:data:`dempref.belief.DEFAULT_BETA_DEMO`; for the inclusive likelihood,
+            learned jointly with ``w``).
         demo_normalizer_size: trajectories a demonstration is compared with.
         learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``,
             ``"beta_demo"``).
@@ -166,7 +167,7 @@ class LearnerSpec:
     cost: float | None = None
     cost_kind: str = "constant"
     cost_scale: float | None = None
-    demo_likelihood: str = "normalized"
+    demo_likelihood: str = DEMO_LIKELIHOODS[0]
     beta_demo: float | None = None
     demo_normalizer_size: int = DEFAULT_NORMALIZER_SIZE
     learn: tuple[str, ...] = ()

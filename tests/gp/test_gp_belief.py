@@ -145,7 +145,9 @@ def gp_posterior(n_features=200, n_answers=20, seed=0):
     trajectories = rng.normal(size=(300, 4))
     z = RandomFeatures.fit(trajectories, n_features=n_features, rng=seed)
     truth = np.sin(2 * trajectories[:, 0]) + trajectories[:, 1] ** 2
-    belief = GaussianBelief(z.n_features, Weak(beta=5.0), demo_normalizer=z(trajectories))
+    belief = GaussianBelief(
+        z.n_features, Weak(beta=5.0), beta_demo=5.0, demo_normalizer=z(trajectories)
+    )
     belief = belief.with_demonstrations(z(trajectories[np.argmax(truth)]))
     for _ in range(n_answers):
         i, j = rng.choice(len(trajectories), 2, replace=False)

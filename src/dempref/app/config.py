@@ -105,17 +105,22 @@ class SessionRequest(Strict):
     )
     cost_kind: CostKind = "constant"
     demo_likelihood: DemoLikelihood = Field(
-        "normalized",
-        description="compare a demonstration with the query set's trajectories, or the "
-        "paper's unnormalized term",
+        DEMO_LIKELIHOODS[0],
+        description="compare a demonstration with the query set's trajectories, itself among "
+        "them (inclusive) or not (normalized), or the paper's unnormalized term",
     )
     beta_demo: float | None = Field(
-        None, ge=0.0, le=1000.0, description="rationality of demonstrations; null: the default"
+        None,
+        ge=0.0,
+        le=1000.0,
+        description="rationality of demonstrations; null: the likelihood's default (learned "
+        "from the demonstration and the answers for the inclusive likelihood)",
     )
     reward: Reward = Field(
         "linear",
         description="the reward model: linear in the features, or a Gaussian process "
-        "(any smooth function of them; constant cost and normalized demonstrations only)",
+        "(any smooth function of them; constant cost and demonstrations compared with the "
+        "set's trajectories only)",
     )
 
 
@@ -128,7 +133,7 @@ def default_config() -> dict[str, Any]:
         "cost": None,  # the domain's default_cost for the reward
         "cost_kind": "constant",
         "max_queries": 20,
-        "demo_likelihood": "normalized",
+        "demo_likelihood": DEMO_LIKELIHOODS[0],
         "beta_demo": None,
         "reward": "linear",
         "n_samples": 100,

@@ -16,12 +16,12 @@ import hmac
 import itertools
 import secrets
 import sqlite3
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from pydantic import Field, StrictBool, StrictInt, StrictStr
 
-from dempref.app.config import Acquisition, QueryType, Strict
+from dempref.app.config import Acquisition, DemoLikelihood, QueryType, Strict
 from dempref.app.errors import Conflict, Forbidden, NotFound
 from dempref.app.security import (
     PASSWORD_LIMIT,
@@ -32,6 +32,7 @@ from dempref.app.security import (
     token_hash,
 )
 from dempref.app.sessions import SessionManager
+from dempref.belief import DEMO_LIKELIHOODS
 
 ITEM_EASY = "It was easy to choose between the trajectories"
 ITEM_DIFFERENCE = "Can you tell the difference between the options?"
@@ -56,7 +57,7 @@ class StudyRequest(Strict):
     questions_per_algorithm: int = Field(10, ge=1, le=100)
     password: str = Field(min_length=4, max_length=200)
     cost: float = Field(0.0, ge=0.0, le=100.0)
-    demo_likelihood: Literal["normalized", "paper"] = "normalized"
+    demo_likelihood: DemoLikelihood = DEMO_LIKELIHOODS[0]
     beta_demo: float | None = Field(None, ge=0.0, le=1000.0)
 
 

@@ -8,7 +8,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
+from dempref.belief import DEMO_LIKELIHOODS, describe_beta_demo
 from dempref.cli._common import check_output_dir, nonnegative_int, positive_int, progress
 from dempref.experiments import EXPERIMENTS, get
 from dempref.experiments.spec import DEFAULT_BETA, Settings
@@ -85,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="BD",
         help="beta_D of learners whose variant does not set one (default: the likelihood's: "
-        + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
+        + describe_beta_demo()
         + ")",
     )
     parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S")

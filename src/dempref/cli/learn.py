@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from dempref.belief import DEMO_LIKELIHOODS
+from dempref.belief import DEMO_LIKELIHOODS, LEARNED
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     add_reward_arguments,
@@ -40,15 +40,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--beta", type=float, default=None, help="rationality of the answers")
     parser.add_argument("--delta", type=float, default=None, help="weak queries' delta")
     parser.add_argument(
-        "--beta-demo", type=float, default=None, metavar="BD", help="default: the file's"
+        "--beta-demo",
+        type=_beta_demo,
+        default=None,
+        metavar="BD",
+        help=f"rationality of the demonstrations, a number or {LEARNED!r} (jointly with the "
+        "weights); default the file's",
     )
     parser.add_argument(
         "--demo-likelihood",
         choices=DEMO_LIKELIHOODS,
         default=None,
-        help="compare demonstrations with the file's trajectory records (normalized) or use "
-        "the paper's unnormalized term (default: the file's; normalized when it has "
-        "trajectory records)",
+        help="compare demonstrations with the file's trajectory records (inclusive: the "
+        "demonstration among them; normalized: the records alone) or use the paper's "
+        "unnormalized term (default: the file's; inclusive when it has trajectory records)",
     )
     parser.add_argument(
         "--normalized",
@@ -161,6 +166,18 @@ def run(args: argparse.Namespace) -> int:
             ),
         )
     return 0
+
+
+def _beta_demo(text: str) -> float | str:
+    if text == LEARNED:
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0 or {LEARNED!r}; got {text!r}")
+    return value
 
 
 def _params(choice: object) -> dict[str, float]:

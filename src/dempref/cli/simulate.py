@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from dempref.batch import BATCH_METHODS
-from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
+from dempref.belief import DEMO_LIKELIHOODS, describe_beta_demo
 from dempref.choice import CHOICE_MODELS
 from dempref.cli._common import (
     add_reward_arguments,
@@ -144,16 +144,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="BD",
-        help="rationality of demonstrations (default: "
-        + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
-        + ")",
+        help="rationality of demonstrations (default: " + describe_beta_demo() + ")",
     )
     parser.add_argument(
         "--demo-likelihood",
         choices=DEMO_LIKELIHOODS,
-        default="normalized",
-        help="demonstrations compared with trajectories of the query set (normalized, default) "
-        "or the paper's unnormalized term",
+        default=DEMO_LIKELIHOODS[0],
+        help="demonstrations compared with trajectories of the query set, the demonstration "
+        "among them (inclusive, default) or not (normalized), or the paper's unnormalized term",
     )
     parser.add_argument(
         "--cost",

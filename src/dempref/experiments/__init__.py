@@ -24,6 +24,7 @@ _MODULES = {
     "calibration": "calibration",
     "nonlinear": "nonlinear",
     "demo-term": "demo_term",
+    "app-cost": "app_cost",
 }
 
 EXPERIMENTS = tuple(_MODULES)

@@ -98,8 +98,8 @@ def bench_gp_update(
     trajectories = rng.standard_normal((2_000, 4))
     features = RandomFeatures.fit(trajectories, n_features=n_features, rng=seed)
     truth = np.sin(2 * trajectories[:, 0]) + trajectories[:, 1] ** 2
-    belief = GaussianBelief(
-        n_features, Weak(beta=5.0), demo_normalizer=features(trajectories[:1000])
+    belief = GaussianBelief(  # a fixed beta_D: the reference samples v alone
+        n_features, Weak(beta=5.0), beta_demo=5.0, demo_normalizer=features(trajectories[:1000])
     )
     belief = belief.with_demonstrations(features(trajectories[np.argmax(truth)]))
     for _ in range(n_answers):
