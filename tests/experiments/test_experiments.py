@@ -143,7 +143,7 @@ def test_the_two_orders_agree_exactly_before_any_query(tmp_path):
     assert [r["alignment"] for r in first[1:]] != [r["alignment"] for r in after[1:]]
 
 
-GP_TAKES = {"ig-vs-vr", "about-equal", "calibration", "stopping-constant"}
+GP_TAKES = {"ig-vs-vr", "about-equal", "calibration", "stopping-constant", "app-cost"}
 """The experiments all of whose variants a GP reward can take."""
 
 
