@@ -524,3 +524,47 @@ def test_a_session_opened_in_another_browser_explains_how_to_resume(browser, ser
     assert "token" not in other.url.lower() and session_id in other.url
     state = other.request.get(f"{server.url}/api/sessions/{session_id}")
     assert state.status == 200  # the cookie is set in the other browser now
+
+
+@pytest.mark.parametrize("robot", list(DEMONSTRATE))
+def test_a_default_session_with_a_demonstration_asks_at_least_three_questions(
+    robot, browser, robots_server
+):
+    """A session with the app's defaults (its cost of a question and its question limit),
+    a demonstration, then answers of a person with a fixed reward, until the stopping rule
+    or the limit ends it: at least three questions are asked."""
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(robots_server.url + "/")
+    page.wait_for_selector("[data-testid=start]")
+    page.select_option("select[name=domain]", robot)
+    page.click("[data-testid=start]")  # the default cost and limit, untouched
+    page.wait_for_selector("[data-testid=to-questions]", timeout=120_000)
+    DEMONSTRATE[robot](page)
+    wait_kept(page, 1)
+    page.click("[data-testid=to-questions]")
+    session_id = page.evaluate("location.hash.split('/')[2]")
+    config = session_export(page, robots_server)["session"]["config"]
+    names = session_export(page, robots_server)["feature_names"]
+    weights = np.random.default_rng(sum(map(ord, robot))).normal(size=len(names))
+    weights = dict(zip(names, weights / np.linalg.norm(weights), strict=True))
+    asked = 0
+    while True:
+        page.wait_for_function(
+            "window.demprefPlayable && (window.demprefPlayable.kind === 'result'"
+            f" || window.demprefPlayable.number === {asked + 1})",
+            timeout=120_000,
+        )
+        if page.evaluate("window.demprefPlayable.kind === 'result'"):
+            break
+        query = page.request.get(f"{robots_server.url}/api/sessions/{session_id}/query").json()
+        rewards = [
+            sum(weights[n] * v for n, v in option["features"].items())
+            for option in query["options"]
+        ]
+        page.keyboard.press("1" if rewards[0] >= rewards[1] else "2")  # A or B
+        asked += 1
+    assert asked >= 3, f"{robot}: the session stopped after {asked} questions"
+    assert asked <= config["max_queries"]
+    assert not errors, errors

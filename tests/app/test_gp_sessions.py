@@ -30,7 +30,7 @@ def test_the_start_page_is_offered_both_rewards(client):
     ("fields", "status", "named"),
     [
         ({"cost_kind": "interpretability"}, 400, "cost_kind='constant'"),
-        ({"demo_likelihood": "paper"}, 400, "demo_likelihood='normalized'"),
+        ({"demo_likelihood": "paper"}, 400, "demo_likelihood='inclusive'"),
         ({"reward": "neural"}, 422, "reward"),
     ],
 )
