@@ -59,7 +59,7 @@ def test_help_of_a_command_still_lists_the_library_choices():
 def test_the_option_lists_are_the_library_registries():
     from dempref._checks import MAX_RATIONALITY
     from dempref.batch import BATCH_METHODS
-    from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS
+    from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS, LEARNED, describe_beta_demo
     from dempref.choice import CHOICE_MODELS
     from dempref.cli import _ranges
     from dempref.domains import names
@@ -80,6 +80,8 @@ def test_the_option_lists_are_the_library_registries():
     assert _names.CHOICE_MODELS == tuple(sorted(CHOICE_MODELS))
     assert _names.DEMO_LIKELIHOODS == tuple(DEMO_LIKELIHOODS)
     assert _names.DEFAULT_BETA_DEMO == dict(DEFAULT_BETA_DEMO)
+    assert _names.LEARNED == LEARNED
+    assert _names.describe_beta_demo() == describe_beta_demo()
     assert _names.COSTS == tuple(sorted(COSTS))
     assert _names.BATCH_METHODS == tuple(sorted(BATCH_METHODS))
     assert _names.DEFAULT_MAX_TUPLES == DEFAULT_MAX_TUPLES

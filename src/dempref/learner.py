@@ -22,9 +22,11 @@ from dempref._checks import check_choice, check_index, check_positive_int
 from dempref.acquisition import Acquisition
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
+    BETA_DEMO_MAX,
     BETA_MAX,
     DELTA_MAX,
     DEMO_LIKELIHOODS,
+    NORMALIZED_LIKELIHOODS,
     Belief,
     BeliefSamples,
     SamplerSettings,
@@ -168,18 +170,21 @@ class Learner:
             the best ``value - cost`` is negative (Theorem 3). ``None``: no cost.
         demonstrations: ``(L, d)`` features of demonstrations.
         beta_demo: rationality of the demonstrations; ``None``: the default of
-            the likelihood (:data:`dempref.belief.DEFAULT_BETA_DEMO`).
-        demo_likelihood: ``"normalized"`` (default): a demonstration is compared
-            with ``demo_normalizer``, or with ``demo_normalizer_size``
+            the likelihood (:data:`dempref.belief.DEFAULT_BETA_DEMO`): learned jointly
+            with ``w`` for the inclusive likelihood.
+        demo_likelihood: ``"inclusive"`` (default) or ``"normalized"``: a demonstration
+            is compared with ``demo_normalizer``, or with ``demo_normalizer_size``
             trajectories of the query source
             (:meth:`~dempref.queries.QuerySource.reference_trajectories`, a
             fixed draw of seed ``NORMALIZER_SEED``, so that it does not depend
-            on the learner's randomness); ``"paper"``: the unnormalized term.
+            on the learner's randomness), with itself among them (inclusive) or
+            not; ``"paper"``: the unnormalized term.
         demo_normalizer: ``(N, d)`` trajectories to normalize over.
         demo_normalizer_size: trajectories drawn from the source when
             ``demo_normalizer`` is not given.
-        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``).
-        delta_max, beta_max: upper ends of their uniform priors.
+        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``,
+            ``"beta_demo"``).
+        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors.
         sampler: sampler settings; default the reward's (Metropolis–Hastings
             :class:`~dempref.belief.SamplerSettings` for the linear reward,
             :data:`dempref.gp.GP_SAMPLER` for a GP reward).
@@ -204,12 +209,13 @@ class Learner:
         cost: CostFunction | None = None,
         demonstrations: Any = None,
         beta_demo: float | None = None,
-        demo_likelihood: str = "normalized",
+        demo_likelihood: str = DEMO_LIKELIHOODS[0],
         demo_normalizer: Any = None,
         demo_normalizer_size: int = DEFAULT_NORMALIZER_SIZE,
         learn: tuple[str, ...] = (),
         delta_max: float = DELTA_MAX,
         beta_max: float = BETA_MAX,
+        beta_demo_max: float = BETA_DEMO_MAX,
         sampler: SamplerSettings | None = None,
         reward: GPReward | None = None,
         exclude_asked: bool = True,
@@ -248,6 +254,7 @@ class Learner:
             "learn": learn,
             "delta_max": delta_max,
             "beta_max": beta_max,
+            "beta_demo_max": beta_demo_max,
         }
         self.belief: Belief = (
             Belief(query_set.d, choice, **belief_options)
@@ -438,7 +445,10 @@ class Learner:
         """The belief, with the trajectories a demonstration is compared with (drawn from the
         query source the first time a demonstration comes, for the normalized likelihood)."""
         belief = self.belief
-        if belief.demo_likelihood != "normalized" or belief.demo_normalizer is not None:
+        if (
+            belief.demo_likelihood not in NORMALIZED_LIKELIHOODS
+            or belief.demo_normalizer is not None
+        ):
             return belief
         reference = self._search.reference_trajectories(
             self.demo_normalizer_size, rng=NORMALIZER_SEED

@@ -30,6 +30,7 @@ from pydantic import BeforeValidator, Field, StrictBool
 from dempref.app.config import (
     DOMAIN_DESCRIPTION,
     Acquisition,
+    DemoLikelihood,
     Integer,
     QueryType,
     Strict,
@@ -49,6 +50,7 @@ from dempref.app.security import (
     token_hash,
 )
 from dempref.app.sessions import SessionManager
+from dempref.belief import DEMO_LIKELIHOODS
 
 ITEM_EASY = "It was easy to choose between the trajectories"
 ITEM_DIFFERENCE = "Can you tell the difference between the options?"
@@ -75,7 +77,7 @@ class StudyRequest(Strict):
     questions_per_algorithm: Integer = Field(10, ge=1, le=100)
     password: str = Field(min_length=4, max_length=200)
     cost: float = Field(0.0, ge=0.0, le=100.0)
-    demo_likelihood: Literal["normalized", "paper"] = "normalized"
+    demo_likelihood: DemoLikelihood = DEMO_LIKELIHOODS[0]
     beta_demo: float | None = Field(None, ge=0.0, le=1000.0)
 
 

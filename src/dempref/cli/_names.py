@@ -29,11 +29,22 @@ STRATEGY_NAMES = (
 CHOICE_MODELS = ("rank", "strict", "strict-hinge", "weak")
 """``dempref.choice.CHOICE_MODELS``, sorted: the human choice models."""
 
-DEMO_LIKELIHOODS = ("normalized", "paper")
-"""``dempref.belief.DEMO_LIKELIHOODS``."""
+DEMO_LIKELIHOODS = ("inclusive", "normalized", "paper")
+"""``dempref.belief.DEMO_LIKELIHOODS`` (the first is the default)."""
 
-DEFAULT_BETA_DEMO = {"normalized": 5.0, "paper": 1.0}
+LEARNED = "learned"
+"""``dempref.belief.LEARNED``: a β_D learned jointly with the weights."""
+
+DEFAULT_BETA_DEMO: dict[str, float | str] = {"inclusive": LEARNED, "normalized": 5.0, "paper": 1.0}
 """``dempref.belief.DEFAULT_BETA_DEMO``: β_D by demonstration likelihood."""
+
+
+def describe_beta_demo() -> str:
+    """The defaults of :data:`DEFAULT_BETA_DEMO` in words, for help texts."""
+    return ", ".join(
+        f"{'learned' if v == LEARNED else f'{v:g}'} {k}" for k, v in DEFAULT_BETA_DEMO.items()
+    )
+
 
 COSTS = ("constant", "interpretability")
 """``dempref.stopping.COSTS``, sorted."""

@@ -14,11 +14,11 @@ from dempref.cli._common import check_output_dir, check_ray_address, progress, u
 from dempref.cli._names import (
     BACKENDS,
     DEFAULT_BETA,
-    DEFAULT_BETA_DEMO,
     DEMO_LIKELIHOODS,
     FEATURE_MAPS,
     PROTOCOLS,
     REWARDS,
+    describe_beta_demo,
 )
 from dempref.cli._ranges import ranged
 from dempref.errors import InputError
@@ -121,7 +121,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="BD",
         help="beta_D of learners whose variant does not set one (default: the likelihood's: "
-        + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
+        + describe_beta_demo()
         + ")",
     )
     parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")

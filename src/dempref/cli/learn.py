@@ -11,7 +11,7 @@ from dempref.cli._common import (
     reward_settings,
     write_json,
 )
-from dempref.cli._names import CHOICE_MODELS, DEMO_LIKELIHOODS
+from dempref.cli._names import CHOICE_MODELS, DEMO_LIKELIHOODS, LEARNED
 from dempref.cli._ranges import ranged, ranged_list
 from dempref.errors import InputError
 
@@ -38,19 +38,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--delta", type=ranged("delta"), default=None, help="weak queries' delta")
     parser.add_argument(
         "--beta-demo",
-        type=ranged("beta_demo"),
+        type=_beta_demo,
         default=None,
         metavar="BD",
-        help="default: the file's",
+        help=f"rationality of the demonstrations, a number or {LEARNED!r} (jointly with the "
+        "weights); default the file's",
     )
     likelihood = parser.add_mutually_exclusive_group()
     likelihood.add_argument(
         "--demo-likelihood",
         choices=DEMO_LIKELIHOODS,
         default=None,
-        help="compare demonstrations with the file's trajectory records (normalized) or use "
-        "the paper's unnormalized term (default: the file's; normalized when it has "
-        "trajectory records)",
+        help="compare demonstrations with the file's trajectory records (inclusive: the "
+        "demonstration among them; normalized: the records alone) or use the paper's "
+        "unnormalized term (default: the file's; inclusive when it has trajectory records)",
     )
     likelihood.add_argument(
         "--normalized",
@@ -190,6 +191,19 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _beta_demo(text: str) -> float | str:
+    """``--beta-demo``: a number in its declared range, or ``learned``."""
+    if text == LEARNED:
+        return text
+    try:
+        return ranged("beta_demo")(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (or {LEARNED!r})") from None
+
+
+_beta_demo.range_name = "beta_demo"  # type: ignore[attr-defined] - read by the tests
+
+
 def _params(choice: object) -> dict[str, float]:
     return {k: float(getattr(choice, k)) for k in ("beta", "delta") if hasattr(choice, k)}
 
@@ -215,6 +229,7 @@ _FLAGS = {
     "`burn_in`": "--burn-in",
     "demo_likelihood 'paper'": "--demo-likelihood paper",
     "demo_likelihood 'normalized'": "--demo-likelihood normalized",
+    "demo_likelihood 'inclusive'": "--demo-likelihood inclusive",
 }
 
 

@@ -20,11 +20,11 @@ from dempref.cli._names import (
     CHOICE_MODELS,
     COSTS,
     DEFAULT_BETA,
-    DEFAULT_BETA_DEMO,
     DEFAULT_MAX_TUPLES,
     DEMO_LIKELIHOODS,
     DEMO_SOURCES,
     STRATEGY_NAMES,
+    describe_beta_demo,
 )
 from dempref.cli._ranges import ranged, ranged_list
 from dempref.errors import InputError
@@ -168,16 +168,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=ranged("beta_demo"),
         default=None,
         metavar="BD",
-        help="rationality of demonstrations (default: "
-        + ", ".join(f"{v:g} {k}" for k, v in DEFAULT_BETA_DEMO.items())
-        + ")",
+        help="rationality of demonstrations (default: " + describe_beta_demo() + ")",
     )
     parser.add_argument(
         "--demo-likelihood",
         choices=DEMO_LIKELIHOODS,
-        default="normalized",
-        help="demonstrations compared with trajectories of the query set (normalized, default) "
-        "or the paper's unnormalized term",
+        default=DEMO_LIKELIHOODS[0],
+        help="demonstrations compared with trajectories of the query set, the demonstration "
+        "among them (inclusive, default) or not (normalized), or the paper's unnormalized term",
     )
     parser.add_argument(
         "--cost",

@@ -23,6 +23,8 @@ _MODULES = {
     "about-equal": "about_equal",
     "calibration": "calibration",
     "nonlinear": "nonlinear",
+    "demo-term": "demo_term",
+    "app-cost": "app_cost",
 }
 
 EXPERIMENTS = tuple(_MODULES)
