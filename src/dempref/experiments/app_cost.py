@@ -93,7 +93,7 @@ def question_limit() -> int:
     return int(_app().default_config()["max_queries"])
 
 
-def variants() -> dict[str, dict[str, Any]]:
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     return {TUNING: {}, TEST: {}}
 
 

@@ -72,7 +72,7 @@ a learned ``beta_D`` first (it needs no assumption on how rational a demonstrato
 then a fixed one. If neither passes, the paper's form is the default."""
 
 
-def variants() -> dict[str, dict[str, Any]]:
+def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
     return {
         PAPER: {"demo_likelihood": "paper", "beta_demo": 1.0},
         NORMALIZED: {"demo_likelihood": "normalized", "beta_demo": 5.0},
