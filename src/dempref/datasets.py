@@ -432,7 +432,7 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
         used=np.array(used, dtype=bool),
         trajectories=np.array(trajectories, dtype=float) if trajectories else None,
         feature_names=tuple(names) if names else None,
-        beta_demo=None if beta_demo is None else float(beta_demo),
+        beta_demo=beta_demo if beta_demo in (None, LEARNED) else float(beta_demo),
         demo_likelihood=likelihood,
         true_weights=true_weights,
         metadata={str(k_): str(v) for k_, v in metadata.items()},

@@ -19,7 +19,7 @@ DECLARED = [(name, protocol) for name in EXPERIMENTS for protocol in protocols_o
 
 
 def test_every_experiment_of_the_paper_declares_the_three_protocols():
-    paper = set(EXPERIMENTS) - {"calibration", "nonlinear"}  # a sweep of ours; not the paper's
+    paper = set(EXPERIMENTS) - {"calibration", "nonlinear", "demo-term", "app-cost"}  # ours
     for name in paper:
         assert set(protocols_of(get(name))) == set(PROTOCOLS), name
 

@@ -116,6 +116,10 @@ RANGES: dict[str, Range] = {
     "workers": Range(1, 64, "server processes", integer=True),
     "app_queries": Range(1, 10_000_000, "candidate queries per domain", integer=True),
     "max_queries": Range(1, 500, "questions of a session at most, as the app", integer=True),
+    "think": Range(0, 600, "seconds a simulated person watches a question"),
+    "people": Range(1, 10_000, "simulated people at once", integer=True),
+    "answers": Range(1, 500, "answers per simulated person", integer=True),
+    "target": Range(0, 600, "seconds, the p95 of the next question", above=True),
 }
 """Every kind of number a flag takes, by name."""
 

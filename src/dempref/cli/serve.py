@@ -115,30 +115,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     capacity.add_argument(
         "--capacity-think",
-        type=float,
+        type=ranged("think"),
         default=5.0,
         metavar="S",
         help="seconds a person watches (5)",
     )
     capacity.add_argument(
         "--capacity-answers",
-        type=int,
+        type=ranged("answers"),
         default=8,
         metavar="N",
         help="answers per person and run (8)",
     )
     capacity.add_argument(
-        "--capacity-runs", type=int, default=5, metavar="N", help="most load runs of the sweep (5)"
+        "--capacity-runs", type=ranged("runs"), default=5, metavar="N", help="most load runs of the sweep (5)"
     )
     capacity.add_argument(
         "--capacity-target",
-        type=float,
+        type=ranged("target"),
         default=1.0,
         metavar="S",
         help="p95 of the next question (1 s)",
     )
     capacity.add_argument(
-        "--capacity-start", type=int, default=20, metavar="N", help="people of the first run (20)"
+        "--capacity-start", type=ranged("people"), default=20, metavar="N", help="people of the first run (20)"
     )
 
 
