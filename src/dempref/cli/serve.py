@@ -128,7 +128,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="answers per person and run (8)",
     )
     capacity.add_argument(
-        "--capacity-runs", type=ranged("runs"), default=5, metavar="N", help="most load runs of the sweep (5)"
+        "--capacity-runs",
+        type=ranged("runs"),
+        default=5,
+        metavar="N",
+        help="most load runs of the sweep (5)",
     )
     capacity.add_argument(
         "--capacity-target",
@@ -138,7 +142,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="p95 of the next question (1 s)",
     )
     capacity.add_argument(
-        "--capacity-start", type=ranged("people"), default=20, metavar="N", help="people of the first run (20)"
+        "--capacity-start",
+        type=ranged("people"),
+        default=20,
+        metavar="N",
+        help="people of the first run (20)",
     )
 
 
