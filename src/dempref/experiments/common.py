@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.belief import Belief, SamplerSettings
+from dempref.belief import NORMALIZED_LIKELIHOODS, Belief, SamplerSettings
 from dempref.domains import domain_class
 from dempref.errors import InputError
 from dempref.experiments.spec import RunSpec, Settings
@@ -327,7 +327,7 @@ def teach(
     evaluation = None
     if demo_after and len(user.demonstrations):
         normalizer = None
-        if learning.demo_likelihood == "normalized":
+        if learning.demo_likelihood in NORMALIZED_LIKELIHOODS:
             normalizer = source.reference_trajectories(
                 learning.demo_normalizer_size, rng=NORMALIZER_SEED
             )

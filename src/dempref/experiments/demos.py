@@ -14,7 +14,8 @@
   volume removal over strict queries, ``beta_D = 0.02`` in the paper's term, optimized
   demonstrations, 8 runs of 25 queries;
 - ``ours``: DemPref at full strength on noisier users with random weights: information
-  gain over weak queries, the normalized demonstration likelihood, 30 users.
+  gain over weak queries, the library's default demonstration term (inclusive, with a
+  learned ``beta_D``), 30 users.
 
 Under ``ours`` a prior-only sweep of ``beta_D`` for both likelihoods shows how
 informative one or three demonstrations are before any query. The report sets each
@@ -155,7 +156,7 @@ PROTOCOLS = {
     "ours": Protocol(
         "ours",
         "DemPref at full strength on noisy users with random weights.",
-        settings={"beta": 1.0, "demo_likelihood": "normalized"},
+        settings={"beta": 1.0, "demo_likelihood": "inclusive"},
         options={
             "query": "weak",
             "acquisition": "information",
@@ -172,7 +173,8 @@ PROTOCOLS = {
             Source("learner", "information gain over weak queries, the same model", OURS),
             Source(
                 "demonstration term",
-                "normalized over 1,000 trajectories of the query set, the library's default β_D",
+                "inclusive over 1,000 trajectories of the query set, β_D learned jointly "
+                "with w (the library's default)",
                 OURS,
             ),
             Source("demonstrations", "trajectory optimization of w*·Φ", PAPER),
