@@ -311,6 +311,9 @@ class StrictHinge:
     name: ClassVar[str] = "strict-hinge"
     learnable: ClassVar[dict[str, float]] = {}
     about_equal: ClassVar[int | None] = None
+    same_question_as: ClassVar[str | None] = "strict"
+    """A person answers it as a ``strict`` question; it differs only in how the learner
+    weighs the answer, so an app offers ``strict`` and not this as a kind of question."""
     beta: float = 5.0
 
     def __post_init__(self) -> None:

@@ -696,13 +696,25 @@ def test_concurrent_requests_for_one_animation_render_it_once(client, start_sess
     assert metas[0]["kind"] == "strip" and metas[0]["frame_width"] == 320
 
 
-@pytest.mark.parametrize(
-    ("folder", "table"),
-    [
-        ("stopping-constant-beta1", "DEFAULT_COST"),
-        ("stopping-constant-beta1-gp", "DEFAULT_GP_COST"),
-    ],
-)
+def test_the_linear_default_costs_are_the_app_cost_reports_app_defaults():
+    """The linear table is the last column ("app default") of the committed app-cost
+    report, domain by domain."""
+    import re
+    from pathlib import Path
+
+    from dempref.app import config
+
+    report = Path(__file__).resolve().parents[2] / "docs" / "results" / "app-cost" / "report.md"
+    adopted = {
+        m.group(1): float(m.group(2))
+        for m in re.finditer(
+            r"^\| (\w+) \| \d+\.\d+ \|.*\| (\d+\.\d+) \|$", report.read_text(), re.M
+        )
+    }
+    assert adopted == config.DEFAULT_COST
+
+
+@pytest.mark.parametrize(("folder", "table"), [("stopping-constant-beta1-gp", "DEFAULT_GP_COST")])
 def test_the_default_costs_are_the_tuning_experiments_epsilons(folder, table):
     """Each table is the tuned epsilon of its experiment's committed report, domain by
     domain (re-running the experiment and not the table, or the reverse, fails here)."""

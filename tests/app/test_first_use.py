@@ -58,7 +58,7 @@ def test_a_physics_set_is_prepared_in_stages_with_the_generators_progress(
     assert client.get("/api/domains").json()["ready"]["lunar_lander"] is True
     created = client.post("/api/sessions", json={"domain": "lunar_lander"})
     assert created.status_code == 201  # on the first stage, the full one still building
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600  # a bound on the wait: the child runs at low priority
     full = status
     while not full["full_ready"]:
         assert time.monotonic() < deadline

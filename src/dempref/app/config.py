@@ -37,11 +37,14 @@ def _answered_by_buttons(name: str) -> bool:
     """Whether a person answers the model's two-option queries by one button per answer
     (an option, or About Equal), as the page asks; a ranking is not such an answer."""
     model = make_choice_model(name)
+    if getattr(model, "same_question_as", None) is not None:
+        return False  # the same question as another model: that one is offered
     return all(isinstance(v, int | str) for v in model.answer_values(2))
 
 
 QUERY_TYPES = tuple(name for name in CHOICE_MODELS if _answered_by_buttons(name))
-"""The choice models a session offers: those of the library answered by a button."""
+"""The choice models a session offers: those of the library answered by a button (a
+model that asks the same question as another is offered as that one)."""
 ACQUISITION_NAMES = STRATEGY_NAMES
 """How a session may choose its questions: every acquisition of the library's, or random."""
 QueryType = Literal[QUERY_TYPES]  # type: ignore[valid-type]
@@ -51,16 +54,18 @@ DemoLikelihood = Literal[DEMO_LIKELIHOODS]  # type: ignore[valid-type]
 Reward = Literal[REWARDS]  # type: ignore[valid-type]
 
 DEFAULT_COST = {
-    # epsilon (bits) of the query-independent cost tuned by `dempref experiment
-    # stopping-constant --beta 1 --domains lds,driver,lunar_lander,tosser,fetch` (the app's
-    # choice model has beta = 1; 16 tuning users, 30 weak queries, 20,000-query sets;
-    # docs/results/stopping-constant-beta1/report.md): the mean over the tuning users of
-    # the paper's rule. Re-running the experiment updates these numbers and nothing else.
-    "lds": 0.2636,
-    "driver": 0.1832,
+    # epsilon (bits) of the query-independent cost, the "app default" column of
+    # `dempref experiment app-cost` (docs/results/app-cost/report.md): simulated sessions
+    # that follow the app's flow (a demonstration, then up to 20 weak questions, beta = 1,
+    # the app's sets); the largest cost at which the median tuning session reaches 0.9 of
+    # the limit's alignment, where that holds on other (test) users, else the previous
+    # cost (Tosser and Fetch keep the one `stopping-constant --beta 1` tuned without a
+    # demonstration). Re-running the experiment updates these numbers and nothing else.
+    "lds": 0.3089,
+    "driver": 0.2725,
     "tosser": 0.0941,
     "fetch": 0.1568,
-    "lunar_lander": 0.2140,
+    "lunar_lander": 0.1759,
 }
 """Default cost of a question per domain, linear reward (constant cost; other sets: no cost)."""
 

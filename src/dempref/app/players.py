@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from dempref import media
+from dempref.app.drawing import DRAWN_SIZE, drawn_player
 from dempref.app.errors import NotFound as MediaMissing
 from dempref.app.errors import Unavailable as MediaUnavailable
 from dempref.app.resources import UPLOAD_PREFIX, Resources
@@ -61,8 +62,6 @@ STRIP_OPTIONS: dict[str, dict[str, Any]] = {
 }
 """``Domain.render`` options of the server-rendered domains, for the web."""
 
-DRAWN_SIZE = {"driver": (280, 350), "lds": (440, 400), "lunar_lander": (440, 330)}
-"""Canvas size of the domains the browser draws itself (:mod:`static/app.js`)."""
 
 MAX_DRAWN_CACHED = 512
 """Drawn players kept in memory (they are cheap to recompute)."""
@@ -201,22 +200,7 @@ class Players:
         name = config["domain"]
         domain = self.resources.domain(name)
         trajectory = self.trajectory(session_id, config, key)
-        width, height = DRAWN_SIZE[name]
-        meta: dict[str, Any] = {
-            "kind": "drawn",
-            "drawer": name,
-            "frame_width": width,
-            "frame_height": height,
-            "fps": 1.0 / domain.dt,
-        }
-        states = np.asarray(trajectory.states)
-        if name == "lunar_lander":
-            meta.update(_lander_replay(domain, trajectory))
-        else:
-            meta["states"] = states.tolist()
-            if name == "driver":
-                meta["other_states"] = np.asarray(trajectory.extra["other_states"]).tolist()
-        meta["n_frames"] = len(meta.get("poses", meta.get("states")))
+        meta = drawn_player(name, domain, trajectory)
         with self._lock:
             self._drawn[cache_key] = meta
             while len(self._drawn) > MAX_DRAWN_CACHED:
@@ -386,22 +370,3 @@ class Players:
         owner = session_id if row is None else media_owner(session_id, row.config, key)
         with self._lock:
             return self._failures.get((owner, key))
-
-
-def _lander_replay(domain: Any, trajectory: Any) -> dict[str, Any]:
-    """Scene, poses and actions of a Lunar Lander trajectory, replayed in the simulator
-    (the poses the live teleoperation draws), for the browser's drawing."""
-    from dempref.app.teleop import _LanderSim
-
-    sim = _LanderSim(domain)
-    try:
-        scene, poses, actions = sim.scene(), [sim.pose()], []
-        for action in np.asarray(trajectory.controls, dtype=np.float64):
-            ended = sim.step(action)
-            poses.append(sim.pose())
-            actions.append([float(a) for a in action])
-            if ended:
-                break
-    finally:
-        sim.close()
-    return {"scene": scene, "poses": poses, "actions": actions, "horizon": int(domain.horizon)}

@@ -196,20 +196,11 @@ class Questions:
                     and config["cost"] > 0
                     and live.rules.get("stopping", True)
                 ),
-                "candidates": self._candidates(live),
+                "candidates": self.resources.candidates(
+                    live.config, live.stage, len(live.learner.query_set)
+                ),
             },
         }
-
-    def _candidates(self, live: Live) -> dict[str, Any]:
-        """How many candidates the question was chosen from, and the progress of a later
-        stage of the query set while it is being simulated (``growing``)."""
-        found = {"n_queries": len(live.learner.query_set), "growing": False}
-        preparation = self.resources.preparation(live.config)
-        if preparation is not None and live.stage + 1 < len(preparation.stages):
-            later = preparation.stages[live.stage + 1].status()
-            if not later["ready"] and not later["failed"]:
-                found.update(growing=True, fraction=later["fraction"], queries=later["queries"])
-        return found
 
     # ----- ahead of time -------------------------------------------------------------------
     def speculate(self, live: Live, pending: dict[str, Any] | None) -> None:

@@ -165,6 +165,17 @@ class Resources:
         preparation = self.preparation(config)
         return -1 if preparation is None else preparation.ready_stage()
 
+    def candidates(self, config: dict[str, Any], stage: int, n_queries: int) -> dict[str, Any]:
+        """How many candidates a question over ``stage`` was chosen from (``n_queries``),
+        and the progress of the next stage while it is being simulated (``growing``)."""
+        found = {"n_queries": n_queries, "growing": False}
+        preparation = self.preparation(config)
+        if preparation is not None and stage + 1 < len(preparation.stages):
+            later = preparation.stages[stage + 1].status()
+            if not later["ready"] and not later["failed"]:
+                found.update(growing=True, fraction=later["fraction"], queries=later["queries"])
+        return found
+
     def n_stages(self, config: dict[str, Any]) -> int:
         """Stages of the session's set (1 for a set built at once)."""
         return len(config.get("stages") or ()) or 1

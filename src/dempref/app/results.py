@@ -34,7 +34,6 @@ from dempref.app.priority import Priority
 from dempref.app.replay import Live, SessionLog
 from dempref.app.resources import Resources
 from dempref.app.store import Store
-from dempref.choice import ABOUT_EQUAL
 from dempref.errors import InputError
 from dempref.learned import (
     agreement,
@@ -368,42 +367,10 @@ class Results:
         return data
 
     def export(self, session_id: str) -> dict[str, Any]:
-        """Everything of a session: configuration, demonstrations, queries with answers and
-        timings, and the belief samples."""
-        live = self.log.live(session_id)
-        row = self.store.session(session_id)
-        names = self.resources.feature_names(live.config)
-        query_set = live.learner.query_set
-        demonstrations, queries, more = [], [], []
-        for event in self.store.events(session_id):
-            if event.kind == "demonstration":
-                demonstrations.append({"seq": event.seq, "created": event.created, **event.payload})
-            elif event.kind == "more":
-                more.append({"seq": event.seq, "created": event.created, **event.payload})
-            else:
-                payload = dict(event.payload)
-                code = payload["answer"]
-                payload["answer_label"] = "about_equal" if code == ABOUT_EQUAL else "AB"[code]
-                payload["features"] = query_set.query(payload["index"]).tolist()
-                queries.append({"seq": event.seq, "query_id": event.query_id, **payload})
-        return {
-            "session": {
-                "id": session_id,
-                "created": row.created,
-                "config": live.config,
-                "done": live.done_reason is not None,
-                "reason": live.done_reason,
-            },
-            "feature_names": names,
-            "demonstrations": demonstrations,
-            "queries": queries,
-            "asked_more": more,
-            "estimate": live.learner.estimate().tolist(),
-            "belief_samples": live.learner.samples.weights.tolist(),
-            "belief_names": names
-            if live.learner.reward is None
-            else [f"v{i}" for i in range(live.learner.samples.weights.shape[1])],
-        }
+        """Everything of a session (:func:`dempref.app.export.export_session`)."""
+        from dempref.app.export import export_session
+
+        return export_session(session_id, self.store, self.resources, self.log)
 
 
 def _reading_set(learner: Learner) -> np.ndarray:

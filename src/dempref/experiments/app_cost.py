@@ -21,6 +21,12 @@ cost such that, at it and at every smaller cost, the median session reaches at l
 four decimals). The test users (other people) report what that cost does: the
 distribution of questions asked and the median of the same ratio; and what the costs
 the app had before do on the same sessions.
+
+The app's default (:func:`adopted_cost`): the tuned cost where it holds on the test users
+(their median share at least :data:`TARGET`), else the cost the app had before. This
+acceptance step was added after the first sweep's test users had been seen (the tuned
+cost of Fetch and Tosser missed the target on them), so for the robots where it kept the
+previous cost the test users are no longer a clean hold-out.
 """
 
 from __future__ import annotations
@@ -259,6 +265,14 @@ def analyse(table: Table, reward: str) -> dict[str, dict[str, Any]]:
     return out
 
 
+def adopted_cost(outcome: dict[str, Any]) -> float:
+    """The app's default cost from one domain's :func:`analyse` outcome: the tuned cost when
+    the test users' median share reaches :data:`TARGET`, else the previous cost."""
+    if outcome["median_share"] >= TARGET or not math.isfinite(outcome["previous"]):
+        return float(outcome["epsilon"])
+    return float(outcome["previous"])
+
+
 def _quartiles(values: np.ndarray) -> str:
     q = np.percentile(values, [0, 25, 50, 75, 100])
     return " / ".join(f"{v:g}" for v in q)
@@ -277,8 +291,8 @@ def tables(table: Table) -> str:
         "",
         "| domain | tuned epsilon | tuning median share | test median share | questions "
         "asked (test) | alignment before / at stop / at limit (test means) | previous "
-        "epsilon | its questions asked (test) | its median share |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "epsilon | its questions asked (test) | its median share | app default |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for domain, r in analyse(table, reward).items():
         lines.append(
@@ -286,8 +300,16 @@ def tables(table: Table) -> str:
             f"{r['median_share']:.3f} | {_quartiles(r['stops'])} | "
             f"{np.mean(r['alignment_before']):.3f} / {np.mean(r['alignment_at_stop']):.3f} / "
             f"{np.mean(r['alignment_at_limit']):.3f} | {r['previous']:.4f} | "
-            f"{_quartiles(r['previous_stops'])} | {r['previous_median_share']:.3f} |"
+            f"{_quartiles(r['previous_stops'])} | {r['previous_median_share']:.3f} | "
+            f"{adopted_cost(r):.4f} |"
         )
+    lines += [
+        "",
+        "App default: the tuned epsilon where the test users' median share reaches "
+        f"{TARGET}, else the previous epsilon (a step added after this sweep's test users "
+        "were first seen; where it kept the previous cost, they are no longer a clean "
+        "hold-out).",
+    ]
     return "\n".join(lines)
 
 

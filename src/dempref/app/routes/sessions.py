@@ -52,7 +52,7 @@ class TeleopStepRequest(Strict):
 class MoreRequest(Strict):
     """How many more questions the person asks for, after the session ended."""
 
-    questions: int = Field(5, ge=1, le=50)
+    questions: Integer = Field(5, ge=1, le=50)
 
 
 class AnswerRequest(Strict):
