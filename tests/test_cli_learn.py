@@ -71,3 +71,22 @@ def test_the_gp_sampler_note_says_what_its_number_means(weak_run, capsys):
     assert len(notes) == 1
     assert "likelihood evaluations per slice step" in notes[0]
     assert "elliptical slice sampler" in notes[0] and "not an error" in notes[0]
+
+
+def test_a_file_with_a_learned_beta_demo_relearns_under_the_papers_term(tmp_path, capsys):
+    """A default run records beta_D 'learned' (the inclusive term's default); asking for
+    the paper's term, which cannot learn beta_D, gives that term's own default instead of an
+    error, and an explicit --beta-demo still wins."""
+    data = tmp_path / "demo.jsonl"
+    argv = ["simulate", "--features", EXAMPLE, "--queries", "4", "--demos", "1"]
+    assert main([*argv, "--data-out", str(data), "--quiet"]) == 0
+    assert json.loads(data.read_text().splitlines()[0])["beta_demo"] == "learned"
+    capsys.readouterr()
+    learned = {}
+    for name, extra in (("default", []), ("fixed", ["--beta-demo", "0.5"])):
+        out = tmp_path / f"{name}.json"
+        code = main(["learn", "--data", str(data), "--demo-likelihood", "paper",
+                     "--samples", "40", "--json", str(out), *extra])  # fmt: skip
+        assert code == 0, capsys.readouterr().err
+        learned[name] = json.loads(out.read_text())["samples"]
+    assert learned["default"] != learned["fixed"]  # the flag reaches the belief

@@ -30,7 +30,8 @@ SIMULATE = {
     "weak-thompson": ["--acquisition", "thompson"],
     "best-of-3": ["--query", "strict", "--k", "3", "--tuples", "300"],
     "rank-3": ["--query", "rank", "--k", "3", "--tuples", "300"],
-    "demos-normalized": ["--demos", "2"],
+    "demos-inclusive": ["--demos", "2"],
+    "demos-normalized": ["--demos", "2", "--demo-likelihood", "normalized"],
     "demos-paper": ["--demos", "2", "--demo-likelihood", "paper", "--beta-demo", "0.5"],
     "cost-constant": ["--cost", "0.3"],
     "cost-interpretability": ["--cost", "0.5", "--cost-kind", "interpretability"],
@@ -105,15 +106,10 @@ def check(name, result):
     agree(result, json.loads(path.read_text()), name)
 
 
-RECORDED_BETA = ["--beta", "5"]
-"""The records were made when the simulated users' (and the learner's) default beta was 5;
-the commands now say so, since the default is the paper's 1 (a later flag wins)."""
-
-
 def simulate(tmp_path, cache, args, extra=()):
     out = tmp_path / "out.json"
     dempref(
-        "simulate", *RECORDED_BETA, *args, "--queries", "4", "--samples", "40", "--seed", "3",
+        "simulate", *args, "--queries", "4", "--samples", "40", "--seed", "3",
         "--quiet", "--json", str(out), *extra, cache=cache,
     )  # fmt: skip
     return strip(json.loads(out.read_text()))

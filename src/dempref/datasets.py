@@ -176,6 +176,10 @@ class Dataset:
                 + (" and the linear reward." if reward is not None else ".")
             )
         beta = self.beta_demo if beta_demo is None else beta_demo
+        if beta_demo is None and beta == LEARNED and likelihood == "paper":
+            # The file's beta_D was learned under its own likelihood; the paper's term
+            # cannot learn one (it grows without bound), so it takes its own default.
+            beta = None
 
         def seen(features: np.ndarray) -> np.ndarray:
             return features if reward is None else reward.map(features)
