@@ -70,7 +70,9 @@ def test_schemathesis_with_every_check_passes_on_the_live_server(server_factory)
     )  # fmt: skip
     summary = done.stdout[done.stdout.rfind("SUMMARY") :]
     assert done.returncode == 0, done.stdout[-6000:] + done.stderr[-2000:]
-    assert "Selected: 30/30" in summary and "Tested: 30" in summary, summary
+    schema = httpx.get(f"{server.url}/openapi.json", timeout=60).json()
+    n = sum(len(methods) for methods in schema["paths"].values())  # every operation, tested
+    assert n >= 30 and f"Selected: {n}/{n}" in summary and f"Tested: {n}" in summary, summary
     generated = re.search(r"(\d+) generated", summary)
     assert generated and int(generated.group(1)) > 500, summary
     assert "failure" not in summary.split("Test cases:")[1].splitlines()[1], summary
