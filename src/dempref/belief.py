@@ -93,8 +93,8 @@ DEFAULT_BETA_DEMO: dict[str, float | str] = {"inclusive": LEARNED, "normalized":
 """``beta_D`` when none is given, per demonstration likelihood.
 
 Inclusive: learned jointly with ``w`` (how rational a demonstrator is, is not known in
-advance: a driven demonstration may be excellent or poor). Normalized: 5, the
-rationality of the calibrated simulated users. Paper form: 1; with features of order
+advance: a driven demonstration may be excellent or poor). Normalized: 5, the library's
+earlier default (the users' beta of our earlier sweeps). Paper form: 1; with features of order
 one, the paper's 0.02 (which belongs to the authors' feature units) makes a
 demonstration almost uninformative, and above about 1 the form's peak no longer moves
 (see the ``demos`` experiment).

@@ -4,7 +4,8 @@ Every user has random true weights (uniform on the sphere) and gives one demonst
 (optimized under their weights; on Tosser, whose trajectory optimization simulates
 physics, their best trajectory of the query set), then answers 25 weak queries chosen
 by information gain. The sweep's ``beta`` is the users' rationality and the learner's
-model of their answers (``--beta 1``: five times noisier than the calibrated users).
+model of their answers (``--beta 1``, the paper's choice model; ``--beta 5``: five times
+less noisy).
 
 Learners differ only in the demonstration term:
 
