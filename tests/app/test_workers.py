@@ -10,7 +10,9 @@ httpx = pytest.importorskip("httpx2")
 
 
 def _create(client, **config):
-    created = client.post("/api/sessions", json={"max_queries": 6, **config})
+    # No cost of a question: every session runs to its budget (the stopping rule is not
+    # what these tests are about, and the default cost depends on the tuning).
+    created = client.post("/api/sessions", json={"max_queries": 6, "cost": 0.0, **config})
     assert created.status_code == 201, created.text
     client.cookies.clear()
     body = created.json()
