@@ -121,3 +121,23 @@ def test_user_beta_inf_reaches_the_simulated_user(tmp_path):
     assert json.loads(out.read_text())["wrong_answers"] == 0
     bad = dempref("simulate", "--features", str(synthetic), "--user-beta", "-1", cwd=tmp_path)
     assert bad.returncode == 2 and "--user-beta" in bad.stderr and "inf" in bad.stderr
+
+
+def test_the_protocols_index_says_where_each_protocols_queries_came_from(tmp_path):
+    import json
+
+    from dempref.experiments.claims import protocols_index
+
+    def write(protocol, **settings):
+        folder = tmp_path / "demos" / protocol
+        folder.mkdir(parents=True)
+        summary = {"title": "Demos", "settings": {"runs": 8, **settings}, "findings": []}
+        (folder / "summary.json").write_text(json.dumps(summary))
+
+    write("authors", query_set_size=500_000)  # its queries are the authors' generation
+    write("paper", query_set_size=100_000, query_set_caps=[["fetch", 20_000]])
+    write("ours", query_set_size=100_000, domains=["driver"])
+    rows = {line.split(" | ")[1]: line for line in protocols_index(tmp_path).splitlines()[2:]}
+    assert rows["authors"].endswith("| 8 users, the authors' query generation |")
+    assert rows["paper"].endswith("| 8 users, 100,000-query sets (20,000 for fetch) |")
+    assert rows["ours"].endswith("| 8 users, 100,000-query sets; only driver |")

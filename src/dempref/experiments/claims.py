@@ -116,15 +116,32 @@ def protocols_index(results_dir: Path) -> str:
         elif summary.get("same_as"):
             runs = f"the runs of `{summary['same_as']}`"
         else:
-            runs = (
-                f"{settings.get('runs')} users, {settings.get('query_set_size'):,}-query sets"
-                if settings.get("query_set_size")
-                else f"{settings.get('runs')} users"
-            )
+            runs = f"{settings.get('runs')} users, {_queries_of(name, protocol, settings)}"
+            if settings.get("domains"):
+                runs += f"; only {', '.join(settings['domains'])}"
         lines.append(
             f"| [{name}]({folder}/report.md) | {protocol} | {summary.get('title', '')} | {runs} |"
         )
     return "\n".join(lines)
+
+
+def _queries_of(name: str, protocol: str, settings: dict[str, Any]) -> str:
+    """Where a protocol's queries came from: the authors' generation, or sets of a size
+    (with the smaller sets of the domains it caps)."""
+    from dempref.experiments import get
+    from dempref.experiments.protocols import protocols_of
+
+    declared = protocols_of(get(name)).get(protocol)
+    if declared is not None and declared.options.get("query_source") == "authors":
+        return "the authors' query generation"
+    size = settings.get("query_set_size")
+    if not size:
+        return "queries as the experiment makes them"
+    caps = {}
+    for domain, cap in settings.get("query_set_caps") or ():
+        caps.setdefault(cap, []).append(domain)
+    capped = "; ".join(f"{cap:,} for {', '.join(d)}" for cap, d in sorted(caps.items()))
+    return f"{size:,}-query sets" + (f" ({capped})" if capped else "")
 
 
 def like_for_like_table(results_dir: Path, experiment: str = "demos") -> str:
