@@ -114,7 +114,7 @@ def test_serve_with_two_workers_answers_a_burst_without_loss_or_spurious_409(ser
     def session(k):
         acknowledged, refused = 0, []
         with httpx.Client(base_url=server.url, timeout=60) as http:
-            created = http.post("/api/sessions", json={"max_queries": 4}).json()
+            created = http.post("/api/sessions", json={"max_queries": 4, "cost": 0.0}).json()
             headers = {"Authorization": f"Bearer {created['token']}"}
         for _ in range(4):
             with httpx.Client(base_url=server.url, timeout=60) as http:  # a new connection
