@@ -38,6 +38,7 @@ import importlib.metadata
 import json
 import os
 import re
+import threading
 import time
 import zipfile
 from collections.abc import Callable, Iterator
@@ -771,6 +772,19 @@ class _SetLock:
             self._file = None
 
 
+def _exit_with_parent(poll: float = 1.0) -> None:
+    """End this (child) process when its parent is gone, however the parent died (a killed
+    server must not leave its set builder running at the lowest priority for minutes)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="dempref-parent-watch", daemon=True).start()
+
+
 def cache_in_subprocess(
     domain: str,
     n: int,
@@ -824,6 +838,7 @@ def cache_in_subprocess(
 
 
 def _cache_child(domain: str, n: int, seed: int, cache_dir: str | None, nice: int) -> None:
+    _exit_with_parent()
     if nice and hasattr(os, "nice"):
         try:
             os.nice(nice)
