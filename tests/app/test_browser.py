@@ -342,9 +342,14 @@ def assert_drawn_and_moving(page, selector, n):
     before = canvas_stats(page, selector)
     assert len(before) == n
     assert all(not s["failed"] and s["std"] > 8 for s in before), before
-    time.sleep(0.7)
-    after = canvas_stats(page, selector)
-    assert all(a["hash"] != b["hash"] for a, b in zip(after, before, strict=True)), (before, after)
+    deadline = time.monotonic() + 5  # a loaded machine may draw the next frame late
+    while True:
+        time.sleep(0.35)
+        after = canvas_stats(page, selector)
+        moved = all(a["hash"] != b["hash"] for a, b in zip(after, before, strict=True))
+        if moved or time.monotonic() > deadline:
+            break
+    assert moved, (before, after)
 
 
 def wait_playable(page, number):
