@@ -1,7 +1,7 @@
 """Reliability figures of the app and the CLI: hostile input per surface, injected faults.
 
 Everything runs against real processes on 127.0.0.1 (free ports, temporary
-databases) and prints one table, the one in the README's reliability section:
+databases) and prints one table, the one in docs/reliability.md:
 
 - hostile input: Hypothesis-generated ``.npz`` archives to the upload endpoint,
   JSON values as the body of every state-changing endpoint (on real sessions,
@@ -22,7 +22,7 @@ databases) and prints one table, the one in the README's reliability section:
   disk (a small tmpfs, as root); the command-line flags and the library calls
   the round listed.
 
-    python benchmarks/reliability.py                 # the README's figures
+    python benchmarks/reliability.py                 # the figures of docs/reliability.md
     python benchmarks/reliability.py --quick         # a small run
 """
 

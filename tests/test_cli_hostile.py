@@ -441,11 +441,11 @@ def test_a_range_takes_its_bounds_and_refuses_beyond_them(name, inside, outside)
             parse(text)
 
 
-def test_the_readme_lists_every_range_as_declared():
-    """The README's table of ranges is the table RANGES makes (flags included)."""
+def test_the_docs_list_every_range_as_declared():
+    """The table of ranges in docs/reliability.md is the table RANGES makes (flags included)."""
     from pathlib import Path
 
     from dempref.cli._ranges import ranges_table
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert ranges_table() in readme
+    page = (Path(__file__).resolve().parents[1] / "docs" / "reliability.md").read_text()
+    assert ranges_table() in page

@@ -1,4 +1,4 @@
-"""`dempref learn` on what `dempref simulate --data-out` writes, as the README shows it."""
+"""`dempref learn` on what `dempref simulate --data-out` writes, as docs/quickstart.md shows it."""
 
 import json
 from pathlib import Path

@@ -24,17 +24,15 @@ def test_ci_runs_the_readme_test_command_verbatim():
     assert opening_commands()[1] in [line.strip() for line in ci]
 
 
-def test_the_learning_from_python_examples_run():
+def test_the_tour_is_the_learn_example():
+    """The README's Python tour is examples/learn.py (tests/test_examples.py runs it)."""
     text = (ROOT / "README.md").read_text()
-    section = text.split("## Learning from Python", 1)[1].split("\n### ", 1)[0]
-    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert len(blocks) >= 2
-    namespaces = []
-    for block in blocks:  # each on its own: a reader may copy any one of them
-        namespace: dict = {}
-        exec(compile(block, "README.md", "exec"), namespace)  # noqa: S102 - our own README
-        namespaces.append(namespace)
-    first, second = namespaces[:2]
-    assert first["history"].alignments[-1] > 0.5  # 20 answers teach the direction
-    assert second["same"] == second["spec"]
-    assert second["faster"].n_samples == 50
+    tour = text.split("## A tour", 1)[1]
+    (block,) = re.findall(r"```python\n(.*?)```", tour.split("\n## ", 1)[0], flags=re.S)
+    assert block.strip() in (ROOT / "examples" / "learn.py").read_text()
+    assert "from dempref import " in block  # the package's face, not five modules
+
+
+def test_the_readme_stays_short():
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 250, f"README.md has {len(lines)} lines: move detail to docs/"

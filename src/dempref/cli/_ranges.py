@@ -14,7 +14,7 @@ Where the library bounds a value, the range is the library's own constant
 written out here and held equal by a test), so the command line and the library refuse
 the same values. A new flag adds
 its row here; ``tests/test_cli_hostile.py`` checks every numeric flag of every
-subcommand uses a row, and the README's table of ranges lists them all.
+subcommand uses a row, and the table of ranges in ``docs/reliability.md`` lists them all.
 """
 
 from __future__ import annotations
@@ -178,8 +178,8 @@ def flags_by_range() -> dict[str, list[str]]:
 
 
 def ranges_table() -> str:
-    """:data:`RANGES` as a Markdown table with the flags that take each (the README's, kept
-    equal by a test)."""
+    """:data:`RANGES` as a Markdown table with the flags that take each (the one in
+    ``docs/reliability.md``, kept equal by a test)."""
     flags = flags_by_range()
     lines = ["| range | accepts | what | flags |", "|---|---|---|---|"]
     for name, entry in RANGES.items():
