@@ -90,7 +90,7 @@ def test_the_option_lists_are_the_library_registries():
     assert _names.DEMO_SOURCES == tuple(DEMO_SOURCES)
     assert _names.PROTOCOLS == tuple(PROTOCOLS)
     assert (_ranges.MAX_RATIONALITY, _ranges.MAX_QUERIES) == (MAX_RATIONALITY, MAX_QUERIES)
-    assert _names.REWARDS == tuple(REWARDS)
+    assert _names.REWARDS is REWARDS  # one definition, the live registry
     assert _names.KERNELS == tuple(KERNELS)
     gp = LearnerSpec(reward="gp")
     assert _names.GP_DEFAULTS == {field: getattr(gp, field) for field in GP_FIELDS}

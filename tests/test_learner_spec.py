@@ -15,6 +15,7 @@ from dempref.gp import GP_SAMPLER, GPReward
 from dempref.learner import Learner
 from dempref.learner_spec import CONSTRAINTS, FIELDS, LearnerSpec, make_learner
 from dempref.queries import QuerySet
+from dempref.rewards.linear import LinearReward
 from dempref.runs import SeedTree, demonstrations, simulated_user
 from dempref.stopping import ConstantCost, InterpretabilityCost
 
@@ -153,7 +154,7 @@ def test_make_learner_is_the_learner_the_spec_describes():
 
 def test_the_reward_is_a_field_linear_by_default():
     linear = LearnerSpec(n_samples=40)
-    assert linear.reward == "linear" and linear.reward_model() is None
+    assert linear.reward == "linear" and linear.reward_model() == LinearReward()
     assert linear.sampler() == SamplerSettings(n_samples=40, n_chains=40)  # burn-in 300, thin 10
     gp = LearnerSpec(reward="gp", gp_features=60, gp_lengthscale=0.5, gp_kernel="matern52")
     assert gp.reward_model() == GPReward(kernel="matern52", lengthscale=0.5, n_features=60)

@@ -65,7 +65,7 @@ from dempref.files import atomic_write_text
 from dempref.queries import QuerySet
 
 if TYPE_CHECKING:
-    from dempref.gp.reward import BoundGPReward
+    from dempref.rewards.base import BoundReward, Reward
 
 FORMAT = "dempref-dataset"
 """The ``format`` field of the header line."""
@@ -138,7 +138,7 @@ class Dataset:
         *,
         beta_demo: float | str | None = None,
         demo_likelihood: str | None = None,
-        reward: BoundGPReward | None = None,
+        reward: BoundReward | Reward | str | None = "linear",
     ) -> Belief:
         """The belief conditioned on everything in the file (answers with ``used``).
 
@@ -146,26 +146,35 @@ class Dataset:
             choice: the model of the answers; default the file's.
             beta_demo: a number or ``"learned"``; default the file's.
             demo_likelihood: ``"inclusive"`` or ``"normalized"`` (over ``trajectories``)
-                or ``"paper"``; default the file's (with a GP reward, the file's unless it
-                is the paper's, which a GP reward cannot take: then inclusive).
-            reward: a GP reward bound to the file's trajectories
-                (:meth:`reference_set`); the belief is then over its ``v``, and every
-                feature vector is seen through its map ``z``.
+                or ``"paper"``; default the file's (when the reward cannot take the
+                file's, e.g. a GP reward the paper's: the reward's first, inclusive).
+            reward: the reward model (:mod:`dempref.rewards`), its name, or a reward
+                already bound (for a GP reward, to the file's trajectories,
+                :meth:`reference_set`); the belief is over its weights, and every
+                feature vector is seen through its map. An unbound reward linear in the
+                features reads only the file's dimension; another is bound to
+                :meth:`reference_set`. ``None``: deprecated spelling of ``"linear"``.
 
         Raises:
             InputError: if an answer is not valid for ``choice`` (e.g. About
                 Equal for a strict model), or a likelihood over a set without trajectories.
         """
+        from dempref.rewards import as_reward
+        from dempref.rewards.base import make_belief
+
+        if not hasattr(reward, "map"):
+            unbound = as_reward(reward)
+            reward = unbound.bind(self if unbound.linear_in_features else self.reference_set())
+        bound: BoundReward = reward  # type: ignore[assignment]
+        takes = bound.spec.demo_likelihoods
         model = choice or self.choice_model()
         likelihood = demo_likelihood
         if likelihood is None:
-            likelihood = self.likelihood
-            if reward is not None and likelihood == "paper":
-                likelihood = DEMO_LIKELIHOODS[0]
-        if reward is not None and likelihood == "paper":
+            likelihood = self.likelihood if self.likelihood in takes else takes[0]
+        if likelihood not in takes:
             raise InputError(
-                "a GP reward weighs demonstrations by a likelihood over the file's "
-                "trajectory records; use demo_likelihood 'inclusive' (or 'normalized')."
+                f"{bound.spec.title} does not take demo_likelihood {likelihood!r}; use "
+                f"demo_likelihood {takes[0]!r}" + "".join(f" (or {n!r})" for n in takes[1:]) + "."
             )
         # Without demonstrations the demonstration term is empty: nothing to normalize.
         needs_normalizer = len(self.demonstrations) > 0
@@ -173,34 +182,28 @@ class Dataset:
             raise InputError(
                 f"the {likelihood} demonstration likelihood needs a trajectory sample, and "
                 "the file has no 'trajectory' records; use demo_likelihood 'paper'"
-                + (" and the linear reward." if reward is not None else ".")
+                + (" and the linear reward." if "paper" not in takes else ".")
             )
         beta = self.beta_demo if beta_demo is None else beta_demo
         if beta_demo is None and beta == LEARNED and likelihood == "paper":
             # The file's beta_D was learned under its own likelihood; the paper's term
             # cannot learn one (it grows without bound), so it takes its own default.
             beta = None
-
-        def seen(features: np.ndarray) -> np.ndarray:
-            return features if reward is None else reward.map(features)
-
-        options = {
-            "beta_demo": None if beta == LEARNED else beta,
-            "learn": ("beta_demo",) if beta == LEARNED else (),
-            "demo_likelihood": likelihood,
-            "demo_normalizer": None
-            if likelihood not in NORMALIZED_LIKELIHOODS or self.trajectories is None
-            else seen(self.trajectories),
-        }
-        belief = (
-            Belief(self.d, model, **options) if reward is None else reward.belief(model, **options)
+        normalized = likelihood in NORMALIZED_LIKELIHOODS and self.trajectories is not None
+        return make_belief(
+            bound,
+            model,
+            demonstrations=self.demonstrations,
+            demo_normalizer=self.trajectories if normalized else None,
+            answers=[
+                (query, answer)
+                for query, answer, use in zip(self.queries, self.answers, self.used, strict=True)
+                if use
+            ],
+            beta_demo=None if beta == LEARNED else beta,
+            learn=("beta_demo",) if beta == LEARNED else (),
+            demo_likelihood=likelihood,
         )
-        if len(self.demonstrations):
-            belief = belief.with_demonstrations(seen(self.demonstrations))
-        for query, answer, use in zip(self.queries, self.answers, self.used, strict=True):
-            if use:
-                belief = belief.with_answer(seen(query), int(answer))
-        return belief
 
     def reference_set(self) -> QuerySet:
         """The file's trajectories as a set: its trajectory records, or else every option

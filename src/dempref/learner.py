@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -26,41 +26,43 @@ from dempref.belief import (
     BETA_MAX,
     DELTA_MAX,
     DEMO_LIKELIHOODS,
-    NORMALIZED_LIKELIHOODS,
     Belief,
     BeliefSamples,
     SamplerSettings,
 )
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError, InputTypeError
-from dempref.metrics import alignment, linear_fits
 from dempref.objective import Selection
 from dempref.queries import QuerySource
+from dempref.rewards import as_reward
+from dempref.rewards.base import (
+    DEFAULT_NORMALIZER_SIZE,
+    FIT_SIZE,
+    NORMALIZER_SEED,
+    BoundReward,
+    make_belief,
+    reward_alignment,
+    with_normalizer,
+)
+from dempref.rewards.linear import LinearReward
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import CostFunction, should_stop
 from dempref.strategies import Maximize, Strategy, query_strategy
 
 if TYPE_CHECKING:
-    from dempref.gp.reward import GPReward
+    from dempref.rewards.base import Reward
 
 Answerer = Callable[[np.ndarray], int]
 """Anything that answers a query ``(K, d)`` with an integer answer."""
 
-DEFAULT_NORMALIZER_SIZE = 1_000
-"""Trajectories a demonstration is compared with in the normalized likelihood.
-
-Measured on Driver (one optimized demonstration, beta_D = 5, 8 users): alignment before
-any query 0.74 / 0.72 / 0.73 / 0.74 with 300 / 1,000 / 5,000 / 20,000 trajectories,
-while a belief update costs about 3x / 7x that of no demonstration with 1,000 / 5,000.
-"""
-
-NORMALIZER_SEED = 0
-"""Seed of the draw of those trajectories from the query source."""
-
-FIT_SIZE = 1_000
-"""Trajectories of the query source on which a GP reward's samples are fitted linearly
-for the alignment metric (:func:`dempref.metrics.fitted_alignment`), drawn with seed
-``NORMALIZER_SEED``."""
+__all__ = [  # the normalizer's and the fit's sizes and seed live with the rewards
+    "DEFAULT_NORMALIZER_SIZE",
+    "FIT_SIZE",
+    "NORMALIZER_SEED",
+    "History",
+    "Learner",
+    "QueryRecord",
+]
 
 
 @dataclass(frozen=True)
@@ -110,11 +112,9 @@ class History:
         return [float(v) for v in values if v is not None]
 
 
-def _check_learner_arguments(query_set: Any, choice: Any, sampler: Any, reward: Any) -> None:
+def _check_learner_arguments(query_set: Any, choice: Any, sampler: Any) -> None:
     """Refuse, with what to pass instead, arguments of the wrong kind (they would fail
     deep inside with an AttributeError)."""
-    from dempref.gp.reward import GPReward
-
     needed = ("n_options", "d", "query", "options", "reference_trajectories")
     if not all(hasattr(query_set, name) for name in needed):
         raise InputTypeError(
@@ -134,11 +134,6 @@ def _check_learner_arguments(query_set: Any, choice: Any, sampler: Any, reward: 
         raise InputTypeError(
             "`sampler` must be None (the reward's default) or a "
             f"dempref.belief.SamplerSettings; got {type(sampler).__name__} {sampler!r}."
-        )
-    if reward is not None and not isinstance(reward, GPReward):
-        raise InputTypeError(
-            "`reward` must be None (the linear reward) or a dempref.gp.GPReward; got "
-            f"{type(reward).__name__} {reward!r}."
         )
 
 
@@ -188,11 +183,14 @@ class Learner:
         sampler: sampler settings; default the reward's (Metropolis–Hastings
             :class:`~dempref.belief.SamplerSettings` for the linear reward,
             :data:`dempref.gp.GP_SAMPLER` for a GP reward).
-        reward: ``None`` (default): the linear reward ``w . Phi`` on the unit ball; a
+        reward: a reward model (:mod:`dempref.rewards`) or its registered name: the
+            linear reward ``w . Phi`` on the unit ball
+            (:class:`~dempref.rewards.linear.LinearReward`, the default); a
             :class:`dempref.gp.GPReward`: a Gaussian-process reward ``v . z(Phi)``,
             fitted to the query source (a discrete set) and learned in ``z``-space
             (``samples.weights`` are then the ``v``). Queries, answers and
-            demonstrations are given in ``Phi`` either way.
+            demonstrations are given in ``Phi`` either way. ``None`` is a deprecated
+            spelling of the linear reward (a :class:`DeprecationWarning`).
         exclude_asked: never ask the same query twice (default).
         batch_size, batch_method: the default batching of :meth:`iterate`.
         n_threads: threads one selection may use (scanning a discrete set);
@@ -217,25 +215,24 @@ class Learner:
         beta_max: float = BETA_MAX,
         beta_demo_max: float = BETA_DEMO_MAX,
         sampler: SamplerSettings | None = None,
-        reward: GPReward | None = None,
+        reward: Reward | str | None = LinearReward(),  # noqa: B008 - frozen, no settings
         exclude_asked: bool = True,
         batch_size: int = 1,
         batch_method: str = "greedy",
         n_threads: int | None = None,
         rng: RngLike = None,
     ) -> None:
-        _check_learner_arguments(query_set, choice, sampler, reward)
+        _check_learner_arguments(query_set, choice, sampler)
         choice.check_options(query_set.n_options)
         self.query_set = query_set
         self.choice = choice
         self.strategy: Strategy = query_strategy(acquisition)
         self.acquisition: Acquisition | None = getattr(self.strategy, "acquisition", None)
         self.cost = cost
-        # The reward model's one seam: the search and the belief see its features.
-        self.reward = None if reward is None else reward.bind(query_set)
-        self._search: QuerySource = query_set if self.reward is None else self.reward.source
-        default_sampler = SamplerSettings() if self.reward is None else self.reward.sampler
-        self.sampler = sampler or default_sampler
+        # The reward model's one seam: the search and the belief see its inputs.
+        self.reward: BoundReward = as_reward(reward).bind(query_set)
+        self._search: QuerySource = self.reward.source
+        self.sampler = sampler or self.reward.sampler
         self.exclude_asked = exclude_asked
         self.batch_size = check_positive_int("batch_size", batch_size)
         check_choice("batch_method", batch_method, BATCH_METHODS)
@@ -245,32 +242,25 @@ class Learner:
         self.excluded: list[int] = []
         check_choice("demo_likelihood", demo_likelihood, DEMO_LIKELIHOODS)
         self.demo_normalizer_size = check_positive_int("demo_normalizer_size", demo_normalizer_size)
-        belief_options: dict[str, Any] = {
-            "beta_demo": beta_demo,
-            "demo_likelihood": demo_likelihood,
-            "demo_normalizer": None
-            if demo_normalizer is None
-            else self._reward_features(demo_normalizer),
-            "learn": learn,
-            "delta_max": delta_max,
-            "beta_max": beta_max,
-            "beta_demo_max": beta_demo_max,
-        }
-        self.belief: Belief = (
-            Belief(query_set.d, choice, **belief_options)
-            if self.reward is None
-            else self.reward.belief(choice, **belief_options)
+        self.belief: Belief = make_belief(
+            self.reward,
+            choice,
+            demonstrations=demonstrations,
+            demo_normalizer=demo_normalizer,
+            demo_normalizer_size=self.demo_normalizer_size,
+            beta_demo=beta_demo,
+            demo_likelihood=demo_likelihood,
+            learn=learn,
+            delta_max=delta_max,
+            beta_max=beta_max,
+            beta_demo_max=beta_demo_max,
         )
-        if demonstrations is not None and np.size(demonstrations):
-            self.belief = self._with_normalizer().with_demonstrations(
-                self._reward_features(demonstrations)
-            )
         self.samples: BeliefSamples = self.belief.sample(self.sampler, rng=self.rng)
         self.n_asked = 0
 
     def _reward_features(self, features: Any) -> np.ndarray:
         """Trajectory features ``(..., d)`` as the belief sees them (``z`` for a GP reward)."""
-        return features if self.reward is None else self.reward.map(features)
+        return self.reward.map(features)
 
     def reward_samples(self, features: Any) -> np.ndarray:
         """Rewards ``(M, N)`` of trajectories ``(N, d)`` under each belief sample; their
@@ -298,29 +288,22 @@ class Learner:
 
     def linear_weights(self) -> np.ndarray:
         """Weights ``(M, d)`` in the trajectory features, one per belief sample: the samples
-        themselves for the linear reward; for a GP reward each sample's least-squares
-        linear fit over :data:`FIT_SIZE` trajectories of the source
-        (:func:`dempref.metrics.linear_fits`)."""
-        if self.reward is None:
-            return self.samples.weights
-        trajectories = self.query_set.reference_trajectories(FIT_SIZE, rng=NORMALIZER_SEED)
-        return linear_fits(self.reward_samples(trajectories), trajectories)
+        themselves for a reward linear in the features; otherwise each sample's
+        least-squares linear fit over :data:`FIT_SIZE` trajectories of the source
+        (:meth:`dempref.rewards.base.BoundReward.linear_weights`)."""
+        return np.asarray(self.reward.linear_weights(self.samples.weights))
 
     def estimate(self) -> np.ndarray:
         """The point estimate ``(d,)``: the unit-norm mean of :meth:`linear_weights`."""
-        if self.reward is None:
-            return self.samples.mean_direction()
         mean = self.linear_weights().mean(axis=0)
         norm = np.linalg.norm(mean)
         return mean / norm if norm > 0 else mean
 
     def alignment(self, true_weights: Any) -> float:
         """Alignment of the belief with ``true_weights`` ``(d,)``
-        (:func:`dempref.metrics.alignment`); for a GP reward, of :meth:`linear_weights`
-        (what :func:`dempref.metrics.fitted_alignment` measures)."""
-        if self.reward is None:
-            return alignment(true_weights, self.samples)
-        return alignment(true_weights, self.linear_weights())
+        (:func:`dempref.metrics.alignment`) through :meth:`linear_weights` (for a GP
+        reward what :func:`dempref.metrics.fitted_alignment` measures)."""
+        return reward_alignment(self.reward, true_weights, self.samples)
 
     # ----- one step at a time (the app uses these) -----------------------------------------
     def select(self) -> Selection:
@@ -357,14 +340,13 @@ class Learner:
                 "batch selection needs a discrete query set (a QuerySet); this learner's "
                 f"queries come from {type(self.query_set).__name__}."
             )
-        if self.reward is not None and method == "boundary-medoids":
-            # Its convex hull of feature differences is intractable in D dimensions
-            # (qhull crashed the process at D = 40).
-            raise InputError(
-                "boundary-medoids needs the convex hull of the queries' feature differences, "
-                "which a GP reward's z-space (D dimensions) cannot afford; use greedy, "
-                "medoids, dpp or successive-elimination."
+        if method in self.reward.spec.refused_batch_methods:
+            # E.g. a convex hull of feature differences is intractable in a GP reward's D
+            # dimensions (qhull crashed the process at D = 40).
+            why = self.reward.spec.refusals.get(
+                "refused_batch_methods", f"{self.reward.spec.title} refuses {method}"
             )
+            raise InputError(f"{why}; use greedy, medoids, dpp or successive-elimination.")
         source: Any = self._search  # a GP reward's set in z-space reads as a QuerySet does
         settings = {
             "batch_size": batch_size,
@@ -444,22 +426,7 @@ class Learner:
     def _with_normalizer(self) -> Belief:
         """The belief, with the trajectories a demonstration is compared with (drawn from the
         query source the first time a demonstration comes, for the normalized likelihood)."""
-        belief = self.belief
-        if (
-            belief.demo_likelihood not in NORMALIZED_LIKELIHOODS
-            or belief.demo_normalizer is not None
-        ):
-            return belief
-        reference = self._search.reference_trajectories(
-            self.demo_normalizer_size, rng=NORMALIZER_SEED
-        )
-        if not len(reference):
-            raise InputError(
-                "the normalized demonstration likelihood needs trajectories to compare a "
-                "demonstration with, and this query source has none; pass `demo_normalizer` "
-                "(N, d) or demo_likelihood='paper'."
-            )
-        return replace(belief, demo_normalizer=reference)
+        return with_normalizer(self.belief, self.reward, self.demo_normalizer_size)
 
     # ----- the loop ---------------------------------------------------------------------
     def iterate(

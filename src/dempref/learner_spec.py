@@ -30,29 +30,30 @@ from dempref.belief import (
     DEMO_LIKELIHOODS,
     LEARNABLE,
     SamplerSettings,
-    largest_divisor,
 )
 from dempref.choice import CHOICE_MODELS, ChoiceModel, make_choice_model, model_parameters
 from dempref.errors import InputError, InputTypeError
-from dempref.gp import GP_SAMPLER, GPReward
+from dempref.gp import GPReward
 from dempref.gp.features import MEDIAN
 from dempref.gp.kernels import KERNELS
 from dempref.learner import DEFAULT_NORMALIZER_SIZE, Learner
 from dempref.queries import QuerySource
+from dempref.rewards import REWARDS, reward_class
+from dempref.rewards.base import Reward
+from dempref.rewards.linear import LINEAR_SAMPLER, MAX_CHAINS
 from dempref.seeding import RngLike
 from dempref.stopping import COSTS, CostFunction, make_cost
 from dempref.strategies import STRATEGY_NAMES
 
-MAX_CHAINS = 100
-"""Most sampler chains of the linear reward: ``n_chains`` defaults to the largest divisor
-of ``n_samples`` up to this."""
-
-REWARDS = ("linear", "gp")
-"""The reward models: ``w . Phi`` on the unit ball, or a Gaussian process over the
-features (:mod:`dempref.gp`)."""
-
-LINEAR_SAMPLER = SamplerSettings()
-"""The linear reward's Metropolis–Hastings defaults (``burn_in``, ``thin``)."""
+__all__ = [  # REWARDS, MAX_CHAINS and LINEAR_SAMPLER live with the rewards
+    "CONSTRAINTS",
+    "LINEAR_SAMPLER",
+    "MAX_CHAINS",
+    "REWARDS",
+    "RULES",
+    "LearnerSpec",
+    "make_learner",
+]
 
 _GP_DEFAULTS = GPReward()
 
@@ -191,10 +192,16 @@ class LearnerSpec:
         for name, constraint in CONSTRAINTS.items():
             value = getattr(self, name)
             if not constraint.check(value):
-                raise InputError(f"`{name}` must be {constraint.expected}; got {value!r}.")
+                expected = constraint.expected
+                if name == "reward":  # the live registry: a model registered later counts
+                    expected = "one of " + ", ".join(repr(n) for n in REWARDS)
+                raise InputError(f"`{name}` must be {expected}; got {value!r}.")
         for applies, message in RULES:
             if applies(self):
                 raise InputError(message)
+        problem = _reward_problem(self)
+        if problem is not None:
+            raise InputError(problem)
 
     # ----- what the spec builds ---------------------------------------------------------------
     def choice_model(self) -> ChoiceModel:
@@ -211,32 +218,25 @@ class LearnerSpec:
         scale = self.cost_scale if scale is None else scale
         return make_cost(self.cost_kind, self.cost, scale=scale)
 
-    def reward_model(self) -> GPReward | None:
-        """What :class:`~dempref.learner.Learner` takes as ``reward``: ``None`` for the
-        linear reward, a :class:`~dempref.gp.GPReward` for a GP."""
-        if self.reward == "linear":
-            return None
-        return GPReward(
-            kernel=self.gp_kernel,
-            lengthscale=self.gp_lengthscale,
-            signal=float(self.gp_signal),
-            n_features=self.gp_features,
-            seed=self.gp_seed,
-            linear=float(self.gp_linear),
-        )
+    def reward_class(self) -> type[Reward]:
+        """The class of the reward model named by ``reward`` (:data:`REWARDS`)."""
+        return reward_class(self.reward)
+
+    def reward_model(self) -> Reward:
+        """What :class:`~dempref.learner.Learner` takes as ``reward``: the reward this spec
+        describes (a :class:`~dempref.rewards.linear.LinearReward`, a
+        :class:`~dempref.gp.GPReward` from the ``gp_*`` fields, ...)."""
+        return self.reward_class().from_spec(self)
 
     def sampler(self) -> SamplerSettings:
         """The sampler's settings (the reward's defaults where a field is ``None``)."""
-        if self.reward == "linear":
-            defaults = LINEAR_SAMPLER
-            chains = self.n_chains or largest_divisor(self.n_samples, MAX_CHAINS)
-        else:
-            defaults, chains = GP_SAMPLER, self.n_chains or self.n_samples
+        reward = self.reward_class()
+        defaults = reward.sampler_defaults
         return SamplerSettings(
             self.n_samples,
             defaults.burn_in if self.burn_in is None else self.burn_in,
             defaults.thin if self.thin is None else self.thin,
-            chains,
+            self.n_chains or reward.default_chains(self.n_samples),
             self.proposal_scale,
             self.adapt,
         )
@@ -276,7 +276,7 @@ def _positive() -> Constraint:
 
 
 CONSTRAINTS: dict[str, Constraint] = {
-    "reward": _one_of(REWARDS),
+    "reward": Constraint(lambda v: isinstance(v, str) and v in REWARDS, "a reward's name"),
     "gp_kernel": _one_of(KERNELS),
     "gp_features": _even(2),
     "gp_lengthscale": Constraint(
@@ -313,12 +313,50 @@ CONSTRAINTS: dict[str, Constraint] = {
 }
 """What each field accepts, checked when a spec is made."""
 
-GP_FIELDS = ("gp_kernel", "gp_features", "gp_lengthscale", "gp_signal", "gp_seed", "gp_linear")
+GP_FIELDS = GPReward.spec_fields
 """The fields that only a GP reward reads."""
 
 
-def _gp(spec: LearnerSpec) -> bool:
-    return spec.reward == "gp"
+def _reward_problem(spec: LearnerSpec) -> str | None:
+    """What in ``spec`` its reward cannot take, with the fix; ``None`` if nothing. The
+    rules follow from the capabilities declared on the reward classes."""
+    reward = spec.reward_class()
+    why = reward.refusals
+    for name in REWARDS:
+        other = REWARDS[name]
+        if other is not reward and any(
+            getattr(spec, f) != _DEFAULTS_BY_FIELD[f] for f in other.spec_fields
+        ):
+            return (
+                f"the {', '.join(f'`{f}`' for f in other.spec_fields)} settings describe "
+                f"{other.title}; set reward={name!r} or drop them."
+            )
+    refused = [n for n in spec.learn if n not in reward.learnable]
+    if refused:
+        return (
+            why.get("learnable", f"{reward.title}'s belief does not learn {refused!r}")
+            + "; drop them from `learn` (only "
+            + ", ".join(repr(n) for n in reward.learnable)
+            + " can be learned) or use reward='linear'."
+        )
+    if spec.demo_likelihood not in reward.demo_likelihoods:
+        return (
+            why.get("demo_likelihoods", f"{reward.title} refuses demo_likelihood")
+            + f"; use demo_likelihood={reward.demo_likelihoods[0]!r}"
+            + "".join(f" (or {n!r})" for n in reward.demo_likelihoods[1:])
+            + " or reward='linear'."
+        )
+    if spec.cost is not None and spec.cost_kind not in reward.costs:
+        return (
+            why.get("costs", f"{reward.title} refuses cost_kind={spec.cost_kind!r}")
+            + f"; use cost_kind={reward.costs[0]!r} or reward='linear'."
+        )
+    if spec.batch_method in reward.refused_batch_methods:
+        return (
+            why.get("refused_batch_methods", f"{reward.title} refuses {spec.batch_method}")
+            + "; use greedy, medoids, dpp or successive-elimination."
+        )
+    return None
 
 
 RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
@@ -343,31 +381,6 @@ RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
         "set cost_kind='interpretability' or drop `cost_scale`.",
     ),
     (
-        lambda s: not _gp(s) and any(getattr(s, f) != _GP_DEFAULTS_BY_FIELD[f] for f in GP_FIELDS),
-        "the `gp_*` settings describe a GP reward; set reward='gp' or drop them.",
-    ),
-    (
-        lambda s: _gp(s) and bool(set(s.learn) - {"beta_demo"}),
-        "a GP reward's belief does not learn the answers' delta or beta; drop them from "
-        "`learn` (only 'beta_demo' can be learned) or use reward='linear'.",
-    ),
-    (
-        lambda s: _gp(s) and s.demo_likelihood == "paper",
-        "a GP reward weighs demonstrations by a likelihood over a trajectory set; use "
-        "demo_likelihood='inclusive' (or 'normalized') or reward='linear'.",
-    ),
-    (
-        lambda s: _gp(s) and s.cost is not None and s.cost_kind != "constant",
-        "a GP reward supports only a constant query cost (the search scores z(Phi), not "
-        "Phi); use cost_kind='constant' or reward='linear'.",
-    ),
-    (
-        lambda s: _gp(s) and s.batch_method == "boundary-medoids",
-        "boundary-medoids needs the convex hull of the queries' feature differences, which "
-        "a GP reward's z-space cannot afford; use greedy, medoids, dpp or "
-        "successive-elimination.",
-    ),
-    (
         lambda s: s.n_chains is not None and s.n_samples % s.n_chains != 0,
         "`n_samples` must be a multiple of `n_chains`; drop `n_chains` to use the largest "
         "divisor of `n_samples` up to 100.",
@@ -376,7 +389,7 @@ RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
 """Settings that are valid alone but not together, with the fix."""
 
 FIELDS = frozenset(f.name for f in fields(LearnerSpec))
-_GP_DEFAULTS_BY_FIELD = {f.name: f.default for f in fields(LearnerSpec) if f.name in GP_FIELDS}
+_DEFAULTS_BY_FIELD = {f.name: f.default for f in fields(LearnerSpec)}
 
 
 def _refuse_unknown(names: Any) -> None:

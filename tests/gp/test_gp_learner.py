@@ -31,7 +31,7 @@ def teach(reward, n_queries=25, seed=0):
 
 def test_the_gp_learner_recovers_a_one_dimensional_nonlinear_function():
     gp = teach(GPReward(lengthscale=0.5))
-    linear = teach(None)  # a linear reward of one feature is monotone: it cannot follow sin
+    linear = teach("linear")  # a linear reward of one feature is monotone: it cannot follow sin
     assert gp > 0.8
     assert gp > linear + 0.5
 

@@ -51,7 +51,7 @@ QueryType = Literal[QUERY_TYPES]  # type: ignore[valid-type]
 Acquisition = Literal[ACQUISITION_NAMES]  # type: ignore[valid-type]
 CostKind = Literal[tuple(COSTS)]  # type: ignore[valid-type]
 DemoLikelihood = Literal[DEMO_LIKELIHOODS]  # type: ignore[valid-type]
-Reward = Literal[REWARDS]  # type: ignore[valid-type]
+Reward = Literal[tuple(REWARDS)]  # type: ignore[valid-type]
 
 DEFAULT_COST = {
     # epsilon (bits) of the query-independent cost, the "app default" column of
@@ -266,6 +266,11 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
     return config
 
 
+LEGACY_CHAINS = {"linear": 25}
+"""Sampler chains of a session stored before specifications, by its reward (a GP reward
+had one chain per sample, its default)."""
+
+
 def learner_spec(config: dict[str, Any]) -> LearnerSpec:
     """The learner specification of a session: the one it stored (``config["learner"]``),
     or, for a session stored before specifications, the one its fields describe."""
@@ -283,7 +288,7 @@ def learner_spec(config: dict[str, Any]) -> LearnerSpec:
         demo_likelihood=config.get("demo_likelihood", "paper"),
         beta_demo=None if config["beta_demo"] is None else float(config["beta_demo"]),
         n_samples=int(config["n_samples"]),
-        n_chains=25 if reward == "linear" else None,  # a GP reward: one chain per sample
+        n_chains=LEGACY_CHAINS.get(reward),  # None: the reward's default
     )
 
 

@@ -11,8 +11,9 @@ listed here too).
 
 from __future__ import annotations
 
-# A light module (no NumPy): its one definition is imported, not written out.
+# Light modules (no NumPy): their one definition is imported, not written out.
 from dempref.parallel import BACKENDS  # noqa: F401 - offered to the parsers
+from dempref.rewards import REWARDS  # noqa: F401 - the live registry of reward models
 
 STRATEGY_NAMES = (
     "information",
@@ -66,9 +67,6 @@ DEMO_SOURCES = ("optimize", "best-in-set", "authors")
 
 PROTOCOLS = ("authors", "paper", "ours")
 """``dempref.experiments.spec.PROTOCOLS``."""
-
-REWARDS = ("linear", "gp")
-"""``dempref.learner_spec.REWARDS``."""
 
 KERNELS = ("rbf", "matern32", "matern52")
 """``dempref.gp.kernels.KERNELS``."""

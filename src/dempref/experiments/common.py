@@ -14,14 +14,13 @@ from typing import Any
 
 import numpy as np
 
-from dempref.belief import NORMALIZED_LIKELIHOODS, Belief, SamplerSettings
+from dempref.belief import SamplerSettings
 from dempref.domains import domain_class
 from dempref.errors import InputError
 from dempref.experiments.spec import RunSpec, Settings
-from dempref.learner import NORMALIZER_SEED
 from dempref.learner_spec import LearnerSpec, make_learner
-from dempref.metrics import alignment
 from dempref.queries import QuerySet
+from dempref.rewards.base import make_belief, reward_alignment
 from dempref.runs import SeedTree, demonstrations, simulated_user
 from dempref.stopping import typical_gap
 from dempref.users import SimulatedUser
@@ -106,11 +105,18 @@ def learner_spec(settings: Settings, **options: Any) -> LearnerSpec:
     return base.replace(**changes)
 
 
-NOT_WITH_GP = {
-    "demo_after": "evaluates a second, linear belief beside the learner's",
-    "continuous": "optimizes each query over the features, which a GP reward's search does not",
+NEEDS = {
+    "demo_after": (
+        "linear_in_features",
+        "evaluates a second, linear belief beside the learner's",
+    ),
+    "continuous": (
+        "continuous_queries",
+        "optimizes each query over the features, which this reward's search does not",
+    ),
 }
-"""The run options of :func:`teach` a GP reward cannot take, and why."""
+"""The run options of :func:`teach` that need a capability of the reward
+(:class:`~dempref.rewards.base.Reward`), and why."""
 
 
 def check_variant(settings: Settings, label: str, options: dict[str, Any]) -> None:
@@ -119,11 +125,10 @@ def check_variant(settings: Settings, label: str, options: dict[str, Any]) -> No
     run option the sweep's reward cannot take."""
     learner = {k: v for k, v in options.items() if k in LEARNER_OPTIONS}
     try:
-        learner_spec(settings, **learner)
-        if settings.reward != "linear":
-            for key, why in NOT_WITH_GP.items():
-                if options.get(key):
-                    raise InputError(f"it sets {key}, which {why}.")
+        reward = learner_spec(settings, **learner).reward_class()
+        for key, (capability, why) in NEEDS.items():
+            if options.get(key) and not getattr(reward, capability):
+                raise InputError(f"it sets {key}, which {why}.")
     except InputError as exc:
         raise InputError(
             f"variant {label!r} cannot run with reward {settings.reward!r}: {exc} "
@@ -326,21 +331,18 @@ def teach(
     )
     evaluation = None
     if demo_after and len(user.demonstrations):
-        normalizer = None
-        if learning.demo_likelihood in NORMALIZED_LIKELIHOODS:
-            normalizer = source.reference_trajectories(
-                learning.demo_normalizer_size, rng=NORMALIZER_SEED
-            )
-        evaluation = Belief(
-            source.d,
+        evaluation = make_belief(
+            learner.reward,
             learner.choice,
+            demonstrations=user.demonstrations,
+            demo_normalizer_size=learning.demo_normalizer_size,
             beta_demo=learning.beta_demo,
             demo_likelihood=learning.demo_likelihood,
-            demo_normalizer=normalizer,
             learn=learning.learn,
             delta_max=learning.delta_max,
             beta_max=learning.beta_max,
-        ).with_demonstrations(user.demonstrations)
+            beta_demo_max=learning.beta_demo_max,
+        )
         eval_samples = evaluation.sample(learner.sampler, rng=evaluation_rng)
     else:
         eval_samples = learner.samples
@@ -349,10 +351,9 @@ def teach(
     use_answer = (lambda a: a != about_equal) if drop_about_equal else None
 
     def aligned(samples: Any) -> float:
-        # A GP reward's samples are of v: its alignment is that of their linear fits.
-        if learner.reward is not None:
-            return learner.alignment(person.weights)
-        return alignment(person.weights, samples)
+        # Samples of a reward that is not linear in the features (a GP's v): the
+        # alignment of their linear fits.
+        return reward_alignment(learner.reward, person.weights, samples)
 
     rows = [make_row(spec, 0, alignment=aligned(eval_samples))]
     start = time.perf_counter()

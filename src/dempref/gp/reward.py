@@ -16,7 +16,7 @@ The CLI, the experiments and the app describe it by the ``gp_*`` fields of a
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -28,6 +28,8 @@ from dempref.gp.belief import GP_SAMPLER, GaussianBelief
 from dempref.gp.features import MEDIAN, RandomFeatures
 from dempref.gp.kernels import KERNELS, check_lengthscale
 from dempref.gp.source import FeatureMappedQueries
+from dempref.metrics import linear_fits
+from dempref.rewards.base import FIT_SIZE, NORMALIZER_SEED
 
 REFERENCE_SEED = 0
 """Seed of the draw of the standardization trajectories from the source."""
@@ -58,6 +60,34 @@ class GPReward:
     reference_size: int = 2_000
     linear: float = 0.0
 
+    name: ClassVar[str] = "gp"
+    title: ClassVar[str] = "a GP reward"
+    linear_in_features: ClassVar[bool] = False
+    learnable: ClassVar[tuple[str, ...]] = ("beta_demo",)
+    demo_likelihoods: ClassVar[tuple[str, ...]] = ("inclusive", "normalized")
+    costs: ClassVar[tuple[str, ...]] = ("constant",)
+    refused_batch_methods: ClassVar[tuple[str, ...]] = ("boundary-medoids",)
+    continuous_queries: ClassVar[bool] = False
+    spec_fields: ClassVar[tuple[str, ...]] = (
+        "gp_kernel",
+        "gp_features",
+        "gp_lengthscale",
+        "gp_signal",
+        "gp_seed",
+        "gp_linear",
+    )
+    sampler_defaults: ClassVar[SamplerSettings] = GP_SAMPLER
+    # Why it refuses what its capabilities leave out: the specification's messages.
+    refusals: ClassVar[dict[str, str]] = {
+        "learnable": "a GP reward's belief does not learn the answers' delta or beta",
+        "demo_likelihoods": "a GP reward weighs demonstrations by a likelihood over a "
+        "trajectory set",
+        "costs": "a GP reward supports only a constant query cost (the search scores z(Phi), "
+        "not Phi)",
+        "refused_batch_methods": "boundary-medoids needs the convex hull of the queries' "
+        "feature differences, which a GP reward's z-space cannot afford",
+    }
+
     def __post_init__(self) -> None:
         check_choice("kernel", self.kernel, KERNELS)
         if isinstance(self.lengthscale, str):
@@ -74,6 +104,31 @@ class GPReward:
         check_positive_int("reference_size", self.reference_size, minimum=2)
         if not np.isfinite(self.linear) or self.linear < 0:
             raise InputError(f"`linear` must be a finite number >= 0; got {self.linear!r}.")
+
+    @classmethod
+    def from_spec(cls, spec: Any) -> GPReward:
+        """The GP reward of a :class:`~dempref.learner_spec.LearnerSpec`'s ``gp_*`` fields."""
+        return cls(
+            kernel=spec.gp_kernel,
+            lengthscale=spec.gp_lengthscale,
+            signal=float(spec.gp_signal),
+            n_features=spec.gp_features,
+            seed=spec.gp_seed,
+            linear=float(spec.gp_linear),
+        )
+
+    @classmethod
+    def default_chains(cls, n_samples: int) -> int:
+        """One chain per sample (each warm-started from a previous sample)."""
+        return n_samples
+
+    def describe(self) -> str:
+        """``"GP reward (rbf kernel, D = 200, ...)"``."""
+        scale = self.lengthscale if isinstance(self.lengthscale, str) else f"{self.lengthscale}"
+        return (
+            f"GP reward ({self.kernel} kernel, D = {self.n_features}, lengthscale {scale}, "
+            f"signal {self.signal:g}" + (f", linear part {self.linear:g})" if self.linear else ")")
+        )
 
     def fit(self, trajectories: Any) -> RandomFeatures:
         """The random features standardized on ``trajectories`` ``(N, d)``."""
@@ -137,3 +192,15 @@ class BoundGPReward:
         """Rewards ``(M, N)`` of trajectories ``(N, d)`` under each sample of ``v``."""
         weights = getattr(samples, "weights", samples)
         return np.asarray(weights) @ self.map(features).T
+
+    def linear_weights(
+        self, samples: BeliefSamples | np.ndarray, trajectories: Any = None
+    ) -> np.ndarray:
+        """Each sample's least-squares linear fit ``(M, d)`` over ``trajectories``
+        ``(N, d)`` (default: :data:`~dempref.rewards.base.FIT_SIZE` trajectories of the
+        source, seed :data:`~dempref.rewards.base.NORMALIZER_SEED`)
+        (:func:`dempref.metrics.linear_fits`)."""
+        if trajectories is None:
+            trajectories = self.source.source.reference_trajectories(FIT_SIZE, rng=NORMALIZER_SEED)
+        weights = np.asarray(getattr(samples, "weights", samples))
+        return linear_fits(weights @ np.atleast_2d(self.map(trajectories)).T, trajectories)

@@ -1,0 +1,143 @@
+"""Reward models: what a learner learns, as one value it is given.
+
+A reward model is a plain description (:class:`~dempref.rewards.base.Reward`) that a
+learner binds to its query source (:class:`~dempref.rewards.base.BoundReward`): the
+bound reward maps trajectory features to the belief's inputs, makes the prior belief,
+and says what its samples mean for the person's linear weights. What a reward can take
+(learned human-model parameters, demonstration likelihoods, costs, batch methods, a
+continuous query search) is declared on its class, so callers ask the reward instead of
+branching on its name.
+
+Modules:
+
+- :mod:`dempref.rewards.base`: the protocol, and :func:`~dempref.rewards.base.make_belief`,
+  the one place a belief is built from a reward, a choice model and demonstrations;
+- :mod:`dempref.rewards.linear`: :class:`~dempref.rewards.linear.LinearReward`,
+  ``w . Phi`` on the unit ball (the default);
+- :mod:`dempref.gp`: :class:`~dempref.gp.GPReward`, a Gaussian-process reward.
+
+:data:`REWARDS` is the registry by name. It is live (:func:`register_reward` adds a
+model that every front end then accepts) and cheap to import: a model's module is
+imported when the model is first looked up, so ``dempref --help`` lists the names
+without loading numpy.
+"""
+
+from __future__ import annotations
+
+import importlib
+import warnings
+from collections.abc import Iterator, Mapping
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from dempref.rewards.base import Reward
+
+DEFAULT_REWARD = "linear"
+"""The reward a learner learns unless told otherwise."""
+
+
+class RewardRegistry(Mapping[str, Any]):
+    """Reward classes by name, in registration order; a class given as
+    ``"module:Class"`` is imported when it is first looked up."""
+
+    def __init__(self, entries: dict[str, Any]) -> None:
+        self._entries = dict(entries)
+
+    def __getitem__(self, name: str) -> type[Reward]:
+        entry = self._entries[name]
+        if isinstance(entry, str):
+            module, _, attribute = entry.partition(":")
+            entry = getattr(importlib.import_module(module), attribute)
+            self._entries[name] = entry
+        return entry
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __repr__(self) -> str:
+        return f"RewardRegistry({', '.join(self._entries)})"
+
+    def register(self, name: str, reward: type[Reward] | str) -> None:
+        """Add (or replace) the reward model ``name``: a class, or ``"module:Class"``."""
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"a reward's name must be a non-empty string; got {name!r}.")
+        self._entries[name] = reward
+
+    def unregister(self, name: str) -> None:
+        """Remove the reward model ``name`` (e.g. a test's toy model)."""
+        self._entries.pop(name, None)
+
+
+REWARDS = RewardRegistry(
+    {
+        "linear": "dempref.rewards.linear:LinearReward",
+        "gp": "dempref.gp.reward:GPReward",
+    }
+)
+"""The reward models by name: ``"linear"``, ``w . Phi`` on the unit ball
+(:class:`~dempref.rewards.linear.LinearReward`), and ``"gp"``, a Gaussian process over
+the features (:class:`~dempref.gp.GPReward`)."""
+
+
+def register_reward(name: str, reward: type[Reward] | str) -> None:
+    """Register reward model ``name`` in :data:`REWARDS` (see :meth:`RewardRegistry.register`)."""
+    REWARDS.register(name, reward)
+
+
+def reward_class(name: str) -> type[Reward]:
+    """The reward class registered as ``name``.
+
+    Raises:
+        InputError: no reward model has that name.
+    """
+    if not isinstance(name, str) or name not in REWARDS:
+        from dempref.errors import InputError
+
+        raise InputError(
+            f"`reward` must be one of {', '.join(repr(n) for n in REWARDS)}; got {name!r}."
+        )
+    return REWARDS[name]
+
+
+def as_reward(given: Any, *, where: str = "reward") -> Reward:
+    """A reward model from what a public entry point was given: a reward object as is, a
+    registered name with its class's defaults, or ``None``, the deprecated spelling of
+    the linear reward (a :class:`DeprecationWarning`); ``where`` names the argument.
+
+    Raises:
+        InputError: an unknown name.
+        InputTypeError: ``given`` is none of these.
+    """
+    if given is None:
+        warnings.warn(
+            f"`{where}=None` for the linear reward is deprecated and will be refused in the "
+            f"next release; pass {where}=LinearReward() (dempref.rewards.linear) or "
+            f"{where}='linear'.",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        given = DEFAULT_REWARD
+    if isinstance(given, str):
+        return reward_class(given)()
+    if not all(hasattr(given, attribute) for attribute in ("bind", "name", "describe")):
+        from dempref.errors import InputTypeError
+
+        raise InputTypeError(
+            f"`{where}` must be a reward model (dempref.rewards.linear.LinearReward(), "
+            f"dempref.gp.GPReward(), ...) or one of the names {', '.join(map(repr, REWARDS))}; "
+            f"got {type(given).__name__} {given!r}."
+        )
+    return given
+
+
+__all__ = [
+    "DEFAULT_REWARD",
+    "REWARDS",
+    "RewardRegistry",
+    "as_reward",
+    "register_reward",
+    "reward_class",
+]
