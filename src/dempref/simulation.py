@@ -171,6 +171,6 @@ def _result(user: SimulatedUser, learner: Learner, history: History) -> Simulati
         ess=learner.samples.ess,
         records=[asdict(r) for r in records],
     )
-    if learner.reward is None:
+    if learner.reward.spec.linear_in_features:  # a belief over Phi's weights, to export
         result._belief = learner.belief  # not a field: kept out of the JSON
     return result

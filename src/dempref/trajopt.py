@@ -131,13 +131,13 @@ def _reward_of_features(
 ) -> Callable[[np.ndarray], np.ndarray]:
     """Features ``(n, d)`` -> rewards ``(n,)``: ``weights · Φ``, or ``reward``, whichever
     was given (exactly one)."""
-    if (weights is None) == (reward is None):
-        given = "neither" if weights is None else "both"
+    if (weights is not None) == (reward is not None):
+        given = "both" if weights is not None else "neither"
         raise InputError(
             f"give exactly one of `weights` ((d,) reward weights) and `reward` (a function "
             f"of features (n, d)); got {given}."
         )
-    if reward is None:
+    if weights is not None:
         w = check_weights(weights, d)
         return lambda features: features @ w
     if not callable(reward):

@@ -46,6 +46,6 @@ def export_session(
         "estimate": live.learner.estimate().tolist(),
         "belief_samples": live.learner.samples.weights.tolist(),
         "belief_names": names
-        if live.learner.reward is None
+        if live.learner.reward.spec.linear_in_features
         else [f"v{i}" for i in range(live.learner.samples.weights.shape[1])],
     }

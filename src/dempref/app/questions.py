@@ -178,7 +178,7 @@ class Questions:
                 scale,
                 notable=[self.players.notable(live.id, f"t{o}") for o in pending["options"]],
                 weights=live.learner.samples.mean_direction()
-                if live.learner.reward is None
+                if live.learner.reward.spec.linear_in_features
                 else None,
             ),
             "progress": {

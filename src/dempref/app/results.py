@@ -133,7 +133,8 @@ class Results:
             learner = live.learner
             weights = learner.linear_weights()
             names = self.resources.feature_names(live.config)
-            gp = learner.reward is not None
+            # A reward not linear in the features (a GP) is read along each feature.
+            gp = not learner.reward.spec.linear_in_features
             reading = _reading_set(learner)
             words = feature_words(live.config["domain"], names)
             beta = float(getattr(learner.choice, "beta", 1.0))
@@ -227,9 +228,10 @@ class Results:
         weights = learned["weights"]
         names = self.resources.feature_names(live.config)
         choice = self._public(live, self._choice(live, wait=wait))
-        gp = learner.reward is not None
+        gp = not learner.reward.spec.linear_in_features
         return {
-            "reward": "gp" if gp else "linear",
+            "reward": learner.reward.spec.name,
+            "linear_in_features": not gp,
             "feature_names": names,
             "estimate": learned["estimate"].tolist(),
             "weights_are": "linear fits of the learned reward" if gp else "belief samples",
@@ -295,7 +297,7 @@ class Results:
             # A linear reward is optimized by its weights (the estimate), another by itself.
             target: dict[str, Any] = (
                 {"weights": learner.samples.mean_direction()}
-                if learner.reward is None
+                if learner.reward.spec.linear_in_features
                 else {"reward": rewards_of}
             )
             with self.resources.domain_lock(name + OPTIMIZER):
@@ -321,10 +323,10 @@ class Results:
         from dempref.app.plots import weights_png
 
         live = self.log.live(session_id)
-        if live.learner.reward is not None:
+        if not live.learner.reward.spec.linear_in_features:
             raise BadRequest(
-                "this session's reward is a Gaussian process, which has no weight per "
-                f"feature; its plot is /api/sessions/{session_id}/result/reward.png."
+                f"this session's reward is {live.learner.reward.spec.title}, which has no "
+                f"weight per feature; its plot is /api/sessions/{session_id}/result/reward.png."
             )
         key = f"p{live.n_events}"
         stored = self.store.media(session_id, key, "png")

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from dempref.datasets import read_dataset
     from dempref.learned import summarize
     from dempref.learner_spec import LearnerSpec
-    from dempref.metrics import alignment, linear_fits
+    from dempref.metrics import alignment
 
     check_output_file("--json", args.json)
     spec = LearnerSpec(
@@ -110,8 +110,11 @@ def run(args: argparse.Namespace) -> int:
     dataset = read_dataset(args.data)
     choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
     reward_model = spec.reward_model()
-    reference = dataset.reference_set() if reward_model is not None else None
-    reward = None if reward_model is None else reward_model.bind(reference)
+    # A reward linear in the features needs only the file's dimension; another is
+    # standardized on the file's trajectories.
+    linear = reward_model.linear_in_features
+    reference = None if linear else dataset.reference_set()
+    reward = reward_model.bind(dataset if linear else reference)
     try:
         belief = dataset.belief(
             choice,
@@ -136,13 +139,13 @@ def run(args: argparse.Namespace) -> int:
         )
     names = dataset.feature_names or tuple(f"f{i}" for i in range(dataset.d))
     weights, summary = np.asarray(samples.weights), None
-    if reward is not None:  # no weight per feature: each sample's linear fit, and the shapes
+    if not linear:  # no weight per feature: each sample's linear fit, and the shapes
         trajectories = reference.trajectory_features
 
         def rewards(features: np.ndarray) -> np.ndarray:
             return reward.rewards(samples, features)
 
-        weights = linear_fits(rewards(trajectories), trajectories)
+        weights = np.asarray(reward.linear_weights(samples, trajectories))
         summary = summarize(rewards, trajectories, names, beta=float(getattr(choice, "beta", 1.0)))
     mean = weights.mean(axis=0)
     estimate = mean / (np.linalg.norm(mean) or 1.0)
@@ -150,8 +153,8 @@ def run(args: argparse.Namespace) -> int:
     lines = [
         f"learned from {len(dataset.demonstrations)} demonstrations and "
         f"{belief.n_answers} {choice.name} answers ({dataset.n_queries - belief.n_answers} unused)"
-        + ("" if reward is None else f", a GP reward (D = {reward.d})"),
-        ("estimate (of the linear fits): " if reward is not None else "estimate: ")
+        + ("" if linear else f", {reward_model.title} (D = {reward.d})"),
+        ("estimate: " if linear else "estimate (of the linear fits): ")
         + ", ".join(f"{n} {w:+.3f}" for n, w in zip(names, estimate, strict=True)),
         f"acceptance rate {samples.acceptance_rate:.2f}, ESS {samples.ess:.0f}",
     ]
@@ -180,9 +183,9 @@ def run(args: argparse.Namespace) -> int:
             }
             | (
                 {}
-                if reward is None
+                if linear
                 else {
-                    "reward": spec.reward_model().to_dict(),
+                    "reward": reward_model.to_dict(),
                     "linear_fits": weights.tolist(),
                     "features": summary,
                 }

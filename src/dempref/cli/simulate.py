@@ -28,6 +28,7 @@ from dempref.cli._names import (
 )
 from dempref.cli._ranges import ranged, ranged_list
 from dempref.errors import InputError
+from dempref.rewards import DEFAULT_REWARD
 
 if TYPE_CHECKING:
     from dempref.queries import QuerySet
@@ -213,10 +214,11 @@ def run(args: argparse.Namespace) -> int:
     check_output_file("--json", args.json)
     check_output_file("--data-out", args.data_out)
     config = config_from_args(args)
-    if args.data_out and config.learner.reward != "linear":
+    reward = config.learner.reward_class()
+    if args.data_out and not reward.linear_in_features:
         raise InputError(
-            "--data-out writes the belief's trajectory features, and a GP reward's belief "
-            "holds z-features; drop --data-out or use --reward linear."
+            f"--data-out writes the belief's trajectory features, and {reward.title}'s "
+            "belief holds other features; drop --data-out or use --reward linear."
         )
     query_set = load_query_set(args)
     key = domain_key(args.domain, args.domain_features) if args.domain else None
@@ -339,7 +341,7 @@ def summary(result: SimulationResult, config: SimulationConfig) -> str:
     lines = [
         f"asked {result.queries_asked} {config.learner.choice} queries by "
         f"{config.learner.acquisition}"
-        + (f", {config.learner.reward} reward" if config.learner.reward != "linear" else "")
+        + (f", {config.learner.reward} reward" if config.learner.reward != DEFAULT_REWARD else "")
         + (" (stopped early: no query was worth its cost)" if result.stopped_early else ""),
         f"alignment: {result.alignment[0]:.3f} before any query -> {result.alignment[-1]:.3f}",
         "true weights: " + ", ".join(f"{w:+.3f}" for w in result.true_weights),

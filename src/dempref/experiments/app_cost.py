@@ -45,7 +45,6 @@ from dempref.experiments.results import Table
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.stopping import stopping_query
 from dempref.learner_spec import make_learner
-from dempref.metrics import alignment
 from dempref.runs import demonstrations, simulated_user
 from dempref.users import SimulatedUser
 
@@ -169,8 +168,6 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
     learner.add_demonstrations(demo)  # as the app: the session exists, then the demonstration
 
     def aligned() -> float:
-        if learner.reward is None:
-            return alignment(person.weights, learner.samples)
         return learner.alignment(person.weights)
 
     rows = [make_row(spec, 0, alignment=aligned(), reward=settings.reward)]

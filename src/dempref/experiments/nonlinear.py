@@ -53,7 +53,7 @@ from dempref.experiments.common import learner_spec, make_row, query_set_for, ru
 from dempref.experiments.plots import _panels, _save
 from dempref.experiments.results import Finding, Table, findings_from_pairs, mean_se
 from dempref.experiments.spec import RunSpec, Settings
-from dempref.experiments.truths import DOMAIN_TRUTHS, make_truth
+from dempref.experiments.truths import DOMAIN_TRUTHS, LINEAR_TRUTH, make_truth
 from dempref.learner_spec import LearnerSpec, make_learner
 from dempref.metrics import alignment, fitted_alignment, kendall_tau, normalized_regret
 from dempref.queries import QuerySet
@@ -258,8 +258,8 @@ def _mean_over_queries(table: Table, domain: str, variant: str, column: str) -> 
 def findings(table: Table) -> list[Finding]:
     query = _claim_query(table)
     cases = _cases(table)
-    nonlinear = [(d, t) for d, t in cases if t != "linear"]
-    linear = [(d, t) for d, t in cases if t == "linear"]
+    nonlinear = [(d, t) for d, t in cases if t != LINEAR_TRUTH]
+    linear = [(d, t) for d, t in cases if t == LINEAR_TRUTH]
 
     def pairs(chosen: list, a: str, b: str, column: str, measure: Any) -> dict:
         return {

@@ -13,6 +13,7 @@ import numpy as np
 from dempref.experiments.plots import alignment_figure
 from dempref.experiments.results import Finding, Table, mean_se
 from dempref.experiments.spec import Settings
+from dempref.rewards import reward_class
 
 REPORT_QUERIES = (0, 5, 10, 15, 20, 25, 30, 40)
 
@@ -130,7 +131,7 @@ def write_outputs(
                 "alignment is that of each belief sample's least-squares linear fit.",
                 "",
             ]
-            if settings.reward != "linear"
+            if not reward_class(settings.reward).linear_in_features
             else []
         ),
         "```json",

@@ -59,7 +59,10 @@ class Truth:
         return self.reward(np.asarray(features, dtype=np.float64))
 
 
-TRUTHS = ("bowl", "speed-band", "collision", "gp-draw", "linear")
+LINEAR_TRUTH = "linear"
+"""The truth that is linear in the features (a weight vector), which every reward can learn."""
+
+TRUTHS = ("bowl", "speed-band", "collision", "gp-draw", LINEAR_TRUTH)
 """The truths, by name."""
 
 DOMAIN_TRUTHS = {
@@ -78,7 +81,7 @@ def make_truth(
     ``names``: the feature names (``speed`` and ``collision`` for the Driver truths).
     """
     d = trajectories.shape[1]
-    if name == "linear":
+    if name == LINEAR_TRUTH:
         weights = unit_sphere(1, d, rng=rng)[0]
         return Truth(name, lambda phi: phi @ weights, weights)
     raw = _raw_truth(name, trajectories, rng, names)

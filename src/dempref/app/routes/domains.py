@@ -21,6 +21,7 @@ from dempref.app.facts import domain_facts
 from dempref.app.routes import errors
 from dempref.app.sessions import SessionManager
 from dempref.domains import names
+from dempref.rewards import DEFAULT_REWARD
 
 STATIC = Path(__file__).resolve().parents[1] / "static"
 
@@ -81,6 +82,9 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
             "acquisitions": list(ACQUISITION_NAMES),
             "query_types": list(QUERY_TYPES),
             "rewards": list(REWARDS),
+            "default_reward": DEFAULT_REWARD,
+            # What the form needs to know of each reward: the cost kinds it takes.
+            "reward_costs": {name: list(REWARDS[name].costs) for name in REWARDS},
         }
 
     @routes.post("/api/preparations", status_code=202, tags=["domains"], responses=errors(404, 503))

@@ -325,12 +325,14 @@ async function startPage() {
     h("option", { value: "interpretability" }, "cheaper when one feature stands out"));
   const rewardWords = { linear: "a weight per feature (linear)", gp: "any smooth function (Gaussian process)" };
   const reward = h("select", { name: "reward", "data-testid": "reward" },
-    offered.rewards.map((r) => h("option", { value: r, selected: r === "linear" }, rewardWords[r] ?? r)));
-  // A GP reward's questions all cost the same: the interpretability cost is defined on weights.
+    offered.rewards.map((r) => h("option", { value: r, selected: r === offered.default_reward }, rewardWords[r] ?? r)));
+  // A reward that takes one cost kind (a GP reward's questions all cost the same: the
+  // interpretability cost is defined on weights) fixes the choice.
   reward.onchange = () => {
-    const gp = reward.value === "gp";
-    if (gp) costKind.value = "constant";
-    costKind.disabled = gp;
+    const kinds = offered.reward_costs[reward.value];
+    const fixed = kinds.length === 1;
+    if (fixed) costKind.value = kinds[0];
+    costKind.disabled = fixed;
     defaultCost();
   };
   const maxQueries = h("input", { name: "max_queries", type: "number", min: "1", max: "500", value: "20" });
@@ -908,7 +910,7 @@ async function resultPage(id) {
   // The best try of the set shows at once; the one optimized over the controls replaces it.
   const optimizing = h("div", { class: "preparing", "data-testid": "optimizing", hidden: !r.robot_choice.optimizing });
   const base = `/api/sessions/${id}/export`;
-  const learned = r.reward === "gp" ? learnedFunction(r) : learnedWeights(r);
+  const learned = r.linear_in_features ? learnedWeights(r) : learnedFunction(r);
   root.append(
     h("div", { class: "card", "data-testid": "result" },
       h("h1", {}, "What the robot learned"),
