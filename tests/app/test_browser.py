@@ -425,6 +425,8 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
     page.wait_for_selector("[data-testid=start]")
     page.select_option("select[name=domain]", robot)
     page.select_option("select[name=reward]", reward)
+    # A reward that takes one cost kind (a GP: constant) fixes the choice.
+    assert page.is_disabled("select[name=cost_kind]") == (reward == "gp")
     # The cost field shows the robot's default for the chosen reward.
     costs = page.request.get(robots_server.url + "/api/domains").json()["default_costs_by_reward"]
     assert float(page.input_value("input[name=cost]")) == pytest.approx(costs[reward][robot])
