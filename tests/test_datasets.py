@@ -181,3 +181,9 @@ def test_a_gp_reward_is_standardized_on_the_options_of_a_file_without_trajectori
     belief = dataset.belief(reward=bound)
     assert belief.d == 20 and belief.n_answers == 3
     np.testing.assert_allclose(belief.queries[0], bound.map(np.asarray(options[0])))
+    # An unbound GP reward is bound to those trajectories; the linear one needs only d.
+    unbound = dataset.belief(reward=GPReward(n_features=20))
+    np.testing.assert_array_equal(unbound.queries, belief.queries)
+    linear = dataset.belief(reward="linear")
+    assert linear.d == 2
+    np.testing.assert_array_equal(linear.queries[0], options[0])
