@@ -23,6 +23,7 @@ demonstrations and answers, all given in ``Phi``.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import replace
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -204,8 +205,6 @@ def with_normalizer(belief: Belief, reward: BoundReward, size: int) -> Belief:
     """``belief`` with the trajectories a demonstration is compared with: unchanged when
     it has them or needs none, else ``size`` trajectories of the reward's source (seed
     :data:`NORMALIZER_SEED`)."""
-    from dataclasses import replace
-
     if belief.demo_likelihood not in NORMALIZED_LIKELIHOODS or belief.demo_normalizer is not None:
         return belief
     reference = reward.source.reference_trajectories(size, rng=NORMALIZER_SEED)
