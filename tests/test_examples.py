@@ -22,7 +22,10 @@ EXPECTED = {
         rf"Kendall tau of the GP reward against the true one: {NUMBER}",
         rf"Kendall tau of the linear reward against the true one: {NUMBER}",
     ),
-    "gp_spec.py": (r"samples of v: \(50, 100\)", r"refused: the `gp_\*` settings"),
+    "gp_spec.py": (
+        r"samples of v: \(50, 100\)",
+        r"refused: the `gp_\w+`.* settings describe a GP reward",
+    ),
     "gym_domain.py": (r"features of 100 random tries: \(100, 2\)",),
 }
 """The lines each example must print (a regular expression each, searched in order)."""
