@@ -49,6 +49,7 @@ import numpy as np
 
 from dempref._checks import check_choice
 from dempref.errors import InputError
+from dempref.registry import Registry
 
 _LOG2 = np.log(2.0)
 
@@ -362,6 +363,8 @@ class Acquisition:
             ``None``: the context is ``None``.
         needs_probabilities: whether ``evaluate`` reads ``p``/``log_p``; when
             false the search does not compute them.
+        fused_kernel: the fused kernel that computes exactly this acquisition
+            (``"information"`` or ``"volume"``, :mod:`dempref.kernels`), or ``None``.
     """
 
     name: str
@@ -370,6 +373,7 @@ class Acquisition:
     evaluate: Evaluate | None = None
     prepare: Prepare | None = None
     needs_probabilities: bool = True
+    fused_kernel: str | None = None
 
     def context(self, samples: Any, rng: np.random.Generator) -> Any:
         """The per-selection context: ``prepare(samples, rng)``, or ``None``."""
@@ -390,18 +394,42 @@ class Acquisition:
         return self.score(p, log_p)
 
 
-ACQUISITIONS: dict[str, Acquisition] = {
-    "information": Acquisition("information", information_gain, supports_stopping=True),
-    "volume": Acquisition("volume", volume_removal, supports_stopping=False),
-    "maxmin": Acquisition("maxmin", maxmin_volume_removal, supports_stopping=False),
-    "disagreement": Acquisition(
+def _check_acquisition(name: str, acquisition: Any) -> None:
+    if name == "random":
+        raise InputError(
+            "'random' names the random baseline (dempref.strategies.RandomQuery), not an "
+            "acquisition; register yours under another name."
+        )
+    if not isinstance(acquisition, Acquisition):
+        raise InputError(
+            f"acquisition {name!r} must be a dempref.acquisition.Acquisition; got {acquisition!r}."
+        )
+    if acquisition.name != name:
+        raise InputError(
+            f"acquisition {name!r} must be registered under its `name`; it says "
+            f"{acquisition.name!r}."
+        )
+
+
+ACQUISITIONS: Registry[Acquisition] = Registry(
+    "acquisition", argument="acquisition", group="dempref.acquisitions", check=_check_acquisition
+)
+"""Acquisition functions by CLI name (a live :class:`~dempref.registry.Registry`; plugins
+join it through the entry-point group ``dempref.acquisitions``)."""
+for _acquisition in (
+    Acquisition(
+        "information", information_gain, supports_stopping=True, fused_kernel="information"
+    ),
+    Acquisition("volume", volume_removal, supports_stopping=False, fused_kernel="volume"),
+    Acquisition("maxmin", maxmin_volume_removal, supports_stopping=False),
+    Acquisition(
         "disagreement",
         None,
         supports_stopping=False,
         evaluate=disagreement,
         prepare=prepare_disagreement,
     ),
-    "regret": Acquisition(
+    Acquisition(
         "regret",
         None,
         supports_stopping=False,
@@ -409,7 +437,7 @@ ACQUISITIONS: dict[str, Acquisition] = {
         prepare=prepare_unit_weights,
         needs_probabilities=False,
     ),
-    "max-regret": Acquisition(
+    Acquisition(
         "max-regret",
         None,
         supports_stopping=False,
@@ -417,7 +445,7 @@ ACQUISITIONS: dict[str, Acquisition] = {
         prepare=prepare_unit_weights,
         needs_probabilities=False,
     ),
-    "thompson": Acquisition(
+    Acquisition(
         "thompson",
         None,
         supports_stopping=False,
@@ -425,8 +453,9 @@ ACQUISITIONS: dict[str, Acquisition] = {
         prepare=prepare_thompson,
         needs_probabilities=False,
     ),
-}
-"""Acquisition functions by CLI name."""
+):
+    ACQUISITIONS.register(_acquisition.name, _acquisition)
+del _acquisition
 
 
 def get_acquisition(name: str) -> Acquisition:

@@ -51,6 +51,7 @@ from dempref._checks import check_choice, check_positive_int
 from dempref.errors import InputError
 from dempref.objective import Objective, Selection
 from dempref.queries import QuerySet
+from dempref.registry import Registry
 from dempref.search import DEFAULT_CHUNK
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import ConstantCost, CostFunction
@@ -305,14 +306,25 @@ def dpp(
     return np.array(chosen)
 
 
-BATCH_METHODS: dict[str, Callable[..., np.ndarray]] = {
-    "greedy": greedy,
-    "medoids": medoids,
-    "boundary-medoids": boundary_medoids,
-    "successive-elimination": successive_elimination,
-    "dpp": dpp,
-}
-"""Batch methods by CLI name: ``(distances, values, b, *, features, gamma) -> positions``."""
+def _check_method(name: str, method: Any) -> None:
+    if not callable(method):
+        raise InputError(
+            f"batch method {name!r} must be a function (distances, values, b, *, features, "
+            f"gamma) -> positions; got {method!r}."
+        )
+
+
+BATCH_METHODS: Registry[Callable[..., np.ndarray]] = Registry(
+    "batch method", argument="batch_method", group="dempref.batch_methods", check=_check_method
+)
+"""Batch methods by CLI name: ``(distances, values, b, *, features, gamma) -> positions``
+(a live :class:`~dempref.registry.Registry`; plugins join it through the entry-point group
+``dempref.batch_methods``)."""
+BATCH_METHODS.register("greedy", greedy)
+BATCH_METHODS.register("medoids", medoids)
+BATCH_METHODS.register("boundary-medoids", boundary_medoids)
+BATCH_METHODS.register("successive-elimination", successive_elimination)
+BATCH_METHODS.register("dpp", dpp)
 
 
 def select_batch(

@@ -216,7 +216,9 @@ class Belief:
         answers: ``(n_answers,)`` the answers.
         learn: names of human-model parameters sampled with ``w``, a subset of
             :data:`LEARNABLE` (``"delta"``, ``"beta"``, ``"beta_demo"``).
-        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors.
+        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors;
+            ``None`` (``delta_max``, ``beta_max``): the bound the choice model declares
+            in its ``learnable``.
     """
 
     d: int
@@ -228,8 +230,8 @@ class Belief:
     queries: np.ndarray = field(default=None)  # type: ignore[assignment]
     answers: np.ndarray = field(default=None)  # type: ignore[assignment]
     learn: tuple[str, ...] = ()
-    delta_max: float = DELTA_MAX
-    beta_max: float = BETA_MAX
+    delta_max: float | None = None
+    beta_max: float | None = None
     beta_demo_max: float = BETA_DEMO_MAX
 
     def __post_init__(self) -> None:
@@ -281,6 +283,8 @@ class Belief:
             raise InputError(f"`learn` names a parameter twice: {self.learn!r}.")
         for name in ("delta_max", "beta_max", "beta_demo_max"):
             value = getattr(self, name)
+            if value is None and name != "beta_demo_max":
+                continue
             if not np.isfinite(value) or value <= 0:
                 raise InputError(f"`{name}` must be a finite number > 0; got {value!r}.")
         if self.demonstrations is None:
@@ -348,8 +352,12 @@ class Belief:
         return self.d + len(self.learned)
 
     def prior_upper(self, name: str) -> float:
-        """The upper end of the uniform prior of learned parameter ``name``."""
-        return {"delta": self.delta_max, "beta": self.beta_max}.get(name, self.beta_demo_max)
+        """The upper end of the uniform prior of learned parameter ``name``: the belief's
+        own bound where it sets one, else the one the choice model declares."""
+        if name == "beta_demo":
+            return self.beta_demo_max
+        given = {"delta": self.delta_max, "beta": self.beta_max}.get(name)
+        return float(self.choice.learnable[name]) if given is None else given
 
     def _split(self, state: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         weights = state[:, : self.d]

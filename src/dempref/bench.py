@@ -136,7 +136,14 @@ def bench_selection(
         ``numpy_speedup`` (its NumPy path, for cases with a kernel),
         ``reference_seconds``, ``speedup`` and ``same_choice`` (the naive
         reference), ``load`` (the load average before the row).
+
+    Raises:
+        InputError: with ``reference``, a case whose choice model or acquisition the naive
+            reference has no formula for (:func:`dempref.naive.check_reference`).
     """
+    if reference:  # before anything is timed: a case with no reference is refused
+        for case in cases:
+            naive.check_reference(case.choice, case.acquisition)
     rng = np.random.default_rng(seed)
     weights = rng.standard_normal((n_samples, d))
     weights /= np.maximum(1.0, np.linalg.norm(weights, axis=1, keepdims=True))

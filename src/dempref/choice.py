@@ -17,8 +17,11 @@ Adding a model means one new class with ``name``, ``learnable`` (the parameters
 a belief may sample, each with the upper end of its uniform prior),
 ``about_equal`` (its "About Equal" answer, or ``None``), ``n_answers``,
 ``check_options``, ``top_option``, ``answer_values`` / ``encode_answer``
-(answers as a person gives them in JSON) and ``log_probs``, and one line in
-:data:`CHOICE_MODELS`.
+(answers as a person gives them in JSON) and ``log_probs``, registered in
+:data:`CHOICE_MODELS` (a live registry: a plugin registers its model there, or
+through the entry-point group ``dempref.choice_models``). A model whose two-option
+likelihood is exactly the strict or the weak closed form says so in ``pair_form``
+(the belief and the fused kernels use the closed form then).
 
 References:
     Bıyık, Losey, Palan, Landolfi, Shevchuk, Sadigh. *Learning Reward Functions
@@ -42,6 +45,7 @@ import numpy as np
 
 from dempref._checks import check_choice, check_rationality
 from dempref.errors import InputError
+from dempref.registry import Registry
 
 ABOUT_EQUAL = 2
 """The answer that means "About Equal" in a weak query (options are 0 and 1)."""
@@ -111,6 +115,9 @@ class ChoiceModel(Protocol):
     learnable: ClassVar[dict[str, float]]
     about_equal: ClassVar[int | None]
     beta: float
+    # Optional: "strict" or "weak" when the model's two-option likelihood is exactly that
+    # closed form (PAIR_FORMS), so the belief and the fused kernels may use it; else None.
+    pair_form: ClassVar[str | None]
 
     def n_answers(self, n_options: int) -> int:
         """How many answers a query with ``n_options`` options has."""
@@ -158,6 +165,7 @@ class Strict:
     name: ClassVar[str] = "strict"
     learnable: ClassVar[dict[str, float]] = {"beta": BETA_PRIOR_MAX}
     about_equal: ClassVar[int | None] = None
+    pair_form: ClassVar[str | None] = "strict"
     beta: float = 1.0
 
     def __post_init__(self) -> None:
@@ -230,6 +238,7 @@ class Weak:
     name: ClassVar[str] = "weak"
     learnable: ClassVar[dict[str, float]] = {"delta": DELTA_PRIOR_MAX, "beta": BETA_PRIOR_MAX}
     about_equal: ClassVar[int | None] = ABOUT_EQUAL
+    pair_form: ClassVar[str | None] = "weak"
     beta: float = 1.0
     delta: float = 1.0
 
@@ -311,6 +320,7 @@ class StrictHinge:
     name: ClassVar[str] = "strict-hinge"
     learnable: ClassVar[dict[str, float]] = {}
     about_equal: ClassVar[int | None] = None
+    pair_form: ClassVar[str | None] = None  # the hinge is no closed form of PAIR_FORMS
     same_question_as: ClassVar[str | None] = "strict"
     """A person answers it as a ``strict`` question; it differs only in how the learner
     weighs the answer, so an app offers ``strict`` and not this as a kind of question."""
@@ -391,6 +401,11 @@ class StrictHinge:
         return np.minimum(0, sign * a).sum(axis=1)
 
 
+PAIR_FORMS = ("strict", "weak")
+"""Closed forms of a two-option likelihood a model may declare as its ``pair_form``:
+:class:`Strict`'s logistic and :class:`Weak`'s with About Equal."""
+
+
 def answered_log_likelihood(
     choice: ChoiceModel,
     weights: np.ndarray,
@@ -423,7 +438,8 @@ def answered_log_likelihood(
     if own is not None:
         # A model whose likelihood is not its predictive probabilities says so itself.
         return own(weights, features, answers, beta=beta, delta=delta)
-    two_options = features.shape[1] == 2 and choice.name in ("strict", "weak")
+    form = getattr(choice, "pair_form", None)
+    two_options = features.shape[1] == 2 and form in PAIR_FORMS
     if not two_options:
         log_p = choice.log_probs(weights, features, beta=beta, delta=delta)
         return np.take_along_axis(log_p, answers[None, :, None], axis=2)[..., 0].sum(axis=1)
@@ -431,7 +447,7 @@ def answered_log_likelihood(
         differences = (features[:, 1, :] - features[:, 0, :]).T
     b = _per_sample(choice.beta if beta is None else beta, features.dtype)
     a = b * (weights @ differences)
-    if choice.name == "strict":
+    if form == "strict":
         log_p0, log_p1 = _strict_pair_terms(a)
         return np.where(answers == 0, log_p0, log_p1).sum(axis=1)
     dl = _per_sample(choice.delta if delta is None else delta, features.dtype)
@@ -552,6 +568,7 @@ class Ranking:
     name: ClassVar[str] = "rank"
     learnable: ClassVar[dict[str, float]] = {"beta": BETA_PRIOR_MAX}
     about_equal: ClassVar[int | None] = None
+    pair_form: ClassVar[str | None] = None
     beta: float = 1.0
 
     def __post_init__(self) -> None:
@@ -630,13 +647,34 @@ class Ranking:
         return log_p
 
 
-CHOICE_MODELS: dict[str, type] = {
-    "strict": Strict,
-    "weak": Weak,
-    "rank": Ranking,
-    "strict-hinge": StrictHinge,
-}
-"""Choice models by name."""
+def _check_model(name: str, model: Any) -> None:
+    missing = [
+        attribute
+        for attribute in ("learnable", "about_equal", "n_answers", "check_options", "log_probs")
+        if not hasattr(model, attribute)
+    ]
+    if not isinstance(model, type) or not dataclasses.is_dataclass(model) or missing:
+        raise InputError(
+            f"choice model {name!r} must be a dataclass following the ChoiceModel protocol "
+            f"(dempref.choice.ChoiceModel); got {model!r}"
+            + (f", which lacks {', '.join(missing)}." if missing else ".")
+        )
+    if getattr(model, "name", None) != name:
+        raise InputError(
+            f"choice model {name!r} must be registered under its `name`; its class says "
+            f"{getattr(model, 'name', None)!r}."
+        )
+
+
+CHOICE_MODELS: Registry[type] = Registry(
+    "choice model", argument="query", group="dempref.choice_models", check=_check_model
+)
+"""Choice models by name (a live :class:`~dempref.registry.Registry`; plugins join it
+through the entry-point group ``dempref.choice_models``)."""
+CHOICE_MODELS.register("strict", Strict)
+CHOICE_MODELS.register("weak", Weak)
+CHOICE_MODELS.register("rank", Ranking)
+CHOICE_MODELS.register("strict-hinge", StrictHinge)
 
 
 def model_parameters(name: str) -> tuple[str, ...]:

@@ -49,7 +49,17 @@ COVERED = (
     ("weak", "information"),
     ("weak", "volume"),
 )
-"""``(choice model, acquisition)`` names with a fused kernel (two-option queries)."""
+"""``(pair form, fused kernel)`` pairs with a fused kernel (two-option queries): a choice
+model covered declares the pair form (``ChoiceModel.pair_form``) and an acquisition the
+kernel (``Acquisition.fused_kernel``); names play no part."""
+
+
+def covers(choice: Any, acquisition: Any) -> bool:
+    """Whether a fused kernel computes ``acquisition`` under ``choice`` (by what they
+    declare: :data:`COVERED`)."""
+    pair = (getattr(choice, "pair_form", None), getattr(acquisition, "fused_kernel", None))
+    return pair in COVERED
+
 
 MAX_DELTA = 40.0
 """Largest ``delta`` of a weak kernel: ``e^{2 delta} - 1`` must stay finite in float32."""
@@ -112,19 +122,20 @@ def fused_scorer(
         return None
     if params is None:
         params = belief_params(samples, choice)
-    return _bind(module, query_set, params, acquisition.name == "information")
+    return _bind(module, query_set, params, acquisition.fused_kernel == "information")
 
 
 def _not_covered(query_set: Any, samples: Any, choice: Any, acquisition: Any) -> str:
     """Why no kernel applies ('' if one does)."""
-    if (choice.name, acquisition.name) not in COVERED:
+    if not covers(choice, acquisition):
         return (
             f"no fused kernel for {acquisition.name!r} with {choice.name!r} queries "
             f"(covered: {', '.join(f'{a} with {c}' for c, a in COVERED)})"
         )
     if query_set.n_options != 2:
         return f"fused kernels score two-option queries; these have K = {query_set.n_options}"
-    if choice.name == "weak" and float(np.max(_per_sample(samples, choice, "delta"))) > MAX_DELTA:
+    weak = choice.pair_form == "weak"
+    if weak and float(np.max(_per_sample(samples, choice, "delta"))) > MAX_DELTA:
         return f"delta above {MAX_DELTA:g}"
     return ""
 
@@ -231,7 +242,7 @@ def belief_params(samples: Any, choice: Any) -> BeliefParams:
     weights_t = np.ascontiguousarray(
         (np.asarray(samples.weights, dtype=np.float64) * beta[:, None]).T
     )
-    weak = choice.name == "weak"
+    weak = getattr(choice, "pair_form", None) == "weak"
     delta = _per_sample(samples, choice, "delta") if weak else np.zeros(len(beta))
     with np.errstate(over="ignore"):  # delta above MAX_DELTA: no kernel uses these
         gap = np.expm1(2 * delta)

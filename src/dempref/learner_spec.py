@@ -62,7 +62,12 @@ class Constraint:
     """What one field accepts, and what to tell a person who gave something else."""
 
     check: Callable[[Any], bool]
-    expected: str
+    expected: str | Callable[[], str]
+    """What it accepts in words; a function of nothing for a live registry's names."""
+
+    def describe(self) -> str:
+        """What the field accepts, in words (a registry's names as they are now)."""
+        return self.expected if isinstance(self.expected, str) else self.expected()
 
 
 def _number(low: float, high: float = math.inf, *, optional: bool = False) -> Constraint:
@@ -92,12 +97,12 @@ def _integer(low: int, *, optional: bool = False) -> Constraint:
 
 
 def _one_of(options: Any, *, optional: bool = False) -> Constraint:
-    names = sorted(options)
+    """One of ``options``, which may be a live registry: asked when a value is checked."""
 
     def check(value: Any) -> bool:
         return (value is None and optional) or (isinstance(value, str) and value in options)
 
-    return Constraint(check, "one of " + ", ".join(repr(n) for n in names))
+    return Constraint(check, lambda: "one of " + ", ".join(repr(n) for n in sorted(options)))
 
 
 def _flag() -> Constraint:
@@ -191,7 +196,7 @@ class LearnerSpec:
         for name, constraint in CONSTRAINTS.items():
             value = getattr(self, name)
             if not constraint.check(value):
-                raise InputError(f"`{name}` must be {constraint.expected}; got {value!r}.")
+                raise InputError(f"`{name}` must be {constraint.describe()}; got {value!r}.")
         for applies, message in RULES:
             if applies(self):
                 raise InputError(message)

@@ -16,10 +16,37 @@ from typing import Any
 
 import numpy as np
 
+from dempref.choice import Ranking, Strict, StrictHinge, Weak
 from dempref.errors import InputError
 
 SLAB = 20_000
 """Queries evaluated at once by a reference."""
+
+
+FORMULAS = {Strict: "strict", Weak: "weak", Ranking: "rank", StrictHinge: "strict-hinge"}
+"""The choice models with a reference formula, by class: a subclass or a registered plugin
+model may compute something else, so it has none (and is refused, not approximated)."""
+
+
+def check_reference(model: Any, acquisition: str | None = None) -> None:
+    """Raise if there is no reference for ``model`` (or for ``acquisition``).
+
+    Raises:
+        InputError: the model is not one of :data:`FORMULAS`' classes, or the acquisition
+            not one of :data:`REFERENCES`.
+    """
+    if type(model) not in FORMULAS:
+        raise InputError(
+            f"the naive reference has no formula for the {getattr(model, 'name', model)!r} "
+            f"choice model ({type(model).__qualname__}); it computes "
+            f"{', '.join(FORMULAS.values())} queries only, so `dempref bench` cannot check "
+            "a selection under this model."
+        )
+    if acquisition is not None and acquisition not in REFERENCES:
+        raise InputError(
+            f"the naive reference has no formula for the {acquisition!r} acquisition; it "
+            f"computes {', '.join(REFERENCES)} only, so `dempref bench` cannot check it."
+        )
 
 
 def probabilities(features: np.ndarray, weights: np.ndarray, model: Any) -> np.ndarray:
@@ -28,28 +55,28 @@ def probabilities(features: np.ndarray, weights: np.ndarray, model: Any) -> np.n
     Args:
         features: ``(n, K, d)``.
         weights: ``(M, d)``.
-        model: a choice model (``name``, ``beta``, and ``delta`` when weak).
+        model: a choice model of :data:`FORMULAS` (``beta``, and ``delta`` when weak).
 
     Returns:
         ``(M, n, A)`` float64.
+
+    Raises:
+        InputError: a model with no formula here (:func:`check_reference`).
     """
-    if model.name not in ("weak", "strict", "rank", "strict-hinge"):
-        raise InputError(
-            f"the naive reference has no formula for the {model.name!r} choice model; it "
-            "computes strict, weak, rank and strict-hinge queries only."
-        )
+    check_reference(model)
+    form = FORMULAS[type(model)]
     rewards = model.beta * np.einsum("md,nkd->mnk", weights, features)
-    if model.name == "strict-hinge":
+    if form == "strict-hinge":
         gap = rewards[..., 1] - rewards[..., 0]
         hinge = np.stack([np.minimum(1, np.exp(-gap)), np.minimum(1, np.exp(gap))], axis=-1)
         return hinge / hinge.sum(axis=-1, keepdims=True)
-    if model.name == "weak":
+    if form == "weak":
         diff = rewards[..., 1] - rewards[..., 0]
         p0 = 1 / (1 + np.exp(model.delta + diff))
         p1 = 1 / (1 + np.exp(model.delta - diff))
         return np.stack([p0, p1, (np.exp(2 * model.delta) - 1) * p0 * p1], axis=-1)
     exp_rewards = np.exp(rewards)
-    if model.name == "strict":
+    if form == "strict":
         return exp_rewards / exp_rewards.sum(axis=-1, keepdims=True)
     k = features.shape[1]
     answers = []
@@ -136,7 +163,11 @@ def best_query(
     ``context`` is what the acquisition draws once per selection (the
     Thompson draws, unit weights for regret), so that the reference sees the
     same randomness as the search; by default the weights.
+
+    Raises:
+        InputError: no reference for ``model`` or ``acquisition`` (:func:`check_reference`).
     """
+    check_reference(model, acquisition)
     value_of, needs_p = REFERENCES[acquisition]
     context = weights if context is None else context
     values = []

@@ -29,7 +29,7 @@ from dempref.acquisition import Acquisition
 from dempref.belief import BeliefSamples
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError
-from dempref.kernels import COVERED, BeliefParams, FusedScorer, belief_params, fused_scorer
+from dempref.kernels import BeliefParams, FusedScorer, belief_params, covers, fused_scorer
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import ConstantCost, CostFunction
 
@@ -164,4 +164,4 @@ class Objective:
     @property
     def _may_fuse(self) -> bool:
         """Whether a kernel may apply, so that its parameters are worth computing."""
-        return (self.choice.name, self.acquisition.name) in COVERED
+        return covers(self.choice, self.acquisition)

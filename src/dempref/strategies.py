@@ -17,13 +17,22 @@ from typing import Any, ClassVar
 from dempref._checks import check_choice
 from dempref.acquisition import ACQUISITIONS, Acquisition
 from dempref.objective import Objective, Selection
+from dempref.registry import LiveNames
 from dempref.stopping import CostFunction
 
 RANDOM = "random"
 """The name of the random baseline."""
 
-STRATEGY_NAMES = (*ACQUISITIONS, RANDOM)
-"""Every name a learner's ``acquisition`` may take."""
+
+def strategy_names() -> tuple[str, ...]:
+    """Every name a learner's ``acquisition`` may take now: the registered acquisitions
+    (:data:`~dempref.acquisition.ACQUISITIONS`, plugins included), then ``"random"``."""
+    return (*ACQUISITIONS, RANDOM)
+
+
+STRATEGY_NAMES = LiveNames(strategy_names)
+"""Every name a learner's ``acquisition`` may take (a live view of :func:`strategy_names`:
+an acquisition registered after import is in it)."""
 
 
 @dataclass(frozen=True)

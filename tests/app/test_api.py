@@ -310,7 +310,7 @@ def test_demonstrations_by_controls_params_and_trajectory(client, start_session)
     state = client.get(f"/api/sessions/{sid}", headers=headers).json()
     assert state["n_demonstrations"] == 4 and state["estimate"] != prior
     meta = client.get(f"/api/sessions/{sid}/media/d1", headers=headers).json()
-    assert meta["kind"] == "drawn" and meta["drawer"] == "driver" and meta["n_frames"] == 51
+    assert meta["kind"] == "drawn" and meta["drawer"] == "road" and meta["n_frames"] == 51
     assert meta["states"][0] == [0.0, -0.3, np.pi / 2, 0.4]
 
 
@@ -433,7 +433,7 @@ def test_media_come_only_from_the_store(client, start_session):
     query = open_query(client, sid, headers)
     meta = client.get(query["options"][0]["player_url"], headers=headers).json()
     # LDS is drawn by the browser from its states: 26 states of 6 values.
-    assert meta["kind"] == "drawn" and meta["drawer"] == "lds" and meta["n_frames"] == 26
+    assert meta["kind"] == "drawn" and meta["drawer"] == "state-plots" and meta["n_frames"] == 26
     assert np.asarray(meta["states"]).shape == (26, 6)
     strip = client.get(meta["strip_url"], headers=headers)
     assert strip.status_code == 200 and strip.headers["content-type"] == "image/jpeg"
@@ -560,28 +560,30 @@ def test_bad_thread_settings_are_rejected_by_name(tmp_path, setting):
 
 # ----- defaults, resuming, words, failed media ---------------------------------------------
 def test_the_default_cost_is_the_domains_tuned_epsilon(client, start_session):
-    from dempref.app.config import DEFAULT_COST
+    from dempref.app.config import default_costs
 
+    linear_costs = default_costs("linear")
     listed = client.get("/api/domains").json()["default_costs"]
-    assert listed == {name: DEFAULT_COST[name] for name in listed}
-    assert set(DEFAULT_COST) >= {"driver", "lds", "lunar_lander", "tosser", "fetch"}
+    assert listed == {name: linear_costs[name] for name in listed}
+    assert set(linear_costs) >= {"driver", "lds", "lunar_lander", "tosser", "fetch"}
     sid, headers = start_session(client, domain="lds", cost=None)  # no cost given
     config = client.get(f"/api/sessions/{sid}", headers=headers).json()["config"]
-    assert config["cost"] == DEFAULT_COST["lds"] > 0
+    assert config["cost"] == linear_costs["lds"] > 0
     sid, headers = start_session(client, domain="lds", cost=0.0)  # an explicit cost wins
     assert client.get(f"/api/sessions/{sid}", headers=headers).json()["config"]["cost"] == 0.0
 
 
 def test_a_gp_session_gets_the_cost_tuned_for_a_gp_reward(client, start_session):
-    from dempref.app.config import DEFAULT_COST, DEFAULT_GP_COST
+    from dempref.app.config import default_costs
 
+    linear_costs, gp_costs = default_costs("linear"), default_costs("gp")
     by_reward = client.get("/api/domains").json()["default_costs_by_reward"]
     assert by_reward["linear"] == client.get("/api/domains").json()["default_costs"]
-    assert by_reward["gp"] == {name: DEFAULT_GP_COST[name] for name in by_reward["gp"]}
-    assert set(DEFAULT_GP_COST) == set(DEFAULT_COST)
+    assert by_reward["gp"] == {name: gp_costs[name] for name in by_reward["gp"]}
+    assert set(gp_costs) == set(linear_costs)
     sid, headers = start_session(client, domain="lds", reward="gp", cost=None)
     config = client.get(f"/api/sessions/{sid}", headers=headers).json()["config"]
-    assert config["cost"] == DEFAULT_GP_COST["lds"] != DEFAULT_COST["lds"]
+    assert config["cost"] == gp_costs["lds"] != linear_costs["lds"]
 
 
 def test_a_resume_link_opens_the_session_in_another_browser(make_client, start_session):
@@ -711,11 +713,11 @@ def test_the_linear_default_costs_are_the_app_cost_reports_app_defaults():
             r"^\| (\w+) \| \d+\.\d+ \|.*\| (\d+\.\d+) \|$", report.read_text(), re.M
         )
     }
-    assert adopted == config.DEFAULT_COST
+    assert adopted == config.default_costs("linear")
 
 
-@pytest.mark.parametrize(("folder", "table"), [("stopping-constant-beta1-gp", "DEFAULT_GP_COST")])
-def test_the_default_costs_are_the_tuning_experiments_epsilons(folder, table):
+@pytest.mark.parametrize(("folder", "reward"), [("stopping-constant-beta1-gp", "gp")])
+def test_the_default_costs_are_the_tuning_experiments_epsilons(folder, reward):
     """Each table is the tuned epsilon of its experiment's committed report, domain by
     domain (re-running the experiment and not the table, or the reverse, fails here)."""
     import re
@@ -730,4 +732,4 @@ def test_the_default_costs_are_the_tuning_experiments_epsilons(folder, table):
             r"^\| (\w+) \| [^|]+ \| [^|]+ \| (\d+\.\d+) \(\d+\) \|", report.read_text(), re.M
         )
     }
-    assert tuned == getattr(config, table)
+    assert tuned == config.default_costs(reward)

@@ -63,7 +63,7 @@ def test_the_class_is_found_without_making_a_domain(monkeypatch):
 def test_domain_class_of_registered_classes_and_plain_factories(monkeypatch):
     from dempref.domains.lds import LDS
 
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry.DOMAINS, "_entries", dict(registry.DOMAINS._entries))
     register("lds_class", LDS)
     register("lds_factory", lambda: LDS())
     assert domain_class("lds_class") is LDS and domain_class("lds_factory") is LDS

@@ -11,12 +11,14 @@ defaults (:func:`default_config`), the HTTP body that asks for one
 from __future__ import annotations
 
 import math
+import re
 import secrets
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 from dempref.app.errors import BadRequest, NotFound
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
@@ -29,6 +31,7 @@ from dempref.errors import InputError
 from dempref.learner import Learner
 from dempref.learner_spec import REWARDS, LearnerSpec, make_learner
 from dempref.queries import QuerySet
+from dempref.registry import LiveNames
 from dempref.stopping import COSTS
 from dempref.strategies import STRATEGY_NAMES
 
@@ -42,53 +45,76 @@ def _answered_by_buttons(name: str) -> bool:
     return all(isinstance(v, int | str) for v in model.answer_values(2))
 
 
-QUERY_TYPES = tuple(name for name in CHOICE_MODELS if _answered_by_buttons(name))
-"""The choice models a session offers: those of the library answered by a button (a
-model that asks the same question as another is offered as that one)."""
+def query_types() -> tuple[str, ...]:
+    """The choice models a session offers now: those of the library's registry (plugins
+    included) answered by a button (a model that asks the same question as another is
+    offered as that one)."""
+    return tuple(name for name in CHOICE_MODELS if _answered_by_buttons(name))
+
+
+QUERY_TYPES = LiveNames(query_types)
+"""The choice models a session offers (a live view of :func:`query_types`)."""
 ACQUISITION_NAMES = STRATEGY_NAMES
-"""How a session may choose its questions: every acquisition of the library's, or random."""
-QueryType = Literal[QUERY_TYPES]  # type: ignore[valid-type]
-Acquisition = Literal[ACQUISITION_NAMES]  # type: ignore[valid-type]
+"""How a session may choose its questions: every acquisition of the library's (a live
+view: plugins included), or random."""
+
+
+def live_choice(field: str, names: Callable[[], Sequence[str]]) -> Any:
+    """A request field naming one of ``names()`` as they are when the request comes (a
+    live registry's): checked by a validator, listed as an ``enum`` in the schema."""
+
+    def check(value: str) -> str:
+        allowed = tuple(names())
+        if value not in allowed:
+            raise ValueError(
+                f"`{field}` must be one of {', '.join(map(repr, sorted(allowed)))}; got {value!r}"
+            )
+        return value
+
+    def schema(json_schema: dict[str, Any]) -> None:
+        json_schema["enum"] = list(names())
+
+    return Annotated[str, AfterValidator(check), Field(json_schema_extra=schema)]
+
+
+QueryType = live_choice("query_type", query_types)
+Acquisition = live_choice("acquisition", lambda: tuple(STRATEGY_NAMES))
 CostKind = Literal[tuple(COSTS)]  # type: ignore[valid-type]
 DemoLikelihood = Literal[DEMO_LIKELIHOODS]  # type: ignore[valid-type]
 Reward = Literal[REWARDS]  # type: ignore[valid-type]
 
-DEFAULT_COST = {
-    # epsilon (bits) of the query-independent cost, the "app default" column of
-    # `dempref experiment app-cost` (docs/results/app-cost/report.md): simulated sessions
-    # that follow the app's flow (a demonstration, then up to 20 weak questions, beta = 1,
-    # the app's sets); the largest cost at which the median tuning session reaches 0.9 of
-    # the limit's alignment, where that holds on other (test) users, else the previous
-    # cost (Tosser and Fetch keep the one `stopping-constant --beta 1` tuned without a
-    # demonstration). Re-running the experiment updates these numbers and nothing else.
-    "lds": 0.3089,
-    "driver": 0.2725,
-    "tosser": 0.0941,
-    "fetch": 0.1568,
-    "lunar_lander": 0.1759,
-}
-"""Default cost of a question per domain, linear reward (constant cost; other sets: no cost)."""
 
-DEFAULT_GP_COST = {
-    # The same tuning with the GP reward: `dempref experiment stopping-constant --beta 1
-    # --reward gp --domains lds,driver,lunar_lander,tosser,fetch`
-    # (docs/results/stopping-constant-beta1-gp/report.md).
-    "lds": 0.2444,
-    "driver": 0.2665,
-    "tosser": 0.2990,
-    "fetch": 0.1953,
-    "lunar_lander": 0.2398,
-}
-"""Default cost of a question per domain with a GP reward."""
+def default_costs(reward: str = "linear") -> dict[str, float]:
+    """The tuned default cost of a question of every offered domain that declares one with
+    ``reward`` (:attr:`dempref.domains.base.Presentation.default_cost`).
 
-DEFAULT_COSTS = {"linear": DEFAULT_COST, "gp": DEFAULT_GP_COST}
-"""The default costs by reward model."""
+    The linear epsilons (bits, constant cost) are the "app default" column of `dempref
+    experiment app-cost` (docs/results/app-cost/report.md): simulated sessions that follow
+    the app's flow (a demonstration, then up to 20 weak questions, beta = 1, the app's
+    sets); the largest cost at which the median tuning session reaches 0.9 of the limit's
+    alignment, where that holds on other (test) users, else the previous cost (Tosser and
+    Fetch keep the one `stopping-constant --beta 1` tuned without a demonstration). The GP
+    ones are the same tuning with the GP reward: `dempref experiment stopping-constant
+    --beta 1 --reward gp --domains lds,driver,lunar_lander,tosser,fetch`
+    (docs/results/stopping-constant-beta1-gp/report.md). Re-running an experiment updates
+    the domains' numbers and nothing else.
+    """
+    found = {name: domain_facts(name).presentation.cost(reward) for name in offered_domains()}
+    return {name: cost for name, cost in found.items() if cost is not None}
+
+
+def cost_is_tuned(domain: str, reward: str = "linear") -> bool:
+    """Whether ``domain`` declares a tuned default cost with ``reward`` (an uploaded set,
+    and a domain that declares none, start with no cost: the app says so)."""
+    return domain_facts(domain).presentation.cost(reward) is not None
 
 
 def default_cost(domain: str, reward: str = "linear") -> float:
-    """The default cost of a question of a session on ``domain`` with ``reward`` (0 for an
-    uploaded set)."""
-    return DEFAULT_COSTS[reward].get(domain, 0.0)
+    """The default cost of a question of a session on ``domain`` with ``reward``: the one
+    its class declares, else 0 (an uploaded set, or a domain not tuned:
+    :func:`cost_is_tuned`)."""
+    cost = domain_facts(domain).presentation.cost(reward)
+    return 0.0 if cost is None else cost
 
 
 def offered_domains() -> tuple[str, ...]:
@@ -124,6 +150,28 @@ def domain_pattern() -> str:
 
 DOMAIN_DESCRIPTION = "an offered domain, or 'upload:<set id>' of an uploaded trajectory set"
 
+
+def _check_domain(value: str) -> str:
+    if not re.fullmatch(domain_pattern(), value):
+        raise ValueError(
+            f"`domain` must be one of {', '.join(offered_domains())} or 'upload:<set id>'; "
+            f"got {value!r}"
+        )
+    return value
+
+
+def _domain_schema(json_schema: dict[str, Any]) -> None:
+    json_schema["pattern"] = domain_pattern()
+
+
+DomainName = Annotated[
+    str,
+    Field(max_length=80, description=DOMAIN_DESCRIPTION, json_schema_extra=_domain_schema),
+    AfterValidator(_check_domain),
+]
+"""A request's ``domain``: a registered domain as the registry is when the request comes
+(a domain registered after import, or by a plugin, included), or an uploaded set."""
+
 GP_RULES = {
     "if": {"properties": {"reward": {"const": "gp"}}, "required": ["reward"]},
     "then": {
@@ -144,9 +192,7 @@ class SessionRequest(Strict):
         extra="forbid", strict=True, allow_inf_nan=False, json_schema_extra=GP_RULES
     )
 
-    domain: str = Field(
-        "driver", max_length=80, pattern=domain_pattern(), description=DOMAIN_DESCRIPTION
-    )
+    domain: DomainName = "driver"
     query_type: QueryType = "weak"
     acquisition: Acquisition = "information"
     max_queries: Integer = Field(20, ge=1, le=500)

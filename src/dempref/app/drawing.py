@@ -1,10 +1,11 @@
 """What the browser needs to draw a trajectory of a domain it draws itself.
 
-Driver, LDS and Lunar Lander are drawn in the browser from their states (the others
-are rendered on the server as strips of frames). :func:`drawn_player` gives the
-player's description of one trajectory: its size, frame rate and the states (Driver:
-with the other car's), or for Lunar Lander the scene and the poses replayed in the
-simulator, as the live teleoperation draws them.
+A domain whose :class:`~dempref.domains.base.Presentation` names a ``drawer`` is drawn
+in the browser from its states (Driver's road, LDS's state plots, Lunar Lander's
+scene; the others are rendered on the server as strips of frames).
+:func:`drawn_player` gives the player's description of one trajectory: its size, frame
+rate and the states (the road: with the other car's), or for the lander the scene and
+the poses replayed in the simulator, as the live teleoperation draws them.
 """
 
 from __future__ import annotations
@@ -13,26 +14,25 @@ from typing import Any
 
 import numpy as np
 
-DRAWN_SIZE = {"driver": (280, 350), "lds": (440, 400), "lunar_lander": (440, 330)}
-"""Canvas size of the domains the browser draws itself (:mod:`static/app.js`)."""
 
-
-def drawn_player(name: str, domain: Any, trajectory: Any) -> dict[str, Any]:
-    """The drawn player of ``trajectory`` of domain ``name`` (``domain`` its object)."""
-    width, height = DRAWN_SIZE[name]
+def drawn_player(domain: Any, trajectory: Any) -> dict[str, Any]:
+    """The drawn player of ``trajectory`` of ``domain``, whose presentation names its
+    drawer (:attr:`~dempref.domains.base.Presentation.drawer`)."""
+    presentation = type(domain).presentation
+    width, height = presentation.drawn_size
     meta: dict[str, Any] = {
         "kind": "drawn",
-        "drawer": name,
+        "drawer": presentation.drawer,
         "frame_width": width,
         "frame_height": height,
         "fps": 1.0 / domain.dt,
     }
     states = np.asarray(trajectory.states)
-    if name == "lunar_lander":
+    if presentation.drawer == "lander":
         meta.update(_lander_replay(domain, trajectory))
     else:
         meta["states"] = states.tolist()
-        if name == "driver":
+        if presentation.drawer == "road":  # with the other car
             meta["other_states"] = np.asarray(trajectory.extra["other_states"]).tolist()
     meta["n_frames"] = len(meta.get("poses", meta.get("states")))
     return meta

@@ -8,9 +8,12 @@ Two kinds of player (:meth:`Players.player`):
   is rendered on the server, and the page can put both options of a question
   on one scale.
 * ``"strip"``: frames rendered on the server (Tosser, Fetch: MuJoCo on the GL
-  thread) at a size and rate suited to the web (:data:`STRIP_OPTIONS`), sent
-  as one JPEG grid (:mod:`dempref.media`). Uploaded sets' strips were made
-  when they were uploaded.
+  thread) at a size and rate suited to the web (the render options of the
+  domain's :class:`~dempref.domains.base.Presentation`), sent as one JPEG grid
+  (:mod:`dempref.media`). Uploaded sets' strips were made when they were
+  uploaded.
+
+Which kind a domain gets is what its presentation declares (a ``drawer``, or none).
 
 Renders are deduplicated: a key (``t<i>`` a trajectory of the query set,
 ``d<k>`` a demonstration, ``r<n>`` the robot's choice) rendered or being
@@ -39,9 +42,10 @@ from typing import Any
 import numpy as np
 
 from dempref import media
-from dempref.app.drawing import DRAWN_SIZE, drawn_player
+from dempref.app.drawing import drawn_player
 from dempref.app.errors import NotFound as MediaMissing
 from dempref.app.errors import Unavailable as MediaUnavailable
+from dempref.app.facts import domain_facts
 from dempref.app.resources import UPLOAD_PREFIX, Resources
 from dempref.domains.base import Notable
 from dempref.domains.rendering import (
@@ -52,16 +56,6 @@ from dempref.domains.rendering import (
     render_ticket,
 )
 from dempref.errors import DemprefError
-
-STRIP_OPTIONS: dict[str, dict[str, Any]] = {
-    # 320 x 240 at 15 frames per second without shadows and reflections: a Tosser clip
-    # (31 frames) renders in about 0.4 s on one software-GL core here, against 2.9 s for
-    # 59 frames at 640 x 480 with them.
-    "tosser": {"width": 320, "height": 240, "fps": 15, "shadows": False, "reflections": False},
-    "fetch": {"width": 320, "height": 240, "fps": 15, "shadows": False, "reflections": False},
-}
-"""``Domain.render`` options of the server-rendered domains, for the web."""
-
 
 MAX_DRAWN_CACHED = 512
 """Drawn players kept in memory (they are cheap to recompute)."""
@@ -181,7 +175,7 @@ class Players:
     @staticmethod
     def drawn(config: dict[str, Any]) -> bool:
         """Whether the browser draws this session's trajectories itself."""
-        return config["domain"] in DRAWN_SIZE
+        return domain_facts(config["domain"]).presentation.drawer is not None
 
     def player(self, session_id: str, key: str) -> dict[str, Any]:
         """What the browser's player needs to show ``key`` (``kind`` ``drawn`` or ``strip``)."""
@@ -200,7 +194,7 @@ class Players:
         name = config["domain"]
         domain = self.resources.domain(name)
         trajectory = self.trajectory(session_id, config, key)
-        meta = drawn_player(name, domain, trajectory)
+        meta = drawn_player(domain, trajectory)
         with self._lock:
             self._drawn[cache_key] = meta
             while len(self._drawn) > MAX_DRAWN_CACHED:
@@ -246,7 +240,7 @@ class Players:
         domain = self.resources.domain(name)
         trajectory = self.trajectory(session_id, config, key)
         try:
-            frames = domain.render(trajectory, **STRIP_OPTIONS.get(name, {}))
+            frames = domain.render(trajectory, **type(domain).presentation.render_options)
         except NotImplementedError:
             raise MediaMissing(f"domain {name!r} cannot draw its trajectories.") from None
         # Renderers may draw fewer frames than states (tosser): keep the real duration.

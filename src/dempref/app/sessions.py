@@ -219,13 +219,15 @@ class SessionManager:
         """The session's state: counts, current estimate, ``done``."""
         live = self.live(session_id)
         weights = live.learner.linear_weights()  # a GP reward: its samples' linear fits
-        mode = domain_facts(live.config["domain"]).teleoperation
+        facts = domain_facts(live.config["domain"])
+        mode = facts.teleoperation
         return {
             "id": session_id,
             "config": {k: v for k, v in live.config.items() if k != "seed"},
             "feature_names": self.resources.feature_names(live.config),
             "teleoperation": mode is not None,
             "teleop_mode": mode,
+            "live": facts.presentation.live,  # the page's live controls (static/teleop.js)
             "n_demonstrations": live.n_demonstrations,
             "n_answers": live.n_answers,
             "estimate": live.learner.estimate().tolist(),

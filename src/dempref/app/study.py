@@ -28,13 +28,12 @@ import numpy as np
 from pydantic import BeforeValidator, Field, StrictBool
 
 from dempref.app.config import (
-    DOMAIN_DESCRIPTION,
     Acquisition,
     DemoLikelihood,
+    DomainName,
     Integer,
     QueryType,
     Strict,
-    domain_pattern,
     integral,
 )
 from dempref.app.errors import Conflict, Forbidden, NotFound
@@ -70,9 +69,7 @@ class Algorithm(Strict):
 class StudyRequest(Strict):
     """A new study."""
 
-    domain: str = Field(
-        "driver", max_length=80, pattern=domain_pattern(), description=DOMAIN_DESCRIPTION
-    )
+    domain: DomainName = "driver"
     algorithms: list[Algorithm] = Field(min_length=1, max_length=6)
     questions_per_algorithm: Integer = Field(10, ge=1, le=100)
     password: str = Field(min_length=4, max_length=200)

@@ -140,8 +140,19 @@ class _FetchSim:
         pass
 
 
+SIMULATORS: dict[str, Callable[[Any], Any]] = {"lander": _LanderSim, "arm": _FetchSim}
+"""The live simulator of each kind a domain's presentation may name
+(:data:`dempref.domains.base.LIVE_SIMULATORS`; the page's half is ``static/teleop.js``)."""
+
+
 def _make_sim(name: str, domain: Domain) -> Any:
-    return _LanderSim(domain) if name == "lunar_lander" else _FetchSim(domain)
+    live = type(domain).presentation.live
+    if live not in SIMULATORS:
+        raise Conflict(
+            f"domain {name!r} declares no live teleoperation the app has (its presentation's "
+            f"`live` is {live!r}; the app has {', '.join(SIMULATORS)})."
+        )
+    return SIMULATORS[live](domain)
 
 
 class TeleopManager:

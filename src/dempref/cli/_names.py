@@ -11,6 +11,10 @@ listed here too).
 
 from __future__ import annotations
 
+import importlib
+import sys
+from collections.abc import Iterator
+
 # A light module (no NumPy): its one definition is imported, not written out.
 from dempref.parallel import BACKENDS  # noqa: F401 - offered to the parsers
 
@@ -89,3 +93,64 @@ DEFAULT_CHUNK_SIZE = 10_000
 
 DOMAINS = ("driver", "fetch", "fetch_test", "lds", "lunar_lander", "tosser")
 """``dempref.domains.names()``: the registered domains."""
+
+
+class Registered:
+    """An argparse ``choices`` of a live library registry (plugins included).
+
+    ``--help`` lists the built-in names written out here and the names of the plugins'
+    entry points, without importing the library. A value is checked when it is parsed,
+    against the registry itself (importing it then: the command is about to run), so a
+    name registered at run time, or by a plugin, is accepted as the library accepts it;
+    once the registry is imported, the names listed (in a parse error, say) are its own.
+
+    Args:
+        builtin: the built-in names (a mirror the startup test holds to the registry).
+        names: ``"module:attribute"`` of the library: the registry, or a function of
+            nothing returning its names now.
+        group: the entry-point group of the registry's plugins.
+        sort: list the names sorted (else in registration order).
+    """
+
+    def __init__(self, builtin: tuple[str, ...], names: str, group: str, *, sort: bool) -> None:
+        self.builtin = builtin
+        self.module, _, self.attribute = names.partition(":")
+        self.group = group
+        self.sort = sort
+
+    def _names(self, *, load: bool) -> tuple[str, ...]:
+        if load or self.module in sys.modules:
+            found = getattr(importlib.import_module(self.module), self.attribute)
+            return tuple(found() if callable(found) else found)
+        from importlib import metadata
+
+        plugins = [p.name for p in metadata.entry_points(group=self.group)]
+        return (*self.builtin, *(n for n in plugins if n not in self.builtin))
+
+    def __contains__(self, value: object) -> bool:
+        return value in self._names(load=True)
+
+    def __iter__(self) -> Iterator[str]:
+        names = self._names(load=False)
+        return iter(sorted(names) if self.sort else names)
+
+
+def acquisition_choices(*, sort: bool = True) -> Registered:
+    """``--acquisition``: :data:`STRATEGY_NAMES` and acquisitions registered since."""
+    return Registered(
+        STRATEGY_NAMES, "dempref.strategies:strategy_names", "dempref.acquisitions", sort=sort
+    )
+
+
+def choice_model_choices() -> Registered:
+    """``--query``: :data:`CHOICE_MODELS` and choice models registered since."""
+    return Registered(
+        CHOICE_MODELS, "dempref.choice:CHOICE_MODELS", "dempref.choice_models", sort=True
+    )
+
+
+def batch_method_choices() -> Registered:
+    """``--batch-method``: :data:`BATCH_METHODS` and batch methods registered since."""
+    return Registered(
+        BATCH_METHODS, "dempref.batch:BATCH_METHODS", "dempref.batch_methods", sort=True
+    )

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from dempref.cli._common import check_database, check_output_dir, database_errors
-from dempref.cli._names import STRATEGY_NAMES
+from dempref.cli._names import acquisition_choices
 from dempref.cli._ranges import ranged
 
 NAME = "ask"
@@ -31,7 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--session", default=None, metavar="ID", help="resume this session")
     parser.add_argument("--out", default="dempref-media", metavar="DIR", help="animation files")
     parser.add_argument("--query", choices=["weak", "strict"], default="weak")
-    parser.add_argument("--acquisition", choices=STRATEGY_NAMES, default="information")
+    parser.add_argument(
+        "--acquisition", choices=acquisition_choices(sort=False), default="information"
+    )
     parser.add_argument("--max-queries", type=ranged("max_queries"), default=20, metavar="N")
     parser.add_argument(
         "--cost", type=ranged("cost"), default=0.0, help="query cost epsilon (bits)"

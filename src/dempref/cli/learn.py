@@ -11,7 +11,7 @@ from dempref.cli._common import (
     reward_settings,
     write_json,
 )
-from dempref.cli._names import CHOICE_MODELS, DEMO_LIKELIHOODS, LEARNED
+from dempref.cli._names import DEMO_LIKELIHOODS, LEARNED, choice_model_choices
 from dempref.cli._ranges import ranged, ranged_list
 from dempref.errors import InputError
 
@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--query",
-        choices=sorted(CHOICE_MODELS),
+        choices=choice_model_choices(),
         default=None,
         help="choice model of the answers (default: the file's)",
     )

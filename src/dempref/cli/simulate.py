@@ -16,14 +16,14 @@ from dempref.cli._common import (
     write_json,
 )
 from dempref.cli._names import (
-    BATCH_METHODS,
-    CHOICE_MODELS,
     COSTS,
     DEFAULT_BETA,
     DEFAULT_MAX_TUPLES,
     DEMO_LIKELIHOODS,
     DEMO_SOURCES,
-    STRATEGY_NAMES,
+    acquisition_choices,
+    batch_method_choices,
+    choice_model_choices,
     describe_beta_demo,
 )
 from dempref.cli._ranges import ranged, ranged_list
@@ -108,15 +108,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     batch.add_argument(
         "--batch-method",
-        choices=sorted(BATCH_METHODS),
+        choices=batch_method_choices(),
         default="greedy",
         help="how a batch is picked among the best candidates (default greedy)",
     )
     add_reward_arguments(parser)
-    parser.add_argument("--acquisition", choices=sorted(STRATEGY_NAMES), default="information")
+    parser.add_argument("--acquisition", choices=acquisition_choices(), default="information")
     parser.add_argument(
         "--query",
-        choices=sorted(CHOICE_MODELS),
+        choices=choice_model_choices(),
         default="weak",
         help="strict (pick one), weak (with About Equal) or rank (full ranking); default weak",
     )

@@ -24,6 +24,7 @@ import numpy as np
 
 from dempref._checks import as_float_array
 from dempref.errors import InputError
+from dempref.registry import Registry
 from dempref.seeding import RngLike, as_generator
 
 
@@ -115,6 +116,62 @@ class FeatureWords:
     reading: Reading | None = None
 
 
+DRAWERS = ("road", "state-plots", "lander")
+"""The drawings the web page has (``static/app.js``, ``DRAWERS``): Driver's road with the
+other car, LDS's state plots, Lunar Lander's scene and poses."""
+
+LIVE_SIMULATORS = ("lander", "arm")
+"""The live teleoperations the app has, each a server-side simulator
+(``dempref.app.teleop``) and the page's key bindings and drawing (``static/teleop.js``):
+a Box2D lander, a MuJoCo arm's gripper."""
+
+
+@dataclass(frozen=True)
+class Presentation:
+    """How the web app shows a domain's trajectories and lets a person demonstrate on it.
+
+    A domain declares it as its class attribute :attr:`Domain.presentation`; the app
+    reads it there and keys nothing on a domain's name.
+
+    Attributes:
+        drawer: the page's drawing of a trajectory from its states (one of
+            :data:`DRAWERS`), or ``None``: the server renders frames
+            (:meth:`Domain.render`) and the page plays them as a strip.
+        drawn_size: ``(width, height)`` in CSS pixels of a drawn player's canvas.
+        render_options: keyword arguments of :meth:`Domain.render` for the web's strips
+            (frame size, frame rate, camera, shadows).
+        live: the live teleoperation of a domain with ``teleoperation = "server"``
+            (one of :data:`LIVE_SIMULATORS`), or ``None``.
+        default_cost: epsilon (bits) of a question's constant cost a session starts
+            with, by reward model (``"linear"``, ``"gp"``), as tuned by ``dempref
+            experiment app-cost`` / ``stopping-constant``; ``None`` (or a reward it
+            does not name): not tuned, and the app says so and asks with no cost.
+    """
+
+    drawer: str | None = None
+    drawn_size: tuple[int, int] | None = None
+    render_options: Mapping[str, Any] = field(default_factory=dict)
+    live: str | None = None
+    default_cost: Mapping[str, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.drawer is not None and self.drawer not in DRAWERS:
+            raise InputError(
+                f"`drawer` must be one of {', '.join(DRAWERS)} or None (frames rendered on "
+                f"the server); got {self.drawer!r}."
+            )
+        if self.drawer is not None and self.drawn_size is None:
+            raise InputError(f"a domain drawn by the page ({self.drawer!r}) needs `drawn_size`.")
+        if self.live is not None and self.live not in LIVE_SIMULATORS:
+            raise InputError(
+                f"`live` must be one of {', '.join(LIVE_SIMULATORS)} or None; got {self.live!r}."
+            )
+
+    def cost(self, reward: str) -> float | None:
+        """The tuned default cost with ``reward``, or ``None`` (not tuned)."""
+        return None if self.default_cost is None else self.default_cost.get(reward)
+
+
 class Domain(ABC):
     """A simulation domain; subclasses set the class attributes below.
 
@@ -162,6 +219,9 @@ class Domain(ABC):
         authors_queries: how the authors' code made this domain's queries:
             ``"optimized"`` (continuous optimization), ``"random"`` (uniformly
             random trajectories), or None (see :mod:`dempref.authors`).
+        presentation: how the web app shows the domain (:class:`Presentation`: the
+            page's drawing or server-rendered frames, live teleoperation, the default
+            cost of a question); the default: rendered frames, not tuned.
     """
 
     name: ClassVar[str]
@@ -185,6 +245,7 @@ class Domain(ABC):
     authors_demos: ClassVar[Literal["copies", "independent", "single"] | None] = None
     authors_demo_note: ClassVar[str] = ""
     authors_queries: ClassVar[Literal["optimized", "random"] | None] = None
+    presentation: ClassVar[Presentation] = Presentation()
 
     @property
     def key(self) -> str:
@@ -348,7 +409,24 @@ class Domain(ABC):
         """Release simulators and renderers (no-op by default)."""
 
 
-_REGISTRY: dict[str, Callable[..., Domain]] = {}
+def _check_factory(key: str, factory: Any) -> None:
+    if not callable(factory):
+        raise InputError(
+            f"domain {key!r} must be registered with a Domain class or a function that "
+            f"returns a Domain; got {factory!r}."
+        )
+    _, features = split_key(key)
+    if features not in FEATURE_MAPS:
+        raise InputError(f"`features` must be one of {', '.join(FEATURE_MAPS)}; got {features!r}.")
+
+
+DOMAINS: Registry[Callable[..., Domain]] = Registry(
+    "domain", argument="domain", group="dempref.domains", check=_check_factory
+)
+"""Domain factories by registry key (a domain's name, or ``"{name}@{features}"`` for a
+feature-map variant): a live :class:`~dempref.registry.Registry`. A plugin registers a
+domain with :func:`register`, or through the entry-point group ``dempref.domains`` (the
+entry point's name is the domain's, its object a :class:`Domain` class or factory)."""
 
 FEATURE_MAPS = ("default", "paper")
 """The feature maps a domain may have: ours (``"default"``) and the one of the authors'
@@ -378,21 +456,21 @@ def register(name: str, factory: Callable[..., Domain], *, features: str = "defa
         raise InputError(f"`features` must be one of {', '.join(FEATURE_MAPS)}; got {features!r}.")
     if KEY_SEPARATOR in name:
         raise InputError(f"a domain name must not contain {KEY_SEPARATOR!r}; got {name!r}.")
-    _REGISTRY[domain_key(name, features)] = factory
+    DOMAINS.register(domain_key(name, features), factory, replace=True)
 
 
 def names(*, registration_order: bool = False) -> list[str]:
     """Names of the registered domains, sorted (or in the order they were registered).
 
     Feature-map variants are not listed (see :func:`feature_maps`)."""
-    found = [key for key in _REGISTRY if KEY_SEPARATOR not in key]
+    found = [key for key in DOMAINS if KEY_SEPARATOR not in key]
     return found if registration_order else sorted(found)
 
 
 def feature_maps(name: str) -> list[str]:
     """The feature maps domain ``name`` has, ``"default"`` first."""
     _check_name(name)
-    return [f for f in FEATURE_MAPS if domain_key(name, f) in _REGISTRY]
+    return [f for f in FEATURE_MAPS if domain_key(name, f) in DOMAINS]
 
 
 def resolve_key(name: str, features: str | None = None) -> str:
@@ -413,7 +491,7 @@ def resolve_key(name: str, features: str | None = None) -> str:
         raise InputError(f"`features` must be one of {', '.join(FEATURE_MAPS)}; got {chosen!r}.")
     _check_name(base)
     key = domain_key(base, chosen)
-    if key not in _REGISTRY:
+    if key not in DOMAINS:
         raise InputError(
             f"domain {base!r} has no {chosen!r} feature map; it has "
             f"{', '.join(feature_maps(base))}. See docs/domains.md for which domains have "
@@ -423,7 +501,7 @@ def resolve_key(name: str, features: str | None = None) -> str:
 
 
 def _check_name(name: str) -> None:
-    if name not in _REGISTRY:
+    if name not in DOMAINS:
         raise InputError(f"unknown domain {name!r}; expected one of {', '.join(names())}.")
 
 
@@ -436,7 +514,7 @@ def domain_class(name: str, *, features: str | None = None) -> type[Domain]:
     class registered as its own factory is returned as is; any other factory is
     called once to see the class of what it makes.
     """
-    factory = _REGISTRY[resolve_key(name, features)]
+    factory = DOMAINS[resolve_key(name, features)]
     if isinstance(factory, type) and issubclass(factory, Domain):
         return factory
     load = getattr(factory, "domain_class", None)
@@ -474,4 +552,4 @@ def make(name: str, *, features: str | None = None, **kwargs: Any) -> Domain:
                     f"domain {key!r} takes no argument {', '.join(map(repr, unknown))}; "
                     + (f"it takes {', '.join(accepted)}." if accepted else "it takes none.")
                 )
-    return _REGISTRY[key](**kwargs)
+    return DOMAINS[key](**kwargs)

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.domains.base import Domain, Notable, Reading, Trajectory
+from dempref.domains.base import Domain, Notable, Presentation, Reading, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
 
 # Car model (x, y, θ, v): unicycle with friction, explicit Euler.
@@ -169,6 +169,12 @@ class Driver(Domain):
 
     name = "driver"
     title = "Driver: a car on a highway"
+    presentation = Presentation(
+        drawer="road",  # static/app.js draws the road and both cars from the states
+        drawn_size=(280, 350),
+        # the app's tuned epsilons (dempref.app.config.default_cost says how they were tuned)
+        default_cost={"linear": 0.2725, "gp": 0.2665},
+    )
     feature_names = ("lane", "speed", "heading", "collision")
     horizon = 50
     dt = DT

@@ -12,7 +12,7 @@ import numpy as np
 
 from dempref._checks import as_float_array, check_positive_int
 from dempref.domains._mujoco import OffscreenRenderer, frame_stride, mujoco
-from dempref.domains.base import Domain, Notable, Reading, Trajectory
+from dempref.domains.base import Domain, Notable, Presentation, Reading, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
 
 # ----- Gymnasium-Robotics' FetchReach, reproduced step for step -----------------------------
@@ -308,6 +308,18 @@ class Fetch(Domain):
 
     name = "fetch"
     title = "Fetch: an arm reaching past a box"
+    presentation = Presentation(
+        render_options={
+            "width": 320,
+            "height": 240,
+            "fps": 15,
+            "shadows": False,
+            "reflections": False,
+        },
+        live="arm",
+        # the app's tuned epsilons (dempref.app.config.default_cost says how they were tuned)
+        default_cost={"linear": 0.1568, "gp": 0.1953},
+    )
     smooth = False  # contact physics / early episode ends: optimize gradient-free
     feature_names = ("goal", "table", "obstacle")
     horizon = HORIZON

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.domains.base import Domain, Reading, Trajectory
+from dempref.domains.base import Domain, Presentation, Reading, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
 
 # Dimensionless system: one "step" is the unit of time.
@@ -62,6 +62,12 @@ class LDS(Domain):
 
     name = "lds"
     title = "LDS: three linear systems"
+    presentation = Presentation(
+        drawer="state-plots",  # static/lds.js plots the states
+        drawn_size=(440, 400),
+        # the app's tuned epsilons (dempref.app.config.default_cost says how they were tuned)
+        default_cost={"linear": 0.3089, "gp": 0.2444},
+    )
     feature_names = ("speed1", "dist1", "speed2", "dist2", "speed3", "dist3")
     horizon = 25
     dt = 0.2  # s per step, only the pace of display: the system itself is dimensionless

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dempref.domains.base import Notable, Reading, Trajectory
+from dempref.domains.base import Notable, Presentation, Reading, Trajectory
 from dempref.domains.gym_adapter import GymDomain
 
 ENV_ID = "LunarLander-v3"
@@ -112,6 +112,13 @@ class LunarLander(GymDomain):
 
     name = "lunar_lander"
     title = "Lunar Lander"
+    presentation = Presentation(
+        drawer="lander",  # the page draws the poses replayed on the server
+        drawn_size=(440, 330),
+        live="lander",
+        # the app's tuned epsilons (dempref.app.config.default_cost says how they were tuned)
+        default_cost={"linear": 0.1759, "gp": 0.2398},
+    )
     feature_names = FEATURE_NAMES
     horizon = 150
     dt = 0.02  # s per step (Gymnasium's 50 FPS)

@@ -4,17 +4,15 @@ from pathlib import Path
 
 from fastapi import APIRouter
 from fastapi.responses import FileResponse, Response
-from pydantic import Field
 
 from dempref.app.config import (
     ACQUISITION_NAMES,
-    DEFAULT_COSTS,
-    DOMAIN_DESCRIPTION,
     QUERY_TYPES,
     REWARDS,
+    DomainName,
     Strict,
+    cost_is_tuned,
     default_cost,
-    domain_pattern,
     offered_domains,
 )
 from dempref.app.facts import domain_facts
@@ -28,9 +26,7 @@ STATIC = Path(__file__).resolve().parents[1] / "static"
 class PreparationRequest(Strict):
     """The query set a session would use, to build before the session starts."""
 
-    domain: str = Field(
-        "driver", max_length=80, pattern=domain_pattern(), description=DOMAIN_DESCRIPTION
-    )
+    domain: DomainName = "driver"
 
 
 def teleoperated_domains() -> list[str]:
@@ -59,7 +55,8 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
     @routes.get("/api/domains", tags=["domains"])
     def domains() -> dict:
         """The domains a session can use, the default first, with each one's default cost
-        of a question and whether its query set is built; and the ways of choosing
+        of a question (``untuned_costs``: the domains that declare none, whose sessions
+        start with no cost) and whether its query set is built; and the ways of choosing
         questions, the question types and the reward models a session can use (the
         library's)."""
         listed = sorted(manager.domains, key=lambda n: (n != default_domain, n))
@@ -74,8 +71,11 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
             "titles": {name: domain_facts(name).title or name for name in listed},
             "default_costs": {name: default_cost(name) for name in listed},
             "default_costs_by_reward": {
-                reward: {name: default_cost(name, reward) for name in listed}
-                for reward in DEFAULT_COSTS
+                reward: {name: default_cost(name, reward) for name in listed} for reward in REWARDS
+            },
+            "untuned_costs": {
+                reward: [name for name in listed if not cost_is_tuned(name, reward)]
+                for reward in REWARDS
             },
             "ready": ready,
             "acquisitions": list(ACQUISITION_NAMES),

@@ -78,19 +78,19 @@ function markPlayable(what) {
 
 // ----- synchronized animation players -----------------------------------------------------
 // An animation is either a JPEG strip of frames in a grid (media.py), or drawn here from the
-// trajectory's states (players.py: Driver, LDS, Lunar Lander). Every player of a group
-// shows the frame of the same clock, so options play, pause and replay together; LDS
-// options share one y scale per subsystem.
+// trajectory's states by the drawer its domain's presentation names (players.py: the road,
+// the state plots, the lander). Every player of a group shows the frame of the same clock,
+// so options play, pause and replay together; state plots share one y scale per subsystem.
+// `min`: the narrowest (CSS px) a drawn player may be squeezed to beside another one.
 const DRAWERS = {
-  driver: (ctx, m, i) => Driver.draw(ctx, m.states[i], m.other_states[i], i),
-  lds: (ctx, m, i, group) => LDSPlot.draw(ctx, m, i, group.ldsScales()),
-  lunar_lander: (ctx, m, i) => Live.lunar_lander.draw(ctx, m.scene, m.poses[i], m.actions[i - 1], i, m.horizon),
+  road: { min: 140, draw: (ctx, m, i) => Driver.draw(ctx, m.states[i], m.other_states[i], i) },
+  "state-plots": { min: 290, sharedScales: true, draw: (ctx, m, i, group) => LDSPlot.draw(ctx, m, i, group.ldsScales()) },
+  lander: { min: 290, draw: (ctx, m, i) => Live.lander.draw(ctx, m.scene, m.poses[i], m.actions[i - 1], i, m.horizon) },
 };
 
 // Display width (CSS px) and the narrowest a player may be squeezed to beside another one.
 function displaySize(meta) {
-  if (meta.kind === "drawn" && meta.drawer === "driver") return { width: meta.frame_width, min: 140 };
-  if (meta.kind === "drawn") return { width: meta.frame_width, min: 290 };
+  if (meta.kind === "drawn") return { width: meta.frame_width, min: DRAWERS[meta.drawer].min };
   return { width: Math.min(440, Math.round(meta.frame_width * 1.35)), min: 290 };
 }
 
@@ -159,7 +159,7 @@ class PlayerGroup {
   }
 
   ldsScales() {
-    if (!this.scales) this.scales = LDSPlot.scales(this.players.filter((p) => p.meta.drawer === "lds").map((p) => p.meta));
+    if (!this.scales) this.scales = LDSPlot.scales(this.players.filter((p) => p.meta.kind === "drawn" && DRAWERS[p.meta.drawer].sharedScales).map((p) => p.meta));
     return this.scales;
   }
 
@@ -173,7 +173,7 @@ class PlayerGroup {
       const i = Math.max(0, Math.min(m.n_frames - 1, Math.floor(this.t * m.fps)));
       const ctx = p.canvas.getContext("2d");
       if (m.kind === "drawn") {
-        DRAWERS[m.drawer](ctx, m, i, this);
+        DRAWERS[m.drawer].draw(ctx, m, i, this);
         continue;
       }
       const sx = (i % m.columns) * m.frame_width;
@@ -314,10 +314,15 @@ async function startPage() {
   const acquisition = h("select", { name: "acquisition" },
     offered.acquisitions.map((a) => h("option", { value: a, selected: a === "information" }, acquisitionWords[a] ?? a)));
   const cost = h("input", { name: "cost", type: "number", min: "0", max: "5", step: "any", value: String(costsByReward.linear[fallback] ?? 0) });
-  // Each robot's default cost, tuned for each reward model; set when either changes.
+  // Each robot's default cost, tuned for each reward model; set when either changes. A
+  // robot with no tuned cost starts with none, and the page says so.
+  const untuned = offered.untuned_costs || {};
+  const costNote = h("span", { "data-testid": "cost-untuned" });
   const defaultCost = () => {
     const costs = costsByReward[reward.value] ?? costsByReward.linear;
     if (domain.value in costs) cost.value = String(costs[domain.value]);
+    const notTuned = (untuned[reward.value] ?? untuned.linear ?? []).includes(domain.value);
+    costNote.textContent = notTuned ? " No cost is tuned for this robot: it starts with none, so it asks until the limit unless you set one." : "";
   };
   domain.onchange = defaultCost;
   const costKind = h("select", { name: "cost_kind" },
@@ -333,6 +338,7 @@ async function startPage() {
     costKind.disabled = gp;
     defaultCost();
   };
+  defaultCost(); // the default robot's note
   const maxQueries = h("input", { name: "max_queries", type: "number", min: "1", max: "500", value: "20" });
   const start = h("button", { type: "submit", "data-testid": "start" }, "Start");
   const preparing = h("div", { class: "preparing", "data-testid": "preparing", hidden: true });
@@ -343,7 +349,7 @@ async function startPage() {
     field("Questions", queryType),
     field("How questions are chosen", acquisition),
     field("What the robot learns", reward, "A Gaussian process can learn preferences such as \u201ca speed inside a band\u201d that no weight per feature can express; it needs more questions."),
-    field("Cost of a question (bits)", cost, "The robot stops when it expects to learn less than this from the next question (information gain only). Each robot's default is tuned so that a typical session stops before the limit."),
+    field("Cost of a question (bits)", cost, ["The robot stops when it expects to learn less than this from the next question (information gain only). Each robot's default is tuned so that a typical session stops before the limit.", costNote]),
     field("Cost kind", costKind),
     field("At most this many questions", maxQueries),
     start, preparing);
@@ -446,7 +452,7 @@ async function demoPage(id) {
   const root = page("demonstrate", "2 · Show the robot (optional)");
   const kept = h("p", { class: "kept", "data-testid": "kept" }, `Demonstrations kept: ${state.n_demonstrations}.`);
   const next = h("button", { "data-testid": "to-questions", onclick: () => (location.hash = `#/s/${id}/query`) }, "Continue to the questions →");
-  if (state.teleop_mode === "server" && Live[state.config.domain]) root.append(serverTeleop(id, kept, Live[state.config.domain]));
+  if (state.teleop_mode === "server" && Live[state.live]) root.append(serverTeleop(id, kept, Live[state.live]));
   else if (state.teleoperation) root.append(teleop(id, kept));
   else root.append(await gallery(id, state, kept));
   root.append(h("div", { class: "card row wrap" }, kept, next), resumeOffer(id));
@@ -624,7 +630,7 @@ function teleop(id, kept) {
 // Lunar Lander and Fetch: the server steps the simulator, the browser reads the keys at the
 // domain's time step, draws the poses and records one action per control step.
 function serverTeleop(id, kept, robot) {
-  const fetchArm = robot === Live.fetch;
+  const fetchArm = robot === Live.arm;
   const canvas = h("canvas", { width: fetchArm ? 640 : 600, height: fetchArm ? 320 : 450, class: "stage", "data-testid": "teleop-canvas" });
   const ctx = canvas.getContext("2d");
   const keys = new Set();

@@ -166,5 +166,6 @@ const Live = (() => {
     },
   };
 
-  return { lunar_lander: lander, fetch: fetchArm };
+  // By the `live` kind a domain's presentation names (dempref.domains.base.LIVE_SIMULATORS).
+  return { lander, arm: fetchArm };
 })();
