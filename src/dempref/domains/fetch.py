@@ -317,7 +317,7 @@ class Fetch(Domain):
             "reflections": False,
         },
         live="arm",
-        # the app's tuned epsilons (dempref.app.config.default_cost says how they were tuned)
+        # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
         default_cost={"linear": 0.1568, "gp": 0.1953},
     )
     smooth = False  # contact physics / early episode ends: optimize gradient-free

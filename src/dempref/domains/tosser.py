@@ -136,7 +136,7 @@ class Tosser(Domain):
             "shadows": False,
             "reflections": False,
         },
-        # the app's tuned epsilons (dempref.app.config.default_cost says how they were tuned)
+        # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
         default_cost={"linear": 0.0941, "gp": 0.2990},
     )
     smooth = False  # contact physics / early episode ends: optimize gradient-free
