@@ -94,6 +94,19 @@ def test_a_plugin_that_fails_to_load_or_is_no_entry_is_named(monkeypatch):
     registry = Registry("choice model", argument="query", group=group, check=_check_model)
     with pytest.raises(PluginError, match="plugin 'wrong' .* is not a choice model"):
         "wrong" in registry  # noqa: B015 - the lookup is the point
+    # a plugin may not take a name dempref has (or another plugin took)
+    taken = [metadata.EntryPoint("toy-logit", "plugin_toy:ToyLogit", group)]
+    monkeypatch.setattr(metadata, "entry_points", _entry_points(taken))
+
+    class Another(plugin_toy.ToyLogit):  # another model of the same name
+        pass
+
+    registry = Registry("choice model", argument="query", group=group, check=_check_model)
+    registry.register("toy-logit", Another)
+    with pytest.raises(PluginError, match="plugin 'toy-logit' .* registered already"):
+        registry.lookup("toy-logit")
+    with pytest.raises(PluginError):  # and says so again, not half loaded
+        registry.names()
 
 
 def test_the_registries_refuse_what_is_not_an_entry(toy):

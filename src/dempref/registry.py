@@ -70,6 +70,7 @@ class Registry(Mapping[str, T], Generic[T]):
         self._check = check
         self._entries: dict[str, T] = {}
         self._plugins_loaded = False
+        self._loading = False
         self._lock = threading.RLock()
 
     def __repr__(self) -> str:
@@ -111,37 +112,44 @@ class Registry(Mapping[str, T], Generic[T]):
         """
         if self._plugins_loaded:
             return
+        # Another thread waits here until the plugins are in; the loading thread itself
+        # (a plugin whose import looks a name up) passes, and sees the entries so far.
         with self._lock:
-            if self._plugins_loaded:
+            if self._plugins_loaded or self._loading:
                 return
-            self._plugins_loaded = True  # a plugin that looks names up does not recurse
-            for point in metadata.entry_points(group=self.group):
-                try:
-                    entry = point.load()
-                except Exception as exc:
-                    self._plugins_loaded = False
-                    raise PluginError(
-                        f"the {self.kind} plugin {point.name!r} (entry point {point.value!r} "
-                        f"of group {self.group!r}) failed to load: "
-                        f"{type(exc).__name__}: {exc}. Fix or uninstall the package that "
-                        "declares it."
-                    ) from exc
-                if point.name in self._entries:
-                    continue  # registered already (by the plugin's own import, or before)
-                try:
-                    self.register(point.name, entry)
-                except InputError as exc:
-                    self._plugins_loaded = False
-                    raise PluginError(
-                        f"the {self.kind} plugin {point.name!r} (entry point {point.value!r} "
-                        f"of group {self.group!r}) is not a {self.kind}: {exc}"
-                    ) from exc
+            self._loading = True
+            try:
+                self._load_entry_points()
+            finally:
+                self._loading = False
+            self._plugins_loaded = True  # not after a failure: the next lookup says it again
+
+    def _load_entry_points(self) -> None:
+        for point in metadata.entry_points(group=self.group):
+            try:
+                entry = point.load()
+            except Exception as exc:
+                raise PluginError(
+                    f"the {self.kind} plugin {point.name!r} (entry point {point.value!r} of "
+                    f"group {self.group!r}) failed to load: {type(exc).__name__}: {exc}. Fix "
+                    "or uninstall the package that declares it."
+                ) from exc
+            if self._entries.get(point.name) is entry:
+                continue  # its module registered it on import (or a caller did before)
+            try:
+                self.register(point.name, entry)
+            except InputError as exc:
+                raise PluginError(
+                    f"the {self.kind} plugin {point.name!r} (entry point {point.value!r} of "
+                    f"group {self.group!r}) is not a {self.kind}: {exc}"
+                ) from exc
 
     # ----- looking up ----------------------------------------------------------------------
     def names(self) -> tuple[str, ...]:
         """The registered names, in registration order (plugins last)."""
         self.load_plugins()
-        return tuple(self._entries)
+        with self._lock:
+            return tuple(self._entries)
 
     def get(self, name: str, default: Any = None) -> Any:  # type: ignore[override]
         """The entry ``name``, or ``default`` (a mapping's ``get``; see :meth:`lookup`)."""

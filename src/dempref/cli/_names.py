@@ -5,8 +5,10 @@ models, costs, ...) and a few of its defaults. The modules that hold them import
 NumPy and the rest of the engine, which took ``dempref --help`` several seconds
 on a busy machine; so the parsers read them from here, the commands import the
 library only when they run, and ``tests/test_cli_startup.py`` holds every value
-below to the library's own (a new acquisition, say, fails that test until it is
-listed here too).
+below to the library's own (a new built-in acquisition, say, fails that test until
+it is listed here too). The registries are live: :class:`Registered` checks a name
+against the library's registry when it is parsed, so a plugin's names (entry points,
+or registered at run time) are accepted without being listed here.
 """
 
 from __future__ import annotations
