@@ -1,5 +1,5 @@
-"""A plugin as a separate package would write it: a choice model, an acquisition and a
-domain dempref does not have, registered without editing dempref.
+"""A plugin as a separate package would write it: a choice model, an acquisition, a
+domain and a batch method dempref does not have, registered without editing dempref.
 
 :func:`register` adds them to the live registries (a plugin's own import would); the
 same objects are also reachable as entry points (``tests/test_plugins.py`` declares
@@ -14,6 +14,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dempref.acquisition import ACQUISITIONS, Acquisition
+from dempref.batch import BATCH_METHODS
 from dempref.choice import CHOICE_MODELS, rewards
 from dempref.domains import Domain, Trajectory
 from dempref.domains.base import DOMAINS, Presentation
@@ -22,6 +23,7 @@ from dempref.errors import InputError
 CHOICE = "toy-logit"
 ACQUISITION = "toy-entropy"
 DOMAIN = "toy_line"
+BATCH_METHOD = "toy-every-other"
 
 TOY_BETA_MAX = 3.0
 """The toy model's own bound of a learned ``beta`` (the built-in models declare 10)."""
@@ -78,6 +80,16 @@ def predictive_entropy(p: np.ndarray, log_p: np.ndarray | None = None) -> np.nda
 TOY_ENTROPY = Acquisition(ACQUISITION, predictive_entropy, supports_stopping=False)
 
 
+BATCH_CALLS: list[int] = []
+"""The batch size of every call of :func:`every_other` (a test reads that it ran)."""
+
+
+def every_other(distances: np.ndarray, values: np.ndarray, b: int, **_: Any) -> np.ndarray:
+    """Every other one of the best ``2 b`` candidates (they come best first)."""
+    BATCH_CALLS.append(b)
+    return np.arange(0, 2 * b, 2)
+
+
 class ToyLine(Domain):
     """A point on a line pushed by one control for 4 steps.
 
@@ -110,10 +122,11 @@ class ToyLine(Domain):
 
 
 def register() -> None:
-    """Add the toy model, acquisition and domain to dempref's registries."""
+    """Add the toy model, acquisition, domain and batch method to dempref's registries."""
     CHOICE_MODELS.register(CHOICE, ToyLogit)
     ACQUISITIONS.register(ACQUISITION, TOY_ENTROPY)
     DOMAINS.register(DOMAIN, ToyLine)
+    BATCH_METHODS.register(BATCH_METHOD, every_other)
 
 
 def unregister() -> None:
@@ -121,3 +134,4 @@ def unregister() -> None:
     CHOICE_MODELS.unregister(CHOICE)
     ACQUISITIONS.unregister(ACQUISITION)
     DOMAINS.unregister(DOMAIN)
+    BATCH_METHODS.unregister(BATCH_METHOD)

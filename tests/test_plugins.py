@@ -167,6 +167,26 @@ def test_simulate_in_python_asks_by_the_toy_acquisition_under_the_toy_model(toy,
     assert all(0.0 <= v <= 1.0 for v in result.objective)
 
 
+def test_a_toy_batch_method_picks_the_batches_in_python_and_by_the_cli(toy, tmp_path):
+    from dempref.cli import main
+    from dempref.learner_spec import LearnerSpec
+    from dempref.queries import QuerySet
+    from dempref.simulation import SimulationConfig, simulate
+
+    toy.BATCH_CALLS.clear()
+    query_set = QuerySet.from_queries(np.random.default_rng(0).standard_normal((400, 2, 3)))
+    spec = LearnerSpec(choice="strict", batch_size=2, batch_method=toy.BATCH_METHOD, n_samples=50)
+    result = simulate(query_set, SimulationConfig(learner=spec, n_queries=4), seed=0)
+    assert result.queries_asked == 4 and toy.BATCH_CALLS == [2, 2]  # two batches of two
+    path = tmp_path / "set.npz"
+    np.savez(path, queries=query_set.features)
+    toy.BATCH_CALLS.clear()
+    argv = ["simulate", "--features", str(path), "--query", "strict", "--batch-size", "2",
+            "--batch-method", toy.BATCH_METHOD, "--queries", "2", "--samples", "50",
+            "--quiet"]  # fmt: skip
+    assert main(argv) == 0 and toy.BATCH_CALLS == [2]
+
+
 def test_learn_relearns_a_toy_dataset_in_python_and_by_the_cli(toy, toy_set, tmp_path):
     from dempref.cli import main
     from dempref.datasets import read_dataset, write_dataset
