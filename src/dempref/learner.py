@@ -23,8 +23,6 @@ from dempref.acquisition import Acquisition
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
     BETA_DEMO_MAX,
-    BETA_MAX,
-    DELTA_MAX,
     DEMO_LIKELIHOODS,
     NORMALIZED_LIKELIHOODS,
     Belief,
@@ -184,7 +182,9 @@ class Learner:
             ``demo_normalizer`` is not given.
         learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``,
             ``"beta_demo"``).
-        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors.
+        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors;
+            ``None`` (``delta_max``, ``beta_max``): the bound the choice model declares
+            in its ``learnable`` (5 and 10 for the built-in models).
         sampler: sampler settings; default the reward's (Metropolis–Hastings
             :class:`~dempref.belief.SamplerSettings` for the linear reward,
             :data:`dempref.gp.GP_SAMPLER` for a GP reward).
@@ -213,8 +213,8 @@ class Learner:
         demo_normalizer: Any = None,
         demo_normalizer_size: int = DEFAULT_NORMALIZER_SIZE,
         learn: tuple[str, ...] = (),
-        delta_max: float = DELTA_MAX,
-        beta_max: float = BETA_MAX,
+        delta_max: float | None = None,
+        beta_max: float | None = None,
         beta_demo_max: float = BETA_DEMO_MAX,
         sampler: SamplerSettings | None = None,
         reward: GPReward | None = None,
