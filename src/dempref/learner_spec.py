@@ -328,7 +328,8 @@ def _gp(spec: LearnerSpec) -> bool:
 
 RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
     (
-        lambda s: "delta" in s.learn and s.choice != "weak",
+        # what a model can learn is its own declaration (ChoiceModel.learnable)
+        lambda s: "delta" in s.learn and "delta" not in CHOICE_MODELS[s.choice].learnable,
         "`learn` names 'delta', which only weak queries (with About Equal) have; "
         "use choice='weak' or drop 'delta' from `learn`.",
     ),
