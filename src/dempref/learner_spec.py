@@ -63,7 +63,12 @@ class Constraint:
     """What one field accepts, and what to tell a person who gave something else."""
 
     check: Callable[[Any], bool]
-    expected: str
+    expected: str | Callable[[], str]
+    """What it accepts in words; a function of nothing for a live registry's names."""
+
+    def describe(self) -> str:
+        """What the field accepts, in words (a registry's names as they are now)."""
+        return self.expected if isinstance(self.expected, str) else self.expected()
 
 
 def _number(low: float, high: float = math.inf, *, optional: bool = False) -> Constraint:
@@ -93,12 +98,12 @@ def _integer(low: int, *, optional: bool = False) -> Constraint:
 
 
 def _one_of(options: Any, *, optional: bool = False) -> Constraint:
-    names = sorted(options)
+    """One of ``options``, which may be a live registry: asked when a value is checked."""
 
     def check(value: Any) -> bool:
         return (value is None and optional) or (isinstance(value, str) and value in options)
 
-    return Constraint(check, "one of " + ", ".join(repr(n) for n in names))
+    return Constraint(check, lambda: "one of " + ", ".join(repr(n) for n in sorted(options)))
 
 
 def _flag() -> Constraint:
@@ -192,10 +197,7 @@ class LearnerSpec:
         for name, constraint in CONSTRAINTS.items():
             value = getattr(self, name)
             if not constraint.check(value):
-                expected = constraint.expected
-                if name == "reward":  # the live registry: a model registered later counts
-                    expected = "one of " + ", ".join(repr(n) for n in REWARDS)
-                raise InputError(f"`{name}` must be {expected}; got {value!r}.")
+                raise InputError(f"`{name}` must be {constraint.describe()}; got {value!r}.")
         for applies, message in RULES:
             if applies(self):
                 raise InputError(message)
@@ -276,7 +278,10 @@ def _positive() -> Constraint:
 
 
 CONSTRAINTS: dict[str, Constraint] = {
-    "reward": Constraint(lambda v: isinstance(v, str) and v in REWARDS, "a reward's name"),
+    "reward": Constraint(
+        lambda v: isinstance(v, str) and v in REWARDS,
+        lambda: "one of " + ", ".join(repr(n) for n in REWARDS),
+    ),
     "gp_kernel": _one_of(KERNELS),
     "gp_features": _even(2),
     "gp_lengthscale": Constraint(
@@ -361,7 +366,8 @@ def _reward_problem(spec: LearnerSpec) -> str | None:
 
 RULES: tuple[tuple[Callable[[LearnerSpec], bool], str], ...] = (
     (
-        lambda s: "delta" in s.learn and s.choice != "weak",
+        # what a model can learn is its own declaration (ChoiceModel.learnable)
+        lambda s: "delta" in s.learn and "delta" not in CHOICE_MODELS[s.choice].learnable,
         "`learn` names 'delta', which only weak queries (with About Equal) have; "
         "use choice='weak' or drop 'delta' from `learn`.",
     ),
