@@ -186,3 +186,48 @@ def test_cases_without_a_kernel_fall_back_or_say_why():
     )
     with pytest.raises(InputError, match="kernel"):
         select_query(pairs, Objective(samples, Weak(), information), kernel="fortran")
+
+
+WARM_UP_CHECK = """
+import json
+import numpy as np
+from dempref import kernels
+from dempref.acquisition import get_acquisition
+from dempref.belief import BeliefSamples
+from dempref.choice import Strict, Weak
+from dempref.objective import Objective
+from dempref.queries import QuerySet
+from dempref.search import select_query
+
+NAMES = ("strict_pair_scores", "strict_pair_scores_exact", "weak_pair_scores",
+         "weak_pair_scores_exact")
+assert kernels.warm_up()
+module = kernels._numba_kernels()
+warmed = {name: len(getattr(module, name).signatures) for name in NAMES}
+rng = np.random.default_rng(0)
+samples = BeliefSamples(rng.standard_normal((50, 3)))
+sets = [
+    QuerySet.from_features(rng.standard_normal((40, 3)), max_pairs=500, rng=1),
+    QuerySet.from_queries(rng.standard_normal((300, 2, 3))),
+]
+for query_set in sets:
+    for choice in (Strict(), Weak()):
+        for acquisition in ("information", "volume"):
+            select_query(query_set, Objective(samples, choice, get_acquisition(acquisition)))
+after = {name: len(getattr(module, name).signatures) for name in NAMES}
+print(json.dumps([warmed, after]))
+"""
+
+
+def test_warm_up_loads_every_kernel_a_search_then_uses():
+    # In a fresh process: the searches after the warm-up compile or load nothing more.
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", WARM_UP_CHECK], capture_output=True, text=True, check=True
+    )
+    warmed, after = json.loads(out.stdout.strip().splitlines()[-1])
+    assert all(count >= 1 for count in warmed.values()), warmed
+    assert after == warmed

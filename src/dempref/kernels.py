@@ -69,6 +69,36 @@ def numba_available() -> bool:
     return _numba_kernels() is not None
 
 
+def warm_up() -> bool:
+    """Load the fused kernels now, so that the first search of the process does not wait.
+
+    The first fused score of a process imports numba and loads every kernel's
+    compiled code (from numba's cache, or compiles it): seconds, which a server
+    spends while its first visitor chooses a robot rather than after. Each kernel
+    runs once on a two-query set with the argument types the search passes.
+
+    Returns:
+        Whether the kernels are available (without numba this does nothing).
+    """
+    module = _numba_kernels()
+    if module is None:
+        return False
+    from dempref.belief import BeliefSamples
+    from dempref.choice import Strict, Weak
+
+    trajectories = np.array([[0.0, 1.0], [1.0, 0.0], [0.5, 0.5], [1.0, 1.0]])
+    pairs = np.array([[0, 1], [2, 3]], dtype=np.int64)
+    samples = BeliefSamples(np.array([[0.6, 0.8], [0.8, 0.6]]))
+    for choice in (Strict(), Weak()):
+        belief = belief_params(samples, choice)
+        scorer = FusedScorer(
+            module, belief.weak, True, trajectories, pairs, belief.params, belief.params32
+        )
+        scorer.scan(0, len(pairs))
+        scorer.exact(np.arange(len(pairs)))
+    return True
+
+
 def fused_scorer(
     query_set: Any,
     samples: Any,

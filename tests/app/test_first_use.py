@@ -154,3 +154,14 @@ def test_serve_answers_while_the_default_robots_set_is_still_building(server_fac
     while "dempref serve: driver ready (" not in server.log.read_text():  # said on stderr
         assert time.monotonic() < deadline, server.log.read_text()
         time.sleep(0.2)
+
+
+def test_the_robot_choices_load_the_search_kernels_in_the_background(make_client):
+    client = make_client()
+    manager = client.app.state.manager
+    assert manager._warm_up is None  # nothing before a page asks
+    assert client.get("/api/domains").status_code == 200
+    started = manager._warm_up
+    assert started is not None and manager.warm_up() is started  # once per server
+    started.join(120)
+    assert not started.is_alive()

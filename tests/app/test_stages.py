@@ -30,6 +30,38 @@ def test_stages_of_the_default_server_and_of_small_ones():
     assert stages.query_stages(100_000, 50) == [{"trajectories": 100, "queries": 4950}]
 
 
+def test_a_slow_simulator_starts_on_fewer_tries_sized_by_its_rollout_time():
+    assert stages.first_trajectories(None) == stages.FIRST_TRAJECTORIES == 200
+    assert stages.first_trajectories(0.001) == 200  # fast rollouts: the usual first stage
+    assert stages.first_trajectories(0.05) == 60  # 3 s of simulation at 50 ms a try
+    assert stages.first_trajectories(10.0) == stages.MIN_FIRST_TRAJECTORIES
+    assert stages.query_stages(100_000, 2000, rollout_seconds=0.05) == [
+        {"trajectories": 60, "queries": 1770},
+        {"trajectories": 4000, "queries": 100_000},
+    ]
+    with pytest.raises(ValueError, match="`rollout_seconds` must be positive; got 0"):
+        stages.first_trajectories(0)
+
+
+def test_a_session_on_fetch_starts_on_the_stage_its_rollout_time_allows(tmp_path):
+    pytest.importorskip("mujoco")
+    from dempref.domains.fetch import Fetch
+    from dempref.domains.tosser import Tosser
+
+    assert Tosser.rollout_seconds is None and Fetch.rollout_seconds is not None
+    manager = SessionManager(Store(tmp_path / "a.sqlite"), cache_dir=tmp_path / "cache")
+    try:  # the server's default sizes (nothing is built)
+        fetch = manager.check_config({"domain": "fetch"})["stages"]
+        tosser = manager.check_config({"domain": "tosser"})["stages"]
+    finally:
+        manager.close()
+        manager.store.close()
+    n_first = stages.first_trajectories(Fetch.rollout_seconds)
+    assert fetch[0] == {"trajectories": n_first, "queries": comb(n_first, 2)} and n_first < 100
+    assert tosser[0] == {"trajectories": 200, "queries": 19_900}
+    assert fetch[1] == tosser[1] == {"trajectories": 4000, "queries": 100_000}
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 10**12))
 def test_colex_pairs_invert_the_colexicographic_position(k):

@@ -259,7 +259,11 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
         # A simulator's candidates grow in stages: a session starts on the first
         # (dempref.app.resources). Sessions stored before stages have one set of
         # n_queries independent queries, and keep it.
-        config["stages"] = query_stages(offer.n_queries, offer.sim_queries)
+        config["stages"] = query_stages(
+            offer.n_queries,
+            offer.sim_queries,
+            rollout_seconds=domain_facts(domain).rollout_seconds,
+        )
         config["n_queries"] = config["stages"][-1]["queries"]
     config.setdefault("query_seed", offer.query_seed)
     config.setdefault("seed", secrets.randbelow(2**31))

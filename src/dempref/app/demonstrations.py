@@ -141,8 +141,7 @@ class Demonstrations:
         rng = np.random.default_rng([live.config["seed"], 1_000_000 + live.n_demonstrations])
         picks = rng.choice(len(features), size=min(n, len(features)), replace=False)
         names = self.resources.feature_names(live.config)
-        for i in picks:
-            self.players.prerender(session_id, live.config, f"t{int(i)}")
+        self.players.show(session_id, live.config, [f"t{int(i)}" for i in picks])
         return {
             "trajectories": [
                 {

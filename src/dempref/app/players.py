@@ -66,6 +66,9 @@ STRIP_OPTIONS: dict[str, dict[str, Any]] = {
 MAX_DRAWN_CACHED = 512
 """Drawn players kept in memory (they are cheap to recompute)."""
 
+MAX_SHOWN = 1024
+"""Sessions whose page's media :meth:`Players.show` remembers (the most recent ones)."""
+
 
 def media_owner(session_id: str, config: dict[str, Any], key: str) -> str:
     """Under which name ``key``'s media are stored: a trajectory ``t<i>`` of a generated
@@ -108,6 +111,7 @@ class Players:
         self._failures: dict[tuple[str, str], str] = {}
         self._drawn: OrderedDict[tuple[str, str], dict[str, Any]] = OrderedDict()
         self._notable: OrderedDict[tuple[str, str], list[Notable]] = OrderedDict()
+        self._shown: OrderedDict[str, set[tuple[str, str]]] = OrderedDict()
         self._pool = ThreadPoolExecutor(threads, thread_name_prefix="dempref-render")
 
     def close(self) -> None:
@@ -317,6 +321,26 @@ class Players:
         if not self.enabled or config["domain"].startswith(UPLOAD_PREFIX):
             return
         self._pool.submit(self._ahead, session_id, config, key, FOREGROUND)
+
+    def show(self, session_id: str, config: dict[str, Any], keys: list[str]) -> None:
+        """The session's page shows ``keys`` now (a gallery, a question's options): start
+        making their players in the foreground (:meth:`prerender`), and serve the renders
+        of what the page showed before, and no other session's page shows, after them
+        (someone who leaves the gallery for the first question waits for its options,
+        not for the gallery's tries)."""
+        names = {(media_owner(session_id, config, key), key) for key in keys}
+        with self._lock:
+            before = self._shown.pop(session_id, set())
+            self._shown[session_id] = names
+            while len(self._shown) > MAX_SHOWN:
+                self._shown.popitem(last=False)
+            elsewhere = set().union(*self._shown.values())
+            for name in before - elsewhere:
+                render = self._renders.get(name)
+                if render is not None:
+                    render.ticket.demote()
+        for key in keys:
+            self.prerender(session_id, config, key)
 
     def render_ahead(self, session_id: str, key: str) -> None:
         """Make ``key``'s player in this thread at background priority (speculation)."""

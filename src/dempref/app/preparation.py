@@ -1,7 +1,8 @@
 """The build of a session's query set, as the page shows it: stages and their progress.
 
 A simulator domain's candidates grow in stages (:func:`query_stages`): a first
-set of :data:`FIRST_TRAJECTORIES` trajectories with all their pairs, built in
+set of :data:`FIRST_TRAJECTORIES` trajectories (fewer for a domain whose
+rollouts are slow, :func:`first_trajectories`) with all their pairs, built in
 seconds, then the full set (:mod:`dempref.app.resources` builds them). A
 :class:`Preparation` holds each :class:`Stage`'s progress, as the generator
 reports it, and the futures that resolve to their sets.
@@ -14,25 +15,48 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any
 
-from dempref.errors import DemprefError
+from dempref.errors import DemprefError, InputError
 
 FIRST_TRAJECTORIES = 200
-"""Trajectories of a simulator domain's first stage: 19,900 candidate pairs, simulated in
-about 1 s (Lunar Lander, Tosser) to 4 s (Fetch) on an idle 2-core machine."""
+"""Trajectories of a simulator domain's first stage at most: 19,900 candidate pairs,
+simulated in about 1 s (Lunar Lander, Tosser) on an idle 2-core machine."""
+
+FIRST_STAGE_SECONDS = 3.0
+"""Seconds of simulation a slow domain's first stage is sized for, at its
+``Domain.rollout_seconds`` (Fetch: 60 trajectories, 1,770 pairs, in which each two
+features still point opposite ways in 35 to 45 % of the pairs)."""
+
+MIN_FIRST_TRAJECTORIES = 40
+"""Trajectories of a first stage at least (780 pairs), however slow the rollouts."""
 
 
-def query_stages(n_queries: int, sim_queries: int) -> list[dict[str, int]]:
+def first_trajectories(rollout_seconds: float | None = None) -> int:
+    """Trajectories of a first stage: :data:`FIRST_TRAJECTORIES`, or as many as take
+    :data:`FIRST_STAGE_SECONDS` at ``rollout_seconds`` each (at least
+    :data:`MIN_FIRST_TRAJECTORIES`)."""
+    if rollout_seconds is None:
+        return FIRST_TRAJECTORIES
+    if not rollout_seconds > 0:
+        raise InputError(f"`rollout_seconds` must be positive; got {rollout_seconds!r}.")
+    fitting = int(FIRST_STAGE_SECONDS / rollout_seconds)
+    return max(MIN_FIRST_TRAJECTORIES, min(FIRST_TRAJECTORIES, fitting))
+
+
+def query_stages(
+    n_queries: int, sim_queries: int, *, rollout_seconds: float | None = None
+) -> list[dict[str, int]]:
     """The stages of a simulator domain's candidates: ``{"trajectories", "queries"}`` each.
 
     The full set has ``2 * sim_queries`` trajectories (as many rollouts as
     ``sim_queries`` independent queries) and at most ``n_queries`` of their pairs;
-    the first stage has the first :data:`FIRST_TRAJECTORIES` of them (fewer when
-    all their pairs would exceed ``n_queries``) with all their pairs. There is no
-    second stage when it would add no candidate.
+    the first stage has the first :func:`first_trajectories` of them (by the
+    domain's ``rollout_seconds``; fewer when all their pairs would exceed
+    ``n_queries``) with all their pairs. There is no second stage when it would
+    add no candidate.
     """
     n_full = max(2, 2 * int(sim_queries))
     n_pairs = min(int(n_queries), n_full * (n_full - 1) // 2)
-    n_first = min(FIRST_TRAJECTORIES, n_full)
+    n_first = min(first_trajectories(rollout_seconds), n_full)
     while n_first > 2 and n_first * (n_first - 1) // 2 > n_pairs:
         n_first -= 1
     first = n_first * (n_first - 1) // 2

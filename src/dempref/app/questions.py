@@ -145,8 +145,7 @@ class Questions:
             pending = stored
         else:  # the session moved on meanwhile; the caller refreshes and asks again
             pending["query_id"], pending["created"] = query_id, time.time()
-        for option in pending["options"]:
-            self.players.prerender(live.id, live.config, f"t{option}")
+        self.players.show(live.id, live.config, [f"t{option}" for option in pending["options"]])
         self.speculate(live, pending)
         return pending
 

@@ -25,10 +25,12 @@ from __future__ import annotations
 
 import functools
 import secrets
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from dempref import kernels
 from dempref._checks import check_positive_int
 from dempref.app.config import Offer, check_config, offered_domains
 from dempref.app.demonstrations import Demonstrations
@@ -134,6 +136,8 @@ class SessionManager:
         self.demonstrations = Demonstrations(
             store, self.resources, self.log, self.players, self.questions
         )
+        self._warm_up: threading.Thread | None = None
+        self._warm_up_lock = threading.Lock()
 
     @property
     def domains(self) -> tuple[str, ...]:
@@ -148,6 +152,19 @@ class SessionManager:
         self.resources.close()
 
     # ----- shared resources ------------------------------------------------------------------
+    def warm_up(self) -> threading.Thread:
+        """Load what a visitor's first question needs in a background thread, once: the
+        query search's kernels (:func:`dempref.kernels.warm_up`, seconds in a fresh
+        process). Called when a page shows the robots or a set is prepared, so that it
+        overlaps the choice of a robot and its first stage rather than following them."""
+        with self._warm_up_lock:
+            if self._warm_up is None:
+                self._warm_up = threading.Thread(
+                    target=kernels.warm_up, name="dempref-warm-up", daemon=True
+                )
+                self._warm_up.start()
+            return self._warm_up
+
     def domain(self, name: str) -> Domain:
         """The shared domain object ``name`` (rollouts under :meth:`domain_lock`)."""
         return self.resources.domain(name)

@@ -137,6 +137,10 @@ class Domain(ABC):
         speed: ``"fast"`` when the features of many trajectories are computed
             vectorized (a 100,000-query set in seconds), ``"slow"`` when a
             simulator steps every rollout (the app then offers fewer candidates).
+        rollout_seconds: wall-clock seconds :meth:`batch_features` takes per
+            trajectory of a slow domain on an idle 2-core machine, where that is
+            long enough to matter (the app then simulates fewer random tries before
+            its first question); None for a fast rollout.
         phrases: per feature name, what a trajectory with a larger and with a
             smaller value of it does, in plain words (``(larger, smaller)``); the
             app explains queries with them. Features without one get a generic
@@ -176,6 +180,7 @@ class Domain(ABC):
     smooth: ClassVar[bool] = True
     teleoperation: ClassVar[Literal["browser", "server"] | None] = None
     speed: ClassVar[Literal["fast", "slow"]] = "slow"
+    rollout_seconds: ClassVar[float | None] = None
     phrases: ClassVar[Mapping[str, tuple[str, str]]] = {}
     title: ClassVar[str] = ""
     display_names: ClassVar[Mapping[str, str]] = {}

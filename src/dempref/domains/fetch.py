@@ -317,6 +317,7 @@ class Fetch(Domain):
     control_high = np.array([1.0, 1.0, 1.0])
     scene: ClassVar[FetchScene] = TRAIN_SCENE
     teleoperation = "server"  # MuJoCo runs on the server (dempref.app.teleop)
+    rollout_seconds = 0.05  # 200 random tries took 10.2 s in a fresh server, 2 threads
     phrases = {
         "goal": ("stays further from the goal on average", "stays closer to the goal on average"),
         "table": (

@@ -51,6 +51,11 @@ class RenderTicket:
         """Serve the rest of this render in the foreground (someone now waits for it)."""
         self.priority = FOREGROUND
 
+    def demote(self) -> None:
+        """Serve the rest of this render in the background (whoever waits for it can wait
+        longer than for the foreground renders)."""
+        self.priority = BACKGROUND
+
     def cancel(self) -> None:
         """Drop this render before its next frame."""
         self.cancelled = True

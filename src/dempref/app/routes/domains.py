@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from fastapi import APIRouter
+from fastapi import APIRouter, BackgroundTasks
 from fastapi.responses import FileResponse, Response
 from pydantic import Field
 
@@ -57,11 +57,12 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
         return Response(status_code=204)
 
     @routes.get("/api/domains", tags=["domains"])
-    def domains() -> dict:
+    def domains(background: BackgroundTasks) -> dict:
         """The domains a session can use, the default first, with each one's default cost
         of a question and whether its query set is built; and the ways of choosing
         questions, the question types and the reward models a session can use (the
         library's)."""
+        background.add_task(manager.warm_up)  # a page shows the robots: a question may follow
         listed = sorted(manager.domains, key=lambda n: (n != default_domain, n))
         ready = {}
         for name in listed:
@@ -90,6 +91,7 @@ def router(manager: SessionManager, *, default_domain: str) -> APIRouter:
         ``full_ready``). Poll with the same call. A build that failed says why (``failed``,
         ``error``: a missing optional dependency names the command that installs it) to
         the next call, and is started again by the one after."""
+        manager.warm_up()
         return manager.prepare(body.model_dump()).status(report=True)
 
     return routes
