@@ -71,3 +71,37 @@ def test_work_ahead_waits_while_an_answer_is_in_flight(tmp_path):
     finally:
         manager.close()
         manager.store.close()
+
+
+def test_quiet_for_counts_from_the_end_of_the_last_foreground_operation(monkeypatch):
+    from dempref.app import priority as module
+
+    now = [100.0]
+    monkeypatch.setattr(module.time, "monotonic", lambda: now[0])
+    priority = Priority()
+    assert priority.quiet_for() == float("inf")  # nobody came yet
+    with priority.foreground():
+        now[0] = 103.0
+        assert priority.quiet_for() == 0.0  # one is in flight
+    now[0] = 103.5
+    assert priority.quiet_for() == pytest.approx(0.5)
+
+
+def test_the_background_thread_pauses_only_after_a_recent_request(monkeypatch):
+    """The calm rule waits out what is left of CALM since the last request, and nothing
+    when there was none for that long (the steps of a round then follow at once)."""
+    from dempref.app import speculation
+
+    slept = []
+    monkeypatch.setattr(speculation.time, "sleep", slept.append)
+    priority = Priority()
+    speculator = speculation.Speculator(priority, lambda *a: None, lambda *a: None)
+    speculator._wait_calm()
+    assert slept == []  # no request ever: no pause
+    with priority.foreground():
+        pass
+    speculator._wait_calm()
+    assert len(slept) == 1 and 0 < slept[0] <= speculation.CALM
+    monkeypatch.setattr(priority, "quiet_for", lambda: speculation.CALM + 1.0)
+    speculator._wait_calm()
+    assert len(slept) == 1

@@ -75,17 +75,21 @@ def test_the_outcome_of_the_last_answer_ends_the_session_like_the_answer(tmp_pat
 class Recorder:
     def __init__(self):
         self.computed, self.rendered, self.cancelled = [], [], []
+        self.order = []  # computations (answers) and renders (keys), as they ran
         self.lock = threading.Lock()
 
     def compute(self, outcome, on_request):
         with self.lock:
             self.computed.append((outcome.answer, threading.current_thread().name))
+            self.order.append(outcome.answer)
             self.on_request = on_request
         outcome.keys = [f"t{outcome.answer}"]
         return f"value {outcome.answer}"
 
     def render(self, session_id, key):
         self.rendered.append((session_id, key))
+        with self.lock:
+            self.order.append(key)
 
     def cancel(self, session_id, keys):
         self.cancelled.append((session_id, sorted(keys)))
@@ -105,11 +109,11 @@ def speculator():
     made.close()
 
 
-def test_outcomes_likeliest_first_then_their_renders_in_the_background(speculator):
+def test_each_outcome_likeliest_first_then_its_renders_in_the_background(speculator):
     speculator.submit(make_round(speculator.recorder))
     assert speculator.wait_idle(10)
     rec = speculator.recorder
-    assert [a for a, _ in rec.computed] == [1, 0, 2]
+    assert rec.order == [1, "t1", 0, "t0", 2, "t2"]  # the likeliest is playable first
     assert {name for _, name in rec.computed} == {"dempref-speculation"}
     assert rec.rendered == [("s", "t1"), ("s", "t0"), ("s", "t2")]
     assert speculator.claim("s", 1, 7, 0) == "value 0"

@@ -18,8 +18,10 @@ the next question). Background work must never delay foreground work, so:
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import threading
+import time
 from collections.abc import Iterator
 
 BACKGROUND_NICE = 19
@@ -33,6 +35,7 @@ class Priority:
         self._changed = threading.Condition()
         self._active = 0
         self._entered = 0
+        self._left: float | None = None  # time.monotonic() when the last one ended
 
     @property
     def active(self) -> int:
@@ -58,7 +61,16 @@ class Priority:
             with self._changed:
                 self._active -= 1
                 if not self._active:
+                    self._left = time.monotonic()
                     self._changed.notify_all()
+
+    def quiet_for(self) -> float:
+        """Seconds since the last foreground operation ended: 0 while one is in flight,
+        infinite before the first."""
+        with self._changed:
+            if self._active:
+                return 0.0
+            return math.inf if self._left is None else time.monotonic() - self._left
 
     def wait_quiet(self, timeout: float | None = None) -> bool:
         """Block until no foreground work is in flight; ``False`` if ``timeout`` s passed first."""

@@ -27,7 +27,7 @@ How it behaves (a crowd load test builds on this):
   through their tickets). At most :data:`MAX_ROUNDS` rounds wait in all (the
   oldest is dropped beyond). A round holds one :class:`Outcome` per possible
   answer (2 or 3; one for the first question) and renders at most the two
-  options of each.
+  options of each, right after computing it.
 * **Exact.** An outcome is computed by the same code the answer would run
   (the session manager's), on a copy of the session's learner, with the same
   generators seeded from ``(seed, step)``: adopting it gives the belief and
@@ -334,11 +334,15 @@ class Speculator:
                     self._cond.notify_all()
 
     def _wait_calm(self) -> None:
-        """Until no request of a person has been in flight for :data:`CALM` seconds."""
+        """Until no request of a person has been in flight for :data:`CALM` seconds (at
+        once when none has been for that long: the steps of a round follow each other
+        without a pause while the person only watches)."""
         while not self._closed:
             self.priority.wait_quiet()
             seen = self.priority.entered
-            time.sleep(CALM)
+            quiet = self.priority.quiet_for()
+            if quiet < CALM:
+                time.sleep(CALM - quiet)
             if self.priority.active == 0 and self.priority.entered == seen:
                 return
 
@@ -358,19 +362,24 @@ class Speculator:
 
 
 def _steps(round_: Round, render: Callable[[str, str], None]) -> Iterator[Callable[[], None]]:
-    """The round's work in order: every outcome (likeliest first), then their renders."""
+    """The round's work in order: each outcome (likeliest first), then its renders.
+
+    An outcome is playable once computed and rendered: this order makes each one
+    playable no later than computing them all first would, and the likeliest one a
+    few outcome computations sooner (renders take most of the time: Tosser's, about
+    0.4 s each on an idle core, against 0.1 to 0.3 s for an outcome).
+    """
     ordered = sorted(round_.outcomes, key=lambda o: -o.probability)
 
     def compute(outcome: Outcome) -> None:
         if round_.start(outcome):  # now, not when listed: a claim may take it meanwhile
             round_.run(outcome)
 
-    for outcome in ordered:
-        yield lambda outcome=outcome: compute(outcome)
     seen: set[str] = set()
     for outcome in ordered:
+        yield lambda outcome=outcome: compute(outcome)
         if outcome.state != DONE or outcome.error is not None:
-            continue
+            continue  # claimed meanwhile (its claimer renders), or failed
         for key in outcome.keys:
             if key not in seen:
                 seen.add(key)
