@@ -8,7 +8,8 @@ against its trajectories.
 "slow"``: each rollout steps a simulator) are pairs of a trajectory set that
 grows (:func:`query_stages`): first :data:`FIRST_TRAJECTORIES` random
 trajectories with all their pairs (200 give 19,900 candidates, simulated in
-seconds), then the full set, simulated in the background, whose first
+seconds; fewer for a domain whose rollouts are slow, such as Fetch's 60), then
+the full set, simulated in the background, whose first
 trajectories and first pairs are those of the first stage
 (:func:`dempref.generation.nested_pairs`): a query or trajectory index means the
 same in every stage. A session starts as soon as the first stage is ready and
