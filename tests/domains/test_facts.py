@@ -20,6 +20,8 @@ def test_every_fact_is_declared_on_the_class_and_well_formed(name):
         assert larger and smaller and larger != smaller
     if cls.reference_weights is not None:
         assert len(cls.reference_weights) == len(cls.feature_names)
+    # Only a slow simulator declares a rollout time (the app sizes its first stage by it).
+    assert cls.rollout_seconds is None or (cls.speed == "slow" and cls.rollout_seconds > 0)
 
 
 def test_the_facts_of_the_built_in_domains():
