@@ -2,7 +2,6 @@
 
 import os
 import threading
-import time
 
 import pytest
 
@@ -15,17 +14,21 @@ def test_background_waits_for_every_foreground_operation_to_finish():
     priority = Priority()
     assert priority.wait_quiet(timeout=0)
     first, second = threading.Event(), threading.Event()
+    entered = [threading.Event(), threading.Event()]
 
-    def foreground(release):
+    def foreground(release, inside):
         with priority.foreground():
+            inside.set()
             release.wait(5)
 
-    workers = [threading.Thread(target=foreground, args=(e,)) for e in (first, second)]
+    workers = [
+        threading.Thread(target=foreground, args=(release, inside))
+        for release, inside in zip((first, second), entered, strict=True)
+    ]
     for worker in workers:
         worker.start()
-    while priority.active < 2:
-        time.sleep(0.01)
-    assert not priority.wait_quiet(timeout=0.1)
+    assert all(inside.wait(5) for inside in entered)
+    assert priority.active == 2 and not priority.wait_quiet(timeout=0.1)
     first.set()
     workers[0].join(5)
     assert priority.active == 1 and not priority.wait_quiet(timeout=0.1)
@@ -33,6 +36,30 @@ def test_background_waits_for_every_foreground_operation_to_finish():
     assert priority.wait_quiet(timeout=5)
     workers[1].join(5)
     assert priority.active == 0
+
+
+def test_a_background_thread_is_held_at_the_gate_until_the_last_foreground_ends():
+    """``n_held`` / ``wait_held`` say when background work has reached :meth:`wait_quiet`
+    and is blocked there (what the tests of the speculator wait on)."""
+    priority = Priority()
+    passed = threading.Event()
+
+    def background():
+        priority.wait_quiet()
+        passed.set()
+
+    with priority.foreground():
+        assert priority.n_held == 0 and not priority.wait_held(timeout=0)
+        with priority.foreground():
+            waiter = threading.Thread(target=background)
+            waiter.start()
+            assert priority.wait_held(1, timeout=5)
+        assert priority.n_held == 1 and not passed.is_set()  # one foreground still runs
+    assert passed.wait(5)
+    waiter.join(5)
+    assert priority.n_held == 0
+    priority.wait_quiet()  # nothing in flight: it does not count as held
+    assert priority.n_held == 0
 
 
 def test_a_failing_foreground_operation_still_counts_out():
@@ -65,7 +92,7 @@ def test_work_ahead_waits_while_an_answer_is_in_flight(tmp_path):
     try:
         with manager.priority.foreground():  # an answer being processed
             manager.create({"domain": "lds", "cost": 0.0})
-            time.sleep(0.3)
+            assert manager.priority.wait_held(1, timeout=30)  # at the gate where it would start
             assert manager.speculator.n_waiting == 1  # the first question, not started
         assert manager.speculator.wait_idle(30)
     finally:

@@ -1,7 +1,6 @@
 """Work ahead of time: exact outcomes, lower priority than people, bounded, claimed by answers."""
 
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -120,8 +119,9 @@ def test_outcomes_likeliest_first_then_their_renders_in_the_background(speculato
 def test_background_work_waits_while_a_person_request_runs(speculator):
     with speculator.priority.foreground():
         speculator.submit(make_round(speculator.recorder))
-        time.sleep(0.3)
+        assert speculator.priority.wait_held(1, timeout=10)  # where the work would start
         assert speculator.recorder.computed == []  # nothing while a request is in progress
+        assert speculator.n_waiting == 1
     assert speculator.wait_idle(10)
     assert len(speculator.recorder.computed) == 3
 

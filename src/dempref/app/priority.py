@@ -33,6 +33,7 @@ class Priority:
         self._changed = threading.Condition()
         self._active = 0
         self._entered = 0
+        self._held = 0
 
     @property
     def active(self) -> int:
@@ -45,6 +46,19 @@ class Priority:
         """Foreground operations started so far (one that came and went shows here)."""
         with self._changed:
             return self._entered
+
+    @property
+    def n_held(self) -> int:
+        """Threads blocked in :meth:`wait_quiet` now: background work held at its gate."""
+        with self._changed:
+            return self._held
+
+    def wait_held(self, n: int = 1, timeout: float | None = None) -> bool:
+        """Block until ``n`` threads are held in :meth:`wait_quiet`; ``False`` if ``timeout``
+        s passed first. A test then knows the background work reached the point where it
+        would start, and did not."""
+        with self._changed:
+            return self._changed.wait_for(lambda: self._held >= n, timeout=timeout)
 
     @contextlib.contextmanager
     def foreground(self) -> Iterator[None]:
@@ -63,7 +77,14 @@ class Priority:
     def wait_quiet(self, timeout: float | None = None) -> bool:
         """Block until no foreground work is in flight; ``False`` if ``timeout`` s passed first."""
         with self._changed:
-            return self._changed.wait_for(lambda: not self._active, timeout=timeout)
+            if not self._active:
+                return True
+            self._held += 1
+            self._changed.notify_all()  # for wait_held
+            try:
+                return self._changed.wait_for(lambda: not self._active, timeout=timeout)
+            finally:
+                self._held -= 1
 
 
 def lower_this_thread() -> None:
