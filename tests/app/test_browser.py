@@ -18,6 +18,7 @@ if not os.path.exists(CHROMIUM):
     pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium)", allow_module_level=True)
 pytest.importorskip("uvicorn")
 sync_api = pytest.importorskip("playwright.sync_api")
+expect = sync_api.expect
 
 ARGS = [
     "--headless",
@@ -352,6 +353,20 @@ def assert_drawn_and_moving(page, selector, n):
     assert moved, (before, after)
 
 
+# The result page shows the best try of the set at once and, for a robot whose choice is
+# optimized over its controls, swaps in the optimized one when it is there: pausing the
+# player, loading it beside the first (two result canvases), then playing it.
+RESULT_SETTLED = """() => window.demprefPlayable && window.demprefPlayable.kind === 'result'
+  && document.querySelector('[data-testid=optimizing]').hidden
+  && document.querySelectorAll('[data-testid=result-canvas]').length === 1"""
+
+
+def wait_result_settled(page):
+    """Wait until the result shows the robot's final choice: no swap is pending or under
+    way, so nothing but the person changes what the player does."""
+    page.wait_for_function(RESULT_SETTLED, timeout=120_000)
+
+
 def wait_playable(page, number):
     page.wait_for_function(
         f"window.demprefPlayable && window.demprefPlayable.number === {number}", timeout=60_000
@@ -457,15 +472,18 @@ def test_every_robot_from_start_to_result(robot, reward, browser, robots_server,
             shoot_both_widths(page, shot, f"robot-{robot}-question")
         page.keyboard.press(key)  # A, B, About equal
 
-    page.wait_for_function(
-        "window.demprefPlayable && window.demprefPlayable.kind === 'result'", timeout=120_000
-    )
-    assert_drawn_and_moving(page, "[data-testid=result-canvas]", 1)
+    wait_result_settled(page)
     page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
-    # The hint's keys work here too: space pauses (or plays again once the clip has ended).
-    before = page.inner_text("[data-testid=play]")  # "Pause" while it plays, else "Play"
+    # The hint's keys work here too: r plays from the start and space, pressed at once
+    # (the shortest clips, Fetch's, last 1.5 s), pauses it: a pause that holds, unlike the
+    # clip's own end, so the check waits for nothing transient. Space then plays on.
+    play = page.locator("[data-testid=play]")
+    page.keyboard.press("r")
     page.keyboard.press(" ")
-    assert page.inner_text("[data-testid=play]") == {"Pause": "Play", "Play": "Pause"}[before]
+    expect(play).to_have_text("Play")  # had r not played it, space would have
+    page.keyboard.press(" ")
+    expect(play).to_have_text("Pause")
+    assert_drawn_and_moving(page, "[data-testid=result-canvas]", 1)
     shoot_both_widths(page, shot, f"robot-{robot}-{reward}-result")
     assert "3 answers and 1 demonstration;" in page.inner_text("[data-testid=result]")
     export = session_export(page, robots_server)
@@ -676,12 +694,8 @@ def test_the_preparation_bar_is_in_view_on_a_phone(browser, server_factory):
 
 def test_the_result_plot_has_a_placeholder_until_it_arrives(browser, robots_server):
     page = browser.new_page(viewport={"width": 1280, "height": 900})
-
-    def slow(route):
-        time.sleep(2.0)
-        route.continue_()
-
-    page.route("**/result/*.png", slow)
+    held = []  # the plot's request, let through once the placeholder was seen
+    page.route("**/result/*.png", held.append)
     page.goto(robots_server.url + "/")
     page.wait_for_selector("[data-testid=start]")
     page.fill("input[name=max_queries]", "1")
@@ -691,6 +705,12 @@ def test_the_result_plot_has_a_placeholder_until_it_arrives(browser, robots_serv
     page.keyboard.press("1")
     page.wait_for_selector("[data-testid=plot-wait]")
     assert page.inner_text("[data-testid=plot-wait]") == "Drawing the plot…"
+    deadline = time.monotonic() + 60
+    while not held and time.monotonic() < deadline:
+        page.wait_for_timeout(50)  # lets Playwright hand over the routed request
+    assert held, "the page did not ask for its plot"
+    for route in held:
+        route.continue_()
     page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
     assert page.locator("[data-testid=plot-wait]").count() == 0
 
