@@ -334,8 +334,14 @@ cls.batch_features = counted
 Path(str(barrier) + f".{sys.argv[6]}").touch()
 while not barrier.exists():
     time.sleep(0.01)
+def report(done, total):
+    if not seen:  # the first report says whether it had simulated anything by then
+        written = Path(str(barrier) + f".reported.{sys.argv[6]}.part")
+        written.write_text(str(simulated[0]))
+        written.rename(written.with_suffix(""))  # whole, or not there
+    seen.append(done)
 query_set = generation.cached_query_set(domain, n, seed=0, jobs=1, cache_dir=cache,
-                                        on_progress=lambda done, total: seen.append(done))
+                                        on_progress=report)
 print(json.dumps({"simulated": simulated[0], "sum": float(query_set.features.sum()),
                   "progress": seen}))
 """
@@ -391,8 +397,13 @@ def test_a_waiting_process_builds_the_set_itself_when_the_builder_dies(tmp_path)
         assert time.monotonic() < deadline and builder.poll() is None, builder.stderr.read()
         time.sleep(0.05)
     (waiter,) = _start_builders(tmp_path / "b", "lds", n, [0.0], cache=tmp_path / "cache")
-    time.sleep(1.0)  # it waits for the lock
-    assert waiter.poll() is None
+    reported = tmp_path / "b" / "go.reported.0"
+    deadline = time.monotonic() + 120
+    while not reported.exists():  # its first progress report: the holder's, or its own
+        assert time.monotonic() < deadline and waiter.poll() is None, waiter.stderr.read()
+        time.sleep(0.05)
+    assert reported.read_text() == "0"  # it found the lock held and reports the builder's
+    assert waiter.poll() is None  # and waits on while the builder lives
     builder.kill()
     builder.wait(30)
     out, err = waiter.communicate(timeout=300)
