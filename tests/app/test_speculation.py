@@ -1,7 +1,6 @@
 """Work ahead of time: exact outcomes, lower priority than people, bounded, claimed by answers."""
 
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -124,8 +123,9 @@ def test_each_outcome_likeliest_first_then_its_renders_in_the_background(specula
 def test_background_work_waits_while_a_person_request_runs(speculator):
     with speculator.priority.foreground():
         speculator.submit(make_round(speculator.recorder))
-        time.sleep(0.3)
+        assert speculator.priority.wait_held(1, timeout=10)  # where the work would start
         assert speculator.recorder.computed == []  # nothing while a request is in progress
+        assert speculator.n_waiting == 1
     assert speculator.wait_idle(10)
     assert len(speculator.recorder.computed) == 3
 
