@@ -29,8 +29,9 @@ import sys
 import threading
 import time
 import weakref
-from collections.abc import Callable, Generator, Iterable
+from collections.abc import Callable, Generator, Iterable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -56,6 +57,19 @@ __all__ = [
     "mujoco",
     "qpos_slice",
 ]
+
+APP_RENDER_OPTIONS: Mapping[str, Any] = MappingProxyType(
+    {
+        "width": 320,
+        "height": 240,
+        "fps": 15,
+        "shadows": False,
+        "reflections": False,
+    }
+)
+"""How the app renders a MuJoCo robot's clips: 320 x 240 at 15 frames per second without
+shadows and reflections (a Tosser clip of 31 frames renders in about 0.4 s on one
+software-GL core, against 2.9 s for 59 frames at 640 x 480 with them)."""
 
 MAX_QUEUED = 32
 """Renders the GL thread holds at once (running and waiting)."""

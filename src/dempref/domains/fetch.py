@@ -11,7 +11,12 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dempref._checks import as_float_array, check_positive_int
-from dempref.domains._mujoco import OffscreenRenderer, frame_stride, mujoco
+from dempref.domains._mujoco import (
+    APP_RENDER_OPTIONS,
+    OffscreenRenderer,
+    frame_stride,
+    mujoco,
+)
 from dempref.domains.base import Domain, Notable, Presentation, Reading, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
 
@@ -309,13 +314,7 @@ class Fetch(Domain):
     name = "fetch"
     title = "Fetch: an arm reaching past a box"
     presentation = Presentation(
-        render_options={
-            "width": 320,
-            "height": 240,
-            "fps": 15,
-            "shadows": False,
-            "reflections": False,
-        },
+        render_options=APP_RENDER_OPTIONS,
         live="arm",
         # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
         default_cost={"linear": 0.1568, "gp": 0.1953},

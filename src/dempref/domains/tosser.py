@@ -8,7 +8,13 @@ from typing import Any
 import numpy as np
 
 from dempref._checks import as_float_array, check_positive_int
-from dempref.domains._mujoco import OffscreenRenderer, frame_stride, mujoco, qpos_slice
+from dempref.domains._mujoco import (
+    APP_RENDER_OPTIONS,
+    OffscreenRenderer,
+    frame_stride,
+    mujoco,
+    qpos_slice,
+)
 from dempref.domains.base import Domain, Notable, Presentation, Reading, Trajectory
 from dempref.errors import InputError
 
@@ -126,16 +132,7 @@ class Tosser(Domain):
     name = "tosser"
     title = "Tosser: a hand tosses a capsule"
     presentation = Presentation(
-        # 320 x 240 at 15 frames per second without shadows and reflections: a clip
-        # (31 frames) renders in about 0.4 s on one software-GL core, against 2.9 s for
-        # 59 frames at 640 x 480 with them.
-        render_options={
-            "width": 320,
-            "height": 240,
-            "fps": 15,
-            "shadows": False,
-            "reflections": False,
-        },
+        render_options=APP_RENDER_OPTIONS,
         # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
         default_cost={"linear": 0.0941, "gp": 0.2990},
     )
