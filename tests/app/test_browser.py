@@ -714,7 +714,9 @@ def test_the_result_plot_has_a_placeholder_until_it_arrives(browser, robots_serv
     for route in held:
         route.continue_()
     page.wait_for_function("document.querySelector('[data-testid=plot]').naturalWidth > 0")
-    assert page.locator("[data-testid=plot-wait]").count() == 0
+    # The image is decoded before its load event runs; the placeholder goes in that event.
+    page.wait_for_selector("[data-testid=plot-wait]", state="detached", timeout=10_000)
+    assert page.locator(".plot-box.loading").count() == 0
 
 
 @pytest.mark.parametrize("robot", list(DEMONSTRATE))
