@@ -15,7 +15,7 @@ import pytest
 
 import plugin_toy
 from dempref.errors import InputError
-from dempref.registry import PluginError, Registry
+from dempref.registry import Lazy, PluginError, Registry
 
 TESTS = Path(__file__).resolve().parent
 SRC = TESTS.parent / "src"
@@ -53,6 +53,42 @@ def test_a_registry_names_what_it_knows_refuses_a_taken_name_and_forgets():
     assert registry.names() == ("b",)
     with pytest.raises(InputError, match="no thing named 'a'"):
         registry.unregister("a")
+
+
+def test_a_lazy_entry_is_imported_on_its_first_lookup_and_checked_then(tmp_path, monkeypatch):
+    (tmp_path / "lazy_thing_module.py").write_text("THING = 41\nNOT_A_THING = 'x'\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+    def check(name, entry):
+        if not isinstance(entry, int):
+            raise InputError(f"{name} is no thing")
+
+    registry = Registry("thing", argument="thing", group="dempref.things-of-no-plugin", check=check)
+    registry.register("lazy", Lazy("lazy_thing_module:THING"))
+    registry.register("bad", Lazy("lazy_thing_module:NOT_A_THING"))
+    assert registry.names() == ("lazy", "bad")
+    assert "lazy_thing_module" not in sys.modules  # naming does not import
+    assert registry["lazy"] == 41 and registry.lookup("lazy") == 41
+    assert "lazy_thing_module" in sys.modules
+    with pytest.raises(InputError, match="bad is no thing"):
+        registry.lookup("bad")
+    with pytest.raises(InputError, match="'module:attribute'"):
+        Lazy("no_colon_here")
+
+
+def test_rewards_are_one_registry_with_the_others():
+    from dempref.rewards import REWARDS, register_reward
+    from dempref.rewards.linear import LinearReward
+
+    assert isinstance(REWARDS, Registry) and REWARDS.group == "dempref.rewards"
+    assert REWARDS.names()[:2] == ("linear", "gp") and REWARDS["linear"] is LinearReward
+    with pytest.raises(InputError, match="must be a class with `bind` and `from_spec`"):
+        REWARDS.register("number", 3)
+    register_reward("linear-again", "dempref.rewards.linear:LinearReward")
+    try:
+        assert REWARDS.lookup("linear-again") is LinearReward
+    finally:
+        REWARDS.unregister("linear-again")
 
 
 def _entry_points(found):

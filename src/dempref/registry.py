@@ -1,4 +1,5 @@
-"""Live registries of the extension points: choice models, acquisitions, domains, batch methods.
+"""Live registries of the extension points: choice models, acquisitions, rewards, domains,
+batch methods.
 
 A :class:`Registry` maps names to what they name. It is *live*: everything that
 checks a name (a :class:`~dempref.learner_spec.LearnerSpec`, the command line, the
@@ -10,14 +11,17 @@ after import is accepted everywhere at once::
 
 A package adds entries without editing dempref by declaring entry points in the
 registry's group (``dempref.choice_models``, ``dempref.acquisitions``,
-``dempref.domains``, ``dempref.batch_methods``), e.g. in its ``pyproject.toml``::
+``dempref.rewards``, ``dempref.domains``, ``dempref.batch_methods``), e.g. in its
+``pyproject.toml``::
 
     [project.entry-points."dempref.choice_models"]
     toy = "toy_package:ToyModel"
 
 The entry point's name is the registered name and its object the entry. Entry
 points are loaded on the first lookup of a registry (not on import), and one that
-fails to load is reported by :class:`PluginError` naming it.
+fails to load is reported by :class:`PluginError` naming it. An entry may also be
+registered as ``"module:attribute"`` text (:class:`Lazy`): its module is imported when
+the entry is first looked up, so listing a registry's names stays cheap.
 
 A registry reads like a read-only mapping (``name in registry``, ``registry[name]``,
 iteration over names in registration order), so code written against the former
@@ -26,8 +30,10 @@ dictionaries keeps working.
 
 from __future__ import annotations
 
+import importlib
 import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from importlib import metadata
 from typing import Any, Generic, TypeVar
 
@@ -41,6 +47,23 @@ GROUP_PREFIX = "dempref."
 
 class PluginError(DemprefError, ImportError):
     """An entry point of a dempref group could not be loaded or registered."""
+
+
+@dataclass(frozen=True)
+class Lazy:
+    """An entry named by its place, ``"module:attribute"``, imported on first lookup."""
+
+    where: str
+
+    def __post_init__(self) -> None:
+        module, colon, attribute = self.where.partition(":")
+        if not (module and colon and attribute):
+            raise InputError(f"a lazy entry is 'module:attribute'; got {self.where!r}.")
+
+    def load(self) -> Any:
+        """The object at :attr:`where` (importing its module)."""
+        module, _, attribute = self.where.partition(":")
+        return getattr(importlib.import_module(module), attribute)
 
 
 class Registry(Mapping[str, T], Generic[T]):
@@ -86,8 +109,8 @@ class Registry(Mapping[str, T], Generic[T]):
         """
         if not isinstance(name, str) or not name:
             raise InputError(f"a {self.kind}'s name must be a non-empty string; got {name!r}.")
-        if self._check is not None:
-            self._check(name, entry)
+        if self._check is not None and not isinstance(entry, Lazy):
+            self._check(name, entry)  # a lazy entry is checked when it is loaded
         with self._lock:
             if name in self._entries and not replace:
                 raise InputError(
@@ -154,7 +177,7 @@ class Registry(Mapping[str, T], Generic[T]):
     def get(self, name: str, default: Any = None) -> Any:  # type: ignore[override]
         """The entry ``name``, or ``default`` (a mapping's ``get``; see :meth:`lookup`)."""
         self.load_plugins()
-        return self._entries.get(name, default)
+        return self._resolve(name) if name in self._entries else default
 
     def lookup(self, name: str) -> T:
         """The entry ``name``.
@@ -163,7 +186,18 @@ class Registry(Mapping[str, T], Generic[T]):
             InputError: no entry has that name; the message lists the known names.
         """
         self.check_name(name)
-        return self._entries[name]
+        return self._resolve(name)
+
+    def _resolve(self, name: str) -> T:
+        entry = self._entries[name]
+        if isinstance(entry, Lazy):
+            loaded = entry.load()
+            if self._check is not None:
+                self._check(name, loaded)
+            with self._lock:
+                self._entries[name] = loaded
+            return loaded
+        return entry
 
     def check_name(self, name: Any) -> str:
         """Return ``name`` after checking an entry has it.
@@ -179,7 +213,9 @@ class Registry(Mapping[str, T], Generic[T]):
 
     def __getitem__(self, name: str) -> T:
         self.load_plugins()
-        return self._entries[name]
+        if name not in self._entries:
+            raise KeyError(name)
+        return self._resolve(name)
 
     def __contains__(self, name: object) -> bool:
         self.load_plugins()

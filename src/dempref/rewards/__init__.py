@@ -16,7 +16,8 @@ Modules:
   ``w . Phi`` on the unit ball (the default);
 - :mod:`dempref.gp`: :class:`~dempref.gp.GPReward`, a Gaussian-process reward.
 
-:data:`REWARDS` is the registry by name. It is live (:func:`register_reward` adds a
+:data:`REWARDS` is the registry by name, a :class:`~dempref.registry.Registry` like
+every other extension point's. It is live (:func:`register_reward` adds a
 model that every front end then accepts) and cheap to import: a model's module is
 imported when the model is first looked up, so ``dempref --help`` lists the names
 without loading numpy.
@@ -24,10 +25,10 @@ without loading numpy.
 
 from __future__ import annotations
 
-import importlib
 import warnings
-from collections.abc import Iterator, Mapping
 from typing import TYPE_CHECKING, Any
+
+from dempref.registry import Lazy, Registry
 
 if TYPE_CHECKING:
     from dempref.rewards.base import Reward
@@ -36,55 +37,31 @@ DEFAULT_REWARD = "linear"
 """The reward a learner learns unless told otherwise."""
 
 
-class RewardRegistry(Mapping[str, Any]):
-    """Reward classes by name, in registration order; a class given as
-    ``"module:Class"`` is imported when it is first looked up."""
+def _check_reward(name: str, entry: Any) -> None:
+    if not (isinstance(entry, type) and all(hasattr(entry, a) for a in ("bind", "from_spec"))):
+        from dempref.errors import InputError
 
-    def __init__(self, entries: dict[str, Any]) -> None:
-        self._entries = dict(entries)
-
-    def __getitem__(self, name: str) -> type[Reward]:
-        entry = self._entries[name]
-        if isinstance(entry, str):
-            module, _, attribute = entry.partition(":")
-            entry = getattr(importlib.import_module(module), attribute)
-            self._entries[name] = entry
-        return entry
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._entries)
-
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    def __repr__(self) -> str:
-        return f"RewardRegistry({', '.join(self._entries)})"
-
-    def register(self, name: str, reward: type[Reward] | str) -> None:
-        """Add (or replace) the reward model ``name``: a class, or ``"module:Class"``."""
-        if not isinstance(name, str) or not name:
-            raise ValueError(f"a reward's name must be a non-empty string; got {name!r}.")
-        self._entries[name] = reward
-
-    def unregister(self, name: str) -> None:
-        """Remove the reward model ``name`` (e.g. a test's toy model)."""
-        self._entries.pop(name, None)
+        raise InputError(
+            f"reward model {name!r} must be a class with `bind` and `from_spec` (see "
+            f"dempref.rewards.base.Reward); got {entry!r}."
+        )
 
 
-REWARDS = RewardRegistry(
-    {
-        "linear": "dempref.rewards.linear:LinearReward",
-        "gp": "dempref.gp.reward:GPReward",
-    }
+REWARDS: Registry[type[Reward]] = Registry(
+    "reward model", argument="reward", group="dempref.rewards", check=_check_reward
 )
 """The reward models by name: ``"linear"``, ``w . Phi`` on the unit ball
 (:class:`~dempref.rewards.linear.LinearReward`), and ``"gp"``, a Gaussian process over
-the features (:class:`~dempref.gp.GPReward`)."""
+the features (:class:`~dempref.gp.GPReward`); a plugin adds one through the entry-point
+group ``dempref.rewards``."""
+REWARDS.register("linear", Lazy("dempref.rewards.linear:LinearReward"))
+REWARDS.register("gp", Lazy("dempref.gp.reward:GPReward"))
 
 
 def register_reward(name: str, reward: type[Reward] | str) -> None:
-    """Register reward model ``name`` in :data:`REWARDS` (see :meth:`RewardRegistry.register`)."""
-    REWARDS.register(name, reward)
+    """Register (or replace) reward model ``name`` in :data:`REWARDS`: a class, or its
+    place as ``"module:Class"``, imported when the model is first looked up."""
+    REWARDS.register(name, Lazy(reward) if isinstance(reward, str) else reward, replace=True)
 
 
 def reward_class(name: str) -> type[Reward]:
@@ -136,7 +113,6 @@ def as_reward(given: Any, *, where: str = "reward") -> Reward:
 __all__ = [
     "DEFAULT_REWARD",
     "REWARDS",
-    "RewardRegistry",
     "as_reward",
     "register_reward",
     "reward_class",
