@@ -368,3 +368,16 @@ def test_bench_and_the_naive_reference_refuse_the_toy_model_and_acquisition(toy)
     # without the reference, bench times the toy selection
     rows = bench_selection(1000, cases=toy_case, repeat=1, reference=False)
     assert rows[0]["operation"] == "select toy" and rows[0]["kernel"] is False
+
+
+def test_bench_refuses_a_registered_reward_it_has_no_reference_for(capsys):
+    from dempref.cli import main
+    from dempref.rewards import REWARDS, register_reward
+
+    register_reward("linear-again", "dempref.rewards.linear:LinearReward")
+    try:
+        assert main(["bench", "--reward", "linear-again", "--no-reference"]) == 2
+        error = capsys.readouterr().err
+        assert "invalid choice: 'linear-again'" in error and "'linear', 'gp'" in error
+    finally:
+        REWARDS.unregister("linear-again")

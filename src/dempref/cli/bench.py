@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from typing import Any
 
 from dempref.cli._common import check_output_file, progress, write_json
-from dempref.cli._names import REWARDS
 from dempref.cli._ranges import ranged
 
 NAME = "bench"
@@ -23,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--reward",
-        choices=REWARDS,
+        choices=BENCHES,  # a registered reward without a naive reference is refused here
         default="linear",
         help="linear (default): w . Phi; gp: a GP reward with 200 random features",
     )
@@ -38,12 +39,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT.json", help="write the figures as JSON")
 
 
+def _linear(n_queries: int | None, reference: bool, on_step: Callable) -> list[dict]:
+    from dempref import bench
+
+    n = 500_000 if n_queries is None else n_queries
+    rows = bench.bench_selection(n, reference=reference, on_step=on_step)
+    rows.append(bench.bench_update(reference=reference, on_step=on_step))
+    return rows
+
+
+def _gp(n_queries: int | None, reference: bool, on_step: Callable) -> list[dict]:
+    from dempref.gp.bench import bench_gp
+
+    n = 100_000 if n_queries is None else n_queries
+    return bench_gp(n, reference=reference, on_step=on_step)
+
+
+def _linear_steps() -> int:
+    from dempref import bench
+
+    return len(bench.SELECTION_CASES) + 1
+
+
+BENCHES: dict[str, tuple[Callable[[], int], Callable[..., list[dict[str, Any]]]]] = {
+    "linear": (_linear_steps, _linear),
+    "gp": (lambda: 2, _gp),
+}
+"""The reward models that have naive references to be timed against: their number of
+steps and their benchmark. A reward model registered without one is refused by name."""
+
+
 def run(args: argparse.Namespace) -> int:
     from dempref import bench
 
     reference = not args.no_reference
     check_output_file("--json", args.json)
-    steps = (2 if args.reward == "gp" else len(bench.SELECTION_CASES) + 1) + int(args.memory)
+    count_steps, benchmark = BENCHES[args.reward]
+    steps = count_steps() + int(args.memory)
     bar = progress(steps, "dempref bench", unit="step")
     started = [False]
 
@@ -54,21 +86,7 @@ def run(args: argparse.Namespace) -> int:
         bar.set_description(f"dempref bench: {operation}")
 
     try:
-        if args.reward == "gp":
-            from dempref.gp.bench import bench_gp
-
-            rows = bench_gp(
-                100_000 if args.queries is None else args.queries,
-                reference=reference,
-                on_step=on_step,
-            )
-        else:
-            rows = bench.bench_selection(
-                500_000 if args.queries is None else args.queries,
-                reference=reference,
-                on_step=on_step,
-            )
-            rows.append(bench.bench_update(reference=reference, on_step=on_step))
+        rows = benchmark(args.queries, reference, on_step)
         if args.memory:
             on_step("peak memory")
             load = bench.load_average()
