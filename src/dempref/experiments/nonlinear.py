@@ -183,7 +183,7 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
     if options["n_demos"]:
         trajectories = source.trajectory_features
         demonstrations = trajectories[user.best_trajectories(trajectories, options["n_demos"])]
-    gp = learning.reward == "gp"
+    fitted = not learning.reward_class().linear_in_features  # samples are no weights on Phi
     learner = make_learner(
         learning, source, np.random.default_rng(seeds.learner), demonstrations=demonstrations
     )
@@ -201,7 +201,7 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
         if truth.weights is not None:
             out["alignment"] = (
                 fitted_alignment(truth.weights, rewards, test)
-                if gp
+                if fitted
                 else alignment(truth.weights, learner.samples)
             )
         return out
