@@ -172,9 +172,17 @@ def test_rounds_are_bounded_and_a_new_question_replaces_the_old(speculator):
 
 def test_idle_work_runs_step_by_step_only_when_no_round_waits(speculator):
     done = []
-    steps = iter([lambda k=k: done.append(k) for k in range(3)])
+    added = threading.Event()  # the first step waits for it: the work is running meanwhile
+
+    def step(k):
+        if k == 0:
+            added.wait(30)
+        done.append(k)
+
+    steps = iter([lambda k=k: step(k) for k in range(3)])
     speculator.add_idle("set", steps)
     speculator.add_idle("set", iter([lambda: done.append("again")]))  # same name: ignored
+    added.set()
     assert speculator.wait_idle(30, idle_work=True)
     assert done == [0, 1, 2] and speculator.n_idle == 0
     # A round waiting goes before idle work added with it.
