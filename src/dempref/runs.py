@@ -1,16 +1,23 @@
-"""Simulated users and their demonstrations, built from one tree of seeds.
+"""Simulated users, their demonstrations, and the one driver of a simulated run.
 
 ``dempref simulate``, the experiments and the benchmarks draw a simulated user
 the same way: its true weights (and, when it is random, its delta) from one
 seed, its answers from another, its demonstrations from a third; the learner
 gets a fourth. The roots differ (a run's seed, or a sweep's seed with the
 domain and the run number), the tree does not.
+
+:class:`SimulatedRun` then teaches the learner: it yields one :class:`RunRecord`
+before any query and one per answer. ``dempref simulate``'s
+:class:`~dempref.simulation.SimulationResult` and the experiments' rows
+(:func:`dempref.experiments.common.teach`) are views of those records.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,11 +25,14 @@ from typing import Any
 import numpy as np
 
 from dempref import files
-from dempref._checks import as_float_array
-from dempref.errors import InputError
-from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
+from dempref._checks import as_float_array, check_choice, check_positive_int
+from dempref.belief import BeliefSamples
+from dempref.errors import InputError, InputTypeError
+from dempref.learner import History, Learner, QueryRecord
+from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.queries import QuerySet, QuerySource
 from dempref.seeding import unit_sphere
+from dempref.stopping import CostFunction
 from dempref.users import SimulatedUser
 
 DEMO_SOURCES = ("optimize", "best-in-set", "authors")
@@ -190,3 +200,201 @@ def _authors_demos(
         return authors_demonstrations(env, weights, n, demonstrate=demonstrate).features
     finally:
         env.close()
+
+
+ORDERS = ("demonstrations-first", "demonstrations-after")
+"""When a run's demonstrations enter the belief whose alignment it measures: before any
+query, in the learner's own belief (DemPref); or only in a second belief that gets the
+same answers, while the learner chooses its queries without them (Theorem 2's other
+order)."""
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One step of a simulated run.
+
+    Attributes:
+        number: 0 before any query; then the number of the query just answered (1 for the
+            first).
+        alignment: alignment of the measured belief with the user's true weights
+            (:func:`~dempref.rewards.base.reward_alignment`): the learner's, or with
+            ``order="demonstrations-after"`` the second belief's.
+        query: the learner's record of the query; ``None`` at step 0.
+        wrong: the answer put first an option of lower true reward.
+        about_equal: the answer was About Equal.
+        seconds: wall time since the previous record (selection, answer, update and
+            alignment; not the time its consumer took).
+    """
+
+    number: int
+    alignment: float
+    query: QueryRecord | None = None
+    wrong: bool = False
+    about_equal: bool = False
+    seconds: float = 0.0
+
+
+class SimulatedRun:
+    """A learner taught by a simulated user: the one run driver of ``dempref simulate``
+    (:func:`dempref.simulation.simulate_iter`) and of the experiments
+    (:func:`dempref.experiments.common.teach`).
+
+    The learner is :func:`~dempref.learner_spec.make_learner`'s, from ``spec`` on
+    ``source`` with the run's demonstrations; :meth:`iterate` yields a :class:`RunRecord`
+    before any query, then one per answer.
+
+    The seed plan is ``seeds``, explicit: its ``user``, ``answers`` and ``demonstrations``
+    branches drew ``user`` and ``demonstrations`` (:func:`simulated_user`,
+    :func:`demonstrations`), and the run draws the learner's randomness from
+    ``seeds.learner``. Only the root differs between front ends: ``dempref simulate``
+    roots the tree at its seed (:meth:`SeedTree.of_run`), an experiment at the sweep's
+    seed, the domain and the run number (:func:`dempref.experiments.common.run_seeds`).
+    With ``order="demonstrations-after"`` the measured belief is sampled from
+    ``seeds.learner`` and the learner from its child 0, so a run and its
+    demonstrations-first twin (same user, same seeds) agree exactly before any query
+    (common random numbers).
+
+    Args:
+        spec: the learner.
+        source: candidate queries (a query set or any query source).
+        user: the simulated user: it answers, and its ``weights`` ``(d,)`` are the truth
+            the alignment is measured against.
+        seeds: the run's seeds.
+        demonstrations: ``(L, d)`` features of the user's demonstrations; ``None``: none.
+        order: when the demonstrations enter the measured belief (:data:`ORDERS`).
+        cost: a query cost that replaces the spec's (e.g. one scaled on the query set).
+        n_threads: threads one selection may use.
+
+    Attributes:
+        learner: the learner.
+        history: what its loop did (initial alignment, records, whether the stopping rule
+            ended it).
+        user: the simulated user.
+
+    Raises:
+        InputTypeError: ``user`` is not a simulated user with true weights, or ``seeds``
+            is not a :class:`SeedTree`.
+        InputError: ``order`` is not one of :data:`ORDERS` (and whatever
+            :func:`~dempref.learner_spec.make_learner` refuses).
+    """
+
+    def __init__(
+        self,
+        spec: LearnerSpec,
+        source: QuerySource,
+        user: SimulatedUser,
+        *,
+        seeds: SeedTree,
+        demonstrations: Any = None,
+        order: str = ORDERS[0],
+        cost: CostFunction | None = None,
+        n_threads: int | None = None,
+    ) -> None:
+        if not isinstance(user, SimulatedUser):
+            raise InputTypeError(
+                "`user` must be a dempref.users.SimulatedUser (true weights that answer by a "
+                f"choice model); got {type(user).__name__}. Draw one with "
+                "dempref.runs.simulated_user(spec, d, seeds)."
+            )
+        if not isinstance(seeds, SeedTree):
+            raise InputTypeError(
+                f"`seeds` must be a dempref.runs.SeedTree; got {type(seeds).__name__}. Use "
+                "SeedTree.of_run(seed) for a run of one seed."
+            )
+        check_choice("order", order, ORDERS)
+        self.user = user
+        self.history = History()
+        measured_rng = np.random.default_rng(seeds.learner)
+        after = order == "demonstrations-after"
+        if after:
+            child = np.random.SeedSequence(
+                seeds.learner.entropy, spawn_key=(*seeds.learner.spawn_key, 0)
+            )
+            learner_rng = np.random.default_rng(child)
+        else:
+            learner_rng = measured_rng
+        self.learner: Learner = make_learner(
+            spec,
+            source,
+            learner_rng,
+            demonstrations=None if after else demonstrations,
+            cost=cost,
+            n_threads=n_threads,
+        )
+        self._measured = self.learner
+        if after and demonstrations is not None and np.size(demonstrations):
+            self._measured = make_learner(
+                spec, source, measured_rng, demonstrations=demonstrations, cost=cost
+            )
+
+    @property
+    def samples(self) -> BeliefSamples:
+        """The measured belief's current samples (the learner's, unless the demonstrations
+        come after the queries)."""
+        return self._measured.samples
+
+    def iterate(
+        self, *, max_queries: int, stopping: bool = True, drop_about_equal: bool = False
+    ) -> Iterator[RunRecord]:
+        """Ask up to ``max_queries`` queries, yielding a :class:`RunRecord` before the first
+        and after each answer.
+
+        Args:
+            max_queries: the budget.
+            stopping: end the run by the optimal-stopping rule (with a cost); with
+                ``False`` every record still carries its query's objective and cost, so
+                that stopping can be evaluated afterwards on the whole curve.
+            drop_about_equal: an About Equal answer is not used, and its query is removed
+                from the candidates.
+
+        Raises:
+            InputError: ``max_queries`` is not an integer >= 0 (raised here, before the
+                first record).
+        """
+        check_positive_int("max_queries", max_queries, minimum=0)
+        return self._records(max_queries, stopping, drop_about_equal)
+
+    def _records(
+        self, max_queries: int, stopping: bool, drop_about_equal: bool
+    ) -> Iterator[RunRecord]:
+        learner, user, measured = self.learner, self.user, self._measured
+        about_equal = user.choice.about_equal
+        start = time.perf_counter()
+        if self.history.initial_alignment is None:
+            self.history.initial_alignment = learner.alignment(user.weights)
+            first = self.history.initial_alignment
+            if measured is not learner:
+                first = measured.alignment(user.weights)
+            yield RunRecord(0, first, seconds=time.perf_counter() - start)
+            start = time.perf_counter()
+        records = learner.iterate(
+            user,
+            max_queries=max_queries,
+            true_weights=user.weights,
+            use_answer=(lambda a: a != about_equal) if drop_about_equal else None,
+            history=self.history,
+            stopping=stopping,
+        )
+        for record in records:
+            features = learner.query_set.query(record.index)
+            value = record.alignment
+            if measured is not learner:
+                if record.used:
+                    measured.update(record.index, record.answer)
+                else:
+                    # The measured belief is resampled even for a dropped answer, as the
+                    # experiments' recorded runs were.
+                    measured.samples = measured.belief.sample(
+                        measured.sampler, rng=measured.rng, init=measured.samples
+                    )
+                value = measured.alignment(user.weights)
+            assert value is not None  # learner.iterate was given the true weights
+            yield RunRecord(
+                record.number,
+                float(value),
+                record,
+                wrong=user.is_wrong(features, record.answer),
+                about_equal=record.answer == about_equal,
+                seconds=time.perf_counter() - start,
+            )
+            start = time.perf_counter()
