@@ -1,8 +1,9 @@
 """One simulated learning run: a simulated user teaches a learner.
 
 This composes the library for ``dempref simulate``: a :class:`~dempref.learner_spec.LearnerSpec`,
-a simulated user and its demonstrations (:mod:`dempref.runs`), and the learner's own
-loop (:meth:`~dempref.learner.Learner.iterate`). The user's weights, demonstrations and
+a simulated user and its demonstrations, and the run driver
+(:class:`~dempref.runs.SimulatedRun`, which the experiments share); the
+:class:`SimulationResult` is a view of the run. The user's weights, demonstrations and
 answers, and the learner's randomness come from independent child seeds of one seed, so
 the same seed always gives the same run.
 """
@@ -20,11 +21,11 @@ from dempref import runs
 from dempref._checks import check_positive_int
 from dempref.datasets import Dataset
 from dempref.errors import InputError
-from dempref.learner import History, Learner, QueryRecord
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import QueryRecord
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
-from dempref.runs import SeedTree, simulated_user
-from dempref.users import SimulatedUser, check_user_beta
+from dempref.runs import SeedTree, SimulatedRun, simulated_user
+from dempref.users import check_user_beta
 
 MAX_QUERIES = 10_000
 """Most queries of one simulated run (a run of more would take hours)."""
@@ -138,14 +139,11 @@ def simulate_iter(
         domain=domain,
         cache_dir=cache_dir,
     )
-    learner = make_learner(
-        spec, query_set, np.random.default_rng(seeds.learner), demonstrations=demos
-    )
-    history = History()
-    yield from learner.iterate(
-        user, max_queries=config.n_queries, true_weights=user.weights, history=history
-    )
-    yield _result(user, learner, history)
+    run = SimulatedRun(spec, query_set, user, seeds=seeds, demonstrations=demos)
+    for record in run.iterate(max_queries=config.n_queries):
+        if record.query is not None:
+            yield record.query
+    yield _result(run)
 
 
 def simulate(query_set: QuerySet, config: SimulationConfig, *, seed: int = 0) -> SimulationResult:
@@ -154,7 +152,9 @@ def simulate(query_set: QuerySet, config: SimulationConfig, *, seed: int = 0) ->
     return result
 
 
-def _result(user: SimulatedUser, learner: Learner, history: History) -> SimulationResult:
+def _result(run: SimulatedRun) -> SimulationResult:
+    """The result: a view of the run's learner, history and user."""
+    user, learner, history = run.user, run.learner, run.history
     records = history.records
     result = SimulationResult(
         true_weights=(user.weights / np.linalg.norm(user.weights)).tolist(),
