@@ -1,13 +1,13 @@
 """The simulated learning run shared by the experiments, as rows of a long table.
 
-A run draws a user from its seeds, demonstrates, and asks queries, writing
-one row before any query (``query`` 0) and one row after each query.
+A run draws a user from its seeds, demonstrates, and asks queries through the run
+driver (:class:`dempref.runs.SimulatedRun`), writing one row before any query
+(``query`` 0) and one row after each query.
 """
 
 from __future__ import annotations
 
 import functools
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,10 +18,9 @@ from dempref.belief import SamplerSettings
 from dempref.domains import domain_class
 from dempref.errors import InputError
 from dempref.experiments.spec import RunSpec, Settings
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
-from dempref.rewards.base import make_belief, reward_alignment
-from dempref.runs import SeedTree, demonstrations, simulated_user
+from dempref.runs import SeedTree, SimulatedRun, demonstrations, simulated_user
 from dempref.stopping import typical_gap
 from dempref.users import SimulatedUser
 
@@ -261,9 +260,10 @@ def teach(
 ) -> Taught:
     """Teach the run's user under one variant; the rows, final samples and user.
 
-    Every run asks each query at most once, and none ends early: the rows record each
-    query's ``objective`` and ``cost``, so that stopping can be evaluated afterwards on
-    the whole curve.
+    The rows are a view of the run driver's records (:class:`~dempref.runs.SimulatedRun`,
+    seeded by :func:`run_seeds`): one row per record. Every run asks each query at most
+    once, and none ends early: the rows record each query's ``objective`` and ``cost``, so
+    that stopping can be evaluated afterwards on the whole curve.
 
     Args:
         spec: the run.
@@ -292,7 +292,7 @@ def teach(
             ``query``, ``beta`` — also the user's —, ``delta``, ``beta_demo``,
             ``demo_likelihood``, ``learn``, ``delta_max``, ``cost``, ``cost_kind``).
     """
-    learner_seed = run_seeds(spec, settings).learner
+    seeds = run_seeds(spec, settings)
     learning = learner_spec(settings, **learner_options)
     if continuous:
         query_source = "continuous"
@@ -320,74 +320,42 @@ def teach(
     cost = None
     if learning.cost is not None:
         cost = learning.cost_function(scale=cost_scale)
-    evaluation_rng = np.random.default_rng(learner_seed)
-    learner_rng = np.random.default_rng(learner_seed.spawn(1)[0]) if demo_after else evaluation_rng
-    learner = make_learner(
+    run = SimulatedRun(
         learning,
         source,
-        learner_rng,
-        demonstrations=None if demo_after else user.demonstrations,
+        person,
+        seeds=seeds,
+        demonstrations=user.demonstrations,
+        order="demonstrations-after" if demo_after else "demonstrations-first",
         cost=cost,
     )
-    evaluation = None
-    if demo_after and len(user.demonstrations):
-        evaluation = make_belief(
-            learner.reward,
-            learner.choice,
-            demonstrations=user.demonstrations,
-            demo_normalizer_size=learning.demo_normalizer_size,
-            beta_demo=learning.beta_demo,
-            demo_likelihood=learning.demo_likelihood,
-            learn=learning.learn,
-            delta_max=learning.delta_max,
-            beta_max=learning.beta_max,
-            beta_demo_max=learning.beta_demo_max,
-        )
-        eval_samples = evaluation.sample(learner.sampler, rng=evaluation_rng)
-    else:
-        eval_samples = learner.samples
-
-    about_equal = person.choice.about_equal
-    use_answer = (lambda a: a != about_equal) if drop_about_equal else None
-
-    def aligned(samples: Any) -> float:
-        # Samples of a reward that is not linear in the features (a GP's v): the
-        # alignment of their linear fits.
-        return reward_alignment(learner.reward, person.weights, samples)
-
-    rows = [make_row(spec, 0, alignment=aligned(eval_samples))]
-    start = time.perf_counter()
-    records = learner.iterate(
-        person, max_queries=spec.n_queries, use_answer=use_answer, stopping=False
-    )
-    for record in records:
-        features = source.query(record.index)
-        if evaluation is not None:
-            if record.used:
-                evaluation = evaluation.with_answer(features, record.answer)
-            eval_samples = evaluation.sample(learner.sampler, rng=evaluation_rng, init=eval_samples)
-        else:
-            eval_samples = learner.samples
+    rows = []
+    for record in run.iterate(
+        max_queries=spec.n_queries, stopping=False, drop_about_equal=drop_about_equal
+    ):
+        if record.query is None:
+            rows.append(make_row(spec, 0, alignment=record.alignment))
+            continue
         rows.append(
             make_row(
                 spec,
                 record.number,
-                query_index=int(record.index),
-                alignment=aligned(eval_samples),
-                answer=record.answer,
-                wrong=int(person.is_wrong(features, record.answer)),
-                about_equal=int(record.answer == about_equal),
-                objective=record.objective,
-                cost=record.cost,
-                seconds=time.perf_counter() - start,
+                query_index=int(record.query.index),
+                alignment=record.alignment,
+                answer=record.query.answer,
+                wrong=int(record.wrong),
+                about_equal=int(record.about_equal),
+                objective=record.query.objective,
+                cost=record.query.cost,
+                seconds=record.seconds,
             )
         )
-        start = time.perf_counter()
+    about_equal = person.choice.about_equal
     if random_delta is not None and about_equal is not None:
         rows[-1]["true_delta"] = float(person.choice.delta)
-        if eval_samples.delta is not None:
-            rows[-1]["delta_mean"] = float(np.mean(eval_samples.delta))
-    return Taught(rows, eval_samples, user)
+        if run.samples.delta is not None:
+            rows[-1]["delta_mean"] = float(np.mean(run.samples.delta))
+    return Taught(rows, run.samples, user)
 
 
 QUERY_SOURCES = ("set", "continuous", "authors")
