@@ -20,7 +20,7 @@ from dempref.errors import InputError
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
-from dempref.runs import SeedTree, SimulatedRun, demonstrations, simulated_user
+from dempref.runs import RunRecord, SeedTree, SimulatedRun, demonstrations, simulated_user
 from dempref.stopping import typical_gap
 from dempref.users import SimulatedUser
 
@@ -227,6 +227,26 @@ def make_row(spec: RunSpec, query: int, **values: Any) -> dict[str, Any]:
     return row
 
 
+def record_row(spec: RunSpec, record: RunRecord, **values: Any) -> dict[str, Any]:
+    """The row of ``results.csv`` of one record of the run driver
+    (:class:`~dempref.runs.SimulatedRun`), with an experiment's own ``values``."""
+    if record.query is None:
+        return make_row(spec, 0, alignment=record.alignment, **values)
+    return make_row(
+        spec,
+        record.number,
+        query_index=int(record.query.index),
+        alignment=record.alignment,
+        answer=record.query.answer,
+        wrong=int(record.wrong),
+        about_equal=int(record.about_equal),
+        objective=record.query.objective,
+        cost=record.query.cost,
+        seconds=record.seconds,
+        **values,
+    )
+
+
 @dataclass
 class Taught:
     """A finished run: its rows, the final belief samples and the user."""
@@ -329,27 +349,10 @@ def teach(
         order="demonstrations-after" if demo_after else "demonstrations-first",
         cost=cost,
     )
-    rows = []
-    for record in run.iterate(
+    records = run.iterate(
         max_queries=spec.n_queries, stopping=False, drop_about_equal=drop_about_equal
-    ):
-        if record.query is None:
-            rows.append(make_row(spec, 0, alignment=record.alignment))
-            continue
-        rows.append(
-            make_row(
-                spec,
-                record.number,
-                query_index=int(record.query.index),
-                alignment=record.alignment,
-                answer=record.query.answer,
-                wrong=int(record.wrong),
-                about_equal=int(record.about_equal),
-                objective=record.query.objective,
-                cost=record.query.cost,
-                seconds=record.seconds,
-            )
-        )
+    )
+    rows = [record_row(spec, record) for record in records]
     about_equal = person.choice.about_equal
     if random_delta is not None and about_equal is not None:
         rows[-1]["true_delta"] = float(person.choice.delta)

@@ -30,23 +30,21 @@ acceptance rate, and for a learned ``beta_D`` its posterior mean.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 
 from dempref.experiments.common import (
     learner_spec,
-    make_row,
     make_user,
     query_set_for,
+    record_row,
     run_seeds,
 )
 from dempref.experiments.results import Table
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.verdicts import compare
-from dempref.learner_spec import make_learner
-from dempref.metrics import alignment
+from dempref.runs import SimulatedRun
 
 NAME = "demo-term"
 TITLE = "The demonstration term, noisy users with random weights"
@@ -98,16 +96,16 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
         n_demos=n_demos,
         demo_source=DEMO_SOURCE.get(spec.domain, "optimize"),
     )
-    learner = make_learner(
+    run = SimulatedRun(
         learning,
         query_set,
-        np.random.default_rng(run_seeds(spec, settings).learner),
+        user.person,
+        seeds=run_seeds(spec, settings),
         demonstrations=user.demonstrations,
     )
-    person = user.person
 
     def diagnostics() -> dict[str, Any]:
-        samples = learner.samples
+        samples = run.samples
         learned = samples.beta_demo
         return {
             "ess": float(samples.ess),
@@ -115,29 +113,8 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
             "beta_demo_mean": "" if learned is None else float(np.mean(learned)),
         }
 
-    rows = [
-        make_row(spec, 0, alignment=alignment(person.weights, learner.samples), **diagnostics())
-    ]
-    start = time.perf_counter()
-    for record in learner.iterate(person, max_queries=spec.n_queries, stopping=False):
-        features = query_set.query(record.index)
-        rows.append(
-            make_row(
-                spec,
-                record.number,
-                query_index=int(record.index),
-                alignment=alignment(person.weights, learner.samples),
-                answer=record.answer,
-                wrong=int(person.is_wrong(features, record.answer)),
-                about_equal=int(record.answer == person.choice.about_equal),
-                objective=record.objective,
-                cost=record.cost,
-                seconds=time.perf_counter() - start,
-                **diagnostics(),
-            )
-        )
-        start = time.perf_counter()
-    return rows
+    records = run.iterate(max_queries=spec.n_queries, stopping=False)
+    return [record_row(spec, record, **diagnostics()) for record in records]
 
 
 def worse_cells(table: Table, domain: str, candidate: str) -> list[dict[str, Any]]:
