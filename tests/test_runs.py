@@ -215,3 +215,6 @@ def test_the_driver_refuses_bad_arguments_by_name(synthetic):
     run = SimulatedRun(spec, synthetic, user, seeds=seeds)
     with pytest.raises(InputError, match="max_queries"):
         run.iterate(max_queries=-1)  # at the call, not at the first record
+    assert len(list(run.iterate(max_queries=1))) == 2
+    with pytest.raises(InputError, match="iterated already.*make a new SimulatedRun"):
+        run.iterate(max_queries=1)

@@ -304,6 +304,7 @@ class SimulatedRun:
         check_choice("order", order, ORDERS)
         self.user = user
         self.history = History()
+        self._iterated = False
         measured_rng = np.random.default_rng(seeds.learner)
         after = order == "demonstrations-after"
         if after:
@@ -348,10 +349,16 @@ class SimulatedRun:
                 from the candidates.
 
         Raises:
-            InputError: ``max_queries`` is not an integer >= 0 (raised here, before the
-                first record).
+            InputError: ``max_queries`` is not an integer >= 0, or the run was iterated
+                before (raised here, before the first record).
         """
         check_positive_int("max_queries", max_queries, minimum=0)
+        if self._iterated:
+            raise InputError(
+                "this SimulatedRun was iterated already (its records are numbered from its "
+                "first query); make a new SimulatedRun for another run."
+            )
+        self._iterated = True
         return self._records(max_queries, stopping, drop_about_equal)
 
     def _records(
@@ -360,13 +367,12 @@ class SimulatedRun:
         learner, user, measured = self.learner, self.user, self._measured
         about_equal = user.choice.about_equal
         start = time.perf_counter()
-        if self.history.initial_alignment is None:
-            self.history.initial_alignment = learner.alignment(user.weights)
-            first = self.history.initial_alignment
-            if measured is not learner:
-                first = measured.alignment(user.weights)
-            yield RunRecord(0, first, seconds=time.perf_counter() - start)
-            start = time.perf_counter()
+        self.history.initial_alignment = learner.alignment(user.weights)
+        first = self.history.initial_alignment
+        if measured is not learner:
+            first = measured.alignment(user.weights)
+        yield RunRecord(0, first, seconds=time.perf_counter() - start)
+        start = time.perf_counter()
         records = learner.iterate(
             user,
             max_queries=max_queries,
@@ -377,7 +383,7 @@ class SimulatedRun:
         )
         for record in records:
             features = learner.query_set.query(record.index)
-            value = record.alignment
+            value = record.alignment  # the learner's: its loop was given the true weights
             if measured is not learner:
                 if record.used:
                     measured.update(record.index, record.answer)
@@ -388,10 +394,9 @@ class SimulatedRun:
                         measured.sampler, rng=measured.rng, init=measured.samples
                     )
                 value = measured.alignment(user.weights)
-            assert value is not None  # learner.iterate was given the true weights
             yield RunRecord(
                 record.number,
-                float(value),
+                value,
                 record,
                 wrong=user.is_wrong(features, record.answer),
                 about_equal=record.answer == about_equal,
