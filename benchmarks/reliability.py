@@ -328,12 +328,12 @@ def output_targets(folder):
              (f"/proc/self/fd/{write}", stat.S_ISFIFO)]  # fmt: skip
     held = 0
     for path, kind in cases:
-        code, lines = run_cli(["simulate", "--features", SYNTHETIC, "--queries", "1",
+        code, lines = run_cli(["simulate", "--features", SYNTHETIC, "--max-queries", "1",
                                "--samples", "8", "--json", path, "--quiet"])  # fmt: skip
         held += code == 2 and len(lines) == 1 and kind(os.stat(path).st_mode)
     os.close(read)
     os.close(write)
-    code, _ = run_cli(["simulate", "--features", SYNTHETIC, "--queries", "1", "--samples", "8",
+    code, _ = run_cli(["simulate", "--features", SYNTHETIC, "--max-queries", "1", "--samples", "8",
                        "--json", str(link), "--quiet"])  # fmt: skip
     through = (
         code == 0 and link.is_symlink() and json.loads(target.read_text()).get("queries_asked")
@@ -353,7 +353,7 @@ def output_targets(folder):
                     with contextlib.suppress(OSError):
                         while True:
                             filler.write(b"\0" * size)
-            code, lines = run_cli(["simulate", "--features", SYNTHETIC, "--queries", "1",
+            code, lines = run_cli(["simulate", "--features", SYNTHETIC, "--max-queries", "1",
                                    "--samples", "8", "--json", str(disk / "result.json"),
                                    "--quiet"])  # fmt: skip
             full = code == 2 and len(lines) == 1 and "No space left" in lines[0]
@@ -505,7 +505,7 @@ def main():
         finally:
             server.stop()
         outcomes = cli(
-            lambda p: ["simulate", "--features", str(p), "--queries", "1", "--samples", "4",
+            lambda p: ["simulate", "--features", str(p), "--max-queries", "1", "--samples", "4",
                        "--quiet"],
             hostile_npz(), n, folder, ".npz",
         )  # fmt: skip

@@ -298,7 +298,7 @@ def test_simulate_prints_the_authors_prior_and_what_the_demonstrations_are(
         "paper",
         "--beta-demo",
         "0.1",
-        "--queries",
+        "--max-queries",
         "0",
         "--true-weights",
         "0.5,-0.2,0.2,-0.7",

@@ -154,7 +154,7 @@ def test_simulate_with_batches(capsys):
             "simulate",
             "--features",
             "examples/synthetic.npz",
-            "--queries",
+            "--max-queries",
             "4",
             "--samples",
             "20",

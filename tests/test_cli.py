@@ -20,7 +20,7 @@ def test_simulate_writes_the_documented_json(tmp_path, capsys):
             "simulate",
             "--features",
             EXAMPLE,
-            "--queries",
+            "--max-queries",
             "4",
             "--demos",
             "1",
@@ -55,7 +55,7 @@ def test_simulate_writes_the_documented_json(tmp_path, capsys):
 def test_simulate_with_a_gp_reward(tmp_path, capsys):
     out = tmp_path / "run.json"
     args = ["simulate", "--features", EXAMPLE, "--reward", "gp", "--gp-features", "40",
-            "--gp-lengthscale", "1.5", "--queries", "3", "--samples", "20", "--demos", "1",
+            "--gp-lengthscale", "1.5", "--max-queries", "3", "--samples", "20", "--demos", "1",
             "--seed", "2", "--true-weights", "1,0,0,0", "--json", str(out), "--quiet"]  # fmt: skip
     assert main(args) == 0
     assert "gp reward" in capsys.readouterr().out
@@ -77,7 +77,7 @@ def test_simulate_with_fixed_weights_cost_and_stopping(tmp_path):
                 "simulate",
                 "--features",
                 EXAMPLE,
-                "--queries",
+                "--max-queries",
                 "30",
                 "--cost",
                 "5",
@@ -103,10 +103,10 @@ def test_simulate_with_fixed_weights_cost_and_stopping(tmp_path):
         (["--features", EXAMPLE, "--delta", "-2"], "--delta: must be a number in [0, 1e+06]"),
         (["--features", EXAMPLE, "--true-weights", "1,2"], "has 2 values"),
         (["--features", EXAMPLE, "--samples", "0"], "--samples: must be an integer in [1, 100000]"),
-        (["--features", EXAMPLE, "--gp-features", "50"], "set reward='gp'"),
+        (["--features", EXAMPLE, "--gp-features", "50"], "set --reward gp"),
         (["--features", EXAMPLE, "--reward", "gp", "--gp-features", "51"], "an even integer"),
         (["--features", EXAMPLE, "--reward", "gp", "--gp-lengthscale", "x"], "or 'median'"),
-        (["--features", EXAMPLE, "--reward", "gp", "--learn-delta"], "only 'beta_demo'"),
+        (["--features", EXAMPLE, "--reward", "gp", "--learn", "delta"], "only 'beta_demo'"),
         (["--features", EXAMPLE, "--reward", "gp", "--data-out", "d.jsonl"], "--reward linear"),
         ([], "--features"),
     ],
@@ -162,7 +162,7 @@ def test_simulate_on_a_domain_end_to_end(tmp_path, monkeypatch):
                 "simulate",
                 "--domain",
                 "driver",
-                "--queries",
+                "--max-queries",
                 "10",
                 "--query-set-size",
                 "2000",

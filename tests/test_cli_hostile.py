@@ -68,7 +68,7 @@ def _truncated(path):
 def test_simulate_refuses_a_bad_features_file_in_one_line(tmp_path, make):
     path = tmp_path / "bad.npz"
     make(path)
-    code, _, err = run(["simulate", "--features", str(path), "--queries", "1", "--quiet"])
+    code, _, err = run(["simulate", "--features", str(path), "--max-queries", "1", "--quiet"])
     assert_one_line_error(code, err)
     assert "bad.npz" in err
 
@@ -77,8 +77,8 @@ def test_simulate_refuses_a_bad_features_file_in_one_line(tmp_path, make):
     "argv",
     [
         ["simulate", "--features", EXAMPLE, "--seed", "-1"],
-        ["simulate", "--features", EXAMPLE, "--queries", "abc"],
-        ["simulate", "--features", EXAMPLE, "--queries", "1000000000"],
+        ["simulate", "--features", EXAMPLE, "--max-queries", "abc"],
+        ["simulate", "--features", EXAMPLE, "--max-queries", "1000000000"],
         ["learn", "--data", "DATA", "--samples", "0"],
         ["learn", "--data", "DATA", "--seed", "-3"],
     ],
@@ -148,7 +148,7 @@ def test_simulate_on_hostile_archives_runs_or_says_why_in_one_line(tmp_path, con
     path = tmp_path / "hostile.npz"
     path.write_bytes(content)
     code, _, err = run(
-        ["simulate", "--features", str(path), "--queries", "1", "--samples", "4", "--quiet"]
+        ["simulate", "--features", str(path), "--max-queries", "1", "--samples", "4", "--quiet"]
     )
     if code != 0:
         assert_one_line_error(code, err)
@@ -187,7 +187,7 @@ def test_learn_refuses_features_whose_products_overflow(tmp_path, kind):
 def test_simulate_refuses_features_whose_products_overflow(tmp_path):
     path = tmp_path / "huge.npz"
     np.savez(path, features=np.array([[1e308, 0.0], [-1e308, 1.0], [0.0, 0.0]]))
-    code, _, err = run(["simulate", "--features", str(path), "--queries", "1", "--quiet"])
+    code, _, err = run(["simulate", "--features", str(path), "--max-queries", "1", "--quiet"])
     assert_one_line_error(code, err)
     assert "Rescale" in err
 
@@ -278,8 +278,8 @@ HOSTILE_FLAGS = {
         ["render", "--domain", "lds", "--random", "0", "--out", "x.png", "--fps", "0"],
         "--fps",
     ),  # fmt: skip
-    "bench --queries -1": (["bench", "--queries", "-1"], "--queries"),
-    "bench --queries 0": (["bench", "--queries", "0"], "--queries"),
+    "bench --queries -1": (["bench", "--max-queries", "-1"], "--max-queries"),
+    "bench --queries 0": (["bench", "--max-queries", "0"], "--max-queries"),
     "ask --db DIR": (lambda t: ["ask", "--db", str(t), "--no-open"], "--db"),
     "ask --db not-sqlite": (lambda t: ["ask", "--db", str(_not_sqlite(t)), "--no-open"], "--db"),
     "serve --port -1": (["serve", "--port", "-1"], "--port"),
@@ -292,7 +292,7 @@ HOSTILE_FLAGS = {
         "--cache-dir",
     ),
     "simulate --data-out /dev/full": (
-        ["simulate", "--features", EXAMPLE, "--queries", "1", "--data-out", "/dev/full"],
+        ["simulate", "--features", EXAMPLE, "--max-queries", "1", "--data-out", "/dev/full"],
         "--data-out",
     ),
     "simulate --json /proc/self/fd/1 (a pipe)": (
@@ -300,7 +300,7 @@ HOSTILE_FLAGS = {
             "simulate",
             "--features",
             EXAMPLE,
-            "--queries",
+            "--max-queries",
             "1",
             "--json",
             f"/proc/self/fd/{_pipe_fd()}",
@@ -373,7 +373,7 @@ def test_a_full_disk_under_json_is_one_line_and_the_old_file_stays(small_disk):
     out = small_disk / "result.json"
     out.write_text("old result")
     fill_disk(small_disk)
-    code, _, err = run(["simulate", "--features", EXAMPLE, "--queries", "2", "--samples", "8",
+    code, _, err = run(["simulate", "--features", EXAMPLE, "--max-queries", "2", "--samples", "8",
                         "--json", str(out), "--quiet"])  # fmt: skip
     assert_one_line_error(code, err)
     assert "No space left on device" in err and out.read_text() == "old result"
@@ -385,7 +385,7 @@ def test_a_symlink_given_to_json_is_written_through(tmp_path):
     target.write_text("{}")
     link = tmp_path / "latest.json"
     link.symlink_to(target)
-    code, _, err = run(["simulate", "--features", EXAMPLE, "--queries", "1", "--samples", "8",
+    code, _, err = run(["simulate", "--features", EXAMPLE, "--max-queries", "1", "--samples", "8",
                         "--json", str(link), "--quiet"])  # fmt: skip
     assert code == 0, err
     assert link.is_symlink() and json.loads(target.read_text())["queries_asked"] == 1

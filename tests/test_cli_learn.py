@@ -15,7 +15,16 @@ def weak_run(tmp_path_factory):
     """A default simulate run's data: weak answers, About Equal among them, no demonstration."""
     path = tmp_path_factory.mktemp("learn") / "run.jsonl"
     code = main(
-        ["simulate", "--features", EXAMPLE, "--queries", "12", "--data-out", str(path), "--quiet"]
+        [
+            "simulate",
+            "--features",
+            EXAMPLE,
+            "--max-queries",
+            "12",
+            "--data-out",
+            str(path),
+            "--quiet",
+        ]
     )
     assert code == 0
     return path
@@ -59,9 +68,9 @@ def test_a_low_effective_sample_size_names_the_options_that_fix_it(weak_run, cap
 
 
 def test_strict_on_weak_answers_says_why(weak_run, capsys):
-    assert main(["learn", "--data", str(weak_run), "--query", "strict"]) == 2
+    assert main(["learn", "--data", str(weak_run), "--choice", "strict"]) == 2
     err = capsys.readouterr().err
-    assert "'weak' queries" in err and "--query strict" in err
+    assert "'weak' queries" in err and "--choice strict" in err
 
 
 def test_the_gp_sampler_note_says_what_its_number_means(weak_run, capsys):
@@ -78,7 +87,7 @@ def test_a_file_with_a_learned_beta_demo_relearns_under_the_papers_term(tmp_path
     the paper's term, which cannot learn beta_D, gives that term's own default instead of an
     error, and an explicit --beta-demo still wins."""
     data = tmp_path / "demo.jsonl"
-    argv = ["simulate", "--features", EXAMPLE, "--queries", "4", "--demos", "1"]
+    argv = ["simulate", "--features", EXAMPLE, "--max-queries", "4", "--demos", "1"]
     assert main([*argv, "--data-out", str(data), "--quiet"]) == 0
     assert json.loads(data.read_text().splitlines()[0])["beta_demo"] == "learned"
     capsys.readouterr()

@@ -59,7 +59,13 @@ def test_help_of_a_command_still_lists_the_library_choices():
 def test_the_option_lists_are_the_library_registries():
     from dempref._checks import MAX_RATIONALITY
     from dempref.batch import BATCH_METHODS
-    from dempref.belief import DEFAULT_BETA_DEMO, DEMO_LIKELIHOODS, LEARNED, describe_beta_demo
+    from dempref.belief import (
+        DEFAULT_BETA_DEMO,
+        DEMO_LIKELIHOODS,
+        LEARNABLE,
+        LEARNED,
+        describe_beta_demo,
+    )
     from dempref.choice import CHOICE_MODELS
     from dempref.cli import _ranges
     from dempref.domains import names
@@ -67,7 +73,7 @@ def test_the_option_lists_are_the_library_registries():
     from dempref.experiments.spec import DEFAULT_BETA, PROTOCOLS
     from dempref.generation import DEFAULT_CHUNK_SIZE
     from dempref.gp.kernels import KERNELS
-    from dempref.learner_spec import GP_FIELDS, REWARDS, LearnerSpec
+    from dempref.learner_spec import REWARDS
     from dempref.parallel import BACKENDS
     from dempref.runs import DEMO_SOURCES
     from dempref.simulation import MAX_QUERIES
@@ -92,8 +98,7 @@ def test_the_option_lists_are_the_library_registries():
     assert (_ranges.MAX_RATIONALITY, _ranges.MAX_QUERIES) == (MAX_RATIONALITY, MAX_QUERIES)
     assert _names.REWARDS is REWARDS  # one definition, the live registry
     assert _names.KERNELS == tuple(KERNELS)
-    gp = LearnerSpec(reward="gp")
-    assert _names.GP_DEFAULTS == {field: getattr(gp, field) for field in GP_FIELDS}
+    assert _names.LEARNABLE == tuple(LEARNABLE)
     assert _names.BACKENDS == tuple(BACKENDS)
     assert _names.DEFAULT_CHUNK_SIZE == DEFAULT_CHUNK_SIZE
     assert _names.DOMAINS == tuple(names())

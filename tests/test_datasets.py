@@ -114,7 +114,7 @@ def test_missing_file():
 def test_simulate_exports_and_learn_relearns(tmp_path, capsys):
     data = tmp_path / "run.jsonl"
     out = tmp_path / "learned.json"
-    args = ["--features", "examples/synthetic.npz", "--queries", "5", "--demos", "1"]
+    args = ["--features", "examples/synthetic.npz", "--max-queries", "5", "--demos", "1"]
     assert main(["simulate", *args, "--samples", "20", "--quiet", "--data-out", str(data)]) == 0
     capsys.readouterr()
     assert main(["learn", "--data", str(data), "--samples", "50", "--json", str(out)]) == 0
@@ -130,7 +130,7 @@ def test_learn_explains_answers_another_model_cannot_read(tmp_path, capsys):
     path.write_text(
         "\n".join([header(), record(kind="query", options=[[1, 0], [0, 1]], answer=2)]) + "\n"
     )
-    assert main(["learn", "--data", str(path), "--query", "strict"]) == 2
+    assert main(["learn", "--data", str(path), "--choice", "strict"]) == 2
     assert "cannot read them all" in capsys.readouterr().err
 
 
@@ -141,7 +141,7 @@ def test_learn_relearns_a_file_with_a_gp_reward(tmp_path, capsys):
     args = [
         "--features",
         "examples/synthetic.npz",
-        "--queries",
+        "--max-queries",
         "15",
         "--demos",
         "1",

@@ -190,8 +190,8 @@ def test_a_toy_batch_method_picks_the_batches_in_python_and_by_the_cli(toy, tmp_
     path = tmp_path / "set.npz"
     np.savez(path, queries=query_set.features)
     toy.BATCH_CALLS.clear()
-    argv = ["simulate", "--features", str(path), "--query", "strict", "--batch-size", "2",
-            "--batch-method", toy.BATCH_METHOD, "--queries", "2", "--samples", "50",
+    argv = ["simulate", "--features", str(path), "--choice", "strict", "--batch-size", "2",
+            "--batch-method", toy.BATCH_METHOD, "--max-queries", "2", "--samples", "50",
             "--quiet"]  # fmt: skip
     assert main(argv) == 0 and toy.BATCH_CALLS == [2]
 
@@ -220,8 +220,8 @@ def test_the_cli_simulates_a_toy_run_registered_in_this_process(toy, tmp_path, m
 
     monkeypatch.setenv("DEMPREF_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run.json"
-    argv = ["simulate", "--domain", toy.DOMAIN, "--query", toy.CHOICE, "--acquisition",
-            toy.ACQUISITION, "--queries", "3", "--query-set-size", "500", "--samples", "50",
+    argv = ["simulate", "--domain", toy.DOMAIN, "--choice", toy.CHOICE, "--acquisition",
+            toy.ACQUISITION, "--max-queries", "3", "--query-set-size", "500", "--samples", "50",
             "--quiet", "--json", str(out)]  # fmt: skip
     assert main(argv) == 0
     run = json.loads(out.read_text())
@@ -231,7 +231,7 @@ def test_the_cli_simulates_a_toy_run_registered_in_this_process(toy, tmp_path, m
 def test_the_cli_refuses_an_unregistered_name_and_lists_the_registered(capsys):
     from dempref.cli import main
 
-    assert main(["simulate", "--domain", "lds", "--query", "toy-logit"]) == 2
+    assert main(["simulate", "--domain", "lds", "--choice", "toy-logit"]) == 2
     err = capsys.readouterr().err
     assert "invalid choice: 'toy-logit'" in err and "'weak'" in err
 
@@ -261,8 +261,8 @@ def test_an_installed_plugin_is_offered_by_the_command_line(tmp_path):
     assert shown.returncode == 0, shown.stderr
     assert "toy-logit" in shown.stdout and "toy-entropy" in shown.stdout
     out = tmp_path / "run.json"
-    done = run("simulate", "--domain", "toy_line", "--query", "toy-logit", "--acquisition",
-               "toy-entropy", "--queries", "2", "--query-set-size", "300", "--samples", "40",
+    done = run("simulate", "--domain", "toy_line", "--choice", "toy-logit", "--acquisition",
+               "toy-entropy", "--max-queries", "2", "--query-set-size", "300", "--samples", "40",
                "--quiet", "--json", str(out))  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert json.loads(out.read_text())["queries_asked"] == 2

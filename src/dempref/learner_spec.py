@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref import learner_fields
 from dempref._checks import MAX_RATIONALITY
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
@@ -47,6 +48,7 @@ from dempref.strategies import STRATEGY_NAMES
 
 __all__ = [  # REWARDS, MAX_CHAINS and LINEAR_SAMPLER live with the rewards
     "CONSTRAINTS",
+    "FIELD_INFO",
     "LINEAR_SAMPLER",
     "MAX_CHAINS",
     "REWARDS",
@@ -317,6 +319,10 @@ CONSTRAINTS: dict[str, Constraint] = {
     "batch_method": _one_of(BATCH_METHODS),
 }
 """What each field accepts, checked when a spec is made."""
+
+FIELD_INFO = learner_fields.FIELD_INFO
+"""How the front ends present each field: its help text, flag and former flags, one row per
+field in :mod:`dempref.learner_fields` (written without NumPy, for ``dempref --help``)."""
 
 GP_FIELDS = GPReward.spec_fields
 """The fields that only a GP reward reads."""

@@ -53,7 +53,7 @@ def test_ask_in_a_pseudo_terminal(tmp_path, cache_dir, n_queries):
     db = tmp_path / "ask.sqlite"
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     argv = [sys.executable, "-m", "dempref", "ask", "--domain", "driver", "--db", str(db),
-            "--queries", str(n_queries), "--cache-dir", str(cache_dir), "--max-queries", "3",
+            "--query-set-size", str(n_queries), "--cache-dir", str(cache_dir), "--max-queries", "3",
             "--out", str(tmp_path / "media"), "--no-open"]  # fmt: skip
     terminal = Terminal(argv, env)
     try:

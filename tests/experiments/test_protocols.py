@@ -82,7 +82,7 @@ def dempref(*args, cwd):
 def test_the_command_line_runs_a_protocol_into_its_folder_and_writes_the_others_reasons(tmp_path):
     out = tmp_path / "order"
     done = dempref(
-        "experiment", "order", "--out", str(out), "--runs", "2", "--queries", "2",
+        "experiment", "order", "--out", str(out), "--runs", "2", "--max-queries", "2",
         "--query-set-size", "300", "--domains", "lds", "--jobs", "1", "--quiet",
         cwd=tmp_path,
     )  # fmt: skip
@@ -114,8 +114,8 @@ def test_user_beta_inf_reaches_the_simulated_user(tmp_path):
     out = tmp_path / "run.json"
     synthetic = Path(__file__).resolve().parents[2] / "examples" / "synthetic.npz"
     done = dempref(
-        "simulate", "--features", str(synthetic), "--query", "strict", "--user-beta", "inf",
-        "--queries", "12", "--samples", "20", "--quiet", "--json", str(out), cwd=tmp_path,
+        "simulate", "--features", str(synthetic), "--choice", "strict", "--user-beta", "inf",
+        "--max-queries", "12", "--samples", "20", "--quiet", "--json", str(out), cwd=tmp_path,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert json.loads(out.read_text())["wrong_answers"] == 0

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from dempref.cli import _names
-from dempref.cli._ranges import RANGES, ranged
 from dempref.errors import InputError
 from dempref.files import atomic_write_text, output_target
 
@@ -257,81 +256,3 @@ def domain_key(name: str, features: str) -> str:
         if features == "default":
             raise
         raise InputError(f"--domain-features {features}: {exc}") from None
-
-
-def _lengthscale(text: str) -> float | str:
-    """A GP lengthscale: a number of ``RANGES["gp_scale"]``, or ``median`` (an argparse
-    type)."""
-    if text == "median":
-        return text
-    try:
-        return RANGES["gp_scale"].parse(text)
-    except argparse.ArgumentTypeError as exc:
-        raise argparse.ArgumentTypeError(f"{exc}, or 'median'") from None
-
-
-_lengthscale.range_name = "gp_scale"  # type: ignore[attr-defined]
-
-
-def add_reward_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--reward linear|gp`` and the GP's settings; unset options keep the
-    :class:`~dempref.learner_spec.LearnerSpec` defaults."""
-    defaults = _names.GP_DEFAULTS
-    group = parser.add_argument_group("reward model")
-    group.add_argument(
-        "--reward",
-        choices=_names.REWARDS,
-        default="linear",
-        help="linear (default): w . Phi on the unit ball; gp: a Gaussian-process reward "
-        "over standardized features (random Fourier features)",
-    )
-    group.add_argument(
-        "--gp-kernel", choices=_names.KERNELS, default=None, help=f"default {defaults['gp_kernel']}"
-    )
-    group.add_argument(
-        "--gp-features",
-        type=ranged("gp_features"),
-        default=None,
-        metavar="D",
-        help=f"random Fourier features, even (default {defaults['gp_features']})",
-    )
-    group.add_argument(
-        "--gp-lengthscale",
-        type=_lengthscale,
-        default=None,
-        metavar="L",
-        help="in standardized feature units, or 'median' (default: the median distance "
-        "between standardized trajectories)",
-    )
-    group.add_argument(
-        "--gp-signal",
-        type=ranged("gp_scale"),
-        default=None,
-        metavar="S",
-        help="prior standard deviation of a trajectory's reward "
-        f"(default {defaults['gp_signal']:g})",
-    )
-    group.add_argument(
-        "--gp-seed",
-        type=ranged("seed"),
-        default=None,
-        metavar="S",
-        help=f"seed of the random frequencies (default {defaults['gp_seed']})",
-    )
-    group.add_argument(
-        "--gp-linear",
-        type=ranged("gp_linear"),
-        default=None,
-        metavar="S",
-        help="prior scale of a linear part added to the GP "
-        f"(default {defaults['gp_linear']:g}: none)",
-    )
-
-
-def reward_settings(args: argparse.Namespace) -> dict[str, Any]:
-    """The :class:`~dempref.learner_spec.LearnerSpec` fields of the reward options given
-    (``--gp-features`` sets ``gp_features``, and so on)."""
-    from dempref.learner_spec import GP_FIELDS
-
-    given = {name: getattr(args, name) for name in GP_FIELDS}
-    return {"reward": args.reward, **{k: v for k, v in given.items() if v is not None}}

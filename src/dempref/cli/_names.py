@@ -53,6 +53,9 @@ def describe_beta_demo() -> str:
     )
 
 
+LEARNABLE = ("delta", "beta", "beta_demo")
+"""``dempref.belief.LEARNABLE``: parameters that can be sampled with the weights."""
+
 COSTS = ("constant", "interpretability")
 """``dempref.stopping.COSTS``, sorted."""
 
@@ -76,17 +79,6 @@ PROTOCOLS = ("authors", "paper", "ours")
 
 KERNELS = ("rbf", "matern32", "matern52")
 """``dempref.gp.kernels.KERNELS``."""
-
-GP_DEFAULTS = {
-    "gp_kernel": "rbf",
-    "gp_features": 200,
-    "gp_lengthscale": "median",
-    "gp_signal": 1.0,
-    "gp_seed": 0,
-    "gp_linear": 0.0,
-}
-"""The GP fields of ``LearnerSpec(reward="gp")`` and their defaults (``GP_FIELDS``)."""
-
 
 DEFAULT_CHUNK_SIZE = 10_000
 """``dempref.generation.DEFAULT_CHUNK_SIZE``."""
@@ -154,3 +146,21 @@ def batch_method_choices() -> Registered:
     return Registered(
         BATCH_METHODS, "dempref.batch:BATCH_METHODS", "dempref.batch_methods", sort=True
     )
+
+
+def _choices() -> dict[str, Registered | tuple[str, ...] | object]:
+    return {
+        "rewards": REWARDS,
+        "kernels": KERNELS,
+        "choice_models": choice_model_choices(),
+        "acquisitions": acquisition_choices(),
+        "costs": COSTS,
+        "demo_likelihoods": DEMO_LIKELIHOODS,
+        "learnable": LEARNABLE,
+        "batch_methods": batch_method_choices(),
+    }
+
+
+CHOICES = _choices()
+"""The registries a field of :data:`dempref.learner_fields.FIELD_INFO` names (its
+``choices``), as the parsers offer them: live where the library's registry is."""

@@ -91,11 +91,18 @@ RANGES: dict[str, Range] = {
     "beta_demo": Range(0, MAX_RATIONALITY, f"the demonstrations' rationality; {_RATIONALITY}"),
     "delta": Range(0, MAX_RATIONALITY, "the minimum perceivable difference of weak queries"),
     "cost": Range(0, 100, "the cost of a query in bits; a query is worth at most log2(K!) bits"),
+    "cost_scale": Range(0, 1e6, "the interpretability cost's scale of feature gaps", above=True),
     "weight": Range(-1e6, 1e6, "a true weight; only their direction matters"),
     "seed": Range(0, MAX_SEED, "a seed", integer=True),
     "queries": Range(0, MAX_QUERIES, "queries asked, each a belief update", integer=True),
     "demos": Range(0, 1000, "demonstrations", integer=True),
     "samples": Range(1, 100_000, "belief samples", integer=True),
+    "chains": Range(1, 100_000, "sampler chains", integer=True),
+    "proposal": Range(0, 1e6, "the Metropolis-Hastings proposal's scale", above=True),
+    "prior_max": Range(0, MAX_RATIONALITY, "the upper end of a uniform prior", above=True),
+    "normalizer": Range(
+        1, 10_000_000, "trajectories a demonstration is compared with", integer=True
+    ),
     "burn_in": Range(0, 1_000_000, "sampler steps before the first kept sample", integer=True),
     "thin": Range(1, 100_000, "sampler steps between kept samples", integer=True),
     "query_set_size": Range(1, 10_000_000, "queries of a generated set", integer=True),
@@ -172,7 +179,7 @@ def flags_by_range() -> dict[str, list[str]]:
     for command, sub in sorted(commands.choices.items()):
         for action in sub._actions:
             name = getattr(action.type, "range_name", None)
-            if name is not None:
+            if name is not None and action.help != _argparse.SUPPRESS:  # not a former flag
                 found[name].append(f"{command} {action.option_strings[0]}")
     return found
 

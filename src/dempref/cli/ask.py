@@ -18,6 +18,7 @@ from pathlib import Path
 from dempref.cli._common import check_database, check_output_dir, database_errors
 from dempref.cli._names import acquisition_choices
 from dempref.cli._ranges import ranged
+from dempref.cli._spec_flags import add_deprecated_alias
 
 NAME = "ask"
 HELP = "answer preference questions at the terminal (animations written to files)"
@@ -30,7 +31,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--db", default="dempref.sqlite", metavar="PATH", help="SQLite file")
     parser.add_argument("--session", default=None, metavar="ID", help="resume this session")
     parser.add_argument("--out", default="dempref-media", metavar="DIR", help="animation files")
-    parser.add_argument("--query", choices=["weak", "strict"], default="weak")
+    choice = parser.add_argument(
+        "--choice",
+        choices=["weak", "strict"],
+        default="weak",
+        help="the choice model of the answers: weak (with About Equal, default) or strict",
+    )
+    add_deprecated_alias(parser, "--query", choice)
     parser.add_argument(
         "--acquisition", choices=acquisition_choices(sort=False), default="information"
     )
@@ -38,13 +45,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--cost", type=ranged("cost"), default=0.0, help="query cost epsilon (bits)"
     )
-    parser.add_argument(
-        "--queries",
+    size = parser.add_argument(
+        "--query-set-size",
         type=ranged("app_queries"),
         default=100_000,
-        metavar="N",
-        help="query-set size",
+        metavar="Q",
+        help="queries of the generated set (default 100,000)",
     )
+    add_deprecated_alias(parser, "--queries", size)
     parser.add_argument("--cache-dir", default=None, help="cache of generated query sets")
     parser.add_argument("--no-open", action="store_true", help="never open a viewer")
     parser.add_argument(
@@ -103,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     with database_errors("--db", args.db):
         store = Store(args.db)
     manager = SessionManager(
-        store, n_queries=args.queries, cache_dir=args.cache_dir, prerender=False
+        store, n_queries=args.query_set_size, cache_dir=args.cache_dir, prerender=False
     )
     try:
         if args.session:
@@ -115,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
             session_id, _ = manager.create(
                 {
                     "domain": args.domain,
-                    "query_type": args.query,
+                    "query_type": args.choice,
                     "acquisition": args.acquisition,
                     "max_queries": args.max_queries,
                     "cost": args.cost,

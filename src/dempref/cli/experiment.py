@@ -21,6 +21,7 @@ from dempref.cli._names import (
     describe_beta_demo,
 )
 from dempref.cli._ranges import ranged
+from dempref.cli._spec_flags import add_deprecated_alias
 from dempref.errors import InputError
 from dempref.experiments import EXPERIMENTS, get
 
@@ -59,13 +60,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="R",
         help="simulated users per variant (default: the protocol's or the experiment's)",
     )
-    parser.add_argument(
-        "--queries",
+    budget = parser.add_argument(
+        "--max-queries",
+        dest="queries",
         type=ranged("queries"),
         default=None,
         metavar="N",
-        help="queries per run (default: the protocol's or the experiment's)",
+        help="the question budget: queries per run at most (default: the protocol's or the "
+        "experiment's)",
     )
+    add_deprecated_alias(parser, "--queries", budget)
     parser.add_argument(
         "--query-set-size",
         type=ranged("query_set_size"),

@@ -5,14 +5,10 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from dempref.cli._common import (
-    add_reward_arguments,
-    check_output_file,
-    reward_settings,
-    write_json,
-)
-from dempref.cli._names import DEMO_LIKELIHOODS, LEARNED, choice_model_choices
+from dempref.cli._common import check_output_file, write_json
+from dempref.cli._names import DEMO_LIKELIHOODS, LEARNED
 from dempref.cli._ranges import ranged, ranged_list
+from dempref.cli._spec_flags import add_spec_arguments, as_flags, spec_from_args
 from dempref.errors import InputError
 
 if TYPE_CHECKING:
@@ -26,16 +22,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--data", required=True, metavar="FILE.jsonl", help="a dempref-dataset file"
     )
-    parser.add_argument(
-        "--query",
-        choices=choice_model_choices(),
-        default=None,
-        help="choice model of the answers (default: the file's)",
+    add_spec_arguments(
+        parser,
+        ("choice", "beta", "delta"),
+        groups=("reward", "sampler"),
+        defaults={"choice": "the file's", "beta": "the file's", "delta": "the file's"},
     )
-    parser.add_argument(
-        "--beta", type=ranged("beta"), default=None, help="rationality of the answers"
-    )
-    parser.add_argument("--delta", type=ranged("delta"), default=None, help="weak queries' delta")
     parser.add_argument(
         "--beta-demo",
         type=_beta_demo,
@@ -60,29 +52,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         dest="demo_likelihood",
         help="the same as --demo-likelihood normalized",
     )
-    parser.add_argument(
-        "--samples",
-        type=ranged("samples"),
-        default=100,
-        metavar="M",
-        help="belief samples (default 100)",
-    )
-    parser.add_argument(
-        "--burn-in",
-        type=ranged("burn_in"),
-        default=None,
-        metavar="N",
-        help="sampler steps of every chain before the first kept sample (default: the "
-        "reward's, 300 for a linear reward)",
-    )
-    parser.add_argument(
-        "--thin",
-        type=ranged("thin"),
-        default=None,
-        metavar="N",
-        help="sampler steps between kept samples of a chain (default: the reward's, 10 for "
-        "a linear reward); raise it when the effective sample size is low",
-    )
     parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
     parser.add_argument(
         "--true-weights",
@@ -92,7 +61,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="for the alignment (default: the file's true_weights, if any)",
     )
     parser.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
-    add_reward_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -100,15 +68,12 @@ def run(args: argparse.Namespace) -> int:
 
     from dempref.datasets import read_dataset
     from dempref.learned import summarize
-    from dempref.learner_spec import LearnerSpec
     from dempref.metrics import alignment
 
     check_output_file("--json", args.json)
-    spec = LearnerSpec(
-        n_samples=args.samples, burn_in=args.burn_in, thin=args.thin, **reward_settings(args)
-    )
+    spec = spec_from_args(args)
     dataset = read_dataset(args.data)
-    choice = dataset.choice_model(args.query, beta=args.beta, delta=args.delta)
+    choice = dataset.choice_model(args.choice, beta=args.beta, delta=args.delta)
     reward_model = spec.reward_model()
     # A reward linear in the features needs only the file's dimension; another is
     # standardized on the file's trajectories.
@@ -127,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(_as_flags(str(exc))) from None
         raise InputError(
             f"{exc} The file's answers were given to {dataset.choice['name']!r} queries; "
-            f"--query {choice.name} cannot read them all."
+            f"--choice {choice.name} cannot read them all."
         ) from None
     samples = belief.sample(spec.sampler(), rng=args.seed)
     true_weights = args.true_weights
@@ -228,8 +193,6 @@ def diagnostic_line(diagnostic: Diagnostic) -> str:
 
 
 _FLAGS = {
-    "`thin`": "--thin",
-    "`burn_in`": "--burn-in",
     "demo_likelihood 'paper'": "--demo-likelihood paper",
     "demo_likelihood 'normalized'": "--demo-likelihood normalized",
     "demo_likelihood 'inclusive'": "--demo-likelihood inclusive",
@@ -240,4 +203,4 @@ def _as_flags(message: str) -> str:
     """The library's message with its parameters named as this command's options."""
     for name, flag in _FLAGS.items():
         message = message.replace(name, flag)
-    return message
+    return as_flags(message)

@@ -7,26 +7,15 @@ from typing import TYPE_CHECKING
 
 from dempref.cli._common import (
     add_domain_features_argument,
-    add_reward_arguments,
     check_output_file,
     domain_key,
     progress,
-    reward_settings,
     user_beta,
     write_json,
 )
-from dempref.cli._names import (
-    COSTS,
-    DEFAULT_BETA,
-    DEFAULT_MAX_TUPLES,
-    DEMO_LIKELIHOODS,
-    DEMO_SOURCES,
-    acquisition_choices,
-    batch_method_choices,
-    choice_model_choices,
-    describe_beta_demo,
-)
+from dempref.cli._names import DEFAULT_MAX_TUPLES, DEMO_SOURCES
 from dempref.cli._ranges import ranged, ranged_list
+from dempref.cli._spec_flags import add_deprecated_alias, add_spec_arguments, spec_from_args
 from dempref.errors import InputError
 from dempref.rewards import DEFAULT_REWARD
 
@@ -99,35 +88,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help=f"with --k > 2: number of K-tuples drawn (default {DEFAULT_MAX_TUPLES})",
     )
-    batch = parser.add_argument_group("batch queries")
-    batch.add_argument(
-        "--batch-size",
-        type=ranged("batch_size"),
-        default=1,
-        metavar="B",
-        help="queries asked per belief update (default 1)",
-    )
-    batch.add_argument(
-        "--batch-method",
-        choices=batch_method_choices(),
-        default="greedy",
-        help="how a batch is picked among the best candidates (default greedy)",
-    )
-    add_reward_arguments(parser)
-    parser.add_argument("--acquisition", choices=acquisition_choices(), default="information")
-    parser.add_argument(
-        "--query",
-        choices=choice_model_choices(),
-        default="weak",
-        help="strict (pick one), weak (with About Equal) or rank (full ranking); default weak",
-    )
-    parser.add_argument(
-        "--queries",
+    budget = parser.add_argument(
+        "--max-queries",
         type=ranged("queries"),
         default=20,
         metavar="N",
-        help="maximum number of queries (default 20)",
+        help="the question budget: queries asked at most (default 20)",
     )
+    add_deprecated_alias(parser, "--queries", budget)
     parser.add_argument(
         "--demos",
         type=ranged("demos"),
@@ -135,21 +103,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="L",
         help="demonstrations: the user's L best trajectories of the set",
     )
-    parser.add_argument(
-        "--samples",
-        type=ranged("samples"),
-        default=100,
-        metavar="M",
-        help="belief samples (default 100)",
-    )
     parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
-    parser.add_argument(
-        "--beta",
-        type=ranged("beta"),
-        default=DEFAULT_BETA,
-        help=f"rationality in the learner's model of the answers (default {DEFAULT_BETA:g}, "
-        "the paper's choice model); also the simulated user's unless --user-beta is given",
-    )
     parser.add_argument(
         "--user-beta",
         type=user_beta,
@@ -158,39 +112,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="rationality of the simulated user's answers: a number >= 0, or inf for a user "
         "who always picks the better option (default: --beta)",
     )
-    parser.add_argument(
-        "--delta",
-        type=ranged("delta"),
-        default=1.0,
-        help="minimum perceivable difference of weak queries",
-    )
-    parser.add_argument(
-        "--beta-demo",
-        type=ranged("beta_demo"),
-        default=None,
-        metavar="BD",
-        help="rationality of demonstrations (default: " + describe_beta_demo() + ")",
-    )
-    parser.add_argument(
-        "--demo-likelihood",
-        choices=DEMO_LIKELIHOODS,
-        default=DEMO_LIKELIHOODS[0],
-        help="demonstrations compared with trajectories of the query set, the demonstration "
-        "among them (inclusive, default) or not (normalized), or the paper's unnormalized term",
-    )
-    parser.add_argument(
-        "--cost",
-        type=ranged("cost"),
-        default=None,
-        metavar="EPS",
-        help="query cost epsilon; with information gain, stop when no query is worth its cost",
-    )
-    parser.add_argument("--cost-kind", choices=sorted(COSTS), default="constant")
-    parser.add_argument(
-        "--learn-delta",
-        action="store_true",
-        help="sample delta jointly with the weights (weak queries)",
-    )
+    add_spec_arguments(parser)
     parser.add_argument(
         "--true-weights",
         type=ranged_list("weight"),
@@ -259,26 +181,11 @@ def run(args: argparse.Namespace) -> int:
 
 def config_from_args(args: argparse.Namespace) -> SimulationConfig:
     """The :class:`SimulationConfig` the options describe."""
-    from dempref.learner_spec import LearnerSpec
     from dempref.simulation import SimulationConfig
 
     return SimulationConfig(
-        learner=LearnerSpec(
-            **reward_settings(args),
-            choice=args.query,
-            beta=args.beta,
-            delta=args.delta,
-            acquisition=args.acquisition,
-            cost=args.cost,
-            cost_kind=args.cost_kind,
-            demo_likelihood=args.demo_likelihood,
-            beta_demo=args.beta_demo,
-            learn=("delta",) if args.learn_delta else (),
-            n_samples=args.samples,
-            batch_size=args.batch_size,
-            batch_method=args.batch_method,
-        ),
-        n_queries=args.queries,
+        learner=spec_from_args(args),
+        n_queries=args.max_queries,
         n_demos=args.demos,
         true_weights=args.true_weights,
         user_beta=args.user_beta,
