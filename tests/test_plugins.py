@@ -134,7 +134,7 @@ def test_names_registered_after_import_are_accepted_where_names_are_checked(toy)
     assert toy.ACQUISITION in STRATEGY_NAMES and toy.CHOICE in QUERY_TYPES
     assert toy.DOMAIN in offered_domains()
     request = SessionRequest(domain=toy.DOMAIN, query_type=toy.CHOICE, acquisition=toy.ACQUISITION)
-    assert request.query_type == toy.CHOICE
+    assert request.choice == toy.CHOICE
     assert toy.CHOICE in _names.choice_model_choices()  # the CLI's parse-time check
     assert toy.ACQUISITION in list(_names.acquisition_choices())  # and its listing, once loaded
     plugin_toy.unregister()
@@ -293,7 +293,7 @@ def test_an_app_session_on_the_toy_domain_model_and_acquisition(toy, tmp_path):
             client.cookies.clear()
             state = client.get(f"/api/sessions/{sid}", headers=headers).json()
             assert state["config"]["cost"] == 0.0 and state["live"] is None
-            assert state["config"]["query_type"] == toy.CHOICE
+            assert state["config"]["choice"] == toy.CHOICE
             query = client.get(f"/api/sessions/{sid}/query", headers=headers).json()
             assert len(query["options"]) == 2
             answered = client.post(

@@ -58,7 +58,7 @@ def test_create_session_returns_id_token_and_cookie(client):
     assert client.cookies.get(f"dempref_{body['id']}") == body["token"]
     # The browser's cookie authorizes without a header.
     state = client.get(f"/api/sessions/{body['id']}").json()
-    assert state["n_answers"] == 0 and state["config"]["query_type"] == "weak"
+    assert state["n_answers"] == 0 and state["config"]["choice"] == "weak"
     assert state["config"]["acquisition"] == "information" and state["done"] is False
 
 

@@ -3,7 +3,8 @@
 A session's configuration is a JSON dict (stored with the session, replayed
 after a restart). This module is the only place that knows its fields: their
 defaults (:func:`default_config`), the HTTP body that asks for one
-(:class:`SessionRequest`), the checks that complete and validate a request
+(:class:`SessionRequest`, whose learner settings are made from the spec's metadata,
+:data:`~dempref.learner_spec.FIELD_INFO`), the checks that complete and validate a request
 (:func:`check_config`), and the construction of the session's
 :class:`~dempref.learner.Learner` from it (:func:`new_learner`).
 """
@@ -18,18 +19,29 @@ from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import (
+    AfterValidator,
+    AliasChoices,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    create_model,
+)
 
 from dempref.app.errors import BadRequest, NotFound
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
 from dempref.app.preparation import query_stages
 from dempref.app.store import Store
-from dempref.belief import DEMO_LIKELIHOODS
+from dempref.batch import BATCH_METHODS
+from dempref.belief import DEMO_LIKELIHOODS, LEARNABLE
 from dempref.choice import CHOICE_MODELS, make_choice_model
+from dempref.cli._ranges import RANGES
 from dempref.domains import names
 from dempref.errors import InputError
+from dempref.gp.kernels import KERNELS
 from dempref.learner import Learner
-from dempref.learner_spec import REWARDS, LearnerSpec, make_learner
+from dempref.learner_spec import FIELD_INFO, REWARDS, LearnerSpec, make_learner
 from dempref.queries import QuerySet
 from dempref.registry import LiveNames
 from dempref.stopping import COSTS
@@ -79,9 +91,7 @@ def live_choice(field: str, names: Callable[[], Sequence[str]]) -> Any:
 
 QueryType = live_choice("query_type", query_types)
 Acquisition = live_choice("acquisition", lambda: tuple(STRATEGY_NAMES))
-CostKind = Literal[tuple(COSTS)]  # type: ignore[valid-type]
 DemoLikelihood = Literal[DEMO_LIKELIHOODS]  # type: ignore[valid-type]
-Reward = Literal[tuple(REWARDS)]  # type: ignore[valid-type]
 
 
 def default_costs(reward: str = "linear") -> dict[str, float]:
@@ -185,49 +195,98 @@ GP_RULES = {
 a constant query cost and the normalized demonstration likelihood."""
 
 
-class SessionRequest(Strict):
-    """A new session."""
+APP_FIELDS = (
+    "choice",
+    "acquisition",
+    "cost",
+    "cost_kind",
+    "demo_likelihood",
+    "beta_demo",
+    "reward",
+)
+"""The learner's settings a session request may give (:class:`~dempref.learner_spec.LearnerSpec`
+fields; the others keep the spec's defaults)."""
 
+APP_ALIASES = {"choice": "query_type"}
+"""Former names of request fields, still accepted (the page's form says ``query_type``)."""
+
+APP_DEFAULTS = {"cost": ("the domain's tuned value", None)}
+"""Where a session's default is not the spec's: the default in words, and its value."""
+
+_OFFERED = {"choice": QUERY_TYPES, "acquisition": STRATEGY_NAMES}
+"""Fields whose names a session offers now (a live registry, or part of one)."""
+
+_REGISTRIES: dict[str, Any] = {
+    "rewards": REWARDS,
+    "kernels": KERNELS,
+    "choice_models": CHOICE_MODELS,
+    "acquisitions": STRATEGY_NAMES,
+    "costs": COSTS,
+    "demo_likelihoods": DEMO_LIKELIHOODS,
+    "learnable": LEARNABLE,
+    "batch_methods": BATCH_METHODS,
+}
+"""The library's registry each :data:`~dempref.learner_fields.FieldInfo.choices` names."""
+
+
+def request_field(name: str) -> tuple[Any, Any]:
+    """The ``(annotation, Field)`` of spec field ``name`` in a session request, from the
+    spec's metadata (:data:`~dempref.learner_spec.FIELD_INFO`): its description, its default,
+    and what it accepts (a number of its declared range, or a name of its registry as the
+    registry is when the request comes)."""
+    info = FIELD_INFO[name]
+    words, default = APP_DEFAULTS.get(name, (info.default, getattr(_SPEC_DEFAULTS, name)))
+    extra: dict[str, Any] = {"description": f"{info.help} (default {words})"}
+    if name in APP_ALIASES:
+        extra["validation_alias"] = AliasChoices(name, APP_ALIASES[name])
+    optional = default is None
+    if info.switch:
+        annotation: Any = bool
+    elif info.choices is not None and not info.many:
+        names = _OFFERED.get(name, _REGISTRIES[info.choices])
+        annotation = live_choice(name, lambda names=names: tuple(names))
+    elif info.range is not None:
+        entry = RANGES[info.range]
+        annotation = Integer if entry.integer else float
+        extra["gt" if entry.above else "ge"] = entry.low
+        extra["le"] = entry.high
+        if info.words:
+            annotation = annotation | Literal[info.words]  # type: ignore[valid-type]
+    else:
+        annotation = list[str]
+    return (annotation | None if optional else annotation), Field(default, **extra)
+
+
+_SPEC_DEFAULTS = LearnerSpec()
+
+
+class _SessionRequest(Strict):
     model_config = ConfigDict(
         extra="forbid", strict=True, allow_inf_nan=False, json_schema_extra=GP_RULES
     )
 
-    domain: DomainName = "driver"
-    query_type: QueryType = "weak"
-    acquisition: Acquisition = "information"
-    max_queries: Integer = Field(20, ge=1, le=500)
-    cost: float | None = Field(
-        None,
-        ge=0.0,
-        le=100.0,
-        description="epsilon of the query cost (bits); default the domain's tuned value",
-    )
-    cost_kind: CostKind = "constant"
-    demo_likelihood: DemoLikelihood = Field(
-        DEMO_LIKELIHOODS[0],
-        description="compare a demonstration with the query set's trajectories, itself among "
-        "them (inclusive) or not (normalized), or the paper's unnormalized term",
-    )
-    beta_demo: float | None = Field(
-        None,
-        ge=0.0,
-        le=1000.0,
-        description="rationality of demonstrations; null: the likelihood's default (learned "
-        "from the demonstration and the answers for the inclusive likelihood)",
-    )
-    reward: Reward = Field(
-        "linear",
-        description="the reward model: linear in the features, or a Gaussian process "
-        "(any smooth function of them; constant cost and demonstrations compared with the "
-        "set's trajectories only)",
-    )
+
+SessionRequest = create_model(
+    "SessionRequest",
+    __base__=_SessionRequest,
+    __doc__="A new session.",
+    domain=(DomainName, "driver"),
+    max_queries=(
+        Integer,
+        Field(20, ge=1, le=500, description="the question budget: questions asked at most"),
+    ),
+    **{name: request_field(name) for name in APP_FIELDS},
+)
+"""The body of a new session: its domain, its question budget and the learner's settings
+of :data:`APP_FIELDS`, each made from the spec's metadata (``/openapi.json`` lists them
+with their descriptions)."""
 
 
 def default_config() -> dict[str, Any]:
     """Defaults of a session's configuration."""
     return {
         "domain": "driver",
-        "query_type": "weak",
+        "choice": "weak",
         "acquisition": "information",
         "cost": None,  # the domain's default_cost for the reward
         "cost_kind": "constant",
@@ -272,6 +331,9 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
     """
     config = default_config()
     config.update({k: v for k, v in request.items() if v is not None})
+    for name, former in APP_ALIASES.items():  # a request in the former names
+        if former in config:
+            config[name] = config.pop(former)
     domain = config["domain"]
     if domain.startswith(UPLOAD_PREFIX):
         if store.trajectory_set(domain[len(UPLOAD_PREFIX) :]) is None:
@@ -282,7 +344,7 @@ def check_config(request: dict[str, Any], offer: Offer, store: Store) -> dict[st
             f"got {domain!r}."
         )
     for key, table in (
-        ("query_type", QUERY_TYPES),
+        ("choice", QUERY_TYPES),
         ("acquisition", STRATEGY_NAMES),
         ("cost_kind", COSTS),
         ("demo_likelihood", DEMO_LIKELIHOODS),
@@ -329,7 +391,7 @@ def learner_spec(config: dict[str, Any]) -> LearnerSpec:
     reward = config.get("reward", "linear")
     return LearnerSpec(
         reward=reward,
-        choice=config["query_type"],
+        choice=config.get("choice", config.get("query_type")),
         acquisition=config["acquisition"],
         cost=float(config["cost"]),
         cost_kind=config["cost_kind"],

@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
             session_id, _ = manager.create(
                 {
                     "domain": args.domain,
-                    "query_type": args.choice,
+                    "choice": args.choice,
                     "acquisition": args.acquisition,
                     "max_queries": args.max_queries,
                     "cost": args.cost,

@@ -363,7 +363,7 @@ async function startPage() {
       const session = await api("/api/sessions", {
         json: {
           domain: domain.value,
-          query_type: queryType.value,
+          choice: queryType.value,
           acquisition: acquisition.value,
           cost: Number(cost.value),
           cost_kind: costKind.value,
