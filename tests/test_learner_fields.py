@@ -196,3 +196,27 @@ def test_the_specs_messages_are_worded_as_flags():
     assert as_flags(str(caught.value)).endswith("set --reward gp or drop them.")
     assert as_flags("`n_chains` and n_samples=40") == "--chains and --samples 40"
     assert as_flags("beta_demo_max=2 beta=1") == "--beta-demo-max 2 --beta 1"
+
+
+def former_flags(name):
+    return [a.option_strings[0] for a in command(name)._actions if a.help == argparse.SUPPRESS]
+
+
+def test_no_page_shows_a_former_flag():
+    """Every `dempref simulate|learn|experiment|ask ...` the README and the docs show uses
+    the current flags (the one table naming the former ones aside)."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    pages = [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+    seen = 0
+    for page in pages:
+        text = page.read_text()
+        for match in re.finditer(r"dempref (simulate|learn|experiment|ask)(?=\s)[^`]*", text):
+            seen += 1
+            for flag in former_flags(match.group(1)):
+                found = re.search(rf"{re.escape(flag)}(?![\w-])", match.group(0))
+                assert found is None, f"{page.name}: {match.group(0)[:80]!r} uses {flag}"
+    assert seen >= 10
+    assert set(former_flags("simulate")) == {"--query", "--queries", "--learn-delta"}

@@ -135,7 +135,7 @@ def acquisition_choices(*, sort: bool = True) -> Registered:
 
 
 def choice_model_choices() -> Registered:
-    """``--query``: :data:`CHOICE_MODELS` and choice models registered since."""
+    """``--choice``: :data:`CHOICE_MODELS` and choice models registered since."""
     return Registered(
         CHOICE_MODELS, "dempref.choice:CHOICE_MODELS", "dempref.choice_models", sort=True
     )

@@ -99,6 +99,7 @@ def add_spec_arguments(
     *,
     groups: Iterable[str] | None = None,
     defaults: Mapping[str, str] | None = None,
+    group: argparse._ArgumentGroup | None = None,
     fields: Mapping[str, FieldInfo] | None = None,
 ) -> list[str]:
     """Add a flag for each field of the spec a command takes.
@@ -109,6 +110,8 @@ def add_spec_arguments(
             (:data:`~dempref.learner_fields.GROUPS`); neither: every field.
         defaults: what an unset flag means, in words, where the command differs from the
             spec's default (``learn``: "the file's").
+        group: the argument group to put every flag in (default: one group per part of
+            the learner, :data:`~dempref.learner_fields.GROUPS`).
         fields: the table to read (default :data:`~dempref.learner_fields.FIELD_INFO`;
             the tests give a longer one).
 
@@ -123,17 +126,17 @@ def add_spec_arguments(
     for name in offered:
         info = table[name]
         title = GROUPS.get(info.group, info.group)
-        group = titled.get(title)
-        if group is None:
-            group = titled[title] = parser.add_argument_group(title)
+        place = group or titled.get(title)
+        if place is None:
+            place = titled[title] = parser.add_argument_group(title)
         text = f"{info.help} (default {said.get(name, info.default)})"
         flag = info.flag or "--" + name.replace("_", "-")
         if info.switch:
-            action = group.add_argument(
+            action = place.add_argument(
                 flag, dest=name, action=argparse.BooleanOptionalAction, default=None, help=text
             )
         else:
-            action = group.add_argument(
+            action = place.add_argument(
                 flag,
                 dest=name,
                 type=_parser_of(info, name, CHOICES),
@@ -143,7 +146,7 @@ def add_spec_arguments(
                 help=text.replace("%", "%%"),
             )
         for alias in info.aliases:
-            add_deprecated_alias(group, alias.flag, action, value=alias.value)
+            add_deprecated_alias(place, alias.flag, action, value=alias.value)
     known = tuple(parser.get_default(_FIELDS_KEY) or ())
     parser.set_defaults(**{_FIELDS_KEY: known + tuple(n for n in offered if n not in known)})
     return offered

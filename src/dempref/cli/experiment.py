@@ -14,14 +14,12 @@ from dempref.cli._common import check_output_dir, check_ray_address, progress, u
 from dempref.cli._names import (
     BACKENDS,
     DEFAULT_BETA,
-    DEMO_LIKELIHOODS,
     FEATURE_MAPS,
     PROTOCOLS,
-    REWARDS,
     describe_beta_demo,
 )
 from dempref.cli._ranges import ranged
-from dempref.cli._spec_flags import add_deprecated_alias
+from dempref.cli._spec_flags import add_deprecated_alias, add_spec_arguments, spec_settings
 from dempref.errors import InputError
 from dempref.experiments import EXPERIMENTS, get
 
@@ -77,25 +75,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="Q",
         help="queries in each domain's set (default: the protocol's; 20,000 for a custom sweep)",
     )
-    parser.add_argument("--samples", type=ranged("samples"), default=100, metavar="M")
-    parser.add_argument(
-        "--reward",
-        choices=REWARDS,
-        default="linear",
-        help="the learners' reward model: linear (default) or gp (a Gaussian-process "
-        "reward with its defaults; an experiment with a variant it cannot take is refused "
-        "before it runs)",
+    add_spec_arguments(
+        parser,
+        ("reward", "n_samples"),
+        defaults={
+            "reward": "linear; an experiment with a variant it cannot take is refused "
+            "before it runs"
+        },
     )
     model = parser.add_argument_group(
         "model (fixed by a protocol; giving one makes a custom sweep)",
-    )
-    model.add_argument(
-        "--beta",
-        type=ranged("beta"),
-        default=None,
-        metavar="B",
-        help=f"the learners' model of the answers' rationality (default {DEFAULT_BETA:g}, the "
-        "paper's choice model); also the simulated users' unless --user-beta is given",
     )
     model.add_argument(
         "--domain-features",
@@ -112,21 +101,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the simulated users' rationality: a number >= 0, or inf for users who always "
         "pick the better option (default: --beta)",
     )
-    model.add_argument(
-        "--demo-likelihood",
-        choices=DEMO_LIKELIHOODS,
-        default=None,
-        help="demonstration likelihood of learners whose variant does not set one "
-        "(default normalized)",
-    )
-    model.add_argument(
-        "--beta-demo",
-        type=ranged("beta_demo"),
-        default=None,
-        metavar="BD",
-        help="beta_D of learners whose variant does not set one (default: the likelihood's: "
-        + describe_beta_demo()
-        + ")",
+    add_spec_arguments(
+        parser,
+        ("beta", "demo_likelihood", "beta_demo"),
+        group=model,
+        defaults={
+            "beta": f"{DEFAULT_BETA:g}; also the simulated users' unless --user-beta is given",
+            "demo_likelihood": "normalized, for learners whose variant sets none",
+            "beta_demo": "for learners whose variant sets none, the likelihood's: "
+            + describe_beta_demo(),
+        },
     )
     parser.add_argument("--seed", type=ranged("seed"), default=0, metavar="S")
     parser.add_argument(
@@ -156,6 +140,9 @@ MODEL_FLAGS = {
 }
 """The model settings a protocol fixes, by their flags."""
 SCALE_FLAGS = ("runs", "queries", "query_set_size")
+SETTINGS_OF = {"reward": "reward", "n_samples": "samples"}
+"""The spec's fields a sweep takes whatever its protocol, by their names in its settings
+(the model's, :data:`MODEL_FLAGS`, have the spec's names)."""
 
 
 def run(args: argparse.Namespace) -> int:
@@ -172,8 +159,7 @@ def run(args: argparse.Namespace) -> int:
     base = Settings(
         runs=args.runs,
         queries=args.queries,
-        samples=args.samples,
-        reward=args.reward,
+        **{SETTINGS_OF[k]: v for k, v in spec_settings(args).items() if k in SETTINGS_OF},
         seed=args.seed,
         domains=args.domains,
         jobs=args.jobs,
