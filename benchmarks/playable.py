@@ -263,7 +263,7 @@ def main():
     parser.add_argument("--questions", type=int, default=15, help="answers timed per robot")
     parser.add_argument("--think", type=float, default=1.0, help="seconds after watching")
     parser.add_argument("--cache-dir", default=None, help="query sets (default dempref's cache)")
-    parser.add_argument("--queries", type=int, default=None, help="serve's --queries")
+    parser.add_argument("--queries", type=int, default=None, help="serve's --query-set-size")
     parser.add_argument("--sim-queries", type=int, default=None, help="serve's --sim-queries")
     parser.add_argument("--no-reference", action="store_true", help="skip --no-prerender")
     parser.add_argument("--first-use", action="store_true", help="also time first use")
@@ -277,7 +277,7 @@ def main():
     cache_dir = args.cache_dir or str(default_cache_dir())
     print(f"{os.cpu_count()} CPUs, load average {load()} at the start", flush=True)
     sizes = [
-        *(["--queries", str(args.queries)] if args.queries else []),
+        *(["--query-set-size", str(args.queries)] if args.queries else []),
         *(["--sim-queries", str(args.sim_queries)] if args.sim_queries else []),
     ]
     figures = {}

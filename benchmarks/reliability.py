@@ -64,7 +64,7 @@ class Served:
         self.url = f"http://127.0.0.1:{self.port}"
         self.process = subprocess.Popen(
             [sys.executable, "-m", "dempref", "serve", "--port", str(self.port), "--db", str(db),
-             "--queries", "300", "--cache-dir", str(cache), "--no-prerender", *extra],
+             "--query-set-size", "300", "--cache-dir", str(cache), "--no-prerender", *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )  # fmt: skip
         deadline = time.monotonic() + 180

@@ -186,7 +186,7 @@ def measure(name, archive, animations, folder):
     port = free_port()
     process = subprocess.Popen(
         [sys.executable, "-m", "dempref", "serve", "--port", str(port), "--db",
-         str(folder / f"{name.replace(' ', '-')}.sqlite"), "--queries", "200",
+         str(folder / f"{name.replace(' ', '-')}.sqlite"), "--query-set-size", "200",
          "--cache-dir", str(folder / "cache"), "--no-prerender"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip

@@ -139,11 +139,12 @@ def test_every_flag_reaches_its_field():
         (["experiment", "--queries", "3"], ["experiment", "--max-queries", "3"]),
         (["ask", "--query", "strict"], ["ask", "--choice", "strict"]),
         (["ask", "--queries", "500"], ["ask", "--query-set-size", "500"]),
+        (["serve", "--queries", "500"], ["serve", "--query-set-size", "500"]),
     ],
 )
 def test_a_former_flag_works_and_names_its_replacement_once(old, new):
     tail = {"simulate": ["--features", EXAMPLE], "learn": ["--data", "x"],
-            "experiment": ["demos", "--out", "out"], "ask": []}[old[0]]  # fmt: skip
+            "experiment": ["demos", "--out", "out"], "ask": [], "serve": []}[old[0]]  # fmt: skip
     found, err = parse([*old, *tail])
     wanted, quiet = parse([*new, *tail])
     assert vars(found) == vars(wanted) and quiet == ""

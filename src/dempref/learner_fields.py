@@ -15,7 +15,7 @@ Names of one concept, across the CLI, the spec's JSON and the app (also in
   are its former names);
 - the question budget is ``--max-queries`` / ``max_queries`` (``simulate --queries``,
   ``experiment --queries``);
-- the size of a query set is ``--query-set-size`` (``ask --queries``).
+- the size of a query set is ``--query-set-size`` (``ask --queries``, ``serve --queries``).
 """
 
 from __future__ import annotations

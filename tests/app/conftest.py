@@ -103,8 +103,8 @@ class Server:
         with open(self.log, "wb") as log:
             self.process = subprocess.Popen(
                 [sys.executable, "-m", "dempref", "serve", "--port", str(self.port), "--db",
-                 str(self.db), "--queries", str(N_QUERIES), "--cache-dir", str(self.cache_dir),
-                 *self.extra],
+                 str(self.db), "--query-set-size", str(N_QUERIES), "--cache-dir",
+                 str(self.cache_dir), *self.extra],
                 stdout=subprocess.DEVNULL,
                 stderr=log,
                 env=env,

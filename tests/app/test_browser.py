@@ -100,7 +100,7 @@ def session_export(page, server):
 
 
 def test_browser_session_end_to_end(browser, server_factory, shot):
-    server = server_factory(extra=["--queries", "2000"]).start()
+    server = server_factory(extra=["--query-set-size", "2000"]).start()
     page = browser.new_page(viewport={"width": 1100, "height": 950})
     errors = []
     page.on("pageerror", lambda error: errors.append(str(error)))
@@ -421,7 +421,7 @@ DEMONSTRATE = {
 
 @pytest.fixture(scope="module")
 def robots_server(module_server):
-    return module_server(extra=["--queries", "2000", "--sim-queries", ROBOT_QUERIES])
+    return module_server(extra=["--query-set-size", "2000", "--sim-queries", ROBOT_QUERIES])
 
 
 @pytest.mark.parametrize("reward", ["linear", "gp"])

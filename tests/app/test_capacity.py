@@ -43,7 +43,7 @@ def test_a_run_that_lost_an_answer_does_not_pass():
 def test_serve_capacity_measures_this_host_and_says_how_many_people_it_holds(tmp_path):
     pytest.importorskip("uvicorn")
     done = subprocess.run(
-        [sys.executable, "-m", "dempref", "serve", "--capacity", "--queries", "2000",
+        [sys.executable, "-m", "dempref", "serve", "--capacity", "--query-set-size", "2000",
          "--capacity-runs", "2", "--capacity-answers", "2", "--capacity-think", "0.2",
          "--capacity-start", "2", "--cache-dir", str(tmp_path / "cache")],
         capture_output=True,

@@ -143,7 +143,8 @@ def test_serve_answers_while_the_default_robots_set_is_still_building(server_fac
     """`dempref serve` listens at once: its first answer comes while the set of the robot
     the start page proposes is being built, which then finishes in the background."""
     httpx = pytest.importorskip("httpx2")
-    server = server_factory(extra=["--queries", "400000", "--cache-dir", str(tmp_path / "fresh")])
+    fresh = str(tmp_path / "fresh")
+    server = server_factory(extra=["--query-set-size", "400000", "--cache-dir", fresh])
     server.start()
     first = httpx.get(server.url + "/api/domains", timeout=30).json()
     assert first["ready"]["driver"] is False  # answered before the set was built

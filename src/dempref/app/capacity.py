@@ -155,7 +155,7 @@ def start_server(
 ) -> subprocess.Popen:
     """``dempref serve`` on 127.0.0.1:``port`` (waits until it answers)."""
     command = [sys.executable, "-m", "dempref", "serve", "--host", "127.0.0.1",
-               "--port", str(port), "--db", str(db), "--queries", str(queries),
+               "--port", str(port), "--db", str(db), "--query-set-size", str(queries),
                "--trusted-proxy", "127.0.0.1", *extra]  # fmt: skip
     if cache_dir:
         command += ["--cache-dir", str(cache_dir)]

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from dempref.cli._common import check_database, check_output_dir, database_errors
 from dempref.cli._ranges import ranged
+from dempref.cli._spec_flags import add_deprecated_alias
 from dempref.errors import DependencyNotInstalled, InputError
 
 if TYPE_CHECKING:
@@ -40,13 +41,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "driver,fetch), so that their first visitor does not wait; the --domain's set is "
         "always built",
     )
-    parser.add_argument(
-        "--queries",
+    size = parser.add_argument(
+        "--query-set-size",
+        dest="queries",
         type=ranged("app_queries"),
         default=100_000,
-        metavar="N",
+        metavar="Q",
         help="candidate queries generated per domain for new sessions (default 100000)",
     )
+    add_deprecated_alias(parser, "--queries", size)
     parser.add_argument(
         "--sim-queries",
         type=ranged("app_queries"),
@@ -109,7 +112,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     capacity.add_argument(
         "--capacity",
         action="store_true",
-        help="run simulated people against fresh servers on this host (Driver, --queries "
+        help="run simulated people against fresh servers on this host (Driver, --query-set-size "
         "candidates) and print how many at once keep the next question within --capacity-target s "
         "for 95 %% of answers, with this host's bench figures; a few minutes",
     )
