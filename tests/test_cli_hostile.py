@@ -278,8 +278,8 @@ HOSTILE_FLAGS = {
         ["render", "--domain", "lds", "--random", "0", "--out", "x.png", "--fps", "0"],
         "--fps",
     ),  # fmt: skip
-    "bench --queries -1": (["bench", "--max-queries", "-1"], "--max-queries"),
-    "bench --queries 0": (["bench", "--max-queries", "0"], "--max-queries"),
+    "bench --queries -1": (["bench", "--queries", "-1"], "--queries"),
+    "bench --queries 0": (["bench", "--queries", "0"], "--queries"),
     "ask --db DIR": (lambda t: ["ask", "--db", str(t), "--no-open"], "--db"),
     "ask --db not-sqlite": (lambda t: ["ask", "--db", str(_not_sqlite(t)), "--no-open"], "--db"),
     "serve --port -1": (["serve", "--port", "-1"], "--port"),
