@@ -170,7 +170,7 @@ def test_names_registered_after_import_are_accepted_where_names_are_checked(toy)
     assert toy.ACQUISITION in STRATEGY_NAMES and toy.CHOICE in QUERY_TYPES
     assert toy.DOMAIN in offered_domains()
     request = SessionRequest(domain=toy.DOMAIN, query_type=toy.CHOICE, acquisition=toy.ACQUISITION)
-    assert request.query_type == toy.CHOICE
+    assert request.choice == toy.CHOICE
     assert toy.CHOICE in _names.choice_model_choices()  # the CLI's parse-time check
     assert toy.ACQUISITION in list(_names.acquisition_choices())  # and its listing, once loaded
     plugin_toy.unregister()
@@ -226,8 +226,8 @@ def test_a_toy_batch_method_picks_the_batches_in_python_and_by_the_cli(toy, tmp_
     path = tmp_path / "set.npz"
     np.savez(path, queries=query_set.features)
     toy.BATCH_CALLS.clear()
-    argv = ["simulate", "--features", str(path), "--query", "strict", "--batch-size", "2",
-            "--batch-method", toy.BATCH_METHOD, "--queries", "2", "--samples", "50",
+    argv = ["simulate", "--features", str(path), "--choice", "strict", "--batch-size", "2",
+            "--batch-method", toy.BATCH_METHOD, "--max-queries", "2", "--samples", "50",
             "--quiet"]  # fmt: skip
     assert main(argv) == 0 and toy.BATCH_CALLS == [2]
 
@@ -256,8 +256,8 @@ def test_the_cli_simulates_a_toy_run_registered_in_this_process(toy, tmp_path, m
 
     monkeypatch.setenv("DEMPREF_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run.json"
-    argv = ["simulate", "--domain", toy.DOMAIN, "--query", toy.CHOICE, "--acquisition",
-            toy.ACQUISITION, "--queries", "3", "--query-set-size", "500", "--samples", "50",
+    argv = ["simulate", "--domain", toy.DOMAIN, "--choice", toy.CHOICE, "--acquisition",
+            toy.ACQUISITION, "--max-queries", "3", "--query-set-size", "500", "--samples", "50",
             "--quiet", "--json", str(out)]  # fmt: skip
     assert main(argv) == 0
     run = json.loads(out.read_text())
@@ -267,7 +267,7 @@ def test_the_cli_simulates_a_toy_run_registered_in_this_process(toy, tmp_path, m
 def test_the_cli_refuses_an_unregistered_name_and_lists_the_registered(capsys):
     from dempref.cli import main
 
-    assert main(["simulate", "--domain", "lds", "--query", "toy-logit"]) == 2
+    assert main(["simulate", "--domain", "lds", "--choice", "toy-logit"]) == 2
     err = capsys.readouterr().err
     assert "invalid choice: 'toy-logit'" in err and "'weak'" in err
 
@@ -297,8 +297,8 @@ def test_an_installed_plugin_is_offered_by_the_command_line(tmp_path):
     assert shown.returncode == 0, shown.stderr
     assert "toy-logit" in shown.stdout and "toy-entropy" in shown.stdout
     out = tmp_path / "run.json"
-    done = run("simulate", "--domain", "toy_line", "--query", "toy-logit", "--acquisition",
-               "toy-entropy", "--queries", "2", "--query-set-size", "300", "--samples", "40",
+    done = run("simulate", "--domain", "toy_line", "--choice", "toy-logit", "--acquisition",
+               "toy-entropy", "--max-queries", "2", "--query-set-size", "300", "--samples", "40",
                "--quiet", "--json", str(out))  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert json.loads(out.read_text())["queries_asked"] == 2
@@ -329,7 +329,7 @@ def test_an_app_session_on_the_toy_domain_model_and_acquisition(toy, tmp_path):
             client.cookies.clear()
             state = client.get(f"/api/sessions/{sid}", headers=headers).json()
             assert state["config"]["cost"] == 0.0 and state["live"] is None
-            assert state["config"]["query_type"] == toy.CHOICE
+            assert state["config"]["choice"] == toy.CHOICE
             query = client.get(f"/api/sessions/{sid}/query", headers=headers).json()
             assert len(query["options"]) == 2
             answered = client.post(
