@@ -9,8 +9,8 @@ import pytest
 from dempref.belief import SamplerSettings
 from dempref.choice import Strict, Weak
 from dempref.errors import InputError, InputTypeError
-from dempref.learner import Learner
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import Learner, make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.users import SimulatedUser
 

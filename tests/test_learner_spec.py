@@ -12,8 +12,8 @@ from dempref.belief import SamplerSettings
 from dempref.choice import Strict, Weak, make_choice_model
 from dempref.errors import InputError
 from dempref.gp import GP_SAMPLER, GPReward
-from dempref.learner import Learner
-from dempref.learner_spec import CONSTRAINTS, FIELDS, LearnerSpec, make_learner
+from dempref.learner import Learner, make_learner
+from dempref.learner_spec import CONSTRAINTS, FIELDS, LearnerSpec
 from dempref.queries import QuerySet
 from dempref.rewards.linear import LinearReward
 from dempref.runs import SeedTree, demonstrations, simulated_user

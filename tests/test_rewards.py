@@ -12,8 +12,8 @@ from dempref.choice import Strict, Weak
 from dempref.errors import InputError
 from dempref.gp import GPReward
 from dempref.gp.belief import GaussianBelief
-from dempref.learner import Learner
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import Learner, make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.rewards import REWARDS, as_reward, reward_class
 from dempref.rewards.base import NORMALIZER_SEED, BoundReward, Reward, make_belief

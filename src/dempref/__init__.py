@@ -20,8 +20,8 @@ if TYPE_CHECKING:  # what static checkers and editors see; nothing is imported a
     from dempref.domains import Domain, make
     from dempref.errors import DemprefError, InputError
     from dempref.gp import GPReward
-    from dempref.learner import History, Learner
-    from dempref.learner_spec import LearnerSpec, make_learner
+    from dempref.learner import History, Learner, make_learner
+    from dempref.learner_spec import LearnerSpec
     from dempref.metrics import alignment, kendall_tau, normalized_regret
     from dempref.queries import QuerySet
     from dempref.simulation import SimulationConfig, SimulationResult, simulate
@@ -33,7 +33,7 @@ _EXPORTS: dict[str, str] = {
     "Learner": "dempref.learner",
     "History": "dempref.learner",
     "LearnerSpec": "dempref.learner_spec",
-    "make_learner": "dempref.learner_spec",
+    "make_learner": "dempref.learner",
     # what it learns from
     "QuerySet": "dempref.queries",
     "make": "dempref.domains",

@@ -22,7 +22,7 @@ samples, with no query set:
 
 Both are :class:`~dempref.queries.QuerySource` objects (subclasses of
 :class:`~dempref.continuous.ContinuousQueries`, which keeps every query asked):
-``Learner(authors_queries(make("driver", features="paper")), choice)``. They use
+``Learner.from_spec(spec, authors_queries(make("driver", features="paper")))``. They use
 the belief samples of the objective the learner passes, and ignore its
 acquisition function (the authors' objective is fixed); its cost is subtracted
 from the reported value as for any source.

@@ -39,7 +39,7 @@ the optimal-stopping rule (Theorem 3) may stop slightly early.
 :class:`ContinuousQueries` is a :class:`dempref.queries.QuerySource`: the
 learner asks it for the best query, it optimizes one, keeps it, and returns a
 :class:`dempref.search.Selection` naming it, so
-``Learner(ContinuousQueries(domain), choice)`` runs Algorithm 1 with
+``Learner.from_spec(spec, ContinuousQueries(domain))`` runs Algorithm 1 with
 continuous queries.
 
 References:
@@ -251,8 +251,8 @@ class ContinuousQueries:
             search settings of :func:`optimize_query`.
 
     Example:
-        ``Learner(ContinuousQueries(make("lds")), Strict(), rng=0)`` runs
-        Algorithm 1 with continuous queries.
+        ``Learner.from_spec(LearnerSpec(choice="strict"), ContinuousQueries(make("lds")),
+        rng=0)`` runs Algorithm 1 with continuous queries.
     """
 
     def __init__(

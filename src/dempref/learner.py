@@ -12,15 +12,15 @@ status from the same code; :meth:`Learner.run` drains it.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dempref._checks import check_choice, check_index, check_positive_int
+from dempref._checks import check_index, check_positive_int
 from dempref.acquisition import Acquisition
-from dempref.batch import BATCH_METHODS
 from dempref.belief import (
     BETA_DEMO_MAX,
     DEMO_LIKELIHOODS,
@@ -30,6 +30,7 @@ from dempref.belief import (
 )
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError, InputTypeError
+from dempref.learner_spec import LearnerParts, LearnerSpec, describe_learner
 from dempref.objective import Selection
 from dempref.queries import QuerySource
 from dempref.rewards import as_reward
@@ -45,7 +46,7 @@ from dempref.rewards.base import (
 from dempref.rewards.linear import LinearReward
 from dempref.seeding import RngLike, as_generator
 from dempref.stopping import CostFunction, should_stop
-from dempref.strategies import Maximize, Strategy, query_strategy
+from dempref.strategies import Maximize, Strategy
 
 if TYPE_CHECKING:
     from dempref.rewards.base import Reward
@@ -60,6 +61,7 @@ __all__ = [  # the normalizer's and the fit's sizes and seed live with the rewar
     "History",
     "Learner",
     "QueryRecord",
+    "make_learner",
 ]
 
 
@@ -110,28 +112,15 @@ class History:
         return [float(v) for v in values if v is not None]
 
 
-def _check_learner_arguments(query_set: Any, choice: Any, sampler: Any) -> None:
-    """Refuse, with what to pass instead, arguments of the wrong kind (they would fail
+def _check_source(source: Any) -> None:
+    """Refuse, with what to pass instead, a query source of the wrong kind (it would fail
     deep inside with an AttributeError)."""
     needed = ("n_options", "d", "query", "options", "reference_trajectories")
-    if not all(hasattr(query_set, name) for name in needed):
+    if not all(hasattr(source, name) for name in needed):
         raise InputTypeError(
             "`query_set` must be a QuerySet or another QuerySource; got "
-            f"{type(query_set).__name__}. Build one from trajectory features with "
+            f"{type(source).__name__}. Build one from trajectory features with "
             "dempref.queries.QuerySet.from_features(features)."
-        )
-    if isinstance(choice, str) or not all(
-        hasattr(choice, name) for name in ("log_probs", "check_options", "n_answers", "name")
-    ):
-        raise InputTypeError(
-            "`choice` must be a choice model such as dempref.choice.Weak() or Strict(); got "
-            f"{type(choice).__name__} {choice!r}. Make one by name with "
-            "dempref.choice.make_choice_model('weak')."
-        )
-    if sampler is not None and not isinstance(sampler, SamplerSettings):
-        raise InputTypeError(
-            "`sampler` must be None (the reward's default) or a "
-            f"dempref.belief.SamplerSettings; got {type(sampler).__name__} {sampler!r}."
         )
 
 
@@ -153,49 +142,39 @@ def _user_answer(user: Answerer, query: np.ndarray) -> int:
 class Learner:
     """DemPref: a belief, a query set and an acquisition function.
 
+    Build one with :meth:`from_spec` from a :class:`~dempref.learner_spec.LearnerSpec`
+    (``make_learner`` is the same constructor)::
+
+        learner = Learner.from_spec(LearnerSpec(choice="weak", beta=1.0), query_set, rng=0)
+
+    The spec resolves itself once into its :class:`~dempref.learner_spec.LearnerParts`,
+    and the learner binds the reward to its query source and builds the belief from them.
+
+    ``Learner(query_set, choice, acquisition=..., cost=..., ...)``, the keyword form of
+    earlier releases, still works for one release and warns (a
+    :class:`DeprecationWarning`): its arguments are described by a spec where a spec can
+    describe them (a registered choice model by its name, ``beta`` and ``delta``, ...);
+    an object it cannot describe (an unregistered choice model, a custom
+    :class:`Acquisition`) replaces the spec's part. Its arguments are the spec's fields
+    of the same names and the keywords of :meth:`from_spec`, with these:
+
     Args:
-        query_set: candidate queries: a :class:`~dempref.queries.QuerySet`, or any
-            :class:`~dempref.queries.QuerySource` (e.g. continuous optimization).
+        query_set: candidate queries (the ``source`` of :meth:`from_spec`).
         choice: the human choice model assumed for the answers.
         acquisition: ``"information"`` (default), ``"volume"``, ``"random"``
             or an :class:`Acquisition`.
         cost: cost of a query; with information gain the learner stops when
             the best ``value - cost`` is negative (Theorem 3). ``None``: no cost.
-        demonstrations: ``(L, d)`` features of demonstrations.
-        beta_demo: rationality of the demonstrations; ``None``: the default of
-            the likelihood (:data:`dempref.belief.DEFAULT_BETA_DEMO`): learned jointly
-            with ``w`` for the inclusive likelihood.
-        demo_likelihood: ``"inclusive"`` (default) or ``"normalized"``: a demonstration
-            is compared with ``demo_normalizer``, or with ``demo_normalizer_size``
-            trajectories of the query source
-            (:meth:`~dempref.queries.QuerySource.reference_trajectories`, a
-            fixed draw of seed ``NORMALIZER_SEED``, so that it does not depend
-            on the learner's randomness), with itself among them (inclusive) or
-            not; ``"paper"``: the unnormalized term.
-        demo_normalizer: ``(N, d)`` trajectories to normalize over.
-        demo_normalizer_size: trajectories drawn from the source when
-            ``demo_normalizer`` is not given.
-        learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``,
-            ``"beta_demo"``).
-        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors;
-            ``None`` (``delta_max``, ``beta_max``): the bound the choice model declares
-            in its ``learnable`` (5 and 10 for the built-in models).
-        sampler: sampler settings; default the reward's (Metropolis–Hastings
-            :class:`~dempref.belief.SamplerSettings` for the linear reward,
-            :data:`dempref.gp.GP_SAMPLER` for a GP reward).
-        reward: a reward model (:mod:`dempref.rewards`) or its registered name: the
-            linear reward ``w . Phi`` on the unit ball
-            (:class:`~dempref.rewards.linear.LinearReward`, the default); a
-            :class:`dempref.gp.GPReward`: a Gaussian-process reward ``v . z(Phi)``,
-            fitted to the query source (a discrete set) and learned in ``z``-space
-            (``samples.weights`` are then the ``v``). Queries, answers and
-            demonstrations are given in ``Phi`` either way. ``None`` is a deprecated
-            spelling of the linear reward (a :class:`DeprecationWarning`).
-        exclude_asked: never ask the same query twice (default).
-        batch_size, batch_method: the default batching of :meth:`iterate`.
-        n_threads: threads one selection may use (scanning a discrete set);
-            default the number of CPUs, at most 4.
-        rng: Generator or seed.
+        delta_max, beta_max: ``None``: the bound the choice model declares in its
+            ``learnable`` (5 and 10 for the built-in models).
+        sampler: sampler settings; default the reward's.
+        reward: a reward model (:mod:`dempref.rewards`) or its registered name;
+            ``None`` is a deprecated spelling of the linear reward.
+
+    Attributes:
+        spec: the :class:`~dempref.learner_spec.LearnerSpec` it was built from (of the
+            keyword form: the spec of what a spec could describe).
+        parts: the :class:`~dempref.learner_spec.LearnerParts` it was assembled from.
     """
 
     def __init__(
@@ -222,38 +201,136 @@ class Learner:
         n_threads: int | None = None,
         rng: RngLike = None,
     ) -> None:
-        _check_learner_arguments(query_set, choice, sampler)
-        choice.check_options(query_set.n_options)
-        self.query_set = query_set
-        self.choice = choice
-        self.strategy: Strategy = query_strategy(acquisition)
-        self.acquisition: Acquisition | None = getattr(self.strategy, "acquisition", None)
-        self.cost = cost
-        # The reward model's one seam: the search and the belief see its inputs.
-        self.reward: BoundReward = as_reward(reward).bind(query_set)
-        self._search: QuerySource = self.reward.source
-        self.sampler = sampler or self.reward.sampler
-        self.exclude_asked = exclude_asked
-        self.batch_size = check_positive_int("batch_size", batch_size)
-        check_choice("batch_method", batch_method, BATCH_METHODS)
-        self.batch_method = batch_method
-        self.n_threads = None if n_threads is None else check_positive_int("n_threads", n_threads)
-        self.rng = as_generator(rng)
-        self.excluded: list[int] = []
-        check_choice("demo_likelihood", demo_likelihood, DEMO_LIKELIHOODS)
-        self.demo_normalizer_size = check_positive_int("demo_normalizer_size", demo_normalizer_size)
-        self.belief: Belief = make_belief(
-            self.reward,
-            choice,
-            demonstrations=demonstrations,
-            demo_normalizer=demo_normalizer,
-            demo_normalizer_size=self.demo_normalizer_size,
+        warnings.warn(
+            "Learner(query_set, choice, ...) with keywords is deprecated and will be removed "
+            "in the next release; build the learner from a specification with "
+            "Learner.from_spec(LearnerSpec(...), query_set, rng) (or make_learner).",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        spec, overrides = describe_learner(
+            choice=choice,
+            acquisition=acquisition,
+            cost=cost,
+            reward=as_reward(reward),
+            sampler=sampler,
             beta_demo=beta_demo,
             demo_likelihood=demo_likelihood,
+            demo_normalizer_size=demo_normalizer_size,
             learn=learn,
             delta_max=delta_max,
             beta_max=beta_max,
             beta_demo_max=beta_demo_max,
+            exclude_asked=exclude_asked,
+            batch_size=batch_size,
+            batch_method=batch_method,
+        )
+        self._assemble(
+            spec,
+            query_set,
+            rng,
+            overrides=overrides,
+            demonstrations=demonstrations,
+            demo_normalizer=demo_normalizer,
+            n_threads=n_threads,
+        )
+
+    @classmethod
+    def from_spec(
+        cls,
+        spec: LearnerSpec,
+        source: QuerySource,
+        rng: RngLike = None,
+        *,
+        demonstrations: Any = None,
+        demo_normalizer: Any = None,
+        cost: CostFunction | None = None,
+        n_threads: int | None = None,
+    ) -> Learner:
+        """The learner ``spec`` describes, on the queries of ``source``.
+
+        Args:
+            spec: the learner's settings.
+            source: candidate queries: a :class:`~dempref.queries.QuerySet`, or any
+                :class:`~dempref.queries.QuerySource` (e.g. continuous optimization).
+            rng: the learner's Generator or seed (its sampler and random choices).
+            demonstrations: ``(L, d)`` features of demonstrations the belief starts from.
+            demo_normalizer: ``(N, d)`` trajectories a demonstration is compared with;
+                default ``spec.demo_normalizer_size`` trajectories of ``source``
+                (:meth:`~dempref.queries.QuerySource.reference_trajectories`, a fixed
+                draw of seed ``NORMALIZER_SEED``, independent of the learner's randomness).
+            cost: a cost function that replaces the spec's (e.g. one whose scale was
+                measured on the query set).
+            n_threads: threads one selection may use (scanning a discrete set; a property
+                of the machine, not of the learner); default the number of CPUs, at most 4.
+
+        Raises:
+            InputTypeError: ``spec`` is not a :class:`~dempref.learner_spec.LearnerSpec`
+                (a dict is read with :meth:`~dempref.learner_spec.LearnerSpec.from_json`),
+                or ``source`` is not a query source.
+        """
+        if not isinstance(spec, LearnerSpec):
+            raise InputTypeError(
+                f"`spec` must be a LearnerSpec; got {type(spec).__name__}"
+                + (
+                    ". Read a dict of settings with LearnerSpec.from_json(settings)."
+                    if isinstance(spec, Mapping)
+                    else f" {spec!r}."
+                )
+            )
+        learner = cls.__new__(cls)
+        learner._assemble(
+            spec,
+            source,
+            rng,
+            overrides={} if cost is None else {"cost": cost},
+            demonstrations=demonstrations,
+            demo_normalizer=demo_normalizer,
+            n_threads=n_threads,
+        )
+        return learner
+
+    def _assemble(
+        self,
+        spec: LearnerSpec,
+        source: QuerySource,
+        rng: RngLike,
+        *,
+        overrides: Mapping[str, Any],
+        demonstrations: Any,
+        demo_normalizer: Any,
+        n_threads: int | None,
+    ) -> None:
+        """The one place a learner is put together: ``spec`` resolves into its parts (the
+        ``overrides`` replacing some), which meet the query source; the reward is bound to
+        it, and the belief is built and sampled."""
+        _check_source(source)
+        parts: LearnerParts = replace(spec.parts(), **overrides)
+        parts.choice.check_options(source.n_options)
+        self.spec = spec
+        self.parts = parts
+        self.query_set = source
+        self.choice = parts.choice
+        self.strategy: Strategy = parts.strategy
+        self.acquisition: Acquisition | None = getattr(self.strategy, "acquisition", None)
+        self.cost = parts.cost
+        # The reward model's one seam: the search and the belief see its inputs.
+        self.reward: BoundReward = parts.reward.bind(source)
+        self._search: QuerySource = self.reward.source
+        self.sampler = parts.sampler or self.reward.sampler
+        self.exclude_asked = parts.exclude_asked
+        self.batch_size = parts.batch_size
+        self.batch_method = parts.batch_method
+        self.n_threads = None if n_threads is None else check_positive_int("n_threads", n_threads)
+        self.rng = as_generator(rng)
+        self.excluded: list[int] = []
+        self.demo_normalizer_size = parts.belief.demo_normalizer_size
+        self.belief: Belief = make_belief(
+            self.reward,
+            self.choice,
+            demonstrations=demonstrations,
+            demo_normalizer=demo_normalizer,
+            **parts.belief.keywords(),
         )
         self.samples: BeliefSamples = self.belief.sample(self.sampler, rng=self.rng)
         self.n_asked = 0
@@ -586,3 +663,26 @@ class Learner:
         ):
             pass
         return history
+
+
+def make_learner(
+    spec: LearnerSpec,
+    source: QuerySource,
+    rng: RngLike = None,
+    *,
+    demonstrations: Any = None,
+    demo_normalizer: Any = None,
+    cost: CostFunction | None = None,
+    n_threads: int | None = None,
+) -> Learner:
+    """:meth:`Learner.from_spec` by its other name (the same constructor, the same
+    arguments): the learner ``spec`` describes, on the queries of ``source``."""
+    return Learner.from_spec(
+        spec,
+        source,
+        rng,
+        demonstrations=demonstrations,
+        demo_normalizer=demo_normalizer,
+        cost=cost,
+        n_threads=n_threads,
+    )

@@ -5,8 +5,12 @@ A :class:`LearnerSpec` is frozen, JSON-round-trippable data: the reward model
 parameters, the acquisition, the query cost, the demonstration likelihood, the
 sampler, exclusion and batching. Its constraints are declared once, in
 :data:`CONSTRAINTS` and :data:`RULES`, and checked when it is made, so every
-front end reports a bad setting with the same message. :func:`make_learner` is
-the one constructor of a :class:`~dempref.learner.Learner` from a spec.
+front end reports a bad setting with the same message.
+
+:meth:`LearnerSpec.parts` resolves a spec, once, into the :class:`LearnerParts` a
+learner is assembled from, and :meth:`dempref.learner.Learner.from_spec` is the one
+constructor of a learner from a spec (``make_learner`` is its other name). This module
+does not import the learner: the learner imports it.
 
 Front ends differ only in where the values come from: CLI flags, an experiment's
 variant (``dataclasses.replace(spec, ...)``), or the JSON a session stored.
@@ -22,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from dempref._checks import MAX_RATIONALITY
+from dempref.acquisition import ACQUISITIONS
 from dempref.batch import BATCH_METHODS
 from dempref.belief import (
     BETA_DEMO_MAX,
@@ -36,14 +41,11 @@ from dempref.errors import InputError, InputTypeError
 from dempref.gp import GPReward
 from dempref.gp.features import MEDIAN
 from dempref.gp.kernels import KERNELS
-from dempref.learner import DEFAULT_NORMALIZER_SIZE, Learner
-from dempref.queries import QuerySource
 from dempref.rewards import REWARDS, reward_class
-from dempref.rewards.base import Reward
+from dempref.rewards.base import DEFAULT_NORMALIZER_SIZE, BeliefOptions, Reward
 from dempref.rewards.linear import LINEAR_SAMPLER, MAX_CHAINS
-from dempref.seeding import RngLike
 from dempref.stopping import COSTS, CostFunction, make_cost
-from dempref.strategies import STRATEGY_NAMES
+from dempref.strategies import STRATEGY_NAMES, Strategy, query_strategy
 
 __all__ = [  # REWARDS, MAX_CHAINS and LINEAR_SAMPLER live with the rewards
     "CONSTRAINTS",
@@ -51,8 +53,9 @@ __all__ = [  # REWARDS, MAX_CHAINS and LINEAR_SAMPLER live with the rewards
     "MAX_CHAINS",
     "REWARDS",
     "RULES",
+    "LearnerParts",
     "LearnerSpec",
-    "make_learner",
+    "describe_learner",
 ]
 
 _GP_DEFAULTS = GPReward()
@@ -115,6 +118,32 @@ def _subset(options: tuple[str, ...]) -> Constraint:
         return isinstance(value, tuple) and all(v in options for v in value)
 
     return Constraint(check, "a list of names among " + ", ".join(repr(o) for o in options))
+
+
+@dataclass(frozen=True)
+class LearnerParts:
+    """What a :class:`LearnerSpec` resolves into (:meth:`LearnerSpec.parts`): the objects a
+    :class:`~dempref.learner.Learner` is assembled from, before they meet its query source.
+
+    Attributes:
+        strategy: how a query is chosen (:func:`~dempref.strategies.query_strategy`).
+        reward: the reward model's description; the learner binds it to its source.
+        sampler: the belief's sampler settings; ``None``: the bound reward's.
+        belief: the belief's options (:class:`~dempref.rewards.base.BeliefOptions`).
+        choice: the choice model of the answers.
+        cost: the query cost, or ``None`` (no cost, no stopping rule).
+        exclude_asked, batch_size, batch_method: as in the spec.
+    """
+
+    strategy: Strategy
+    reward: Reward
+    sampler: SamplerSettings | None
+    belief: BeliefOptions
+    choice: ChoiceModel
+    cost: CostFunction | None
+    exclude_asked: bool = True
+    batch_size: int = 1
+    batch_method: str = "greedy"
 
 
 @dataclass(frozen=True)
@@ -213,6 +242,11 @@ class LearnerSpec:
             params["delta"] = self.delta
         return make_choice_model(self.choice, **params)
 
+    def strategy(self) -> Strategy:
+        """How a query is chosen: the acquisition named by ``acquisition``, maximized, or a
+        uniform pick for ``"random"`` (:func:`~dempref.strategies.query_strategy`)."""
+        return query_strategy(self.acquisition)
+
     def cost_function(self, *, scale: float | None = None) -> CostFunction | None:
         """The query cost, or ``None`` without one; ``scale`` overrides ``cost_scale``."""
         if self.cost is None:
@@ -241,6 +275,31 @@ class LearnerSpec:
             self.n_chains or reward.default_chains(self.n_samples),
             self.proposal_scale,
             self.adapt,
+        )
+
+    def parts(self) -> LearnerParts:
+        """This spec resolved, once, into the parts of a learner (what
+        :meth:`dempref.learner.Learner.from_spec` assembles): the strategy, the reward,
+        the sampler, the belief's options, the choice model and the cost, in the order of
+        the layers they come from."""
+        return LearnerParts(
+            strategy=self.strategy(),
+            reward=self.reward_model(),
+            sampler=self.sampler(),
+            belief=BeliefOptions(
+                demo_likelihood=self.demo_likelihood,
+                beta_demo=self.beta_demo,
+                demo_normalizer_size=self.demo_normalizer_size,
+                learn=self.learn,
+                delta_max=self.delta_max,
+                beta_max=self.beta_max,
+                beta_demo_max=self.beta_demo_max,
+            ),
+            choice=self.choice_model(),
+            cost=self.cost_function(),
+            exclude_asked=self.exclude_asked,
+            batch_size=self.batch_size,
+            batch_method=self.batch_method,
         )
 
     # ----- as data ------------------------------------------------------------------------------
@@ -408,62 +467,162 @@ def _refuse_unknown(names: Any) -> None:
         )
 
 
-def make_learner(
-    spec: LearnerSpec,
-    source: QuerySource,
-    rng: RngLike = None,
+# ----- the deprecated keyword form of the learner ----------------------------------------------
+def describe_learner(
     *,
-    demonstrations: Any = None,
-    demo_normalizer: Any = None,
-    cost: CostFunction | None = None,
-    n_threads: int | None = None,
-) -> Learner:
-    """The learner ``spec`` describes, on the queries of ``source``.
+    choice: Any,
+    acquisition: Any,
+    cost: Any,
+    reward: Any,
+    sampler: Any,
+    **settings: Any,
+) -> tuple[LearnerSpec, dict[str, Any]]:
+    """The spec that describes a learner given by objects (the deprecated keyword form of
+    :class:`~dempref.learner.Learner`), and the parts it cannot describe, which replace
+    the spec's in its :meth:`LearnerSpec.parts`.
+
+    An object is described when the spec's resolution gives it back equal: a registered
+    choice model by its name, ``beta`` and ``delta``; an acquisition by its registered name;
+    a constant or interpretability cost by ``cost``, ``cost_kind`` and ``cost_scale``; a
+    reward of the registry by its ``spec_values()``; sampler settings by their fields. Any
+    other object (an unregistered choice model, a custom acquisition) is kept as a part.
 
     Args:
-        spec: the learner's settings.
-        source: candidate queries (a query set or any query source).
-        rng: the learner's Generator or seed (its sampler and random choices).
-        demonstrations: ``(L, d)`` features the belief starts from.
-        demo_normalizer: ``(N, d)`` trajectories to normalize demonstrations over;
-            default ``spec.demo_normalizer_size`` trajectories of ``source``.
-        cost: a cost function that replaces the spec's (e.g. one whose scale was
-            measured on the query set).
-        n_threads: threads one selection may use (a property of the machine, not
-            of the learner).
+        choice, acquisition, cost, reward, sampler: the objects (or names) given.
+        settings: spec fields as given (``learn``, ``beta_demo``, ``batch_size``, ...);
+            ``delta_max`` or ``beta_max`` ``None`` is the bound the choice model declares.
 
     Raises:
-        InputTypeError: ``spec`` is not a :class:`LearnerSpec` (a dict is read with
-            :meth:`LearnerSpec.from_json`).
+        InputError: a setting the spec refuses (the spec's message).
+        InputTypeError: ``choice`` is no choice model, or ``sampler`` is neither ``None``
+            nor sampler settings.
     """
-    if not isinstance(spec, LearnerSpec):
+    overrides: dict[str, Any] = {}
+    fields_: dict[str, Any] = {}
+
+    described = _choice_fields(choice)
+    if described is None:
+        overrides["choice"] = _checked_choice(choice)
+    fields_.update(described or {})
+
+    if isinstance(acquisition, str):
+        fields_["acquisition"] = acquisition
+    else:
+        name = getattr(acquisition, "name", None)
+        if isinstance(name, str) and name in ACQUISITIONS and ACQUISITIONS[name] == acquisition:
+            fields_["acquisition"] = name
+        else:
+            overrides["strategy"] = query_strategy(acquisition)
+
+    if cost is not None:
+        described = _cost_fields(cost)
+        if described is None:
+            overrides["cost"] = cost
+        fields_.update(described or {})
+
+    reward_fields = _reward_fields(reward)
+    if reward_fields is None:
+        overrides["reward"] = reward
+        overrides["sampler"] = sampler  # None: the bound reward's own
+    else:
+        fields_.update(reward_fields)
+        described = _sampler_fields(sampler, reward_fields)
+        if described is None:
+            overrides["sampler"] = sampler
+        fields_.update(described or {})
+    if overrides.get("sampler") is not None and not isinstance(sampler, SamplerSettings):
         raise InputTypeError(
-            f"`spec` must be a LearnerSpec; got {type(spec).__name__}"
-            + (
-                ". Read a dict of settings with LearnerSpec.from_json(settings)."
-                if isinstance(spec, Mapping)
-                else f" {spec!r}."
-            )
+            "`sampler` must be None (the reward's default) or a "
+            f"dempref.belief.SamplerSettings; got {type(sampler).__name__} {sampler!r}."
         )
-    return Learner(
-        source,
-        spec.choice_model(),
-        acquisition=spec.acquisition,
-        cost=cost if cost is not None else spec.cost_function(),
-        demonstrations=demonstrations,
-        beta_demo=spec.beta_demo,
-        demo_likelihood=spec.demo_likelihood,
-        demo_normalizer=demo_normalizer,
-        demo_normalizer_size=spec.demo_normalizer_size,
-        learn=spec.learn,
-        delta_max=spec.delta_max,
-        beta_max=spec.beta_max,
-        beta_demo_max=spec.beta_demo_max,
-        sampler=spec.sampler(),
-        reward=spec.reward_model(),
-        exclude_asked=spec.exclude_asked,
-        batch_size=spec.batch_size,
-        batch_method=spec.batch_method,
-        n_threads=n_threads,
-        rng=rng,
-    )
+
+    learnable = getattr(choice, "learnable", None)
+    for name, default in (("delta_max", DELTA_MAX), ("beta_max", BETA_MAX)):
+        if name in settings and settings[name] is None:
+            bound = learnable.get(name[: -len("_max")]) if isinstance(learnable, Mapping) else None
+            settings[name] = default if bound is None else bound
+    fields_.update({name: _plain(value) for name, value in settings.items()})
+    _refuse_unknown(fields_)
+    return LearnerSpec(**fields_), overrides
+
+
+def _checked_choice(choice: Any) -> ChoiceModel:
+    """``choice`` if it is a choice model; else a refusal that says how to make one (it
+    would fail deep inside with an AttributeError)."""
+    if isinstance(choice, str) or not all(
+        hasattr(choice, name) for name in ("log_probs", "check_options", "n_answers", "name")
+    ):
+        raise InputTypeError(
+            "`choice` must be a choice model such as dempref.choice.Weak() or Strict(); got "
+            f"{type(choice).__name__} {choice!r}. Make one by name with "
+            "dempref.choice.make_choice_model('weak')."
+        )
+    return choice
+
+
+def _plain(value: Any) -> Any:
+    """A NumPy scalar as the Python number a spec takes (other values as they are)."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _round_trip(fields_: dict[str, Any], resolve: Callable[[LearnerSpec], Any], given: Any) -> bool:
+    """Whether the spec of ``fields_`` resolves to ``given`` (a refused field: no)."""
+    try:
+        return bool(resolve(LearnerSpec(**fields_)) == given)
+    except (InputError, TypeError, ValueError):
+        return False
+
+
+def _choice_fields(choice: Any) -> dict[str, Any] | None:
+    name = getattr(choice, "name", None)
+    if (
+        not (isinstance(name, str) and name in CHOICE_MODELS)
+        or type(choice) is not (CHOICE_MODELS[name])
+    ):
+        return None
+    parameters = model_parameters(name)
+    if not set(parameters) <= {"beta", "delta"}:
+        return None
+    described = {"choice": name, **{p: _plain(getattr(choice, p)) for p in parameters}}
+    return described if _round_trip(described, LearnerSpec.choice_model, choice) else None
+
+
+def _cost_fields(cost: Any) -> dict[str, Any] | None:
+    kind = next((k for k, c in COSTS.items() if type(cost) is c), None)
+    if kind is None:
+        return None
+    described = {
+        "cost": _plain(cost.epsilon),
+        "cost_kind": kind,
+        "cost_scale": _plain(cost.scale) if kind == "interpretability" else None,
+    }
+    return described if _round_trip(described, LearnerSpec.cost_function, cost) else None
+
+
+def _reward_fields(reward: Any) -> dict[str, Any] | None:
+    name = getattr(reward, "name", None)
+    values = getattr(reward, "spec_values", None)
+    if values is None or not isinstance(name, str) or name not in REWARDS:
+        return None
+    if REWARDS[name] is not type(reward):
+        return None
+    described = {"reward": name, **{k: _plain(v) for k, v in values().items()}}
+    return described if _round_trip(described, LearnerSpec.reward_model, reward) else None
+
+
+def _sampler_fields(sampler: Any, reward_fields: dict[str, Any]) -> dict[str, Any] | None:
+    if sampler is None:
+        return {}
+    if not isinstance(sampler, SamplerSettings):
+        return None
+    described = {
+        "n_samples": sampler.n_samples,
+        "burn_in": sampler.burn_in,
+        "thin": sampler.thin,
+        "n_chains": sampler.n_chains,
+        "proposal_scale": sampler.proposal_scale,
+        "adapt": sampler.adapt,
+    }
+    described = {k: _plain(v) for k, v in described.items()}
+    everything = {**reward_fields, **described}
+    return described if _round_trip(everything, LearnerSpec.sampler, sampler) else None

@@ -20,8 +20,8 @@ from dempref import runs
 from dempref._checks import check_positive_int
 from dempref.datasets import Dataset
 from dempref.errors import InputError
-from dempref.learner import History, Learner, QueryRecord
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import History, Learner, QueryRecord, make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.runs import SeedTree, simulated_user
 from dempref.users import SimulatedUser, check_user_beta

@@ -29,7 +29,7 @@ from dempref.choice import CHOICE_MODELS, make_choice_model
 from dempref.domains import names
 from dempref.errors import InputError
 from dempref.learner import Learner
-from dempref.learner_spec import REWARDS, LearnerSpec, make_learner
+from dempref.learner_spec import REWARDS, LearnerSpec
 from dempref.queries import QuerySet
 from dempref.registry import LiveNames
 from dempref.stopping import COSTS
@@ -350,7 +350,7 @@ def new_learner(config: dict[str, Any], query_set: QuerySet, *, n_threads: int |
         query_set: the session's query set.
         n_threads: threads one query selection may use (None: the learner's default).
     """
-    return make_learner(
+    return Learner.from_spec(
         learner_spec(config),
         query_set,
         np.random.default_rng([config["seed"], 0]),

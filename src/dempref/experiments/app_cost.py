@@ -44,7 +44,7 @@ from dempref.experiments.common import make_row, run_seeds
 from dempref.experiments.results import Table
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.stopping import stopping_query
-from dempref.learner_spec import make_learner
+from dempref.learner import make_learner
 from dempref.runs import demonstrations, simulated_user
 from dempref.users import SimulatedUser
 

@@ -18,7 +18,8 @@ from dempref.belief import SamplerSettings
 from dempref.domains import domain_class
 from dempref.errors import InputError
 from dempref.experiments.spec import RunSpec, Settings
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.rewards.base import make_belief, reward_alignment
 from dempref.runs import SeedTree, demonstrations, simulated_user

@@ -45,7 +45,7 @@ from dempref.experiments.common import (
 from dempref.experiments.results import Table
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.verdicts import compare
-from dempref.learner_spec import make_learner
+from dempref.learner import make_learner
 from dempref.metrics import alignment
 
 NAME = "demo-term"

@@ -54,7 +54,8 @@ from dempref.experiments.plots import _panels, _save
 from dempref.experiments.results import Finding, Table, findings_from_pairs, mean_se
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.truths import DOMAIN_TRUTHS, LINEAR_TRUTH, make_truth
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.metrics import alignment, fitted_alignment, kendall_tau, normalized_regret
 from dempref.queries import QuerySet
 from dempref.users import RewardUser

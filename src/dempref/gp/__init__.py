@@ -13,8 +13,8 @@ Modules, in the order of the data flow:
 - :mod:`dempref.gp.source`: a query set seen in ``z``-space, chunk by chunk;
 - :mod:`dempref.gp.sampler`: elliptical slice sampling (and the random-walk baseline);
 - :mod:`dempref.gp.belief`: the Gaussian-prior belief (:class:`GaussianBelief`);
-- :mod:`dempref.gp.reward`: :class:`GPReward`, what ``Learner(..., reward=)`` takes
-  (built by :func:`dempref.learner_spec.make_learner` from ``LearnerSpec(reward="gp")``);
+- :mod:`dempref.gp.reward`: :class:`GPReward`, the reward a learner learns when built by
+  :meth:`dempref.learner.Learner.from_spec` from ``LearnerSpec(reward="gp")``;
 - :mod:`dempref.gp.partial_dependence`: the learned reward along one or two features;
 - :mod:`dempref.gp.bench`: ``dempref bench --reward gp``.
 """

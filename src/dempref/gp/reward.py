@@ -1,4 +1,4 @@
-"""The GP reward as one value a learner is given: ``Learner(..., reward=GPReward())``.
+"""The GP reward as one value a learner is given: ``LearnerSpec(reward="gp", ...)``.
 
 :class:`GPReward` is a plain description (kernel, lengthscale, signal scale,
 number of random features, seed), JSON-ready. :meth:`GPReward.bind` fits it to a
@@ -116,6 +116,18 @@ class GPReward:
             seed=spec.gp_seed,
             linear=float(spec.gp_linear),
         )
+
+    def spec_values(self) -> dict[str, Any]:
+        """The :class:`~dempref.learner_spec.LearnerSpec` fields that describe it (the
+        inverse of :meth:`from_spec`; ``reference_size`` has no field)."""
+        return {
+            "gp_kernel": self.kernel,
+            "gp_lengthscale": self.lengthscale,
+            "gp_signal": self.signal,
+            "gp_features": self.n_features,
+            "gp_seed": self.seed,
+            "gp_linear": self.linear,
+        }
 
     @classmethod
     def default_chains(cls, n_samples: int) -> int:

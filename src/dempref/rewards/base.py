@@ -17,18 +17,26 @@ The reward of a trajectory is linear in the belief's weights either way,
 reward), so the choice models, acquisitions, query search and stopping apply unchanged.
 
 :func:`make_belief` builds the belief of a bound reward from a choice model,
-demonstrations and answers, all given in ``Phi``.
+demonstrations and answers, all given in ``Phi``, with the settings of
+:class:`BeliefOptions`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from dempref.belief import NORMALIZED_LIKELIHOODS, Belief, BeliefSamples, SamplerSettings
+from dempref.belief import (
+    BETA_DEMO_MAX,
+    DEMO_LIKELIHOODS,
+    NORMALIZED_LIKELIHOODS,
+    Belief,
+    BeliefSamples,
+    SamplerSettings,
+)
 from dempref.choice import ChoiceModel
 from dempref.errors import InputError
 from dempref.metrics import alignment
@@ -49,6 +57,34 @@ FIT_SIZE = 1_000
 """Trajectories of the query source on which the samples of a reward that is not linear in
 the features are fitted linearly (:func:`dempref.metrics.linear_fits`) for the alignment
 metric and the estimate, drawn with seed :data:`NORMALIZER_SEED`."""
+
+
+@dataclass(frozen=True)
+class BeliefOptions:
+    """The settings of a belief that a learner specification gives: the keywords of
+    :func:`make_belief` besides the reward, the choice model and the data.
+
+    Attributes:
+        demo_likelihood: ``"inclusive"``, ``"normalized"`` or ``"paper"``.
+        beta_demo: rationality of demonstrations; ``None``: the likelihood's default.
+        demo_normalizer_size: trajectories of the source a demonstration is compared with
+            when no ``demo_normalizer`` is given.
+        learn: human-model parameters sampled with the weights.
+        delta_max, beta_max, beta_demo_max: upper ends of their uniform priors; ``None``
+            (``delta_max``, ``beta_max``): the bound the choice model declares.
+    """
+
+    demo_likelihood: str = DEMO_LIKELIHOODS[0]
+    beta_demo: float | None = None
+    demo_normalizer_size: int = DEFAULT_NORMALIZER_SIZE
+    learn: tuple[str, ...] = ()
+    delta_max: float | None = None
+    beta_max: float | None = None
+    beta_demo_max: float = BETA_DEMO_MAX
+
+    def keywords(self) -> dict[str, Any]:
+        """The options as keywords of :func:`make_belief`."""
+        return asdict(self)
 
 
 @runtime_checkable
@@ -115,6 +151,10 @@ class Reward(Protocol):
         sampler_defaults: its sampler's defaults for ``burn_in`` and ``thin``.
         refusals: why it refuses what the capabilities above leave out, by capability
             (a clause for the message that refuses a setting; a generic one if missing).
+
+    A reward may also have ``spec_values()``: the specification fields that describe it
+    (the inverse of :meth:`from_spec`), so that a learner given the reward object can
+    record it in its specification; without it the object is kept as it is.
     """
 
     name: ClassVar[str]

@@ -52,6 +52,10 @@ class LinearReward:
         """The linear reward (a specification has no settings for it)."""
         return cls()
 
+    def spec_values(self) -> dict[str, Any]:
+        """The specification fields that describe it: none."""
+        return {}
+
     @classmethod
     def default_chains(cls, n_samples: int) -> int:
         """The largest divisor of ``n_samples`` up to :data:`MAX_CHAINS`."""
