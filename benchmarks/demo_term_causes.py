@@ -308,13 +308,17 @@ def run_one(
     beta = user_beta if v["learner_beta"] is None else v["learner_beta"]
     choice = Weak(beta=beta, delta=1.0)
     sampler = v["sampler"] or SamplerSettings()
-    learner = Learner(
-        query_set,
-        choice,
+    spec = LearnerSpec(
+        choice="weak",
+        beta=beta,
+        delta=1.0,
         demo_likelihood="paper",
-        sampler=sampler,
-        rng=np.random.default_rng(seeds.learner),
+        n_samples=sampler.n_samples,
+        n_chains=sampler.n_chains,
+        burn_in=sampler.burn_in,
+        thin=sampler.thin,
     )
+    learner = Learner.from_spec(spec, query_set, rng=np.random.default_rng(seeds.learner))
     normalizer = None
     if v["likelihood"] == "normalized":
         normalizer = query_set.reference_trajectories(v["set_size"], rng=NORMALIZER_SEED)

@@ -439,11 +439,10 @@ def hostile_flags(folder):
 
 def hostile_calls():
     """The round's library calls: each must raise the InputError family naming the argument."""
-    from dempref.choice import Weak
     from dempref.errors import InputError
     from dempref.learner import Learner
     from dempref.queries import QuerySet
-    from test_api_hostile import CONSTRUCTION, SAMPLER
+    from test_api_hostile import CONSTRUCTION, SPEC
 
     query_set = QuerySet.from_features(np.random.default_rng(0).normal(size=(12, 4)))
     held = tried = 0
@@ -455,14 +454,14 @@ def hostile_calls():
             held += all(word in str(exc) for word in words)
     for index in (1.5, True, 2.9, float("nan"), "3"):
         tried += 1
-        learner = Learner(query_set, Weak(), sampler=SAMPLER, rng=0)
+        learner = Learner.from_spec(SPEC, query_set, rng=0)
         try:
             learner.update(index, 0)
         except InputError as exc:
             held += "`index`" in str(exc) and learner.belief.n_answers == 0
     tried += 1
     try:
-        Learner(query_set, Weak(), sampler=SAMPLER, rng=0).run(lambda q: None, max_queries=1)
+        Learner.from_spec(SPEC, query_set, rng=0).run(lambda q: None, max_queries=1)
     except InputError as exc:
         held += "`user`" in str(exc)
     return [

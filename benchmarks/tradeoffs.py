@@ -26,6 +26,7 @@ from dempref.choice import Weak
 from dempref.domains import domain_class
 from dempref.generation import cached_query_set
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec
 from dempref.tradeoffs import opposite_shares
 from dempref.users import SimulatedUser
 
@@ -41,7 +42,7 @@ def selected_shares(query_set, scale, *, sessions: int, questions: int) -> np.nd
     for seed in range(sessions):
         weights = np.random.default_rng(seed).normal(size=d)
         user = SimulatedUser(weights / np.linalg.norm(weights), Weak(beta=1.0), rng=seed + 1)
-        learner = Learner(query_set, Weak(beta=1.0), rng=seed)
+        learner = Learner.from_spec(LearnerSpec(choice="weak", beta=1.0), query_set, rng=seed)
         history = learner.run(user, max_queries=questions)
         chosen += [query_set.query(record.index) for record in history.records]
     return opposite_shares(np.stack(chosen), scale)

@@ -9,11 +9,11 @@ Here a rule stands in for the person; replace ``ask`` with your own interface.
 
 import numpy as np
 
-from dempref import ABOUT_EQUAL, ConstantCost, Learner, QuerySet, Weak
+from dempref import ABOUT_EQUAL, Learner, LearnerSpec, QuerySet
 
 features = np.random.default_rng(0).normal(size=(100, 3))  # Φ of 100 trajectories
 query_set = QuerySet.from_features(features)
-learner = Learner(query_set, Weak(), cost=ConstantCost(0.3), rng=0)
+learner = Learner.from_spec(LearnerSpec(choice="weak", cost=0.3), query_set, rng=0)
 wanted = np.array([1.0, -0.5, 0.0])  # what the person wants, unknown to the learner
 
 

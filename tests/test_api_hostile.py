@@ -16,6 +16,7 @@ from dempref.users import SimulatedUser
 
 FEATURES = np.random.default_rng(0).normal(size=(12, 4))
 SAMPLER = SamplerSettings(n_samples=20, burn_in=20, thin=1, n_chains=4)
+SPEC = LearnerSpec(n_samples=20, burn_in=20, thin=1, n_chains=4)  # SAMPLER's settings
 
 
 @pytest.fixture
@@ -25,16 +26,17 @@ def query_set():
 
 @pytest.fixture
 def learner(query_set):
-    return Learner(query_set, Weak(), sampler=SAMPLER, rng=0)
+    return Learner.from_spec(SPEC, query_set, rng=0)
 
 
 CONSTRUCTION = {
     "query set an ndarray": (
-        lambda qs: Learner(FEATURES, Weak()),
+        lambda qs: Learner.from_spec(SPEC, FEATURES),
         InputTypeError,
         ["`query_set`", "QuerySet.from_features"],
     ),
-    "query set None": (lambda qs: Learner(None, Weak()), InputTypeError, ["`query_set`"]),
+    "query set None": (lambda qs: Learner.from_spec(SPEC, None), InputTypeError, ["`query_set`"]),
+    # the deprecated keyword form still refuses what is no choice model or sampler
     "choice None": (lambda qs: Learner(qs, None), InputTypeError, ["`choice`", "Weak()"]),
     "choice 'weak'": (
         lambda qs: Learner(qs, "weak"),
@@ -45,6 +47,11 @@ CONSTRUCTION = {
         lambda qs: Learner(qs, Weak(), sampler="x"),
         InputTypeError,
         ["`sampler`", "SamplerSettings"],
+    ),
+    "Learner.from_spec(dict)": (
+        lambda qs: Learner.from_spec({"choice": "weak"}, qs),
+        InputTypeError,
+        ["`spec`", "LearnerSpec.from_json"],
     ),
     "make_learner(dict)": (
         lambda qs: make_learner({"choice": "weak"}, qs),
@@ -125,8 +132,11 @@ def test_the_largest_rationality_still_computes_finite_probabilities(query_set):
     """At the bound, everything stays finite: the bound refuses nothing that works."""
     from dempref._checks import MAX_RATIONALITY
 
-    for model in (Strict(beta=MAX_RATIONALITY), Weak(beta=MAX_RATIONALITY, delta=MAX_RATIONALITY)):
-        learner = Learner(query_set, model, sampler=SAMPLER, rng=1)
+    for model in (
+        {"choice": "strict", "beta": MAX_RATIONALITY},
+        {"choice": "weak", "beta": MAX_RATIONALITY, "delta": MAX_RATIONALITY},
+    ):
+        learner = Learner.from_spec(SPEC.replace(**model), query_set, rng=1)
         selection = learner.select()
         assert np.isfinite(selection.value)
         learner.update(selection.index, 0)

@@ -249,11 +249,12 @@ def test_driver_query_optimization_improves_on_its_random_start():
 
 def test_authors_query_sources_run_in_the_learner():
     from dempref.learner import Learner
+    from dempref.learner_spec import LearnerSpec
 
     driver = make("driver", features="paper")
     source = authors_queries(driver)
     assert isinstance(source, AuthorsDriverQueries)
-    learner = Learner(source, Strict(beta=5.0), rng=0)
+    learner = Learner.from_spec(LearnerSpec(choice="strict", beta=5.0), source, rng=0)
     user = lambda features: int(np.argmax(features @ DRIVER_WEIGHTS))  # noqa: E731
     history = learner.run(user, max_queries=2, true_weights=DRIVER_WEIGHTS)
     assert len(history.records) == 2 and source.n_queries == 2

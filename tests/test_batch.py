@@ -15,6 +15,7 @@ from dempref.choice import Strict
 from dempref.cli import main
 from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec
 from dempref.objective import Objective
 from dempref.queries import QuerySet
 from dempref.search import select_query
@@ -136,7 +137,8 @@ def test_top_candidates_respects_exclusions_and_random_picks(problem):
 def test_learner_asks_a_batch_then_updates_once():
     rng = np.random.default_rng(4)
     query_set = QuerySet.from_features(rng.normal(size=(30, 3)))
-    learner = Learner(query_set, Strict(), sampler=SamplerSettings(n_samples=20, n_chains=5), rng=0)
+    spec = LearnerSpec(choice="strict", n_samples=20, n_chains=5)
+    learner = Learner.from_spec(spec, query_set, rng=0)
     user = SimulatedUser(np.array([1.0, 0.0, 0.0]), Strict(), rng=1)
     history = learner.run(
         user, max_queries=7, true_weights=user.weights, batch_size=3, batch_method="dpp"

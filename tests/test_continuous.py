@@ -10,6 +10,7 @@ from dempref.continuous import ContinuousQueries, optimize_query
 from dempref.domains import make
 from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec
 from dempref.objective import Objective
 from dempref.queries import QuerySet
 from dempref.search import select_query
@@ -163,12 +164,12 @@ def test_random_selection_gives_uniform_random_queries(domains):
 
 def test_learner_runs_with_continuous_queries_and_learns(domains):
     domain = domains["lds"]
-    sampler = SamplerSettings(n_samples=50, n_chains=25, burn_in=200)
+    spec = LearnerSpec(n_samples=50, n_chains=25, burn_in=200)
     before, after = [], []
     for seed in range(3):
         user = SimulatedUser.random(domain.d, Weak(), rng=100 + seed)
         source = ContinuousQueries(domain, **FAST)
-        learner = Learner(source, Weak(), sampler=sampler, rng=seed)
+        learner = Learner.from_spec(spec, source, rng=seed)
         history = learner.run(user, max_queries=5, true_weights=user.weights)
         assert len(history.records) == 5 and len(source) == 5
         assert [r.index for r in history.records] == list(range(5))
@@ -184,7 +185,7 @@ def test_errors_have_clear_messages(domains, beliefs):
     with pytest.raises(InputError, match=r"weak queries have exactly K = 2 options.*got K = 3"):
         optimize_query(domain, Objective(samples, Weak(), INFORMATION), n_options=3)
     with pytest.raises(InputError, match="weak queries have exactly K = 2"):
-        Learner(ContinuousQueries(domain, n_options=3), Weak(), rng=0)
+        Learner.from_spec(LearnerSpec(), ContinuousQueries(domain, n_options=3), rng=0)
     with pytest.raises(InputError, match="`n_options` must be an integer >= 2"):
         ContinuousQueries(domain, n_options=1)
     wrong_d = BeliefSamples(weights=np.zeros((10, 4)))

@@ -80,7 +80,7 @@ def test_demonstrations_inform_the_prior(synthetic):
 
 
 def test_history_records_and_dropped_answers(synthetic):
-    learner = Learner(synthetic, Weak(), rng=0, exclude_asked=False)
+    learner = Learner.from_spec(LearnerSpec(exclude_asked=False), synthetic, rng=0)
     user = SimulatedUser(np.array([0.5, 0.5, -0.5, 0.5]), Weak(), rng=1)
     history = learner.run(
         user, max_queries=6, true_weights=user.weights, use_answer=lambda answer: answer != 2
@@ -100,7 +100,8 @@ def test_the_learner_never_asks_a_query_twice_by_default(acquisition):
     # A tiny set (6 pairs) and a strong belief make re-asking the best query tempting.
     features = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [-1.0, 0.2]])
     query_set = QuerySet.from_features(features)
-    learner = Learner(query_set, Strict(beta=5.0), acquisition=acquisition, rng=3)
+    spec = LearnerSpec(choice="strict", beta=5.0, acquisition=acquisition)
+    learner = Learner.from_spec(spec, query_set, rng=3)
     user = SimulatedUser(np.array([1.0, 0.0]), Strict(beta=5.0), rng=4)
     history = learner.run(user, max_queries=6)
     asked = [r.index for r in history.records]
@@ -128,7 +129,7 @@ def test_n_threads_reaches_every_selection_and_does_not_change_the_choice():
     for threads in (1, 2):
         user = SimulatedUser(np.array([0.5, -0.5, 0.5, 0.5]), Weak(), rng=0)
         source = _Recording(pairs)
-        learner = Learner(source, Weak(), n_threads=threads, rng=7)
+        learner = Learner.from_spec(LearnerSpec(), source, rng=7, n_threads=threads)
         asked = []
         for _ in range(4):
             selection = learner.select()
@@ -142,4 +143,4 @@ def test_n_threads_reaches_every_selection_and_does_not_change_the_choice():
 @pytest.mark.parametrize("bad", [0, -2, 1.5, True])
 def test_bad_n_threads_is_rejected_by_name(synthetic, bad):
     with pytest.raises(InputError, match="n_threads"):
-        Learner(synthetic, Weak(), n_threads=bad)
+        Learner.from_spec(LearnerSpec(), synthetic, n_threads=bad)

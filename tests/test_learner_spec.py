@@ -140,14 +140,15 @@ def test_make_learner_is_the_learner_the_spec_describes():
     query_set = _query_set()
     spec = LearnerSpec(choice="weak", beta=2.0, acquisition="volume", n_samples=40, cost=0.1)
     built = make_learner(spec, query_set, 7)
-    by_hand = Learner(
-        query_set,
-        Weak(2.0, 1.0),
-        acquisition="volume",
-        cost=ConstantCost(0.1),
-        sampler=SamplerSettings(n_samples=40, n_chains=40),
-        rng=7,
-    )
+    with pytest.warns(DeprecationWarning, match="Learner.from_spec"):  # the keyword form
+        by_hand = Learner(
+            query_set,
+            Weak(2.0, 1.0),
+            acquisition="volume",
+            cost=ConstantCost(0.1),
+            sampler=SamplerSettings(n_samples=40, n_chains=40),
+            rng=7,
+        )
     np.testing.assert_array_equal(built.samples.weights, by_hand.samples.weights)
     assert built.select().index == by_hand.select().index
 
@@ -169,14 +170,15 @@ def test_make_learner_builds_the_gp_learner_the_spec_describes():
     query_set = _query_set()
     spec = LearnerSpec(reward="gp", gp_features=30, n_samples=20, acquisition="volume")
     built = make_learner(spec, query_set, 3)
-    by_hand = Learner(
-        query_set,
-        Weak(1.0, 1.0),
-        acquisition="volume",
-        reward=GPReward(n_features=30),
-        sampler=replace(GP_SAMPLER, n_samples=20, n_chains=20),
-        rng=3,
-    )
+    with pytest.warns(DeprecationWarning, match="Learner.from_spec"):  # the keyword form
+        by_hand = Learner(
+            query_set,
+            Weak(1.0, 1.0),
+            acquisition="volume",
+            reward=GPReward(n_features=30),
+            sampler=replace(GP_SAMPLER, n_samples=20, n_chains=20),
+            rng=3,
+        )
     assert built.samples.weights.shape == (20, 30)
     np.testing.assert_array_equal(built.samples.weights, by_hand.samples.weights)
     assert built.select().index == by_hand.select().index

@@ -11,6 +11,7 @@ from dempref.continuous import ContinuousQueries
 from dempref.domains import make
 from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec
 from dempref.objective import Objective, Selection
 from dempref.queries import QuerySet, QuerySource
 from dempref.search import select_query, select_random
@@ -146,7 +147,7 @@ def test_random_continuous_queries_are_one_draw_of_uniform_parameters():
 
 
 def test_the_learner_selects_at_random_without_an_objective(pairs):
-    learner = Learner(pairs, Strict(), acquisition="random", rng=0)
+    learner = Learner.from_spec(LearnerSpec(choice="strict", acquisition="random"), pairs, rng=0)
     state = learner.rng.bit_generator.state
     twin = np.random.default_rng()
     twin.bit_generator.state = state

@@ -157,7 +157,8 @@ def test_the_belief_takes_a_learned_parameters_bound_from_the_model(toy):
     assert Belief(2, toy.ToyLogit(), learn=("beta",), beta_max=7.0).prior_upper("beta") == 7.0
     assert Belief(2, Weak(), learn=("delta", "beta")).prior_upper("delta") == 5.0
     query_set = QuerySet.from_queries(np.random.default_rng(0).standard_normal((50, 2, 2)))
-    learner = Learner(query_set, toy.ToyLogit(), learn=("beta",), rng=0)
+    with pytest.warns(DeprecationWarning, match="Learner.from_spec"):  # the keyword form
+        learner = Learner(query_set, toy.ToyLogit(), learn=("beta",), rng=0)
     betas = learner.samples.beta
     assert learner.belief.prior_upper("beta") == toy.TOY_BETA_MAX
     assert 0 <= betas.min() and betas.max() <= toy.TOY_BETA_MAX

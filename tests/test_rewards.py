@@ -95,8 +95,8 @@ def test_the_gp_belief_is_the_hand_built_one_on_z_features():
 def test_none_is_a_deprecated_spelling_of_the_linear_reward():
     query_set = _query_set()
     with pytest.warns(DeprecationWarning, match="reward=None"):
-        old = Learner(query_set, Weak(), reward=None, rng=4)
-    new = Learner(query_set, Weak(), reward="linear", rng=4)
+        old = Learner(query_set, Weak(), reward=None, rng=4)  # the deprecated keyword form
+    new = Learner.from_spec(LearnerSpec(reward="linear"), query_set, rng=4)
     assert isinstance(old.reward, BoundLinearReward)
     np.testing.assert_array_equal(old.samples.weights, new.samples.weights)
     with pytest.raises(TypeError, match="must be a reward model"):

@@ -5,6 +5,7 @@ from dempref.acquisition import get_acquisition
 from dempref.choice import Weak
 from dempref.errors import InputError
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec
 from dempref.objective import Objective
 from dempref.queries import QuerySet
 from dempref.search import select_query
@@ -28,7 +29,7 @@ def test_interpretability_cost_by_hand():
 def _learner(cost, seed=0):
     rng = np.random.default_rng(seed)
     qs = QuerySet.from_features(rng.normal(size=(30, 3)))
-    return Learner(qs, Weak(), cost=cost, rng=seed)
+    return Learner.from_spec(LearnerSpec(), qs, rng=seed, cost=cost)
 
 
 @pytest.mark.parametrize("margin", [-1e-6, 1e-6])

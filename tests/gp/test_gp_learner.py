@@ -1,4 +1,4 @@
-"""The GP reward through the learner's one seam: Learner(..., reward=GPReward())."""
+"""The GP reward through the learner's one seam: LearnerSpec(reward="gp", ...)."""
 
 import numpy as np
 import pytest
@@ -7,6 +7,7 @@ from dempref.choice import Weak
 from dempref.errors import InputError
 from dempref.gp import GaussianBelief, GPReward
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec
 from dempref.metrics import fitted_alignment, kendall_tau
 from dempref.queries import QuerySet
 from dempref.users import RewardUser
@@ -23,15 +24,17 @@ def truth(features):
 
 def teach(reward, n_queries=25, seed=0):
     x, query_set = one_d_set()
-    choice = Weak(beta=5.0, delta=1.0)
-    learner = Learner(query_set, choice, reward=reward, rng=seed)
-    learner.run(RewardUser(truth, choice, rng=seed + 1), max_queries=n_queries)
+    spec = LearnerSpec(choice="weak", beta=5.0, delta=1.0, **reward)
+    learner = Learner.from_spec(spec, query_set, rng=seed)
+    learner.run(RewardUser(truth, learner.choice, rng=seed + 1), max_queries=n_queries)
     return kendall_tau(learner.reward_samples(x).mean(axis=0), truth(x))
 
 
 def test_the_gp_learner_recovers_a_one_dimensional_nonlinear_function():
-    gp = teach(GPReward(lengthscale=0.5))
-    linear = teach("linear")  # a linear reward of one feature is monotone: it cannot follow sin
+    gp = teach({"reward": "gp", "gp_lengthscale": 0.5})
+    linear = teach(
+        {"reward": "linear"}
+    )  # a linear reward of one feature is monotone: it cannot follow sin
     assert gp > 0.8
     assert gp > linear + 0.5
 
@@ -40,9 +43,9 @@ def test_same_seed_same_queries_and_samples():
     x, query_set = one_d_set()
 
     def run():
-        choice = Weak(beta=5.0)
-        learner = Learner(query_set, choice, reward=GPReward(n_features=50), rng=4)
-        history = learner.run(RewardUser(truth, choice, rng=1), max_queries=3)
+        spec = LearnerSpec(reward="gp", gp_features=50, beta=5.0)
+        learner = Learner.from_spec(spec, query_set, rng=4)
+        history = learner.run(RewardUser(truth, learner.choice, rng=1), max_queries=3)
         return [r.index for r in history.records], learner.samples.weights
 
     (first_queries, first_samples), (second_queries, second_samples) = run(), run()
@@ -52,9 +55,9 @@ def test_same_seed_same_queries_and_samples():
 
 def test_demonstrations_answers_and_rewards_are_given_in_phi():
     x, query_set = one_d_set()
-    choice = Weak(beta=5.0)
     best = x[[np.argmax(truth(x))]]
-    learner = Learner(query_set, choice, reward=GPReward(n_features=60), demonstrations=best, rng=0)
+    spec = LearnerSpec(reward="gp", gp_features=60, beta=5.0)
+    learner = Learner.from_spec(spec, query_set, rng=0, demonstrations=best)
     assert isinstance(learner.belief, GaussianBelief)
     assert learner.belief.demonstrations.shape == (1, 60)
     assert learner.belief.demo_normalizer.shape == (100, 60)  # z of the set's trajectories
@@ -73,7 +76,9 @@ def test_demonstrations_answers_and_rewards_are_given_in_phi():
 def test_what_a_gp_reward_refuses():
     x, query_set = one_d_set()
     with pytest.raises(InputError, match="likelihood over a trajectory set"):
-        Learner(query_set, Weak(), reward=GPReward(), demo_likelihood="paper")
+        LearnerSpec(reward="gp", demo_likelihood="paper")
+    with pytest.raises(InputError, match="likelihood over a trajectory set"):
+        GaussianBelief(2, Weak(), demo_likelihood="paper")
     with pytest.raises(InputError, match="even"):
         GPReward(n_features=21)
     with pytest.raises(InputError, match="lengthscale"):
@@ -82,7 +87,9 @@ def test_what_a_gp_reward_refuses():
 
 def test_the_alignment_of_a_gp_reward_is_that_of_its_linear_fits():
     x, query_set = one_d_set()
-    learner = Learner(query_set, Weak(beta=5.0), reward=GPReward(n_features=40), rng=0)
+    learner = Learner.from_spec(
+        LearnerSpec(reward="gp", gp_features=40, beta=5.0), query_set, rng=0
+    )
     history = learner.run(lambda q: int(q[1, 0] > q[0, 0]), max_queries=3, true_weights=[1.0])
     fits = learner.linear_weights()
     assert fits.shape == (100, 1)
@@ -92,7 +99,7 @@ def test_the_alignment_of_a_gp_reward_is_that_of_its_linear_fits():
 
 def test_batches_of_queries_with_a_gp_reward():
     _, query_set = one_d_set(40)
-    learner = Learner(query_set, Weak(), reward=GPReward(n_features=40), rng=0)
+    learner = Learner.from_spec(LearnerSpec(reward="gp", gp_features=40), query_set, rng=0)
     for method in ("greedy", "medoids", "dpp", "successive-elimination"):
         batch = learner.select_batch(3, method)
         assert len({s.index for s in batch}) == 3

@@ -7,12 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dempref.choice import Strict, Weak
 from dempref.domains import make
 from dempref.errors import InputError
-from dempref.gp import GPReward
 from dempref.learned import SURE, phrase, shape, summarize, top_two
 from dempref.learner import Learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.trajopt import optimize_trajectory
 from dempref.users import RewardUser
@@ -72,15 +71,14 @@ def bowl_learner(n_queries=40):
     def truth(phi):
         return -3.0 * (phi[:, 0] - 0.5) ** 2 + 1.5 * phi[:, 1]
 
-    choice = Weak(beta=8.0, delta=0.5)
-    learner = Learner(
+    spec = LearnerSpec(reward="gp", gp_features=100, choice="weak", beta=8.0, delta=0.5)
+    learner = Learner.from_spec(
+        spec,
         QuerySet.from_features(features),
-        choice,
-        reward=GPReward(n_features=100),
-        demonstrations=features[[np.argmax(truth(features))]],
         rng=0,
+        demonstrations=features[[np.argmax(truth(features))]],
     )
-    learner.run(RewardUser(truth, choice, rng=1), max_queries=n_queries)
+    learner.run(RewardUser(truth, learner.choice, rng=1), max_queries=n_queries)
     return learner
 
 
@@ -118,7 +116,7 @@ def test_mean_reward_is_the_mean_of_the_samples_rewards_in_any_chunks():
 def test_answer_probabilities_are_the_posterior_predictive(seed, beta):
     rng = np.random.default_rng(seed)
     query_set = QuerySet.from_features(rng.normal(size=(30, 2)))
-    learner = Learner(query_set, Strict(beta=beta), rng=seed)
+    learner = Learner.from_spec(LearnerSpec(choice="strict", beta=beta), query_set, rng=seed)
     index = int(rng.integers(len(query_set)))
     a, b = query_set.query(index) @ learner.samples.weights.T  # (M,) each
     # Brute force: the strict model's two probabilities, sample by sample, then averaged.
