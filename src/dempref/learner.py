@@ -4,6 +4,10 @@ Demonstrations initialize the belief; then, repeatedly, the learner selects
 the best query, asks it (a simulated user or any callable), and updates the
 belief, until the optimal-stopping rule or the budget ends the loop.
 
+:meth:`Learner.from_spec` builds a learner from a
+:class:`~dempref.learner_spec.LearnerSpec` (:func:`make_learner` is its other name);
+this module imports the specification's, never the reverse.
+
 :meth:`Learner.iterate` is a generator that yields one :class:`QueryRecord`
 per answered query, so the CLI can draw a progress bar and the app can stream
 status from the same code; :meth:`Learner.run` drains it.

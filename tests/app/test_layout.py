@@ -27,6 +27,6 @@ def test_only_the_config_module_builds_a_learner():
     builders = sorted(
         p.relative_to(APP).as_posix()
         for p in APP.rglob("*.py")
-        if re.search(r"\b(Learner|make_learner)\(", p.read_text())
+        if re.search(r"\b(Learner|Learner\.from_spec|make_learner)\(", p.read_text())
     )
     assert builders == ["config.py"]
