@@ -3,6 +3,8 @@ NumPy's "need at least one array to concatenate", float32 overflow, a silent tru
 raises a ValueError or TypeError of dempref's InputError family that names the argument
 and says what was expected."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -85,7 +87,9 @@ CONSTRUCTION = {
 @pytest.mark.parametrize("case", sorted(CONSTRUCTION))
 def test_a_wrong_argument_is_named_when_it_is_given(query_set, case):
     call, error, words = CONSTRUCTION[case]
-    with pytest.raises(error) as raised:
+    with pytest.raises(error) as raised, warnings.catch_warnings():
+        # (some cases are the deprecated keyword form of the learner, which warns)
+        warnings.filterwarnings("ignore", r"Learner\(query_set", DeprecationWarning)
         call(query_set)
     assert isinstance(raised.value, ValueError)  # the InputError family
     for word in words:

@@ -94,8 +94,11 @@ def test_the_gp_belief_is_the_hand_built_one_on_z_features():
 
 def test_none_is_a_deprecated_spelling_of_the_linear_reward():
     query_set = _query_set()
-    with pytest.warns(DeprecationWarning, match="reward=None"):
+    with pytest.warns(DeprecationWarning) as caught:
         old = Learner(query_set, Weak(), reward=None, rng=4)  # the deprecated keyword form
+    messages = [str(w.message) for w in caught]
+    assert any("`reward=None`" in m for m in messages)
+    assert any("Learner.from_spec" in m for m in messages)  # the keyword form's own
     new = Learner.from_spec(LearnerSpec(reward="linear"), query_set, rng=4)
     assert isinstance(old.reward, BoundLinearReward)
     np.testing.assert_array_equal(old.samples.weights, new.samples.weights)
