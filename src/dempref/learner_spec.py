@@ -498,19 +498,19 @@ def describe_learner(
             nor sampler settings.
     """
     overrides: dict[str, Any] = {}
-    fields_: dict[str, Any] = {}
+    values: dict[str, Any] = {}
 
     described = _choice_fields(choice)
     if described is None:
         overrides["choice"] = _checked_choice(choice)
-    fields_.update(described or {})
+    values.update(described or {})
 
     if isinstance(acquisition, str):
-        fields_["acquisition"] = acquisition
+        values["acquisition"] = acquisition
     else:
         name = getattr(acquisition, "name", None)
         if isinstance(name, str) and name in ACQUISITIONS and ACQUISITIONS[name] == acquisition:
-            fields_["acquisition"] = name
+            values["acquisition"] = name
         else:
             overrides["strategy"] = query_strategy(acquisition)
 
@@ -518,18 +518,18 @@ def describe_learner(
         described = _cost_fields(cost)
         if described is None:
             overrides["cost"] = cost
-        fields_.update(described or {})
+        values.update(described or {})
 
     reward_fields = _reward_fields(reward)
     if reward_fields is None:
         overrides["reward"] = reward
         overrides["sampler"] = sampler  # None: the bound reward's own
     else:
-        fields_.update(reward_fields)
+        values.update(reward_fields)
         described = _sampler_fields(sampler, reward_fields)
         if described is None:
             overrides["sampler"] = sampler
-        fields_.update(described or {})
+        values.update(described or {})
     if overrides.get("sampler") is not None and not isinstance(sampler, SamplerSettings):
         raise InputTypeError(
             "`sampler` must be None (the reward's default) or a "
@@ -541,9 +541,9 @@ def describe_learner(
         if name in settings and settings[name] is None:
             bound = learnable.get(name[: -len("_max")]) if isinstance(learnable, Mapping) else None
             settings[name] = default if bound is None else bound
-    fields_.update({name: _plain(value) for name, value in settings.items()})
-    _refuse_unknown(fields_)
-    return LearnerSpec(**fields_), overrides
+    values.update({name: _plain(value) for name, value in settings.items()})
+    _refuse_unknown(values)
+    return LearnerSpec(**values), overrides
 
 
 def _checked_choice(choice: Any) -> ChoiceModel:
@@ -565,20 +565,19 @@ def _plain(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
 
-def _round_trip(fields_: dict[str, Any], resolve: Callable[[LearnerSpec], Any], given: Any) -> bool:
-    """Whether the spec of ``fields_`` resolves to ``given`` (a refused field: no)."""
+def _round_trip(values: dict[str, Any], resolve: Callable[[LearnerSpec], Any], given: Any) -> bool:
+    """Whether the spec of ``values`` resolves to ``given`` (a refused field: no)."""
     try:
-        return bool(resolve(LearnerSpec(**fields_)) == given)
-    except (InputError, TypeError, ValueError):
+        return bool(resolve(LearnerSpec(**values)) == given)
+    except (TypeError, ValueError):  # InputError is a ValueError
         return False
 
 
 def _choice_fields(choice: Any) -> dict[str, Any] | None:
     name = getattr(choice, "name", None)
-    if (
-        not (isinstance(name, str) and name in CHOICE_MODELS)
-        or type(choice) is not (CHOICE_MODELS[name])
-    ):
+    if not (isinstance(name, str) and name in CHOICE_MODELS):
+        return None
+    if type(choice) is not CHOICE_MODELS[name]:
         return None
     parameters = model_parameters(name)
     if not set(parameters) <= {"beta", "delta"}:
@@ -601,12 +600,12 @@ def _cost_fields(cost: Any) -> dict[str, Any] | None:
 
 def _reward_fields(reward: Any) -> dict[str, Any] | None:
     name = getattr(reward, "name", None)
-    values = getattr(reward, "spec_values", None)
-    if values is None or not isinstance(name, str) or name not in REWARDS:
+    spec_values = getattr(reward, "spec_values", None)
+    if spec_values is None or not isinstance(name, str) or name not in REWARDS:
         return None
     if REWARDS[name] is not type(reward):
         return None
-    described = {"reward": name, **{k: _plain(v) for k, v in values().items()}}
+    described = {"reward": name, **{k: _plain(v) for k, v in spec_values().items()}}
     return described if _round_trip(described, LearnerSpec.reward_model, reward) else None
 
 
