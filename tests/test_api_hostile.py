@@ -3,19 +3,22 @@ NumPy's "need at least one array to concatenate", float32 overflow, a silent tru
 raises a ValueError or TypeError of dempref's InputError family that names the argument
 and says what was expected."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 from dempref.belief import SamplerSettings
 from dempref.choice import Strict, Weak
 from dempref.errors import InputError, InputTypeError
-from dempref.learner import Learner
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import Learner, make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.users import SimulatedUser
 
 FEATURES = np.random.default_rng(0).normal(size=(12, 4))
 SAMPLER = SamplerSettings(n_samples=20, burn_in=20, thin=1, n_chains=4)
+SPEC = LearnerSpec(n_samples=20, burn_in=20, thin=1, n_chains=4)  # SAMPLER's settings
 
 
 @pytest.fixture
@@ -25,16 +28,17 @@ def query_set():
 
 @pytest.fixture
 def learner(query_set):
-    return Learner(query_set, Weak(), sampler=SAMPLER, rng=0)
+    return Learner.from_spec(SPEC, query_set, rng=0)
 
 
 CONSTRUCTION = {
     "query set an ndarray": (
-        lambda qs: Learner(FEATURES, Weak()),
+        lambda qs: Learner.from_spec(SPEC, FEATURES),
         InputTypeError,
         ["`query_set`", "QuerySet.from_features"],
     ),
-    "query set None": (lambda qs: Learner(None, Weak()), InputTypeError, ["`query_set`"]),
+    "query set None": (lambda qs: Learner.from_spec(SPEC, None), InputTypeError, ["`query_set`"]),
+    # the deprecated keyword form still refuses what is no choice model or sampler
     "choice None": (lambda qs: Learner(qs, None), InputTypeError, ["`choice`", "Weak()"]),
     "choice 'weak'": (
         lambda qs: Learner(qs, "weak"),
@@ -45,6 +49,11 @@ CONSTRUCTION = {
         lambda qs: Learner(qs, Weak(), sampler="x"),
         InputTypeError,
         ["`sampler`", "SamplerSettings"],
+    ),
+    "Learner.from_spec(dict)": (
+        lambda qs: Learner.from_spec({"choice": "weak"}, qs),
+        InputTypeError,
+        ["`spec`", "LearnerSpec.from_json"],
     ),
     "make_learner(dict)": (
         lambda qs: make_learner({"choice": "weak"}, qs),
@@ -78,7 +87,9 @@ CONSTRUCTION = {
 @pytest.mark.parametrize("case", sorted(CONSTRUCTION))
 def test_a_wrong_argument_is_named_when_it_is_given(query_set, case):
     call, error, words = CONSTRUCTION[case]
-    with pytest.raises(error) as raised:
+    with pytest.raises(error) as raised, warnings.catch_warnings():
+        # (some cases are the deprecated keyword form of the learner, which warns)
+        warnings.filterwarnings("ignore", r"Learner\(query_set", DeprecationWarning)
         call(query_set)
     assert isinstance(raised.value, ValueError)  # the InputError family
     for word in words:
@@ -125,8 +136,11 @@ def test_the_largest_rationality_still_computes_finite_probabilities(query_set):
     """At the bound, everything stays finite: the bound refuses nothing that works."""
     from dempref._checks import MAX_RATIONALITY
 
-    for model in (Strict(beta=MAX_RATIONALITY), Weak(beta=MAX_RATIONALITY, delta=MAX_RATIONALITY)):
-        learner = Learner(query_set, model, sampler=SAMPLER, rng=1)
+    for model in (
+        {"choice": "strict", "beta": MAX_RATIONALITY},
+        {"choice": "weak", "beta": MAX_RATIONALITY, "delta": MAX_RATIONALITY},
+    ):
+        learner = Learner.from_spec(SPEC.replace(**model), query_set, rng=1)
         selection = learner.select()
         assert np.isfinite(selection.value)
         learner.update(selection.index, 0)

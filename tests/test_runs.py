@@ -8,8 +8,8 @@ import pytest
 
 from dempref import runs
 from dempref.errors import InputError, InputTypeError
-from dempref.learner import History
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import History, make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet
 from dempref.rewards.base import make_belief, reward_alignment
 from dempref.runs import SeedTree, SimulatedRun, simulated_user

@@ -28,8 +28,8 @@ from dempref import files
 from dempref._checks import as_float_array, check_choice, check_positive_int
 from dempref.belief import BeliefSamples
 from dempref.errors import InputError, InputTypeError
-from dempref.learner import History, Learner, QueryRecord
-from dempref.learner_spec import LearnerSpec, make_learner
+from dempref.learner import History, Learner, QueryRecord, make_learner
+from dempref.learner_spec import LearnerSpec
 from dempref.queries import QuerySet, QuerySource
 from dempref.seeding import unit_sphere
 from dempref.stopping import CostFunction
