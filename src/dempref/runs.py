@@ -239,7 +239,7 @@ class SimulatedRun:
     (:func:`dempref.simulation.simulate_iter`) and of the experiments
     (:func:`dempref.experiments.common.teach`).
 
-    The learner is :func:`~dempref.learner_spec.make_learner`'s, from ``spec`` on
+    The learner is :func:`~dempref.learner.make_learner`'s, from ``spec`` on
     ``source`` with the run's demonstrations; :meth:`iterate` yields a :class:`RunRecord`
     before any query, then one per answer.
 
@@ -275,7 +275,7 @@ class SimulatedRun:
         InputTypeError: ``user`` is not a simulated user with true weights, or ``seeds``
             is not a :class:`SeedTree`.
         InputError: ``order`` is not one of :data:`ORDERS` (and whatever
-            :func:`~dempref.learner_spec.make_learner` refuses).
+            :func:`~dempref.learner.make_learner` refuses).
     """
 
     def __init__(
