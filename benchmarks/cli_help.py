@@ -26,12 +26,12 @@ import time
 ENGINE = {
     "": "dempref.simulation",
     "ask": "dempref.app.sessions",
-    "bench": "dempref.bench",
+    "bench": "dempref.bench.compare",
     "experiment": "dempref.experiments.runner",
     "learn": "dempref.datasets, dempref.learned, dempref.learner_spec",
-    "render": "dempref.media",
+    "render": "dempref.util.media",
     "results": "dempref.experiments.claims",
-    "sample-queries": "dempref.generation",
+    "sample-queries": "dempref.queries.generation",
     "serve": "dempref.app.server",
     "simulate": "dempref.simulation",
 }

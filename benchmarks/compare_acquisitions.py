@@ -5,7 +5,7 @@ Usage::
     python benchmarks/compare_acquisitions.py [--seeds 5] [--queries 20] [--out FILE.md]
 
 Two query sets: ``examples/synthetic.npz`` (300 trajectories, 44,850 pairs)
-and Driver (20,000 generated queries, ``dempref.generation.cached_query_set``).
+and Driver (20,000 generated queries, ``dempref.queries.generation.cached_query_set``).
 Simulated users answer strict two-option queries (beta = 1); the learner
 assumes the same model; 100 belief samples; one random user per seed (the
 same users for every acquisition). Prints a Markdown table (mean ± standard
@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dempref.acquisition import ACQUISITIONS
+from dempref.core.acquisition import ACQUISITIONS
+from dempref.core.strategies import STRATEGY_NAMES
 from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 from dempref.simulation import SimulationConfig, simulate
-from dempref.strategies import STRATEGY_NAMES
 from dempref.users import DEFAULT_BETA
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def query_sets(include_driver: bool) -> dict[str, QuerySet]:
     sets = {"synthetic": QuerySet.load(ROOT / "examples" / "synthetic.npz")}
     if include_driver:
-        from dempref.generation import cached_query_set
+        from dempref.queries.generation import cached_query_set
 
         sets["driver"] = cached_query_set("driver", 20_000)
     return sets
@@ -62,12 +62,12 @@ def time_selections(query_set: QuerySet, repeats: int = 5) -> list[str]:
 
     The belief: 100 samples after 10 random strict answers of a fixed user.
     """
-    from dempref.acquisition import get_acquisition
-    from dempref.batch import BATCH_METHODS, select_batch
-    from dempref.belief import Belief, SamplerSettings
-    from dempref.choice import Strict
-    from dempref.objective import Objective
-    from dempref.search import select_query, select_random
+    from dempref.core.acquisition import get_acquisition
+    from dempref.core.belief import Belief, SamplerSettings
+    from dempref.core.choice import Strict
+    from dempref.core.objective import Objective
+    from dempref.core.search import select_query, select_random
+    from dempref.queries.batch import BATCH_METHODS, select_batch
     from dempref.users import SimulatedUser
 
     rng = np.random.default_rng(0)

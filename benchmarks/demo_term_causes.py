@@ -26,7 +26,7 @@ Variants (``--variants``, comma-separated; modifiers after ``+``):
 Demonstrations (``--demo-source``): ``optimize`` (under the true weights), ``best-in-set``,
 or ``galleryK``: the user picks one of K random trajectories of the set by their own choice
 model (the app's gallery). The terms are written out here, in float64, as they were
-measured; the library's inclusive term (``dempref.belief``) computes the same.
+measured; the library's inclusive term (``dempref.core.belief``) computes the same.
 
     python benchmarks/demo_term_causes.py --domain driver --users 0-15 \\
         --variants paper1,norm5,inc5,lbdinc10 --queries 25 --user-beta 1 --out runs.jsonl
@@ -45,15 +45,15 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from dempref.belief import Belief, BeliefSamples, SamplerSettings
-from dempref.choice import Weak, answered_log_likelihood
-from dempref.diagnostics import effective_sample_size
-from dempref.generation import cached_query_set
+from dempref.core.belief import Belief, BeliefSamples, SamplerSettings
+from dempref.core.choice import Weak, answered_log_likelihood
+from dempref.core.metrics import alignment
 from dempref.learner import NORMALIZER_SEED, Learner
 from dempref.learner_spec import LearnerSpec
-from dempref.metrics import alignment
+from dempref.queries.generation import cached_query_set
 from dempref.runs import SeedTree, demonstrations, simulated_user
-from dempref.seeding import unit_ball
+from dempref.util.diagnostics import effective_sample_size
+from dempref.util.seeding import unit_ball
 
 CHECKPOINTS = (0, 5, 10, 25)
 

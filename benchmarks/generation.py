@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from dempref.domains import make
-from dempref.generation import generate_query_set
+from dempref.queries.generation import generate_query_set
 
 NUMPY_DOMAINS = ("lds", "driver")
 PHYSICS_DOMAINS = ("lunar_lander", "tosser", "fetch")

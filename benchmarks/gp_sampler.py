@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/gp_sampler.py [--seeds 3] [--answers 0,20,60] [--features 200]
 
-The posterior: a GP reward (``dempref.gp.GPReward()``, ``D`` random features) on a
+The posterior: a GP reward (``dempref.rewards.gp.GPReward()``, ``D`` random features) on a
 synthetic trajectory set (2,000 trajectories, 4 standard-normal features), one
 demonstration (the best trajectory of the set under a random GP draw, the
 ``gp-draw`` truth of the nonlinear experiment) normalized over 1,000 trajectories,
@@ -16,7 +16,7 @@ posterior is a long run of the learner's sampler (100 chains, 800 steps).
    of 20 held-out trajectories) per chain per 1,000 likelihood evaluations:
 
    - ``slice, Gaussian reference``: the learner's sampler
-     (:class:`dempref.gp.GaussianBelief`), elliptical slice sampling around a
+     (:class:`dempref.rewards.gp.GaussianBelief`), elliptical slice sampling around a
      Gaussian with the posterior's curvature at the chains' mean;
    - ``slice, prior reference``: plain elliptical slice sampling (the prior's ellipses);
    - ``random-walk MH``: Gaussian random walk, proposal adapted towards 23 %
@@ -41,13 +41,13 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from dempref.belief import SamplerSettings
-from dempref.choice import Weak
-from dempref.diagnostics import effective_sample_size
+from dempref.core.belief import SamplerSettings
+from dempref.core.choice import Weak
 from dempref.experiments.truths import make_truth
-from dempref.gp import GP_SAMPLER, GaussianBelief, GPReward
-from dempref.gp.sampler import elliptical_slice, random_walk_metropolis
+from dempref.rewards.gp import GP_SAMPLER, GaussianBelief, GPReward
+from dempref.rewards.gp.sampler import elliptical_slice, random_walk_metropolis
 from dempref.users import RewardUser
+from dempref.util.diagnostics import effective_sample_size
 
 REFERENCE = SamplerSettings(n_samples=4_000, n_chains=100, burn_in=400, thin=10)
 

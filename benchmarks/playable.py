@@ -47,7 +47,7 @@ from pathlib import Path
 import httpx2 as httpx
 import numpy as np
 
-from dempref.files import cache_dir as default_cache_dir
+from dempref.util.files import cache_dir as default_cache_dir
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = [

@@ -441,7 +441,7 @@ def hostile_calls():
     """The round's library calls: each must raise the InputError family naming the argument."""
     from dempref.errors import InputError
     from dempref.learner import Learner
-    from dempref.queries import QuerySet
+    from dempref.queries.sets import QuerySet
     from test_api_hostile import CONSTRUCTION, SPEC
 
     query_set = QuerySet.from_features(np.random.default_rng(0).normal(size=(12, 4)))
@@ -486,7 +486,7 @@ def main():
     kills, sessions = (1, 4) if args.quick else (3, 10)
     import numpy as np
 
-    from dempref import media
+    from dempref.util import media
 
     GIF = media.gif([np.full((8, 8, 3), 40 * k, dtype=np.uint8) for k in range(3)], 5.0)
     load = os.getloadavg()[0]

@@ -42,8 +42,8 @@ import numpy as np
 from dempref.experiments import get
 from dempref.experiments.base import execute, plan
 from dempref.experiments.spec import Settings
-from dempref.generation import cache_path, cached_query_set, is_valid_set
-from dempref.queries import QuerySet
+from dempref.queries.generation import cache_path, cached_query_set, is_valid_set
+from dempref.queries.sets import QuerySet
 
 FAST_TO_GENERATE = ("lds", "driver")
 """Domains whose 500,000-query sets take seconds (vectorized NumPy simulators)."""
@@ -65,11 +65,11 @@ def _use_stand_ins(stand_ins: dict[str, str]) -> None:
         return real(domain, n, seed, cache_dir)
 
     common._query_set = query_set
-    from dempref.acquisition import get_acquisition
-    from dempref.belief import BeliefSamples
-    from dempref.choice import Strict, Weak
-    from dempref.objective import Objective
-    from dempref.search import select_query
+    from dempref.core.acquisition import get_acquisition
+    from dempref.core.belief import BeliefSamples
+    from dempref.core.choice import Strict, Weak
+    from dempref.core.objective import Objective
+    from dempref.core.search import select_query
 
     rng = np.random.default_rng(0)
     warm = QuerySet.from_queries(rng.normal(size=(1000, 2, 3)))

@@ -3,7 +3,7 @@
 For each domain's query set (the app's sizes by default: 100,000 queries for LDS and
 Driver, 2,000 for the simulator robots; generated and cached on first use) it prints,
 per pair of features, the share of the set's queries in which both differ clearly and
-in opposite directions (:func:`dempref.tradeoffs.opposite_shares`), and the same share
+in opposite directions (:func:`dempref.core.tradeoffs.opposite_shares`), and the same share
 among the questions information gain chose in ``--sessions`` simulated sessions (weak
 questions, beta = 1, random true weights, ``--questions`` each, no demonstration), so
 that a pair the set has but the questions avoid shows. Pairs below ``--rare`` are
@@ -22,12 +22,12 @@ import time
 
 import numpy as np
 
-from dempref.choice import Weak
+from dempref.core.choice import Weak
+from dempref.core.tradeoffs import opposite_shares
 from dempref.domains import domain_class
-from dempref.generation import cached_query_set
 from dempref.learner import Learner
 from dempref.learner_spec import LearnerSpec
-from dempref.tradeoffs import opposite_shares
+from dempref.queries.generation import cached_query_set
 from dempref.users import SimulatedUser
 
 APP_SIZES = {"lds": 100_000, "driver": 100_000}

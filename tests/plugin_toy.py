@@ -13,12 +13,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dempref.acquisition import ACQUISITIONS, Acquisition
-from dempref.batch import BATCH_METHODS
-from dempref.choice import CHOICE_MODELS, rewards
+from dempref.core.acquisition import ACQUISITIONS, Acquisition
+from dempref.core.choice import CHOICE_MODELS, rewards
 from dempref.domains import Domain, Trajectory
 from dempref.domains.base import DOMAINS, Presentation
 from dempref.errors import InputError
+from dempref.queries.batch import BATCH_METHODS
 
 CHOICE = "toy-logit"
 ACQUISITION = "toy-entropy"

@@ -8,12 +8,12 @@ import warnings
 import numpy as np
 import pytest
 
-from dempref.belief import SamplerSettings
-from dempref.choice import Strict, Weak
+from dempref.core.belief import SamplerSettings
+from dempref.core.choice import Strict, Weak
 from dempref.errors import InputError, InputTypeError
 from dempref.learner import Learner, make_learner
 from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 from dempref.users import SimulatedUser
 
 FEATURES = np.random.default_rng(0).normal(size=(12, 4))
@@ -134,7 +134,7 @@ def test_a_user_answer_out_of_range_names_the_answer(learner):
 
 def test_the_largest_rationality_still_computes_finite_probabilities(query_set):
     """At the bound, everything stays finite: the bound refuses nothing that works."""
-    from dempref._checks import MAX_RATIONALITY
+    from dempref.util._checks import MAX_RATIONALITY
 
     for model in (
         {"choice": "strict", "beta": MAX_RATIONALITY},

@@ -190,7 +190,7 @@ def test_first_use_benchmark_prints_seconds_to_the_first_question_per_robot(tmp_
 
 def test_peak_memory_of_a_selection_counts_from_just_before_it():
     """The selection scans the set in chunks: its peak stays far below a copy of the set."""
-    from dempref.bench import peak_memory
+    from dempref.bench.compare import peak_memory
 
     row = peak_memory(1_000_000)  # a 61 MiB query array
     assert row["peak_reset"], "VmHWM could not be reset; the peak would include building the set"

@@ -6,9 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-from dempref.bench import SELECTION_CASES
+from dempref.bench.compare import SELECTION_CASES
 from dempref.cli import main
-from dempref.kernels import numba_available
+from dempref.core.kernels import numba_available
 
 EXAMPLE = "examples/synthetic.npz"
 

@@ -349,7 +349,7 @@ def test_a_ray_cluster_that_refuses_the_connection_is_one_line(tmp_path, monkeyp
     import socket
 
     ray = pytest.importorskip("ray")
-    import dempref.generation as generation
+    import dempref.queries.generation as generation
 
     def refuse(*args, **kwargs):
         raise ray.exceptions.AuthenticationError("Authentication failed: the token is wrong")
@@ -398,7 +398,7 @@ def test_every_numeric_flag_takes_a_declared_range():
 
     from dempref.cli import build_parser
     from dempref.cli._common import float_list, nonnegative_int, positive_int
-    from dempref.cli._ranges import RANGES
+    from dempref.ranges import RANGES
 
     parser = build_parser()
     commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
@@ -431,7 +431,7 @@ def test_every_numeric_flag_takes_a_declared_range():
 def test_a_range_takes_its_bounds_and_refuses_beyond_them(name, inside, outside):
     import argparse
 
-    from dempref.cli._ranges import ranged
+    from dempref.ranges import ranged
 
     parse = ranged(name)
     for text in inside:
@@ -445,7 +445,7 @@ def test_the_docs_list_every_range_as_declared():
     """The table of ranges in docs/reliability.md is the table RANGES makes (flags included)."""
     from pathlib import Path
 
-    from dempref.cli._ranges import ranges_table
+    from dempref.cli._ranges_table import ranges_table
 
     page = (Path(__file__).resolve().parents[1] / "docs" / "reliability.md").read_text()
     assert ranges_table() in page

@@ -57,30 +57,30 @@ def test_help_of_a_command_still_lists_the_library_choices():
 
 
 def test_the_option_lists_are_the_library_registries():
-    from dempref._checks import MAX_RATIONALITY
-    from dempref.batch import BATCH_METHODS
-    from dempref.belief import (
+    from dempref import ranges as _ranges
+    from dempref.core.belief import (
         DEFAULT_BETA_DEMO,
         DEMO_LIKELIHOODS,
         LEARNABLE,
         LEARNED,
         describe_beta_demo,
     )
-    from dempref.choice import CHOICE_MODELS
-    from dempref.cli import _ranges
+    from dempref.core.choice import CHOICE_MODELS
+    from dempref.core.stopping import COSTS
+    from dempref.core.strategies import STRATEGY_NAMES
     from dempref.domains import names
     from dempref.domains.base import FEATURE_MAPS
     from dempref.experiments.spec import DEFAULT_BETA, PROTOCOLS
-    from dempref.generation import DEFAULT_CHUNK_SIZE
-    from dempref.gp.kernels import KERNELS
     from dempref.learner_spec import REWARDS
-    from dempref.parallel import BACKENDS
+    from dempref.queries.batch import BATCH_METHODS
+    from dempref.queries.generation import DEFAULT_CHUNK_SIZE
+    from dempref.queries.tuples import DEFAULT_MAX_TUPLES
+    from dempref.rewards.gp.kernels import KERNELS
     from dempref.runs import DEMO_SOURCES
     from dempref.simulation import MAX_QUERIES
-    from dempref.stopping import COSTS
-    from dempref.strategies import STRATEGY_NAMES
-    from dempref.tuples import DEFAULT_MAX_TUPLES
     from dempref.users import DEFAULT_BETA as USERS_BETA
+    from dempref.util._checks import MAX_RATIONALITY
+    from dempref.util.parallel import BACKENDS
 
     assert _names.STRATEGY_NAMES == tuple(STRATEGY_NAMES)
     assert _names.CHOICE_MODELS == tuple(sorted(CHOICE_MODELS))

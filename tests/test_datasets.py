@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from dempref.belief import Belief
-from dempref.choice import Ranking, Weak, ranking_to_answer
 from dempref.cli import main
+from dempref.core.belief import Belief
+from dempref.core.choice import Ranking, Weak, ranking_to_answer
 from dempref.datasets import (
     FORMAT,
     VERSION,
@@ -168,7 +168,7 @@ def test_learn_relearns_a_file_with_a_gp_reward(tmp_path, capsys):
 
 def test_a_gp_reward_is_standardized_on_the_options_of_a_file_without_trajectories(tmp_path):
     from dempref.datasets import read_dataset
-    from dempref.gp import GPReward
+    from dempref.rewards.gp import GPReward
 
     path = tmp_path / "answers.jsonl"
     options = [[[0.0, 1.0], [1.0, 0.0]], [[0.5, 0.5], [1.0, 0.0]], [[0.0, 1.0], [0.2, 0.9]]]

@@ -10,17 +10,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dempref.acquisition import ACQUISITIONS, Acquisition
-from dempref.belief import SamplerSettings
-from dempref.choice import Strict, Weak, model_parameters
+from dempref.core.acquisition import ACQUISITIONS, Acquisition
+from dempref.core.belief import SamplerSettings
+from dempref.core.choice import Strict, Weak, model_parameters
+from dempref.core.stopping import ConstantCost, InterpretabilityCost
 from dempref.errors import InputError, InputTypeError
-from dempref.gp import GPReward
 from dempref.learner import Learner, make_learner
 from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 from dempref.rewards.base import make_belief
-from dempref.seeding import as_generator
-from dempref.stopping import ConstantCost, InterpretabilityCost
+from dempref.rewards.gp import GPReward
+from dempref.util.seeding import as_generator
 
 QUERY_SET = QuerySet.from_features(np.random.default_rng(0).normal(size=(40, 3)), rng=0)
 DEMONSTRATION = QUERY_SET.trajectory_features[:1]

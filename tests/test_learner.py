@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from dempref.choice import Strict, Weak
+from dempref.core.choice import Strict, Weak
 from dempref.errors import InputError
 from dempref.learner import Learner
 from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 from dempref.simulation import SimulationConfig, simulate
 from dempref.users import SimulatedUser
 

@@ -11,11 +11,11 @@ import pytest
 
 from dempref.cli import build_parser, main
 from dempref.cli._names import CHOICES
-from dempref.cli._ranges import RANGES
 from dempref.cli._spec_flags import add_spec_arguments, as_flags, spec_from_args, spec_settings
 from dempref.errors import InputError
 from dempref.learner_fields import FIELD_INFO, GROUPS, Alias, FieldInfo, flag_of
 from dempref.learner_spec import CONSTRAINTS, LearnerSpec
+from dempref.ranges import RANGES
 
 EXAMPLE = "examples/synthetic.npz"
 SPEC_FIELDS = [f.name for f in dataclasses.fields(LearnerSpec)]

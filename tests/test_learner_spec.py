@@ -8,16 +8,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dempref.belief import SamplerSettings
-from dempref.choice import Strict, Weak, make_choice_model
+from dempref.core.belief import SamplerSettings
+from dempref.core.choice import Strict, Weak, make_choice_model
+from dempref.core.stopping import ConstantCost, InterpretabilityCost
 from dempref.errors import InputError
-from dempref.gp import GP_SAMPLER, GPReward
 from dempref.learner import Learner, make_learner
 from dempref.learner_spec import CONSTRAINTS, FIELDS, LearnerSpec
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
+from dempref.rewards.gp import GP_SAMPLER, GPReward
 from dempref.rewards.linear import LinearReward
 from dempref.runs import SeedTree, demonstrations, simulated_user
-from dempref.stopping import ConstantCost, InterpretabilityCost
 
 specs = st.builds(
     LearnerSpec,
@@ -206,8 +206,8 @@ def test_a_user_with_weights_of_the_wrong_size_is_refused():
 
 
 def test_choice_models_declare_what_a_belief_may_learn_and_its_prior():
-    from dempref.belief import BETA_MAX, DELTA_MAX, Belief
-    from dempref.choice import Ranking
+    from dempref.core.belief import BETA_MAX, DELTA_MAX, Belief
+    from dempref.core.choice import Ranking
 
     assert Weak.learnable == {"delta": DELTA_MAX, "beta": BETA_MAX}
     assert Strict.learnable == Ranking.learnable == {"beta": BETA_MAX}

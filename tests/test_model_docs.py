@@ -21,19 +21,19 @@ def page(name: str) -> str:
 
 
 def test_the_model_page_states_the_defaults():
-    from dempref.batch import DEFAULT_REDUCED_SIZE
-    from dempref.belief import (
+    from dempref.core.belief import (
         BETA_DEMO_MAX,
         BETA_MAX,
         DEFAULT_BETA_DEMO,
         DELTA_MAX,
         SamplerSettings,
     )
-    from dempref.choice import MAX_RANKED_OPTIONS
-    from dempref.continuous import DEFAULT_QUERY_EVALUATIONS
+    from dempref.core.choice import MAX_RANKED_OPTIONS
     from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED
-    from dempref.queries import DEFAULT_MAX_PAIRS
-    from dempref.tuples import DEFAULT_MAX_TUPLES
+    from dempref.queries.batch import DEFAULT_REDUCED_SIZE
+    from dempref.queries.continuous import DEFAULT_QUERY_EVALUATIONS
+    from dempref.queries.sets import DEFAULT_MAX_PAIRS
+    from dempref.queries.tuples import DEFAULT_MAX_TUPLES
     from dempref.users import DEFAULT_BETA
 
     text = page("model.md")

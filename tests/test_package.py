@@ -1,5 +1,6 @@
 """`import dempref` is a regular package with a version and a lazy public API."""
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -43,21 +44,22 @@ def test_the_issue_one_liner_prints_the_version_and_the_learner():
 def test_importing_dempref_loads_nothing_heavy():
     probe = (
         "import json, sys; import dempref; "
-        "print(json.dumps(sorted(m for m in sys.modules if m.startswith('dempref'))), "
+        "ours = sorted(m for m in sys.modules if m.startswith('dempref')); "
+        "print(json.dumps(ours, separators=(',', ':')), "
         f"json.dumps([m for m in {HEAVY!r} if m in sys.modules]))"
     )
     done = run_python(probe)
     assert done.returncode == 0, done.stderr
     ours, heavy = (json.loads(line) for line in done.stdout.split(" ", 1))
-    assert ours == ["dempref"], f"`import dempref` imported {ours}"
+    assert ours == ["dempref", "dempref._moved"], f"`import dempref` imported {ours}"
     assert heavy == [], f"`import dempref` imported {heavy}"
 
 
 def test_a_name_is_imported_from_its_module_on_first_use():
     done = run_python(
-        "import sys, dempref; before = 'dempref.queries' in sys.modules; "
-        "q = dempref.QuerySet; print(before, 'dempref.queries' in sys.modules, "
-        "q is sys.modules['dempref.queries'].QuerySet)"
+        "import sys, dempref; before = 'dempref.queries.sets' in sys.modules; "
+        "q = dempref.QuerySet; print(before, 'dempref.queries.sets' in sys.modules, "
+        "q is sys.modules['dempref.queries.sets'].QuerySet)"
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["False", "True", "True"]
@@ -87,7 +89,7 @@ def test_every_public_name_resolves(name):
 
 
 def test_the_readme_names_are_the_library_objects():
-    from dempref.choice import Weak
+    from dempref.core.choice import Weak
     from dempref.domains import make
     from dempref.learner_spec import LearnerSpec
     from dempref.simulation import simulate
@@ -104,10 +106,10 @@ def test_an_unknown_name_says_where_to_look():
 
 def test_a_module_not_yet_imported_is_named_as_such():
     done = run_python(
-        "import dempref\ntry:\n    dempref.tradeoffs\nexcept AttributeError as e:\n    print(e)"
+        "import dempref\ntry:\n    dempref.datasets\nexcept AttributeError as e:\n    print(e)"
     )
     assert done.returncode == 0, done.stderr
-    assert "it is a module not imported yet; `import dempref.tradeoffs` first" in done.stdout
+    assert "it is a module not imported yet; `import dempref.datasets` first" in done.stdout
 
 
 def test_without_the_distribution_the_version_says_unknown(monkeypatch):
@@ -132,3 +134,36 @@ def test_import_time_stays_far_under_the_bound():
     line = next(x for x in done.stderr.splitlines() if x.rstrip().endswith("| dempref"))
     cumulative_us = int(line.split("|")[1])
     assert cumulative_us < 300_000, line  # about 5 ms here; 0.3 s is the bound promised
+
+
+def test_an_old_module_path_gives_the_moved_module_itself_with_a_warning():
+    done = run_python(
+        "import sys, warnings\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    import dempref.choice as old\n"
+        "    from dempref.gp.features import RandomFeatures\n"
+        "import dempref.core.choice as new\n"
+        "import dempref.rewards.gp.features as features\n"
+        "print(old is new, RandomFeatures is features.RandomFeatures,\n"
+        "      sys.modules['dempref.gp.features'] is features,\n"
+        "      sorted({w.category.__name__ for w in caught}),\n"
+        "      sorted({str(w.message).split('`')[1] for w in caught}))"
+    )
+    assert done.returncode == 0, done.stderr
+    same, same_class, one_copy, categories, named = done.stdout.split(" ", 4)
+    assert (same, same_class, one_copy) == ("True", "True", "True")
+    assert categories == "['DeprecationWarning']"
+    assert "'dempref.choice'" in named and "'dempref.gp.features'" in named
+
+
+def test_the_old_paths_map_to_the_new_and_the_new_packages_are_not_aliased():
+    from dempref import _moved
+
+    assert _moved.new_name("dempref.gp.bench") == "dempref.bench.gp"
+    assert _moved.new_name("dempref.gp.belief") == "dempref.rewards.gp.belief"
+    assert _moved.new_name("dempref.belief") == "dempref.core.belief"
+    assert _moved.new_name("dempref.queries") is None  # a package of that name now
+    assert _moved.new_name("dempref.learner") is None  # never moved
+    for old, new in _moved.MOVED.items():
+        assert importlib.util.find_spec(new) is not None, f"{old} maps to a missing {new}"

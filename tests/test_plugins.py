@@ -15,7 +15,7 @@ import pytest
 
 import plugin_toy
 from dempref.errors import InputError
-from dempref.registry import Lazy, PluginError, Registry
+from dempref.util.registry import Lazy, PluginError, Registry
 
 TESTS = Path(__file__).resolve().parent
 SRC = TESTS.parent / "src"
@@ -32,7 +32,7 @@ def toy():
 
 @pytest.fixture
 def toy_set(toy):
-    from dempref.generation import generate_query_set
+    from dempref.queries.generation import generate_query_set
 
     return generate_query_set(toy.DOMAIN, 2000, seed=0, jobs=1)
 
@@ -108,7 +108,7 @@ def test_entry_points_are_loaded_on_the_first_lookup_not_before(monkeypatch):
         return _entry_points(points)(group=group)
 
     monkeypatch.setattr(metadata, "entry_points", entry_points)
-    from dempref.choice import _check_model
+    from dempref.core.choice import _check_model
 
     registry = Registry("choice model", argument="query", group=group, check=_check_model)
     assert calls == []  # made, not yet looked up
@@ -117,7 +117,7 @@ def test_entry_points_are_loaded_on_the_first_lookup_not_before(monkeypatch):
 
 
 def test_a_plugin_that_fails_to_load_or_is_no_entry_is_named(monkeypatch):
-    from dempref.choice import _check_model
+    from dempref.core.choice import _check_model
 
     group = "dempref.choice_models"
     broken = [metadata.EntryPoint("broken", "plugin_toy_missing:Model", group)]
@@ -146,8 +146,8 @@ def test_a_plugin_that_fails_to_load_or_is_no_entry_is_named(monkeypatch):
 
 
 def test_the_registries_refuse_what_is_not_an_entry(toy):
-    from dempref.acquisition import ACQUISITIONS
-    from dempref.choice import CHOICE_MODELS
+    from dempref.core.acquisition import ACQUISITIONS
+    from dempref.core.choice import CHOICE_MODELS
 
     with pytest.raises(InputError, match="registered under its `name`"):
         CHOICE_MODELS.register("other-name", toy.ToyLogit)
@@ -161,8 +161,8 @@ def test_the_registries_refuse_what_is_not_an_entry(toy):
 def test_names_registered_after_import_are_accepted_where_names_are_checked(toy):
     from dempref.app.config import QUERY_TYPES, SessionRequest, offered_domains
     from dempref.cli import _names
+    from dempref.core.strategies import STRATEGY_NAMES, query_strategy
     from dempref.learner_spec import LearnerSpec
-    from dempref.strategies import STRATEGY_NAMES, query_strategy
 
     spec = LearnerSpec(choice=toy.CHOICE, acquisition=toy.ACQUISITION)
     assert spec.choice_model() == toy.ToyLogit()
@@ -183,10 +183,10 @@ def test_names_registered_after_import_are_accepted_where_names_are_checked(toy)
 
 
 def test_the_belief_takes_a_learned_parameters_bound_from_the_model(toy):
-    from dempref.belief import Belief
-    from dempref.choice import Weak
+    from dempref.core.belief import Belief
+    from dempref.core.choice import Weak
     from dempref.learner import Learner
-    from dempref.queries import QuerySet
+    from dempref.queries.sets import QuerySet
 
     belief = Belief(2, toy.ToyLogit(), learn=("beta",))
     assert belief.prior_upper("beta") == toy.TOY_BETA_MAX
@@ -216,7 +216,7 @@ def test_simulate_in_python_asks_by_the_toy_acquisition_under_the_toy_model(toy,
 def test_a_toy_batch_method_picks_the_batches_in_python_and_by_the_cli(toy, tmp_path):
     from dempref.cli import main
     from dempref.learner_spec import LearnerSpec
-    from dempref.queries import QuerySet
+    from dempref.queries.sets import QuerySet
     from dempref.simulation import SimulationConfig, simulate
 
     toy.BATCH_CALLS.clear()
@@ -347,9 +347,9 @@ def test_an_app_session_on_the_toy_domain_model_and_acquisition(toy, tmp_path):
 
 
 def test_bench_and_the_naive_reference_refuse_the_toy_model_and_acquisition(toy):
-    from dempref import naive
-    from dempref.bench import SelectionCase, bench_selection
-    from dempref.choice import Strict
+    from dempref.bench import naive
+    from dempref.bench.compare import SelectionCase, bench_selection
+    from dempref.core.choice import Strict
 
     toy_case = (SelectionCase("toy", toy.ToyLogit(), "information"),)
     with pytest.raises(InputError, match="no formula for the 'toy-logit' choice model"):

@@ -4,7 +4,7 @@ import pytest
 
 from dempref.cli import main
 from dempref.errors import InputError
-from dempref.media import write_frames
+from dempref.util.media import write_frames
 
 
 @pytest.mark.parametrize("suffix", ["png", "gif", "mp4"])

@@ -10,7 +10,7 @@ from dempref import runs
 from dempref.errors import InputError, InputTypeError
 from dempref.learner import History, make_learner
 from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 from dempref.rewards.base import make_belief, reward_alignment
 from dempref.runs import SeedTree, SimulatedRun, simulated_user
 from dempref.simulation import SimulationConfig, simulate, simulate_iter

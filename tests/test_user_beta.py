@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from dempref.choice import ABOUT_EQUAL, Ranking, Strict, StrictHinge, Weak, answer_to_ranking
+from dempref.core.choice import ABOUT_EQUAL, Ranking, Strict, StrictHinge, Weak, answer_to_ranking
 from dempref.errors import InputError
 from dempref.users import NOISELESS, SimulatedUser
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from dempref.choice import ABOUT_EQUAL, Strict, Weak
+from dempref.core.choice import ABOUT_EQUAL, Strict, Weak
+from dempref.core.metrics import alignment
 from dempref.errors import InputError
-from dempref.metrics import alignment
 from dempref.users import SimulatedUser
 
 

@@ -13,19 +13,23 @@ reference: ``dempref.Learner`` is :class:`dempref.learner.Learner`, and so on.
 
 import importlib as _importlib
 
+from dempref import _moved
+
+_moved.install()  # old module paths still import, with a warning
+
 TYPE_CHECKING = False  # `typing` alone would add milliseconds; checkers know the name
 if TYPE_CHECKING:  # what static checkers and editors see; nothing is imported at run time
-    from dempref.belief import Belief, SamplerSettings
-    from dempref.choice import ABOUT_EQUAL, Ranking, Strict, StrictHinge, Weak
+    from dempref.core.belief import Belief, SamplerSettings
+    from dempref.core.choice import ABOUT_EQUAL, Ranking, Strict, StrictHinge, Weak
+    from dempref.core.metrics import alignment, kendall_tau, normalized_regret
+    from dempref.core.stopping import ConstantCost, InterpretabilityCost
     from dempref.domains import Domain, make
     from dempref.errors import DemprefError, InputError
-    from dempref.gp import GPReward
     from dempref.learner import History, Learner, make_learner
     from dempref.learner_spec import LearnerSpec
-    from dempref.metrics import alignment, kendall_tau, normalized_regret
-    from dempref.queries import QuerySet
+    from dempref.queries.sets import QuerySet
+    from dempref.rewards.gp import GPReward
     from dempref.simulation import SimulationConfig, SimulationResult, simulate
-    from dempref.stopping import ConstantCost, InterpretabilityCost
     from dempref.users import RewardUser, SimulatedUser
 
 _EXPORTS: dict[str, str] = {
@@ -35,20 +39,20 @@ _EXPORTS: dict[str, str] = {
     "LearnerSpec": "dempref.learner_spec",
     "make_learner": "dempref.learner",
     # what it learns from
-    "QuerySet": "dempref.queries",
+    "QuerySet": "dempref.queries.sets",
     "make": "dempref.domains",
     "Domain": "dempref.domains",
     # the person's choices, the belief, costs
-    "Strict": "dempref.choice",
-    "Weak": "dempref.choice",
-    "Ranking": "dempref.choice",
-    "StrictHinge": "dempref.choice",
-    "ABOUT_EQUAL": "dempref.choice",
-    "Belief": "dempref.belief",
-    "SamplerSettings": "dempref.belief",
-    "GPReward": "dempref.gp",
-    "ConstantCost": "dempref.stopping",
-    "InterpretabilityCost": "dempref.stopping",
+    "Strict": "dempref.core.choice",
+    "Weak": "dempref.core.choice",
+    "Ranking": "dempref.core.choice",
+    "StrictHinge": "dempref.core.choice",
+    "ABOUT_EQUAL": "dempref.core.choice",
+    "Belief": "dempref.core.belief",
+    "SamplerSettings": "dempref.core.belief",
+    "GPReward": "dempref.rewards.gp",
+    "ConstantCost": "dempref.core.stopping",
+    "InterpretabilityCost": "dempref.core.stopping",
     # simulated people and runs
     "SimulatedUser": "dempref.users",
     "RewardUser": "dempref.users",
@@ -56,9 +60,9 @@ _EXPORTS: dict[str, str] = {
     "SimulationConfig": "dempref.simulation",
     "SimulationResult": "dempref.simulation",
     # measures and errors
-    "alignment": "dempref.metrics",
-    "kendall_tau": "dempref.metrics",
-    "normalized_regret": "dempref.metrics",
+    "alignment": "dempref.core.metrics",
+    "kendall_tau": "dempref.core.metrics",
+    "normalized_regret": "dempref.core.metrics",
     "DemprefError": "dempref.errors",
     "InputError": "dempref.errors",
 }
@@ -127,7 +131,7 @@ def _hint(name: str) -> str:
             return f": it is a module not imported yet; `import dempref.{name}` first"
     return (
         ": the names it exports are listed in dempref.__all__; import any other name "
-        "from its module (`from dempref.belief import BeliefSamples`)"
+        "from its module (`from dempref.core.belief import BeliefSamples`)"
     )
 
 

@@ -48,9 +48,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dempref._checks import MAX_FEATURE, check_rationality
-from dempref.belief import DEMO_LIKELIHOODS, LEARNED, NORMALIZED_LIKELIHOODS, Belief
-from dempref.choice import (
+from dempref.core.belief import DEMO_LIKELIHOODS, LEARNED, NORMALIZED_LIKELIHOODS, Belief
+from dempref.core.choice import (
     ABOUT_EQUAL,
     CHOICE_MODELS,
     ChoiceModel,
@@ -61,8 +60,9 @@ from dempref.choice import (
     ranking_to_answer,
 )
 from dempref.errors import InputError
-from dempref.files import atomic_write_text
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
+from dempref.util._checks import MAX_FEATURE, check_rationality
+from dempref.util.files import atomic_write_text
 
 if TYPE_CHECKING:
     from dempref.rewards.base import BoundReward, Reward

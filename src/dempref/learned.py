@@ -2,7 +2,7 @@
 
 For a reward that is not linear in the features (a GP reward), a weight per
 feature does not exist. The result page shows instead, per feature, the
-partial dependence of the learned reward on it (:mod:`dempref.gp.partial_dependence`:
+partial dependence of the learned reward on it (:mod:`dempref.rewards.gp.partial_dependence`:
 the other features at their medians over the query set, each sample's curve
 centred) and three readable facts drawn from it:
 
@@ -46,8 +46,12 @@ from typing import Any
 import numpy as np
 
 from dempref.domains.base import Domain, FeatureWords
-from dempref.gp.partial_dependence import PartialDependence, RewardSamples, partial_dependence
-from dempref.seeding import RngLike, as_generator
+from dempref.rewards.gp.partial_dependence import (
+    PartialDependence,
+    RewardSamples,
+    partial_dependence,
+)
+from dempref.util.seeding import RngLike, as_generator
 
 GRID_SIZE = 25
 """Points of each feature's grid."""

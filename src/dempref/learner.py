@@ -23,20 +23,21 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dempref._checks import check_index, check_positive_int
-from dempref.acquisition import Acquisition
-from dempref.belief import (
+from dempref.core.acquisition import Acquisition
+from dempref.core.belief import (
     BETA_DEMO_MAX,
     DEMO_LIKELIHOODS,
     Belief,
     BeliefSamples,
     SamplerSettings,
 )
-from dempref.choice import ChoiceModel
+from dempref.core.choice import ChoiceModel
+from dempref.core.objective import Selection
+from dempref.core.stopping import CostFunction, should_stop
+from dempref.core.strategies import Maximize, Strategy
 from dempref.errors import InputError, InputTypeError
 from dempref.learner_spec import LearnerParts, LearnerSpec, describe_learner
-from dempref.objective import Selection
-from dempref.queries import QuerySource
+from dempref.queries.sets import QuerySource
 from dempref.rewards import as_reward
 from dempref.rewards.base import (
     DEFAULT_NORMALIZER_SIZE,
@@ -48,9 +49,8 @@ from dempref.rewards.base import (
     with_normalizer,
 )
 from dempref.rewards.linear import LinearReward
-from dempref.seeding import RngLike, as_generator
-from dempref.stopping import CostFunction, should_stop
-from dempref.strategies import Maximize, Strategy
+from dempref.util._checks import check_index, check_positive_int
+from dempref.util.seeding import RngLike, as_generator
 
 if TYPE_CHECKING:
     from dempref.rewards.base import Reward
@@ -124,7 +124,7 @@ def _check_source(source: Any) -> None:
         raise InputTypeError(
             "`query_set` must be a QuerySet or another QuerySource; got "
             f"{type(source).__name__}. Build one from trajectory features with "
-            "dempref.queries.QuerySet.from_features(features)."
+            "dempref.queries.sets.QuerySet.from_features(features)."
         )
 
 
@@ -255,13 +255,13 @@ class Learner:
 
         Args:
             spec: the learner's settings.
-            source: candidate queries: a :class:`~dempref.queries.QuerySet`, or any
-                :class:`~dempref.queries.QuerySource` (e.g. continuous optimization).
+            source: candidate queries: a :class:`~dempref.queries.sets.QuerySet`, or any
+                :class:`~dempref.queries.sets.QuerySource` (e.g. continuous optimization).
             rng: the learner's Generator or seed (its sampler and random choices).
             demonstrations: ``(L, d)`` features of demonstrations the belief starts from.
             demo_normalizer: ``(N, d)`` trajectories a demonstration is compared with;
                 default ``spec.demo_normalizer_size`` trajectories of ``source``
-                (:meth:`~dempref.queries.QuerySource.reference_trajectories`, a fixed
+                (:meth:`~dempref.queries.sets.QuerySource.reference_trajectories`, a fixed
                 draw of seed ``NORMALIZER_SEED``, independent of the learner's randomness).
             cost: a cost function that replaces the spec's (e.g. one whose scale was
                 measured on the query set).
@@ -382,8 +382,8 @@ class Learner:
 
     def alignment(self, true_weights: Any) -> float:
         """Alignment of the belief with ``true_weights`` ``(d,)``
-        (:func:`dempref.metrics.alignment`) through :meth:`linear_weights` (for a GP
-        reward what :func:`dempref.metrics.fitted_alignment` measures)."""
+        (:func:`dempref.core.metrics.alignment`) through :meth:`linear_weights` (for a GP
+        reward what :func:`dempref.core.metrics.fitted_alignment` measures)."""
         return reward_alignment(self.reward, true_weights, self.samples)
 
     # ----- one step at a time (the app uses these) -----------------------------------------
@@ -410,11 +410,11 @@ class Learner:
     ) -> list[Selection]:
         """``batch_size`` distinct queries to ask before the next update.
 
-        See :func:`dempref.batch.select_batch` for the methods. Needs a
-        discrete :class:`~dempref.queries.QuerySet` as the query source.
+        See :func:`dempref.queries.batch.select_batch` for the methods. Needs a
+        discrete :class:`~dempref.queries.sets.QuerySet` as the query source.
         """
-        from dempref.batch import DEFAULT_REDUCED_SIZE, select_batch, select_random_batch
-        from dempref.queries import QuerySet
+        from dempref.queries.batch import DEFAULT_REDUCED_SIZE, select_batch, select_random_batch
+        from dempref.queries.sets import QuerySet
 
         if not isinstance(self.query_set, QuerySet):
             raise InputError(
@@ -534,11 +534,11 @@ class Learner:
                 whether the stopping rule ended it).
             batch_size: queries asked per belief update (``b``); with ``b > 1``
                 the learner selects ``b`` queries by ``batch_method``
-                (:mod:`dempref.batch`), asks them all, then updates once.
+                (:mod:`dempref.queries.batch`), asks them all, then updates once.
                 The records of a batch share its alignment, and its
                 selection and sampling times are split evenly among them.
                 Default: the learner's.
-            batch_method: a method of :data:`dempref.batch.BATCH_METHODS`;
+            batch_method: a method of :data:`dempref.queries.batch.BATCH_METHODS`;
                 default the learner's.
             stopping: end the loop by the optimal-stopping rule (with a cost); with
                 ``False`` the records still carry each query's objective, so that

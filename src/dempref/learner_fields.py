@@ -52,7 +52,7 @@ class FieldInfo:
             spec's default).
         flag: its flag; ``""``: ``--`` and the field's name with dashes.
         metavar: the placeholder of its value in ``--help``.
-        range: for a number, its row of :data:`dempref.cli._ranges.RANGES`.
+        range: for a number, its row of :data:`dempref.ranges.RANGES`.
         choices: for a name (or, with ``many``, a list of names), the registry it is one
             of (a key of :data:`dempref.cli._names.CHOICES`).
         words: words a number field also takes (``median``).

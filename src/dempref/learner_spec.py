@@ -26,10 +26,8 @@ from typing import Any
 import numpy as np
 
 from dempref import learner_fields
-from dempref._checks import MAX_RATIONALITY
-from dempref.acquisition import ACQUISITIONS
-from dempref.batch import BATCH_METHODS
-from dempref.belief import (
+from dempref.core.acquisition import ACQUISITIONS
+from dempref.core.belief import (
     BETA_DEMO_MAX,
     BETA_MAX,
     DELTA_MAX,
@@ -37,16 +35,18 @@ from dempref.belief import (
     LEARNABLE,
     SamplerSettings,
 )
-from dempref.choice import CHOICE_MODELS, ChoiceModel, make_choice_model, model_parameters
+from dempref.core.choice import CHOICE_MODELS, ChoiceModel, make_choice_model, model_parameters
+from dempref.core.stopping import COSTS, CostFunction, make_cost
+from dempref.core.strategies import STRATEGY_NAMES, Strategy, query_strategy
 from dempref.errors import InputError, InputTypeError
-from dempref.gp import GPReward
-from dempref.gp.features import MEDIAN
-from dempref.gp.kernels import KERNELS
+from dempref.queries.batch import BATCH_METHODS
 from dempref.rewards import REWARDS, reward_class
 from dempref.rewards.base import DEFAULT_NORMALIZER_SIZE, BeliefOptions, Reward
+from dempref.rewards.gp import GPReward
+from dempref.rewards.gp.features import MEDIAN
+from dempref.rewards.gp.kernels import KERNELS
 from dempref.rewards.linear import LINEAR_SAMPLER, MAX_CHAINS
-from dempref.stopping import COSTS, CostFunction, make_cost
-from dempref.strategies import STRATEGY_NAMES, Strategy, query_strategy
+from dempref.util._checks import MAX_RATIONALITY
 
 __all__ = [  # REWARDS, MAX_CHAINS and LINEAR_SAMPLER live with the rewards
     "CONSTRAINTS",
@@ -128,7 +128,7 @@ class LearnerParts:
     :class:`~dempref.learner.Learner` is assembled from, before they meet its query source.
 
     Attributes:
-        strategy: how a query is chosen (:func:`~dempref.strategies.query_strategy`).
+        strategy: how a query is chosen (:func:`~dempref.core.strategies.query_strategy`).
         reward: the reward model's description; the learner binds it to its source.
         sampler: the belief's sampler settings; ``None``: the bound reward's.
         belief: the belief's options (:class:`~dempref.rewards.base.BeliefOptions`).
@@ -154,25 +154,25 @@ class LearnerSpec:
 
     Attributes:
         reward: the reward model (:data:`REWARDS`): ``"linear"`` (default) or ``"gp"``.
-        gp_kernel: a GP reward's kernel (:data:`dempref.gp.kernels.KERNELS`).
+        gp_kernel: a GP reward's kernel (:data:`dempref.rewards.gp.kernels.KERNELS`).
         gp_features: ``D``, its random Fourier features (even).
         gp_lengthscale: its lengthscale in standardized feature units, or ``"median"``
             (the median distance between standardized trajectories).
         gp_signal: its signal scale, the prior standard deviation of a trajectory's reward.
         gp_seed: the seed of its random frequencies.
         gp_linear: the prior scale of a linear part added to it (0: none).
-        choice: the choice model of the answers (:data:`~dempref.choice.CHOICE_MODELS`).
+        choice: the choice model of the answers (:data:`~dempref.core.choice.CHOICE_MODELS`).
         beta: its rationality; for simulated runs also the user's.
         delta: the weak model's minimum perceivable difference.
         acquisition: how a query is chosen: an acquisition of
-            :data:`~dempref.acquisition.ACQUISITIONS`, or ``"random"``
-            (:data:`~dempref.strategies.STRATEGY_NAMES`).
+            :data:`~dempref.core.acquisition.ACQUISITIONS`, or ``"random"``
+            (:data:`~dempref.core.strategies.STRATEGY_NAMES`).
         cost: epsilon of the query cost; ``None``: no cost, no stopping rule.
         cost_kind: ``"constant"`` or ``"interpretability"``.
         cost_scale: the interpretability cost's scale of the feature gaps.
         demo_likelihood: ``"inclusive"``, ``"normalized"`` or ``"paper"``.
         beta_demo: rationality of demonstrations; ``None``: the likelihood's default
-            (:data:`dempref.belief.DEFAULT_BETA_DEMO`; for the inclusive likelihood,
+            (:data:`dempref.core.belief.DEFAULT_BETA_DEMO`; for the inclusive likelihood,
             learned jointly with ``w``).
         demo_normalizer_size: trajectories a demonstration is compared with.
         learn: human-model parameters sampled with ``w`` (``"delta"``, ``"beta"``,
@@ -184,11 +184,11 @@ class LearnerSpec:
         burn_in, thin: steps of the sampler before the first kept sample and between
             kept samples; ``None``: the reward's default (linear: Metropolis–Hastings,
             :data:`LINEAR_SAMPLER`; GP: elliptical slice sampling warm-started from the
-            previous samples, :data:`dempref.gp.GP_SAMPLER`).
+            previous samples, :data:`dempref.rewards.gp.GP_SAMPLER`).
         proposal_scale, adapt: the Metropolis–Hastings proposal (unused by a GP reward).
         exclude_asked: never ask the same query twice.
         batch_size: queries asked per belief update.
-        batch_method: how a batch is picked (:data:`~dempref.batch.BATCH_METHODS`).
+        batch_method: how a batch is picked (:data:`~dempref.queries.batch.BATCH_METHODS`).
     """
 
     reward: str = "linear"
@@ -246,7 +246,7 @@ class LearnerSpec:
 
     def strategy(self) -> Strategy:
         """How a query is chosen: the acquisition named by ``acquisition``, maximized, or a
-        uniform pick for ``"random"`` (:func:`~dempref.strategies.query_strategy`)."""
+        uniform pick for ``"random"`` (:func:`~dempref.core.strategies.query_strategy`)."""
         return query_strategy(self.acquisition)
 
     def cost_function(self, *, scale: float | None = None) -> CostFunction | None:
@@ -263,7 +263,7 @@ class LearnerSpec:
     def reward_model(self) -> Reward:
         """What :class:`~dempref.learner.Learner` takes as ``reward``: the reward this spec
         describes (a :class:`~dempref.rewards.linear.LinearReward`, a
-        :class:`~dempref.gp.GPReward` from the ``gp_*`` fields, ...)."""
+        :class:`~dempref.rewards.gp.GPReward` from the ``gp_*`` fields, ...)."""
         return self.reward_class().from_spec(self)
 
     def sampler(self) -> SamplerSettings:
@@ -539,7 +539,7 @@ def describe_learner(
     if overrides.get("sampler") is not None and not isinstance(sampler, SamplerSettings):
         raise InputTypeError(
             "`sampler` must be None (the reward's default) or a "
-            f"dempref.belief.SamplerSettings; got {type(sampler).__name__} {sampler!r}."
+            f"dempref.core.belief.SamplerSettings; got {type(sampler).__name__} {sampler!r}."
         )
 
     learnable = getattr(choice, "learnable", None)
@@ -559,9 +559,9 @@ def _checked_choice(choice: Any) -> ChoiceModel:
         hasattr(choice, name) for name in ("log_probs", "check_options", "n_answers", "name")
     ):
         raise InputTypeError(
-            "`choice` must be a choice model such as dempref.choice.Weak() or Strict(); got "
+            "`choice` must be a choice model such as dempref.core.choice.Weak() or Strict(); got "
             f"{type(choice).__name__} {choice!r}. Make one by name with "
-            "dempref.choice.make_choice_model('weak')."
+            "dempref.core.choice.make_choice_model('weak')."
         )
     return choice
 

@@ -24,21 +24,21 @@ from typing import Any
 
 import numpy as np
 
-from dempref import files
-from dempref._checks import as_float_array, check_choice, check_positive_int
-from dempref.belief import BeliefSamples
+from dempref.core.belief import BeliefSamples
+from dempref.core.stopping import CostFunction
 from dempref.errors import InputError, InputTypeError
 from dempref.learner import History, Learner, QueryRecord, make_learner
 from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet, QuerySource
-from dempref.seeding import unit_sphere
-from dempref.stopping import CostFunction
+from dempref.queries.sets import QuerySet, QuerySource
 from dempref.users import SimulatedUser
+from dempref.util import files
+from dempref.util._checks import as_float_array, check_choice, check_positive_int
+from dempref.util.seeding import unit_sphere
 
 DEMO_SOURCES = ("optimize", "best-in-set", "authors")
 """Where a simulated user's demonstrations come from: trajectory optimization under its
 true weights, its best trajectories of the query set, or the authors' procedures
-(a domain with ``features="paper"``; :func:`dempref.trajopt.authors_demonstrations`)."""
+(a domain with ``features="paper"``; :func:`dempref.domains.trajopt.authors_demonstrations`)."""
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,7 @@ def _optimized_demo(
     domain: str, weights: np.ndarray, seed: np.random.SeedSequence, cache_dir: Path | None
 ) -> np.ndarray:
     from dempref.domains import make
-    from dempref.trajopt import budget_for, optimize_trajectory
+    from dempref.domains.trajopt import budget_for, optimize_trajectory
 
     identity = [domain, np.round(weights, 12).tolist(), seed.entropy, list(seed.spawn_key)]
     key = hashlib.sha256(json.dumps(identity).encode()).hexdigest()[:24]
@@ -167,7 +167,7 @@ def _authors_demos(
     cache_dir: Path | None,
 ) -> np.ndarray:
     from dempref.domains import domain_class, make
-    from dempref.trajopt import authors_demonstrations
+    from dempref.domains.trajopt import authors_demonstrations
 
     if domain is None or domain_class(domain).authors_demos is None:
         raise InputError(

@@ -18,14 +18,14 @@ from typing import Any
 import numpy as np
 
 from dempref import runs
-from dempref._checks import check_positive_int
 from dempref.datasets import Dataset
 from dempref.errors import InputError
 from dempref.learner import QueryRecord
 from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 from dempref.runs import SeedTree, SimulatedRun, simulated_user
 from dempref.users import check_user_beta
+from dempref.util._checks import check_positive_int
 
 MAX_QUERIES = 10_000
 """Most queries of one simulated run (a run of more would take hours)."""

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from dempref._checks import MAX_RATIONALITY, as_float_array
-from dempref.choice import ChoiceModel
+from dempref.core.choice import ChoiceModel
 from dempref.errors import InputError
-from dempref.seeding import RngLike, as_generator, unit_sphere
+from dempref.util._checks import MAX_RATIONALITY, as_float_array
+from dempref.util.seeding import RngLike, as_generator, unit_sphere
 
 DEFAULT_BETA = 1.0
 """Rationality of a simulated person's answers unless told otherwise: the paper's choice
@@ -144,7 +144,7 @@ class SimulatedUser(_Answering):
     def best_trajectories(self, features: np.ndarray, n: int) -> np.ndarray:
         """Indices of the ``n`` trajectories of ``features`` ``(N, d)`` with the highest true
         reward, best first: the user's demonstrations from a trajectory set."""
-        from dempref.trajopt import best_in_set  # one ranking of a set, shared with trajopt
+        from dempref.domains.trajopt import best_in_set  # one ranking of a set, shared with trajopt
 
         features = self._check_query(features)
         if n > len(features):

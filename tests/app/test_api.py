@@ -5,7 +5,7 @@ import io
 import numpy as np
 import pytest
 
-from dempref.strategies import STRATEGY_NAMES
+from dempref.core.strategies import STRATEGY_NAMES
 
 pytest.importorskip("fastapi")
 pytest.importorskip("httpx2")
@@ -484,7 +484,7 @@ def test_restarted_server_replays_the_same_belief_and_question(make_client, star
 
 # ----- uploaded trajectory sets ---------------------------------------------------------------
 def _upload(client, n=4, d=3, files=None, features=None):
-    from dempref import media
+    from dempref.util import media
 
     buffer = io.BytesIO()
     rng = np.random.default_rng(0)

@@ -10,8 +10,8 @@ import time
 import numpy as np
 import pytest
 
+from dempref.core.strategies import STRATEGY_NAMES
 from dempref.domains import domain_class
-from dempref.strategies import STRATEGY_NAMES
 
 CHROMIUM = "/usr/bin/chromium"
 if not os.path.exists(CHROMIUM):

@@ -5,8 +5,8 @@ gets the spec's message."""
 import pytest
 
 from dempref.app import config
-from dempref.cli._ranges import RANGES
 from dempref.learner_spec import FIELD_INFO, LearnerSpec
+from dempref.ranges import RANGES
 
 
 @pytest.fixture

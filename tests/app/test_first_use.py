@@ -100,7 +100,7 @@ def test_a_robot_whose_extra_is_missing_says_so_at_once_and_each_time(make_clien
 
 
 def test_a_failed_build_says_why_and_is_tried_again(make_client, monkeypatch, tmp_path):
-    import dempref.generation as generation
+    import dempref.queries.generation as generation
 
     real = generation.cached_query_set
     calls = []

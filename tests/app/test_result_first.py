@@ -20,7 +20,7 @@ def finish(client, sid, headers, answers):
 def test_the_result_shows_the_sets_best_then_the_optimized_trajectory(
     client, start_session, monkeypatch
 ):
-    import dempref.trajopt as trajopt
+    import dempref.domains.trajopt as trajopt
 
     gate, started = threading.Event(), threading.Event()
     real = trajopt.optimize_trajectory
@@ -67,7 +67,7 @@ def test_the_result_shows_the_sets_best_then_the_optimized_trajectory(
 
 
 def test_a_failed_optimization_leaves_the_sets_best(client, start_session, monkeypatch):
-    import dempref.trajopt as trajopt
+    import dempref.domains.trajopt as trajopt
     from dempref.errors import InputError
 
     def broken(domain, **kwargs):

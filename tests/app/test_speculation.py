@@ -9,7 +9,7 @@ from dempref.app.priority import Priority
 from dempref.app.sessions import SessionManager
 from dempref.app.speculation import DONE, QUEUED, Outcome, Round, Speculator
 from dempref.app.store import Store
-from dempref.choice import ABOUT_EQUAL
+from dempref.core.choice import ABOUT_EQUAL
 
 
 def manager(path, cache_dir, *, prerender):

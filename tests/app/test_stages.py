@@ -10,12 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dempref import generation
 from dempref.app import preparation as stages
 from dempref.app.resources import Resources
 from dempref.app.sessions import SessionManager
 from dempref.app.store import Store
-from dempref.generation import cached_trajectory_set, colex_pairs, nested_pairs
+from dempref.queries import generation
+from dempref.queries.generation import cached_trajectory_set, colex_pairs, nested_pairs
 
 
 # ----- sizes and pairs -------------------------------------------------------------------------

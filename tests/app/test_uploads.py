@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dempref import media
+from dempref.util import media
 
 
 def _npz(**arrays):
@@ -299,8 +299,8 @@ def test_a_zip_directory_of_a_million_entries_is_refused_before_zipfile_parses_i
     """The .npz of the issue: one real array, 1,000,000 directory entries (55 MiB)."""
     import zipfile as zipfile_module
 
-    from dempref.archives import read_npz
     from dempref.errors import InputError
+    from dempref.util.archives import read_npz
     from hostile import zip_directory_bomb
 
     bomb = zip_directory_bomb(1_000_000)
@@ -313,8 +313,8 @@ def test_a_zip_directory_of_a_million_entries_is_refused_before_zipfile_parses_i
 
 def test_a_large_directory_with_a_small_count_is_refused_by_its_size():
     """The count fields can lie; zipfile parses as many bytes as the directory size says."""
-    from dempref.archives import MAX_DIRECTORY_BYTES, read_npz
     from dempref.errors import InputError
+    from dempref.util.archives import MAX_DIRECTORY_BYTES, read_npz
     from hostile import zip_directory_bomb
 
     bomb = bytearray(zip_directory_bomb(5_000))
@@ -328,7 +328,7 @@ def test_a_large_directory_with_a_small_count_is_refused_by_its_size():
 
 
 def test_an_archive_with_a_small_directory_is_still_read():
-    from dempref.archives import read_npz
+    from dempref.util.archives import read_npz
     from hostile import zip_directory_bomb
 
     arrays = read_npz(zip_directory_bomb(1))

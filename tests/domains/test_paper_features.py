@@ -52,7 +52,7 @@ def test_the_default_domains_are_unchanged():
 
 
 def test_a_variants_query_set_has_its_own_cache_file_and_identity(tmp_path):
-    from dempref.generation import cache_path, cached_query_set, is_valid_set
+    from dempref.queries.generation import cache_path, cached_query_set, is_valid_set
 
     assert cache_path("driver@paper", 10, cache_dir=tmp_path) != cache_path(
         "driver", 10, cache_dir=tmp_path

@@ -109,10 +109,10 @@ def test_app_cost_follows_the_app():
 
 
 def test_a_gallery_pick_is_one_of_the_tries_shown_and_follows_the_persons_reward():
-    from dempref.choice import Weak
+    from dempref.core.choice import Weak
     from dempref.domains import make
     from dempref.experiments.spec import Settings
-    from dempref.queries import QuerySet
+    from dempref.queries.sets import QuerySet
     from dempref.users import SimulatedUser
 
     env = make("lds")

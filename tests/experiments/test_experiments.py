@@ -166,10 +166,10 @@ def test_a_gp_sweep_runs_or_is_refused_before_anything_runs(tmp_path, name):
 
 
 def test_a_gp_sweep_reports_the_alignment_of_the_gp_learners_linear_fits(tmp_path):
+    from dempref.core.metrics import alignment, linear_fits
     from dempref.experiments.common import query_set_for, teach
     from dempref.learner import FIT_SIZE, NORMALIZER_SEED
     from dempref.learner_spec import LearnerSpec
-    from dempref.metrics import alignment, linear_fits
 
     settings = tiny(tmp_path, "ig-vs-vr", reward="gp")
     spec = RunSpec("ig-vs-vr", "lds", "IG weak", 0, 2, (("query", "weak"),))

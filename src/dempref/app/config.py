@@ -33,19 +33,19 @@ from dempref.app.errors import BadRequest, NotFound
 from dempref.app.facts import UPLOAD_PREFIX, domain_facts
 from dempref.app.preparation import query_stages
 from dempref.app.store import Store
-from dempref.batch import BATCH_METHODS
-from dempref.belief import DEMO_LIKELIHOODS, LEARNABLE
-from dempref.choice import CHOICE_MODELS, make_choice_model
-from dempref.cli._ranges import RANGES
+from dempref.core.belief import DEMO_LIKELIHOODS, LEARNABLE
+from dempref.core.choice import CHOICE_MODELS, make_choice_model
+from dempref.core.stopping import COSTS
+from dempref.core.strategies import STRATEGY_NAMES
 from dempref.domains import names
 from dempref.errors import InputError
-from dempref.gp.kernels import KERNELS
 from dempref.learner import Learner
 from dempref.learner_spec import FIELD_INFO, REWARDS, LearnerSpec
-from dempref.queries import QuerySet
-from dempref.registry import LiveNames
-from dempref.stopping import COSTS
-from dempref.strategies import STRATEGY_NAMES
+from dempref.queries.batch import BATCH_METHODS
+from dempref.queries.sets import QuerySet
+from dempref.ranges import RANGES
+from dempref.rewards.gp.kernels import KERNELS
+from dempref.util.registry import LiveNames
 
 
 def _answered_by_buttons(name: str) -> bool:

@@ -7,7 +7,7 @@ from typing import Any
 from dempref.app.replay import SessionLog
 from dempref.app.resources import Resources
 from dempref.app.store import Store
-from dempref.choice import ABOUT_EQUAL
+from dempref.core.choice import ABOUT_EQUAL
 
 
 def export_session(

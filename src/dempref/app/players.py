@@ -10,7 +10,7 @@ Two kinds of player (:meth:`Players.player`):
 * ``"strip"``: frames rendered on the server (Tosser, Fetch: MuJoCo on the GL
   thread) at a size and rate suited to the web (the render options of the
   domain's :class:`~dempref.domains.base.Presentation`), sent as one JPEG grid
-  (:mod:`dempref.media`). Uploaded sets' strips were made when they were
+  (:mod:`dempref.util.media`). Uploaded sets' strips were made when they were
   uploaded.
 
 Which kind a domain gets is what its presentation declares (a ``drawer``, or none).
@@ -41,7 +41,6 @@ from typing import Any
 
 import numpy as np
 
-from dempref import media
 from dempref.app.drawing import drawn_player
 from dempref.app.errors import NotFound as MediaMissing
 from dempref.app.errors import Unavailable as MediaUnavailable
@@ -56,6 +55,7 @@ from dempref.domains.rendering import (
     render_ticket,
 )
 from dempref.errors import DemprefError
+from dempref.util import media
 
 MAX_DRAWN_CACHED = 512
 """Drawn players kept in memory (they are cheap to recompute)."""
@@ -68,7 +68,7 @@ def media_owner(session_id: str, config: dict[str, Any], key: str) -> str:
     """Under which name ``key``'s media are stored: a trajectory ``t<i>`` of a generated
     query set, under its domain, seed and dempref version (shared by every session that
     shows it); anything else, under the session."""
-    from dempref.generation import dempref_version
+    from dempref.queries.generation import dempref_version
 
     domain = config["domain"]
     if key.startswith("t") and not domain.startswith(UPLOAD_PREFIX):

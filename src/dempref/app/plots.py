@@ -10,7 +10,7 @@ import numpy as np
 
 from dempref.domains.base import Domain, FeatureWords
 from dempref.errors import DependencyNotInstalled
-from dempref.gp.partial_dependence import PartialDependence
+from dempref.rewards.gp.partial_dependence import PartialDependence
 
 
 def _figure(width: float, height: float):  # noqa: ANN202 - a Matplotlib Figure
@@ -80,7 +80,7 @@ def reward_png(
     posterior-mean curve with its 5-95 % band over the belief samples, on a shared
     scale so that the panels compare, along the feature's quantity in the domain's
     units where it has one; then, with ``pair`` (the two features' names and their
-    :class:`~dempref.gp.partial_dependence.PartialDependence`), a map of the mean over
+    :class:`~dempref.rewards.gp.partial_dependence.PartialDependence`), a map of the mean over
     both.
     """
     n_panels = len(summary) + (pair is not None)

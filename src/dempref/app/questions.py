@@ -32,10 +32,10 @@ from dempref.app.resources import Resources
 from dempref.app.results import Results
 from dempref.app.speculation import Outcome, Round, Speculator
 from dempref.app.store import Store
-from dempref.choice import ChoiceModel
+from dempref.core.choice import ChoiceModel
+from dempref.core.search import Selection
 from dempref.errors import InputError
 from dempref.learner import Learner
-from dempref.search import Selection
 
 
 class Questions:
@@ -382,7 +382,7 @@ class Questions:
 
 def answer_code(choice: ChoiceModel, answer: int | str) -> int:
     """The stored code of an answer to a two-option query, as the choice model encodes it:
-    0 (A), 1 (B) or its About Equal answer (:data:`~dempref.choice.ABOUT_EQUAL`)."""
+    0 (A), 1 (B) or its About Equal answer (:data:`~dempref.core.choice.ABOUT_EQUAL`)."""
     if answer == "about_equal" and choice.about_equal is None:
         raise BadRequest("'about_equal' is only an answer to weak queries.")
     try:

@@ -44,9 +44,9 @@ from dempref.app.config import new_learner
 from dempref.app.errors import NotFound
 from dempref.app.resources import Resources
 from dempref.app.store import Store
+from dempref.core.search import Selection
 from dempref.errors import InputError
 from dempref.learner import Learner
-from dempref.search import Selection
 
 
 @dataclass

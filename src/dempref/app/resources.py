@@ -11,7 +11,7 @@ trajectories with all their pairs (200 give 19,900 candidates, simulated in
 seconds; fewer for a domain whose rollouts are slow, such as Fetch's 60), then
 the full set, simulated in the background, whose first
 trajectories and first pairs are those of the first stage
-(:func:`dempref.generation.nested_pairs`): a query or trajectory index means the
+(:func:`dempref.queries.generation.nested_pairs`): a query or trajectory index means the
 same in every stage. A session starts as soon as the first stage is ready and
 its learner moves to a later stage at the next question chosen once it is
 ready (:mod:`dempref.app.questions`). A configuration records its stages
@@ -20,7 +20,7 @@ server's settings later. Vectorized domains build their one set in seconds.
 
 :meth:`Resources.prepare` starts the build in a background thread and returns
 a :class:`Preparation` whose progress is the generator's own
-(:func:`dempref.generation.cached_query_set` reports every 100 queries), so the
+(:func:`dempref.queries.generation.cached_query_set` reports every 100 queries), so the
 page can show a bar with an estimate; :meth:`Resources.query_set` waits for
 the same build. A set found in the cache is ready at once; a set another
 process is building is waited for, with that process's progress. Later stages
@@ -48,7 +48,7 @@ from dempref.app.priority import lower_this_thread
 from dempref.domains import Domain, domain_class, make, names
 from dempref.domains.base import Notable
 from dempref.errors import DemprefError
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 
 LATER_STAGE_NICE = 19
 """Niceness of the child process that simulates a later stage (the lowest priority)."""
@@ -256,7 +256,7 @@ class Resources:
             return QuerySet.from_features(
                 features, names=stored[1], max_pairs=config["n_queries"], rng=config["query_seed"]
             )
-        from dempref import generation
+        from dempref.queries import generation
 
         stages = config.get("stages")
         if stages:

@@ -7,7 +7,7 @@ are each sample's least-squares linear fit (labelled as such).
 
 The robot's choice is the trajectory best under the current estimate (a GP
 reward: its posterior mean): optimized
-over the domain's controls when :mod:`dempref.trajopt` applies, else the best
+over the domain's controls when :mod:`dempref.domains.trajopt` applies, else the best
 of the query set. It is computed once per number of events and stored, and
 computed ahead of time when a session finishes (:meth:`Results.warm`). The
 result page does not wait for it: until it is stored, the result shows the best
@@ -256,7 +256,7 @@ class Results:
 
     def robot_choice(self, live: Live, job: Job | None = None) -> dict[str, Any]:
         """The trajectory best under the current estimate: optimized over the domain's
-        controls when :mod:`dempref.trajopt` applies, else the best of the query set
+        controls when :mod:`dempref.domains.trajopt` applies, else the best of the query set
         (cached in the store per number of events; ``job`` counts the rollouts)."""
         key = f"r{live.n_events}"
         with self.resources.lock(f"choice/{live.id}/{key}"):  # once, if asked twice at once
@@ -288,7 +288,7 @@ class Results:
         rewards_of = learner.mean_reward  # the posterior-mean reward, of either model
         choice = dict(self._best_of_set(live))
         if not live.config["domain"].startswith(UPLOAD_PREFIX):
-            from dempref.trajopt import optimize_trajectory
+            from dempref.domains.trajopt import optimize_trajectory
 
             # Its own domain object, so that hundreds of rollouts do not hold up the
             # animations and teleoperation of other sessions on the shared one.

@@ -29,7 +29,6 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from dempref._checks import check_positive_int
 from dempref.app.errors import AppError, BadRequest
 from dempref.app.routes import domains, media, sessions, study, uploads
 from dempref.app.security import RateLimits, WebSecurity, check_trusted_proxies
@@ -37,6 +36,7 @@ from dempref.app.sessions import SessionManager
 from dempref.app.store import Store
 from dempref.app.teleop import TeleopManager
 from dempref.errors import DemprefError
+from dempref.util._checks import check_positive_int
 
 STATIC = domains.STATIC
 MAX_BODY = 1 << 20

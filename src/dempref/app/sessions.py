@@ -30,8 +30,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from dempref import kernels
-from dempref._checks import check_positive_int
 from dempref.app.config import Offer, check_config, offered_domains
 from dempref.app.demonstrations import Demonstrations
 from dempref.app.errors import AppError, BadRequest, Conflict, Forbidden, NotFound
@@ -45,7 +43,9 @@ from dempref.app.results import Results
 from dempref.app.security import check_token, new_token, token_hash
 from dempref.app.speculation import Speculator
 from dempref.app.store import Store
+from dempref.core import kernels
 from dempref.domains import Domain
+from dempref.util._checks import check_positive_int
 
 __all__ = [
     "UPLOAD_PREFIX",
@@ -154,7 +154,7 @@ class SessionManager:
     # ----- shared resources ------------------------------------------------------------------
     def warm_up(self) -> threading.Thread:
         """Load what a visitor's first question needs in a background thread, once: the
-        query search's kernels (:func:`dempref.kernels.warm_up`, seconds in a fresh
+        query search's kernels (:func:`dempref.core.kernels.warm_up`, seconds in a fresh
         process). Called when a page shows the robots or a set is prepared, so that it
         overlaps the choice of a robot and its first stage rather than following them."""
         with self._warm_up_lock:

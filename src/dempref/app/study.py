@@ -49,7 +49,7 @@ from dempref.app.security import (
     token_hash,
 )
 from dempref.app.sessions import SessionManager
-from dempref.belief import DEMO_LIKELIHOODS
+from dempref.core.belief import DEMO_LIKELIHOODS
 
 ITEM_EASY = "It was easy to choose between the trajectories"
 ITEM_DIFFERENCE = "Can you tell the difference between the options?"

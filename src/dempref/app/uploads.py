@@ -2,7 +2,7 @@
 
 Everything is bounded before it is decoded. The archive is refused unread if
 it is larger than the largest set could be, and its headers are read first
-(:func:`dempref.archives.read_npz`: the zip directory's size from its end
+(:func:`dempref.util.archives.read_npz`: the zip directory's size from its end
 record, then each array's shape): a shape over the limits is refused before a
 byte is inflated. An animation's type is read from its bytes, not its name.
 A GIF's block structure is read first (:func:`~dempref.app.gif.gif_layout`: the logical
@@ -26,13 +26,13 @@ from pathlib import PurePath
 
 import numpy as np
 
-from dempref import media
 from dempref.app.errors import BadRequest, TooLarge
 from dempref.app.gif import gif_layout
 from dempref.app.store import Store
-from dempref.archives import Member, read_npz
 from dempref.errors import DependencyNotInstalled, InputError
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
+from dempref.util import media
+from dempref.util.archives import Member, read_npz
 
 MAX_TRAJECTORIES = 999
 """Most trajectories of one set (the multipart parser takes at most 1000 files, one of

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 from dempref.cli import _names
 from dempref.errors import InputError
-from dempref.files import atomic_write_text, output_target
+from dempref.util.files import atomic_write_text, output_target
 
 if TYPE_CHECKING:
     from tqdm import tqdm
@@ -53,7 +53,7 @@ def check_output_file(option: str, path: str | os.PathLike | None) -> None:
 
     Raises:
         InputError: ``path`` is a directory, a device, a FIFO or a socket (a symbolic
-            link is followed: :func:`dempref.files.output_target`), lies under a file,
+            link is followed: :func:`dempref.util.files.output_target`), lies under a file,
             or cannot be created.
     """
     if path is None:

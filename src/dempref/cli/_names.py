@@ -17,9 +17,10 @@ import importlib
 import sys
 from collections.abc import Iterator
 
-# Light modules (no NumPy): their one definition is imported, not written out.
-from dempref.parallel import BACKENDS  # noqa: F401 - offered to the parsers
 from dempref.rewards import REWARDS  # noqa: F401 - the live registry of reward models
+
+# Light modules (no NumPy): their one definition is imported, not written out.
+from dempref.util.parallel import BACKENDS  # noqa: F401 - offered to the parsers
 
 STRATEGY_NAMES = (
     "information",
@@ -31,19 +32,19 @@ STRATEGY_NAMES = (
     "thompson",
     "random",
 )
-"""``dempref.strategies.STRATEGY_NAMES``: the ways a query is chosen."""
+"""``dempref.core.strategies.STRATEGY_NAMES``: the ways a query is chosen."""
 
 CHOICE_MODELS = ("rank", "strict", "strict-hinge", "weak")
-"""``dempref.choice.CHOICE_MODELS``, sorted: the human choice models."""
+"""``dempref.core.choice.CHOICE_MODELS``, sorted: the human choice models."""
 
 DEMO_LIKELIHOODS = ("inclusive", "normalized", "paper")
-"""``dempref.belief.DEMO_LIKELIHOODS`` (the first is the default)."""
+"""``dempref.core.belief.DEMO_LIKELIHOODS`` (the first is the default)."""
 
 LEARNED = "learned"
-"""``dempref.belief.LEARNED``: a β_D learned jointly with the weights."""
+"""``dempref.core.belief.LEARNED``: a β_D learned jointly with the weights."""
 
 DEFAULT_BETA_DEMO: dict[str, float | str] = {"inclusive": LEARNED, "normalized": 5.0, "paper": 1.0}
-"""``dempref.belief.DEFAULT_BETA_DEMO``: β_D by demonstration likelihood."""
+"""``dempref.core.belief.DEFAULT_BETA_DEMO``: β_D by demonstration likelihood."""
 
 
 def describe_beta_demo() -> str:
@@ -54,16 +55,16 @@ def describe_beta_demo() -> str:
 
 
 LEARNABLE = ("delta", "beta", "beta_demo")
-"""``dempref.belief.LEARNABLE``: parameters that can be sampled with the weights."""
+"""``dempref.core.belief.LEARNABLE``: parameters that can be sampled with the weights."""
 
 COSTS = ("constant", "interpretability")
-"""``dempref.stopping.COSTS``, sorted."""
+"""``dempref.core.stopping.COSTS``, sorted."""
 
 BATCH_METHODS = ("boundary-medoids", "dpp", "greedy", "medoids", "successive-elimination")
-"""``dempref.batch.BATCH_METHODS``, sorted."""
+"""``dempref.queries.batch.BATCH_METHODS``, sorted."""
 
 DEFAULT_MAX_TUPLES = 20_000
-"""``dempref.tuples.DEFAULT_MAX_TUPLES``."""
+"""``dempref.queries.tuples.DEFAULT_MAX_TUPLES``."""
 
 DEFAULT_BETA = 1.0
 """``dempref.users.DEFAULT_BETA`` (also the experiments' default β)."""
@@ -78,10 +79,10 @@ PROTOCOLS = ("authors", "paper", "ours")
 """``dempref.experiments.spec.PROTOCOLS``."""
 
 KERNELS = ("rbf", "matern32", "matern52")
-"""``dempref.gp.kernels.KERNELS``."""
+"""``dempref.rewards.gp.kernels.KERNELS``."""
 
 DEFAULT_CHUNK_SIZE = 10_000
-"""``dempref.generation.DEFAULT_CHUNK_SIZE``."""
+"""``dempref.queries.generation.DEFAULT_CHUNK_SIZE``."""
 
 DOMAINS = ("driver", "fetch", "fetch_test", "lds", "lunar_lander", "tosser")
 """``dempref.domains.names()``: the registered domains."""
@@ -130,21 +131,21 @@ class Registered:
 def acquisition_choices(*, sort: bool = True) -> Registered:
     """``--acquisition``: :data:`STRATEGY_NAMES` and acquisitions registered since."""
     return Registered(
-        STRATEGY_NAMES, "dempref.strategies:strategy_names", "dempref.acquisitions", sort=sort
+        STRATEGY_NAMES, "dempref.core.strategies:strategy_names", "dempref.acquisitions", sort=sort
     )
 
 
 def choice_model_choices() -> Registered:
     """``--choice``: :data:`CHOICE_MODELS` and choice models registered since."""
     return Registered(
-        CHOICE_MODELS, "dempref.choice:CHOICE_MODELS", "dempref.choice_models", sort=True
+        CHOICE_MODELS, "dempref.core.choice:CHOICE_MODELS", "dempref.choice_models", sort=True
     )
 
 
 def batch_method_choices() -> Registered:
     """``--batch-method``: :data:`BATCH_METHODS` and batch methods registered since."""
     return Registered(
-        BATCH_METHODS, "dempref.batch:BATCH_METHODS", "dempref.batch_methods", sort=True
+        BATCH_METHODS, "dempref.queries.batch:BATCH_METHODS", "dempref.batch_methods", sort=True
     )
 
 

@@ -23,9 +23,9 @@ from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from dempref.cli._names import CHOICES
-from dempref.cli._ranges import ranged
 from dempref.errors import InputError
 from dempref.learner_fields import FIELD_INFO, GROUPS, FieldInfo, flag_of
+from dempref.ranges import ranged
 
 if TYPE_CHECKING:
     from dempref.learner_spec import LearnerSpec

@@ -17,8 +17,8 @@ from pathlib import Path
 
 from dempref.cli._common import check_database, check_output_dir, database_errors
 from dempref.cli._names import acquisition_choices
-from dempref.cli._ranges import ranged
 from dempref.cli._spec_flags import add_deprecated_alias
+from dempref.ranges import ranged
 
 NAME = "ask"
 HELP = "answer preference questions at the terminal (animations written to files)"

@@ -7,7 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from dempref.cli._common import check_output_file, progress, write_json
-from dempref.cli._ranges import ranged
+from dempref.ranges import ranged
 
 NAME = "bench"
 HELP = "time query selection and belief updates against naive references"
@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _linear(n_queries: int | None, reference: bool, on_step: Callable) -> list[dict]:
-    from dempref import bench
+    from dempref.bench import compare as bench
 
     n = 500_000 if n_queries is None else n_queries
     rows = bench.bench_selection(n, reference=reference, on_step=on_step)
@@ -49,14 +49,14 @@ def _linear(n_queries: int | None, reference: bool, on_step: Callable) -> list[d
 
 
 def _gp(n_queries: int | None, reference: bool, on_step: Callable) -> list[dict]:
-    from dempref.gp.bench import bench_gp
+    from dempref.bench.gp import bench_gp
 
     n = 100_000 if n_queries is None else n_queries
     return bench_gp(n, reference=reference, on_step=on_step)
 
 
 def _linear_steps() -> int:
-    from dempref import bench
+    from dempref.bench import compare as bench
 
     return len(bench.SELECTION_CASES) + 1
 
@@ -70,7 +70,7 @@ steps and their benchmark. A reward model registered without one is refused by n
 
 
 def run(args: argparse.Namespace) -> int:
-    from dempref import bench
+    from dempref.bench import compare as bench
 
     reference = not args.no_reference
     check_output_file("--json", args.json)

@@ -18,10 +18,10 @@ from dempref.cli._names import (
     PROTOCOLS,
     describe_beta_demo,
 )
-from dempref.cli._ranges import ranged
 from dempref.cli._spec_flags import add_deprecated_alias, add_spec_arguments, spec_settings
 from dempref.errors import InputError
 from dempref.experiments import EXPERIMENTS, get
+from dempref.ranges import ranged
 
 NAME = "experiment"
 HELP = "reproduce an experiment of the paper (results.csv, summary.json, figures, report.md)"

@@ -7,12 +7,12 @@ from typing import TYPE_CHECKING
 
 from dempref.cli._common import check_output_file, write_json
 from dempref.cli._names import DEMO_LIKELIHOODS, LEARNED
-from dempref.cli._ranges import ranged, ranged_list
 from dempref.cli._spec_flags import add_spec_arguments, as_flags, spec_from_args
 from dempref.errors import InputError
+from dempref.ranges import ranged, ranged_list
 
 if TYPE_CHECKING:
-    from dempref.diagnostics import Diagnostic
+    from dempref.util.diagnostics import Diagnostic
 
 NAME = "learn"
 HELP = "learn a reward offline from recorded demonstrations and answers (a dataset file)"
@@ -66,9 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from dempref.core.metrics import alignment
     from dempref.datasets import read_dataset
     from dempref.learned import summarize
-    from dempref.metrics import alignment
 
     check_output_file("--json", args.json)
     spec = spec_from_args(args)

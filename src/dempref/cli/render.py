@@ -9,7 +9,7 @@ from dempref.cli._common import (
     check_output_file,
     domain_key,
 )
-from dempref.cli._ranges import ranged, ranged_list
+from dempref.ranges import ranged, ranged_list
 
 NAME = "render"
 HELP = "render a trajectory of a domain to FILE.png (last frame), FILE.gif or FILE.mp4"
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from dempref.domains import make
-    from dempref.media import write_frames
+    from dempref.util.media import write_frames
 
     check_output_file("--out", args.out)
     domain = make(domain_key(args.domain, args.domain_features))

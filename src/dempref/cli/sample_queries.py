@@ -17,11 +17,11 @@ from dempref.cli._common import (
     ray_errors,
 )
 from dempref.cli._names import BACKENDS, DEFAULT_CHUNK_SIZE, DOMAINS
-from dempref.cli._ranges import ranged
 from dempref.errors import InputError
+from dempref.ranges import ranged
 
 if TYPE_CHECKING:
-    from dempref.queries import QuerySet
+    from dempref.queries.sets import QuerySet
 
 NAME = "sample-queries"
 HELP = "generate random two-option queries of a domain (features precomputed) into an .npz file"
@@ -91,7 +91,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dempref.generation import ChunkDone, iter_generation, remove_work_dir, save_query_set
+    from dempref.queries.generation import (
+        ChunkDone,
+        iter_generation,
+        remove_work_dir,
+        save_query_set,
+    )
 
     check_output_file("--out", args.out)
     key = domain_key(args.domain, args.domain_features)

@@ -12,9 +12,9 @@ import time
 from typing import TYPE_CHECKING, Any
 
 from dempref.cli._common import check_database, check_output_dir, database_errors
-from dempref.cli._ranges import ranged
 from dempref.cli._spec_flags import add_deprecated_alias
 from dempref.errors import DependencyNotInstalled, InputError
+from dempref.ranges import ranged
 
 if TYPE_CHECKING:
     from dempref.app.sessions import SessionManager
@@ -328,8 +328,8 @@ def _prepare(manager: SessionManager, name: str) -> None:
 
 def _capacity(args: argparse.Namespace) -> int:
     """``--capacity``: this host's bench figures, then a bounded sweep of load runs."""
-    from dempref import bench
     from dempref.app.capacity import run_load, sweep
+    from dempref.bench import compare as bench
     from dempref.cli._common import progress
 
     counts = {

@@ -14,13 +14,13 @@ from dempref.cli._common import (
     write_json,
 )
 from dempref.cli._names import DEFAULT_MAX_TUPLES, DEMO_SOURCES
-from dempref.cli._ranges import ranged, ranged_list
 from dempref.cli._spec_flags import add_deprecated_alias, add_spec_arguments, spec_from_args
 from dempref.errors import InputError
+from dempref.ranges import ranged, ranged_list
 from dempref.rewards import DEFAULT_REWARD
 
 if TYPE_CHECKING:
-    from dempref.queries import QuerySet
+    from dempref.queries.sets import QuerySet
     from dempref.simulation import SimulationConfig, SimulationResult
 
 NAME = "simulate"
@@ -194,7 +194,7 @@ def config_from_args(args: argparse.Namespace) -> SimulationConfig:
 
 def load_query_set(args: argparse.Namespace) -> QuerySet:
     """The query set the options name, with ``--k`` options per query."""
-    from dempref.tuples import tuple_query_set
+    from dempref.queries.tuples import tuple_query_set
 
     query_set = _base_query_set(args)
     k = args.k
@@ -210,7 +210,7 @@ def load_query_set(args: argparse.Namespace) -> QuerySet:
 
 
 def _base_query_set(args: argparse.Namespace) -> QuerySet:
-    from dempref.queries import QuerySet
+    from dempref.queries.sets import QuerySet
 
     if bool(args.features) == bool(args.domain):
         raise InputError("give a query set with --features FILE.npz, or a domain with --domain")
@@ -225,7 +225,7 @@ def _base_query_set(args: argparse.Namespace) -> QuerySet:
     key = domain_key(args.domain, args.domain_features)
     if args.query_set:
         return QuerySet.load(args.query_set, rng=args.seed)
-    from dempref.generation import cached_query_set
+    from dempref.queries.generation import cached_query_set
 
     with progress(1, f"query set {args.domain}", disable=args.quiet, unit="chunk") as bar:
 

@@ -36,9 +36,9 @@ from typing import Any
 
 import numpy as np
 
-from dempref._checks import check_positive_int
 from dempref.domains.rendering import RenderCancelled, RenderTicket, current_ticket
 from dempref.errors import DemprefError, DependencyNotInstalled, InputError
+from dempref.util._checks import check_positive_int
 
 if sys.platform.startswith("linux"):
     os.environ.setdefault("MUJOCO_GL", "egl")

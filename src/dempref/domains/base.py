@@ -22,10 +22,10 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from dempref._checks import as_float_array
 from dempref.errors import InputError
-from dempref.registry import Registry
-from dempref.seeding import RngLike, as_generator
+from dempref.util._checks import as_float_array
+from dempref.util.registry import Registry
+from dempref.util.seeding import RngLike, as_generator
 
 
 @dataclass(frozen=True)
@@ -222,7 +222,7 @@ class Domain(ABC):
             demonstrations are here, for reports and the command line.
         authors_queries: how the authors' code made this domain's queries:
             ``"optimized"`` (continuous optimization), ``"random"`` (uniformly
-            random trajectories), or None (see :mod:`dempref.authors`).
+            random trajectories), or None (see :mod:`dempref.queries.authors`).
         presentation: how the web app shows the domain (:class:`Presentation`: the
             page's drawing or server-rendered frames, live teleoperation, the default
             cost of a question); the default: rendered frames, not tuned.
@@ -399,7 +399,7 @@ class Domain(ABC):
     def authors_demonstration(self, weights: Any, *, rng: RngLike = None) -> AuthorsDemo:
         """One demonstration under reward ``weights`` as the authors' code made it (only
         the ``features="paper"`` variants of Driver, Lunar Lander and Fetch have one;
-        :func:`dempref.trajopt.authors_demonstrations` gives ``L`` of them)."""
+        :func:`dempref.domains.trajopt.authors_demonstrations` gives ``L`` of them)."""
         raise InputError(
             f"domain {self.key!r} has no demonstration procedure of the authors' code; "
             "driver, lunar_lander and fetch have one with features='paper' "
@@ -429,7 +429,7 @@ DOMAINS: Registry[Callable[..., Domain]] = Registry(
     "domain", argument="domain", group="dempref.domains", check=_check_factory
 )
 """Domain factories by registry key (a domain's name, or ``"{name}@{features}"`` for a
-feature-map variant): a live :class:`~dempref.registry.Registry`. A plugin registers a
+feature-map variant): a live :class:`~dempref.util.registry.Registry`. A plugin registers a
 domain with :func:`register`, or through the entry-point group ``dempref.domains`` (the
 entry point's name is the domain's, its object a :class:`Domain` class or factory)."""
 

@@ -10,7 +10,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dempref._checks import as_float_array, check_positive_int
 from dempref.domains._mujoco import (
     APP_RENDER_OPTIONS,
     OffscreenRenderer,
@@ -19,6 +18,7 @@ from dempref.domains._mujoco import (
 )
 from dempref.domains.base import Domain, Notable, Presentation, Reading, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
+from dempref.util._checks import as_float_array, check_positive_int
 
 # ----- Gymnasium-Robotics' FetchReach, reproduced step for step -----------------------------
 # (gymnasium_robotics 1.4.2: envs/fetch/fetch_env.py, envs/fetch/reach.py, utils/mujoco_utils.py)

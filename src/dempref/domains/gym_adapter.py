@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from dempref._checks import check_positive_int
 from dempref.domains.base import Domain, Trajectory
 from dempref.errors import DependencyNotInstalled, InputError
+from dempref.util._checks import check_positive_int
 
 try:
     import gymnasium

@@ -17,7 +17,7 @@ what a trajectory is and how it is scored:
 
 The functions below also give exact gradients of summed features through the
 Euler dynamics (:func:`rollout_vjp`), used by the planner and by the authors'
-query optimization (:mod:`dempref.authors`).
+query optimization (:mod:`dempref.queries.authors`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy as np
 from dempref.domains.base import AuthorsDemo, Trajectory
 from dempref.domains.driver import DT, FRICTION, LANE_CENTERS, Driver, euler_step
 from dempref.errors import InputError
-from dempref.seeding import RngLike
+from dempref.util.seeding import RngLike
 
 QUERY_HORIZON = 10  # steps of a query trajectory
 DEMO_HORIZON = 50  # steps of a demonstration
@@ -276,7 +276,7 @@ class PaperDriver(Driver):
     The first 28 values are :attr:`~dempref.domains.base.Domain.initial_low` ..
     ``initial_high``. The authors' queries share the scenario between their two
     options and differ in the robot's controls only (68 free values per query,
-    :class:`dempref.authors.AuthorsDriverQueries`); a random query set draws every
+    :class:`dempref.queries.authors.AuthorsDriverQueries`); a random query set draws every
     trajectory's 48 values independently, scenario included.
 
     ## Features

@@ -8,7 +8,6 @@ from typing import Any
 
 import numpy as np
 
-from dempref._checks import as_float_array, check_positive_int
 from dempref.domains._mujoco import OffscreenRenderer, mujoco
 from dempref.domains.base import AuthorsDemo, Trajectory
 from dempref.domains.fetch import (
@@ -22,6 +21,7 @@ from dempref.domains.fetch import (
     fetch_raw_features,
 )
 from dempref.errors import InputError
+from dempref.util._checks import as_float_array, check_positive_int
 
 # The authors' start: base placed as Gymnasium's, torso lifted, arm joints set (rad).
 TORSO_LIFT = 0.38  # m, robot0:torso_lift_joint
@@ -177,10 +177,10 @@ class PaperFetch(Fetch):
         rng: Any = None,
     ) -> AuthorsDemo:
         """A trajectory to show in place of the recorded one: the search the authors'
-        generator ran to make it (:func:`dempref.trajopt.restarted_lbfgsb` under
+        generator ran to make it (:func:`dempref.domains.trajopt.restarted_lbfgsb` under
         ``(-0.3, -0.3, 0.9)``, 10 restarts; 5 to 20 minutes here). Its features are
         not the recorded demonstration's, because the simulators differ."""
-        from dempref.trajopt import restarted_lbfgsb
+        from dempref.domains.trajopt import restarted_lbfgsb
 
         found = restarted_lbfgsb(self, weights, n_restarts=n_restarts, maxfun=maxfun, rng=rng)
         return AuthorsDemo(found.features, self.rollout(found.params))

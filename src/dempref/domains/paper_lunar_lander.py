@@ -91,9 +91,9 @@ class PaperLunarLander(LunarLander):
     def authors_demonstration(
         self, weights: Any, *, rng: Any = None, n_restarts: int = DEMO_RESTARTS
     ) -> AuthorsDemo:
-        """The authors' demonstration search (:func:`dempref.trajopt.restarted_lbfgsb`
+        """The authors' demonstration search (:func:`dempref.domains.trajopt.restarted_lbfgsb`
         with ``n_restarts`` random starts drawn from ``rng``)."""
-        from dempref.trajopt import restarted_lbfgsb
+        from dempref.domains.trajopt import restarted_lbfgsb
 
         # The features read only the observations, which depend on the actions as cast
         # to float32: the search may skip the rollouts of steps lost in that cast.

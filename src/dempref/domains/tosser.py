@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 
-from dempref._checks import as_float_array, check_positive_int
 from dempref.domains._mujoco import (
     APP_RENDER_OPTIONS,
     OffscreenRenderer,
@@ -17,6 +16,7 @@ from dempref.domains._mujoco import (
 )
 from dempref.domains.base import Domain, Notable, Presentation, Reading, Trajectory
 from dempref.errors import InputError
+from dempref.util._checks import as_float_array, check_positive_int
 
 XML_PATH = Path(__file__).with_name("tosser.xml")
 

@@ -33,7 +33,7 @@ EXPERIMENTS = tuple(_MODULES)
 
 def get(name: str) -> ModuleType:
     """The module of experiment ``name``."""
-    from dempref._checks import check_choice
+    from dempref.util._checks import check_choice
 
     check_choice("experiment", name, (*EXPERIMENTS, "all"))
     return importlib.import_module(f"dempref.experiments.{_MODULES[name]}")

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from dempref.choice import Strict
+from dempref.core.choice import Strict
 from dempref.domains import domain_class
 from dempref.experiments.base import runs_of
 from dempref.experiments.common import make_row, run_seeds
@@ -124,7 +124,7 @@ def session_spec(domain: str, reward: str) -> Any:
 
 
 def _query_set(domain: str, settings: Settings) -> Any:
-    from dempref.generation import cached_query_set
+    from dempref.queries.generation import cached_query_set
 
     return cached_query_set(
         domain, app_set_size(domain), seed=0, jobs=settings.jobs, cache_dir=settings.cache_dir

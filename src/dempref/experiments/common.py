@@ -14,14 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from dempref.belief import SamplerSettings
+from dempref.core.belief import SamplerSettings
+from dempref.core.stopping import typical_gap
 from dempref.domains import domain_class
 from dempref.errors import InputError
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.learner_spec import LearnerSpec
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 from dempref.runs import RunRecord, SeedTree, SimulatedRun, demonstrations, simulated_user
-from dempref.stopping import typical_gap
 from dempref.users import SimulatedUser
 
 COLUMNS = (
@@ -44,7 +44,7 @@ COLUMNS = (
 
 @functools.lru_cache(maxsize=8)
 def _query_set(key: str, n: int, seed: int, cache_dir: str | None) -> QuerySet:
-    from dempref.generation import cached_query_set
+    from dempref.queries.generation import cached_query_set
 
     return cached_query_set(
         key, n, seed=seed, jobs=1, cache_dir=Path(cache_dir) if cache_dir else None
@@ -295,7 +295,7 @@ def teach(
         random_delta: the user's true delta is uniform on this range.
         cost_scale: divides the feature gaps of the interpretability cost;
             ``"typical"``: the median largest gap of the domain's query set
-            (:func:`~dempref.stopping.typical_gap`).
+            (:func:`~dempref.core.stopping.typical_gap`).
         demo_after: choose queries from a belief without the demonstrations,
             but evaluate a belief that has them (Theorem 2's other order). The
             evaluated belief is sampled from the same seed as the learner of the
@@ -364,7 +364,7 @@ def teach(
 QUERY_SOURCES = ("set", "continuous", "authors")
 """Where a run's queries come from: the domain's discrete query set (searched whole),
 continuous optimization of each query's controls, or the authors' own query generation for
-the demonstrations experiment (:func:`dempref.authors.authors_queries`)."""
+the demonstrations experiment (:func:`dempref.queries.authors.authors_queries`)."""
 
 
 def _query_source(domain: str, settings: Settings, name: str) -> Any:
@@ -372,13 +372,13 @@ def _query_source(domain: str, settings: Settings, name: str) -> Any:
         raise InputError(f"`query_source` must be one of {', '.join(QUERY_SOURCES)}; got {name!r}.")
     if name == "set":
         return query_set_for(domain, settings)
-    from dempref.continuous import DEFAULT_QUERY_EVALUATIONS, ContinuousQueries
     from dempref.domains import make
-    from dempref.trajopt import budget_for
+    from dempref.domains.trajopt import budget_for
+    from dempref.queries.continuous import DEFAULT_QUERY_EVALUATIONS, ContinuousQueries
 
     env = make(settings.domain_key(domain))
     if name == "authors":
-        from dempref.authors import authors_queries
+        from dempref.queries.authors import authors_queries
 
         return authors_queries(env)
     # A continuous query costs about as much as a trajectory optimization.

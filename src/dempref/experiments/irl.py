@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from dempref.belief import DEFAULT_BETA_DEMO
+from dempref.core.belief import DEFAULT_BETA_DEMO
+from dempref.core.metrics import alignment
 from dempref.experiments.common import (
     learner_spec,
     make_row,
@@ -36,7 +37,6 @@ from dempref.experiments.results import Finding, Table, findings_from_pairs
 from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.verdicts import NOT_TESTED
 from dempref.learner import DEFAULT_NORMALIZER_SIZE, NORMALIZER_SEED
-from dempref.metrics import alignment
 
 NAME = "irl"
 REWARDS = ("linear",)
@@ -119,7 +119,7 @@ def variants(protocol: str | None = None) -> dict[str, dict[str, Any]]:
 
 def _optimize(env: Any, weights: np.ndarray, seed: np.random.SeedSequence) -> list[np.ndarray]:
     """Features of :data:`N_TEST_RESTARTS` optimized trajectories under ``weights``."""
-    from dempref.trajopt import budget_for, optimize_trajectory
+    from dempref.domains.trajopt import budget_for, optimize_trajectory
 
     return [
         optimize_trajectory(
@@ -185,7 +185,7 @@ def run(spec: RunSpec, settings: Settings) -> list[dict[str, Any]]:
         )
         rows, samples, weights = taught.rows, taught.samples, taught.user.person.weights
     else:
-        from dempref.irl import bayesian_irl
+        from dempref.core.irl import bayesian_irl
 
         query_set = query_set_for(spec.domain, settings)
         user = make_user(

@@ -22,7 +22,7 @@ Measures, on 1,000 held-out trajectories of the domain (not in the query set), o
 posterior-mean learned reward: ``tau``, Kendall's tau with the true reward;
 ``regret``, the normalized regret of the held-out trajectory it rates best (0 best, 1
 a random pick); for the linear control also ``alignment`` (of each GP sample's
-least-squares linear fit, :func:`dempref.metrics.fitted_alignment`).
+least-squares linear fit, :func:`dempref.core.metrics.fitted_alignment`).
 
 Claims, each a paired comparison per (domain, truth) judged by
 :mod:`dempref.experiments.verdicts`:
@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from dempref.core.metrics import alignment, fitted_alignment, kendall_tau, normalized_regret
 from dempref.experiments.base import runs_of
 from dempref.experiments.common import learner_spec, make_row, query_set_for, run_seeds
 from dempref.experiments.plots import _panels, _save
@@ -56,8 +57,7 @@ from dempref.experiments.spec import RunSpec, Settings
 from dempref.experiments.truths import DOMAIN_TRUTHS, LINEAR_TRUTH, make_truth
 from dempref.learner import make_learner
 from dempref.learner_spec import LearnerSpec
-from dempref.metrics import alignment, fitted_alignment, kendall_tau, normalized_regret
-from dempref.queries import QuerySet
+from dempref.queries.sets import QuerySet
 from dempref.users import RewardUser
 
 NAME = "nonlinear"

@@ -21,9 +21,9 @@ from dempref.experiments.base import execute, plan
 from dempref.experiments.common import check_variant
 from dempref.experiments.report import write_outputs
 from dempref.experiments.spec import RunSpec, Settings
-from dempref.files import atomic_write_text
 from dempref.learner_spec import REWARDS
-from dempref.parallel import run_tasks
+from dempref.util.files import atomic_write_text
+from dempref.util.parallel import run_tasks
 
 Progress = Callable[[int, int], None]
 
@@ -53,7 +53,7 @@ def _read_rows(out_dir: Path, spec: RunSpec) -> list[dict[str, Any]] | None:
 def _prepare_query_sets(module: Any, specs: list[RunSpec], settings: Settings) -> None:
     """Generate (or find in the cache) each domain's query set once, before the workers
     (except the domains whose sets the experiment makes itself, its ``OWN_QUERY_SETS``)."""
-    from dempref.generation import cached_query_set
+    from dempref.queries.generation import cached_query_set
 
     own = getattr(module, "OWN_QUERY_SETS", ())
     for domain in dict.fromkeys(

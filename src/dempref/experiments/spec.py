@@ -10,12 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from dempref._checks import check_choice, check_nonnegative, check_positive_int
-from dempref.belief import DEMO_LIKELIHOODS
+from dempref.core.belief import DEMO_LIKELIHOODS
 from dempref.domains.base import FEATURE_MAPS, resolve_key
 from dempref.learner_spec import REWARDS
-from dempref.parallel import BACKENDS
 from dempref.users import DEFAULT_BETA, check_user_beta
+from dempref.util._checks import check_choice, check_nonnegative, check_positive_int
+from dempref.util.parallel import BACKENDS
 
 PROTOCOLS = ("authors", "paper", "ours")
 """The named protocols an experiment runs (:mod:`dempref.experiments.protocols`): what the

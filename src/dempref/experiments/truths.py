@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from dempref.errors import InputError
-from dempref.gp.features import MEDIAN, RandomFeatures
-from dempref.seeding import unit_sphere
+from dempref.rewards.gp.features import MEDIAN, RandomFeatures
+from dempref.util.seeding import unit_sphere
 
 LINEAR_SHARE = 0.3
 """Weight of the linear term beside a nonlinear one (before scaling)."""

@@ -14,9 +14,9 @@ Modules:
   the one place a belief is built from a reward, a choice model and demonstrations;
 - :mod:`dempref.rewards.linear`: :class:`~dempref.rewards.linear.LinearReward`,
   ``w . Phi`` on the unit ball (the default);
-- :mod:`dempref.gp`: :class:`~dempref.gp.GPReward`, a Gaussian-process reward.
+- :mod:`dempref.rewards.gp`: :class:`~dempref.rewards.gp.GPReward`, a Gaussian-process reward.
 
-:data:`REWARDS` is the registry by name, a :class:`~dempref.registry.Registry` like
+:data:`REWARDS` is the registry by name, a :class:`~dempref.util.registry.Registry` like
 every other extension point's. It is live (:func:`register_reward` adds a
 model that every front end then accepts) and cheap to import: a model's module is
 imported when the model is first looked up, so ``dempref --help`` lists the names
@@ -28,7 +28,7 @@ from __future__ import annotations
 import warnings
 from typing import TYPE_CHECKING, Any
 
-from dempref.registry import Lazy, Registry
+from dempref.util.registry import Lazy, Registry
 
 if TYPE_CHECKING:
     from dempref.rewards.base import Reward
@@ -52,10 +52,10 @@ REWARDS: Registry[type[Reward]] = Registry(
 )
 """The reward models by name: ``"linear"``, ``w . Phi`` on the unit ball
 (:class:`~dempref.rewards.linear.LinearReward`), and ``"gp"``, a Gaussian process over
-the features (:class:`~dempref.gp.GPReward`); a plugin adds one through the entry-point
+the features (:class:`~dempref.rewards.gp.GPReward`); a plugin adds one through the entry-point
 group ``dempref.rewards``."""
 REWARDS.register("linear", Lazy("dempref.rewards.linear:LinearReward"))
-REWARDS.register("gp", Lazy("dempref.gp.reward:GPReward"))
+REWARDS.register("gp", Lazy("dempref.rewards.gp.reward:GPReward"))
 
 
 def register_reward(name: str, reward: type[Reward] | str) -> None:
@@ -104,7 +104,8 @@ def as_reward(given: Any, *, where: str = "reward") -> Reward:
 
         raise InputTypeError(
             f"`{where}` must be a reward model (dempref.rewards.linear.LinearReward(), "
-            f"dempref.gp.GPReward(), ...) or one of the names {', '.join(map(repr, REWARDS))}; "
+            "dempref.rewards.gp.GPReward(), ...) or one of the names "
+            f"{', '.join(map(repr, REWARDS))}; "
             f"got {type(given).__name__} {given!r}."
         )
     return given

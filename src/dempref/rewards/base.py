@@ -29,7 +29,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from dempref.belief import (
+from dempref.core.belief import (
     BETA_DEMO_MAX,
     DEMO_LIKELIHOODS,
     NORMALIZED_LIKELIHOODS,
@@ -37,9 +37,9 @@ from dempref.belief import (
     BeliefSamples,
     SamplerSettings,
 )
-from dempref.choice import ChoiceModel
+from dempref.core.choice import ChoiceModel
+from dempref.core.metrics import alignment
 from dempref.errors import InputError
-from dempref.metrics import alignment
 
 NORMALIZER_SEED = 0
 """Seed of the draw of the trajectories a demonstration is compared with, from the
@@ -55,7 +55,7 @@ while a belief update costs about 3x / 7x that of no demonstration with 1,000 / 
 
 FIT_SIZE = 1_000
 """Trajectories of the query source on which the samples of a reward that is not linear in
-the features are fitted linearly (:func:`dempref.metrics.linear_fits`) for the alignment
+the features are fitted linearly (:func:`dempref.core.metrics.linear_fits`) for the alignment
 metric and the estimate, drawn with seed :data:`NORMALIZER_SEED`."""
 
 
@@ -112,7 +112,7 @@ class BoundReward(Protocol):
         ...
 
     def belief(self, choice: ChoiceModel, **options: Any) -> Belief:
-        """The prior belief (``options`` as for :class:`~dempref.belief.Belief`, given in
+        """The prior belief (``options`` as for :class:`~dempref.core.belief.Belief`, given in
         the reward's inputs)."""
         ...
 
@@ -195,7 +195,7 @@ class Reward(Protocol):
 def reward_alignment(
     reward: BoundReward, true_weights: Any, samples: BeliefSamples | np.ndarray
 ) -> float:
-    """Alignment (:func:`dempref.metrics.alignment`) of ``true_weights`` ``(d,)`` with the
+    """Alignment (:func:`dempref.core.metrics.alignment`) of ``true_weights`` ``(d,)`` with the
     linear weights that ``samples`` of ``reward``'s belief stand for."""
     return alignment(true_weights, reward.linear_weights(samples))
 
@@ -223,7 +223,7 @@ def make_belief(
             ``demo_normalizer_size`` of the reward's source (seed :data:`NORMALIZER_SEED`).
         demo_normalizer_size: how many.
         answers: ``(query (K, d), answer)`` pairs, conditioned on in order.
-        options: the other settings of :class:`~dempref.belief.Belief` (``beta_demo``,
+        options: the other settings of :class:`~dempref.core.belief.Belief` (``beta_demo``,
             ``demo_likelihood``, ``learn``, ``delta_max``, ``beta_max``, ``beta_demo_max``).
 
     Raises:

@@ -1,6 +1,6 @@
 r"""The linear reward ``R(xi) = w . Phi(xi)`` with ``||w|| <= 1``: the paper's, and the default.
 
-The belief is over ``w`` itself (:class:`~dempref.belief.Belief`, Metropolis–Hastings on
+The belief is over ``w`` itself (:class:`~dempref.core.belief.Belief`, Metropolis–Hastings on
 the unit ball), so its samples are the linear weights and the trajectory features are
 the belief's inputs unchanged.
 """
@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dempref.belief import (
+from dempref.core.belief import (
     DEMO_LIKELIHOODS,
     LEARNABLE,
     Belief,
@@ -20,8 +20,8 @@ from dempref.belief import (
     SamplerSettings,
     largest_divisor,
 )
-from dempref.choice import ChoiceModel
-from dempref.stopping import COSTS
+from dempref.core.choice import ChoiceModel
+from dempref.core.stopping import COSTS
 
 MAX_CHAINS = 100
 """Most sampler chains of the linear reward: ``n_chains`` defaults to the largest divisor

@@ -1,0 +1,1 @@
+"""Benchmarks of the query search against naive reference implementations."""
