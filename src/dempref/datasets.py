@@ -40,6 +40,7 @@ options ``K``. Readers reject a higher ``version`` than they know.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
@@ -48,7 +49,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dempref._checks import MAX_FEATURE, check_rationality
+from dempref._checks import MAX_FEATURE, check_rationality, is_real
 from dempref.belief import DEMO_LIKELIHOODS, LEARNED, NORMALIZED_LIKELIHOODS, Belief
 from dempref.choice import (
     ABOUT_EQUAL,
@@ -231,9 +232,10 @@ class Dataset:
     ) -> Dataset:
         """The data a belief was conditioned on (e.g. a learner's, to export a session)."""
         choice = {"name": belief.choice.name}
-        for key in ("beta", "delta"):
-            if hasattr(belief.choice, key):
-                choice[key] = float(getattr(belief.choice, key))
+        for key in (f.name for f in dataclasses.fields(belief.choice)):
+            value = getattr(belief.choice, key)
+            if is_real(value):  # every numeric parameter of the model (a header holds numbers)
+                choice[key] = float(value)
         n = belief.n_answers
         return cls(
             d=belief.d,

@@ -35,14 +35,17 @@ from dempref.registry import LiveNames
 from dempref.stopping import COSTS
 from dempref.strategies import STRATEGY_NAMES
 
+_PAGE_ANSWERS = (0, 1, "about_equal")
+"""The answers the question page has buttons for: A, B and About Equal."""
+
 
 def _answered_by_buttons(name: str) -> bool:
-    """Whether a person answers the model's two-option queries by one button per answer
-    (an option, or About Equal), as the page asks; a ranking is not such an answer."""
+    """Whether a person answers the model's two-option queries by the page's buttons (an
+    option, or About Equal); a ranking or a graded answer is not such an answer."""
     model = make_choice_model(name)
     if getattr(model, "same_question_as", None) is not None:
         return False  # the same question as another model: that one is offered
-    return all(isinstance(v, int | str) for v in model.answer_values(2))
+    return all(type(v) in (int, str) and v in _PAGE_ANSWERS for v in model.answer_values(2))
 
 
 def query_types() -> tuple[str, ...]:
