@@ -734,3 +734,9 @@ def check_answers(model: ChoiceModel, answers: Any, n_options: int) -> np.ndarra
             f"expected {valid}."
         )
     return array
+
+
+# Models in modules of their own register themselves on import; importing them here, once
+# the registry and everything they build on exist, keeps them in the registry whichever
+# module a program imports first.
+import dempref.graded  # noqa: E402, F401

@@ -18,12 +18,19 @@ import numpy as np
 
 from dempref.choice import Ranking, Strict, StrictHinge, Weak
 from dempref.errors import InputError
+from dempref.graded import Graded
 
 SLAB = 20_000
 """Queries evaluated at once by a reference."""
 
 
-FORMULAS = {Strict: "strict", Weak: "weak", Ranking: "rank", StrictHinge: "strict-hinge"}
+FORMULAS = {
+    Strict: "strict",
+    Weak: "weak",
+    Ranking: "rank",
+    StrictHinge: "strict-hinge",
+    Graded: "graded",
+}
 """The choice models with a reference formula, by class: a subclass or a registered plugin
 model may compute something else, so it has none (and is refused, not approximated)."""
 
@@ -50,12 +57,14 @@ def check_reference(model: Any, acquisition: str | None = None) -> None:
 
 
 def probabilities(features: np.ndarray, weights: np.ndarray, model: Any) -> np.ndarray:
-    r"""``p[m, q, a]`` of every answer: strict (softmax), weak, or ranking (Plackett–Luce).
+    r"""``p[m, q, a]`` of every answer: strict (softmax), weak, ranking (Plackett–Luce), the
+    hinge normalized, or graded (differences of the ordinal logit's cumulative probabilities).
 
     Args:
         features: ``(n, K, d)``.
         weights: ``(M, d)``.
-        model: a choice model of :data:`FORMULAS` (``beta``, and ``delta`` when weak).
+        model: a choice model of :data:`FORMULAS` (``beta``, and ``delta`` when weak;
+            ``delta`` and ``margin`` when graded).
 
     Returns:
         ``(M, n, A)`` float64.
@@ -70,6 +79,12 @@ def probabilities(features: np.ndarray, weights: np.ndarray, model: Any) -> np.n
         gap = rewards[..., 1] - rewards[..., 0]
         hinge = np.stack([np.minimum(1, np.exp(-gap)), np.minimum(1, np.exp(gap))], axis=-1)
         return hinge / hinge.sum(axis=-1, keepdims=True)
+    if form == "graded":
+        gap = rewards[..., 1] - rewards[..., 0]
+        tau1, tau2 = model.delta, model.delta + model.margin
+        below = [1 / (1 + np.exp(gap - cut)) for cut in (-tau2, -tau1, tau1, tau2)]
+        cumulative = [np.zeros_like(gap), *below, np.ones_like(gap)]  # P(a <= k - 1)
+        return np.stack([cumulative[k + 1] - cumulative[k] for k in range(5)], axis=-1)
     if form == "weak":
         diff = rewards[..., 1] - rewards[..., 0]
         p0 = 1 / (1 + np.exp(model.delta + diff))

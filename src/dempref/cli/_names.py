@@ -33,7 +33,7 @@ STRATEGY_NAMES = (
 )
 """``dempref.strategies.STRATEGY_NAMES``: the ways a query is chosen."""
 
-CHOICE_MODELS = ("rank", "strict", "strict-hinge", "weak")
+CHOICE_MODELS = ("graded", "rank", "strict", "strict-hinge", "weak")
 """``dempref.choice.CHOICE_MODELS``, sorted: the human choice models."""
 
 DEMO_LIKELIHOODS = ("inclusive", "normalized", "paper")
