@@ -294,6 +294,17 @@ def test_graded_answers_can_be_read_back_and_relearned(tmp_path):
     np.testing.assert_array_equal(dataset.answers, result.answers)
     belief = dataset.belief()
     assert belief.n_answers == 6 and isinstance(belief.choice, Graded)
+    # a person's grades, written as words, read as the integer answers
+    header = {"format": "dempref-dataset", "version": 1, "d": 1, "choice": {"name": "graded"}}
+    records = [{"kind": "query", "options": [[1.0], [0.0]], "answer": v} for v in ANSWER_VALUES]
+    lines = [json.dumps(header)] + [json.dumps(r) for r in records]
+    (tmp_path / "words.jsonl").write_text("\n".join(lines) + "\n")
+    np.testing.assert_array_equal(read_dataset(tmp_path / "words.jsonl").answers, range(5))
+    records[0]["answer"] = "A much better"
+    lines = [json.dumps(header)] + [json.dumps(r) for r in records]
+    (tmp_path / "wrong.jsonl").write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match="line 2: `answer` must be an integer"):
+        read_dataset(tmp_path / "wrong.jsonl")
 
 
 def test_the_command_line_simulates_and_learns_graded_answers(tmp_path):

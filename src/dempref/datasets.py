@@ -11,7 +11,7 @@ per line; ``docs/peer-parity.md`` describes it with an example.
      "demo_likelihood": "inclusive", "beta_demo": "learned", "true_weights": null,
      "metadata": {"source": "app"}}
 
-  ``d`` and ``choice.name`` (``strict``, ``weak`` or ``rank``) are required;
+  ``d`` and ``choice.name`` (``strict``, ``weak``, ``rank``, ``graded``, ...) are required;
   the rest is optional (``feature_names`` ``null`` or ``d`` strings, the
   choice model's parameters, ``demo_likelihood`` ``"inclusive"`` (default when
   the file has trajectory records), ``"normalized"`` or ``"paper"`` (default
@@ -25,7 +25,9 @@ per line; ``docs/peer-parity.md`` describes it with an example.
     ``answer`` is the integer answer of the choice model (option index;
     2 = About Equal for weak queries, also written ``"about_equal"``; for
     ``rank`` the ranking's index in ``itertools.permutations`` order, or give
-    ``"ranking": [best, ..., worst]`` instead). Optional: ``"used": false``
+    ``"ranking": [best, ..., worst]`` instead; for ``graded`` 0 .. 4 from "A
+    much better" to "B much better", also written as the model's grades,
+    ``"a_much_better"`` .. ``"b_much_better"``). Optional: ``"used": false``
     for an answer that must not enter the belief (a dropped About Equal),
     ``"trajectories": [ids]`` (which trajectories of a set were shown) and
     ``"time"`` (ISO 8601).
@@ -52,7 +54,6 @@ import numpy as np
 from dempref._checks import MAX_FEATURE, check_rationality, is_real
 from dempref.belief import DEMO_LIKELIHOODS, LEARNED, NORMALIZED_LIKELIHOODS, Belief
 from dempref.choice import (
-    ABOUT_EQUAL,
     CHOICE_MODELS,
     ChoiceModel,
     answer_to_ranking,
@@ -411,7 +412,7 @@ def parse_dataset(lines: list[str], *, source: str = "<dataset>") -> Dataset:
                 )
             try:
                 model.check_options(len(options))
-                answer = _answer(record, choice["name"])
+                answer = _answer(record, model, len(options))
                 check_answers(model, [answer], len(options))
             except InputError as exc:
                 raise InputError(f"{where}: {exc}") from None
@@ -483,8 +484,8 @@ def _options(value: Any, d: int, where: str) -> np.ndarray:
     return array
 
 
-def _answer(record: dict[str, Any], choice_name: str) -> int:
-    if "ranking" in record and choice_name == "rank":
+def _answer(record: dict[str, Any], model: ChoiceModel, n_options: int) -> int:
+    if "ranking" in record and model.name == "rank":
         answer = ranking_to_answer(record["ranking"])
         if "answer" in record and record["answer"] != answer:
             raise InputError(
@@ -492,8 +493,8 @@ def _answer(record: dict[str, Any], choice_name: str) -> int:
             )
         return answer
     answer = record.get("answer")
-    if answer == "about_equal" and choice_name == "weak":
-        return ABOUT_EQUAL
+    if isinstance(answer, str) and answer in model.answer_values(n_options):
+        return model.encode_answer(answer, n_options)  # as a person gives it ("about_equal")
     if isinstance(answer, bool) or not isinstance(answer, int):
         raise InputError(f"`answer` must be an integer; got {answer!r}.")
     return answer
