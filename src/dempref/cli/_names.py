@@ -34,7 +34,7 @@ STRATEGY_NAMES = (
 )
 """``dempref.core.strategies.STRATEGY_NAMES``: the ways a query is chosen."""
 
-CHOICE_MODELS = ("rank", "strict", "strict-hinge", "weak")
+CHOICE_MODELS = ("graded", "rank", "strict", "strict-hinge", "weak")
 """``dempref.core.choice.CHOICE_MODELS``, sorted: the human choice models."""
 
 DEMO_LIKELIHOODS = ("inclusive", "normalized", "paper")

@@ -45,7 +45,7 @@ import numpy as np
 
 from dempref.errors import InputError
 from dempref.util._checks import check_choice, check_rationality
-from dempref.util.registry import Registry
+from dempref.util.registry import Lazy, Registry
 
 ABOUT_EQUAL = 2
 """The answer that means "About Equal" in a weak query (options are 0 and 1)."""
@@ -675,6 +675,7 @@ CHOICE_MODELS.register("strict", Strict)
 CHOICE_MODELS.register("weak", Weak)
 CHOICE_MODELS.register("rank", Ranking)
 CHOICE_MODELS.register("strict-hinge", StrictHinge)
+CHOICE_MODELS.register("graded", Lazy("dempref.core.graded:Graded"))  # imported when asked for
 
 
 def model_parameters(name: str) -> tuple[str, ...]:
