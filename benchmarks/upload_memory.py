@@ -2,7 +2,8 @@
 
 Each case gets a fresh ``dempref serve`` on 127.0.0.1 (a free port, a temporary
 database): a small upload first warms it up (imports, decoders), its peak
-resident memory (``VmHWM``) is read, the case is uploaded, and the peak is
+resident memory (``VmHWM``) is read once it has settled (the server's own start-up
+work goes on in the background for some seconds), the case is uploaded, and the peak is
 read again. The difference is what the upload cost, decoding included (ffmpeg
 runs in its own process and is not counted). The worst accepted cases sit at
 the limits of :mod:`dempref.app.uploads`:
@@ -182,6 +183,20 @@ def post(url, archive, animations):
     return httpx.post(url + "/api/trajectory-sets", files=files, timeout=600)
 
 
+def settled_peak_mib(pid, *, quiet=3.0, poll=0.5, limit=90.0):
+    """The server's peak once its start-up work is over: a fresh server prepares in the
+    background (its peak rose by ~70 MiB in the seconds after the warm-up upload, with no
+    request), which would be counted as the upload's. Waits until the peak has not moved
+    for ``quiet`` seconds (at most ``limit``)."""
+    peak, still, deadline = peak_mib(pid), 0.0, time.monotonic() + limit
+    while still < quiet and time.monotonic() < deadline:
+        time.sleep(poll)
+        now = peak_mib(pid)
+        still = still + poll if now == peak else 0.0
+        peak = now
+    return peak
+
+
 def measure(name, archive, animations, folder):
     port = free_port()
     process = subprocess.Popen(
@@ -203,7 +218,7 @@ def measure(name, archive, animations, folder):
                 time.sleep(0.3)
         warm = post(url, npz(features=np.eye(2, 3)), [gif(32, 32, 3)] * 2)
         assert warm.status_code == 201, warm.text
-        before = peak_mib(process.pid)
+        before = settled_peak_mib(process.pid)
         start = time.perf_counter()
         response = post(url, archive, animations)
         seconds = time.perf_counter() - start
