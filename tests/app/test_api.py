@@ -560,7 +560,7 @@ def test_bad_thread_settings_are_rejected_by_name(tmp_path, setting):
 
 # ----- defaults, resuming, words, failed media ---------------------------------------------
 def test_the_default_cost_is_the_domains_tuned_epsilon(client, start_session):
-    from dempref.app.config import default_costs
+    from dempref.app.facts import default_costs
 
     linear_costs = default_costs("linear")
     listed = client.get("/api/domains").json()["default_costs"]
@@ -574,7 +574,7 @@ def test_the_default_cost_is_the_domains_tuned_epsilon(client, start_session):
 
 
 def test_a_gp_session_gets_the_cost_tuned_for_a_gp_reward(client, start_session):
-    from dempref.app.config import default_costs
+    from dempref.app.facts import default_costs
 
     linear_costs, gp_costs = default_costs("linear"), default_costs("gp")
     by_reward = client.get("/api/domains").json()["default_costs_by_reward"]
@@ -704,7 +704,7 @@ def test_the_linear_default_costs_are_the_app_cost_reports_app_defaults():
     import re
     from pathlib import Path
 
-    from dempref.app import config
+    from dempref.app import facts as config
 
     report = Path(__file__).resolve().parents[2] / "docs" / "results" / "app-cost" / "report.md"
     adopted = {
@@ -723,7 +723,7 @@ def test_the_default_costs_are_the_tuning_experiments_epsilons(folder, reward):
     import re
     from pathlib import Path
 
-    from dempref.app import config
+    from dempref.app import facts as config
 
     report = Path(__file__).resolve().parents[2] / "docs" / "results" / folder / "report.md"
     tuned = {

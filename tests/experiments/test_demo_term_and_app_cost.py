@@ -94,7 +94,7 @@ def test_the_tuned_cost_is_the_largest_that_keeps_every_smaller_one_on_target(se
 
 
 def test_app_cost_follows_the_app():
-    from dempref.app import config
+    from dempref.app import config, facts
 
     assert app_cost.DEFAULT_QUERIES == config.default_config()["max_queries"]
     offer = config.Offer(domains=("driver",))
@@ -105,7 +105,7 @@ def test_app_cost_follows_the_app():
         config.default_config() | {"domain": "fetch", "reward": "linear", "cost": 0.0}
     )
     assert spec.demo_likelihood == "inclusive" and spec.beta_demo is None
-    assert app_cost.PREVIOUS_COSTS["linear"].keys() == config.default_costs("linear").keys()
+    assert app_cost.PREVIOUS_COSTS["linear"].keys() == facts.default_costs("linear").keys()
 
 
 def test_a_gallery_pick_is_one_of_the_tries_shown_and_follows_the_persons_reward():

@@ -30,14 +30,13 @@ from pydantic import (
 )
 
 from dempref.app.errors import BadRequest, NotFound
-from dempref.app.facts import UPLOAD_PREFIX, domain_facts
+from dempref.app.facts import UPLOAD_PREFIX, default_cost, domain_facts, offered_domains
 from dempref.app.preparation import query_stages
 from dempref.app.store import Store
 from dempref.core.belief import DEMO_LIKELIHOODS, LEARNABLE
 from dempref.core.choice import CHOICE_MODELS, make_choice_model
 from dempref.core.stopping import COSTS
 from dempref.core.strategies import STRATEGY_NAMES
-from dempref.domains import names
 from dempref.errors import InputError
 from dempref.learner import Learner
 from dempref.learner_spec import FIELD_INFO, REWARDS, LearnerSpec
@@ -95,44 +94,6 @@ def live_choice(field: str, names: Callable[[], Sequence[str]]) -> Any:
 QueryType = live_choice("query_type", query_types)
 Acquisition = live_choice("acquisition", lambda: tuple(STRATEGY_NAMES))
 DemoLikelihood = Literal[DEMO_LIKELIHOODS]  # type: ignore[valid-type]
-
-
-def default_costs(reward: str = "linear") -> dict[str, float]:
-    """The tuned default cost of a question of every offered domain that declares one with
-    ``reward`` (:attr:`dempref.domains.base.Presentation.default_cost`).
-
-    The linear epsilons (bits, constant cost) are the "app default" column of `dempref
-    experiment app-cost` (docs/results/app-cost/report.md): simulated sessions that follow
-    the app's flow (a demonstration, then up to 20 weak questions, beta = 1, the app's
-    sets); the largest cost at which the median tuning session reaches 0.9 of the limit's
-    alignment, where that holds on other (test) users, else the previous cost (Tosser and
-    Fetch keep the one `stopping-constant --beta 1` tuned without a demonstration). The GP
-    ones are the same tuning with the GP reward: `dempref experiment stopping-constant
-    --beta 1 --reward gp --domains lds,driver,lunar_lander,tosser,fetch`
-    (docs/results/stopping-constant-beta1-gp/report.md). Re-running an experiment updates
-    the domains' numbers and nothing else.
-    """
-    found = {name: domain_facts(name).presentation.cost(reward) for name in offered_domains()}
-    return {name: cost for name, cost in found.items() if cost is not None}
-
-
-def cost_is_tuned(domain: str, reward: str = "linear") -> bool:
-    """Whether ``domain`` declares a tuned default cost with ``reward`` (an uploaded set,
-    and a domain that declares none, start with no cost: the app says so)."""
-    return domain_facts(domain).presentation.cost(reward) is not None
-
-
-def default_cost(domain: str, reward: str = "linear") -> float:
-    """The default cost of a question of a session on ``domain`` with ``reward``: the one
-    its class declares, else 0 (an uploaded set, or a domain not tuned:
-    :func:`cost_is_tuned`)."""
-    cost = domain_facts(domain).presentation.cost(reward)
-    return 0.0 if cost is None else cost
-
-
-def offered_domains() -> tuple[str, ...]:
-    """The registered domains a server offers by default (not the test variants)."""
-    return tuple(n for n in names() if not n.endswith("_test"))
 
 
 class Strict(BaseModel):

@@ -172,7 +172,7 @@ class Driver(Domain):
     presentation = Presentation(
         drawer="road",  # static/app.js draws the road and both cars from the states
         drawn_size=(280, 350),
-        # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
+        # the app's tuned epsilons (dempref.app.facts.default_costs says how they were tuned)
         default_cost={"linear": 0.2725, "gp": 0.2665},
     )
     feature_names = ("lane", "speed", "heading", "collision")

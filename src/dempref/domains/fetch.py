@@ -316,7 +316,7 @@ class Fetch(Domain):
     presentation = Presentation(
         render_options=APP_RENDER_OPTIONS,
         live="arm",
-        # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
+        # the app's tuned epsilons (dempref.app.facts.default_costs says how they were tuned)
         default_cost={"linear": 0.1568, "gp": 0.1953},
     )
     smooth = False  # contact physics / early episode ends: optimize gradient-free

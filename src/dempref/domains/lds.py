@@ -65,7 +65,7 @@ class LDS(Domain):
     presentation = Presentation(
         drawer="state-plots",  # static/lds.js plots the states
         drawn_size=(440, 400),
-        # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
+        # the app's tuned epsilons (dempref.app.facts.default_costs says how they were tuned)
         default_cost={"linear": 0.3089, "gp": 0.2444},
     )
     feature_names = ("speed1", "dist1", "speed2", "dist2", "speed3", "dist3")

@@ -116,7 +116,7 @@ class LunarLander(GymDomain):
         drawer="lander",  # the page draws the poses replayed on the server
         drawn_size=(440, 330),
         live="lander",
-        # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
+        # the app's tuned epsilons (dempref.app.facts.default_costs says how they were tuned)
         default_cost={"linear": 0.1759, "gp": 0.2398},
     )
     feature_names = FEATURE_NAMES

@@ -133,7 +133,7 @@ class Tosser(Domain):
     title = "Tosser: a hand tosses a capsule"
     presentation = Presentation(
         render_options=APP_RENDER_OPTIONS,
-        # the app's tuned epsilons (dempref.app.config.default_costs says how they were tuned)
+        # the app's tuned epsilons (dempref.app.facts.default_costs says how they were tuned)
         default_cost={"linear": 0.0941, "gp": 0.2990},
     )
     smooth = False  # contact physics / early episode ends: optimize gradient-free

@@ -11,11 +11,8 @@ from dempref.app.config import (
     REWARDS,
     DomainName,
     Strict,
-    cost_is_tuned,
-    default_cost,
-    offered_domains,
 )
-from dempref.app.facts import domain_facts
+from dempref.app.facts import cost_is_tuned, default_cost, domain_facts, offered_domains
 from dempref.app.routes import errors
 from dempref.app.sessions import SessionManager
 from dempref.domains import names
